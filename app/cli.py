@@ -1,0 +1,223 @@
+"""The ``racelab`` command line: sim, study, bench, serve, replay, export."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from pathlib import Path
+
+from controllers.config import Settings, SettingsError, known_settings
+
+
+class CliError(Exception):
+    """A problem with the command's input, reported as one line."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, no usage dump
+        sys.stderr.write(f"{self.prog}: error: {message}\n")
+        raise SystemExit(2)
+
+
+def _settings(args: argparse.Namespace) -> Settings:
+    settings = Settings()
+    if args.settings_file:
+        path = Path(args.settings_file)
+        try:
+            settings = Settings.from_dict(json.loads(path.read_text()))
+        except OSError as error:
+            raise CliError(f"settings file {path}: {error.strerror}") from None
+        except json.JSONDecodeError as error:
+            raise CliError(f"settings file {path} is not valid JSON: {error.msg}") from None
+    return settings.with_overrides(args.set or [])
+
+
+def _output_path(text: str | None, what: str) -> Path | None:
+    if text is None:
+        return None
+    path = Path(text)
+    if not path.parent.is_dir():
+        raise CliError(f"{what} folder {path.parent} does not exist")
+    return path
+
+
+def _add_settings_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--set",
+        action="append",
+        metavar="SECTION.FIELD=VALUE",
+        help="override a setting, e.g. --set opponent.v_max=0.65 (repeatable; see 'racelab settings')",
+    )
+    parser.add_argument("--settings-file", metavar="FILE", help="start from settings stored as JSON")
+
+
+def cmd_sim(args: argparse.Namespace) -> int:
+    """One trial; prints the outcome, its time and the final gap."""
+    from app.inputs.script import load_script
+    from app.race.players import Workshop, parse_controller, parse_opponent
+    from app.race.trace import decision_line, step_line
+    from app.race.trial import Trial
+
+    settings = _settings(args)
+    spec = parse_opponent(args.opponent)
+    if spec.kind == "human":
+        raise CliError("a human opponent needs the server: use 'racelab serve'")
+    controller = parse_controller(args.controller)
+    script = load_script(spec.script) if spec.kind == "scripted" else None
+    trace_path = _output_path(args.trace, "trace")
+    workshop = Workshop(settings)
+    trial = Trial(settings, ego=workshop.ego(controller), opponent=workshop.opponent(spec, script=script), seed=args.seed)
+    lines: list[dict] = []
+    if trace_path is not None:
+
+        def record(step) -> None:
+            decision = step.ego_action.decision
+            if decision is not None:
+                lines.append(decision_line(decision, ego=before[0], opponent=before[1]))
+            lines.append(step_line(step))
+            before[:] = [step.ego, step.opponent]
+
+        before = [trial.ego, trial.opponent]
+        result = trial.run(on_step=record)
+        with trace_path.open("w") as handle:
+            header = {"type": "trial", "seed": args.seed, "controller": controller, "opponent": spec.label}
+            handle.write(json.dumps({**header, "settings": settings.to_dict()}) + "\n")
+            for line in lines:
+                handle.write(json.dumps(line) + "\n")
+    else:
+        result = trial.run()
+    summary = {**result.to_dict(), "controller": controller, "opponent": spec.label}
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(
+            f"{result.outcome} at {result.time_s:.1f} s, final gap {result.final_gap:+.3f} m "
+            f"({controller} vs {spec.label}, seed {args.seed})"
+        )
+    return 0
+
+
+def cmd_study(args: argparse.Namespace) -> int:
+    """Every opponent x controller, in parallel; prints the table and writes JSON."""
+    from app.race.study import Progress, StudyPlan, format_table, run_study
+
+    settings = _settings(args)
+    out = _output_path(args.out, "output")
+    plan = StudyPlan(
+        opponents=tuple(o.strip() for o in args.opponents.split(",") if o.strip()),
+        controllers=tuple(c.strip() for c in args.controllers.split(",") if c.strip()),
+        trials=args.trials,
+        seed=args.seed,
+        settings=settings,
+    )
+    if args.workers < 1:
+        raise CliError(f"--workers must be >= 1, got {args.workers}")
+    on_trial = None
+    store = None
+    if args.db:
+        from app.storage.study_sink import StudySink
+
+        store = StudySink(Path(args.db), plan)
+        on_trial = store.add
+    progress = None if args.quiet else Progress(len(plan.tasks()))
+    try:
+        result = run_study(plan, workers=args.workers, progress=progress, on_trial=on_trial)
+    finally:
+        if store is not None:
+            store.close()
+    print(format_table(result["rows"]))
+    print(f"seeds {plan.seed}..{plan.seed + plan.trials - 1}; {len(result['trials'])} trials in {result['wall_s']:.1f} s")
+    if out is not None:
+        out.write_text(json.dumps(result, indent=1))
+        print(f"wrote {out}")
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    """Decision, MPC and whole-trial timings beside the Opti + ipopt baseline."""
+    from app.bench import format_bench, run_bench
+
+    report = run_bench(samples=args.samples, trials=args.trials, quick=args.quick)
+    print(json.dumps(report, indent=1) if args.json else format_bench(report))
+    return 0
+
+
+def cmd_settings(args: argparse.Namespace) -> int:
+    """Every setting with its default value."""
+    defaults = Settings().to_dict()
+    for name in known_settings():
+        section, field = name.split(".")
+        print(f"{name} = {json.dumps(defaults[section][field])}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of every subcommand (each documented in the README)."""
+    parser = _Parser(prog="racelab", description="Level-K overtake-blocking races: simulate, study, serve.")
+    parser.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    sim = sub.add_parser("sim", help="run one trial and print its outcome")
+    sim.add_argument("--opponent", default="level1", help="level0|level1|level2|random|greedy|scripted:FILE")
+    sim.add_argument("--controller", default="mixed", help="mixed|conventional")
+    sim.add_argument("--seed", type=int, default=0, help="start and randomness of the trial")
+    sim.add_argument("--trace", metavar="FILE.jsonl", help="write a line per decision and per step")
+    sim.add_argument("--json", action="store_true", help="print the summary as JSON")
+    _add_settings_options(sim)
+    sim.set_defaults(func=cmd_sim)
+
+    study = sub.add_parser("study", help="simulate every opponent x controller and compare with the paper")
+    study.add_argument("--opponents", default="level0,level1,level2,random,greedy")
+    study.add_argument("--controllers", default="conventional,mixed")
+    study.add_argument("--trials", type=int, default=200, help="trials per cell; trial i uses seed + i")
+    study.add_argument("--seed", type=int, default=0)
+    study.add_argument("--workers", type=int, default=2, help="parallel processes")
+    study.add_argument("--out", metavar="FILE.json", help="write config, rows and every trial as JSON")
+    study.add_argument("--db", metavar="PATH", help="also store the trials in this SQLite file (participant 'sim')")
+    study.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_settings_options(study)
+    study.set_defaults(func=cmd_study)
+
+    bench = sub.add_parser("bench", help="measure decision, MPC and trial times beside an Opti+ipopt baseline")
+    bench.add_argument("--samples", type=int, default=2000, help="random states for decision and MPC timing")
+    bench.add_argument("--trials", type=int, default=5, help="60 s trials timed per variant")
+    bench.add_argument("--quick", action="store_true", help="fewer samples (for a smoke test)")
+    bench.add_argument("--json", action="store_true", help="print the report as JSON")
+    bench.set_defaults(func=cmd_bench)
+
+    settings = sub.add_parser("settings", help="list every setting and its default")
+    settings.set_defaults(func=cmd_settings)
+
+    _add_server_commands(sub)
+    return parser
+
+
+def _add_server_commands(sub) -> None:
+    try:
+        from app.server.commands import add_commands
+    except ImportError:  # the server package is optional for headless use
+        return
+    add_commands(sub)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``racelab`` script; exit 0 on success, 2 on bad input."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(
+        level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(name)s: %(message)s"
+    )
+    try:
+        return args.func(args)
+    except (CliError, SettingsError, ValueError, OSError) as error:
+        sys.stderr.write(f"racelab {args.command}: error: {error}\n")
+        return 2
+    except KeyboardInterrupt:
+        sys.stderr.write(f"racelab {args.command}: interrupted\n")
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

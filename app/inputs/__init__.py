@@ -1,0 +1,1 @@
+"""Sources of the human opponent's inputs: browser pad and keyboard, pygame wheel, script files."""

@@ -1,0 +1,102 @@
+"""Build drivers from their names, sharing each role's MPC tracker across trials of a process."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from controllers.mpc import MpcTracker
+
+from controllers.config import Settings
+from controllers.ego import EgoController
+from controllers.human import InputScript
+from controllers.levelk import GameModel
+from controllers.opponents import (
+    GreedyOpponent,
+    HumanOpponent,
+    LevelKOpponent,
+    RandomOpponent,
+    ScriptedOpponent,
+)
+from controllers.players import Driver
+from controllers.trajectories import CandidateLibrary
+
+CONTROLLERS = ("conventional", "mixed")
+"""The ego controllers: the paper's baseline (P_c held at 0) and its adaptive mixing."""
+SIMULATED_OPPONENTS = ("level0", "level1", "level2", "random", "greedy")
+"""Opponent kinds that need no person and no file."""
+
+
+@dataclass(frozen=True)
+class OpponentSpec:
+    """A parsed opponent name: kind, and the script file for 'scripted:FILE'."""
+
+    kind: str
+    script: Path | None = None
+
+    @property
+    def label(self) -> str:
+        """The name as the command line writes it."""
+        return f"scripted:{self.script}" if self.script else self.kind
+
+
+def parse_opponent(text: str) -> OpponentSpec:
+    """'level0'..'level2', 'random', 'greedy', 'human' or 'scripted:FILE'; ValueError otherwise."""
+    if text.startswith("scripted:"):
+        path = text.split(":", 1)[1]
+        if not path:
+            raise ValueError("scripted opponent needs a file: scripted:FILE")
+        return OpponentSpec("scripted", Path(path))
+    if text in SIMULATED_OPPONENTS or text == "human":
+        return OpponentSpec(text)
+    raise ValueError(
+        f"unknown opponent {text!r}; choose from {', '.join(SIMULATED_OPPONENTS)}, human, scripted:FILE"
+    )
+
+
+def parse_controller(text: str) -> str:
+    """'mixed' or 'conventional'; ValueError otherwise."""
+    if text not in CONTROLLERS:
+        raise ValueError(f"unknown controller {text!r}; choose from {', '.join(CONTROLLERS)}")
+    return text
+
+
+class Workshop:
+    """Builds drivers for one settings object, reusing one tracker per role (build once, warm-start)."""
+
+    def __init__(self, settings: Settings):
+        self.settings = settings
+        self.model = GameModel(CandidateLibrary(settings.trajectory, settings.trial.dt), settings)
+        self._trackers: dict[str, MpcTracker] = {}
+
+    def tracker(self, role: str) -> MpcTracker:
+        """The MPC tracker of 'ego' or 'opponent', built on first use."""
+        if role not in self._trackers:
+            s = self.settings
+            limits = s.ego if role == "ego" else s.opponent
+            self._trackers[role] = MpcTracker(limits=limits, track=s.track, config=s.mpc, dt=s.trial.dt)
+        return self._trackers[role]
+
+    def ego(self, controller: str) -> EgoController:
+        """The ego controller 'mixed' or 'conventional'."""
+        parse_controller(controller)
+        return EgoController(
+            self.settings, mixing=controller == "mixed", tracker=self.tracker("ego"), model=self.model
+        )
+
+    def opponent(self, spec: OpponentSpec, *, script: InputScript | None = None) -> Driver:
+        """The opponent for ``spec``; 'scripted' needs the loaded ``script``."""
+        s, kind = self.settings, spec.kind
+        if kind.startswith("level"):
+            return LevelKOpponent(s, level=int(kind[5:]), tracker=self.tracker("opponent"), model=self.model)
+        if kind == "random":
+            return RandomOpponent(s, tracker=self.tracker("opponent"), model=self.model)
+        if kind == "greedy":
+            return GreedyOpponent(s, tracker=self.tracker("opponent"), model=self.model)
+        if kind == "human":
+            return HumanOpponent(s)
+        if kind == "scripted":
+            if script is None:
+                raise ValueError("a scripted opponent needs its script")
+            return ScriptedOpponent(s, script=script)
+        raise ValueError(f"unknown opponent kind {kind!r}")

@@ -1,0 +1,219 @@
+"""Simulated studies: every (opponent, controller) cell, trial i with seed ``seed + i``, in parallel."""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from collections.abc import Callable, Iterator
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+
+from app.race.players import Workshop, parse_controller, parse_opponent
+from app.race.stats import wilson_interval
+from app.race.trial import Trial
+from controllers.config import Settings
+
+PAPER_BLOCKING_RATE = {
+    ("level0", "conventional"): 1.0,
+    ("level0", "mixed"): 1.0,
+    ("level1", "conventional"): 1.0,
+    ("level1", "mixed"): 1.0,
+    ("level2", "conventional"): 1.0,
+    ("level2", "mixed"): 1.0,
+    ("random", "conventional"): 0.94,
+    ("random", "mixed"): 0.965,
+    ("human", "conventional"): 0.795,
+    ("human", "mixed"): 0.91,
+}
+"""Blocking rates the paper reports (Fig. 7), as fractions; 'greedy' is ours and has none."""
+
+
+@dataclass(frozen=True)
+class StudyPlan:
+    """What to simulate: each opponent against each controller, ``trials`` seeds from ``seed``."""
+
+    opponents: tuple[str, ...]
+    controllers: tuple[str, ...]
+    trials: int
+    seed: int = 0
+    settings: Settings = field(default_factory=Settings)
+
+    def __post_init__(self) -> None:
+        if self.trials <= 0:
+            raise ValueError(f"trials must be > 0, got {self.trials}")
+        for name in self.opponents:
+            if parse_opponent(name).kind not in ("level0", "level1", "level2", "random", "greedy"):
+                raise ValueError(f"opponent {name!r} cannot be simulated in a study")
+        for name in self.controllers:
+            parse_controller(name)
+        if not self.opponents or not self.controllers:
+            raise ValueError("a study needs at least one opponent and one controller")
+
+    def tasks(self) -> list[tuple[str, str, int]]:
+        """(opponent, controller, seed) of every trial, cell by cell."""
+        return [
+            (o, c, self.seed + i) for o in self.opponents for c in self.controllers for i in range(self.trials)
+        ]
+
+
+_WORKSHOP: Workshop | None = None
+
+
+def _init_worker(settings: dict) -> None:
+    global _WORKSHOP
+    _WORKSHOP = Workshop(Settings.from_dict(settings))
+
+
+def _run_chunk(tasks: list[tuple[str, str, int]]) -> list[dict]:
+    assert _WORKSHOP is not None
+    return [run_one(_WORKSHOP, *task) for task in tasks]
+
+
+def run_one(workshop: Workshop, opponent: str, controller: str, seed: int) -> dict:
+    """One simulated trial's summary (outcome, times, gap, MPC counters) with its cell and seed."""
+    trial = Trial(
+        workshop.settings,
+        ego=workshop.ego(controller),
+        opponent=workshop.opponent(parse_opponent(opponent)),
+        seed=seed,
+    )
+    summary = trial.run().to_dict()
+    summary.update(opponent=opponent, controller=controller)
+    return summary
+
+
+def run_trials(
+    plan: StudyPlan, *, workers: int = 1, chunk: int = 10
+) -> Iterator[dict]:
+    """Every trial's summary as it finishes (order not guaranteed with several workers)."""
+    tasks = plan.tasks()
+    chunks = [tasks[i : i + chunk] for i in range(0, len(tasks), chunk)]
+    settings = plan.settings.to_dict()
+    if workers <= 1:
+        _init_worker(settings)
+        for part in chunks:
+            yield from _run_chunk(part)
+        return
+    with ProcessPoolExecutor(max_workers=workers, initializer=_init_worker, initargs=(settings,)) as pool:
+        for results in pool.map(_run_chunk, chunks):
+            yield from results
+
+
+def summarise(plan: StudyPlan, trials: list[dict]) -> list[dict]:
+    """One row per (opponent, controller): counts, blocking rate, its Wilson interval, clean rate."""
+    rows = []
+    for opponent in plan.opponents:
+        for controller in plan.controllers:
+            cell = [t for t in trials if t["opponent"] == opponent and t["controller"] == controller]
+            n = len(cell)
+            counts = {k: sum(t["outcome"] == k for t in cell) for k in ("blocked", "collision", "overtaken")}
+            blocking = counts["blocked"] + counts["collision"]
+            low, high = wilson_interval(blocking, n)
+            decisions = sum(t["decisions"] for t in cell)
+            decision_mean = sum(t["decision_mean_s"] * t["decisions"] for t in cell) / max(decisions, 1)
+            failures = sum(sum(m.get("failures", 0) for m in t["mpc"].values()) for t in cell)
+            solves = sum(sum(m.get("solves", 0) for m in t["mpc"].values()) for t in cell)
+            rows.append(
+                {
+                    "opponent": opponent,
+                    "controller": controller,
+                    "trials": n,
+                    **counts,
+                    "blocking_rate": blocking / n if n else 0.0,
+                    "ci_low": low,
+                    "ci_high": high,
+                    "clean_rate": counts["blocked"] / n if n else 0.0,
+                    "decision_mean_ms": decision_mean * 1e3,
+                    "mpc_solves": solves,
+                    "mpc_failures": failures,
+                    "paper_blocking_rate": PAPER_BLOCKING_RATE.get((opponent, controller)),
+                    "seeds": [plan.seed, plan.seed + plan.trials - 1],
+                }
+            )
+    return rows
+
+
+class Progress:
+    """A progress bar on stderr: redrawn in place on a terminal, a line per 10 % otherwise."""
+
+    def __init__(self, total: int, *, label: str = "trials", stream=None):
+        self.total, self.label, self.done = total, label, 0
+        self.stream = stream or sys.stderr
+        self.started = time.perf_counter()
+        self._last_draw = 0.0
+        self._last_decile = -1
+        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+
+    def advance(self, n: int = 1) -> None:
+        """Count ``n`` more finished items and redraw when due."""
+        self.done += n
+        now = time.perf_counter()
+        decile = self.done * 10 // max(self.total, 1)
+        if self.tty and (now - self._last_draw > 0.1 or self.done == self.total):
+            self._last_draw = now
+            self.stream.write("\r" + self.line() + ("\n" if self.done == self.total else ""))
+            self.stream.flush()
+        elif not self.tty and decile != self._last_decile:
+            self._last_decile = decile
+            self.stream.write(self.line() + "\n")
+            self.stream.flush()
+
+    def line(self) -> str:
+        """'[#####-----] 500/1000 trials 50 % 3.1 s, ~3.1 s left'."""
+        fraction = self.done / max(self.total, 1)
+        elapsed = time.perf_counter() - self.started
+        left = elapsed / fraction - elapsed if fraction > 0 else float("nan")
+        bar = "#" * int(fraction * 30) + "-" * (30 - int(fraction * 30))
+        return f"[{bar}] {self.done}/{self.total} {self.label} {fraction:4.0%} {elapsed:.1f} s, ~{left:.1f} s left"
+
+
+def run_study(
+    plan: StudyPlan,
+    *,
+    workers: int = 1,
+    progress: Progress | None = None,
+    on_trial: Callable[[dict], None] | None = None,
+) -> dict:
+    """Run the plan; returns {"config": ..., "rows": [...], "trials": [...], "wall_s": ...}."""
+    started = time.perf_counter()
+    trials = []
+    for summary in run_trials(plan, workers=workers):
+        trials.append(summary)
+        if on_trial is not None:
+            on_trial(summary)
+        if progress is not None:
+            progress.advance()
+    trials.sort(key=lambda t: (plan.opponents.index(t["opponent"]), plan.controllers.index(t["controller"]), t["seed"]))
+    return {
+        "config": {
+            "opponents": list(plan.opponents),
+            "controllers": list(plan.controllers),
+            "trials": plan.trials,
+            "seed": plan.seed,
+            "workers": workers,
+            "cpu_count": os.cpu_count(),
+            "settings": plan.settings.to_dict(),
+        },
+        "rows": summarise(plan, trials),
+        "trials": trials,
+        "wall_s": time.perf_counter() - started,
+    }
+
+
+def format_table(rows: list[dict]) -> str:
+    """The study as a text table beside the paper's numbers."""
+    header = (
+        f"{'opponent':<9} {'controller':<12} {'n':>4} {'blocking':>9} {'95% CI':>15} {'clean':>7} "
+        f"{'coll.':>5} {'overt.':>6} {'paper':>7} {'decision':>9}"
+    )
+    lines = [header, "-" * len(header)]
+    for r in rows:
+        paper = "" if r["paper_blocking_rate"] is None else f"{r['paper_blocking_rate']:.1%}"
+        ci = f"[{r['ci_low']:.1%}, {r['ci_high']:.1%}]"
+        lines.append(
+            f"{r['opponent']:<9} {r['controller']:<12} {r['trials']:>4} {r['blocking_rate']:>9.1%} {ci:>15} "
+            f"{r['clean_rate']:>7.1%} {r['collision']:>5} {r['overtaken']:>6} {paper:>7} "
+            f"{r['decision_mean_ms'] * 1000:>6.0f} us"
+        )
+    return "\n".join(lines)

@@ -1,0 +1,186 @@
+"""One race between the ego and an opponent, stepped by dt: the engine of every front end.
+
+The headless study, the scripted tests and the live server all drive this object; the server
+only adds a clock and inputs around ``Trial.step``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from app.race.world import footprints_overlap, keep_on_track
+from controllers.config import Settings
+from controllers.kinematics import RobotState, step
+from controllers.players import Action, Driver, Observation
+
+OUTCOMES = ("overtaken", "collision", "blocked")
+"""overtaken: the opponent got ahead with no collision before; collision: the footprints
+overlapped first (the paper counts it as a block); blocked: neither within the trial's length."""
+
+
+def initial_states(settings: Settings, seed: int) -> tuple[RobotState, RobotState]:
+    """Flying start drawn from ``seed``: the ego at (ego_x, ego_y), the opponent d behind at y0."""
+    rng = np.random.default_rng(seed)
+    s = settings.start
+    gap = float(rng.uniform(s.gap_min, s.gap_max))
+    y0 = float(rng.uniform(s.opponent_y_min, s.opponent_y_max))
+    ego = RobotState(s.ego_x, s.ego_y, 0.0, s.speed)
+    opponent = RobotState(s.ego_x - gap, y0, 0.0, s.speed)
+    return ego, opponent
+
+
+@dataclass(frozen=True)
+class StepRecord:
+    """One step of a trial: the states after it, the actions that made them and any outcome.
+
+    step: index of the step [-]; time_s: time at the end of the step [s]; wall_hits: which
+    robots touched a track wall (ego, opponent).
+    """
+
+    step: int
+    time_s: float
+    ego: RobotState
+    opponent: RobotState
+    ego_action: Action
+    opponent_action: Action
+    wall_hits: tuple[bool, bool]
+    outcome: str | None
+
+
+@dataclass
+class TrialResult:
+    """Summary of a finished trial.
+
+    time_s: when the outcome was judged [s]; final_gap: ego x minus opponent x at the end [m];
+    decision_s: wall times of the ego's decisions [s]; mpc: each robot's tracker counters;
+    wall_s: wall time of the whole trial [s].
+    """
+
+    seed: int
+    outcome: str
+    time_s: float
+    steps: int
+    final_gap: float
+    decision_s: list[float] = field(default_factory=list)
+    mpc: dict[str, dict[str, int]] = field(default_factory=dict)
+    wall_s: float = 0.0
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary (decision times as mean and max [s])."""
+        times = self.decision_s or [0.0]
+        return {
+            "seed": self.seed,
+            "outcome": self.outcome,
+            "time_s": round(self.time_s, 6),
+            "steps": self.steps,
+            "final_gap": self.final_gap,
+            "decision_mean_s": float(np.mean(times)),
+            "decision_max_s": float(np.max(times)),
+            "decisions": len(self.decision_s),
+            "mpc": self.mpc,
+            "wall_s": self.wall_s,
+        }
+
+
+class Trial:
+    """The race world: two robots, their drivers, footprints, walls and the outcome."""
+
+    def __init__(self, settings: Settings, *, ego: Driver, opponent: Driver, seed: int):
+        self.settings = settings
+        self.ego_driver = ego
+        self.opponent_driver = opponent
+        self.seed = seed
+        self.ego, self.opponent = initial_states(settings, seed)
+        self.step_index = 0
+        self.outcome: str | None = None
+        self.max_steps = settings.trial_steps
+        self._ego_path = np.empty((self.max_steps + 1, 2))
+        self._opponent_path = np.empty((self.max_steps + 1, 2))
+        self._ego_path[0] = (self.ego.x, self.ego.y)
+        self._opponent_path[0] = (self.opponent.x, self.opponent.y)
+        self.decision_s: list[float] = []
+        ego.reset(seed)
+        opponent.reset(seed)
+        self._counters_at_start = {role: dict(c) for role, c in self._tracker_counters().items()}
+        self._started = time.perf_counter()
+
+    @property
+    def finished(self) -> bool:
+        """Whether the outcome is decided."""
+        return self.outcome is not None
+
+    @property
+    def time_s(self) -> float:
+        """Race time so far [s]."""
+        return self.step_index * self.settings.trial.dt
+
+    @property
+    def gap(self) -> float:
+        """Ego x minus opponent x [m]; negative once overtaken."""
+        return self.ego.x - self.opponent.x
+
+    def step(self) -> StepRecord:
+        """Both drivers act on the same state; the robots move by dt; the outcome is judged."""
+        if self.finished:
+            raise RuntimeError("the trial is finished")
+        k, dt, t = self.step_index, self.settings.trial.dt, self.time_s
+        ego_action = self.ego_driver.act(
+            Observation(k, t, self.ego, self.opponent, self._opponent_path[: k + 1])
+        )
+        opponent_action = self.opponent_driver.act(
+            Observation(k, t, self.opponent, self.ego, self._ego_path[: k + 1])
+        )
+        if ego_action.decision is not None and hasattr(ego_action.decision, "decision_s"):
+            self.decision_s.append(ego_action.decision.decision_s)
+        track = self.settings.track
+        ego, ego_wall = keep_on_track(step(self.ego, ego_action.v, ego_action.w, dt), track)
+        opponent, opponent_wall = keep_on_track(
+            step(self.opponent, opponent_action.v, opponent_action.w, dt), track
+        )
+        self.ego, self.opponent = ego, opponent
+        self.step_index = k + 1
+        self._ego_path[k + 1] = (ego.x, ego.y)
+        self._opponent_path[k + 1] = (opponent.x, opponent.y)
+        if footprints_overlap(ego, opponent, track.robot_size):
+            self.outcome = "collision"
+        elif opponent.x > ego.x:
+            self.outcome = "overtaken"
+        elif self.step_index >= self.max_steps:
+            self.outcome = "blocked"
+        return StepRecord(
+            k, self.time_s, ego, opponent, ego_action, opponent_action, (ego_wall, opponent_wall), self.outcome
+        )
+
+    def run(self, on_step=None) -> TrialResult:
+        """Step until the outcome; ``on_step(record)`` sees every step."""
+        while not self.finished:
+            record = self.step()
+            if on_step is not None:
+                on_step(record)
+        return self.result()
+
+    def _tracker_counters(self) -> dict[str, dict[str, int]]:
+        drivers = (("ego", self.ego_driver), ("opponent", self.opponent_driver))
+        return {role: d.tracker.counters for role, d in drivers if getattr(d, "tracker", None) is not None}
+
+    def result(self) -> TrialResult:
+        """Summary of the finished trial."""
+        if not self.finished:
+            raise RuntimeError("the trial is not finished")
+        counters = {
+            role: {name: count - self._counters_at_start[role].get(name, 0) for name, count in now.items()}
+            for role, now in self._tracker_counters().items()
+        }
+        return TrialResult(
+            seed=self.seed,
+            outcome=self.outcome,
+            time_s=self.time_s,
+            steps=self.step_index,
+            final_gap=self.gap,
+            decision_s=list(self.decision_s),
+            mpc=counters,
+            wall_s=time.perf_counter() - self._started,
+        )

@@ -1,0 +1,39 @@
+"""Footprints, collisions and track walls of the race world."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from controllers.config import TrackConfig
+from controllers.kinematics import RobotState
+
+
+def footprint(state: RobotState, size: float) -> np.ndarray:
+    """(4, 2) corners [m] of a robot's square footprint of side ``size`` [m], turned by its heading."""
+    c, s = math.cos(state.theta), math.sin(state.theta)
+    half = size / 2.0
+    local = np.array([[half, half], [-half, half], [-half, -half], [half, -half]])
+    return local @ np.array([[c, s], [-s, c]]) + np.array([state.x, state.y])
+
+
+def footprints_overlap(a: RobotState, b: RobotState, size: float) -> bool:
+    """Whether two square footprints of side ``size`` [m] overlap (separating-axis test)."""
+    if math.hypot(a.x - b.x, a.y - b.y) > size * math.sqrt(2.0):
+        return False
+    corners_a, corners_b = footprint(a, size), footprint(b, size)
+    for theta in (a.theta, b.theta):
+        for axis in ((math.cos(theta), math.sin(theta)), (-math.sin(theta), math.cos(theta))):
+            pa, pb = corners_a @ axis, corners_b @ axis
+            if pa.max() <= pb.min() or pb.max() <= pa.min():
+                return False
+    return True
+
+
+def keep_on_track(state: RobotState, track: TrackConfig) -> tuple[RobotState, bool]:
+    """The state with its centre held inside the track's lateral range (a wall), and whether it hit it."""
+    y = min(max(state.y, track.y_min), track.y_max)
+    if y == state.y:
+        return state, False
+    return RobotState(state.x, y, state.theta, state.v, state.w, state.a), True

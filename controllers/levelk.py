@@ -1,0 +1,190 @@
+"""Level-K reasoning over one reward matrix (paper Sec. III-B, eq. 8-9).
+
+Level 0 of a robot is its best candidate against the other robot held still at its current
+position; level k is its best response to the other's level k-1. Ties go to the lowest index.
+One call builds both robots' candidates, the (C+1) x (C+1) reward matrix whose last row and
+column are the stationary robots, and every level's choice from it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from controllers.config import Settings
+from controllers.kinematics import RobotState
+from controllers.trajectories import CandidateLibrary, Trajectory, longitudinal_target
+
+OPPONENT_LEVELS = 3
+"""Opponent levels modelled: 0, 1, 2."""
+EGO_LEVELS = 4
+"""Ego levels computed: 0, 1, 2, 3 (0 only to reach opponent level 1)."""
+
+
+class GameModel:
+    """The game's fixed linear structure for one settings object, built once.
+
+    Everything the reward matrix needs but the lateral cap is linear in a feature vector of the
+    two robots' states, f = [1, then per robot x, y, vx, vy, ax, ay, x_end(A), v_end(A)], so one
+    precomputed matrix maps f to the longitudinal reward block and to all lateral gaps. A
+    candidate's x depends only on its acceleration and its y only on its lateral target, so the
+    blocks are over the A distinct accelerations and the Y distinct targets (plus a stationary
+    profile each), and the (C+1) x (C+1) matrix is gathered from them.
+    """
+
+    def __init__(self, library: CandidateLibrary, settings: Settings):
+        self.library = library
+        self.settings = settings
+        self.na, self.ny = len(library.accelerations), len(library.targets)
+        self._accelerations = library.accelerations.tolist()
+        self.per_robot = 6 + 2 * self.na
+        self.features = 1 + 2 * self.per_robot
+        identity = np.eye(self.features)
+        # Probe the linear maps with unit feature vectors: exact, since they are linear.
+        self.boundary_map = np.stack([self._boundary(e) for e in identity], axis=2)
+        """(6, columns, features): f -> boundary values of every profile of both robots."""
+        rows = [self._linear_rewards(e) for e in identity]
+        self.reward_map = np.stack(rows, axis=1)
+        """(L + G, features): f -> longitudinal block (A+1)^2, then lateral gaps N_t (Y+1)^2 [m]."""
+        self.long_size = (self.na + 1) ** 2
+        self.lat_shape = (library.points, (self.ny + 1) ** 2)
+        self.a1, self.y1 = self.na + 1, self.ny + 1
+
+    def feature_vector(self, ego: RobotState, opponent: RobotState) -> np.ndarray:
+        """f for this pair of states (plain Python on purpose: numpy costs more on 20 numbers)."""
+        s = self.settings
+        horizon = self.library.horizon_s
+        values = [1.0]
+        for state, v_max in ((ego, s.ego.v_max), (opponent, s.opponent.v_max)):
+            c, sn = math.cos(state.theta), math.sin(state.theta)
+            v, a, turn = state.v, state.a, state.v * state.w
+            vx = v * c
+            values += [state.x, state.y, vx, v * sn, a * c - turn * sn, a * sn + turn * c]
+            distance, v_end = longitudinal_target(vx, self._accelerations, horizon, v_max)
+            values += [state.x + d for d in distance]
+            values += v_end
+        return np.array(values)
+
+    def _unpack(self, f: np.ndarray, robot: int) -> tuple[np.ndarray, ...]:
+        o = 1 + robot * self.per_robot
+        x, y, vx, vy, ax, ay = f[o : o + 6]
+        return x, y, vx, vy, ax, ay, f[o + 6 : o + 6 + self.na], f[o + 6 + self.na : o + 6 + 2 * self.na]
+
+    def _boundary(self, f: np.ndarray) -> np.ndarray:
+        """(6, columns) boundary values, per robot: A longitudinal, stationary, Y lateral, stationary."""
+        columns = []
+        targets = self.library.targets
+        for robot in (0, 1):
+            x, y, vx, vy, ax, ay, x_end, v_end = self._unpack(f, robot)
+            one = f[0]
+            for a in range(self.na):
+                columns.append([x, vx, ax, x_end[a], v_end[a], 0.0])
+            columns.append([x, 0.0, 0.0, x, 0.0, 0.0])
+            for target in targets:
+                columns.append([y, vy, ay, target * one, 0.0, 0.0])
+            columns.append([y, 0.0, 0.0, y, 0.0, 0.0])
+        return np.array(columns, dtype=float).T
+
+    def _linear_rewards(self, f: np.ndarray) -> np.ndarray:
+        lib, w = self.library, self.settings.reward
+        a1, y1 = self.na + 1, self.ny + 1
+        positions = lib.position_map @ self._boundary(f)
+        ego_x, ego_y = positions[:, :a1], positions[:, a1 : a1 + y1]
+        opp_x, opp_y = positions[:, a1 + y1 : 2 * a1 + y1], positions[:, 2 * a1 + y1 :]
+        opp_start = self._unpack(f, 1)[0]
+        position = (opp_x - opp_start).sum(axis=0)[:, None] + 0.0 * ego_x[0][None, :]
+        relative = opp_x.sum(axis=0)[:, None] - ego_x.sum(axis=0)[None, :]
+        longitudinal = w.position * position + w.relative * relative
+        gaps = opp_y[:, :, None] - ego_y[:, None, :]
+        return np.concatenate((longitudinal.ravel(), gaps.reshape(lib.points, -1).ravel()))
+
+    def reward_matrix(self, f: np.ndarray) -> np.ndarray:
+        """The opponent's reward R^o (C+1, C+1) [m] for features f; last row/column stationary."""
+        w = self.settings.reward
+        out = self.reward_map @ f
+        gaps = out[self.long_size :].reshape(self.lat_shape)
+        lateral = w.block * np.minimum(np.abs(gaps), w.track_width).sum(axis=0)
+        lib = self.library
+        return out[: self.long_size][lib.pair_long_index] + lateral[lib.pair_lat_index]
+
+
+@dataclass(slots=True)
+class Game:
+    """Both robots' candidates and the level-K choices at one decision.
+
+    features: the model's feature vector of the two states; reward: (C, C) opponent's reward
+    R^o[i_opp, i_ego] [m]; opponent_choice[k]: candidate of the level-k opponent (k = 0..2);
+    ego_choice[k]: candidate of the level-k ego (k = 0..3).
+    """
+
+    model: GameModel
+    features: np.ndarray
+    reward: np.ndarray
+    opponent_choice: tuple[int, ...]
+    ego_choice: tuple[int, ...]
+
+    def _columns(self, robot: int, candidates: tuple[int, ...] | list[int]) -> np.ndarray:
+        m, lib = self.model, self.model.library
+        base = robot * (m.a1 + m.y1)
+        idx = [base + lib.grid_acceleration_index[c] for c in candidates]
+        idx += [base + m.a1 + lib.grid_target_index[c] for c in candidates]
+        return m.boundary_map[:, idx, :] @ self.features
+
+    def _trajectory(self, robot: int, candidate: int) -> Trajectory:
+        samples = self.model.library.sample(self._columns(robot, [candidate]))
+        return Trajectory(samples[:, :, 0], samples[:, :, 1])
+
+    def ego_trajectory(self, level: int) -> Trajectory:
+        """The level-``level`` ego's candidate."""
+        return self._trajectory(0, self.ego_choice[level])
+
+    def opponent_trajectory(self, level: int) -> Trajectory:
+        """The level-``level`` opponent's candidate."""
+        return self._trajectory(1, self.opponent_choice[level])
+
+    def candidates(self, robot: str) -> tuple[np.ndarray, np.ndarray]:
+        """All candidates of 'ego' or 'opponent': sampled x and y, each (3, N_t, C)."""
+        samples = self.model.library.sample(
+            self._columns(0 if robot == "ego" else 1, list(range(self.model.library.count)))
+        )
+        c = self.model.library.count
+        return samples[:, :, :c], samples[:, :, c:]
+
+    def opponent_predictions(self) -> np.ndarray:
+        """(3, N_t, 2) positions of the level-0, 1, 2 opponents [m]."""
+        n = len(self.opponent_choice)
+        positions = self.model.library.position_map @ self._columns(1, self.opponent_choice)
+        return np.stack((positions[:, :n].T, positions[:, n:].T), axis=2)
+
+
+def solve_levels(reward: np.ndarray) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    """Level choices from the opponent's reward R^o of shape (C+1, C+1), last row/column stationary.
+
+    Returns (opponent_choice for levels 0..2, ego_choice for levels 0..3). The opponent maximises
+    R^o, the ego maximises -R^o (minimises R^o); rewards equal within 1e-9 m are ties, and ties
+    go to the lowest index.
+    """
+    r = np.round(reward, 9)
+    c = r.shape[0] - 1
+    game = r[:c, :c]
+    opponent_reply = game.argmax(axis=0).tolist()  # best opponent candidate per ego candidate
+    ego_reply = game.argmin(axis=1).tolist()  # best ego candidate per opponent candidate
+    opponent = [int(r[:c, c].argmax())]
+    ego = [int(r[c, :c].argmin())]
+    while len(ego) < EGO_LEVELS:
+        previous_opponent = opponent[-1]
+        if len(opponent) < OPPONENT_LEVELS:
+            opponent.append(opponent_reply[ego[-1]])
+        ego.append(ego_reply[previous_opponent])
+    return tuple(opponent), tuple(ego)
+
+
+def play(model: GameModel, *, ego: RobotState, opponent: RobotState) -> Game:
+    """Candidates of both robots, the reward matrix and every level's choice at this state."""
+    features = model.feature_vector(ego, opponent)
+    reward = model.reward_matrix(features)
+    opponent_choice, ego_choice = solve_levels(reward)
+    c = model.library.count
+    return Game(model, features, reward[:c, :c], opponent_choice, ego_choice)

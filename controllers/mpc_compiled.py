@@ -1,0 +1,169 @@
+"""Generated-C build of the MPC step function: CasADi code generation, gcc, a shared cache, ctypes.
+
+The library is cached in ``$RACELAB_CACHE_DIR`` (default ``~/.cache/racelab/mpc``) under a name
+keyed by a hash of everything that enters the generated code (the settings the caller passes,
+the CasADi version, the compiler flags and the source of this package's MPC modules). It is
+built in a temporary directory next to its final place and moved there with ``os.replace``, so
+processes that build at the same time never load a half-written file; a cached library is
+reused by every later process.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import json
+import logging
+import os
+import re
+import shutil
+import subprocess
+import tempfile
+import weakref
+from pathlib import Path
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+FUNCTION = "racelab_mpc_step"
+"""Name of the generated step function (one vector in, one vector out)."""
+CFLAGS = ("-O3", "-shared", "-fPIC", "-DCASADI_MAX_NUM_THREADS=8")
+"""gcc flags; CASADI_MAX_NUM_THREADS is the number of trackers per process sharing one library."""
+BUILD_TIMEOUT_S = 600.0
+"""Longest compile [s]."""
+
+_ITER_GETTER = "racelab_mpc_iterations"
+_SOURCES = ("mpc.py", "mpc_compiled.py")
+
+
+def cache_dir() -> Path:
+    """Directory of the compiled solvers: $RACELAB_CACHE_DIR, else ~/.cache/racelab/mpc."""
+    env = os.environ.get("RACELAB_CACHE_DIR")
+    return Path(env) if env else Path.home() / ".cache" / "racelab" / "mpc"
+
+
+def library_path(key: dict[str, Any], directory: Path | None = None) -> Path:
+    """Cached library for the settings ``key`` (a JSON-ready dict)."""
+    digest = hashlib.sha256()
+    digest.update(json.dumps({"key": key, "casadi": ca.__version__, "cflags": CFLAGS}, sort_keys=True).encode())
+    here = Path(__file__).resolve().parent
+    for name in _SOURCES:  # a change of the formulation must never reuse an old library
+        digest.update((here / name).read_bytes())
+    return (directory or cache_dir()) / f"mpc_{digest.hexdigest()[:20]}.so"
+
+
+def build(function: ca.Function, path: Path) -> None:
+    """Generate C for ``function`` (plus an iteration counter), compile it and move it to ``path``."""
+    gcc = shutil.which("gcc")
+    if gcc is None:
+        raise RuntimeError("gcc not found on PATH")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=path.parent, prefix=".build-") as tmp:
+        generator = ca.CodeGenerator("racelab_mpc.c", {"with_header": False})
+        generator.add(function)
+        generator.generate(tmp + os.sep)
+        source = Path(tmp) / "racelab_mpc.c"
+        source.write_text(_add_iteration_counter(source.read_text()))
+        target = Path(tmp) / path.name
+        proc = subprocess.run(
+            [gcc, *CFLAGS, str(source), "-o", str(target), "-lm"],
+            capture_output=True,
+            text=True,
+            timeout=BUILD_TIMEOUT_S,
+            check=False,
+        )
+        if proc.returncode != 0:
+            raise RuntimeError(f"gcc failed ({proc.returncode}): {proc.stderr.strip()[-2000:]}")
+        os.replace(target, path)
+
+
+def _add_iteration_counter(code: str) -> str:
+    """Expose the SQP iteration count, which the generated solver keeps in a local variable.
+
+    Best effort: if this CasADi version's code has a different shape, the getter returns -1.
+    """
+    loop = code.find("/* MAIN OPTIMIZATION LOOP */")
+    start = code.rfind("\nstatic int casadi_f", 0, loop)
+    end = re.compile(r"\n  casadi_copy\(d_nlp\.z, \d+, d_nlp\.x\);").search(code, loop)
+    getter = (
+        f"\nCASADI_SYMBOL_EXPORT casadi_int {_ITER_GETTER}(void) {{ return racelab_iter_count; }}\n"
+    )
+    if loop < 0 or start < 0 or end is None or "iter_count" not in code[start:loop]:
+        log.debug("generated SQP code not recognised; iterations will be reported as -1")
+        return code + "\nstatic casadi_int racelab_iter_count = -1;" + getter
+    code = code[: end.start()] + "\n  racelab_iter_count = iter_count;" + code[end.start() :]
+    return code[:start] + "\nstatic casadi_int racelab_iter_count = -1;" + code[start:] + getter
+
+
+class NativeFunction:
+    """A loaded one-input, one-output generated function with preallocated buffers.
+
+    Write the input to ``inp``, call ``call()``, read ``out``. Each instance checks out its own
+    memory slot of the library (at most CASADI_MAX_NUM_THREADS alive per process and library).
+    """
+
+    def __init__(self, path: Path, *, n_in: int, n_out: int):
+        lib = ctypes.CDLL(str(path))
+        if lib.racelab_mpc_casadi_int_size() != ctypes.sizeof(ctypes.c_longlong):
+            raise RuntimeError("generated code uses an unexpected casadi_int size")
+        int_p = ctypes.POINTER(ctypes.c_longlong)
+        for suffix in ("sparsity_in", "sparsity_out"):
+            getattr(lib, f"{FUNCTION}_{suffix}").restype = int_p
+        sp_in, sp_out = getattr(lib, f"{FUNCTION}_sparsity_in")(0), getattr(lib, f"{FUNCTION}_sparsity_out")(0)
+        if (sp_in[0], sp_in[1], sp_out[0], sp_out[1]) != (n_in, 1, n_out, 1):
+            raise RuntimeError(f"cached library {path} does not match this problem's dimensions")
+        sizes = [ctypes.c_longlong() for _ in range(4)]
+        getattr(lib, f"{FUNCTION}_work")(*(ctypes.byref(s) for s in sizes))
+        sz_arg, sz_res, sz_iw, sz_w = (s.value for s in sizes)
+        self.inp = np.zeros(n_in)
+        self.out = np.zeros(n_out)
+        self._iw = np.zeros(max(sz_iw, 1), dtype=np.int64)
+        self._w = np.zeros(max(sz_w, 1))
+        self._arg = (ctypes.c_void_p * max(sz_arg, 1))()
+        self._res = (ctypes.c_void_p * max(sz_res, 1))()
+        self._arg[0] = self.inp.ctypes.data
+        self._res[0] = self.out.ctypes.data
+        getattr(lib, f"{FUNCTION}_incref")()
+        mem = getattr(lib, f"{FUNCTION}_checkout")()
+        if mem < 0:
+            getattr(lib, f"{FUNCTION}_decref")()
+            raise RuntimeError("no free memory slot in the generated solver (too many trackers alive)")
+        self._finalizer = weakref.finalize(self, _release, lib, mem)
+        self._fn = getattr(lib, FUNCTION)
+        self._fn.restype = ctypes.c_int
+        self._args = (
+            self._arg,
+            self._res,
+            ctypes.c_void_p(self._iw.ctypes.data),
+            ctypes.c_void_p(self._w.ctypes.data),
+            ctypes.c_int(mem),
+        )
+        self._iterations = getattr(lib, _ITER_GETTER)
+        self._iterations.restype = ctypes.c_longlong
+        self.path = path
+
+    def call(self) -> None:
+        """Evaluate ``out`` from ``inp``; raises RuntimeError on a nonzero return code."""
+        if self._fn(*self._args):
+            raise RuntimeError(f"{FUNCTION} returned an error")
+
+    def iterations(self) -> int:
+        """SQP iterations of the last call (-1 if unknown)."""
+        return int(self._iterations())
+
+
+def _release(lib: ctypes.CDLL, mem: int) -> None:
+    getattr(lib, f"{FUNCTION}_release")(mem)
+    getattr(lib, f"{FUNCTION}_decref")()
+
+
+def load(function: ca.Function, key: dict[str, Any], *, n_in: int, n_out: int) -> NativeFunction:
+    """The compiled ``function`` for the settings ``key``, from the cache or built now."""
+    path = library_path(key)
+    if not path.exists():
+        log.info("building the MPC solver in C: %s", path)
+        build(function, path)
+    return NativeFunction(path, n_in=n_in, n_out=n_out)

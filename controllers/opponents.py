@@ -1,0 +1,190 @@
+"""Opponent models (SPEC.md, Sec. V-A): constant level-k, random, greedy, human and scripted."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from controllers.config import Settings
+from controllers.human import RELEASED, HumanInput, InputScript, map_input
+from controllers.levelk import OPPONENT_LEVELS, GameModel, play
+from controllers.players import Action, Observation
+from controllers.trajectories import CandidateLibrary, Trajectory, tracking_reference
+
+if TYPE_CHECKING:
+    from controllers.mpc import MpcTracker
+
+
+@dataclass(frozen=True)
+class OpponentDecision:
+    """An opponent's decision: the candidate index it chose (-1 when not from the grid) and its path."""
+
+    step: int
+    candidate: int
+    reference: Trajectory
+
+
+class _Tracking:
+    """Shared part of the opponents that follow a reference with the MPC."""
+
+    def __init__(self, settings: Settings, tracker: MpcTracker, model: GameModel | None):
+        self.settings = settings
+        self.tracker = tracker
+        self.model = model or GameModel(CandidateLibrary(settings.trajectory, settings.trial.dt), settings)
+        self.library = self.model.library
+        self._reference: Trajectory | None = None
+        self._since = 0
+
+    def _follow(self, observation: Observation) -> Action:
+        own = observation.own
+        x_ref, u_ref = tracking_reference(
+            self._reference, offset=observation.step - self._since, horizon=self.settings.mpc.horizon
+        )
+        result = self.tracker.track(np.array([own.x, own.y, own.theta]), x_ref=x_ref, u_ref=u_ref)
+        return Action(result.u[0], result.u[1], mpc=result)
+
+
+class LevelKOpponent(_Tracking):
+    """Plays a constant level k of the same game from the opponent's side (the ego as level k-1)."""
+
+    def __init__(
+        self, settings: Settings, *, level: int, tracker: MpcTracker, model: GameModel | None = None
+    ):
+        if not 0 <= level < OPPONENT_LEVELS:
+            raise ValueError(f"opponent level must be 0..{OPPONENT_LEVELS - 1}, got {level}")
+        super().__init__(settings, tracker, model)
+        self.level = level
+        self.kind = f"level{level}"
+
+    def reset(self, seed: int) -> None:
+        """Start a trial with a cold tracker."""
+        self._reference = None
+        self.tracker.reset()
+
+    def act(self, observation: Observation) -> Action:
+        """Decide every decision period, track the level-k candidate in between."""
+        decision = None
+        if observation.step % self.settings.decision_steps == 0 or self._reference is None:
+            game = play(self.model, ego=observation.other, opponent=observation.own)
+            self._reference = game.opponent_trajectory(self.level)
+            self._since = observation.step
+            decision = OpponentDecision(observation.step, game.opponent_choice[self.level], self._reference)
+        action = self._follow(observation)
+        return Action(action.v, action.w, mpc=action.mpc, decision=decision)
+
+
+class RandomOpponent(_Tracking):
+    """At every step, a uniformly random one of its candidates, tracked for that step."""
+
+    kind = "random"
+
+    def __init__(self, settings: Settings, *, tracker: MpcTracker, model: GameModel | None = None):
+        super().__init__(settings, tracker, model)
+        self.reset(0)
+
+    def reset(self, seed: int) -> None:
+        """Seed the choice stream from the trial's seed; cold tracker."""
+        self._rng = np.random.default_rng([seed, 0x52414E44])
+        self._reference = None
+        self.tracker.reset()
+
+    def act(self, observation: Observation) -> Action:
+        """Pick a candidate and track it for one step."""
+        lib = self.library
+        choice = int(self._rng.integers(lib.count))
+        self._reference = lib.single(
+            observation.own,
+            v_max=self.settings.opponent.v_max,
+            acceleration=float(lib.grid_acceleration[choice]),
+            target=float(lib.grid_target[choice]),
+        )
+        self._since = observation.step
+        action = self._follow(observation)
+        decision = OpponentDecision(observation.step, choice, self._reference)
+        return Action(action.v, action.w, mpc=action.mpc, decision=decision)
+
+
+class HumanOpponent:
+    """A person's wheel and pedals (or any source of ``HumanInput``) through the human mapping."""
+
+    kind = "human"
+
+    def __init__(self, settings: Settings):
+        self.settings = settings
+        self.inputs = RELEASED
+
+    def reset(self, seed: int) -> None:
+        """Start a trial with the pedals released."""
+        self.inputs = RELEASED
+
+    def set_input(self, inputs: HumanInput) -> None:
+        """The latest inputs; each step uses whatever was set last."""
+        self.inputs = inputs
+
+    def command(self, inputs: HumanInput, observation: Observation) -> Action:
+        """(v, w) for ``inputs`` from the robot's current speed."""
+        s = self.settings
+        v, w = map_input(
+            inputs, current_speed=observation.own.v, mapping=s.human, limits=s.opponent, dt=s.trial.dt
+        )
+        return Action(v, w, inputs=inputs)
+
+    def act(self, observation: Observation) -> Action:
+        """Map the latest inputs."""
+        return self.command(self.inputs, observation)
+
+
+class ScriptedOpponent(HumanOpponent):
+    """A recorded or hand-written input time series, replayed exactly through the human mapping."""
+
+    kind = "scripted"
+
+    def __init__(self, settings: Settings, *, script: InputScript):
+        super().__init__(settings)
+        self.script = script
+
+    def act(self, observation: Observation) -> Action:
+        """The script's inputs at this step's time."""
+        return self.command(self.script.at(observation.time_s), observation)
+
+
+class GreedyOpponent(_Tracking):
+    """Full throttle, and every decision period a quintic to the lateral target farthest from the ego.
+
+    Speed comes from the human mapping at full throttle (target v_max, at most accel_limit);
+    the turn rate from the MPC tracking the quintic (ties: the target nearer its own y).
+    """
+
+    kind = "greedy"
+
+    def __init__(self, settings: Settings, *, tracker: MpcTracker, model: GameModel | None = None):
+        super().__init__(settings, tracker, model)
+        self._pedals = HumanOpponent(settings)
+
+    def reset(self, seed: int) -> None:
+        """Start a trial with a cold tracker."""
+        self._reference = None
+        self.tracker.reset()
+
+    def target(self, own_y: float, ego_y: float) -> float:
+        """The lateral target farthest from ``ego_y`` [m], ties to the one nearer ``own_y``."""
+        targets = self.settings.trajectory.lateral_targets
+        return max(targets, key=lambda y: (round(abs(y - ego_y), 9), -abs(y - own_y)))
+
+    def act(self, observation: Observation) -> Action:
+        """Full-throttle speed, MPC turn rate towards the current lateral target."""
+        s = self.settings
+        decision = None
+        if observation.step % s.decision_steps == 0 or self._reference is None:
+            target = self.target(observation.own.y, observation.other.y)
+            self._reference = self.library.single(
+                observation.own, v_max=s.opponent.v_max, acceleration=s.human.accel_limit, target=target
+            )
+            self._since = observation.step
+            decision = OpponentDecision(observation.step, -1, self._reference)
+        tracked = self._follow(observation)
+        full = HumanInput(0.0, s.human.throttle_pressed, s.human.brake_rest)
+        pedals = self._pedals.command(full, observation)
+        return Action(pedals.v, tracked.w, mpc=tracked.mpc, decision=decision, inputs=pedals.inputs)

@@ -1,0 +1,54 @@
+"""What every robot's driver sees and does each step."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+
+from controllers.kinematics import RobotState
+
+
+@dataclass(frozen=True)
+class Observation:
+    """The world as a driver sees it at one step.
+
+    step: index of this step (0 at the start) [-]; time_s: step * dt [s].
+    own, other: the two robots' states. other_path: (step + 1, 2) positions of the other
+    robot at steps 0..step [m].
+    """
+
+    step: int
+    time_s: float
+    own: RobotState
+    other: RobotState
+    other_path: np.ndarray
+
+
+@dataclass(frozen=True)
+class Action:
+    """A driver's command for one step: v [m/s], w [rad/s], and what produced it.
+
+    mpc: the tracker's result (None for drivers that need none); decision: a record of the
+    decision taken at this step, if any; inputs: the raw human-style inputs, if any.
+    """
+
+    v: float
+    w: float
+    mpc: Any = None
+    decision: Any = None
+    inputs: Any = None
+
+
+class Driver(Protocol):
+    """A robot's mind: the ego controller or an opponent model."""
+
+    kind: str
+    """Short name, e.g. 'mixed', 'level1', 'human'."""
+
+    def reset(self, seed: int) -> None:
+        """Forget the previous trial; ``seed`` drives any randomness of the driver."""
+
+    def act(self, observation: Observation) -> Action:
+        """The command for this step."""

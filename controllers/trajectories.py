@@ -1,0 +1,200 @@
+"""Quintic trajectory candidates (paper Sec. II-B, eq. 2-5), built for all candidates at once.
+
+A quintic on [0, t_T] is fixed by six boundary values (position, velocity, acceleration at
+both ends). That map is linear and the same at every decision, so it is inverted once here and
+a decision only multiplies a (6, K) matrix of boundary values by a precomputed (3 N_t, 6) matrix.
+Candidate c of a grid with accelerations a_i and lateral targets y_j is c = i * len(y) + j.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from controllers.config import TrajectoryConfig
+from controllers.kinematics import RobotState
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """One sampled trajectory: rows 0, 1, 2 of ``x`` and ``y`` are position [m], velocity [m/s]
+    and acceleration [m/s^2] at the offsets 0, dt, ..., (N_t - 1) dt from the decision."""
+
+    x: np.ndarray
+    y: np.ndarray
+
+    def points(self) -> np.ndarray:
+        """(N_t, 2) positions [m]."""
+        return np.stack((self.x[0], self.y[0]), axis=1)
+
+    def blend(self, other: Trajectory, weight: float) -> Trajectory:
+        """(1 - weight) * self + weight * other, point by point (derivatives blend alike)."""
+        return Trajectory(
+            (1.0 - weight) * self.x + weight * other.x, (1.0 - weight) * self.y + weight * other.y
+        )
+
+
+class CandidateLibrary:
+    """The fixed linear map from boundary values to sampled quintics, and the candidate grid."""
+
+    def __init__(self, config: TrajectoryConfig, dt: float):
+        """config: horizon and grid; dt: sample time [s]."""
+        self.horizon_s = config.horizon_s
+        self.points = max(1, round(config.horizon_s / dt))
+        self.dt = dt
+        accelerations = np.asarray(config.accelerations, dtype=float)
+        targets = np.asarray(config.lateral_targets, dtype=float)
+        self.accelerations = accelerations
+        """Distinct a_set of the grid [m/s^2]."""
+        self.targets = targets
+        """Distinct y_T of the grid [m]."""
+        self.grid_acceleration_index = [i for i in range(len(accelerations)) for _ in targets]
+        """Index into ``accelerations`` of each candidate."""
+        self.grid_target_index = [j for _ in accelerations for j in range(len(targets))]
+        """Index into ``targets`` of each candidate."""
+        self.grid_acceleration = accelerations[self.grid_acceleration_index]
+        """a_set of each candidate [m/s^2]."""
+        self.grid_target = targets[self.grid_target_index]
+        """y_T of each candidate [m]."""
+        self.count = len(self.grid_target)
+        # Pairs (i_opp, i_ego) of candidates plus a stationary one (index count) -> flat index into
+        # the (A+1, A+1) longitudinal and (Y+1, Y+1) lateral reward blocks.
+        a_of = np.array(self.grid_acceleration_index + [len(accelerations)])
+        y_of = np.array(self.grid_target_index + [len(targets)])
+        self.pair_long_index = a_of[:, None] * (len(accelerations) + 1) + a_of[None, :]
+        self.pair_lat_index = y_of[:, None] * (len(targets) + 1) + y_of[None, :]
+        self.sample_map = _sample_map(self.horizon_s, self.points, dt)
+        """(3 N_t, 6): boundary values (p0, v0, a0, pT, vT, aT) -> sampled p, v, a."""
+        self.position_map = self.sample_map[: self.points]
+        """(N_t, 6): boundary values -> sampled positions."""
+        self.sum_and_position_map = np.vstack((self.position_map.sum(axis=0), self.position_map))
+        """(1 + N_t, 6): boundary values -> (sum of the sampled positions, the positions)."""
+
+    def sample(self, boundary: np.ndarray) -> np.ndarray:
+        """(6, K) boundary values -> (3, N_t, K) sampled position, velocity, acceleration."""
+        return (self.sample_map @ boundary).reshape(3, self.points, boundary.shape[1])
+
+    def boundary_values(
+        self, robots: list[tuple[RobotState, float]], *, with_stationary: bool = False
+    ) -> np.ndarray:
+        """Boundary values (p0, v0, a0, pT, vT, aT) of the distinct profiles of each (state, v_max).
+
+        Per robot, in order: A longitudinal columns (one per acceleration), then Y lateral columns
+        (one per target); with ``with_stationary`` one more of each that holds the robot still.
+        Returns (6, sum of widths).
+        """
+        extra = 1 if with_stationary else 0
+        targets = self.targets.tolist()
+        ny = len(targets)
+        rows: list[list[float]] = [[], [], [], [], [], []]
+        for state, v_max in robots:
+            vx, vy = state.velocity()
+            ax, ay = state.acceleration()
+            distance, v_end = longitudinal_target(vx, self.accelerations.tolist(), self.horizon_s, v_max)
+            na = len(distance)
+            rows[0] += [state.x] * (na + extra) + [state.y] * (ny + extra)
+            rows[1] += [vx] * na + [0.0] * extra + [vy] * ny + [0.0] * extra
+            rows[2] += [ax] * na + [0.0] * extra + [ay] * ny + [0.0] * extra
+            rows[3] += [state.x + d for d in distance] + [state.x] * extra + targets + [state.y] * extra
+            rows[4] += v_end + [0.0] * extra + [0.0] * (ny + extra)
+            rows[5] += [0.0] * (na + ny + 2 * extra)
+        return np.array(rows)
+
+    def boundary(
+        self, state: RobotState, *, v_max: float, accelerations: np.ndarray, targets: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Boundary values (6, K) in x and in y for candidates (a_set [m/s^2], y_T [m]) from ``state``."""
+        vx, vy = state.velocity()
+        ax, ay = state.acceleration()
+        distance, v_end = longitudinal_target(vx, np.asarray(accelerations).tolist(), self.horizon_s, v_max)
+        k = len(targets)
+        bx = np.empty((6, k))
+        bx[0], bx[1], bx[2] = state.x, vx, ax
+        bx[3], bx[4], bx[5] = state.x + np.array(distance), v_end, 0.0
+        by = np.empty((6, k))
+        by[0], by[1], by[2] = state.y, vy, ay
+        by[3], by[4], by[5] = targets, 0.0, 0.0
+        return bx, by
+
+    def candidates(self, state: RobotState, *, v_max: float) -> tuple[np.ndarray, np.ndarray]:
+        """The grid's candidates of a robot: sampled x and y, each (3, N_t, C)."""
+        bx, by = self.boundary(
+            state, v_max=v_max, accelerations=self.grid_acceleration, targets=self.grid_target
+        )
+        samples = self.sample(np.concatenate((bx, by), axis=1))
+        return samples[:, :, : self.count], samples[:, :, self.count :]
+
+    def single(self, state: RobotState, *, v_max: float, acceleration: float, target: float) -> Trajectory:
+        """One quintic for (a_set [m/s^2], y_T [m]), e.g. the greedy opponent's."""
+        bx, by = self.boundary(
+            state, v_max=v_max, accelerations=np.array([acceleration]), targets=np.array([target])
+        )
+        samples = self.sample(np.concatenate((bx, by), axis=1))
+        return Trajectory(samples[:, :, 0], samples[:, :, 1])
+
+
+def longitudinal_target(
+    v0: float, accelerations: list[float], horizon_s: float, v_max: float
+) -> tuple[list[float], list[float]]:
+    """Distances [m] and end speeds [m/s] after accelerating at a_set from v0 [m/s] for horizon_s [s],
+    the speed held within [0, v_max] (accelerate, then cruise at the cap)."""
+    distances, ends = [], []
+    for a in accelerations:
+        if a > 0:
+            t_ramp = (v_max - v0) / a
+        elif a < 0:
+            t_ramp = -v0 / a
+        else:
+            t_ramp = horizon_s
+        t_ramp = min(max(t_ramp, 0.0), horizon_s)
+        v_end = v0 + a * t_ramp
+        distances.append(v0 * t_ramp + 0.5 * a * t_ramp * t_ramp + v_end * (horizon_s - t_ramp))
+        ends.append(v_end)
+    return distances, ends
+
+
+def _sample_map(horizon_s: float, points: int, dt: float) -> np.ndarray:
+    T = horizon_s
+    powers = np.arange(6)
+    conditions = np.array(
+        [
+            [1, 0, 0, 0, 0, 0],
+            [0, 1, 0, 0, 0, 0],
+            [0, 0, 2, 0, 0, 0],
+            [1, T, T**2, T**3, T**4, T**5],
+            [0, 1, 2 * T, 3 * T**2, 4 * T**3, 5 * T**4],
+            [0, 0, 2, 6 * T, 12 * T**2, 20 * T**3],
+        ],
+        dtype=float,
+    )
+    coefficients = np.linalg.inv(conditions)  # boundary values -> a0..a5
+    t = np.arange(points)[:, None] * dt
+    position = t**powers
+    velocity = powers * np.where(powers >= 1, t ** np.maximum(powers - 1, 0), 0.0)
+    acceleration = powers * (powers - 1) * np.where(powers >= 2, t ** np.maximum(powers - 2, 0), 0.0)
+    return np.vstack((position, velocity, acceleration)) @ coefficients
+
+
+def tracking_reference(trajectory: Trajectory, *, offset: int, horizon: int) -> tuple[np.ndarray, np.ndarray]:
+    """MPC references for the ``horizon`` steps after sample ``offset`` of ``trajectory``.
+
+    Returns x_ref (horizon, 3) = (x [m], y [m], th_ref [rad]) for X(k+1)..X(k+horizon) and
+    u_ref (horizon, 2) = (v_ref [m/s], w_ref [rad/s]) for u(k)..u(k+horizon-1), with
+    th_ref = atan2(y', x'), v_ref = |(x', y')| and w_ref = th_ref' = (x' y'' - y' x'') / v^2.
+    Samples past the trajectory's end repeat its last one.
+    """
+    last = trajectory.x.shape[1] - 1
+    state_index = np.minimum(offset + 1 + np.arange(horizon), last)
+    input_index = np.minimum(offset + np.arange(horizon), last)
+    x_ref = np.empty((horizon, 3))
+    x_ref[:, 0] = trajectory.x[0, state_index]
+    x_ref[:, 1] = trajectory.y[0, state_index]
+    x_ref[:, 2] = np.arctan2(trajectory.y[1, state_index], trajectory.x[1, state_index])
+    vx, vy = trajectory.x[1, input_index], trajectory.y[1, input_index]
+    ax, ay = trajectory.x[2, input_index], trajectory.y[2, input_index]
+    speed_sq = vx**2 + vy**2
+    u_ref = np.empty((horizon, 2))
+    u_ref[:, 0] = np.sqrt(speed_sq)
+    u_ref[:, 1] = np.where(speed_sq > 1e-12, (vx * ay - vy * ax) / np.maximum(speed_sq, 1e-12), 0.0)
+    return x_ref, u_ref
