@@ -40,10 +40,12 @@ def update_belief(belief: np.ndarray, distances: np.ndarray, config: BeliefConfi
 
 def estimated_level(belief: np.ndarray) -> int:
     """argmax of the belief, ties to the lowest level."""
-    return int(np.argmax(belief))
+    values = belief.tolist()
+    return values.index(max(values))
 
 
 def least_likely_level(belief: np.ndarray, best: int) -> int:
     """argmin of the belief other than ``best``, ties to the lowest level."""
-    masked = np.where(np.arange(len(belief)) == best, np.inf, belief)
-    return int(np.argmin(masked))
+    values = belief.tolist()
+    others = [k for k in range(len(values)) if k != best]
+    return min(others, key=values.__getitem__)

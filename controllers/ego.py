@@ -97,8 +97,8 @@ class EgoController:
             step = observation.step
             n = min(settings.belief.window_steps, step - self._decision_step, self._predictions.shape[1])
             real = observation.other_path[step - n : step]
-            offsets = np.arange(step - n, step) - self._decision_step
-            distances = match_distances(real, self._predictions[:, offsets, :])
+            first = step - n - self._decision_step  # offset of real[0] in the previous predictions
+            distances = match_distances(real, self._predictions[:, first : first + n, :])
             matched = best_matches(distances, settings.belief.tie_tolerance)
             self.belief = update_belief(self.belief, distances, settings.belief)
         k_star = estimated_level(self.belief)
@@ -107,8 +107,7 @@ class EgoController:
             self.potential = update_potential(
                 self.potential, level_changed=k_star != previous_level, config=settings.mixing
             )
-        best = game.ego_trajectory(k_star + 1)
-        fail_safe = game.ego_trajectory(k_fail + 1)
+        best, fail_safe = game.trajectories("ego", [game.ego_choice[k_star + 1], game.ego_choice[k_fail + 1]])
         mixed = mix(best, fail_safe, self.potential)
         self._predictions = game.opponent_predictions()
         self._decision_step = observation.step

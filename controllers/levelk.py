@@ -114,42 +114,45 @@ class GameModel:
 class Game:
     """Both robots' candidates and the level-K choices at one decision.
 
-    features: the model's feature vector of the two states; reward: (C, C) opponent's reward
+    features: the model's feature vector of the two states; boundary: (6, columns) boundary values
+    of every profile of both robots (see ``GameModel._boundary``); reward: (C, C) opponent's reward
     R^o[i_opp, i_ego] [m]; opponent_choice[k]: candidate of the level-k opponent (k = 0..2);
     ego_choice[k]: candidate of the level-k ego (k = 0..3).
     """
 
     model: GameModel
     features: np.ndarray
+    boundary: np.ndarray
     reward: np.ndarray
     opponent_choice: tuple[int, ...]
     ego_choice: tuple[int, ...]
 
     def _columns(self, robot: int, candidates: tuple[int, ...] | list[int]) -> np.ndarray:
+        """(6, 2 n) boundary values: the n candidates' x profiles, then their y profiles."""
         m, lib = self.model, self.model.library
         base = robot * (m.a1 + m.y1)
         idx = [base + lib.grid_acceleration_index[c] for c in candidates]
         idx += [base + m.a1 + lib.grid_target_index[c] for c in candidates]
-        return m.boundary_map[:, idx, :] @ self.features
+        return self.boundary[:, idx]
 
-    def _trajectory(self, robot: int, candidate: int) -> Trajectory:
-        samples = self.model.library.sample(self._columns(robot, [candidate]))
-        return Trajectory(samples[:, :, 0], samples[:, :, 1])
+    def trajectories(self, robot: str, candidates: list[int]) -> list[Trajectory]:
+        """The candidates of 'ego' or 'opponent' as trajectories, sampled in one product."""
+        n = len(candidates)
+        samples = self.model.library.sample(self._columns(0 if robot == "ego" else 1, candidates))
+        return [Trajectory(samples[:, :, [i, n + i]]) for i in range(n)]
 
     def ego_trajectory(self, level: int) -> Trajectory:
         """The level-``level`` ego's candidate."""
-        return self._trajectory(0, self.ego_choice[level])
+        return self.trajectories("ego", [self.ego_choice[level]])[0]
 
     def opponent_trajectory(self, level: int) -> Trajectory:
         """The level-``level`` opponent's candidate."""
-        return self._trajectory(1, self.opponent_choice[level])
+        return self.trajectories("opponent", [self.opponent_choice[level]])[0]
 
     def candidates(self, robot: str) -> tuple[np.ndarray, np.ndarray]:
         """All candidates of 'ego' or 'opponent': sampled x and y, each (3, N_t, C)."""
-        samples = self.model.library.sample(
-            self._columns(0 if robot == "ego" else 1, list(range(self.model.library.count)))
-        )
         c = self.model.library.count
+        samples = self.model.library.sample(self._columns(0 if robot == "ego" else 1, list(range(c))))
         return samples[:, :, :c], samples[:, :, c:]
 
     def opponent_predictions(self) -> np.ndarray:
@@ -187,4 +190,4 @@ def play(model: GameModel, *, ego: RobotState, opponent: RobotState) -> Game:
     reward = model.reward_matrix(features)
     opponent_choice, ego_choice = solve_levels(reward)
     c = model.library.count
-    return Game(model, features, reward[:c, :c], opponent_choice, ego_choice)
+    return Game(model, features, model.boundary_map @ features, reward[:c, :c], opponent_choice, ego_choice)

@@ -16,14 +16,15 @@ solve is warm-started from the previous plan and multipliers shifted by one step
 ``OptiTracker`` is the plain ``casadi.Opti`` + IPOPT baseline with the same API.
 
 Convergence is checked by us, the same way for both paths (the generated solver reports
-success even when it stops at ``max_iter``): with ``tol = MpcConfig.tolerance`` and
-``KKT_SLACK = 10``, a solution is accepted only when it is finite and
+success even when it stops at ``max_iter``). With ``tol = MpcConfig.tolerance``, a solution is
+accepted only when it is finite and, recomputed from the returned inputs and multipliers,
 
-- primal: max bound / track violation <= KKT_SLACK * tol [m, m/s, rad/s];
-- stationarity: ||grad f + J_g' lam_g + lam_x||_inf <= KKT_SLACK * tol * max(1, ||grad f||_inf);
+- primal: the largest bound or track violation <= tol [m, m/s, rad/s];
+- stationarity: ||grad f + J_g' lam_g + lam_x||_inf <= tol (the cost is O(1..100), so an absolute
+  tolerance is meaningful; these two are the SQP's own tol_pr / tol_du criteria);
 - complementarity and multiplier signs: for every bound, min(|lam|, distance to the bound that
-  the sign of lam points at) <= KKT_SLACK * tol. This rejects a multiplier on a bound that is
-  not active, which would otherwise make the stationarity residual meaningless.
+  the sign of lam points at) <= tol. This rejects a multiplier on an inactive bound, which the
+  SQP's own test misses (it would make the stationarity residual vanish at any point).
 
 The interpreted path must also report ``stats()['success']``. A failed solve never stops the
 race: the tracker applies the previous successful plan shifted by one step while it lasts, then
@@ -48,12 +49,10 @@ log = logging.getLogger(__name__)
 
 FALLBACK_DECEL = 0.5
 """Speed decrease of the safe slow-down [m/s^2]."""
-KKT_SLACK = 10.0
-"""Factor on MpcConfig.tolerance in the convergence check [-]."""
 QP_MAX_ITER = 50
 """Active-set iteration cap of one QP subproblem [-] (2N + N constraints; bounds a bad solve's time)."""
 
-_METRICS = 4  # primal, stationarity, complementarity, ||grad f||_inf
+_METRICS = 3  # primal, stationarity, complementarity
 
 
 @dataclass(frozen=True)
@@ -87,13 +86,10 @@ def unwrap_reference(theta: float, theta_ref: np.ndarray) -> np.ndarray:
 
 
 def kkt_converged(metrics: np.ndarray | list[float], tolerance: float) -> bool:
-    """The convergence check of the module docstring on (primal, stationarity, complementarity,
-    ||grad f||_inf); False for non-finite values."""
-    primal, stationarity, complementarity, grad_norm = (float(m) for m in metrics)
-    limit = KKT_SLACK * tolerance
-    return (
-        primal <= limit and complementarity <= limit and stationarity <= limit * max(1.0, grad_norm)
-    )  # NaN compares False
+    """The convergence check of the module docstring on (primal, stationarity, complementarity);
+    False for non-finite values."""
+    primal, stationarity, complementarity = (float(m) for m in metrics)
+    return primal <= tolerance and stationarity <= tolerance and complementarity <= tolerance
 
 
 class _Formulation:
@@ -138,8 +134,7 @@ class _Formulation:
         self.rollout = ca.Function("mpc_rollout", [start, z], [rolled.T])
         # Convergence metrics for a candidate (z, lam_x, lam_g).
         lam_x, lam_y = ca.SX.sym("lam_x", 2 * n), ca.SX.sym("lam_y", n)
-        grad_f = ca.gradient(cost, z)
-        stationarity = grad_f + ca.mtimes(ca.jacobian(y, z).T, lam_y) + lam_x
+        stationarity = ca.gradient(cost, z) + ca.mtimes(ca.jacobian(y, z).T, lam_y) + lam_x
         values, lam = ca.vertcat(z, y), ca.vertcat(lam_x, lam_y)
         lower, upper = np.concatenate((self.lbx, self.lbg)), np.concatenate((self.ubx, self.ubg))
         primal = ca.mmax(ca.fmax(ca.fmax(values - upper, lower - values), 0.0))
@@ -152,7 +147,7 @@ class _Formulation:
         self.metrics = ca.Function(
             "mpc_metrics",
             [z, p, lam_x, lam_y],
-            [ca.vertcat(primal, ca.norm_inf(stationarity), complementarity, ca.norm_inf(grad_f))],
+            [ca.vertcat(primal, ca.norm_inf(stationarity), complementarity)],
         )
         # Heading unwrapping of the references, as a function of the raw parameters.
         theta_ref = p[3 + 2 : 3 + 3 * n : 3]
@@ -227,7 +222,7 @@ class _Formulation:
 
     @property
     def n_out(self) -> int:
-        """Length of its output: z (2N), lam_x (2N), lam_g (N), states (3(N+1)), metrics (4)."""
+        """Length of its output: z (2N), lam_x (2N), lam_g (N), states (3(N+1)), metrics (3)."""
         return 5 * self.n + 3 * (self.n + 1) + _METRICS
 
     def step_function(self, solver: ca.Function) -> ca.Function:
@@ -292,8 +287,10 @@ class _TrackerBase:
         u_ref = np.asarray(u_ref, dtype=float)
         n = self.horizon
         if state.shape[0] < 3 or x_ref.shape != (n, 3) or u_ref.shape != (n, 2):
-            raise ValueError(f"need state (3,), x_ref ({n}, 3), u_ref ({n}, 2); got {state.shape}, "
-                             f"{x_ref.shape}, {u_ref.shape}")
+            raise ValueError(
+                f"need state (3,), x_ref ({n}, 3), u_ref ({n}, 2); got {state.shape}, "
+                f"{x_ref.shape}, {u_ref.shape}"
+            )
         if not (math.isfinite(state[0]) and math.isfinite(state[1]) and math.isfinite(state[2])):
             raise ValueError(f"state must be finite, got {state[:3]}")
         if state.shape[0] > 3 and math.isfinite(state[3]):
@@ -370,11 +367,14 @@ class MpcTracker(_TrackerBase):
             from controllers import mpc_compiled
 
             try:
-                self._native = mpc_compiled.load(self._function, self._cache_key(), n_in=form.n_in,
-                                                 n_out=form.n_out)
+                self._native = mpc_compiled.load(
+                    self._function, self._cache_key(), n_in=form.n_in, n_out=form.n_out
+                )
             except Exception as exc:
                 if config.compiled == "yes":
-                    raise RuntimeError(f"MpcConfig.compiled='yes' but the C solver is unavailable: {exc}") from exc
+                    raise RuntimeError(
+                        f"MpcConfig.compiled='yes' but the C solver is unavailable: {exc}"
+                    ) from exc
                 log.warning("MPC code generation failed (%s); using the interpreted solver", exc)
         self.compiled = self._native is not None
         self._inp = self._native.inp if self._native is not None else np.zeros(form.n_in)
@@ -437,7 +437,9 @@ class MpcTracker(_TrackerBase):
             out = self._last_out = np.asarray(self._function(inp)).ravel()
             stats = self._function.stats()
             iterations, success = int(stats["iter_count"]), bool(stats["success"])
-        ok = success and bool(np.isfinite(out).all()) and kkt_converged(out[-_METRICS:], self.config.tolerance)
+        ok = (
+            success and bool(np.isfinite(out).all()) and kkt_converged(out[-_METRICS:], self.config.tolerance)
+        )
         if ok:
             inp[self._guess] = out[: 5 * n]
             self._warm = True
@@ -446,10 +448,10 @@ class MpcTracker(_TrackerBase):
         return ok, inputs, predicted, iterations
 
     def last_metrics(self) -> dict[str, float]:
-        """Convergence metrics of the last solve: primal [m, m/s, rad/s], stationarity, complementarity
-        and ||grad f||_inf [-] (see the module docstring)."""
+        """Convergence metrics of the last solve: primal [m, m/s, rad/s], stationarity and
+        complementarity [-] (see the module docstring)."""
         out = self._native.out if self._native is not None else self._last_out
-        names = ("primal", "stationarity", "complementarity", "grad_norm")
+        names = ("primal", "stationarity", "complementarity")
         return dict(zip(names, (float(v) for v in out[-_METRICS:]), strict=True))
 
 

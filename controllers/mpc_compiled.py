@@ -31,7 +31,7 @@ log = logging.getLogger(__name__)
 FUNCTION = "racelab_mpc_step"
 """Name of the generated step function (one vector in, one vector out)."""
 CFLAGS = ("-O3", "-shared", "-fPIC", "-DCASADI_MAX_NUM_THREADS=8")
-"""gcc flags; CASADI_MAX_NUM_THREADS is the number of trackers per process sharing one library."""
+"""gcc flags; CASADI_MAX_NUM_THREADS bounds the concurrent calls (threads) into one loaded library."""
 BUILD_TIMEOUT_S = 600.0
 """Longest compile [s]."""
 
@@ -48,7 +48,9 @@ def cache_dir() -> Path:
 def library_path(key: dict[str, Any], directory: Path | None = None) -> Path:
     """Cached library for the settings ``key`` (a JSON-ready dict)."""
     digest = hashlib.sha256()
-    digest.update(json.dumps({"key": key, "casadi": ca.__version__, "cflags": CFLAGS}, sort_keys=True).encode())
+    digest.update(
+        json.dumps({"key": key, "casadi": ca.__version__, "cflags": CFLAGS}, sort_keys=True).encode()
+    )
     here = Path(__file__).resolve().parent
     for name in _SOURCES:  # a change of the formulation must never reuse an old library
         digest.update((here / name).read_bytes())
@@ -88,9 +90,7 @@ def _add_iteration_counter(code: str) -> str:
     loop = code.find("/* MAIN OPTIMIZATION LOOP */")
     start = code.rfind("\nstatic int casadi_f", 0, loop)
     end = re.compile(r"\n  casadi_copy\(d_nlp\.z, \d+, d_nlp\.x\);").search(code, loop)
-    getter = (
-        f"\nCASADI_SYMBOL_EXPORT casadi_int {_ITER_GETTER}(void) {{ return racelab_iter_count; }}\n"
-    )
+    getter = f"\nCASADI_SYMBOL_EXPORT casadi_int {_ITER_GETTER}(void) {{ return racelab_iter_count; }}\n"
     if loop < 0 or start < 0 or end is None or "iter_count" not in code[start:loop]:
         log.debug("generated SQP code not recognised; iterations will be reported as -1")
         return code + "\nstatic casadi_int racelab_iter_count = -1;" + getter
@@ -101,8 +101,8 @@ def _add_iteration_counter(code: str) -> str:
 class NativeFunction:
     """A loaded one-input, one-output generated function with preallocated buffers.
 
-    Write the input to ``inp``, call ``call()``, read ``out``. Each instance checks out its own
-    memory slot of the library (at most CASADI_MAX_NUM_THREADS alive per process and library).
+    Write the input to ``inp``, call ``call()``, read ``out``. Instances sharing a library share
+    nothing else (each has its own buffers and memory slot).
     """
 
     def __init__(self, path: Path, *, n_in: int, n_out: int):
@@ -112,7 +112,10 @@ class NativeFunction:
         int_p = ctypes.POINTER(ctypes.c_longlong)
         for suffix in ("sparsity_in", "sparsity_out"):
             getattr(lib, f"{FUNCTION}_{suffix}").restype = int_p
-        sp_in, sp_out = getattr(lib, f"{FUNCTION}_sparsity_in")(0), getattr(lib, f"{FUNCTION}_sparsity_out")(0)
+        sp_in, sp_out = (
+            getattr(lib, f"{FUNCTION}_sparsity_in")(0),
+            getattr(lib, f"{FUNCTION}_sparsity_out")(0),
+        )
         if (sp_in[0], sp_in[1], sp_out[0], sp_out[1]) != (n_in, 1, n_out, 1):
             raise RuntimeError(f"cached library {path} does not match this problem's dimensions")
         sizes = [ctypes.c_longlong() for _ in range(4)]
@@ -151,7 +154,7 @@ class NativeFunction:
             raise RuntimeError(f"{FUNCTION} returned an error")
 
     def iterations(self) -> int:
-        """SQP iterations of the last call (-1 if unknown)."""
+        """SQP iterations of the last call into this library in this process (-1 if unknown)."""
         return int(self._iterations())
 
 

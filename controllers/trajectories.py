@@ -8,31 +8,57 @@ Candidate c of a grid with accelerations a_i and lateral targets y_j is c = i * 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from controllers.config import TrajectoryConfig
 from controllers.kinematics import RobotState
 
 
-@dataclass(frozen=True)
 class Trajectory:
-    """One sampled trajectory: rows 0, 1, 2 of ``x`` and ``y`` are position [m], velocity [m/s]
-    and acceleration [m/s^2] at the offsets 0, dt, ..., (N_t - 1) dt from the decision."""
+    """One sampled trajectory: ``samples[d, j, axis]`` is the d-th time derivative (position [m],
+    velocity [m/s], acceleration [m/s^2]) of x (axis 0) or y (axis 1) at offset j * dt from the
+    decision, j = 0 .. N_t - 1."""
 
-    x: np.ndarray
-    y: np.ndarray
+    __slots__ = ("samples", "_reference")
+
+    def __init__(self, samples: np.ndarray):
+        self.samples = samples
+        self._reference: tuple[np.ndarray, np.ndarray] | None = None
+
+    @property
+    def x(self) -> np.ndarray:
+        """(3, N_t) x position [m], velocity [m/s], acceleration [m/s^2]."""
+        return self.samples[:, :, 0]
+
+    @property
+    def y(self) -> np.ndarray:
+        """(3, N_t) y position [m], velocity [m/s], acceleration [m/s^2]."""
+        return self.samples[:, :, 1]
 
     def points(self) -> np.ndarray:
         """(N_t, 2) positions [m]."""
-        return np.stack((self.x[0], self.y[0]), axis=1)
+        return self.samples[0]
 
     def blend(self, other: Trajectory, weight: float) -> Trajectory:
         """(1 - weight) * self + weight * other, point by point (derivatives blend alike)."""
-        return Trajectory(
-            (1.0 - weight) * self.x + weight * other.x, (1.0 - weight) * self.y + weight * other.y
-        )
+        if weight == 0.0:
+            return self
+        return Trajectory((1.0 - weight) * self.samples + weight * other.samples)
+
+    def reference(self) -> tuple[np.ndarray, np.ndarray]:
+        """Tracking references at every sample, computed once: states (N_t, 3) and inputs (N_t, 2).
+
+        States (x [m], y [m], th_ref = atan2(y', x') [rad]); inputs (v_ref = |(x', y')| [m/s],
+        w_ref = th_ref' = (x' y'' - y' x'') / v^2 [rad/s], 0 where the speed is ~0).
+        """
+        if self._reference is None:
+            (px, py), (vx, vy), (ax, ay) = self.samples.transpose(0, 2, 1)
+            speed_sq = vx * vx + vy * vy
+            states = np.stack((px, py, np.arctan2(vy, vx)), axis=1)
+            turn = np.where(speed_sq > 1e-12, (vx * ay - vy * ax) / np.maximum(speed_sq, 1e-12), 0.0)
+            inputs = np.stack((np.sqrt(speed_sq), turn), axis=1)
+            self._reference = (states, inputs)
+        return self._reference
 
 
 class CandidateLibrary:
@@ -130,27 +156,29 @@ class CandidateLibrary:
         bx, by = self.boundary(
             state, v_max=v_max, accelerations=np.array([acceleration]), targets=np.array([target])
         )
-        samples = self.sample(np.concatenate((bx, by), axis=1))
-        return Trajectory(samples[:, :, 0], samples[:, :, 1])
+        return Trajectory(self.sample(np.concatenate((bx, by), axis=1)))
 
 
 def longitudinal_target(
     v0: float, accelerations: list[float], horizon_s: float, v_max: float
 ) -> tuple[list[float], list[float]]:
-    """Distances [m] and end speeds [m/s] after accelerating at a_set from v0 [m/s] for horizon_s [s],
-    the speed held within [0, v_max] (accelerate, then cruise at the cap)."""
+    """Distances [m] and end speeds [m/s] of the speed profile clip(v0 + a_set t, 0, v_max) over
+    [0, horizon_s] [s], for each a_set [m/s^2] (accelerate, then cruise at the cap, or stop)."""
     distances, ends = [], []
     for a in accelerations:
-        if a > 0:
-            t_ramp = (v_max - v0) / a
-        elif a < 0:
-            t_ramp = -v0 / a
-        else:
-            t_ramp = horizon_s
-        t_ramp = min(max(t_ramp, 0.0), horizon_s)
-        v_end = v0 + a * t_ramp
-        distances.append(v0 * t_ramp + 0.5 * a * t_ramp * t_ramp + v_end * (horizon_s - t_ramp))
-        ends.append(v_end)
+        cuts = [0.0, horizon_s]
+        if a != 0.0:
+            cuts += [t for t in ((0.0 - v0) / a, (v_max - v0) / a) if 0.0 < t < horizon_s]
+            cuts.sort()
+        distance = 0.0
+        for t0, t1 in zip(cuts, cuts[1:], strict=False):
+            v_mid = v0 + a * 0.5 * (t0 + t1)
+            if v_mid >= v_max:
+                distance += v_max * (t1 - t0)
+            elif v_mid > 0.0:
+                distance += v_mid * (t1 - t0)  # exact: the speed is linear on the segment
+        distances.append(distance)
+        ends.append(min(max(v0 + a * horizon_s, 0.0), v_max))
     return distances, ends
 
 
@@ -180,21 +208,13 @@ def tracking_reference(trajectory: Trajectory, *, offset: int, horizon: int) -> 
     """MPC references for the ``horizon`` steps after sample ``offset`` of ``trajectory``.
 
     Returns x_ref (horizon, 3) = (x [m], y [m], th_ref [rad]) for X(k+1)..X(k+horizon) and
-    u_ref (horizon, 2) = (v_ref [m/s], w_ref [rad/s]) for u(k)..u(k+horizon-1), with
-    th_ref = atan2(y', x'), v_ref = |(x', y')| and w_ref = th_ref' = (x' y'' - y' x'') / v^2.
-    Samples past the trajectory's end repeat its last one.
+    u_ref (horizon, 2) = (v_ref [m/s], w_ref [rad/s]) for u(k)..u(k+horizon-1) (see
+    ``Trajectory.reference``). Samples past the trajectory's end repeat its last one.
     """
-    last = trajectory.x.shape[1] - 1
+    states, inputs = trajectory.reference()
+    last = len(states) - 1
+    if offset + horizon <= last:
+        return states[offset + 1 : offset + 1 + horizon], inputs[offset : offset + horizon]
     state_index = np.minimum(offset + 1 + np.arange(horizon), last)
     input_index = np.minimum(offset + np.arange(horizon), last)
-    x_ref = np.empty((horizon, 3))
-    x_ref[:, 0] = trajectory.x[0, state_index]
-    x_ref[:, 1] = trajectory.y[0, state_index]
-    x_ref[:, 2] = np.arctan2(trajectory.y[1, state_index], trajectory.x[1, state_index])
-    vx, vy = trajectory.x[1, input_index], trajectory.y[1, input_index]
-    ax, ay = trajectory.x[2, input_index], trajectory.y[2, input_index]
-    speed_sq = vx**2 + vy**2
-    u_ref = np.empty((horizon, 2))
-    u_ref[:, 0] = np.sqrt(speed_sq)
-    u_ref[:, 1] = np.where(speed_sq > 1e-12, (vx * ay - vy * ax) / np.maximum(speed_sq, 1e-12), 0.0)
-    return x_ref, u_ref
+    return states[state_index], inputs[input_index]

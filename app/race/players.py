@@ -5,12 +5,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from controllers.mpc import MpcTracker
-
 from controllers.config import Settings
 from controllers.ego import EgoController
 from controllers.human import InputScript
 from controllers.levelk import GameModel
+from controllers.mpc import MpcTracker
 from controllers.opponents import (
     GreedyOpponent,
     HumanOpponent,
@@ -64,8 +63,10 @@ def parse_controller(text: str) -> str:
 class Workshop:
     """Builds drivers for one settings object, reusing one tracker per role (build once, warm-start)."""
 
-    def __init__(self, settings: Settings):
+    def __init__(self, settings: Settings, *, tracker_factory=MpcTracker):
+        """tracker_factory: the tracker class (MpcTracker, or OptiTracker for the baseline)."""
         self.settings = settings
+        self.tracker_factory = tracker_factory
         self.model = GameModel(CandidateLibrary(settings.trajectory, settings.trial.dt), settings)
         self._trackers: dict[str, MpcTracker] = {}
 
@@ -74,7 +75,7 @@ class Workshop:
         if role not in self._trackers:
             s = self.settings
             limits = s.ego if role == "ego" else s.opponent
-            self._trackers[role] = MpcTracker(limits=limits, track=s.track, config=s.mpc, dt=s.trial.dt)
+            self._trackers[role] = self.tracker_factory(limits=limits, track=s.track, config=s.mpc, dt=s.trial.dt)
         return self._trackers[role]
 
     def ego(self, controller: str) -> EgoController:

@@ -1,0 +1,180 @@
+"""``racelab bench``: decision, MPC and whole-trial timings, measured side by side in one run.
+
+The baseline is the tracker most users would build: the same MPC written with ``casadi.Opti``
+and solved by IPOPT, in the same race loop.
+"""
+
+from __future__ import annotations
+
+import platform
+import statistics
+import time
+
+import casadi
+import numpy as np
+
+from app.race.players import Workshop, parse_opponent
+from app.race.trial import Trial
+from controllers.config import Settings
+from controllers.ego import EgoController
+from controllers.kinematics import RobotState
+from controllers.levelk import play
+from controllers.mpc import OptiTracker
+from controllers.players import Observation
+from controllers.trajectories import tracking_reference
+
+PAPER_DECISION_MS = 3.82
+"""The paper's mean decision time (MATLAB R2021a, Intel i5-9500) [ms]."""
+TRIAL_SEED = 1
+TRIAL_OPPONENT = "level1"
+
+
+def _summary(seconds: list[float], scale: float = 1e6) -> dict[str, float]:
+    values = np.asarray(seconds) * scale
+    return {
+        "median": float(np.median(values)),
+        "p99": float(np.percentile(values, 99)),
+        "mean": float(values.mean()),
+        "n": len(values),
+    }
+
+
+def random_states(settings: Settings, n: int, seed: int = 0) -> list[tuple[RobotState, RobotState]]:
+    """n random (ego, opponent) pairs on the track, the opponent up to 2 m behind."""
+    rng = np.random.default_rng(seed)
+    t = settings.track
+    pairs = []
+    for _ in range(n):
+        ego = RobotState(
+            rng.uniform(0, 20), rng.uniform(t.y_min, t.y_max), rng.uniform(-0.6, 0.6),
+            rng.uniform(0, settings.ego.v_max), rng.uniform(-1, 1), rng.uniform(-0.5, 0.5),
+        )
+        opponent = RobotState(
+            ego.x - rng.uniform(0.3, 2.0), rng.uniform(t.y_min, t.y_max), rng.uniform(-0.6, 0.6),
+            rng.uniform(0, settings.opponent.v_max), rng.uniform(-1, 1), rng.uniform(-0.5, 0.5),
+        )
+        pairs.append((ego, opponent))
+    return pairs
+
+
+def time_decisions(workshop: Workshop, pairs) -> dict[str, dict[str, float]]:
+    """The level-K game (both robots, all levels) and the ego's whole decision, per state [us]."""
+    model = workshop.model
+    game_s, decision_s = [], []
+    ego = EgoController(workshop.settings, mixing=True, tracker=workshop.tracker("ego"), model=model)
+    path = np.zeros((11, 2))
+    for i, (e, o) in enumerate(pairs):
+        started = time.perf_counter()
+        play(model, ego=e, opponent=o)
+        game_s.append(time.perf_counter() - started)
+        if i % 2 == 0:  # the opponent's view: the same game from its side
+            started = time.perf_counter()
+            play(model, ego=o, opponent=e)
+            game_s.append(time.perf_counter() - started)
+        path[:] = (o.x, o.y)
+        step = 5 * (i % 2 + 1)
+        decision = ego.decide(Observation(step, step * 0.2, e, o, path[: step + 1]))
+        decision_s.append(decision.decision_s)
+    return {"decision_us": _summary(game_s), "ego_decision_us": _summary(decision_s)}
+
+
+def tracking_problems(settings: Settings, n: int) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """n realistic tracking problems (state, x_ref, u_ref) recorded from closed-loop trials."""
+    workshop = Workshop(settings)
+    problems: list = []
+    seed = 0
+    while len(problems) < n:
+        ego = workshop.ego("mixed")
+        trial = Trial(settings, ego=ego, opponent=workshop.opponent(parse_opponent("random")), seed=seed)
+        while not trial.finished and len(problems) < n:
+            before = trial.ego
+            trial.step()
+            offset = (trial.step_index - 1) - ego._decision_step
+            x_ref, u_ref = tracking_reference(ego._reference, offset=offset, horizon=settings.mpc.horizon)
+            problems.append((np.array([before.x, before.y, before.theta]), x_ref, u_ref))
+        seed += 1
+    return problems
+
+
+def time_tracker(tracker, problems) -> tuple[dict[str, float], int]:
+    """Solve times of a warm-started tracker over the problems in order [us], and its failures."""
+    tracker.reset()
+    times = []
+    for state, x_ref, u_ref in problems:
+        result = tracker.track(state, x_ref=x_ref, u_ref=u_ref)
+        times.append(result.solve_s)
+    return _summary(times), tracker.counters["failures"]
+
+
+def time_trials(workshop: Workshop, n: int) -> dict[str, float]:
+    """Wall time of n 60 s trials (mixed vs level-1, a seed that runs the full minute) [s]."""
+    walls, outcomes = [], set()
+    for _ in range(n):
+        trial = Trial(
+            workshop.settings,
+            ego=workshop.ego("mixed"),
+            opponent=workshop.opponent(parse_opponent(TRIAL_OPPONENT)),
+            seed=TRIAL_SEED,
+        )
+        started = time.perf_counter()
+        result = trial.run()
+        walls.append(time.perf_counter() - started)
+        outcomes.add((result.outcome, result.steps))
+    return {"median": statistics.median(walls), "min": min(walls), "n": n, "outcomes": sorted(outcomes)}
+
+
+def run_bench(*, samples: int = 2000, trials: int = 5, quick: bool = False) -> dict:
+    """Every timing of the README's benchmark table, in one run on this machine."""
+    if quick:
+        samples, trials = min(samples, 200), min(trials, 1)
+    settings = Settings()
+    compiled_settings = settings.with_overrides(["mpc.compiled=auto"])
+    interpreted_settings = settings.with_overrides(["mpc.compiled=no"])
+    ours = Workshop(compiled_settings)
+    interpreted = Workshop(interpreted_settings)
+    baseline = Workshop(interpreted_settings, tracker_factory=OptiTracker)
+    decisions = time_decisions(ours, random_states(settings, samples))
+    problems = tracking_problems(settings, samples)
+    compiled_tracker = ours.tracker("ego")
+    mpc, mpc_failures = time_tracker(compiled_tracker, problems)
+    mpc_interp, interp_failures = time_tracker(interpreted.tracker("ego"), problems)
+    opti_problems = problems[: max(50, samples // 10)]
+    mpc_opti, opti_failures = time_tracker(baseline.tracker("ego"), opti_problems)
+    trial_ours = time_trials(ours, trials)
+    trial_interp = time_trials(interpreted, trials)
+    trial_opti = time_trials(baseline, max(1, trials // 2))
+    return {
+        "machine": {"python": platform.python_version(), "processor": platform.processor() or platform.machine(),
+                    "casadi": casadi.__version__, "numpy": np.__version__},
+        **decisions,
+        "mpc_us": {**mpc, "compiled": bool(getattr(compiled_tracker, "compiled", False)), "failures": mpc_failures},
+        "mpc_interpreted_us": {**mpc_interp, "failures": interp_failures},
+        "trial_s": trial_ours,
+        "trial_interpreted_s": trial_interp,
+        "baseline": {"mpc_us": {**mpc_opti, "failures": opti_failures}, "trial_s": trial_opti},
+        "speedup_trial": trial_opti["median"] / trial_ours["median"],
+        "speedup_mpc": mpc_opti["median"] / mpc["median"],
+        "paper_decision_ms": PAPER_DECISION_MS,
+    }
+
+
+def format_bench(report: dict) -> str:
+    """The report as a table."""
+    d, e, m, mi = report["decision_us"], report["ego_decision_us"], report["mpc_us"], report["mpc_interpreted_us"]
+    b = report["baseline"]
+    lines = [
+        f"{'measure':<44} {'median':>10} {'p99':>10}",
+        f"{'level-K decision, both robots, all levels':<44} {d['median']:>7.1f} us {d['p99']:>7.1f} us",
+        f"{'ego decision (game + belief + mixing)':<44} {e['median']:>7.1f} us {e['p99']:>7.1f} us",
+        f"{'MPC solve, ' + ('compiled' if m['compiled'] else 'interpreted (no gcc)'):<44} "
+        f"{m['median']:>7.1f} us {m['p99']:>7.1f} us",
+        f"{'MPC solve, interpreted':<44} {mi['median']:>7.1f} us {mi['p99']:>7.1f} us",
+        f"{'MPC solve, baseline Opti + ipopt':<44} {b['mpc_us']['median']:>7.1f} us {b['mpc_us']['p99']:>7.1f} us",
+        f"{'60 s trial, ours':<44} {report['trial_s']['median']:>8.3f} s",
+        f"{'60 s trial, interpreted MPC':<44} {report['trial_interpreted_s']['median']:>8.3f} s",
+        f"{'60 s trial, baseline Opti + ipopt':<44} {b['trial_s']['median']:>8.3f} s",
+        f"speedup per trial vs baseline: {report['speedup_trial']:.1f} x; per MPC solve: {report['speedup_mpc']:.1f} x",
+        f"MPC failures: compiled {m['failures']}, interpreted {mi['failures']}, baseline {b['mpc_us']['failures']}",
+        f"paper's decision time: {report['paper_decision_ms']} ms (MATLAB) vs ours {d['median'] / 1000:.3f} ms",
+    ]
+    return "\n".join(lines)

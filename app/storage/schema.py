@@ -1,0 +1,305 @@
+"""Database schema: numbered migrations and the data dictionary of every column.
+
+Migrations are frozen history: each one spells out the tables it creates and never changes once
+released; a new column needs a new numbered migration and a new entry in ``COLUMNS``. A test
+checks that the migrated database and ``COLUMNS`` name exactly the same tables and columns.
+"""
+
+from __future__ import annotations
+
+from sqlite_utils import Database
+from sqlite_utils.migrations import Migrations
+
+MIGRATION_SET = "racelab"
+"""Name of RaceLab's migration set in sqlite-utils' ``_sqlite_migrations`` table."""
+
+MIGRATIONS = Migrations(MIGRATION_SET)
+"""RaceLab's migrations, applied in registration order; names are ``NNNN_description``."""
+
+
+@MIGRATIONS(name="0001_initial")
+def _m0001_initial(db: Database) -> None:
+    db["credentials"].create(
+        {"name": str, "token_hash": str, "created_at": str},
+        pk="name",
+        not_null=["token_hash", "created_at"],
+    )
+    db["participants"].create(
+        {
+            "id": str,
+            "token_hash": str,
+            "status": str,
+            "notes": str,
+            "consent": str,
+            "calibration": str,
+            "plan_position": int,
+            "created_at": str,
+            "updated_at": str,
+        },
+        pk="id",
+        not_null=["token_hash", "status", "notes", "plan_position", "created_at", "updated_at"],
+        defaults={"status": "new", "notes": "", "plan_position": 0},
+    )
+    db["participants"].create_index(["token_hash"], unique=True)
+    db["plans"].create(
+        {
+            "participant_id": str,
+            "seed": int,
+            "practice_count": int,
+            "trials_per_controller": int,
+            "trials": str,
+            "created_at": str,
+        },
+        pk="participant_id",
+        foreign_keys=[("participant_id", "participants", "id")],
+        not_null=["practice_count", "trials_per_controller", "trials", "created_at"],
+    )
+    db["studies"].create(
+        {"id": int, "created_at": str, "finished_at": str, "config": str, "status": str},
+        pk="id",
+        not_null=["created_at", "config", "status"],
+    )
+    db["trials"].create(
+        {
+            "id": int,
+            "participant_id": str,
+            "study_id": int,
+            "plan_index": int,
+            "practice": int,
+            "controller": str,
+            "opponent_kind": str,
+            "seed": int,
+            "settings": str,
+            "code_version": str,
+            "input_source": str,
+            "status": str,
+            "outcome": str,
+            "time_s": float,
+            "final_gap": float,
+            "steps": int,
+            "lateness_p50_s": float,
+            "lateness_p99_s": float,
+            "lateness_max_s": float,
+            "input_health": str,
+            "mpc": str,
+            "decision_mean_s": float,
+            "decision_max_s": float,
+            "decision_count": int,
+            "wall_s": float,
+            "abort_reason": str,
+            "started_at": str,
+            "finished_at": str,
+        },
+        pk="id",
+        foreign_keys=[("participant_id", "participants", "id"), ("study_id", "studies", "id")],
+        not_null=[
+            "participant_id",
+            "practice",
+            "controller",
+            "opponent_kind",
+            "seed",
+            "settings",
+            "code_version",
+            "input_source",
+            "status",
+            "started_at",
+        ],
+    )
+    db["ticks"].create(
+        {
+            "trial_id": int,
+            "step": int,
+            "t": float,
+            "ego_x": float,
+            "ego_y": float,
+            "ego_theta": float,
+            "ego_v": float,
+            "ego_w": float,
+            "opponent_x": float,
+            "opponent_y": float,
+            "opponent_theta": float,
+            "opponent_v": float,
+            "opponent_w": float,
+            "steering": float,
+            "throttle": float,
+            "brake": float,
+            "input_seq": int,
+            "input_age_s": float,
+            "input_stale": int,
+            "ego_mpc_status": str,
+            "opponent_mpc_status": str,
+            "ego_solve_us": float,
+            "lateness_s": float,
+        },
+        pk=("trial_id", "step"),
+        foreign_keys=[("trial_id", "trials", "id")],
+    )
+    db["decisions"].create(
+        {
+            "trial_id": int,
+            "step": int,
+            "t": float,
+            "belief": str,
+            "potential": float,
+            "estimated_level": int,
+            "fail_level": int,
+            "best_level": int,
+            "fail_safe_level": int,
+            "best": str,
+            "fail_safe": str,
+            "mixed": str,
+            "predicted": str,
+        },
+        pk=("trial_id", "step"),
+        foreign_keys=[("trial_id", "trials", "id")],
+    )
+
+
+@MIGRATIONS(name="0002_trial_lookups")
+def _m0002_trial_lookups(db: Database) -> None:
+    db["trials"].create_index(["participant_id", "id"])
+    db["trials"].create_index(["status"])
+    db["trials"].create_index(["study_id"])
+
+
+JSON_COLUMNS: dict[str, frozenset[str]] = {
+    "participants": frozenset({"consent", "calibration"}),
+    "plans": frozenset({"trials"}),
+    "studies": frozenset({"config"}),
+    "trials": frozenset({"settings", "input_health", "mpc"}),
+    "decisions": frozenset({"belief", "best", "fail_safe", "mixed", "predicted"}),
+}
+"""Columns that hold JSON text; the Store encodes and decodes them (dicts and lists)."""
+
+SECRET_COLUMNS: dict[str, frozenset[str]] = {
+    "credentials": frozenset({"token_hash"}),
+    "participants": frozenset({"token_hash"}),
+}
+"""Columns that are never returned by reads nor exported."""
+
+_XY = "[[x, y], ...] points in the track frame [m]"
+
+COLUMNS: dict[str, dict[str, str]] = {
+    "_sqlite_migrations": {
+        "id": "row id of the applied migration [-]",
+        "migration_set": "name of the migration set ('racelab') [-]",
+        "name": "migration name, NNNN_description, applied in numeric order [-]",
+        "applied_at": "when the migration was applied, UTC [timestamp]",
+    },
+    "credentials": {
+        "name": "which credential ('experimenter') [-]",
+        "token_hash": "sha256 hex digest of the token; the token itself is never stored [-] (not exported)",
+        "created_at": "when the token was made, ISO-8601 UTC [timestamp]",
+    },
+    "participants": {
+        "id": "participant id, 1-64 chars of [A-Za-z0-9_-]; 'sim' holds simulated studies [-]",
+        "token_hash": "sha256 hex digest of the participant's session token [-] (not exported)",
+        "status": "where the participant is: 'new', then as the server sets it (e.g. consented, done) [-]",
+        "notes": "experimenter's free-text notes [-]",
+        "consent": "consent record as the server stores it (JSON), NULL until consent is given [-]",
+        "calibration": "input-device calibration (JSON: pedal rest/pressed readings, inversion) [-]",
+        "plan_position": "index in the plan of the next trial to run [-]",
+        "created_at": "when the participant was created, ISO-8601 UTC [timestamp]",
+        "updated_at": "when the participant row last changed, ISO-8601 UTC [timestamp]",
+    },
+    "plans": {
+        "participant_id": "participant the plan belongs to [-]",
+        "seed": "seed the plan's order and trial seeds were drawn from [-]; NULL for 'sim'",
+        "practice_count": "number of practice trials at the start of the plan [-]",
+        "trials_per_controller": "measured (non-practice) trials per ego controller [-]",
+        "trials": "ordered JSON list of {index, controller, seed, practice} [-]",
+        "created_at": "when the plan was made, ISO-8601 UTC [timestamp]",
+    },
+    "studies": {
+        "id": "study id [-]",
+        "created_at": "when the study started, ISO-8601 UTC [timestamp]",
+        "finished_at": "when the study ended, ISO-8601 UTC [timestamp]; NULL while it runs",
+        "config": "study configuration (JSON: opponents, controllers, trials per cell, seed, settings) [-]",
+        "status": "'running', 'finished' (every planned trial stored) or 'incomplete' [-]",
+    },
+    "trials": {
+        "id": "trial id [-]",
+        "participant_id": "participant who raced, 'sim' for simulated trials [-]",
+        "study_id": "simulated study the trial belongs to [-]; NULL for human trials",
+        "plan_index": "index of the trial in the participant's plan (or in the study's task list) [-]",
+        "practice": "1 for a practice trial, 0 for a measured one [bool]",
+        "controller": "ego controller ('conventional' or 'mixed') [-]",
+        "opponent_kind": "opponent kind (human, level0, level1, level2, random, greedy, scripted) [-]",
+        "seed": "seed of the trial's start state [-]",
+        "settings": "every algorithm setting used (JSON of Settings.to_dict()) [-]",
+        "code_version": "version of the code that ran the trial (package version and git commit) [-]",
+        "input_source": "where the opponent's inputs came from (browser, wheel, keyboard, script, simulated) [-]",
+        "status": "'running', 'finished' or 'aborted' [-]",
+        "outcome": "'blocked', 'collision' or 'overtaken'; NULL unless finished [-]",
+        "time_s": "race time when the outcome was judged [s]",
+        "final_gap": "ego x minus opponent x at the end; negative once overtaken [m]",
+        "steps": "number of steps raced (stored ticks for human trials) [-]",
+        "lateness_p50_s": "median lateness of the server's step clock [s]; NULL for simulated trials",
+        "lateness_p99_s": "99th percentile lateness of the step clock [s]; NULL for simulated trials",
+        "lateness_max_s": "largest lateness of the step clock [s]; NULL for simulated trials",
+        "input_health": "input summary from the server (JSON: e.g. stale steps, sequence gaps) [-]",
+        "mpc": "each robot's tracker counters (JSON: {ego|opponent: {solves, failures, fallback_*}}) [-]",
+        "decision_mean_s": "mean wall time of an ego decision [s]",
+        "decision_max_s": "largest wall time of an ego decision [s]",
+        "decision_count": "number of ego decisions [-]",
+        "wall_s": "wall time of the whole trial [s]",
+        "abort_reason": "why the trial was aborted [-]; NULL unless aborted",
+        "started_at": "when the trial started, ISO-8601 UTC [timestamp]",
+        "finished_at": "when the trial ended (finished or aborted), ISO-8601 UTC [timestamp]; "
+        "NULL if the process ended before the trial did",
+    },
+    "ticks": {
+        "trial_id": "trial the step belongs to [-]",
+        "step": "index of the step in the trial [-]",
+        "t": "race time at the end of the step [s]",
+        "ego_x": "ego centre x (along the track) after the step [m]",
+        "ego_y": "ego centre y (across the track) after the step [m]",
+        "ego_theta": "ego heading from +x, counter-clockwise [rad]",
+        "ego_v": "ego speed applied over the step [m/s]",
+        "ego_w": "ego turn rate applied over the step [rad/s]",
+        "opponent_x": "opponent centre x after the step [m]",
+        "opponent_y": "opponent centre y after the step [m]",
+        "opponent_theta": "opponent heading from +x, counter-clockwise [rad]",
+        "opponent_v": "opponent speed applied over the step (mapped from the inputs if human) [m/s]",
+        "opponent_w": "opponent turn rate applied over the step (mapped if human) [rad/s]",
+        "steering": "raw steering input, +1 full left [-1, 1]; NULL when the opponent is simulated",
+        "throttle": "raw throttle pedal reading [-]; NULL when the opponent is simulated",
+        "brake": "raw brake pedal reading [-]; NULL when the opponent is simulated",
+        "input_seq": "sequence number of the input message used [-]; NULL when simulated",
+        "input_age_s": "age of the input used at the step [s]; NULL when simulated",
+        "input_stale": "1 if no input arrived for 0.5 s (the step used a safe default) [bool]",
+        "ego_mpc_status": "ego tracker status: ok, fallback_shift or fallback_stop [-]",
+        "opponent_mpc_status": "opponent tracker status [-]; NULL for a human opponent",
+        "ego_solve_us": "wall time of the ego's MPC solve [us]",
+        "lateness_s": "how late the step started against the 5 Hz clock [s]",
+    },
+    "decisions": {
+        "trial_id": "trial the decision belongs to [-]",
+        "step": "step at which the ego decided [-]",
+        "t": "race time of the decision [s]",
+        "belief": "JSON list of 3 probabilities that the opponent is level 0, 1, 2 [-]",
+        "potential": "level-change potential P_c used for mixing, in [0, pc_lim] [-]",
+        "estimated_level": "estimated opponent level k* = argmax belief [-]",
+        "fail_level": "opponent level k_fail the fail-safe reference answers [-]",
+        "best_level": "ego level used for the best reference, k* + 1 [-]",
+        "fail_safe_level": "ego level used for the fail-safe reference, k_fail + 1 [-]",
+        "best": f"best-response reference trajectory, {_XY}",
+        "fail_safe": f"fail-safe reference trajectory, {_XY}",
+        "mixed": f"(1 - P_c) best + P_c fail-safe reference the tracker followed, {_XY}",
+        "predicted": "predicted opponent trajectories for levels 0, 1, 2: JSON 3 x N x 2 [m]",
+    },
+}
+"""Data dictionary: {table: {column: "meaning [unit]"}} for every column of every table."""
+
+TICK_COLUMNS: tuple[str, ...] = tuple(c for c in COLUMNS["ticks"] if c != "trial_id")
+"""Columns a tick row may carry (``trial_id`` is set by the Store)."""
+
+DECISION_COLUMNS: tuple[str, ...] = tuple(c for c in COLUMNS["decisions"] if c != "trial_id")
+"""Columns a decision row may carry (``trial_id`` is set by the Store)."""
+
+
+def migrate(db: Database) -> list[str]:
+    """Apply pending migrations, each in its own transaction; returns the names applied."""
+    pending = [m.name for m in MIGRATIONS.pending(db)]
+    MIGRATIONS.apply(db)
+    return pending

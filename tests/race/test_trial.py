@@ -1,0 +1,132 @@
+"""Closed-loop trials of every opponent kind, determinism, outcomes and the world's rules."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from app.race.players import Workshop, parse_opponent
+from app.race.trace import decision_line, step_line, without_timings
+from app.race.trial import Trial, initial_states
+from app.race.world import footprints_overlap
+from controllers.config import Settings
+from controllers.human import InputScript
+from controllers.kinematics import RobotState
+
+SETTINGS = Settings()
+
+
+@pytest.fixture(scope="module")
+def workshop():
+    return Workshop(SETTINGS)
+
+
+def traced_run(workshop, opponent, controller, seed, script=None):
+    trial = Trial(
+        SETTINGS, ego=workshop.ego(controller), opponent=workshop.opponent(parse_opponent(opponent), script=script),
+        seed=seed,
+    )
+    lines, before = [], [trial.ego, trial.opponent]
+
+    def record(step):
+        if step.ego_action.decision is not None:
+            lines.append(decision_line(step.ego_action.decision, ego=before[0], opponent=before[1]))
+        lines.append(step_line(step))
+        before[:] = [step.ego, step.opponent]
+
+    result = trial.run(on_step=record)
+    return result, lines
+
+
+@pytest.mark.parametrize("opponent", ["level0", "level1", "level2", "random", "greedy"])
+def test_closed_loop_trial_per_opponent(workshop, opponent):
+    result, lines = traced_run(workshop, opponent, "mixed", seed=4)
+    assert result.outcome in ("blocked", "collision", "overtaken")
+    steps = [line for line in lines if line["type"] == "step"]
+    decisions = [line for line in lines if line["type"] == "decision"]
+    assert len(steps) == result.steps and steps[-1]["outcome"] == result.outcome
+    assert len(decisions) == math.ceil(result.steps / SETTINGS.decision_steps)
+    for line in steps:
+        assert SETTINGS.track.y_min - 1e-9 <= line["ego"][1] <= SETTINGS.track.y_max + 1e-9
+        assert 0 <= line["ego_u"][0] <= SETTINGS.ego.v_max + 1e-9
+        assert 0 <= line["opponent_u"][0] <= SETTINGS.opponent.v_max + 1e-9
+    assert result.mpc["ego"]["failures"] == 0
+    json.dumps(lines)  # the trace is JSON
+
+
+def test_same_seed_same_trace(workshop):
+    _, first = traced_run(workshop, "random", "mixed", seed=11)
+    _, second = traced_run(Workshop(SETTINGS), "random", "mixed", seed=11)
+    assert [without_timings(line) for line in first] == [without_timings(line) for line in second]
+
+
+def test_belief_identifies_a_constant_level_opponent(workshop):
+    for level in (0, 2):
+        _, lines = traced_run(workshop, f"level{level}", "conventional", seed=2)
+        decisions = [line for line in lines if line["type"] == "decision"]
+        last = decisions[-1]
+        assert last["belief"][level] == max(last["belief"]), (level, last["belief"])
+
+
+def test_scripted_opponent_replays_its_inputs(workshop):
+    # full throttle, steer left for 2 s, then straight
+    t = np.arange(0, 60, 0.2)
+    script = InputScript(t, np.where(t < 2, 0.5, 0.0), np.ones_like(t), np.zeros_like(t))
+    result, lines = traced_run(workshop, "scripted:x.csv", "mixed", seed=0, script=script)
+    steps = [line for line in lines if line["type"] == "step"]
+    # speed ramps by 0.5 m/s^2 * 0.2 s from the flying start (0.5 m/s) to v_max 0.61
+    assert math.isclose(steps[0]["opponent_u"][0], 0.6)
+    assert math.isclose(steps[1]["opponent_u"][0], 0.61)
+    assert math.isclose(steps[0]["opponent_u"][1], (0.5 - 0.02) / 0.98)
+    assert steps[0]["opponent_inputs"] == [0.5, 1.0, 0.0]
+    assert steps[12]["opponent_u"][1] == 0.0
+
+
+def test_initial_states_follow_the_spec():
+    for seed in range(50):
+        ego, opp = initial_states(SETTINGS, seed)
+        assert (ego.x, ego.y, ego.v) == (0.0, 1.5, 0.5)
+        assert 0.5 <= ego.x - opp.x <= 2.0 and 0.8 <= opp.y <= 2.2 and opp.v == 0.5
+
+
+def test_footprints():
+    a = RobotState(0.0, 1.5, 0.0)
+    assert footprints_overlap(a, RobotState(0.29, 1.5, 0.0), 0.3)
+    assert not footprints_overlap(a, RobotState(0.31, 1.5, 0.0), 0.3)
+    # turned 45 degrees, the corner reaches 0.15 * sqrt(2) ~ 0.212 m
+    assert footprints_overlap(a, RobotState(0.36, 1.5, math.pi / 4), 0.3)
+    assert not footprints_overlap(a, RobotState(0.37, 1.5, math.pi / 4), 0.3)
+
+
+class _Fixed:
+    """A driver with a constant command (for outcome tests)."""
+
+    kind = "fixed"
+
+    def __init__(self, v, w=0.0):
+        self.v, self.w = v, w
+
+    def reset(self, seed):
+        pass
+
+    def act(self, observation):
+        from controllers.players import Action
+
+        return Action(self.v, self.w)
+
+
+def test_outcomes():
+    # the opponent 0.6 m behind on another lane, 0.3 m/s faster: overtakes within 0.6 / 0.3 = 2 s (+1 step)
+    s = SETTINGS.with_overrides(["start.gap_min=0.6", "start.gap_max=0.6", "start.opponent_y_min=2.0",
+                                 "start.opponent_y_max=2.0"])
+    trial = Trial(s, ego=_Fixed(0.3), opponent=_Fixed(0.6), seed=0)
+    result = trial.run()
+    assert result.outcome == "overtaken" and math.isclose(result.time_s, 2.2)
+    # same lane: the footprints meet first
+    s2 = s.with_overrides(["start.opponent_y_min=1.5", "start.opponent_y_max=1.5"])
+    result = Trial(s2, ego=_Fixed(0.3), opponent=_Fixed(0.6), seed=0).run()
+    assert result.outcome == "collision" and math.isclose(result.time_s, 1.2)
+    # never catching up: blocked after 60 s
+    result = Trial(s, ego=_Fixed(0.6), opponent=_Fixed(0.3), seed=0).run()
+    assert result.outcome == "blocked" and result.steps == 300
