@@ -161,18 +161,18 @@ class _Formulation:
         p_unwrapped[3 + 2 : 3 + 3 * n : 3] = ca.vertcat(*unwrapped)
         self.unwrap = ca.Function("mpc_unwrap", [p], [p_unwrapped])
 
-    def step(self, z: Any, u: Any) -> Any:
-        """RK4 step of the unicycle over dt [s] (SX or MX)."""
+    def step(self, state: Any, u: Any) -> Any:
+        """(x, y, theta) after one RK4 step of dt [s] with constant u = (v, w) (SX or MX)."""
         dt = self.dt
 
         def f(s: Any) -> Any:
             return ca.vertcat(u[0] * ca.cos(s[2]), u[0] * ca.sin(s[2]), u[1])
 
-        k1 = f(z)
-        k2 = f(z + dt / 2 * k1)
-        k3 = f(z + dt / 2 * k2)
-        k4 = f(z + dt * k3)
-        return z + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        k1 = f(state)
+        k2 = f(state + dt / 2 * k1)
+        k3 = f(state + dt / 2 * k2)
+        k4 = f(state + dt * k3)
+        return state + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
 
     def residuals(self, z: Any, p: Any) -> tuple[Any, Any]:
         """Weighted residual vector (cost = its squared norm) and the (3, N+1) predicted states."""
@@ -445,6 +445,7 @@ class MpcTracker(_TrackerBase):
             self._warm = True
         inputs = out[: 2 * n].reshape(n, 2).copy()
         predicted = out[5 * n : 5 * n + 3 * (n + 1)].reshape(n + 1, 3).copy()
+        inputs.flags.writeable = False  # kept as the fallback plan
         return ok, inputs, predicted, iterations
 
     def last_metrics(self) -> dict[str, float]:
@@ -497,6 +498,7 @@ class OptiTracker(_TrackerBase):
         z = np.clip(np.asarray(sol.value(self._u), dtype=float).ravel(), form.lbx, form.ubx)
         ok = bool(stats["success"]) and bool(np.isfinite(z).all())
         inputs = z.reshape(n, 2)
+        inputs.flags.writeable = False  # kept as the fallback plan
         predicted = np.array(form.rollout(state[:3], z))
         if ok:
             self._next_guess = np.concatenate((z[2:], z[-2:]))

@@ -5,11 +5,13 @@ keyed by a hash of everything that enters the generated code (the settings the c
 the CasADi version, the compiler flags and the source of this package's MPC modules). It is
 built in a temporary directory next to its final place and moved there with ``os.replace``, so
 processes that build at the same time never load a half-written file; a cached library is
-reused by every later process.
+reused by every later process. A lock file next to it lets concurrent processes wait for one
+build instead of each building.
 """
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import hashlib
 import json
@@ -20,6 +22,7 @@ import shutil
 import subprocess
 import tempfile
 import weakref
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -164,9 +167,31 @@ def _release(lib: ctypes.CDLL, mem: int) -> None:
 
 
 def load(function: ca.Function, key: dict[str, Any], *, n_in: int, n_out: int) -> NativeFunction:
-    """The compiled ``function`` for the settings ``key``, from the cache or built now."""
+    """The compiled ``function`` for the settings ``key``, from the cache or built now.
+
+    Where ``fcntl`` exists, a lock file makes a second process wait for the first one's build
+    instead of repeating it (correctness does not depend on it: ``build`` is atomic anyway).
+    """
     path = library_path(key)
     if not path.exists():
-        log.info("building the MPC solver in C: %s", path)
-        build(function, path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with _build_lock(path.with_suffix(".lock")):
+            if not path.exists():
+                log.info("building the MPC solver in C: %s", path)
+                build(function, path)
     return NativeFunction(path, n_in=n_in, n_out=n_out)
+
+
+@contextlib.contextmanager
+def _build_lock(lock_path: Path) -> Iterator[None]:
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: builds may be repeated, never corrupted
+        yield
+        return
+    with open(lock_path, "a") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)

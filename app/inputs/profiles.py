@@ -85,7 +85,10 @@ class DeviceProfile:
     def __post_init__(self) -> None:
         problems = _check(self)
         if problems:
-            raise ValueError(f"device profile {self.name!r}: {problems[0]}")
+            field, detail = problems[0]
+            raise ProfileError(
+                f"device profile {self.name!r}, field {field}: {detail}", field=field, detail=detail
+            )
 
     @property
     def axes_needed(self) -> int:
@@ -110,7 +113,7 @@ class DeviceProfile:
         return math.copysign((abs(s) - self.dead_zone) / (1.0 - self.dead_zone), s)
 
     def pedal(self, raw: float, *, rest: float, pressed: float) -> float:
-        """Pedal fraction in [0, 1] from a raw reading, 0 at ``rest``, 1 at ``pressed``, after the dead zone."""
+        """Pedal fraction in [0, 1]: 0 at raw ``rest``, 1 at raw ``pressed``, after the pedal dead zone."""
         f = pedal_fraction(raw, rest=rest, pressed=pressed)
         if f <= self.pedal_dead_zone:
             return 0.0
@@ -131,34 +134,45 @@ class DeviceProfile:
             throttle=self.pedal(
                 float(raw_axes[self.throttle_axis]), rest=self.throttle_rest, pressed=self.throttle_pressed
             ),
-            brake=self.pedal(float(raw_axes[self.brake_axis]), rest=self.brake_rest, pressed=self.brake_pressed),
+            brake=self.pedal(
+                float(raw_axes[self.brake_axis]), rest=self.brake_rest, pressed=self.brake_pressed
+            ),
         )
 
 
-def _check(p: DeviceProfile) -> list[str]:
-    """What is wrong with an already-typed profile's values (empty when nothing is)."""
+class ProfileError(ValueError):
+    """A device profile whose values cannot work; ``field`` names the culprit."""
+
+    def __init__(self, message: str, *, field: str, detail: str) -> None:
+        super().__init__(message)
+        self.field = field
+        self.detail = detail
+
+
+def _check(p: DeviceProfile) -> list[tuple[str, str]]:
+    """(field, what is wrong) for each problem with a profile's values (empty when there is none)."""
     problems = []
     if not p.match or any(not m for m in p.match):
-        problems.append("match must hold at least one non-empty name substring")
+        problems.append(("match", "must hold at least one non-empty name substring"))
     for field in (*_AXES, "clutch_axis"):
         index = getattr(p, field)
         if index is not None and not 0 <= index <= MAX_AXIS_INDEX:
-            problems.append(f"{field} must lie in 0..{MAX_AXIS_INDEX}, got {index}")
+            problems.append((field, f"must lie in 0..{MAX_AXIS_INDEX}, got {index}"))
     if p.steering_axis in (p.throttle_axis, p.brake_axis, p.clutch_axis):
-        problems.append(f"steering_axis {p.steering_axis} is also used by a pedal")
+        problems.append(("steering_axis", f"axis {p.steering_axis} is also a pedal's axis"))
     for field in (*_RAWS, "dead_zone", "pedal_dead_zone"):
         if not math.isfinite(getattr(p, field)):
-            problems.append(f"{field} must be a finite number, got {getattr(p, field)}")
+            problems.append((field, f"must be a finite number, got {getattr(p, field)}"))
     for a, b in (
         ("steering_left", "steering_right"),
         ("throttle_rest", "throttle_pressed"),
         ("brake_rest", "brake_pressed"),
     ):
         if getattr(p, a) == getattr(p, b):
-            problems.append(f"{a} and {b} must differ, both are {getattr(p, a)}")
+            problems.append((b, f"must differ from {a}, both are {getattr(p, a)}"))
     for field in ("dead_zone", "pedal_dead_zone"):
         if not 0.0 <= getattr(p, field) < 1.0:
-            problems.append(f"{field} must lie in [0, 1), got {getattr(p, field)}")
+            problems.append((field, f"must lie in [0, 1), got {getattr(p, field)}"))
     return problems
 
 
@@ -168,13 +182,20 @@ def profile_from_dict(data: object, *, source: str = "<dict>") -> DeviceProfile:
         raise ValueError(f"device profile {source}: expected a JSON object, got {type(data).__name__}")
     missing = [f for f in _REQUIRED if f not in data]
     if missing:
-        raise ValueError(f"device profile {source}: missing field(s) {', '.join(missing)}")
-    unknown = sorted(k for k in data if k not in _REQUIRED and k not in _OPTIONAL)
+        detail = "is missing" if len(missing) == 1 else f"is missing (and so are {', '.join(missing[1:])})"
+        raise ProfileError(
+            f"device profile {source}, field {missing[0]}: {detail}", field=missing[0], detail=detail
+        )
+    unknown = sorted(str(k) for k in data if k not in _REQUIRED and k not in _OPTIONAL)
     if unknown:
-        raise ValueError(f"device profile {source}: unknown field(s) {', '.join(map(str, unknown))}")
+        detail = f"is not a profile field (known: {', '.join((*_REQUIRED, *_OPTIONAL))})"
+        raise ProfileError(
+            f"device profile {source}, field {unknown[0]}: {detail}", field=unknown[0], detail=detail
+        )
 
-    def fail(field: str, what: str) -> ValueError:
-        return ValueError(f"device profile {source}, field {field}: {what}, got {data[field]!r}")
+    def fail(field: str, what: str) -> ProfileError:
+        detail = f"{what}, got {data[field]!r}"
+        return ProfileError(f"device profile {source}, field {field}: {detail}", field=field, detail=detail)
 
     name = data["name"]
     if not isinstance(name, str) or not name.strip():
@@ -211,8 +232,12 @@ def profile_from_dict(data: object, *, source: str = "<dict>") -> DeviceProfile:
     values["notes"] = tuple(notes)
     try:
         return DeviceProfile(**values)  # type: ignore[arg-type]
-    except ValueError as error:
-        raise ValueError(f"device profile {source}: {str(error).split(': ', 1)[-1]}") from None
+    except ProfileError as error:
+        raise ProfileError(
+            f"device profile {source}, field {error.field}: {error.detail}",
+            field=error.field,
+            detail=error.detail,
+        ) from None
 
 
 def load_profile(path: Path) -> DeviceProfile:
@@ -241,9 +266,8 @@ def load_profiles(folder: Path = DEVICES_DIR) -> dict[str, DeviceProfile]:
     for path in sorted(folder.glob("*.json")):
         profile = load_profile(path)
         if profile.name in profiles:
-            raise ValueError(
-                f"device profile {path}, field name: {profile.name!r} is already used by {origin[profile.name]}"
-            )
+            detail = f"{profile.name!r} is already the name of {origin[profile.name]}"
+            raise ProfileError(f"device profile {path}, field name: {detail}", field="name", detail=detail)
         profiles[profile.name] = profile
         origin[profile.name] = path
     return profiles

@@ -228,7 +228,7 @@ COLUMNS: dict[str, dict[str, str]] = {
         "seed": "seed of the trial's start state [-]",
         "settings": "every algorithm setting used (JSON of Settings.to_dict()) [-]",
         "code_version": "version of the code that ran the trial (package version and git commit) [-]",
-        "input_source": "where the opponent's inputs came from (browser, wheel, keyboard, script, simulated) [-]",
+        "input_source": "source of the opponent's inputs (browser, wheel, keyboard, script, simulated) [-]",
         "status": "'running', 'finished' or 'aborted' [-]",
         "outcome": "'blocked', 'collision' or 'overtaken'; NULL unless finished [-]",
         "time_s": "race time when the outcome was judged [s]",

@@ -1,0 +1,200 @@
+"""HTTP endpoints: health, participants and plans, trials, live sessions (thin routers)."""
+
+from __future__ import annotations
+
+import re
+from typing import Annotated
+
+from fastapi import APIRouter, HTTPException, Query
+from pydantic import BaseModel, ConfigDict, Field
+
+from app.server.deps import Experimenter, Participant, State
+from app.server.plans import make_plan
+
+router = APIRouter()
+
+ID_PATTERN = r"^[A-Za-z0-9_-]{1,64}$"
+
+
+class _Body(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+class NewParticipant(_Body):
+    """A participant to create: id, plan sizes, notes, and where their input comes from."""
+
+    id: str = Field(pattern=ID_PATTERN)
+    practice: int = Field(2, ge=0, le=20)
+    trials_per_controller: int = Field(20, ge=1, le=200)
+    seed: int | None = Field(None, ge=0, le=2**31 - 1)
+    notes: str = Field("", max_length=2000)
+    input_source: str = Field("browser", pattern=r"^(browser|pygame(:[A-Za-z0-9_.-]{1,64})?)$")
+
+
+class ParticipantUpdate(_Body):
+    """Fields the experimenter may change."""
+
+    notes: str | None = Field(None, max_length=2000)
+    status: str | None = Field(None, pattern="^(invited|active|done|withdrawn)$")
+
+
+class CreatedParticipant(BaseModel):
+    """The new participant, their token (shown once) and join link."""
+
+    id: str
+    token: str
+    join_url: str
+    plan: dict
+
+
+@router.get("/health")
+def health(state: State) -> dict:
+    """'ok' once the server is ready; the Viser port it really got (None without Viser)."""
+    return {"status": "ok", "viser_port": state.viser_port, "clock": state.config.clock}
+
+
+@router.post("/api/participants", status_code=201)
+def create_participant(body: NewParticipant, state: State, _: Experimenter) -> CreatedParticipant:
+    """Create a participant with a counterbalanced plan; returns the join link with their token."""
+    if body.id == "sim":
+        raise HTTPException(422, "the id 'sim' is reserved for simulated studies")
+    if state.store.get_participant(body.id) is not None:
+        raise HTTPException(409, f"participant {body.id!r} exists")
+    number = sum(1 for p in state.store.list_participants() if p["id"] != "sim")
+    plan = make_plan(
+        number,
+        practice=body.practice,
+        trials_per_controller=body.trials_per_controller,
+        seed=body.seed if body.seed is not None else number,
+    )
+    token = state.store.create_participant(body.id, plan=plan, notes=body.notes)
+    state.store.update_participant(body.id, input_source=body.input_source)
+    return CreatedParticipant(id=body.id, token=token, join_url=f"/join?token={token}", plan=plan)
+
+
+@router.get("/api/participants")
+def list_participants(state: State, _: Experimenter) -> list[dict]:
+    """Every participant with status and plan position (no tokens)."""
+    return [_public(p) for p in state.store.list_participants()]
+
+
+@router.get("/api/participants/{participant_id}")
+def get_participant(participant_id: str, state: State, _: Experimenter) -> dict:
+    """One participant, with their plan and trials."""
+    participant = _participant_or_404(state, participant_id)
+    return {**_public(participant), "trials": state.store.list_trials(participant_id=participant_id)}
+
+
+@router.patch("/api/participants/{participant_id}")
+def update_participant(participant_id: str, body: ParticipantUpdate, state: State, _: Experimenter) -> dict:
+    """Change notes or status."""
+    _participant_or_404(state, participant_id)
+    fields = body.model_dump(exclude_none=True)
+    if fields:
+        state.store.update_participant(participant_id, **fields)
+        state.store.flush()
+    return _public(state.store.get_participant(participant_id))
+
+
+@router.delete("/api/participants/{participant_id}")
+def delete_participant(
+    participant_id: str, state: State, _: Experimenter, confirm: Annotated[str | None, Query(max_length=64)] = None
+) -> dict:
+    """Delete a participant and all their data; ``?confirm=ID`` must repeat the id."""
+    _participant_or_404(state, participant_id)
+    if confirm != participant_id:
+        raise HTTPException(400, "confirm the deletion with ?confirm=<the participant's id>")
+    state.sessions.forget(participant_id)
+    state.store.delete_participant(participant_id)
+    return {"deleted": participant_id}
+
+
+@router.get("/api/trials")
+def list_trials(
+    state: State,
+    _: Experimenter,
+    participant_id: Annotated[str | None, Query(pattern=ID_PATTERN)] = None,
+    status: Annotated[str | None, Query(pattern="^(running|finished|aborted)$")] = None,
+) -> list[dict]:
+    """Stored trials, optionally of one participant or one status."""
+    return state.store.list_trials(participant_id=participant_id, status=status)
+
+
+@router.get("/api/trials/{trial_id}")
+def get_trial(trial_id: int, state: State, _: Experimenter) -> dict:
+    """One trial with its ticks and decisions."""
+    trial = state.store.get_trial(trial_id)
+    if trial is None:
+        raise HTTPException(404, f"no trial {trial_id}")
+    return {**trial, "ticks": state.store.ticks(trial_id), "decisions": state.store.decisions(trial_id)}
+
+
+@router.get("/api/sessions")
+def list_sessions(state: State, _: Experimenter) -> list[dict]:
+    """Every live session: phase, time, gap, belief, P_c, input health and tick lateness."""
+    return [_session_summary(s) for s in state.sessions.sessions.values()]
+
+
+@router.post("/api/sessions/{participant_id}/{action}")
+def control_session(participant_id: str, action: str, state: State, _: Experimenter) -> dict:
+    """Pause, resume or abort a participant's running trial."""
+    session = state.sessions.sessions.get(participant_id)
+    if session is None:
+        raise HTTPException(404, f"no live session of {participant_id!r}")
+    if action == "pause":
+        session.paused = True
+    elif action == "resume":
+        session.paused = False
+    elif action == "abort":
+        session.abort("aborted by the experimenter")
+    else:
+        raise HTTPException(404, f"unknown action {action!r}; use pause, resume or abort")
+    return _session_summary(session)
+
+
+@router.get("/api/me")
+def me(participant: Participant, state: State) -> dict:
+    """The participant's own status: plan position, phase, and the Viser port."""
+    session = state.sessions.sessions.get(participant["id"])
+    return {
+        "id": participant["id"],
+        "status": participant.get("status"),
+        "position": participant.get("position") or 0,
+        "trials": len(participant["plan"]["items"]),
+        "phase": session.phase if session else None,
+        "viser_port": state.viser_port,
+    }
+
+
+def _participant_or_404(state, participant_id: str) -> dict:
+    if not re.match(ID_PATTERN, participant_id):
+        raise HTTPException(422, "participant ids are 1-64 characters of A-Z a-z 0-9 _ -")
+    participant = state.store.get_participant(participant_id)
+    if participant is None:
+        raise HTTPException(404, f"no participant {participant_id!r}")
+    return participant
+
+
+def _public(participant: dict) -> dict:
+    return {k: v for k, v in participant.items() if k != "token_hash"}
+
+
+def _session_summary(session) -> dict:
+    state = session.state()
+    lateness = sorted(session.lateness) or [0.0]
+    return {
+        "participant_id": session.participant_id,
+        "phase": session.phase,
+        "paused": session.paused,
+        "t": state.t,
+        "gap": state.gap,
+        "belief": state.belief,
+        "potential": state.potential,
+        "trial": state.trial,
+        "trials": state.trials,
+        "input_stale": state.input_stale,
+        "lateness_p99_ms": lateness[int(0.99 * (len(lateness) - 1))] * 1e3,
+        "lateness_max_ms": lateness[-1] * 1e3,
+        "ego": state.ego.model_dump(),
+        "opponent": state.opponent.model_dump(),
+    }

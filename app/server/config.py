@@ -1,0 +1,34 @@
+"""Deployment settings of the server (not algorithm settings: those are controllers.config)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pydantic import BaseModel, Field
+
+
+class ServerSettings(BaseModel):
+    """Where the server listens and stores, and how its clock runs."""
+
+    host: str = "127.0.0.1"
+    """Address to bind; 127.0.0.1 unless told otherwise."""
+    port: int = Field(8000, ge=0, le=65535)
+    """HTTP port (0: any free port)."""
+    viser_port: int = Field(8080, ge=0, le=65535)
+    """Port asked of Viser; it may move to the next free one."""
+    db: Path = Path("data/racelab.db")
+    """SQLite file, created on first start."""
+    clock: str = Field("real", pattern="^(real|simulated)$")
+    """'real' (5 Hz in wall time) or 'simulated' (as fast as it can, for tests)."""
+    tick_pause_ms: float = Field(2.0, ge=0, le=1000)
+    """With the simulated clock: real time between two ticks [ms]."""
+    countdown_s: float = Field(3.0, ge=0, le=60)
+    """Countdown before each trial [s]."""
+    result_s: float = Field(2.0, ge=0, le=60)
+    """How long the outcome is shown before the next trial [s]."""
+    viser: bool = True
+    """Start the Viser view."""
+    devices: Path = Path("data/devices")
+    """Folder of device profiles for the server-host wheel."""
+    settings_overrides: list[str] = []
+    """Algorithm setting overrides, as for ``racelab sim --set``."""

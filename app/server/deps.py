@@ -1,0 +1,51 @@
+"""Request dependencies: the app's state and the two kinds of token."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import Depends, Header, HTTPException, Query, Request
+
+
+def get_state(request: Request) -> Any:
+    """The server's shared state (store, sessions, settings)."""
+    return request.app.state.racelab
+
+
+State = Annotated[Any, Depends(get_state)]
+
+
+def _bearer(authorization: str | None) -> str | None:
+    if authorization and authorization.lower().startswith("bearer "):
+        return authorization[7:].strip()
+    return None
+
+
+def require_experimenter(
+    state: State, authorization: Annotated[str | None, Header()] = None
+) -> None:
+    """403 unless the request carries the experimenter token (Authorization: Bearer ...)."""
+    token = _bearer(authorization)
+    if token is None:
+        raise HTTPException(401, "experimenter token required (Authorization: Bearer TOKEN)")
+    if not state.store.check_experimenter_token(token):
+        raise HTTPException(403, "not the experimenter token")
+
+
+def require_participant(
+    state: State,
+    authorization: Annotated[str | None, Header()] = None,
+    token: Annotated[str | None, Query(max_length=200)] = None,
+) -> dict:
+    """The participant whose token the request carries (header or ?token=); 403 otherwise."""
+    presented = _bearer(authorization) or token
+    if not presented:
+        raise HTTPException(401, "participant token required")
+    participant = state.store.participant_for_token(presented)
+    if participant is None:
+        raise HTTPException(403, "unknown participant token")
+    return participant
+
+
+Experimenter = Annotated[None, Depends(require_experimenter)]
+Participant = Annotated[dict, Depends(require_participant)]

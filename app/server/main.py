@@ -1,0 +1,116 @@
+"""The FastAPI app factory: store, sessions and routers wired from one ``ServerSettings``."""
+
+from __future__ import annotations
+
+import logging
+import subprocess
+from contextlib import asynccontextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from fastapi import FastAPI
+from fastapi.staticfiles import StaticFiles
+
+from app.server import api, pages, ws
+from app.server.clock import RealClock, SimulatedClock
+from app.server.config import ServerSettings
+from app.server.sessions import SessionManager, SessionOptions
+from app.storage.store import Store
+from controllers.config import Settings
+
+log = logging.getLogger(__name__)
+STATIC = Path(__file__).resolve().parents[2] / "static"
+
+
+@dataclass
+class AppState:
+    """What every request handler may reach."""
+
+    config: ServerSettings
+    store: Store
+    sessions: SessionManager
+    viser_port: int | None = None
+    viz: Any = None
+    new_experimenter_token: str | None = None
+
+
+def code_version() -> str:
+    """Package version and git commit of the running code."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        base = version("racelab")
+    except PackageNotFoundError:
+        base = "0+unknown"
+    try:
+        commit = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, timeout=2,
+            cwd=Path(__file__).parent,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        commit = ""
+    return f"{base}+{commit}" if commit else base
+
+
+def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI:
+    """The server: opens the store at start-up (creating the experimenter token the first time)."""
+    settings = Settings().with_overrides(list(config.settings_overrides))
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):
+        own_store = store or Store(Path(config.db))
+        token = own_store.ensure_experimenter_token()
+        if config.clock == "simulated":
+            pause = config.tick_pause_ms / 1000.0
+
+            def clock_factory():
+                return SimulatedClock(pause)
+        else:
+            clock_factory = RealClock
+        sessions = SessionManager(
+            store=own_store,
+            settings=settings,
+            clock_factory=clock_factory,
+            options=SessionOptions(countdown_s=config.countdown_s, result_s=config.result_s),
+            code_version=code_version(),
+            wheel_factory=_wheel_factory(config),
+        )
+        state = AppState(config, own_store, sessions, new_experimenter_token=token)
+        app.state.racelab = state
+        if config.viser:
+            from app.viz.live import LiveView
+
+            state.viz = LiveView(host=config.host, port=config.viser_port, settings=settings)
+            state.viser_port = state.viz.port
+            sessions.listeners.append(state.viz.update)
+        if token:
+            log.info("experimenter token (shown once, stored hashed): %s", token)
+        yield
+        await sessions.close()
+        if state.viz is not None:
+            state.viz.stop()
+        if store is None:
+            own_store.close()
+
+    app = FastAPI(title="RaceLab", version="0.1.0", lifespan=lifespan)
+    app.include_router(api.router)
+    app.include_router(ws.router)
+    app.include_router(pages.router)
+    app.mount("/static", StaticFiles(directory=STATIC), name="static")
+    return app
+
+
+def _wheel_factory(config: ServerSettings):
+    def make(source: str):
+        from app.inputs.profiles import load_profiles
+        from app.inputs.wheel import PygameWheel, WheelReader
+
+        profiles = load_profiles(Path(config.devices))
+        name = source.split(":", 1)[1] if ":" in source else None
+        wheel = PygameWheel(profiles[name] if name else profiles)
+        reader = WheelReader(wheel)
+        reader.start()
+        return reader
+
+    return make

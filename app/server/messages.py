@@ -1,0 +1,146 @@
+"""Every message that crosses the participant's WebSocket: the one source of their shapes.
+
+Client -> server: ``InputMessage`` (up to 60 Hz), ``StartMessage`` (leave 'ready'),
+``PingMessage``. Server -> client: ``StateMessage`` every tick and on every phase change,
+``ErrorMessage`` for a message the server rejected (the race goes on).
+``static/js/protocol.js`` uses the same keys; a test compares them.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
+
+MAX_MESSAGE_BYTES = 1024
+"""Largest client message accepted [bytes]."""
+MAX_MESSAGES_PER_S = 120
+"""Client messages per second above which the excess is rejected as flooding [1/s]."""
+
+PHASES = ("ready", "countdown", "running", "finished", "done")
+"""A trial goes ready -> countdown -> running -> finished -> (next) ready ... -> done."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+class InputMessage(_Strict):
+    """The participant's wheel and pedals: steering [-1, 1] (+ left), throttle and brake [0, 1]."""
+
+    type: Literal["input"]
+    seq: int = Field(ge=0, le=2**53)
+    t_client: float = Field(ge=0, description="client timestamp [ms] (performance.now())")
+    steering: float = Field(ge=-1.0, le=1.0)
+    throttle: float = Field(ge=0.0, le=1.0)
+    brake: float = Field(ge=0.0, le=1.0)
+
+
+class StartMessage(_Strict):
+    """The participant is ready: start the countdown of the next trial."""
+
+    type: Literal["start"]
+
+
+class PingMessage(_Strict):
+    """Keep-alive; answered by a state message."""
+
+    type: Literal["ping"]
+
+
+ClientMessage = Annotated[InputMessage | StartMessage | PingMessage, Field(discriminator="type")]
+_CLIENT = TypeAdapter(ClientMessage)
+
+
+class MessageError(ValueError):
+    """A client message the server rejects; the text is sent back as an error message."""
+
+
+def parse_client_message(text: str | bytes) -> InputMessage | StartMessage | PingMessage:
+    """The message in ``text``, or MessageError naming what is wrong with it."""
+    if len(text) > MAX_MESSAGE_BYTES:
+        raise MessageError(f"message of {len(text)} bytes exceeds {MAX_MESSAGE_BYTES}")
+    try:
+        data = json.loads(text, parse_constant=_reject_constant)
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise MessageError(f"malformed JSON: {error}") from None
+    except ValueError as error:
+        raise MessageError(str(error)) from None
+    if not isinstance(data, dict) or "type" not in data:
+        raise MessageError("a message must be a JSON object with a 'type'")
+    if data["type"] not in ("input", "start", "ping"):
+        raise MessageError(f"unknown message type {str(data['type'])[:40]!r}")
+    try:
+        return _CLIENT.validate_python(data)
+    except ValidationError as error:
+        first = error.errors()[0]
+        where = ".".join(str(p) for p in first["loc"][1:]) or "message"
+        raise MessageError(f"invalid {data['type']} message: {where}: {first['msg']}") from None
+
+
+def _reject_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not a number the server accepts")
+
+
+class RobotView(_Strict):
+    """A robot as drawn: x, y [m], theta [rad], v [m/s]."""
+
+    x: float
+    y: float
+    theta: float
+    v: float
+
+
+class StateMessage(_Strict):
+    """The race as the participant's page shows it.
+
+    t: race time [s]; time_left: seconds until the 60 s limit [s]; gap: ego x - opponent x [m];
+    best / fail_safe / mixed: the ego's current reference points [[x, y], ...] [m];
+    belief: P(level 0, 1, 2); potential: P_c; countdown: seconds left of the countdown [s];
+    trial: 1-based number of this trial in the plan, of ``trials``; practice: a practice trial.
+    """
+
+    type: Literal["state"] = "state"
+    phase: str
+    t: float
+    time_left: float
+    gap: float
+    ego: RobotView
+    opponent: RobotView
+    best: list[list[float]]
+    fail_safe: list[list[float]]
+    mixed: list[list[float]]
+    belief: list[float]
+    potential: float
+    outcome: str | None
+    countdown: float
+    trial: int
+    trials: int
+    practice: bool
+    controller_hidden: bool = True
+    input_stale: bool = False
+    last_seq: int = -1
+
+
+class ErrorMessage(_Strict):
+    """A rejected client message; the race goes on."""
+
+    type: Literal["error"] = "error"
+    message: str
+
+
+def finite_or_zero(value: float) -> float:
+    """The value, or 0.0 where it is not finite (never send NaN to a browser)."""
+    return value if math.isfinite(value) else 0.0
+
+
+CLIENT_KEYS = {
+    "input": sorted(InputMessage.model_fields),
+    "start": sorted(StartMessage.model_fields),
+    "ping": sorted(PingMessage.model_fields),
+}
+"""Keys of every client message, for the JavaScript side's test."""
+STATE_KEYS = sorted(StateMessage.model_fields)
+"""Keys of the state message, for the JavaScript side's test."""

@@ -1,0 +1,387 @@
+"""Live participant sessions: each runs its own race on a fixed dt schedule in the event loop.
+
+A session follows its participant's plan: ready -> countdown -> running -> finished -> next
+ready, until done. ``Trial.step`` runs in a worker thread so one session's decisions and MPC
+never hold up another's ticks; the loop only sleeps to deadlines, applies the latest input and
+sends the state. A participant's last connection closing during a countdown or a race aborts
+that trial (stored as 'aborted'); the plan stays at that item, so a reconnect repeats it.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from app.race.players import Workshop
+from app.race.trial import StepRecord, Trial
+from app.server.messages import InputMessage, RobotView, StateMessage, finite_or_zero
+from controllers.config import Settings
+from controllers.human import RELEASED, HumanInput
+from controllers.opponents import HumanOpponent
+
+log = logging.getLogger(__name__)
+
+INPUT_TIMEOUT_S = 0.5
+"""Input older than this counts as pedals released and wheel centred [s]."""
+
+
+@dataclass
+class InputState:
+    """The latest input of a session and when it arrived (on the session's clock)."""
+
+    inputs: HumanInput = RELEASED
+    seq: int = -1
+    t_client: float = 0.0
+    received: float = -1e9
+    stale_ticks: int = 0
+
+
+@dataclass
+class SessionOptions:
+    """How sessions run: countdown and result pauses [s], the opponent's input source."""
+
+    countdown_s: float = 3.0
+    result_s: float = 2.0
+    input_timeout_s: float = INPUT_TIMEOUT_S
+
+
+@dataclass
+class Session:
+    """One participant's live session."""
+
+    participant_id: str
+    plan: dict
+    position: int
+    settings: Settings
+    clock: Any
+    options: SessionOptions
+    store: Any
+    executor: ThreadPoolExecutor
+    code_version: str
+    input_source: str = "browser"
+    wheel: Any = None
+    phase: str = "ready"
+    sockets: set = field(default_factory=set)
+    input: InputState = field(default_factory=InputState)
+    countdown_left: float = 0.0
+    outcome: str | None = None
+    trial: Trial | None = None
+    trial_id: int | None = None
+    last_decision: Any = None
+    paused: bool = False
+    lateness: list[float] = field(default_factory=list)
+    on_change: Callable[[Session], None] | None = None
+
+    def __post_init__(self) -> None:
+        self.workshop = Workshop(self.settings)
+        self.human = HumanOpponent(self.settings)
+        self._task: asyncio.Task | None = None
+        self._abort = asyncio.Event()
+        if self.position >= len(self.plan["items"]):
+            self.phase = "done"
+
+    # --- inputs -------------------------------------------------------------------------
+    def set_input(self, message: InputMessage) -> None:
+        """Keep the latest input; each tick uses whatever came last."""
+        if message.seq <= self.input.seq and self.input.seq >= 0 and message.seq != 0:
+            return  # out of order: an older message must not overwrite a newer one
+        self.input = InputState(
+            HumanInput(message.steering, message.throttle, message.brake),
+            message.seq,
+            message.t_client,
+            self.clock.now(),
+            self.input.stale_ticks,
+        )
+
+    def _current_input(self) -> tuple[HumanInput, bool, float]:
+        if self.wheel is not None:
+            inputs, last_event = self.wheel.latest()
+            return inputs, False, 0.0
+        age = self.clock.now() - self.input.received
+        if age > self.options.input_timeout_s:
+            return RELEASED, True, age
+        return self.input.inputs, False, age
+
+    # --- plan ---------------------------------------------------------------------------
+    @property
+    def item(self) -> dict | None:
+        """The plan item this session is at, or None when the plan is done."""
+        items = self.plan["items"]
+        return items[self.position] if self.position < len(items) else None
+
+    def request_start(self) -> bool:
+        """Start the next trial's countdown, if the session is ready; True if it started."""
+        if self.phase != "ready" or self.item is None:
+            return False
+        self._abort.clear()
+        self._task = asyncio.get_running_loop().create_task(self._run_trial())
+        return True
+
+    def abort(self, reason: str) -> None:
+        """Stop the current countdown or race; the trial is stored as aborted."""
+        if self.phase in ("countdown", "running"):
+            self._abort.set()
+            self.abort_reason = reason
+
+    async def wait(self) -> None:
+        """Until the current trial task ends."""
+        if self._task is not None:
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._task
+
+    # --- the loop -----------------------------------------------------------------------
+    async def _run_trial(self) -> None:
+        item = self.item
+        dt = self.settings.trial.dt
+        try:
+            self.phase, self.outcome = "countdown", None
+            deadline = self.clock.now()
+            self.countdown_left = self.options.countdown_s
+            while self.countdown_left > 1e-9:
+                await self._broadcast()
+                deadline += dt
+                await self.clock.sleep_until(deadline)
+                self.countdown_left = max(0.0, self.countdown_left - dt)
+                if self._abort.is_set():
+                    self.phase = "ready"
+                    await self._broadcast()
+                    return
+            await self._race(item, dt)
+        except Exception:  # a bug must not kill the server: store what we have, log it
+            log.exception("session %s: trial failed", self.participant_id)
+            if self.trial_id is not None:
+                self.store.abort_trial(self.trial_id, "server error")
+            self.phase = "ready"
+            await self._broadcast()
+
+    async def _race(self, item: dict, dt: float) -> None:
+        trial = Trial(
+            self.settings, ego=self.workshop.ego(item["controller"]), opponent=self.human, seed=item["seed"]
+        )
+        self.trial, self.last_decision, self.lateness = trial, None, []
+        self.trial_id = self.store.start_trial(
+            participant_id=self.participant_id,
+            plan_index=item["index"],
+            practice=item["practice"],
+            controller=item["controller"],
+            opponent_kind="human",
+            seed=item["seed"],
+            settings=self.settings.to_dict(),
+            code_version=self.code_version,
+            input_source=self.input_source,
+        )
+        self.phase = "running"
+        await self._broadcast()
+        loop = asyncio.get_running_loop()
+        stale_ticks = 0
+        deadline = self.clock.now()
+        while not trial.finished:
+            deadline += dt
+            await self.clock.sleep_until(deadline)
+            while self.paused and not self._abort.is_set():
+                await asyncio.sleep(0.05)
+                deadline = self.clock.now()
+            if self._abort.is_set():
+                self.store.abort_trial(self.trial_id, getattr(self, "abort_reason", "aborted"))
+                self.phase, self.trial = "ready", None
+                await self._broadcast()
+                return
+            late = self.clock.now() - deadline
+            self.lateness.append(late)
+            if late > dt:  # far behind: start a new schedule rather than bursting to catch up
+                deadline = self.clock.now()
+            inputs, stale, age = self._current_input()
+            stale_ticks += stale
+            self.human.set_input(inputs)
+            record = await loop.run_in_executor(self.executor, trial.step)
+            self._store_step(record, inputs, stale, age, late)
+            await self._broadcast()
+        result = trial.result()
+        lateness = np.asarray(self.lateness) if self.lateness else np.zeros(1)
+        self.store.finish_trial(
+            self.trial_id,
+            outcome=result.outcome,
+            time_s=result.time_s,
+            final_gap=result.final_gap,
+            lateness={
+                "p50": float(np.percentile(lateness, 50)),
+                "p99": float(np.percentile(lateness, 99)),
+                "max": float(lateness.max()),
+            },
+            input_health={"stale_ticks": stale_ticks, "ticks": result.steps},
+            mpc=result.mpc,
+        )
+        self.phase, self.outcome = "finished", result.outcome
+        await self._broadcast()
+        await self.clock.sleep_until(self.clock.now() + self.options.result_s)
+        self.position += 1
+        self.store.update_participant(self.participant_id, position=self.position)
+        self.phase = "ready" if self.item is not None else "done"
+        if self.phase == "done":
+            self.store.update_participant(self.participant_id, status="done")
+        await self._broadcast()
+
+    def _store_step(self, record: StepRecord, inputs: HumanInput, stale: bool, age: float, late: float) -> None:
+        ego_mpc, decision = record.ego_action.mpc, record.ego_action.decision
+        e, o = record.ego, record.opponent
+        self.store.add_ticks(
+            self.trial_id,
+            [
+                {
+                    "step": record.step,
+                    "t": record.time_s,
+                    "ego_x": e.x, "ego_y": e.y, "ego_theta": e.theta, "ego_v": e.v, "ego_w": e.w,
+                    "opponent_x": o.x, "opponent_y": o.y, "opponent_theta": o.theta,
+                    "opponent_v": o.v, "opponent_w": o.w,
+                    "steering": inputs.steering, "throttle": inputs.throttle, "brake": inputs.brake,
+                    "input_seq": self.input.seq,
+                    "input_age_s": min(age, 1e6),
+                    "input_stale": stale,
+                    "ego_mpc_status": ego_mpc.status if ego_mpc else None,
+                    "opponent_mpc_status": None,
+                    "ego_solve_us": ego_mpc.solve_s * 1e6 if ego_mpc else None,
+                    "lateness_s": late,
+                }
+            ],
+        )
+        if decision is not None:
+            self.last_decision = decision
+            self.store.add_decisions(
+                self.trial_id,
+                [
+                    {
+                        "step": decision.step,
+                        "t": decision.time_s,
+                        "belief": decision.belief.tolist(),
+                        "potential": decision.potential,
+                        "estimated_level": decision.estimated_level,
+                        "fail_level": decision.fail_level,
+                        "best_level": decision.best_level,
+                        "fail_safe_level": decision.fail_safe_level,
+                        "best": decision.best.points().tolist(),
+                        "fail_safe": decision.fail_safe.points().tolist(),
+                        "mixed": decision.mixed.points().tolist(),
+                        "predicted": decision.game.opponent_predictions().tolist(),
+                    }
+                ],
+            )
+
+    # --- what the page sees -------------------------------------------------------------
+    def state(self) -> StateMessage:
+        """The state message of this moment."""
+        trial, d = self.trial, self.last_decision
+        s = self.settings
+        if trial is not None:
+            ego, opp, t = trial.ego, trial.opponent, trial.time_s
+        else:
+            from app.race.trial import initial_states
+
+            seed = self.item["seed"] if self.item else 0
+            ego, opp = initial_states(s, seed)
+            t = 0.0
+        empty: list[list[float]] = []
+        items = self.plan["items"]
+        item = self.item
+        return StateMessage(
+            phase=self.phase,
+            t=t,
+            time_left=max(0.0, s.trial.duration_s - t),
+            gap=finite_or_zero(ego.x - opp.x),
+            ego=RobotView(x=ego.x, y=ego.y, theta=ego.theta, v=ego.v),
+            opponent=RobotView(x=opp.x, y=opp.y, theta=opp.theta, v=opp.v),
+            best=d.best.points().tolist() if d else empty,
+            fail_safe=d.fail_safe.points().tolist() if d else empty,
+            mixed=d.mixed.points().tolist() if d else empty,
+            belief=d.belief.tolist() if d else [1 / 3] * 3,
+            potential=d.potential if d else 0.0,
+            outcome=self.outcome,
+            countdown=self.countdown_left if self.phase == "countdown" else 0.0,
+            trial=min(self.position + 1, len(items)),
+            trials=len(items),
+            practice=bool(item["practice"]) if item else False,
+            input_stale=self.clock.now() - self.input.received > self.options.input_timeout_s,
+            last_seq=self.input.seq,
+        )
+
+    async def _broadcast(self) -> None:
+        if self.on_change is not None:
+            self.on_change(self)
+        if not self.sockets:
+            return
+        text = self.state().model_dump_json()
+        for socket in list(self.sockets):
+            try:
+                await asyncio.wait_for(socket.send_text(text), timeout=0.5)
+            except Exception:  # a dead or slow socket is dropped; the race goes on
+                self.sockets.discard(socket)
+
+
+class SessionManager:
+    """All live sessions of the server, one per participant."""
+
+    def __init__(
+        self,
+        *,
+        store: Any,
+        settings: Settings,
+        clock_factory: Callable[[], Any],
+        options: SessionOptions,
+        code_version: str,
+        wheel_factory: Callable[[str], Any] | None = None,
+    ):
+        self.store = store
+        self.settings = settings
+        self.clock_factory = clock_factory
+        self.options = options
+        self.code_version = code_version
+        self.wheel_factory = wheel_factory
+        self.sessions: dict[str, Session] = {}
+        self.executor = ThreadPoolExecutor(max_workers=4, thread_name_prefix="race")
+        self.listeners: list[Callable[[Session], None]] = []
+
+    def session(self, participant: dict) -> Session:
+        """The live session of ``participant``, created at its plan position on first use."""
+        pid = participant["id"]
+        if pid not in self.sessions:
+            source = participant.get("input_source") or "browser"
+            wheel = self.wheel_factory(source) if self.wheel_factory and source != "browser" else None
+            self.sessions[pid] = Session(
+                participant_id=pid,
+                plan=participant["plan"],
+                position=int(participant.get("position") or 0),
+                settings=self.settings,
+                clock=self.clock_factory(),
+                options=self.options,
+                store=self.store,
+                executor=self.executor,
+                code_version=self.code_version,
+                input_source=source,
+                wheel=wheel,
+                on_change=self._changed,
+            )
+        return self.sessions[pid]
+
+    def _changed(self, session: Session) -> None:
+        for listener in list(self.listeners):
+            listener(session)
+
+    def forget(self, participant_id: str) -> None:
+        """Drop a session (its participant was deleted)."""
+        session = self.sessions.pop(participant_id, None)
+        if session is not None:
+            session.abort("participant deleted")
+
+    async def close(self) -> None:
+        """Abort every running trial and stop the worker threads."""
+        for session in self.sessions.values():
+            session.abort("server stopped")
+        for session in list(self.sessions.values()):
+            await session.wait()
+        self.executor.shutdown(wait=False)

@@ -1,0 +1,849 @@
+"""The Store: one SQLite file in WAL mode, one writer thread, short-lived reader connections.
+
+Every write goes through a queue to a single writer thread that owns the ``sqlite_utils.Database``.
+Telemetry (ticks, decisions) is buffered there and inserted at least every ``batch_rows`` rows or
+``batch_s`` seconds, so a killed process loses at most about ``batch_s`` of it; a finished trial
+(its remaining telemetry and its row) is written in one transaction. Reads open their own
+connection, so they work from any thread while the writer writes.
+
+Write methods return at once. Those whose result the caller needs (a token, a trial id) wait for
+the writer; the others return a ``concurrent.futures.Future``: ignore it, or call ``.result()``
+to wait and see any error (failures are logged either way). Call ``flush()`` to read your own
+telemetry writes.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import logging
+import queue
+import re
+import sqlite3
+import threading
+import time
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from concurrent.futures import Future
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any, TypeVar
+
+from sqlite_utils import Database
+
+from app.storage.schema import (
+    DECISION_COLUMNS,
+    JSON_COLUMNS,
+    SECRET_COLUMNS,
+    TICK_COLUMNS,
+    migrate,
+)
+from app.storage.tokens import hash_token, hashes_match, new_token
+
+log = logging.getLogger(__name__)
+
+T = TypeVar("T")
+
+SIM_PARTICIPANT = "sim"
+"""Participant id that holds simulated studies; reserved, ``create_participant`` refuses it."""
+
+BATCH_ROWS = 25
+"""Telemetry rows of one trial and table buffered before they are inserted [-]."""
+
+BATCH_S = 1.0
+"""Longest time a telemetry row waits in the buffer before it is inserted [s]."""
+
+EXPERIMENTER = "experimenter"
+"""Name of the experimenter token in the ``credentials`` table."""
+
+PARTICIPANT_FIELDS = frozenset({"status", "notes", "calibration", "consent", "plan_position"})
+"""Participant columns ``update_participant`` may change."""
+
+PLAN_KEYS = frozenset({"seed", "practice_count", "trials_per_controller", "trials", "created_at"})
+"""Keys a plan dict may carry (all optional; an empty dict is an empty plan)."""
+
+PLAN_ENTRY_KEYS = frozenset({"index", "controller", "seed", "practice"})
+"""Keys every entry of a plan's ``trials`` list must carry."""
+
+_ID_CHARS = re.compile(r"[A-Za-z0-9_-]+")
+
+
+def utc_now() -> str:
+    """The current time as ISO-8601 UTC with milliseconds, e.g. 2026-05-09T07:35:25.123+00:00."""
+    return datetime.now(UTC).isoformat(timespec="milliseconds")
+
+
+def validate_participant_id(participant_id: str, *, allow_reserved: bool = False) -> str:
+    """The id if it is 1-64 characters of [A-Za-z0-9_-] (and not 'sim' unless allowed); else ValueError."""
+    if not isinstance(participant_id, str):
+        raise ValueError(f"participant id must be a string, got {type(participant_id).__name__}")
+    if not 1 <= len(participant_id) <= 64:
+        raise ValueError(f"participant id must be 1-64 characters long, got {len(participant_id)}")
+    if not _ID_CHARS.fullmatch(participant_id):
+        bad = sorted({c for c in participant_id if not _ID_CHARS.fullmatch(c)})
+        raise ValueError(
+            f"participant id {participant_id!r} may contain only A-Z, a-z, 0-9, '_' and '-' (found {bad})"
+        )
+    if participant_id == SIM_PARTICIPANT and not allow_reserved:
+        raise ValueError(f"participant id {SIM_PARTICIPANT!r} is reserved for simulated studies")
+    return participant_id
+
+
+def _plain(value: Any, *, keep_bool: bool = False) -> Any:
+    """Python built-ins for storing: numpy scalars and arrays become floats, ints and lists.
+
+    Booleans become 0/1 (SQLite has no bool) unless ``keep_bool`` (inside JSON).
+    """
+    if value is None or isinstance(value, str):
+        return value
+    if isinstance(value, bool):
+        return value if keep_bool else int(value)
+    if isinstance(value, int):
+        return int(value)
+    if isinstance(value, float):
+        return float(value)
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v, keep_bool=keep_bool) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v, keep_bool=keep_bool) for v in value]
+    tolist = getattr(value, "tolist", None)  # numpy scalars and arrays
+    if callable(tolist):
+        return _plain(tolist(), keep_bool=keep_bool)
+    raise TypeError(f"cannot store a value of type {type(value).__name__}")
+
+
+def _encode(table: str, row: Mapping[str, Any]) -> dict[str, Any]:
+    """A row ready for SQLite: JSON columns as JSON text, every other value a plain scalar."""
+    json_columns = JSON_COLUMNS.get(table, frozenset())
+    out: dict[str, Any] = {}
+    for column, value in row.items():
+        plain = _plain(value, keep_bool=column in json_columns)
+        if column in json_columns:
+            out[column] = None if plain is None else json.dumps(plain)
+        elif isinstance(plain, (list, dict)):
+            raise ValueError(f"{table}.{column} holds a single value, got {type(value).__name__}")
+        else:
+            out[column] = plain
+    return out
+
+
+def _decode(table: str, row: sqlite3.Row) -> dict[str, Any]:
+    """A stored row as a dict: JSON columns parsed, secret columns left out."""
+    json_columns = JSON_COLUMNS.get(table, frozenset())
+    secret = SECRET_COLUMNS.get(table, frozenset())
+    out: dict[str, Any] = {}
+    for column, value in zip(row.keys(), tuple(row), strict=True):
+        if column in secret:
+            continue
+        out[column] = json.loads(value) if column in json_columns and value is not None else value
+    return out
+
+
+def _telemetry_rows(
+    table: str, trial_id: int, rows: Iterable[Mapping[str, Any]], columns: tuple[str, ...]
+) -> list[dict[str, Any]]:
+    """Rows with every column of ``table`` (missing ones NULL), checked and encoded."""
+    allowed = frozenset(columns)
+    out = []
+    for row in rows:
+        unknown = set(row) - allowed
+        if unknown:
+            raise ValueError(f"unknown {table} columns {sorted(unknown)}; known: {list(columns)}")
+        if row.get("step") is None:
+            raise ValueError(f"every {table} row needs a 'step'")
+        full = {"trial_id": trial_id}
+        full.update({c: row.get(c) for c in columns})
+        out.append(_encode(table, full))
+    return out
+
+
+def _plan_row(participant_id: str, plan: Mapping[str, Any]) -> dict[str, Any]:
+    """The ``plans`` row for a plan dict (see ``PLAN_KEYS``), checked."""
+    unknown = set(plan) - PLAN_KEYS
+    if unknown:
+        raise ValueError(f"unknown plan keys {sorted(unknown)}; known: {sorted(PLAN_KEYS)}")
+    trials = plan.get("trials", [])
+    if not isinstance(trials, (list, tuple)):
+        raise ValueError(f"plan 'trials' must be a list, got {type(trials).__name__}")
+    for i, entry in enumerate(trials):
+        if not isinstance(entry, Mapping) or not set(entry) >= PLAN_ENTRY_KEYS:
+            raise ValueError(
+                f"plan trial {i} must be a dict with keys {sorted(PLAN_ENTRY_KEYS)}, got {entry!r}"
+            )
+    return _encode(
+        "plans",
+        {
+            "participant_id": participant_id,
+            "seed": plan.get("seed"),
+            "practice_count": plan.get("practice_count", 0),
+            "trials_per_controller": plan.get("trials_per_controller", 0),
+            "trials": list(trials),
+            "created_at": plan.get("created_at") or utc_now(),
+        },
+    )
+
+
+def insert_participant(
+    db: Database, participant_id: str, plan_row: dict, *, notes: str, token_hash: str
+) -> None:
+    """Insert a participant and its plan (inside a writer transaction); ValueError if it exists."""
+    if db.execute("SELECT 1 FROM participants WHERE id = ?", [participant_id]).fetchone():
+        raise ValueError(f"participant {participant_id!r} already exists")
+    now = utc_now()
+    db["participants"].insert(
+        {
+            "id": participant_id,
+            "token_hash": token_hash,
+            "status": "new",
+            "notes": notes,
+            "consent": None,
+            "calibration": None,
+            "plan_position": 0,
+            "created_at": now,
+            "updated_at": now,
+        }
+    )
+    db["plans"].insert(plan_row)
+
+
+def _count(db: Database, table: str, trial_id: int) -> int:
+    return db.execute(f"SELECT count(*) FROM {table} WHERE trial_id = ?", [trial_id]).fetchone()[0]
+
+
+@dataclass
+class _Job:
+    fn: Callable[[Database], Any]
+    future: Future
+    name: str
+
+
+@dataclass
+class _Telemetry:
+    table: str
+    trial_id: int
+    rows: list[dict[str, Any]]
+
+
+@dataclass
+class _Buffer:
+    rows: list[dict[str, Any]] = field(default_factory=list)
+    deadline: float = 0.0
+
+
+_STOP = object()
+
+
+class _Writer:
+    """The thread that owns the Database: runs jobs in order and batches telemetry."""
+
+    def __init__(self, path: Path, *, batch_rows: int, batch_s: float):
+        self.path = path
+        self.batch_rows = batch_rows
+        self.batch_s = batch_s
+        self.queue: queue.SimpleQueue = queue.SimpleQueue()
+        self.buffers: dict[tuple[str, int], _Buffer] = {}
+        self.thread = threading.Thread(
+            target=self._run, name=f"racelab-store-writer[{path.name}]", daemon=True
+        )
+
+    # --- used by jobs, on the writer thread only ---
+    def take(self, table: str, trial_id: int) -> list[dict[str, Any]]:
+        """Remove and return the buffered rows of one trial and table."""
+        buffer = self.buffers.pop((table, trial_id), None)
+        return buffer.rows if buffer is not None else []
+
+    def put_back(self, table: str, trial_id: int, rows: list[dict[str, Any]]) -> None:
+        """Return rows taken by a job that failed, ahead of any buffered since."""
+        if rows:
+            buffer = self.buffers.setdefault((table, trial_id), _Buffer(deadline=time.monotonic()))
+            buffer.rows[:0] = rows
+
+    def drop(self, trial_ids: Iterable[int]) -> None:
+        """Forget the buffered rows of these trials (they were deleted)."""
+        ids = set(trial_ids)
+        for key in [k for k in self.buffers if k[1] in ids]:
+            del self.buffers[key]
+
+    def flush_all(self, db: Database) -> None:
+        """Insert every buffered row."""
+        for key in list(self.buffers):
+            self._flush(db, key)
+
+    def flush_trial(self, db: Database, trial_id: int) -> None:
+        """Insert the buffered rows of one trial."""
+        for key in [k for k in self.buffers if k[1] == trial_id]:
+            self._flush(db, key)
+
+    # --- the thread ---
+    def _flush(self, db: Database, key: tuple[str, int]) -> None:
+        table, trial_id = key
+        rows = self.buffers.pop(key).rows
+        try:
+            with db.atomic():
+                db[table].insert_all(rows)
+        except sqlite3.DatabaseError as error:
+            log.warning(
+                "batch of %d %s of trial %d failed (%s); inserting one by one",
+                len(rows),
+                table,
+                trial_id,
+                error,
+            )
+            lost = 0
+            for row in rows:
+                try:
+                    with db.atomic():
+                        db[table].insert(row)
+                except sqlite3.DatabaseError as row_error:
+                    lost += 1
+                    log.error(
+                        "lost %s row step=%s of trial %d: %s", table, row.get("step"), trial_id, row_error
+                    )
+            if lost:
+                log.error("lost %d of %d %s rows of trial %d", lost, len(rows), table, trial_id)
+
+    def _buffer(self, db: Database, item: _Telemetry) -> None:
+        key = (item.table, item.trial_id)
+        buffer = self.buffers.get(key)
+        if buffer is None:
+            buffer = self.buffers[key] = _Buffer(deadline=time.monotonic() + self.batch_s)
+        buffer.rows.extend(item.rows)
+        if len(buffer.rows) >= self.batch_rows:
+            self._flush(db, key)
+
+    def _flush_due(self, db: Database) -> None:
+        now = time.monotonic()
+        for key in [k for k, b in self.buffers.items() if b.deadline <= now]:
+            self._flush(db, key)
+
+    def _timeout(self) -> float | None:
+        if not self.buffers:
+            return None
+        return max(0.0, min(b.deadline for b in self.buffers.values()) - time.monotonic())
+
+    def _open(self) -> Database:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        db = Database(self.path)
+        db.conn.execute("PRAGMA busy_timeout = 10000")
+        db.conn.execute("PRAGMA foreign_keys = ON")
+        db.enable_wal()
+        return db
+
+    def _run(self) -> None:
+        db: Database | None = None
+        open_error: BaseException | None = None
+        try:
+            db = self._open()
+        except BaseException as error:  # reported to every job's future
+            open_error = error
+        while True:
+            try:
+                item = self.queue.get(timeout=self._timeout())
+            except queue.Empty:
+                item = None
+            if item is _STOP:
+                break
+            if db is None:
+                if isinstance(item, _Job) and item.future.set_running_or_notify_cancel():
+                    item.future.set_exception(open_error or RuntimeError("database not open"))
+                continue
+            if isinstance(item, _Telemetry):
+                self._buffer(db, item)
+            elif isinstance(item, _Job) and item.future.set_running_or_notify_cancel():
+                try:
+                    result = item.fn(db)
+                except BaseException as error:
+                    if db.conn.in_transaction:
+                        db.conn.rollback()
+                    item.future.set_exception(error)
+                else:
+                    item.future.set_result(result)
+            self._flush_due(db)
+        if db is not None:
+            try:
+                self.flush_all(db)
+            finally:
+                db.close()
+
+
+def _log_failure(future: Future) -> None:
+    error = future.exception()
+    if error is not None:
+        log.error(
+            "store write %s failed: %s: %s", getattr(future, "job_name", "?"), type(error).__name__, error
+        )
+
+
+class Store:
+    """RaceLab's database: participants, plans, trials, ticks, decisions, studies (see ``schema.COLUMNS``).
+
+    path: the SQLite file (created with its folder if missing). abort_running: mark trials left
+    'running' by a previous process as 'aborted' (the server does; a study writer sharing the file
+    with a running server must not). batch_rows, batch_s: telemetry batching [-], [s].
+    """
+
+    def __init__(
+        self,
+        path: Path,
+        *,
+        abort_running: bool = True,
+        batch_rows: int = BATCH_ROWS,
+        batch_s: float = BATCH_S,
+    ):
+        self.path = Path(path)
+        self._lock = threading.Lock()
+        self._closed = False
+        self._writer = _Writer(self.path, batch_rows=batch_rows, batch_s=batch_s)
+        self._writer.thread.start()
+        try:
+            # trials found 'running' at open and marked 'aborted' [-]
+            self.aborted_at_start: int = self._call(lambda db: self._init(db, abort_running), "open")
+        except BaseException:
+            self.close()
+            raise
+
+    @staticmethod
+    def _init(db: Database, abort_running: bool) -> int:
+        applied = migrate(db)
+        if applied:
+            log.info("applied migrations %s", ", ".join(applied))
+        if not abort_running:
+            return 0
+        with db.atomic():
+            ids = [r[0] for r in db.execute("SELECT id FROM trials WHERE status = 'running' ORDER BY id")]
+            for trial_id in ids:
+                db.execute(
+                    "UPDATE trials SET status = 'aborted', abort_reason = ?, steps = ?, decision_count = ? "
+                    "WHERE id = ?",
+                    [
+                        "unfinished when the store was opened (the process ended mid-trial)",
+                        _count(db, "ticks", trial_id),
+                        _count(db, "decisions", trial_id),
+                        trial_id,
+                    ],
+                )
+        if ids:
+            log.warning("marked %d unfinished trial(s) as aborted: %s", len(ids), ids)
+        return len(ids)
+
+    # ------------------------------------------------------------------ writer plumbing
+    def _submit(self, fn: Callable[[Database], T], name: str) -> Future[T]:
+        """Queue ``fn(db)`` for the writer thread; its Future holds the result."""
+        future: Future[T] = Future()
+        future.job_name = name  # type: ignore[attr-defined]
+        with self._lock:
+            if self._closed:
+                raise RuntimeError(f"store {self.path} is closed")
+            self._writer.queue.put(_Job(fn, future, name))
+        return future
+
+    def _fire(self, fn: Callable[[Database], T], name: str) -> Future[T]:
+        future = self._submit(fn, name)
+        future.add_done_callback(_log_failure)
+        return future
+
+    def _call(self, fn: Callable[[Database], T], name: str) -> T:
+        return self._submit(fn, name).result()
+
+    def _put_telemetry(self, table: str, trial_id: int, rows: list[dict[str, Any]]) -> None:
+        with self._lock:
+            if self._closed:
+                raise RuntimeError(f"store {self.path} is closed")
+            self._writer.queue.put(_Telemetry(table, trial_id, rows))
+
+    def flush(self, timeout: float | None = None) -> None:
+        """Block until everything queued so far, buffered telemetry included, is written (timeout [s])."""
+        self._submit(self._writer.flush_all, "flush").result(timeout)
+
+    def close(self) -> None:
+        """Write everything queued, stop the writer thread and close the file. Safe to call twice."""
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+            self._writer.queue.put(_STOP)
+        self._writer.thread.join()
+
+    def __enter__(self) -> Store:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ reads
+    @contextlib.contextmanager
+    def _reader(self) -> Iterator[sqlite3.Connection]:
+        conn = sqlite3.connect(self.path, timeout=10.0)
+        try:
+            conn.row_factory = sqlite3.Row
+            conn.execute("PRAGMA query_only = ON")
+            yield conn
+        finally:
+            conn.close()
+
+    def _rows(self, table: str, sql: str, params: Iterable[Any] = ()) -> list[dict[str, Any]]:
+        with self._reader() as conn:
+            return [_decode(table, row) for row in conn.execute(sql, list(params))]
+
+    def _one(self, table: str, sql: str, params: Iterable[Any] = ()) -> dict[str, Any] | None:
+        rows = self._rows(table, sql, params)
+        return rows[0] if rows else None
+
+    # ------------------------------------------------------------------ tokens
+    def ensure_experimenter_token(self) -> str | None:
+        """On the first start, a new experimenter token (stored only hashed; print it once); later None."""
+        token = new_token()
+
+        def job(db: Database) -> str | None:
+            cursor = db.execute(
+                "INSERT OR IGNORE INTO credentials (name, token_hash, created_at) VALUES (?, ?, ?)",
+                [EXPERIMENTER, hash_token(token), utc_now()],
+            )
+            return token if cursor.rowcount == 1 else None
+
+        created = self._call(job, "ensure_experimenter_token")
+        if created is not None:
+            log.info("created the experimenter token")
+        return created
+
+    def reset_experimenter_token(self) -> str:
+        """Replace the experimenter token with a new one and return it (the old one stops working)."""
+        token = new_token()
+        self._call(
+            lambda db: db.execute(
+                "INSERT OR REPLACE INTO credentials (name, token_hash, created_at) VALUES (?, ?, ?)",
+                [EXPERIMENTER, hash_token(token), utc_now()],
+            ),
+            "reset_experimenter_token",
+        )
+        log.info("reset the experimenter token")
+        return token
+
+    def check_experimenter_token(self, token: str) -> bool:
+        """Whether ``token`` is the experimenter token (constant-time comparison of hashes)."""
+        with self._reader() as conn:
+            row = conn.execute("SELECT token_hash FROM credentials WHERE name = ?", [EXPERIMENTER]).fetchone()
+        return hashes_match(row["token_hash"] if row else None, token)
+
+    # ------------------------------------------------------------------ participants and plans
+    def create_participant(self, participant_id: str, *, plan: Mapping[str, Any], notes: str = "") -> str:
+        """Create a participant with its plan (keys ``PLAN_KEYS``); returns its new session token.
+
+        ValueError for an invalid, reserved or existing id or a malformed plan.
+        """
+        validate_participant_id(participant_id)
+        return self._create_participant(participant_id, plan=plan, notes=notes)
+
+    def _create_participant(self, participant_id: str, *, plan: Mapping[str, Any], notes: str) -> str:
+        plan_row = _plan_row(participant_id, plan)
+        token = new_token()
+
+        def job(db: Database) -> None:
+            with db.atomic():
+                insert_participant(
+                    db, participant_id, plan_row, notes=str(notes), token_hash=hash_token(token)
+                )
+
+        self._call(job, "create_participant")
+        log.info("created participant %s", participant_id)
+        return token
+
+    def ensure_sim_participant(self) -> None:
+        """Create participant 'sim' (empty plan) unless it exists."""
+
+        def job(db: Database) -> None:
+            with db.atomic():
+                if not db.execute("SELECT 1 FROM participants WHERE id = ?", [SIM_PARTICIPANT]).fetchone():
+                    row = _plan_row(SIM_PARTICIPANT, {})
+                    insert_participant(
+                        db,
+                        SIM_PARTICIPANT,
+                        row,
+                        notes="simulated studies",
+                        token_hash=hash_token(new_token()),
+                    )
+
+        self._call(job, "ensure_sim_participant")
+
+    def participant_for_token(self, token: str) -> dict[str, Any] | None:
+        """The participant whose session token this is, or None (found by hash, compared in constant time)."""
+        if not isinstance(token, str):
+            return None
+        presented = hash_token(token)
+        with self._reader() as conn:
+            row = conn.execute("SELECT * FROM participants WHERE token_hash = ?", [presented]).fetchone()
+        if row is None or not hashes_match(row["token_hash"], token):
+            return None
+        return _decode("participants", row)
+
+    def get_participant(self, participant_id: str) -> dict[str, Any] | None:
+        """The participant's row (JSON columns parsed, no token hash), or None."""
+        return self._one("participants", "SELECT * FROM participants WHERE id = ?", [participant_id])
+
+    def list_participants(self) -> list[dict[str, Any]]:
+        """Every participant, oldest first."""
+        return self._rows("participants", "SELECT * FROM participants ORDER BY created_at, id")
+
+    def update_participant(self, participant_id: str, **fields: Any) -> Future[None]:
+        """Change status, notes, calibration (JSON), consent (JSON) or plan_position [-].
+
+        ValueError at once for unknown fields; the Future fails with KeyError for an unknown id.
+        """
+        unknown = set(fields) - PARTICIPANT_FIELDS
+        if unknown:
+            raise ValueError(
+                f"cannot update participant fields {sorted(unknown)}; allowed: {sorted(PARTICIPANT_FIELDS)}"
+            )
+        if "plan_position" in fields and (
+            not isinstance(fields["plan_position"], int) or fields["plan_position"] < 0
+        ):
+            raise ValueError(f"plan_position must be an int >= 0, got {fields['plan_position']!r}")
+        for name in ("status", "notes"):
+            if name in fields and not isinstance(fields[name], str):
+                raise ValueError(f"{name} must be a string, got {type(fields[name]).__name__}")
+        values = _encode("participants", fields)
+        values["updated_at"] = utc_now()
+
+        def job(db: Database) -> None:
+            assignments = ", ".join(f"{column} = ?" for column in values)
+            with db.atomic():
+                cursor = db.execute(
+                    f"UPDATE participants SET {assignments} WHERE id = ?", [*values.values(), participant_id]
+                )
+                if cursor.rowcount != 1:
+                    raise KeyError(f"no participant {participant_id!r}")
+
+        return self._fire(job, "update_participant")
+
+    def delete_participant(self, participant_id: str) -> Future[bool]:
+        """Delete a participant with its plan, trials, ticks and decisions in one transaction.
+
+        Deleting 'sim' also deletes every study. The Future holds whether the participant existed.
+        """
+        validate_participant_id(participant_id, allow_reserved=True)
+
+        def job(db: Database) -> bool:
+            with db.atomic():
+                if not db.execute("SELECT 1 FROM participants WHERE id = ?", [participant_id]).fetchone():
+                    return False
+                trial_ids = [
+                    r[0]
+                    for r in db.execute("SELECT id FROM trials WHERE participant_id = ?", [participant_id])
+                ]
+                owned = "trial_id IN (SELECT id FROM trials WHERE participant_id = ?)"
+                db.execute(f"DELETE FROM ticks WHERE {owned}", [participant_id])
+                db.execute(f"DELETE FROM decisions WHERE {owned}", [participant_id])
+                db.execute("DELETE FROM trials WHERE participant_id = ?", [participant_id])
+                db.execute("DELETE FROM plans WHERE participant_id = ?", [participant_id])
+                db.execute("DELETE FROM participants WHERE id = ?", [participant_id])
+                if participant_id == SIM_PARTICIPANT:
+                    db.execute("DELETE FROM studies")
+            self._writer.drop(trial_ids)
+            log.info("deleted participant %s and %d trial(s)", participant_id, len(trial_ids))
+            return True
+
+        return self._fire(job, "delete_participant")
+
+    def get_plan(self, participant_id: str) -> dict[str, Any] | None:
+        """The plan (seed, practice_count, trials_per_controller, trials, created_at) or None."""
+        return self._one("plans", "SELECT * FROM plans WHERE participant_id = ?", [participant_id])
+
+    # ------------------------------------------------------------------ trials
+    def start_trial(
+        self,
+        *,
+        participant_id: str,
+        plan_index: int | None,
+        practice: bool,
+        controller: str,
+        opponent_kind: str,
+        seed: int,
+        settings: Mapping[str, Any],
+        code_version: str,
+        input_source: str,
+    ) -> int:
+        """Store a new trial with status 'running' and return its id (waits for the writer).
+
+        KeyError for an unknown participant.
+        """
+        row = _encode(
+            "trials",
+            {
+                "participant_id": participant_id,
+                "plan_index": plan_index,
+                "practice": bool(practice),
+                "controller": controller,
+                "opponent_kind": opponent_kind,
+                "seed": seed,
+                "settings": settings,
+                "code_version": code_version,
+                "input_source": input_source,
+                "status": "running",
+                "started_at": utc_now(),
+            },
+        )
+
+        def job(db: Database) -> int:
+            with db.atomic():
+                if not db.execute("SELECT 1 FROM participants WHERE id = ?", [participant_id]).fetchone():
+                    raise KeyError(f"no participant {participant_id!r}")
+                return int(db["trials"].insert(row).last_pk)
+
+        trial_id = self._call(job, "start_trial")
+        log.info(
+            "started trial %d (participant %s, %s vs %s)", trial_id, participant_id, controller, opponent_kind
+        )
+        return trial_id
+
+    def add_ticks(self, trial_id: int, rows: Iterable[Mapping[str, Any]]) -> None:
+        """Queue tick rows (columns ``schema.TICK_COLUMNS``; missing ones NULL); written in batches.
+
+        ValueError at once for unknown columns or a row without 'step'.
+        """
+        encoded = _telemetry_rows("ticks", trial_id, rows, TICK_COLUMNS)
+        if encoded:
+            self._put_telemetry("ticks", trial_id, encoded)
+
+    def add_decisions(self, trial_id: int, rows: Iterable[Mapping[str, Any]]) -> None:
+        """Queue decision rows (columns ``schema.DECISION_COLUMNS``); written in batches."""
+        encoded = _telemetry_rows("decisions", trial_id, rows, DECISION_COLUMNS)
+        if encoded:
+            self._put_telemetry("decisions", trial_id, encoded)
+
+    def finish_trial(
+        self,
+        trial_id: int,
+        *,
+        outcome: str,
+        time_s: float,
+        final_gap: float,
+        lateness: Mapping[str, float] | None,
+        input_health: Mapping[str, Any] | None,
+        mpc: Mapping[str, Any] | None,
+        ticks: Iterable[Mapping[str, Any]] = (),
+        decisions: Iterable[Mapping[str, Any]] = (),
+        steps: int | None = None,
+        decision_mean_s: float | None = None,
+        decision_max_s: float | None = None,
+        wall_s: float | None = None,
+    ) -> Future[None]:
+        """Write the trial's remaining telemetry and its result in ONE transaction (status 'finished').
+
+        time_s: race time of the outcome [s]; final_gap [m]; lateness: {p50, p99, max} of the step
+        clock [s]; steps defaults to the number of stored ticks. The Future fails (and nothing is
+        written) if the trial is not running or a row is rejected.
+        """
+        lateness = dict(lateness) if lateness is not None else {}
+        missing = {"p50", "p99", "max"} - set(lateness) if lateness else set()
+        if missing:
+            raise ValueError(f"lateness needs keys p50, p99 and max [s]; missing {sorted(missing)}")
+        tick_rows = _telemetry_rows("ticks", trial_id, ticks, TICK_COLUMNS)
+        decision_rows = _telemetry_rows("decisions", trial_id, decisions, DECISION_COLUMNS)
+        values = _encode(
+            "trials",
+            {
+                "status": "finished",
+                "outcome": outcome,
+                "time_s": time_s,
+                "final_gap": final_gap,
+                "lateness_p50_s": lateness.get("p50"),
+                "lateness_p99_s": lateness.get("p99"),
+                "lateness_max_s": lateness.get("max"),
+                "input_health": input_health,
+                "mpc": mpc,
+                "decision_mean_s": decision_mean_s,
+                "decision_max_s": decision_max_s,
+                "wall_s": wall_s,
+            },
+        )
+
+        def job(db: Database) -> None:
+            buffered_ticks = self._writer.take("ticks", trial_id)
+            buffered_decisions = self._writer.take("decisions", trial_id)
+            try:
+                with db.atomic():
+                    row = db.execute("SELECT status FROM trials WHERE id = ?", [trial_id]).fetchone()
+                    if row is None:
+                        raise KeyError(f"no trial {trial_id}")
+                    if row[0] != "running":
+                        raise ValueError(f"trial {trial_id} is {row[0]}, not running")
+                    if buffered_ticks or tick_rows:
+                        db["ticks"].insert_all(buffered_ticks + tick_rows)
+                    if buffered_decisions or decision_rows:
+                        db["decisions"].insert_all(buffered_decisions + decision_rows)
+                    db["trials"].update(
+                        trial_id,
+                        {
+                            **values,
+                            "steps": steps if steps is not None else _count(db, "ticks", trial_id),
+                            "decision_count": _count(db, "decisions", trial_id),
+                            "finished_at": utc_now(),
+                        },
+                    )
+            except BaseException:
+                self._writer.put_back("ticks", trial_id, buffered_ticks)
+                self._writer.put_back("decisions", trial_id, buffered_decisions)
+                raise
+            log.info("finished trial %d: %s at %.1f s", trial_id, outcome, time_s)
+
+        return self._fire(job, "finish_trial")
+
+    def abort_trial(self, trial_id: int, reason: str) -> Future[bool]:
+        """Write the trial's buffered telemetry and mark it 'aborted' with ``reason``.
+
+        The Future holds False (and logs) if the trial was not running.
+        """
+
+        def job(db: Database) -> bool:
+            self._writer.flush_trial(db, trial_id)
+            with db.atomic():
+                cursor = db.execute(
+                    "UPDATE trials SET status = 'aborted', abort_reason = ?, finished_at = ?, steps = ?, "
+                    "decision_count = ? WHERE id = ? AND status = 'running'",
+                    [
+                        reason,
+                        utc_now(),
+                        _count(db, "ticks", trial_id),
+                        _count(db, "decisions", trial_id),
+                        trial_id,
+                    ],
+                )
+            if cursor.rowcount != 1:
+                log.warning("abort_trial(%d): the trial is not running", trial_id)
+                return False
+            log.info("aborted trial %d: %s", trial_id, reason)
+            return True
+
+        return self._fire(job, "abort_trial")
+
+    def get_trial(self, trial_id: int) -> dict[str, Any] | None:
+        """The trial's row (JSON columns parsed), or None."""
+        return self._one("trials", "SELECT * FROM trials WHERE id = ?", [trial_id])
+
+    def list_trials(
+        self, participant_id: str | None = None, status: str | None = None, *, study_id: int | None = None
+    ) -> list[dict[str, Any]]:
+        """Trials in id order, optionally only one participant's, one status or one study's."""
+        where, params = [], []
+        for column, value in (("participant_id", participant_id), ("status", status), ("study_id", study_id)):
+            if value is not None:
+                where.append(f"{column} = ?")
+                params.append(value)
+        clause = f" WHERE {' AND '.join(where)}" if where else ""
+        return self._rows("trials", f"SELECT * FROM trials{clause} ORDER BY id", params)
+
+    def ticks(self, trial_id: int) -> list[dict[str, Any]]:
+        """The trial's stored tick rows in step order."""
+        return self._rows("ticks", "SELECT * FROM ticks WHERE trial_id = ? ORDER BY step", [trial_id])
+
+    def decisions(self, trial_id: int) -> list[dict[str, Any]]:
+        """The trial's stored decision rows in step order (JSON columns parsed)."""
+        return self._rows("decisions", "SELECT * FROM decisions WHERE trial_id = ? ORDER BY step", [trial_id])
+
+    def list_studies(self) -> list[dict[str, Any]]:
+        """Every simulated study (config parsed), oldest first."""
+        return self._rows("studies", "SELECT * FROM studies ORDER BY id")
+
+    def get_study(self, study_id: int) -> dict[str, Any] | None:
+        """One simulated study, or None."""
+        return self._one("studies", "SELECT * FROM studies WHERE id = ?", [study_id])

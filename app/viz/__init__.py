@@ -1,0 +1,1 @@
+"""Viser views of races: only draws what it is handed."""
