@@ -46,12 +46,20 @@ def random_states(settings: Settings, n: int, seed: int = 0) -> list[tuple[Robot
     pairs = []
     for _ in range(n):
         ego = RobotState(
-            rng.uniform(0, 20), rng.uniform(t.y_min, t.y_max), rng.uniform(-0.6, 0.6),
-            rng.uniform(0, settings.ego.v_max), rng.uniform(-1, 1), rng.uniform(-0.5, 0.5),
+            rng.uniform(0, 20),
+            rng.uniform(t.y_min, t.y_max),
+            rng.uniform(-0.6, 0.6),
+            rng.uniform(0, settings.ego.v_max),
+            rng.uniform(-1, 1),
+            rng.uniform(-0.5, 0.5),
         )
         opponent = RobotState(
-            ego.x - rng.uniform(0.3, 2.0), rng.uniform(t.y_min, t.y_max), rng.uniform(-0.6, 0.6),
-            rng.uniform(0, settings.opponent.v_max), rng.uniform(-1, 1), rng.uniform(-0.5, 0.5),
+            ego.x - rng.uniform(0.3, 2.0),
+            rng.uniform(t.y_min, t.y_max),
+            rng.uniform(-0.6, 0.6),
+            rng.uniform(0, settings.opponent.v_max),
+            rng.uniform(-1, 1),
+            rng.uniform(-0.5, 0.5),
         )
         pairs.append((ego, opponent))
     return pairs
@@ -144,10 +152,18 @@ def run_bench(*, samples: int = 2000, trials: int = 5, quick: bool = False) -> d
     trial_interp = time_trials(interpreted, trials)
     trial_opti = time_trials(baseline, max(1, trials // 2))
     return {
-        "machine": {"python": platform.python_version(), "processor": platform.processor() or platform.machine(),
-                    "casadi": casadi.__version__, "numpy": np.__version__},
+        "machine": {
+            "python": platform.python_version(),
+            "processor": platform.processor() or platform.machine(),
+            "casadi": casadi.__version__,
+            "numpy": np.__version__,
+        },
         **decisions,
-        "mpc_us": {**mpc, "compiled": bool(getattr(compiled_tracker, "compiled", False)), "failures": mpc_failures},
+        "mpc_us": {
+            **mpc,
+            "compiled": bool(getattr(compiled_tracker, "compiled", False)),
+            "failures": mpc_failures,
+        },
         "mpc_interpreted_us": {**mpc_interp, "failures": interp_failures},
         "trial_s": trial_ours,
         "trial_interpreted_s": trial_interp,
@@ -160,7 +176,12 @@ def run_bench(*, samples: int = 2000, trials: int = 5, quick: bool = False) -> d
 
 def format_bench(report: dict) -> str:
     """The report as a table."""
-    d, e, m, mi = report["decision_us"], report["ego_decision_us"], report["mpc_us"], report["mpc_interpreted_us"]
+    d, e, m, mi = (
+        report["decision_us"],
+        report["ego_decision_us"],
+        report["mpc_us"],
+        report["mpc_interpreted_us"],
+    )
     b = report["baseline"]
     lines = [
         f"{'measure':<44} {'median':>10} {'p99':>10}",

@@ -68,7 +68,12 @@ def cmd_sim(args: argparse.Namespace) -> int:
     script = load_script(spec.script) if spec.kind == "scripted" else None
     trace_path = _output_path(args.trace, "trace")
     workshop = Workshop(settings)
-    trial = Trial(settings, ego=workshop.ego(controller), opponent=workshop.opponent(spec, script=script), seed=args.seed)
+    trial = Trial(
+        settings,
+        ego=workshop.ego(controller),
+        opponent=workshop.opponent(spec, script=script),
+        seed=args.seed,
+    )
     lines: list[dict] = []
     if trace_path is not None:
 
@@ -128,7 +133,9 @@ def cmd_study(args: argparse.Namespace) -> int:
         if store is not None:
             store.close()
     print(format_table(result["rows"]))
-    print(f"seeds {plan.seed}..{plan.seed + plan.trials - 1}; {len(result['trials'])} trials in {result['wall_s']:.1f} s")
+    print(
+        f"seeds {plan.seed}..{plan.seed + plan.trials - 1}; {len(result['trials'])} trials in {result['wall_s']:.1f} s"
+    )
     if out is not None:
         out.write_text(json.dumps(result, indent=1))
         print(f"wrote {out}")
@@ -175,12 +182,16 @@ def build_parser() -> argparse.ArgumentParser:
     study.add_argument("--seed", type=int, default=0)
     study.add_argument("--workers", type=int, default=2, help="parallel processes")
     study.add_argument("--out", metavar="FILE.json", help="write config, rows and every trial as JSON")
-    study.add_argument("--db", metavar="PATH", help="also store the trials in this SQLite file (participant 'sim')")
+    study.add_argument(
+        "--db", metavar="PATH", help="also store the trials in this SQLite file (participant 'sim')"
+    )
     study.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_settings_options(study)
     study.set_defaults(func=cmd_study)
 
-    bench = sub.add_parser("bench", help="measure decision, MPC and trial times beside an Opti+ipopt baseline")
+    bench = sub.add_parser(
+        "bench", help="measure decision, MPC and trial times beside an Opti+ipopt baseline"
+    )
     bench.add_argument("--samples", type=int, default=2000, help="random states for decision and MPC timing")
     bench.add_argument("--trials", type=int, default=5, help="60 s trials timed per variant")
     bench.add_argument("--quick", action="store_true", help="fewer samples (for a smoke test)")
@@ -195,10 +206,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _add_server_commands(sub) -> None:
-    try:
-        from app.server.commands import add_commands
-    except ImportError:  # the server package is optional for headless use
-        return
+    from app.server.commands import add_commands
+
     add_commands(sub)
 
 

@@ -334,9 +334,11 @@ def _coerce(value: Any, kind: Any, name: str) -> Any:
         return float(value)
     if kind is str and isinstance(value, str):
         return value
-    if typing.get_origin(kind) is tuple and isinstance(value, (list, tuple)):
-        if all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value):
-            return tuple(float(v) for v in value)
+    numbers = isinstance(value, (list, tuple)) and all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value
+    )
+    if typing.get_origin(kind) is tuple and numbers:
+        return tuple(float(v) for v in value)
     if isinstance(kind, types.UnionType):
         raise SettingsError(f"setting {name} has an unsupported type")
     raise SettingsError(f"setting {name}: {value!r} is not a valid {_type_name(kind)}")

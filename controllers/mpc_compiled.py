@@ -105,7 +105,7 @@ class NativeFunction:
     """A loaded one-input, one-output generated function with preallocated buffers.
 
     Write the input to ``inp``, call ``call()``, read ``out``. Instances sharing a library share
-    nothing else (each has its own buffers and memory slot).
+    no state: each has its own buffers, and the solver checks out its memory per call.
     """
 
     def __init__(self, path: Path, *, n_in: int, n_out: int):

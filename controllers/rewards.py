@@ -33,7 +33,11 @@ def reward_terms(
 
 
 def opponent_reward(
-    opponent_x: np.ndarray, opponent_y: np.ndarray, ego_x: np.ndarray, ego_y: np.ndarray, weights: RewardWeights
+    opponent_x: np.ndarray,
+    opponent_y: np.ndarray,
+    ego_x: np.ndarray,
+    ego_y: np.ndarray,
+    weights: RewardWeights,
 ) -> np.ndarray:
     """The opponent's reward matrix R^o (Co, Ce) = w1 R_pos + w2 R_rel + w3 R_block [m]."""
     position, relative, block = reward_terms(opponent_x, opponent_y, ego_x, ego_y, weights.track_width)

@@ -59,7 +59,9 @@ def _parse_json(text: str, path: Path) -> dict[str, list[float]]:
     try:
         data = json.loads(text)
     except json.JSONDecodeError as error:
-        raise ScriptError(f"script file {path} is not valid JSON: {error.msg} at line {error.lineno}") from None
+        raise ScriptError(
+            f"script file {path} is not valid JSON: {error.msg} at line {error.lineno}"
+        ) from None
     if isinstance(data, list):
         columns: dict[str, list[float]] = {c: [] for c in COLUMNS}
         for i, item in enumerate(data):

@@ -16,6 +16,7 @@ advises pumping events on the thread that initialised video, which does not matt
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import os
@@ -65,9 +66,10 @@ def _init_pygame() -> None:
             try:
                 pygame.display.init()
             except pygame.error as error:
+                driver = os.environ.get("SDL_VIDEODRIVER")
                 raise RuntimeError(
-                    f"pygame cannot start its event pump with SDL_VIDEODRIVER="
-                    f"{os.environ.get('SDL_VIDEODRIVER')!r}: {error}; set SDL_VIDEODRIVER=dummy on a headless host"
+                    f"pygame cannot start its event pump with SDL_VIDEODRIVER={driver!r}: {error}; "
+                    "set SDL_VIDEODRIVER=dummy on a headless host"
                 ) from None
         if not pygame.joystick.get_init():
             pygame.joystick.init()
@@ -87,11 +89,18 @@ def _pump() -> list[pygame.event.Event]:
 
 def _release(joystick: pygame.joystick.JoystickType) -> None:
     """Close ``joystick`` unless an open wheel holds it."""
-    try:
+    with contextlib.suppress(pygame.error):
         if _held.get(joystick.get_instance_id(), 0) == 0:
             joystick.quit()
-    except pygame.error:
-        pass
+
+
+_TOP = 32767 / 32768
+"""pygame's highest axis reading: SDL's Sint16 axes reach -32768 but only +32767 [-]."""
+
+
+def _full_scale(raw: float) -> float:
+    """A pygame axis reading with its top (32767 / 32768) taken as 1.0, so both ends are reachable [-]."""
+    return 1.0 if raw >= _TOP else raw
 
 
 def _describe(index: int, joystick: pygame.joystick.JoystickType) -> dict:
@@ -160,15 +169,22 @@ class PygameWheel:
             if not devices:
                 raise RuntimeError(f"no joystick found: {_NO_DEVICE_HINT}")
             index = self._choose(devices, profile_or_profiles, device_index, name_contains)
-            joystick = pygame.joystick.Joystick(index)
+            try:
+                joystick = pygame.joystick.Joystick(index)
+            except pygame.error as error:
+                raise RuntimeError(f"joystick {index} cannot be opened: {error}") from None
             name = joystick.get_name()
-            profile = self._resolve(name, profile_or_profiles)
-            if joystick.get_numaxes() < profile.axes_needed:
+            numaxes = joystick.get_numaxes()
+            try:
+                profile = self._resolve(name, profile_or_profiles)
+                if numaxes < profile.axes_needed:
+                    raise RuntimeError(
+                        f"joystick {index} {name!r} has {numaxes} axes but profile {profile.name!r} reads "
+                        f"axis {profile.axes_needed - 1}; pick another device or profile"
+                    )
+            except RuntimeError:
                 _release(joystick)
-                raise RuntimeError(
-                    f"joystick {index} {name!r} has {joystick.get_numaxes()} axes but profile "
-                    f"{profile.name!r} reads axis {profile.axes_needed - 1}; pick another device or profile"
-                )
+                raise
             self._profile = profile
             self._name = name
             self._guid = joystick.get_guid()
@@ -188,9 +204,10 @@ class PygameWheel:
         name_contains: str | None,
     ) -> int:
         if device_index is not None:
-            if not 0 <= device_index < len(devices):
+            count = pygame.joystick.get_count()
+            if not 0 <= device_index < count:
                 raise RuntimeError(
-                    f"joystick index {device_index} is out of range: {len(devices)} joystick(s) present "
+                    f"joystick index {device_index} is out of range: {count} joystick(s) present "
                     f"({_summary(devices)})"
                 )
             return device_index
@@ -251,13 +268,11 @@ class PygameWheel:
             _held[self._instance_id] = count
             return
         _held.pop(self._instance_id, None)
-        try:
+        with contextlib.suppress(pygame.error):
             joystick.quit()
-        except pygame.error:
-            pass
 
     def _reconnect(self) -> None:
-        """Reopen the device if one with the same name and guid has been plugged in since it went."""
+        """Reopen the device if one of the same name and guid, held by no other wheel, is plugged in."""
         if self._added_seen == _added:
             return
         self._added_seen = _added
@@ -268,6 +283,7 @@ class PygameWheel:
                 continue
             if (
                 joystick.get_instance_id() not in _removed
+                and _held.get(joystick.get_instance_id(), 0) == 0
                 and joystick.get_name() == self._name
                 and joystick.get_guid() == self._guid
                 and joystick.get_numaxes() >= self._profile.axes_needed
@@ -309,7 +325,10 @@ class PygameWheel:
 
     @property
     def raw_axes(self) -> tuple[float, ...]:
-        """Every axis reading at the last poll, in [-1, 1], before the profile [-] (for calibration)."""
+        """Every axis reading at the last poll, in [-1, 1], before the profile [-] (for calibration).
+
+        pygame reads SDL's Sint16 as value / 32768, so its top is 32767 / 32768; that is taken as 1.0.
+        """
         return self._raw_axes
 
     @property
@@ -342,7 +361,7 @@ class PygameWheel:
                 return RELEASED
             try:
                 j = self._joystick
-                axes = tuple(j.get_axis(i) for i in range(self._numaxes))
+                axes = tuple(_full_scale(j.get_axis(i)) for i in range(self._numaxes))
                 buttons = tuple(j.get_button(i) for i in range(j.get_numbuttons()))
                 hats = tuple(j.get_hat(i) for i in range(j.get_numhats()))
             except pygame.error as error:

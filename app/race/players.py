@@ -75,7 +75,9 @@ class Workshop:
         if role not in self._trackers:
             s = self.settings
             limits = s.ego if role == "ego" else s.opponent
-            self._trackers[role] = self.tracker_factory(limits=limits, track=s.track, config=s.mpc, dt=s.trial.dt)
+            self._trackers[role] = self.tracker_factory(
+                limits=limits, track=s.track, config=s.mpc, dt=s.trial.dt
+            )
         return self._trackers[role]
 
     def ego(self, controller: str) -> EgoController:

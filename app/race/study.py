@@ -53,7 +53,10 @@ class StudyPlan:
     def tasks(self) -> list[tuple[str, str, int]]:
         """(opponent, controller, seed) of every trial, cell by cell."""
         return [
-            (o, c, self.seed + i) for o in self.opponents for c in self.controllers for i in range(self.trials)
+            (o, c, self.seed + i)
+            for o in self.opponents
+            for c in self.controllers
+            for i in range(self.trials)
         ]
 
 
@@ -83,9 +86,7 @@ def run_one(workshop: Workshop, opponent: str, controller: str, seed: int) -> di
     return summary
 
 
-def run_trials(
-    plan: StudyPlan, *, workers: int = 1, chunk: int = 10
-) -> Iterator[dict]:
+def run_trials(plan: StudyPlan, *, workers: int = 1, chunk: int = 10) -> Iterator[dict]:
     """Every trial's summary as it finishes (order not guaranteed with several workers)."""
     tasks = plan.tasks()
     chunks = [tasks[i : i + chunk] for i in range(0, len(tasks), chunk)]
@@ -184,7 +185,13 @@ def run_study(
             on_trial(summary)
         if progress is not None:
             progress.advance()
-    trials.sort(key=lambda t: (plan.opponents.index(t["opponent"]), plan.controllers.index(t["controller"]), t["seed"]))
+    trials.sort(
+        key=lambda t: (
+            plan.opponents.index(t["opponent"]),
+            plan.controllers.index(t["controller"]),
+            t["seed"],
+        )
+    )
     return {
         "config": {
             "opponents": list(plan.opponents),

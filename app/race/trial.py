@@ -151,7 +151,14 @@ class Trial:
         elif self.step_index >= self.max_steps:
             self.outcome = "blocked"
         return StepRecord(
-            k, self.time_s, ego, opponent, ego_action, opponent_action, (ego_wall, opponent_wall), self.outcome
+            k,
+            self.time_s,
+            ego,
+            opponent,
+            ego_action,
+            opponent_action,
+            (ego_wall, opponent_wall),
+            self.outcome,
         )
 
     def run(self, on_step=None) -> TrialResult:

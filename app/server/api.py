@@ -67,8 +67,9 @@ def create_participant(body: NewParticipant, state: State, _: Experimenter) -> C
         trials_per_controller=body.trials_per_controller,
         seed=body.seed if body.seed is not None else number,
     )
-    token = state.store.create_participant(body.id, plan=plan, notes=body.notes)
-    state.store.update_participant(body.id, input_source=body.input_source)
+    token = state.store.create_participant(
+        body.id, plan=plan, notes=body.notes, input_source=body.input_source
+    )
     return CreatedParticipant(id=body.id, token=token, join_url=f"/join?token={token}", plan=plan)
 
 
@@ -98,7 +99,10 @@ def update_participant(participant_id: str, body: ParticipantUpdate, state: Stat
 
 @router.delete("/api/participants/{participant_id}")
 def delete_participant(
-    participant_id: str, state: State, _: Experimenter, confirm: Annotated[str | None, Query(max_length=64)] = None
+    participant_id: str,
+    state: State,
+    _: Experimenter,
+    confirm: Annotated[str | None, Query(max_length=64)] = None,
 ) -> dict:
     """Delete a participant and all their data; ``?confirm=ID`` must repeat the id."""
     _participant_or_404(state, participant_id)
@@ -159,8 +163,8 @@ def me(participant: Participant, state: State) -> dict:
     return {
         "id": participant["id"],
         "status": participant.get("status"),
-        "position": participant.get("position") or 0,
-        "trials": len(participant["plan"]["items"]),
+        "position": participant.get("plan_position") or 0,
+        "trials": len(participant["plan"]["trials"]),
         "phase": session.phase if session else None,
         "viser_port": state.viser_port,
     }

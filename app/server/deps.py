@@ -21,9 +21,7 @@ def _bearer(authorization: str | None) -> str | None:
     return None
 
 
-def require_experimenter(
-    state: State, authorization: Annotated[str | None, Header()] = None
-) -> None:
+def require_experimenter(state: State, authorization: Annotated[str | None, Header()] = None) -> None:
     """403 unless the request carries the experimenter token (Authorization: Bearer ...)."""
     token = _bearer(authorization)
     if token is None:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -84,7 +85,7 @@ class Session:
         self.human = HumanOpponent(self.settings)
         self._task: asyncio.Task | None = None
         self._abort = asyncio.Event()
-        if self.position >= len(self.plan["items"]):
+        if self.position >= len(self.plan["trials"]):
             self.phase = "done"
 
     # --- inputs -------------------------------------------------------------------------
@@ -101,9 +102,12 @@ class Session:
         )
 
     def _current_input(self) -> tuple[HumanInput, bool, float]:
-        if self.wheel is not None:
-            inputs, last_event = self.wheel.latest()
-            return inputs, False, 0.0
+        if self.wheel is not None:  # a wheel held still sends no events: judge it by its polling
+            sample = self.wheel.latest()
+            age = time.monotonic() - sample.polled_s
+            if not sample.connected or age > self.options.input_timeout_s:
+                return RELEASED, True, age
+            return sample.inputs, False, age
         age = self.clock.now() - self.input.received
         if age > self.options.input_timeout_s:
             return RELEASED, True, age
@@ -113,7 +117,7 @@ class Session:
     @property
     def item(self) -> dict | None:
         """The plan item this session is at, or None when the plan is done."""
-        items = self.plan["items"]
+        items = self.plan["trials"]
         return items[self.position] if self.position < len(items) else None
 
     def request_start(self) -> bool:
@@ -222,13 +226,15 @@ class Session:
         await self._broadcast()
         await self.clock.sleep_until(self.clock.now() + self.options.result_s)
         self.position += 1
-        self.store.update_participant(self.participant_id, position=self.position)
+        self.store.update_participant(self.participant_id, plan_position=self.position)
         self.phase = "ready" if self.item is not None else "done"
         if self.phase == "done":
             self.store.update_participant(self.participant_id, status="done")
         await self._broadcast()
 
-    def _store_step(self, record: StepRecord, inputs: HumanInput, stale: bool, age: float, late: float) -> None:
+    def _store_step(
+        self, record: StepRecord, inputs: HumanInput, stale: bool, age: float, late: float
+    ) -> None:
         ego_mpc, decision = record.ego_action.mpc, record.ego_action.decision
         e, o = record.ego, record.opponent
         self.store.add_ticks(
@@ -237,10 +243,19 @@ class Session:
                 {
                     "step": record.step,
                     "t": record.time_s,
-                    "ego_x": e.x, "ego_y": e.y, "ego_theta": e.theta, "ego_v": e.v, "ego_w": e.w,
-                    "opponent_x": o.x, "opponent_y": o.y, "opponent_theta": o.theta,
-                    "opponent_v": o.v, "opponent_w": o.w,
-                    "steering": inputs.steering, "throttle": inputs.throttle, "brake": inputs.brake,
+                    "ego_x": e.x,
+                    "ego_y": e.y,
+                    "ego_theta": e.theta,
+                    "ego_v": e.v,
+                    "ego_w": e.w,
+                    "opponent_x": o.x,
+                    "opponent_y": o.y,
+                    "opponent_theta": o.theta,
+                    "opponent_v": o.v,
+                    "opponent_w": o.w,
+                    "steering": inputs.steering,
+                    "throttle": inputs.throttle,
+                    "brake": inputs.brake,
                     "input_seq": self.input.seq,
                     "input_age_s": min(age, 1e6),
                     "input_stale": stale,
@@ -287,7 +302,7 @@ class Session:
             ego, opp = initial_states(s, seed)
             t = 0.0
         empty: list[list[float]] = []
-        items = self.plan["items"]
+        items = self.plan["trials"]
         item = self.item
         return StateMessage(
             phase=self.phase,
@@ -355,7 +370,7 @@ class SessionManager:
             self.sessions[pid] = Session(
                 participant_id=pid,
                 plan=participant["plan"],
-                position=int(participant.get("position") or 0),
+                position=int(participant.get("plan_position") or 0),
                 settings=self.settings,
                 clock=self.clock_factory(),
                 options=self.options,

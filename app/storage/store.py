@@ -14,6 +14,7 @@ telemetry writes.
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import json
 import logging
@@ -22,6 +23,7 @@ import re
 import sqlite3
 import threading
 import time
+import weakref
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from concurrent.futures import Future
 from dataclasses import dataclass, field
@@ -56,11 +58,11 @@ BATCH_S = 1.0
 EXPERIMENTER = "experimenter"
 """Name of the experimenter token in the ``credentials`` table."""
 
-PARTICIPANT_FIELDS = frozenset({"status", "notes", "calibration", "consent", "plan_position"})
+PARTICIPANT_FIELDS = frozenset({"status", "notes", "input_source", "calibration", "consent", "plan_position"})
 """Participant columns ``update_participant`` may change."""
 
-PLAN_KEYS = frozenset({"seed", "practice_count", "trials_per_controller", "trials", "created_at"})
-"""Keys a plan dict may carry (all optional; an empty dict is an empty plan)."""
+PLAN_KEYS = frozenset({"seed", "practice_count", "trials_per_controller", "first", "trials", "created_at"})
+"""Keys a plan dict may carry (all optional: {} is an empty plan); ``first``: first measured controller."""
 
 PLAN_ENTRY_KEYS = frozenset({"index", "controller", "seed", "practice"})
 """Keys every entry of a plan's ``trials`` list must carry."""
@@ -177,14 +179,15 @@ def _plan_row(participant_id: str, plan: Mapping[str, Any]) -> dict[str, Any]:
             "seed": plan.get("seed"),
             "practice_count": plan.get("practice_count", 0),
             "trials_per_controller": plan.get("trials_per_controller", 0),
+            "first": plan.get("first"),
             "trials": list(trials),
             "created_at": plan.get("created_at") or utc_now(),
         },
     )
 
 
-def insert_participant(
-    db: Database, participant_id: str, plan_row: dict, *, notes: str, token_hash: str
+def _insert_participant(
+    db: Database, participant_id: str, plan_row: dict, *, notes: str, input_source: str, token_hash: str
 ) -> None:
     """Insert a participant and its plan (inside a writer transaction); ValueError if it exists."""
     if db.execute("SELECT 1 FROM participants WHERE id = ?", [participant_id]).fetchone():
@@ -196,6 +199,7 @@ def insert_participant(
             "token_hash": token_hash,
             "status": "new",
             "notes": notes,
+            "input_source": input_source,
             "consent": None,
             "calibration": None,
             "plan_position": 0,
@@ -204,6 +208,13 @@ def insert_participant(
         }
     )
     db["plans"].insert(plan_row)
+
+
+def _public_plan(row: sqlite3.Row) -> dict[str, Any]:
+    """A plans row in the shape it was given: without its participant_id."""
+    plan = _decode("plans", row)
+    del plan["participant_id"]
+    return plan
 
 
 def _count(db: Database, table: str, trial_id: int) -> int:
@@ -366,6 +377,16 @@ class _Writer:
                 db.close()
 
 
+_OPEN_STORES: weakref.WeakSet[Store] = weakref.WeakSet()
+
+
+@atexit.register
+def _close_open_stores() -> None:
+    """At a normal interpreter exit, write what open Stores still have queued."""
+    for store in list(_OPEN_STORES):
+        store.close()
+
+
 def _log_failure(future: Future) -> None:
     error = future.exception()
     if error is not None:
@@ -401,6 +422,7 @@ class Store:
         except BaseException:
             self.close()
             raise
+        _OPEN_STORES.add(self)
 
     @staticmethod
     def _init(db: Database, abort_running: bool) -> int:
@@ -526,22 +548,26 @@ class Store:
         return hashes_match(row["token_hash"] if row else None, token)
 
     # ------------------------------------------------------------------ participants and plans
-    def create_participant(self, participant_id: str, *, plan: Mapping[str, Any], notes: str = "") -> str:
-        """Create a participant with its plan (keys ``PLAN_KEYS``); returns its new session token.
+    def create_participant(
+        self, participant_id: str, *, plan: Mapping[str, Any], notes: str = "", input_source: str = "browser"
+    ) -> str:
+        """Create a participant (status 'new') with its plan (keys ``PLAN_KEYS``); returns its new token.
 
         ValueError for an invalid, reserved or existing id or a malformed plan.
         """
         validate_participant_id(participant_id)
-        return self._create_participant(participant_id, plan=plan, notes=notes)
-
-    def _create_participant(self, participant_id: str, *, plan: Mapping[str, Any], notes: str) -> str:
         plan_row = _plan_row(participant_id, plan)
         token = new_token()
 
         def job(db: Database) -> None:
             with db.atomic():
-                insert_participant(
-                    db, participant_id, plan_row, notes=str(notes), token_hash=hash_token(token)
+                _insert_participant(
+                    db,
+                    participant_id,
+                    plan_row,
+                    notes=str(notes),
+                    input_source=str(input_source),
+                    token_hash=hash_token(token),
                 )
 
         self._call(job, "create_participant")
@@ -555,37 +581,57 @@ class Store:
             with db.atomic():
                 if not db.execute("SELECT 1 FROM participants WHERE id = ?", [SIM_PARTICIPANT]).fetchone():
                     row = _plan_row(SIM_PARTICIPANT, {})
-                    insert_participant(
+                    _insert_participant(
                         db,
                         SIM_PARTICIPANT,
                         row,
                         notes="simulated studies",
+                        input_source="simulated",
                         token_hash=hash_token(new_token()),
                     )
 
         self._call(job, "ensure_sim_participant")
 
+    def _participants(self, where: str = "", params: Iterable[Any] = ()) -> list[dict[str, Any]]:
+        with self._reader() as conn:
+            rows = conn.execute(f"SELECT * FROM participants {where} ORDER BY created_at, id", list(params))
+            people = [_decode("participants", row) for row in rows]
+            if len(people) == 1:
+                plan_rows = conn.execute("SELECT * FROM plans WHERE participant_id = ?", [people[0]["id"]])
+            else:
+                plan_rows = conn.execute("SELECT * FROM plans") if people else []
+            plans = {row["participant_id"]: _public_plan(row) for row in plan_rows}
+        for person in people:
+            person["plan"] = plans.get(person["id"])
+        return people
+
     def participant_for_token(self, token: str) -> dict[str, Any] | None:
-        """The participant whose session token this is, or None (found by hash, compared in constant time)."""
+        """The participant (as ``get_participant``) whose session token this is, or None.
+
+        Looked up by the token's hash and compared in constant time.
+        """
         if not isinstance(token, str):
             return None
         presented = hash_token(token)
         with self._reader() as conn:
-            row = conn.execute("SELECT * FROM participants WHERE token_hash = ?", [presented]).fetchone()
+            row = conn.execute(
+                "SELECT id, token_hash FROM participants WHERE token_hash = ?", [presented]
+            ).fetchone()
         if row is None or not hashes_match(row["token_hash"], token):
             return None
-        return _decode("participants", row)
+        return self.get_participant(row["id"])
 
     def get_participant(self, participant_id: str) -> dict[str, Any] | None:
-        """The participant's row (JSON columns parsed, no token hash), or None."""
-        return self._one("participants", "SELECT * FROM participants WHERE id = ?", [participant_id])
+        """The participant's row (JSON parsed, no token hash) with its ``plan`` (as get_plan), or None."""
+        people = self._participants("WHERE id = ?", [participant_id])
+        return people[0] if people else None
 
     def list_participants(self) -> list[dict[str, Any]]:
-        """Every participant, oldest first."""
-        return self._rows("participants", "SELECT * FROM participants ORDER BY created_at, id")
+        """Every participant (as ``get_participant``), oldest first."""
+        return self._participants()
 
     def update_participant(self, participant_id: str, **fields: Any) -> Future[None]:
-        """Change status, notes, calibration (JSON), consent (JSON) or plan_position [-].
+        """Change status, notes, input_source, calibration (JSON), consent (JSON) or plan_position [-].
 
         ValueError at once for unknown fields; the Future fails with KeyError for an unknown id.
         """
@@ -594,11 +640,10 @@ class Store:
             raise ValueError(
                 f"cannot update participant fields {sorted(unknown)}; allowed: {sorted(PARTICIPANT_FIELDS)}"
             )
-        if "plan_position" in fields and (
-            not isinstance(fields["plan_position"], int) or fields["plan_position"] < 0
-        ):
-            raise ValueError(f"plan_position must be an int >= 0, got {fields['plan_position']!r}")
-        for name in ("status", "notes"):
+        position = fields.get("plan_position", 0)
+        if isinstance(position, bool) or not isinstance(position, int) or position < 0:
+            raise ValueError(f"plan_position must be an int >= 0, got {position!r}")
+        for name in ("status", "notes", "input_source"):
             if name in fields and not isinstance(fields[name], str):
                 raise ValueError(f"{name} must be a string, got {type(fields[name]).__name__}")
         values = _encode("participants", fields)
@@ -645,8 +690,10 @@ class Store:
         return self._fire(job, "delete_participant")
 
     def get_plan(self, participant_id: str) -> dict[str, Any] | None:
-        """The plan (seed, practice_count, trials_per_controller, trials, created_at) or None."""
-        return self._one("plans", "SELECT * FROM plans WHERE participant_id = ?", [participant_id])
+        """The plan: seed, practice_count, trials_per_controller, first, trials, created_at; or None."""
+        with self._reader() as conn:
+            row = conn.execute("SELECT * FROM plans WHERE participant_id = ?", [participant_id]).fetchone()
+        return _public_plan(row) if row is not None else None
 
     # ------------------------------------------------------------------ trials
     def start_trial(

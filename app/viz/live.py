@@ -50,7 +50,9 @@ class LiveView:
             scene = self.server.scene
             size = self.settings.track.robot_size
             ego = scene.add_box(f"/sessions/{pid}/ego", color=EGO_COLOR, dimensions=(size, size, 0.1))
-            opponent = scene.add_box(f"/sessions/{pid}/opponent", color=OPPONENT_COLOR, dimensions=(size, size, 0.1))
+            opponent = scene.add_box(
+                f"/sessions/{pid}/opponent", color=OPPONENT_COLOR, dimensions=(size, size, 0.1)
+            )
             self._robots[pid] = (ego, opponent)
         return self._robots[pid]
 

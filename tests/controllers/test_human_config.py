@@ -49,7 +49,9 @@ def test_script_rejects_nan():
 
 
 def test_overrides_are_typed_and_validated():
-    s = Settings().with_overrides(["opponent.v_max=0.65", "mixing.pc_lim=0.3", "trajectory.lateral_targets=1,2"])
+    s = Settings().with_overrides(
+        ["opponent.v_max=0.65", "mixing.pc_lim=0.3", "trajectory.lateral_targets=1,2"]
+    )
     assert s.opponent.v_max == 0.65 and s.mixing.pc_lim == 0.3 and s.trajectory.lateral_targets == (1.0, 2.0)
     assert s.ego.v_max == 0.60
     for bad, message in [

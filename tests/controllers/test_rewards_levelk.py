@@ -31,10 +31,22 @@ def test_fast_reward_matrix_equals_the_plain_formula():
     model = GameModel(lib, s)
     rng = np.random.default_rng(1)
     for _ in range(20):
-        e = RobotState(rng.uniform(-1, 1), rng.uniform(0.7, 2.3), rng.uniform(-0.5, 0.5), rng.uniform(0, 0.6),
-                       rng.uniform(-1, 1), rng.uniform(-0.5, 0.5))
-        o = RobotState(e.x - rng.uniform(0.3, 2), rng.uniform(0.7, 2.3), rng.uniform(-0.5, 0.5),
-                       rng.uniform(0, 0.61), rng.uniform(-1, 1), rng.uniform(-0.5, 0.5))
+        e = RobotState(
+            rng.uniform(-1, 1),
+            rng.uniform(0.7, 2.3),
+            rng.uniform(-0.5, 0.5),
+            rng.uniform(0, 0.6),
+            rng.uniform(-1, 1),
+            rng.uniform(-0.5, 0.5),
+        )
+        o = RobotState(
+            e.x - rng.uniform(0.3, 2),
+            rng.uniform(0.7, 2.3),
+            rng.uniform(-0.5, 0.5),
+            rng.uniform(0, 0.61),
+            rng.uniform(-1, 1),
+            rng.uniform(-0.5, 0.5),
+        )
         game = play(model, ego=e, opponent=o)
         ex, ey = lib.candidates(e, v_max=0.6)
         ox, oy = lib.candidates(o, v_max=0.61)

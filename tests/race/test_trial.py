@@ -24,7 +24,9 @@ def workshop():
 
 def traced_run(workshop, opponent, controller, seed, script=None):
     trial = Trial(
-        SETTINGS, ego=workshop.ego(controller), opponent=workshop.opponent(parse_opponent(opponent), script=script),
+        SETTINGS,
+        ego=workshop.ego(controller),
+        opponent=workshop.opponent(parse_opponent(opponent), script=script),
         seed=seed,
     )
     lines, before = [], [trial.ego, trial.opponent]
@@ -118,8 +120,9 @@ class _Fixed:
 
 def test_outcomes():
     # the opponent 0.6 m behind on another lane, 0.3 m/s faster: overtakes within 0.6 / 0.3 = 2 s (+1 step)
-    s = SETTINGS.with_overrides(["start.gap_min=0.6", "start.gap_max=0.6", "start.opponent_y_min=2.0",
-                                 "start.opponent_y_max=2.0"])
+    s = SETTINGS.with_overrides(
+        ["start.gap_min=0.6", "start.gap_max=0.6", "start.opponent_y_min=2.0", "start.opponent_y_max=2.0"]
+    )
     trial = Trial(s, ego=_Fixed(0.3), opponent=_Fixed(0.6), seed=0)
     result = trial.run()
     assert result.outcome == "overtaken" and math.isclose(result.time_s, 2.2)

@@ -13,6 +13,7 @@ PLAN = {
     "seed": 11,
     "practice_count": 1,
     "trials_per_controller": 1,
+    "first": "conventional",
     "trials": [
         {"index": 0, "controller": "mixed", "seed": 101, "practice": True},
         {"index": 1, "controller": "conventional", "seed": 102, "practice": False},

@@ -23,7 +23,9 @@ def _applied(path: Path) -> list[tuple[str, str]]:
 def _real_columns(conn: sqlite3.Connection) -> dict[str, set[str]]:
     tables = [
         r[0]
-        for r in conn.execute("SELECT name FROM sqlite_master WHERE type = 'table' AND name NOT LIKE 'sqlite_%'")
+        for r in conn.execute(
+            "SELECT name FROM sqlite_master WHERE type = 'table' AND name NOT LIKE 'sqlite_%'"
+        )
     ]
     return {t: {r[1] for r in conn.execute(f"PRAGMA table_info({t})")} for t in tables}
 
@@ -81,7 +83,9 @@ def test_json_and_secret_columns_exist():
 def test_telemetry_tables_are_keyed_by_trial_and_step(store):
     with sqlite3.connect(store.path) as conn:
         for table in ("ticks", "decisions"):
-            pk = [r[1] for r in sorted(conn.execute(f"PRAGMA table_info({table})"), key=lambda r: r[5]) if r[5]]
+            pk = [
+                r[1] for r in sorted(conn.execute(f"PRAGMA table_info({table})"), key=lambda r: r[5]) if r[5]
+            ]
             assert pk == ["trial_id", "step"]
             indexed = [
                 [c[2] for c in conn.execute(f"PRAGMA index_info({idx[1]})")]

@@ -1,0 +1,138 @@
+"""The server's subcommands of ``racelab``: serve, replay, export, token."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+from pathlib import Path
+
+log = logging.getLogger(__name__)
+
+
+def add_commands(sub) -> None:
+    """Register serve, replay, export and token on the CLI's subparsers."""
+    serve = sub.add_parser("serve", help="run the live race server (FastAPI + uvicorn, Viser)")
+    serve.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
+    serve.add_argument("--port", type=int, default=8000, help="HTTP port (default 8000)")
+    serve.add_argument("--viser-port", type=int, default=8080, help="Viser port asked for (default 8080)")
+    serve.add_argument("--db", default="data/racelab.db", help="SQLite file (default data/racelab.db)")
+    serve.add_argument(
+        "--clock", choices=("real", "simulated"), default="real", help="5 Hz wall clock or simulated"
+    )
+    serve.add_argument(
+        "--tick-pause-ms", type=float, default=2.0, help="simulated clock: real ms between ticks"
+    )
+    serve.add_argument("--countdown", type=float, default=3.0, help="countdown before each trial [s]")
+    serve.add_argument("--no-viser", action="store_true", help="do not start the Viser view")
+    serve.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE", help="override a setting")
+    serve.set_defaults(func=cmd_serve)
+
+    replay = sub.add_parser("replay", help="race a stored human trial's inputs against another controller")
+    replay.add_argument("trial_id", type=int, help="id of the stored trial")
+    replay.add_argument("--controller", default="mixed", help="mixed|conventional")
+    replay.add_argument("--db", default="data/racelab.db", help="SQLite file")
+    replay.add_argument("--json", action="store_true", help="print the summary as JSON")
+    replay.set_defaults(func=cmd_replay)
+
+    token = sub.add_parser("token", help="make a new experimenter token (the old one stops working)")
+    token.add_argument("--db", default="data/racelab.db", help="SQLite file")
+    token.set_defaults(func=cmd_token)
+
+
+def cmd_serve(args: argparse.Namespace) -> int:
+    """Run uvicorn on the app until interrupted."""
+    import uvicorn
+
+    from app.server.config import ServerSettings
+    from app.server.main import create_app
+    from controllers.config import Settings
+
+    Settings().with_overrides(args.set or [])  # fail fast on a bad override
+    config = ServerSettings(
+        host=args.host,
+        port=args.port,
+        viser_port=args.viser_port,
+        db=Path(args.db),
+        clock=args.clock,
+        tick_pause_ms=args.tick_pause_ms,
+        countdown_s=args.countdown,
+        viser=not args.no_viser,
+        settings_overrides=args.set or [],
+    )
+    app = create_app(config)
+    print(f"racelab: serving on http://{config.host}:{config.port} (database {config.db})", flush=True)
+    uvicorn.run(app, host=config.host, port=config.port, log_level="info")
+    return 0
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    """Re-run a stored trial's recorded inputs (same seed and settings) against ``--controller``."""
+    from app.race.players import Workshop, parse_controller, parse_opponent
+    from app.race.trial import Trial
+    from app.storage.store import Store
+    from controllers.config import Settings
+    from controllers.human import InputScript
+
+    controller = parse_controller(args.controller)
+    path = Path(args.db)
+    if not path.is_file():
+        raise ValueError(f"database {path} does not exist")
+    store = Store(path)
+    try:
+        trial_row = store.get_trial(args.trial_id)
+        if trial_row is None:
+            raise ValueError(f"no trial {args.trial_id} in {path}")
+        ticks = [t for t in store.ticks(args.trial_id) if t["steering"] is not None]
+    finally:
+        store.close()
+    if not ticks:
+        raise ValueError(f"trial {args.trial_id} has no recorded human inputs")
+    settings = Settings.from_dict(_json(trial_row["settings"]))
+    dt = settings.trial.dt
+    # The input used at step k was applied from time k * dt: replay it from there.
+    script = InputScript(
+        t=[t["step"] * dt for t in ticks],
+        steering=[t["steering"] for t in ticks],
+        throttle=[t["throttle"] for t in ticks],
+        brake=[t["brake"] for t in ticks],
+    )
+    workshop = Workshop(settings)
+    trial = Trial(
+        settings,
+        ego=workshop.ego(controller),
+        opponent=workshop.opponent(parse_opponent("scripted:replay"), script=script),
+        seed=int(trial_row["seed"]),
+    )
+    result = trial.run()
+    summary = {
+        **result.to_dict(),
+        "replayed_trial": args.trial_id,
+        "controller": controller,
+        "original_controller": trial_row["controller"],
+        "original_outcome": trial_row["outcome"],
+    }
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(
+            f"trial {args.trial_id} ({trial_row['controller']}: {trial_row['outcome']}) replayed against "
+            f"{controller}: {result.outcome} at {result.time_s:.1f} s, final gap {result.final_gap:+.3f} m"
+        )
+    return 0
+
+
+def cmd_token(args: argparse.Namespace) -> int:
+    """Print a new experimenter token."""
+    from app.storage.store import Store
+
+    store = Store(Path(args.db))
+    try:
+        print(store.reset_experimenter_token())
+    finally:
+        store.close()
+    return 0
+
+
+def _json(value):
+    return json.loads(value) if isinstance(value, str) else value

@@ -1,0 +1,163 @@
+"""Whole trials over a real WebSocket against a real uvicorn, read back from the SQLite file."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+import sqlite3
+
+import websockets
+
+from controllers.config import HumanMapping, RobotLimits
+from controllers.human import HumanInput, map_input
+
+
+def script_input(t: float) -> dict:
+    """Full throttle; steer left for the first 2 s, right for the next 2 s, then straight."""
+    steering = 0.6 if t < 2 else (-0.6 if t < 4 else 0.0)
+    return {"steering": steering, "throttle": 1.0, "brake": 0.0}
+
+
+async def drive_one_trial(url: str, *, bad_messages: bool = False) -> tuple[list[dict], list[dict], dict]:
+    """Start a trial, answer every running state with the scripted input; returns states, errors, sent."""
+    states, errors, sent = [], [], {}
+    seq = 0
+    async with websockets.connect(url) as ws:
+        first = json.loads(await ws.recv())
+        assert first["type"] == "state" and first["phase"] == "ready"
+        await ws.send(json.dumps({"type": "start"}))
+        if bad_messages:
+            for bad in [
+                "{not json",
+                json.dumps({"type": "warp", "speed": 9}),
+                '{"type": "input", "seq": 1, "t_client": 0, "steering": NaN, "throttle": 0, "brake": 0}',
+                json.dumps(
+                    {"type": "input", "seq": 1, "t_client": 0, "steering": 3, "throttle": 0, "brake": 0}
+                ),
+                json.dumps({"type": "input", "seq": 1, "t_client": 0, "steering": 0, "throttle": 0}),
+                json.dumps([1, 2, 3]),
+                "x" * 5000,
+            ]:
+                await ws.send(bad)
+        while True:
+            message = json.loads(await asyncio.wait_for(ws.recv(), timeout=30))
+            if message["type"] == "error":
+                errors.append(message)
+                continue
+            states.append(message)
+            if message["phase"] == "running":
+                seq += 1
+                values = script_input(message["t"])
+                sent[seq] = values
+                await ws.send(json.dumps({"type": "input", "seq": seq, "t_client": seq * 16.7, **values}))
+            if message["phase"] in ("ready", "done") and any(s["phase"] == "finished" for s in states):
+                return states, errors, sent
+
+
+def test_a_whole_trial_over_the_socket_is_stored(live_server):
+    with live_server.client() as http:
+        created = http.post(
+            "/api/participants", json={"id": "p01", "practice": 0, "trials_per_controller": 1}
+        )
+        assert created.status_code == 201, created.text
+        token = created.json()["token"]
+        plan = created.json()["plan"]
+    states, errors, sent = asyncio.run(drive_one_trial(f"{live_server.ws}?token={token}"))
+    assert errors == []
+    phases = [s["phase"] for s in states]
+    assert phases[0] == "countdown" and "running" in phases and "finished" in phases
+    finished = next(s for s in states if s["phase"] == "finished")
+    assert finished["outcome"] in ("blocked", "collision", "overtaken")
+    running = [s for s in states if s["phase"] == "running"]
+    assert all(len(s["mixed"]) == 25 for s in running[1:])
+    live_server.state.store.flush()
+
+    db = sqlite3.connect(live_server.config.db)
+    db.row_factory = sqlite3.Row
+    trial = db.execute("select * from trials where participant_id = 'p01'").fetchone()
+    assert trial["status"] == "finished" and trial["outcome"] == finished["outcome"]
+    assert (
+        trial["controller"] == plan["trials"][0]["controller"] and trial["seed"] == plan["trials"][0]["seed"]
+    )
+    ticks = db.execute("select * from ticks where trial_id = ? order by step", (trial["id"],)).fetchall()
+    assert len(ticks) == round(trial["time_s"] / 0.2)
+    # every stored tick used an input the client really sent (matched by its sequence number)
+    used = [t for t in ticks if t["input_seq"] > 0 and not t["input_stale"]]
+    assert len(used) >= len(ticks) - 3
+    for t in used:
+        values = sent[t["input_seq"]]
+        assert (t["steering"], t["throttle"], t["brake"]) == (
+            values["steering"],
+            values["throttle"],
+            values["brake"],
+        )
+    # and the opponent's motion follows the human mapping of those inputs
+    mapping, limits = HumanMapping(), RobotLimits(v_max=0.61)
+    previous_v = 0.5
+    for t in ticks[:20]:
+        v, w = map_input(
+            HumanInput(t["steering"], t["throttle"], t["brake"]),
+            current_speed=previous_v,
+            mapping=mapping,
+            limits=limits,
+            dt=0.2,
+        )
+        assert math.isclose(t["opponent_v"], v, abs_tol=1e-9) and math.isclose(
+            t["opponent_w"], w, abs_tol=1e-9
+        )
+        previous_v = v
+    decisions = db.execute("select count(*) from decisions where trial_id = ?", (trial["id"],)).fetchone()[0]
+    assert decisions == math.ceil(len(ticks) / 5)
+    participant = db.execute("select plan_position, status from participants where id = 'p01'").fetchone()
+    assert participant["plan_position"] == 1
+
+
+def test_bad_messages_get_errors_and_the_race_goes_on(live_server):
+    with live_server.client() as http:
+        token = http.post(
+            "/api/participants", json={"id": "p02", "practice": 0, "trials_per_controller": 1}
+        ).json()["token"]
+    states, errors, _ = asyncio.run(drive_one_trial(f"{live_server.ws}?token={token}", bad_messages=True))
+    assert len(errors) == 7
+    text = " ".join(e["message"] for e in errors)
+    for expected in (
+        "malformed JSON",
+        "unknown message type",
+        "NaN",
+        "steering",
+        "brake",
+        "JSON object",
+        "exceeds",
+    ):
+        assert expected in text, expected
+    assert any(s["phase"] == "finished" for s in states)
+
+
+def test_token_rules(live_server):
+    with live_server.client() as http:
+        token = http.post(
+            "/api/participants", json={"id": "p03", "practice": 0, "trials_per_controller": 1}
+        ).json()["token"]
+        assert http.get("/api/participants").status_code == 200
+        assert http.get("/api/me", headers={"Authorization": f"Bearer {token}"}).json()["id"] == "p03"
+    import httpx
+
+    with httpx.Client(base_url=live_server.http) as anonymous:
+        assert anonymous.get("/api/participants").status_code == 401
+        assert (
+            anonymous.get("/api/participants", headers={"Authorization": f"Bearer {token}"}).status_code
+            == 403
+        )
+        assert anonymous.get("/api/me", headers={"Authorization": "Bearer nope"}).status_code == 403
+        assert anonymous.get("/health").json()["status"] == "ok"
+
+    async def refused():
+        try:
+            async with websockets.connect(f"{live_server.ws}?token=wrong") as ws:
+                await ws.recv()
+        except websockets.InvalidStatus as refused_handshake:
+            return refused_handshake.response.status_code
+        return None
+
+    assert asyncio.run(refused()) == 403
