@@ -80,8 +80,9 @@ def time_decisions(workshop: Workshop, pairs) -> dict[str, dict[str, float]]:
             play(model, ego=o, opponent=e)
             game_s.append(time.perf_counter() - started)
         path[:] = (o.x, o.y)
-        step = 5 * (i % 2 + 1)
-        decision = ego.decide(Observation(step, step * 0.2, e, o, path[: step + 1]))
+        ego.reset(0)
+        ego.decide(Observation(0, 0.0, e, o, path[:1]))  # a first decision, so the timed one updates P
+        decision = ego.decide(Observation(5, 1.0, e, o, path[:6]))
         decision_s.append(decision.decision_s)
     return {"decision_us": _summary(game_s), "ego_decision_us": _summary(decision_s)}
 

@@ -1,0 +1,179 @@
+"""The command line as a user runs it: outputs, one-line errors for bad input, documentation."""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from app.cli import build_parser
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def racelab(*args: str, cwd: Path = ROOT) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "app.cli", *args], capture_output=True, text=True, cwd=cwd, timeout=300
+    )
+
+
+def test_sim_prints_outcome_and_writes_a_documented_trace(tmp_path):
+    trace = tmp_path / "t.jsonl"
+    done = racelab(
+        "sim",
+        "--opponent",
+        "level2",
+        "--controller",
+        "conventional",
+        "--seed",
+        "3",
+        "--trace",
+        str(trace),
+        "--json",
+    )
+    assert done.returncode == 0, done.stderr
+    summary = json.loads(done.stdout)
+    assert (
+        summary["outcome"] in ("blocked", "collision", "overtaken")
+        and summary["controller"] == "conventional"
+    )
+    lines = [json.loads(line) for line in trace.read_text().splitlines()]
+    assert lines[0]["type"] == "trial" and lines[0]["settings"]["opponent"]["v_max"] == 0.61
+    readme = (ROOT / "README.md").read_text()
+    for line in (
+        next(x for x in lines if x["type"] == "decision"),
+        next(x for x in lines if x["type"] == "step"),
+    ):
+        for key in line:
+            assert f"`{key}`" in readme, f"trace field {key} is not documented in the README"
+
+
+def test_study_writes_the_promised_json(tmp_path):
+    out = tmp_path / "r.json"
+    done = racelab(
+        "study",
+        "--opponents",
+        "level0,random",
+        "--controllers",
+        "mixed",
+        "--trials",
+        "3",
+        "--workers",
+        "2",
+        "--out",
+        str(out),
+        "--set",
+        "opponent.v_max=0.65",
+    )
+    assert done.returncode == 0, done.stderr
+    result = json.loads(out.read_text())
+    assert result["config"]["settings"]["opponent"]["v_max"] == 0.65
+    rows = {(r["opponent"], r["controller"]): r for r in result["rows"]}
+    assert set(rows) == {("level0", "mixed"), ("random", "mixed")}
+    for row in rows.values():
+        assert row["trials"] == 3 and row["blocked"] + row["collision"] + row["overtaken"] == 3
+        assert row["blocking_rate"] == (row["blocked"] + row["collision"]) / 3
+        assert row["ci_low"] <= row["blocking_rate"] <= row["ci_high"]
+    assert sorted(t["seed"] for t in result["trials"] if t["opponent"] == "random") == [0, 1, 2]
+    assert "blocking" in done.stdout and "paper" in done.stdout
+
+
+def test_a_study_trial_reruns_identically_with_sim(tmp_path):
+    out = tmp_path / "r.json"
+    done = racelab(
+        "study",
+        "--opponents",
+        "random",
+        "--controllers",
+        "mixed",
+        "--trials",
+        "2",
+        "--seed",
+        "5",
+        "--workers",
+        "1",
+        "--quiet",
+        "--out",
+        str(out),
+    )
+    assert done.returncode == 0, done.stderr
+    second = next(t for t in json.loads(out.read_text())["trials"] if t["seed"] == 6)
+    sim = json.loads(racelab("sim", "--opponent", "random", "--seed", "6", "--json").stdout)
+    assert (sim["outcome"], sim["steps"], sim["final_gap"]) == (
+        second["outcome"],
+        second["steps"],
+        second["final_gap"],
+    )
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["sim", "--opponent", "level7"], "unknown opponent 'level7'"),
+        (["sim", "--controller", "fast"], "unknown controller 'fast'"),
+        (["study", "--trials", "0"], "trials must be > 0"),
+        (["sim", "--trace", "/no/such/folder/t.jsonl"], "folder /no/such/folder does not exist"),
+        (["study", "--trials", "1", "--out", "/no/such/folder/r.json"], "does not exist"),
+        (["sim", "--set", "opponent.speed=1"], "unknown setting 'opponent.speed'"),
+        (["sim", "--set", "opponent.v_max=nan"], "not a valid float"),
+        (["sim", "--opponent", "scripted:/no/file.csv"], "does not exist"),
+        (["sim", "--bogus"], "unrecognized arguments"),
+    ],
+)
+def test_bad_input_is_one_line_without_traceback(args, message):
+    done = racelab(*args)
+    assert done.returncode == 2
+    assert message in done.stderr and "Traceback" not in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1, done.stderr
+
+
+@pytest.mark.parametrize(
+    ("name", "content", "message"),
+    [
+        ("nan.csv", "t,steering,throttle,brake\n0,0,1,0\n0.2,nan,1,0\n", "NaN"),
+        ("short.csv", "t,steering,throttle,brake\n0,0,1\n", "3 fields, expected 4"),
+        ("header.csv", "time,steer\n0,0\n", "lacks column"),
+        ("bad.json", "{not json", "not valid JSON"),
+        ("range.json", json.dumps([{"t": 0, "steering": 4, "throttle": 1, "brake": 0}]), "[-1, 1]"),
+        ("words.csv", "t,steering,throttle,brake\n0,left,1,0\n", "not a number"),
+    ],
+)
+def test_malformed_scripts_are_named(tmp_path, name, content, message):
+    path = tmp_path / name
+    path.write_text(content)
+    done = racelab("sim", "--opponent", f"scripted:{path}")
+    assert done.returncode == 2 and message in done.stderr and "Traceback" not in done.stderr
+
+
+def test_scripted_csv_runs(tmp_path):
+    path = tmp_path / "s.csv"
+    path.write_text("t,steering,throttle,brake\n0,0.3,1,0\n2,0,1,0\n")
+    done = racelab("sim", "--opponent", f"scripted:{path}", "--json")
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout)["opponent"] == f"scripted:{path}"
+
+
+def test_every_command_and_option_is_documented_in_the_readme():
+    readme = (ROOT / "README.md").read_text()
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
+    for name, command in sub.choices.items():
+        assert re.search(rf"racelab {name}\b", readme), f"'racelab {name}' is not in the README"
+        for action in command._actions:
+            for option in action.option_strings:
+                if option.startswith("--") and option != "--help":
+                    assert option in readme, f"racelab {name} {option} is not in the README"
+
+
+def test_bench_quick_reports_every_promised_key():
+    done = racelab("bench", "--quick", "--json")
+    assert done.returncode == 0, done.stderr
+    report = json.loads(done.stdout)
+    for key in ("decision_us", "mpc_us", "trial_s", "baseline", "speedup_trial"):
+        assert key in report
+    assert report["decision_us"]["median"] > 0 and report["baseline"]["mpc_us"]["median"] > 0
+    assert report["mpc_us"]["failures"] == 0
