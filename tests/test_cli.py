@@ -177,3 +177,30 @@ def test_bench_quick_reports_every_promised_key():
         assert key in report
     assert report["decision_us"]["median"] > 0 and report["baseline"]["mpc_us"]["median"] > 0
     assert report["mpc_us"]["failures"] == 0
+
+
+def test_study_db_stores_trials_as_participant_sim(tmp_path):
+    import sqlite3
+
+    db = tmp_path / "s.db"
+    done = racelab(
+        "study",
+        "--opponents",
+        "level1",
+        "--controllers",
+        "mixed",
+        "--trials",
+        "2",
+        "--workers",
+        "1",
+        "--quiet",
+        "--db",
+        str(db),
+    )
+    assert done.returncode == 0, done.stderr
+    rows = (
+        sqlite3.connect(db)
+        .execute("select participant_id, status, seed from trials order by seed")
+        .fetchall()
+    )
+    assert rows == [("sim", "finished", 0), ("sim", "finished", 1)]
