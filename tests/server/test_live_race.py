@@ -161,3 +161,44 @@ def test_token_rules(live_server):
         return None
 
     assert asyncio.run(refused()) == 403
+
+
+def test_replay_of_a_stored_human_trial_reproduces_it(live_server):
+    import subprocess
+    import sys
+
+    with live_server.client() as http:
+        token = http.post(
+            "/api/participants", json={"id": "p04", "practice": 0, "trials_per_controller": 1}
+        ).json()["token"]
+    asyncio.run(drive_one_trial(f"{live_server.ws}?token={token}"))
+    live_server.state.store.flush()
+    db = sqlite3.connect(live_server.config.db)
+    trial_id, controller, outcome, time_s = db.execute(
+        "select id, controller, outcome, time_s from trials where participant_id = 'p04'"
+    ).fetchone()
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "app.cli",
+            "replay",
+            str(trial_id),
+            "--controller",
+            controller,
+            "--db",
+            str(live_server.config.db),
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 0, done.stderr
+    replayed = json.loads(done.stdout)
+    # the same inputs, seed and settings against the same controller give the same race
+    assert (replayed["outcome"], replayed["time_s"]) == (outcome, time_s)
+    final_x = db.execute(
+        "select ego_x - opponent_x from ticks where trial_id = ? order by step desc limit 1", (trial_id,)
+    ).fetchone()[0]
+    assert math.isclose(replayed["final_gap"], final_x, abs_tol=1e-9)
