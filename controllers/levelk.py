@@ -149,12 +149,6 @@ class Game:
         """The level-``level`` opponent's candidate."""
         return self.trajectories("opponent", [self.opponent_choice[level]])[0]
 
-    def candidates(self, robot: str) -> tuple[np.ndarray, np.ndarray]:
-        """All candidates of 'ego' or 'opponent': sampled x and y, each (3, N_t, C)."""
-        c = self.model.library.count
-        samples = self.model.library.sample(self._columns(0 if robot == "ego" else 1, list(range(c))))
-        return samples[:, :, :c], samples[:, :, c:]
-
     def opponent_predictions(self) -> np.ndarray:
         """(3, N_t, 2) positions of the level-0, 1, 2 opponents [m]."""
         n = len(self.opponent_choice)

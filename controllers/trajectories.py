@@ -94,38 +94,10 @@ class CandidateLibrary:
         """(3 N_t, 6): boundary values (p0, v0, a0, pT, vT, aT) -> sampled p, v, a."""
         self.position_map = self.sample_map[: self.points]
         """(N_t, 6): boundary values -> sampled positions."""
-        self.sum_and_position_map = np.vstack((self.position_map.sum(axis=0), self.position_map))
-        """(1 + N_t, 6): boundary values -> (sum of the sampled positions, the positions)."""
 
     def sample(self, boundary: np.ndarray) -> np.ndarray:
         """(6, K) boundary values -> (3, N_t, K) sampled position, velocity, acceleration."""
         return (self.sample_map @ boundary).reshape(3, self.points, boundary.shape[1])
-
-    def boundary_values(
-        self, robots: list[tuple[RobotState, float]], *, with_stationary: bool = False
-    ) -> np.ndarray:
-        """Boundary values (p0, v0, a0, pT, vT, aT) of the distinct profiles of each (state, v_max).
-
-        Per robot, in order: A longitudinal columns (one per acceleration), then Y lateral columns
-        (one per target); with ``with_stationary`` one more of each that holds the robot still.
-        Returns (6, sum of widths).
-        """
-        extra = 1 if with_stationary else 0
-        targets = self.targets.tolist()
-        ny = len(targets)
-        rows: list[list[float]] = [[], [], [], [], [], []]
-        for state, v_max in robots:
-            vx, vy = state.velocity()
-            ax, ay = state.acceleration()
-            distance, v_end = longitudinal_target(vx, self.accelerations.tolist(), self.horizon_s, v_max)
-            na = len(distance)
-            rows[0] += [state.x] * (na + extra) + [state.y] * (ny + extra)
-            rows[1] += [vx] * na + [0.0] * extra + [vy] * ny + [0.0] * extra
-            rows[2] += [ax] * na + [0.0] * extra + [ay] * ny + [0.0] * extra
-            rows[3] += [state.x + d for d in distance] + [state.x] * extra + targets + [state.y] * extra
-            rows[4] += v_end + [0.0] * extra + [0.0] * (ny + extra)
-            rows[5] += [0.0] * (na + ny + 2 * extra)
-        return np.array(rows)
 
     def boundary(
         self, state: RobotState, *, v_max: float, accelerations: np.ndarray, targets: np.ndarray

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import logging
-import subprocess
 from contextlib import asynccontextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,6 +16,7 @@ from app.server.clock import RealClock, SimulatedClock
 from app.server.config import ServerSettings
 from app.server.sessions import SessionManager, SessionOptions
 from app.storage.store import Store
+from app.storage.study_sink import current_code_version
 from controllers.config import Settings
 
 log = logging.getLogger(__name__)
@@ -33,27 +33,6 @@ class AppState:
     viser_port: int | None = None
     viz: Any = None
     new_experimenter_token: str | None = None
-
-
-def code_version() -> str:
-    """Package version and git commit of the running code."""
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        base = version("racelab")
-    except PackageNotFoundError:
-        base = "0+unknown"
-    try:
-        commit = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"],
-            capture_output=True,
-            text=True,
-            timeout=2,
-            cwd=Path(__file__).parent,
-        ).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        commit = ""
-    return f"{base}+{commit}" if commit else base
 
 
 def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI:
@@ -76,7 +55,7 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
             settings=settings,
             clock_factory=clock_factory,
             options=SessionOptions(countdown_s=config.countdown_s, result_s=config.result_s),
-            code_version=code_version(),
+            code_version=current_code_version(),
             wheel_factory=_wheel_factory(config),
         )
         state = AppState(config, own_store, sessions, new_experimenter_token=token)
