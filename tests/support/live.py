@@ -8,7 +8,6 @@ import time
 from pathlib import Path
 
 import httpx
-import pytest
 import uvicorn
 
 from app.server.config import ServerSettings
@@ -59,16 +58,18 @@ class LiveServer:
         return httpx.Client(base_url=self.http, headers={"Authorization": f"Bearer {self.token}"}, timeout=30)
 
 
-@pytest.fixture
-def live_server(tmp_path: Path):
-    config = ServerSettings(
-        port=free_port(),
-        db=tmp_path / "racelab.db",
-        clock="simulated",
-        tick_pause_ms=10.0,  # 100 states per second: below the flood limit of the socket
-        countdown_s=0.4,
-        result_s=0.2,
-        viser=False,
-    )
-    with LiveServer(config) as server:
-        yield server
+def server_config(tmp_path: Path, **overrides) -> ServerSettings:
+    """Server settings for tests: free port, a fresh SQLite file, simulated clock, short pauses."""
+    values = {
+        "port": free_port(),
+        "db": tmp_path / "racelab.db",
+        "clock": "simulated",
+        "tick_pause_ms": 10.0,  # 100 states per second: below the flood limit of the socket
+        "countdown_s": 0.4,
+        "result_s": 0.2,
+        "viser": False,
+    }
+    values.update(overrides)
+    if values["viser"] and "viser_port" not in overrides:
+        values["viser_port"] = free_port()
+    return ServerSettings(**values)

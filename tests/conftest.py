@@ -1,0 +1,43 @@
+"""Fixtures every test folder may use: a live server and a real browser."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from tests.support.browser import launch
+from tests.support.live import LiveServer, server_config
+
+
+@pytest.fixture
+def live_server(tmp_path: Path):
+    """A real uvicorn server on a free port with a simulated clock and its own SQLite file."""
+    with LiveServer(server_config(tmp_path)) as server:
+        yield server
+
+
+@pytest.fixture
+def live_server_factory(tmp_path: Path):
+    """Start a live server with overridden settings: ``live_server_factory(viser=True)``."""
+    servers: list[LiveServer] = []
+
+    def start(**overrides) -> LiveServer:
+        server = LiveServer(server_config(tmp_path, **overrides)).__enter__()
+        servers.append(server)
+        return server
+
+    yield start
+    for server in servers:
+        server.__exit__(None, None, None)
+
+
+@pytest.fixture(scope="session")
+def browser():
+    """Debian's headless chromium through Playwright, shared by the session's tests."""
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as playwright:
+        chromium = launch(playwright)
+        yield chromium
+        chromium.close()

@@ -1,0 +1,1 @@
+"""Shared test support: a real uvicorn server and a real browser."""
