@@ -24,7 +24,7 @@ PHASES = ("ready", "countdown", "running", "finished", "done")
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True)
 
 
 class InputMessage(_Strict):
