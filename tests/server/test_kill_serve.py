@@ -1,0 +1,166 @@
+"""THE SERVER KILL TEST: a real ``racelab serve`` process is killed with SIGKILL in the middle of a race.
+
+Afterwards every finished trial is intact; the next start marks the unfinished trial 'aborted'
+with the telemetry that was flushed, and the participant's plan resumes at that trial.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import httpx
+import pytest
+from websockets.sync.client import connect
+
+from tests.support.live import free_port
+
+ROOT = Path(__file__).resolve().parents[2]
+pytestmark = pytest.mark.skipif(not hasattr(signal, "SIGKILL"), reason="needs SIGKILL")
+
+
+def racelab(*args: str) -> list[str]:
+    return [sys.executable, "-m", "app.cli", *args]
+
+
+def start_server(db: Path, port: int) -> subprocess.Popen:
+    """``racelab serve`` on ``port`` with a simulated clock; returns once /health answers."""
+    env = {**os.environ, "SDL_VIDEODRIVER": "dummy", "SDL_AUDIODRIVER": "dummy"}
+    command = racelab("serve", "--port", str(port), "--db", str(db), "--no-viser", "--clock", "simulated") + [
+        "--tick-pause-ms",
+        "10",
+        "--countdown",
+        "0.2",
+    ]
+    server = subprocess.Popen(
+        command, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+    )
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        if server.poll() is not None:
+            raise RuntimeError(f"racelab serve exited: {server.stderr.read()}")
+        try:
+            if httpx.get(f"http://127.0.0.1:{port}/health", timeout=1).status_code == 200:
+                return server
+        except httpx.TransportError:
+            time.sleep(0.1)
+    server.kill()
+    raise RuntimeError("racelab serve did not answer /health within 60 s")
+
+
+def next_state(ws) -> dict:
+    while True:
+        message = json.loads(ws.recv(timeout=30))
+        if message["type"] == "state":
+            return message
+
+
+def drive(ws, *, until_running_states: int | None = None) -> dict:
+    """Start the next trial and steer it (full throttle, a little left); returns the last state.
+
+    Drives to the end of the trial, or stops after ``until_running_states`` running states.
+    """
+    ws.send(json.dumps({"type": "start"}))
+    seq, running = 0, 0
+    while True:
+        state = next_state(ws)
+        if state["phase"] == "running":
+            running += 1
+            seq += 1
+            ws.send(
+                json.dumps(
+                    {
+                        "type": "input",
+                        "seq": seq,
+                        "t_client": seq,
+                        "steering": 0.2,
+                        "throttle": 1.0,
+                        "brake": 0.0,
+                    }
+                )
+            )
+            if until_running_states is not None and running >= until_running_states:
+                return state
+        if state["phase"] == "finished":
+            return state
+
+
+def rows(db: Path, sql: str, *params) -> list[tuple]:
+    connection = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
+    try:
+        return connection.execute(sql, params).fetchall()
+    finally:
+        connection.close()
+
+
+def test_kill_9_of_racelab_serve_mid_trial(tmp_path):
+    db, port = tmp_path / "racelab.db", free_port()
+    token = subprocess.run(
+        racelab("token", "--db", str(db)), cwd=ROOT, capture_output=True, text=True, check=True
+    ).stdout.strip()
+    server = start_server(db, port)
+    try:
+        created = httpx.post(
+            f"http://127.0.0.1:{port}/api/participants",
+            json={"id": "K01", "practice": 0, "trials_per_controller": 1},
+            headers={"Authorization": f"Bearer {token}"},
+        )
+        assert created.status_code == 201, created.text
+        participant = created.json()["token"]
+        with connect(f"ws://127.0.0.1:{port}/ws?token={participant}") as ws:
+            assert next_state(ws)["phase"] == "ready"
+            finished = drive(ws)
+            assert finished["outcome"] in ("blocked", "collision", "overtaken")
+            while next_state(ws)["phase"] != "ready":
+                pass
+            drive(ws, until_running_states=40)
+            # wait until some of the open trial's telemetry is on disk, then kill
+            deadline = time.monotonic() + 20
+            while time.monotonic() < deadline:
+                open_trials = rows(db, "SELECT id FROM trials WHERE status = 'running'")
+                if (
+                    open_trials
+                    and rows(db, "SELECT COUNT(*) FROM ticks WHERE trial_id = ?", open_trials[0][0])[0][0]
+                ):
+                    break
+                time.sleep(0.05)
+            server.send_signal(signal.SIGKILL)
+            assert server.wait(timeout=10) == -signal.SIGKILL
+    finally:
+        if server.poll() is None:
+            server.kill()
+            server.wait()
+        server.stderr.close()
+
+    (first_id, first_steps), (open_id,) = (
+        rows(db, "SELECT id, steps FROM trials WHERE status = 'finished'")[0],
+        rows(db, "SELECT id FROM trials WHERE status = 'running'")[0],
+    )
+    assert rows(db, "SELECT COUNT(*) FROM ticks WHERE trial_id = ?", first_id)[0][0] == first_steps
+    flushed = rows(db, "SELECT COUNT(*) FROM ticks WHERE trial_id = ?", open_id)[0][0]
+    assert 0 < flushed < 300  # some of the open trial was flushed; it was not finished
+
+    server = start_server(db, port)
+    try:
+        status, reason, steps = rows(
+            db, "SELECT status, abort_reason, steps FROM trials WHERE id = ?", open_id
+        )[0]
+        assert status == "aborted" and "unfinished" in reason
+        assert steps == flushed == rows(db, "SELECT COUNT(*) FROM ticks WHERE trial_id = ?", open_id)[0][0]
+        assert rows(db, "SELECT status, steps FROM trials WHERE id = ?", first_id)[0] == (
+            "finished",
+            first_steps,
+        )
+        with connect(f"ws://127.0.0.1:{port}/ws?token={participant}") as ws:
+            resumed = next_state(ws)
+        assert (resumed["phase"], resumed["trial"], resumed["trials"]) == ("ready", 2, 2)
+    finally:
+        server.terminate()
+        server.wait(timeout=20)
+        server.stderr.close()
