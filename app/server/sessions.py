@@ -321,7 +321,7 @@ class Session:
             trial=min(self.position + 1, len(items)),
             trials=len(items),
             practice=bool(item["practice"]) if item else False,
-            input_stale=self.clock.now() - self.input.received > self.options.input_timeout_s,
+            input_stale=self._current_input()[1],
             last_seq=self.input.seq,
         )
 
@@ -392,6 +392,8 @@ class SessionManager:
         session = self.sessions.pop(participant_id, None)
         if session is not None:
             session.abort("participant deleted")
+            if session.wheel is not None:
+                session.wheel.stop()
 
     async def close(self) -> None:
         """Abort every running trial and stop the worker threads."""
@@ -399,4 +401,6 @@ class SessionManager:
             session.abort("server stopped")
         for session in list(self.sessions.values()):
             await session.wait()
+            if session.wheel is not None:
+                session.wheel.stop()
         self.executor.shutdown(wait=False)
