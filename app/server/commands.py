@@ -1,4 +1,4 @@
-"""The server's subcommands of ``racelab``: serve, replay, export, token."""
+"""The server's subcommands of ``racelab``: serve, replay, bench-server, token."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ log = logging.getLogger(__name__)
 
 
 def add_commands(sub) -> None:
-    """Register serve, replay, export and token on the CLI's subparsers."""
+    """Register serve, replay, bench-server and token on the CLI's subparsers."""
     serve = sub.add_parser("serve", help="run the live race server (FastAPI + uvicorn, Viser)")
     serve.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     serve.add_argument("--port", type=int, default=8000, help="HTTP port (default 8000)")
@@ -34,6 +34,16 @@ def add_commands(sub) -> None:
     replay.add_argument("--db", default="data/racelab.db", help="SQLite file")
     replay.add_argument("--json", action="store_true", help="print the summary as JSON")
     replay.set_defaults(func=cmd_replay)
+
+    load = sub.add_parser(
+        "bench-server", help="load benchmark: many live sessions at once against a real racelab serve"
+    )
+    load.add_argument("--sessions", type=int, default=10, help="participants racing at once (default 10)")
+    load.add_argument("--seconds", type=float, default=30.0, help="real time to race [s] (default 30)")
+    load.add_argument("--input-hz", type=float, default=60.0, help="input messages per participant [Hz]")
+    load.add_argument("--no-viser", action="store_true", help="run the server without the Viser view")
+    load.add_argument("--json", action="store_true", help="print the report as JSON")
+    load.set_defaults(func=cmd_bench_server)
 
     token = sub.add_parser("token", help="make a new experimenter token (the old one stops working)")
     token.add_argument("--db", default="data/racelab.db", help="SQLite file")
@@ -119,6 +129,29 @@ def cmd_replay(args: argparse.Namespace) -> int:
             f"trial {args.trial_id} ({trial_row['controller']}: {trial_row['outcome']}) replayed against "
             f"{controller}: {result.outcome} at {result.time_s:.1f} s, final gap {result.final_gap:+.3f} m"
         )
+    return 0
+
+
+def cmd_bench_server(args: argparse.Namespace) -> int:
+    """Run the load benchmark and print its report."""
+    from app.server.loadbench import format_load_bench, run_load_bench
+
+    if not 1 <= args.sessions <= 100:
+        raise ValueError(f"--sessions must be 1..100, got {args.sessions}")
+    if not 1 <= args.seconds <= 3600:
+        raise ValueError(f"--seconds must be 1..3600, got {args.seconds}")
+    if not 1 <= args.input_hz <= 60:
+        raise ValueError(
+            f"--input-hz must be 1..60 (the socket's limit is 120 messages/s), got {args.input_hz}"
+        )
+    report = run_load_bench(
+        sessions=args.sessions,
+        seconds=args.seconds,
+        input_hz=args.input_hz,
+        viser=not args.no_viser,
+        progress=None if args.json else lambda text: print(f"bench-server: {text}", flush=True),
+    )
+    print(json.dumps(report, indent=1) if args.json else format_load_bench(report))
     return 0
 
 

@@ -166,11 +166,16 @@ class Session:
             await self._broadcast()
 
     async def _race(self, item: dict, dt: float) -> None:
-        trial = Trial(
-            self.settings, ego=self.workshop.ego(item["controller"]), opponent=self.human, seed=item["seed"]
-        )
+        loop = asyncio.get_running_loop()
+
+        def make_trial() -> Trial:  # builds the ego's tracker: off the event loop
+            ego = self.workshop.ego(item["controller"])
+            return Trial(self.settings, ego=ego, opponent=self.human, seed=item["seed"])
+
+        trial = await loop.run_in_executor(self.executor, make_trial)
         self.trial, self.last_decision, self.lateness = trial, None, []
-        self.trial_id = self.store.start_trial(
+        self.trial_id = await asyncio.to_thread(
+            self.store.start_trial,
             participant_id=self.participant_id,
             plan_index=item["index"],
             practice=item["practice"],
@@ -183,7 +188,6 @@ class Session:
         )
         self.phase = "running"
         await self._broadcast()
-        loop = asyncio.get_running_loop()
         stale_ticks = 0
         deadline = self.clock.now()
         while not trial.finished:

@@ -1,0 +1,258 @@
+"""``racelab bench-server``: many live sessions at once against a real ``racelab serve`` in real time.
+
+A real server process (its own SQLite file, real clock) is started; N scripted participants
+connect over WebSockets, start their trials, send input at ``input_hz`` and start again whenever a
+trial ends. After ``seconds`` they disconnect (aborting the open trials) and the tick lateness the
+server stored for every running tick is read back from the database: how late each 0.2 s tick
+began after its deadline. The target (issue 3): 10 sessions on 2 cores, p99 <= 20 ms, max <= 50 ms.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+import os
+import signal
+import socket
+import sqlite3
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+TARGET_P99_MS = 20.0
+"""Issue 3's target for the 99th percentile of tick lateness [ms]."""
+TARGET_MAX_MS = 50.0
+"""Issue 3's target for the worst tick lateness [ms]."""
+
+
+@dataclass
+class ClientLog:
+    """What one scripted participant saw and sent."""
+
+    sent: int = 0
+    states: int = 0
+    errors: int = 0
+    trials_started: int = 0
+    running_arrivals: list[float] = field(default_factory=list)
+    """Wall-clock arrival times of running-phase states [s]."""
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _racelab(*args: str) -> list[str]:
+    return [sys.executable, "-m", "app.cli", *args]
+
+
+def _start_server(db: Path, port: int, viser: bool) -> subprocess.Popen:
+    import httpx
+
+    args = ["serve", "--port", str(port), "--db", str(db)]
+    args += ["--viser-port", str(_free_port())] if viser else ["--no-viser"]
+    env = {**os.environ, "SDL_VIDEODRIVER": "dummy", "SDL_AUDIODRIVER": "dummy"}
+    server = subprocess.Popen(
+        _racelab(*args), env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+    )
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        if server.poll() is not None:
+            raise RuntimeError(f"racelab serve exited: {server.stderr.read()[-500:]}")
+        try:
+            if httpx.get(f"http://127.0.0.1:{port}/health", timeout=1).status_code == 200:
+                return server
+        except httpx.TransportError:
+            time.sleep(0.1)
+    server.kill()
+    raise RuntimeError("racelab serve did not answer /health within 60 s")
+
+
+async def _participant(url: str, stop_at: float, input_hz: float, index: int, log: ClientLog) -> None:
+    """Start trials back to back and steer a slow weave at ``input_hz`` until ``stop_at`` (monotonic)."""
+    import websockets
+
+    async with websockets.connect(url, max_queue=None) as ws:
+
+        async def send_inputs() -> None:
+            period = 1.0 / input_hz
+            next_send = time.monotonic()
+            while time.monotonic() < stop_at:
+                t = time.monotonic()
+                log.sent += 1
+                message = {
+                    "type": "input",
+                    "seq": log.sent,
+                    "t_client": t * 1e3,
+                    "steering": 0.5 * math.sin(0.7 * t + index),
+                    "throttle": 1.0,
+                    "brake": 0.0,
+                }
+                await ws.send(json.dumps(message))
+                next_send += period
+                await asyncio.sleep(max(0.0, next_send - time.monotonic()))
+
+        async def receive() -> None:
+            while time.monotonic() < stop_at:
+                try:
+                    text = await asyncio.wait_for(ws.recv(), timeout=max(0.01, stop_at - time.monotonic()))
+                except TimeoutError:
+                    return
+                message = json.loads(text)
+                if message["type"] == "error":
+                    log.errors += 1
+                    continue
+                log.states += 1
+                if message["phase"] == "running":
+                    log.running_arrivals.append(time.monotonic())
+                elif message["phase"] == "ready":
+                    log.trials_started += 1
+                    await ws.send(json.dumps({"type": "start"}))
+
+        await asyncio.gather(send_inputs(), receive())
+
+
+def _percentiles(values_ms: np.ndarray) -> dict[str, float]:
+    if len(values_ms) == 0:
+        return {"p50": math.nan, "p99": math.nan, "max": math.nan, "n": 0}
+    return {
+        "p50": float(np.percentile(values_ms, 50)),
+        "p99": float(np.percentile(values_ms, 99)),
+        "max": float(values_ms.max()),
+        "n": int(len(values_ms)),
+    }
+
+
+def run_load_bench(
+    *,
+    sessions: int = 10,
+    seconds: float = 30.0,
+    input_hz: float = 60.0,
+    viser: bool = True,
+    progress: Callable[[str], None] | None = None,
+) -> dict:
+    """Race ``sessions`` scripted participants for ``seconds`` [s] of wall time; the lateness report."""
+    import httpx
+
+    say = progress or (lambda _text: None)
+    with tempfile.TemporaryDirectory(prefix="racelab-load-") as folder:
+        db, port = Path(folder) / "load.db", _free_port()
+        token = subprocess.run(
+            _racelab("token", "--db", str(db)), capture_output=True, text=True, check=True
+        ).stdout.strip()
+        say(f"starting racelab serve on port {port} ({'with' if viser else 'without'} Viser)")
+        server = _start_server(db, port, viser)
+        try:
+            urls = []
+            with httpx.Client(
+                base_url=f"http://127.0.0.1:{port}", headers={"Authorization": f"Bearer {token}"}
+            ) as http:
+                for i in range(sessions):
+                    created = http.post(
+                        "/api/participants",
+                        json={"id": f"load{i:02d}", "practice": 0, "trials_per_controller": 20},
+                    )
+                    created.raise_for_status()
+                    urls.append(f"ws://127.0.0.1:{port}/ws?token={created.json()['token']}")
+            logs = [ClientLog() for _ in urls]
+            say(f"{sessions} sessions racing for {seconds:.0f} s of real time")
+            stop_at = time.monotonic() + seconds
+
+            async def everyone() -> None:
+                await asyncio.gather(
+                    *(
+                        _participant(url, stop_at, input_hz, i, log)
+                        for i, (url, log) in enumerate(zip(urls, logs, strict=False))
+                    )
+                )
+
+            asyncio.run(everyone())
+            time.sleep(1.0)  # let the server store the aborted trials' last telemetry
+        finally:
+            server.send_signal(signal.SIGINT)
+            try:
+                server.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                server.kill()
+                server.wait()
+            server.stderr.close()
+        connection = sqlite3.connect(db)
+        try:
+            lateness = np.array([r[0] for r in connection.execute("SELECT lateness_s FROM ticks")]) * 1e3
+            per_session = [
+                float(np.percentile(np.array([r[0] for r in rows]) * 1e3, 99))
+                for rows in (
+                    connection.execute(
+                        "SELECT k.lateness_s FROM ticks k JOIN trials t ON t.id = k.trial_id "
+                        "WHERE t.participant_id = ?",
+                        (f"load{i:02d}",),
+                    ).fetchall()
+                    for i in range(sessions)
+                )
+                if rows
+            ]
+            trials = connection.execute("SELECT COUNT(*) FROM trials").fetchone()[0]
+            solve_us = np.array(
+                [
+                    r[0]
+                    for r in connection.execute(
+                        "SELECT ego_solve_us FROM ticks WHERE ego_solve_us IS NOT NULL"
+                    )
+                ]
+            )
+        finally:
+            connection.close()
+    intervals = np.concatenate(
+        [np.diff(log.running_arrivals) for log in logs if len(log.running_arrivals) > 1]
+    )
+    report = {
+        "sessions": sessions,
+        "seconds": seconds,
+        "input_hz": input_hz,
+        "viser": viser,
+        "cpus": os.cpu_count(),
+        "ticks": int(len(lateness)),
+        "trials": int(trials),
+        "lateness_ms": _percentiles(lateness),
+        "worst_session_p99_ms": max(per_session) if per_session else math.nan,
+        "state_interval_ms": _percentiles(intervals * 1e3) if len(intervals) else _percentiles(np.array([])),
+        "inputs_sent": sum(log.sent for log in logs),
+        "states_received": sum(log.states for log in logs),
+        "errors": sum(log.errors for log in logs),
+        "ego_solve_us_median": float(np.median(solve_us)) if len(solve_us) else math.nan,
+        "targets": {"p99_ms": TARGET_P99_MS, "max_ms": TARGET_MAX_MS},
+    }
+    report["met"] = bool(
+        report["ticks"] > 0
+        and report["lateness_ms"]["p99"] <= TARGET_P99_MS
+        and report["lateness_ms"]["max"] <= TARGET_MAX_MS
+    )
+    return report
+
+
+def format_load_bench(report: dict) -> str:
+    """The report as a few readable lines."""
+    late, interval = report["lateness_ms"], report["state_interval_ms"]
+    verdict = "met" if report["met"] else "MISSED"
+    return "\n".join(
+        [
+            f"{report['sessions']} live sessions, {report['seconds']:.0f} s real time, input at "
+            f"{report['input_hz']:.0f} Hz, Viser {'on' if report['viser'] else 'off'}, {report['cpus']} CPUs",
+            f"ticks stored: {report['ticks']} in {report['trials']} trials; "
+            f"inputs sent {report['inputs_sent']}, states received {report['states_received']}, "
+            f"errors {report['errors']}",
+            f"tick lateness [ms]: p50 {late['p50']:.2f}  p99 {late['p99']:.2f}  max {late['max']:.2f}  "
+            f"(target p99 <= {TARGET_P99_MS:.0f}, max <= {TARGET_MAX_MS:.0f}: {verdict}); "
+            f"worst session p99 {report['worst_session_p99_ms']:.2f}",
+            f"state interval at the clients [ms]: p50 {interval['p50']:.1f}  p99 {interval['p99']:.1f}  "
+            f"max {interval['max']:.1f} (nominal 200)",
+        ]
+    )
