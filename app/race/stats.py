@@ -1,13 +1,33 @@
-"""Statistics of blocking rates: Wilson intervals and paired / unpaired controller comparisons."""
+"""Statistics of blocking rates: Wilson intervals and paired / unpaired controller comparisons.
+
+Checked against published worked examples (tests/race/test_stats.py): Newcombe (1998) for the
+Wilson interval, Fagerland et al. (2013) for the exact McNemar test, Fisher's tea tasting and
+the Wikipedia worked example for Fisher's exact test.
+"""
 
 from __future__ import annotations
 
 import math
 
+Z_95 = 1.959963984540054
+"""Two-sided 95 % standard normal quantile [-]."""
 
-def wilson_interval(successes: int, trials: int, z: float = 1.959963984540054) -> tuple[float, float]:
-    """95 % (by default) Wilson score interval of a binomial proportion, as fractions."""
-    if trials <= 0:
+
+def _counts(**counts: int) -> None:
+    for name, value in counts.items():
+        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            raise ValueError(f"{name} must be a count (an int >= 0), got {value!r}")
+
+
+def wilson_interval(successes: int, trials: int, z: float = Z_95) -> tuple[float, float]:
+    """95 % (by default) Wilson score interval of a binomial proportion, as fractions.
+
+    No trials: (0, 1), nothing is known. ValueError for negative counts or successes > trials.
+    """
+    _counts(successes=successes, trials=trials)
+    if successes > trials:
+        raise ValueError(f"successes ({successes}) exceed trials ({trials})")
+    if trials == 0:
         return 0.0, 1.0
     p = successes / trials
     denominator = 1.0 + z * z / trials
@@ -17,7 +37,11 @@ def wilson_interval(successes: int, trials: int, z: float = 1.959963984540054) -
 
 
 def mcnemar_exact(only_first: int, only_second: int) -> float:
-    """Two-sided exact McNemar p-value from the discordant pair counts (binomial test at 1/2)."""
+    """Two-sided exact McNemar p-value from the discordant pair counts (binomial test at 1/2).
+
+    only_first: pairs where only the first condition succeeded; only_second: the reverse.
+    """
+    _counts(only_first=only_first, only_second=only_second)
     n = only_first + only_second
     if n == 0:
         return 1.0
@@ -27,7 +51,12 @@ def mcnemar_exact(only_first: int, only_second: int) -> float:
 
 
 def fisher_exact(a: int, b: int, c: int, d: int) -> float:
-    """Two-sided Fisher exact p-value of the 2 x 2 table [[a, b], [c, d]]."""
+    """Two-sided Fisher exact p-value of the 2 x 2 table [[a, b], [c, d]].
+
+    Sums the probabilities of every table with the same margins that is no more likely than the
+    observed one (relative tolerance 1e-7, as R's fisher.test).
+    """
+    _counts(a=a, b=b, c=c, d=d)
     row1, row2, col1, n = a + b, c + d, a + c, a + b + c + d
 
     def probability(x: int) -> float:

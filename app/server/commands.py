@@ -35,6 +35,17 @@ def add_commands(sub) -> None:
     replay.add_argument("--json", action="store_true", help="print the summary as JSON")
     replay.set_defaults(func=cmd_replay)
 
+    export = sub.add_parser("export", help="write participants, trials, ticks and decisions as CSV or JSON")
+    export.add_argument("--db", default="data/racelab.db", help="SQLite file (default data/racelab.db)")
+    export.add_argument("--format", choices=("csv", "json"), default="csv", help="file format (default csv)")
+    export.add_argument("--out", required=True, metavar="DIR", help="existing folder to write the files into")
+    export.add_argument(
+        "--tables",
+        metavar="T1,T2",
+        help="only these tables (participants,plans,studies,trials,ticks,decisions)",
+    )
+    export.set_defaults(func=cmd_export)
+
     token = sub.add_parser("token", help="make a new experimenter token (the old one stops working)")
     token.add_argument("--db", default="data/racelab.db", help="SQLite file")
     token.set_defaults(func=cmd_token)
@@ -119,6 +130,17 @@ def cmd_replay(args: argparse.Namespace) -> int:
             f"trial {args.trial_id} ({trial_row['controller']}: {trial_row['outcome']}) replayed against "
             f"{controller}: {result.outcome} at {result.time_s:.1f} s, final gap {result.final_gap:+.3f} m"
         )
+    return 0
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    """Write every exported table, the data dictionary and export_info.json into ``--out``."""
+    from app.storage.export import export_to_folder
+
+    tables = [t.strip() for t in args.tables.split(",") if t.strip()] if args.tables is not None else None
+    summary = export_to_folder(Path(args.db), Path(args.out), fmt=args.format, tables=tables)
+    rows = ", ".join(f"{table} {count}" for table, count in summary.rows.items())
+    print(f"wrote {len(summary.files)} files to {args.out} ({rows} rows)")
     return 0
 
 

@@ -11,7 +11,7 @@ from typing import Any
 from fastapi import FastAPI
 from fastapi.staticfiles import StaticFiles
 
-from app.server import api, ws
+from app.server import api, dashboard_api, dashboard_pages, ws
 from app.server.clock import RealClock, SimulatedClock
 from app.server.config import ServerSettings
 from app.server.sessions import SessionManager, SessionOptions
@@ -78,6 +78,8 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
     app = FastAPI(title="RaceLab", version="0.1.0", lifespan=lifespan)
     app.include_router(api.router)
     app.include_router(ws.router)
+    app.include_router(dashboard_api.router)
+    app.include_router(dashboard_pages.router)
     app.mount("/static", StaticFiles(directory=STATIC, check_dir=False), name="static")
     return app
 

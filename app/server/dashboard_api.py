@@ -1,0 +1,324 @@
+"""The experimenter dashboard's HTTP endpoints: results, trial telemetry and replays, studies, export.
+
+Thin routers over ``app.race.results``, ``app.race.telemetry``, ``app.viz.replay``,
+``app.server.study_jobs`` and ``app.storage.export``; every endpoint needs the experimenter
+token. The router's lifespan owns the background services (study jobs, the replay recorder).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import tempfile
+import threading
+from collections import OrderedDict
+from contextlib import asynccontextmanager
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from fastapi import APIRouter, Depends, HTTPException, Query, Request, Response
+from fastapi.responses import FileResponse
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+from starlette.background import BackgroundTask
+
+from app.race.results import results
+from app.race.study import StudyPlan
+from app.race.telemetry import Recomputer, can_recompute
+from app.server.deps import Experimenter, State
+from app.server.study_jobs import JobBusy, StudyJobs
+from app.storage.export import (
+    EXPORT_TABLES,
+    ExportError,
+    check_format,
+    check_tables,
+    export_to_zip,
+    open_readonly,
+    write_dictionary,
+    write_table,
+)
+from controllers.config import SettingsError
+
+log = logging.getLogger(__name__)
+
+REPLAY_CACHE_SIZE = 16
+"""Recordings of ended trials kept in memory [-]."""
+
+VISER_MEDIA_TYPE = "application/octet-stream"
+"""Media type of a ``.viser`` recording."""
+
+
+class DashboardServices:
+    """Background services of the dashboard: study jobs, telemetry re-runs, replay recordings."""
+
+    def __init__(self, db: Path):
+        self.jobs = StudyJobs(db)
+        self.recomputer = Recomputer()
+        self._recorder: Any = None
+        self._recorder_lock = threading.Lock()
+        self._cache: OrderedDict[tuple, bytes] = OrderedDict()
+        self._cache_lock = threading.Lock()
+
+    def recorder(self) -> Any:
+        """The replay recorder, started on first use."""
+        with self._recorder_lock:
+            if self._recorder is None:
+                from app.viz.replay import ReplayRecorder
+
+                self._recorder = ReplayRecorder()
+            return self._recorder
+
+    def cached(self, key: tuple) -> bytes | None:
+        """A kept recording, or None."""
+        with self._cache_lock:
+            data = self._cache.get(key)
+            if data is not None:
+                self._cache.move_to_end(key)
+            return data
+
+    def keep(self, key: tuple, data: bytes) -> None:
+        """Keep a recording, forgetting the least recently used beyond ``REPLAY_CACHE_SIZE``."""
+        with self._cache_lock:
+            self._cache[key] = data
+            while len(self._cache) > REPLAY_CACHE_SIZE:
+                self._cache.popitem(last=False)
+
+    def close(self) -> None:
+        """Cancel running studies and stop the recorder."""
+        self.jobs.close()
+        if self._recorder is not None:
+            self._recorder.close()
+
+
+@asynccontextmanager
+async def lifespan(app):
+    """Start the dashboard's services after the app's own start-up; stop them first."""
+    services = DashboardServices(app.state.racelab.store.path)
+    app.state.dashboard = services
+    try:
+        yield
+    finally:
+        services.close()
+
+
+router = APIRouter(lifespan=lifespan)
+
+
+def get_services(request: Request) -> DashboardServices:
+    """The dashboard's services."""
+    return request.app.state.dashboard
+
+
+Services = Annotated[DashboardServices, Depends(get_services)]
+
+
+class _Body(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+Opponent = Literal["level0", "level1", "level2", "random", "greedy"]
+Controller = Literal["conventional", "mixed"]
+
+
+class NewStudy(_Body):
+    """A simulated study: each opponent x controller, ``trials`` seeds from ``seed``."""
+
+    opponents: list[Opponent] = Field(min_length=1, max_length=5)
+    controllers: list[Controller] = Field(["conventional", "mixed"], min_length=1, max_length=2)
+    trials: int = Field(20, ge=1, le=1000)
+    seed: int = Field(0, ge=0, le=2**31 - 1)
+    workers: int = Field(1, ge=1, le=max(1, os.cpu_count() or 1))
+    set: list[str] = Field([], max_length=50, description="setting overrides, as racelab study --set")
+
+    @field_validator("opponents", "controllers")
+    @classmethod
+    def _unique(cls, values: list[str]) -> list[str]:
+        if len(set(values)) != len(values):
+            raise ValueError("each name may appear only once")
+        return values
+
+
+# ---------------------------------------------------------------------------------- results
+@router.get("/api/settings")
+def get_settings(state: State, _: Experimenter) -> dict:
+    """The server's algorithm settings (``racelab settings`` plus its --set overrides), by section."""
+    return state.sessions.settings.to_dict()
+
+
+@router.get("/api/results")
+def get_results(
+    state: State,
+    _: Experimenter,
+    study_id: Annotated[int | None, Query(ge=1)] = None,
+) -> dict:
+    """Blocking rates per participant and controller, the study chart and the paired comparisons.
+
+    study_id: count only that study's simulated trials (human trials always count).
+    """
+    if study_id is not None and state.store.get_study(study_id) is None:
+        raise HTTPException(404, f"no study {study_id}")
+    return results(state.store.list_trials(status="finished"), study_id=study_id)
+
+
+# ---------------------------------------------------------------------------------- trials
+def _trial_or_404(state, trial_id: int) -> dict:
+    trial = state.store.get_trial(trial_id)
+    if trial is None:
+        raise HTTPException(404, f"no trial {trial_id}")
+    return trial
+
+
+def _telemetry(state, services: DashboardServices, trial: dict) -> dict:
+    ticks, decisions = state.store.ticks(trial["id"]), state.store.decisions(trial["id"])
+    if ticks or not can_recompute(trial):
+        return {"source": "stored", "reproduced": None, "ticks": ticks, "decisions": decisions}
+    rerun = services.recomputer.recompute(trial)
+    return {
+        "source": "recomputed",
+        "reproduced": rerun.reproduced,
+        "ticks": rerun.ticks,
+        "decisions": rerun.decisions,
+    }
+
+
+@router.get("/api/trials/{trial_id}/telemetry")
+def trial_telemetry(trial_id: int, state: State, services: Services, _: Experimenter) -> dict:
+    """The trial with its ticks and decisions: stored, or re-run for a simulated trial (``source``).
+
+    reproduced: for a re-run, whether it gave the stored outcome, time and final gap.
+    """
+    trial = _trial_or_404(state, trial_id)
+    return {"trial": trial, **_telemetry(state, services, trial)}
+
+
+@router.get("/api/trials/{trial_id}/replay.viser")
+def trial_replay(trial_id: int, state: State, services: Services, _: Experimenter) -> Response:
+    """The trial as a Viser recording; play it with ``/viser-client/?playbackPath=<its URL>``."""
+    trial = _trial_or_404(state, trial_id)
+    key = (trial_id, trial["status"], trial.get("steps"), trial.get("finished_at"))
+    data = services.cached(key) if trial["status"] != "running" else None
+    if data is None:
+        telemetry = _telemetry(state, services, trial)
+        if not telemetry["ticks"]:
+            raise HTTPException(409, f"trial {trial_id} has no telemetry to replay yet")
+        data = services.recorder().record(trial, telemetry["ticks"], telemetry["decisions"])
+        if trial["status"] != "running":
+            services.keep(key, data)
+    return Response(
+        data,
+        media_type=VISER_MEDIA_TYPE,
+        headers={"Content-Disposition": f'inline; filename="trial-{trial_id}.viser"'},
+    )
+
+
+# ---------------------------------------------------------------------------------- studies
+@router.get("/api/studies")
+def list_studies(state: State, _: Experimenter) -> list[dict]:
+    """Every stored simulated study with its number of stored trials."""
+    counts: dict[int, int] = {}
+    for trial in state.store.list_trials(participant_id="sim"):
+        if trial.get("study_id") is not None:
+            counts[trial["study_id"]] = counts.get(trial["study_id"], 0) + 1
+    return [{**study, "stored_trials": counts.get(study["id"], 0)} for study in state.store.list_studies()]
+
+
+@router.post("/api/studies", status_code=202)
+def launch_study(body: NewStudy, state: State, services: Services, _: Experimenter) -> dict:
+    """Start a simulated study in the background; poll ``/api/studies/jobs/{id}`` for progress."""
+    try:
+        settings = state.sessions.settings.with_overrides(body.set)
+        plan = StudyPlan(
+            opponents=tuple(body.opponents),
+            controllers=tuple(body.controllers),
+            trials=body.trials,
+            seed=body.seed,
+            settings=settings,
+        )
+    except (SettingsError, ValueError) as error:
+        raise HTTPException(422, str(error)) from None
+    try:
+        job = services.jobs.launch(plan, workers=body.workers)
+    except JobBusy as error:
+        raise HTTPException(409, str(error)) from None
+    return job.to_dict()
+
+
+@router.get("/api/studies/jobs")
+def list_jobs(services: Services, _: Experimenter) -> list[dict]:
+    """Every study launched since the server started, with its progress."""
+    return [job.to_dict() for job in services.jobs.list()]
+
+
+@router.get("/api/studies/jobs/{job_id}")
+def get_job(job_id: int, services: Services, _: Experimenter) -> dict:
+    """One study job's progress: status, done of total, elapsed and estimated time left [s]."""
+    job = services.jobs.get(job_id)
+    if job is None:
+        raise HTTPException(404, f"no study job {job_id}")
+    return job.to_dict()
+
+
+@router.post("/api/studies/jobs/{job_id}/cancel")
+def cancel_job(job_id: int, services: Services, _: Experimenter) -> dict:
+    """Stop a running study after the trials in progress (what finished stays stored)."""
+    job = services.jobs.cancel(job_id)
+    if job is None:
+        raise HTTPException(404, f"no study job {job_id}")
+    return job.to_dict()
+
+
+# ---------------------------------------------------------------------------------- export
+def _temporary(suffix: str) -> Path:
+    handle, name = tempfile.mkstemp(prefix="racelab-export-", suffix=suffix)
+    os.close(handle)
+    return Path(name)
+
+
+def _file(path: Path, filename: str, media_type: str) -> FileResponse:
+    return FileResponse(
+        path, media_type=media_type, filename=filename, background=BackgroundTask(path.unlink)
+    )
+
+
+@router.get("/api/export")
+def export_zip(
+    state: State,
+    _: Experimenter,
+    fmt: Annotated[str, Query(alias="format", max_length=10)] = "csv",
+    tables: Annotated[str | None, Query(max_length=200, description="comma-separated tables")] = None,
+) -> FileResponse:
+    """A zip of every exported table in ``format`` (csv or json), the data dictionary and export_info.json."""
+    chosen = [t.strip() for t in tables.split(",") if t.strip()] if tables is not None else None
+    path = _temporary(".zip")
+    try:
+        with path.open("wb") as target:
+            export_to_zip(state.store.path, target, fmt=fmt, tables=chosen)
+    except ExportError as error:
+        path.unlink()
+        raise HTTPException(422, str(error)) from None
+    return _file(path, f"racelab-export-{fmt}.zip", "application/zip")
+
+
+@router.get("/api/export/{name}")
+def export_one(name: str, state: State, _: Experimenter) -> FileResponse:
+    """One file of the export: ``<table>.csv|json`` or ``data_dictionary.csv|json``."""
+    stem, _dot, fmt = name.rpartition(".")
+    try:
+        check_format(fmt)
+        if stem != "data_dictionary":
+            check_tables([stem])
+    except ExportError as error:
+        raise HTTPException(
+            404, f"{error}; files: <table>.csv|json for {', '.join(EXPORT_TABLES)}, data_dictionary.csv|json"
+        ) from None
+    path = _temporary(f".{fmt}")
+    with path.open("w", newline="", encoding="utf-8") as handle:
+        if stem == "data_dictionary":
+            write_dictionary(fmt, handle)
+        else:
+            conn = open_readonly(state.store.path)
+            try:
+                write_table(conn, stem, fmt, handle)
+            finally:
+                conn.close()
+    media = "text/csv; charset=utf-8" if fmt == "csv" else "application/json"
+    return _file(path, name, media)

@@ -1,0 +1,241 @@
+"""Export the database as CSV or JSON files, one per table, with a data dictionary.
+
+Tables: ``EXPORT_TABLES`` (participants, plans, trials, ticks, decisions, studies); token hashes
+(``schema.SECRET_COLUMNS``) and the credentials table are never exported. Every export folder
+holds ``<table>.<format>``, ``data_dictionary.<format>`` (table, column, meaning with its unit,
+from ``schema.COLUMNS``) and ``export_info.json`` (when, from which file, rows per table).
+
+CSV: a header of the table's columns in database order, then one line per row in primary-key
+order; NULL is an empty cell, numbers are written in Python's shortest round-trip form
+(``str(value)``), JSON columns keep their JSON text. JSON: a list of objects per table, JSON
+columns parsed into nested values, non-finite numbers (which JSON cannot hold) as null. The database is read through a read-only connection, so a
+running server may keep writing.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import sqlite3
+import zipfile
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+from app.storage.schema import COLUMNS, JSON_COLUMNS, SECRET_COLUMNS
+from app.storage.store import utc_now
+
+EXPORT_TABLES: tuple[str, ...] = ("participants", "plans", "studies", "trials", "ticks", "decisions")
+"""Tables an export may hold, in the order they are written."""
+
+FORMATS: tuple[str, ...] = ("csv", "json")
+"""Export formats."""
+
+ORDER_BY = {
+    "participants": "created_at, id",
+    "plans": "participant_id",
+    "studies": "id",
+    "trials": "id",
+    "ticks": "trial_id, step",
+    "decisions": "trial_id, step",
+}
+"""Row order of each exported table."""
+
+
+class ExportError(ValueError):
+    """A request the export cannot serve: unknown format or table, missing database or folder."""
+
+
+@dataclass
+class ExportSummary:
+    """What an export wrote: format, files (names) and rows per table [-]."""
+
+    format: str
+    files: list[str] = field(default_factory=list)
+    rows: dict[str, int] = field(default_factory=dict)
+
+
+def check_format(fmt: str) -> str:
+    """``fmt`` if it is 'csv' or 'json'; ExportError otherwise."""
+    if fmt not in FORMATS:
+        raise ExportError(f"unknown export format {fmt!r}; choose csv or json")
+    return fmt
+
+
+def check_tables(tables: Sequence[str] | None) -> tuple[str, ...]:
+    """The tables to export (all by default), checked against ``EXPORT_TABLES``, in export order."""
+    if tables is None:
+        return EXPORT_TABLES
+    unknown = [t for t in tables if t not in EXPORT_TABLES]
+    if unknown:
+        raise ExportError(f"unknown table(s) {', '.join(unknown)}; choose from {', '.join(EXPORT_TABLES)}")
+    if not tables:
+        raise ExportError("no tables to export")
+    return tuple(t for t in EXPORT_TABLES if t in tables)
+
+
+def open_readonly(db: Path) -> sqlite3.Connection:
+    """A read-only connection to an existing database file; ExportError if there is none."""
+    path = Path(db)
+    if not path.is_file():
+        raise ExportError(f"database {path} does not exist")
+    conn = sqlite3.connect(f"file:{path.resolve()}?mode=ro", uri=True, timeout=10.0)
+    conn.execute("PRAGMA query_only = ON")
+    missing = [t for t in EXPORT_TABLES if not _has_table(conn, t)]
+    if missing:
+        conn.close()
+        raise ExportError(f"{path} is not a RaceLab database (no table {missing[0]})")
+    return conn
+
+
+def _has_table(conn: sqlite3.Connection, table: str) -> bool:
+    return (
+        conn.execute("SELECT 1 FROM sqlite_master WHERE type = 'table' AND name = ?", [table]).fetchone()
+        is not None
+    )
+
+
+def exported_columns(conn: sqlite3.Connection, table: str) -> list[str]:
+    """The table's columns in database order, secret ones left out."""
+    secret = SECRET_COLUMNS.get(table, frozenset())
+    return [row[1] for row in conn.execute(f"PRAGMA table_info({table})") if row[1] not in secret]
+
+
+def iter_rows(conn: sqlite3.Connection, table: str) -> Iterator[tuple[Any, ...]]:
+    """The exported columns of every row of ``table``, in ``ORDER_BY`` order, as stored."""
+    columns = ", ".join(f'"{c}"' for c in exported_columns(conn, table))
+    yield from conn.execute(f"SELECT {columns} FROM {table} ORDER BY {ORDER_BY[table]}")
+
+
+def csv_cell(value: Any) -> str:
+    """A stored value as a CSV cell: '' for NULL, ``str(value)`` otherwise."""
+    return "" if value is None else str(value)
+
+
+def write_csv(conn: sqlite3.Connection, table: str, handle: IO[str]) -> int:
+    """Write ``table`` as CSV to a text handle (opened with newline=''); returns the rows written."""
+    writer = csv.writer(handle, lineterminator="\n")
+    writer.writerow(exported_columns(conn, table))
+    count = 0
+    for row in iter_rows(conn, table):
+        writer.writerow([csv_cell(v) for v in row])
+        count += 1
+    return count
+
+
+def _json_value(value: Any, is_json: bool) -> Any:
+    if value is None:
+        return None
+    if is_json:
+        return json.loads(value)
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def write_json(conn: sqlite3.Connection, table: str, handle: IO[str]) -> int:
+    """Write ``table`` as a JSON list of objects (JSON columns parsed); returns the rows written."""
+    columns = exported_columns(conn, table)
+    parsed = JSON_COLUMNS.get(table, frozenset())
+    count = 0
+    handle.write("[")
+    for row in iter_rows(conn, table):
+        item = {c: _json_value(v, c in parsed) for c, v in zip(columns, row, strict=True)}
+        handle.write(("\n" if count == 0 else ",\n") + json.dumps(item, allow_nan=False))
+        count += 1
+    handle.write("\n]\n" if count else "]\n")
+    return count
+
+
+def data_dictionary() -> list[dict[str, str]]:
+    """Every exported column with its meaning and unit: [{table, column, meaning}, ...]."""
+    return [
+        {"table": table, "column": column, "meaning": meaning}
+        for table in EXPORT_TABLES
+        for column, meaning in COLUMNS[table].items()
+        if column not in SECRET_COLUMNS.get(table, frozenset())
+    ]
+
+
+def write_dictionary(fmt: str, handle: IO[str]) -> int:
+    """Write the data dictionary in ``fmt`` to a text handle; returns its rows."""
+    entries = data_dictionary()
+    if fmt == "csv":
+        writer = csv.DictWriter(handle, fieldnames=["table", "column", "meaning"], lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(entries)
+    else:
+        json.dump(entries, handle, indent=1)
+        handle.write("\n")
+    return len(entries)
+
+
+def write_table(conn: sqlite3.Connection, table: str, fmt: str, handle: IO[str]) -> int:
+    """Write one table in ``fmt`` ('csv' or 'json'); returns the rows written."""
+    return write_csv(conn, table, handle) if check_format(fmt) == "csv" else write_json(conn, table, handle)
+
+
+def _info(db: Path, summary: ExportSummary) -> str:
+    return json.dumps(
+        {"format": summary.format, "exported_at": utc_now(), "database": str(db), "rows": summary.rows},
+        indent=1,
+    )
+
+
+def export_to_folder(db: Path, out: Path, *, fmt: str, tables: Sequence[str] | None = None) -> ExportSummary:
+    """Write the export into the existing folder ``out`` (files of the same name are replaced)."""
+    check_format(fmt)
+    chosen = check_tables(tables)
+    out = Path(out)
+    if not out.is_dir():
+        raise ExportError(f"output folder {out} does not exist")
+    summary = ExportSummary(fmt)
+    conn = open_readonly(db)
+    try:
+        conn.execute("BEGIN")  # one snapshot of every table
+        for table in chosen:
+            name = f"{table}.{fmt}"
+            with (out / name).open("w", newline="", encoding="utf-8") as handle:
+                summary.rows[table] = write_table(conn, table, fmt, handle)
+            summary.files.append(name)
+    finally:
+        conn.close()
+    with (out / f"data_dictionary.{fmt}").open("w", newline="", encoding="utf-8") as handle:
+        write_dictionary(fmt, handle)
+    (out / "export_info.json").write_text(_info(db, summary) + "\n", encoding="utf-8")
+    summary.files += [f"data_dictionary.{fmt}", "export_info.json"]
+    return summary
+
+
+def export_to_zip(
+    db: Path, target: IO[bytes], *, fmt: str, tables: Sequence[str] | None = None
+) -> ExportSummary:
+    """Write the same files as ``export_to_folder`` into a zip archive on the binary handle ``target``."""
+    check_format(fmt)
+    chosen = check_tables(tables)
+    summary = ExportSummary(fmt)
+    conn = open_readonly(db)
+    try:
+        with zipfile.ZipFile(target, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+            conn.execute("BEGIN")
+            for table in chosen:
+                name = f"{table}.{fmt}"
+                with (
+                    archive.open(name, "w") as raw,
+                    io.TextIOWrapper(raw, encoding="utf-8", newline="") as handle,
+                ):
+                    summary.rows[table] = write_table(conn, table, fmt, handle)
+                summary.files.append(name)
+            with (
+                archive.open(f"data_dictionary.{fmt}", "w") as raw,
+                io.TextIOWrapper(raw, encoding="utf-8", newline="") as handle,
+            ):
+                write_dictionary(fmt, handle)
+            archive.writestr("export_info.json", _info(db, summary) + "\n")
+    finally:
+        conn.close()
+    summary.files += [f"data_dictionary.{fmt}", "export_info.json"]
+    return summary

@@ -1,0 +1,104 @@
+// Participants: create (with plan sizes), join link, status, notes, delete with confirmation.
+
+import { api } from "./api.js";
+import { $, fillTable, h, when } from "./dom.js";
+
+const STATUSES = ["new", "invited", "active", "done", "withdrawn"];
+
+export async function loadParticipants() {
+  const people = (await api("/api/participants")).filter((p) => p.id !== "sim");
+  fillTable($("#participants-table"), people.map(row));
+  return people;
+}
+
+function planText(p) {
+  const trials = p.plan ? p.plan.trials.length : 0;
+  const practice = p.plan ? p.plan.practice_count : 0;
+  return `${p.plan_position} / ${trials} (${practice} practice, ${p.plan ? p.plan.trials_per_controller : 0} per controller)`;
+}
+
+function row(p) {
+  const status = h("select", { "aria-label": `status of ${p.id}` });
+  const choices = STATUSES.includes(p.status) ? STATUSES : [p.status, ...STATUSES];
+  for (const name of choices) status.append(h("option", { value: name, selected: name === p.status }, name));
+  status.addEventListener("change", async () => {
+    if (status.value === "new") return;
+    await api(`/api/participants/${p.id}`, { method: "PATCH", body: { status: status.value } });
+  });
+  const notes = h("input", { value: p.notes || "", maxlength: 2000, "aria-label": `notes of ${p.id}` });
+  const save = h("button", { class: "secondary", text: "Save" });
+  save.addEventListener("click", async () => {
+    await api(`/api/participants/${p.id}`, { method: "PATCH", body: { notes: notes.value } });
+    save.textContent = "Saved";
+    setTimeout(() => (save.textContent = "Save"), 1500);
+  });
+  const actions = h("td", {});
+  const remove = h("button", { class: "secondary", text: "Delete…", "data-delete": p.id });
+  remove.addEventListener("click", () => actions.replaceChildren(confirmDelete(p.id, actions, remove)));
+  actions.append(remove);
+  return h(
+    "tr",
+    { "data-participant": p.id },
+    h("td", {}, p.id),
+    h("td", {}, status),
+    h("td", {}, planText(p)),
+    h("td", {}, p.plan && p.plan.first ? p.plan.first : ""),
+    h("td", {}, p.input_source),
+    h("td", {}, when(p.created_at)),
+    h("td", {}, notes, " ", save),
+    actions,
+  );
+}
+
+function confirmDelete(id, cell, original) {
+  const typed = h("input", { placeholder: `type ${id}`, size: 10, "aria-label": `confirm deleting ${id}` });
+  const go = h("button", { class: "danger", text: "Delete all data" });
+  const cancel = h("button", { class: "secondary", text: "Cancel" });
+  const error = h("span", { class: "error" });
+  go.addEventListener("click", async () => {
+    try {
+      await api(`/api/participants/${encodeURIComponent(id)}?confirm=${encodeURIComponent(typed.value)}`, { method: "DELETE" });
+      await loadParticipants();
+    } catch (e) {
+      error.textContent = e.message;
+    }
+  });
+  cancel.addEventListener("click", () => cell.replaceChildren(original));
+  return h("span", {}, typed, " ", go, " ", cancel, " ", error);
+}
+
+export function setUpParticipants() {
+  const form = $("#new-participant");
+  form.addEventListener("submit", async (event) => {
+    event.preventDefault();
+    const data = new FormData(form);
+    const body = {
+      id: data.get("id").trim(),
+      practice: Number(data.get("practice")),
+      trials_per_controller: Number(data.get("trials_per_controller")),
+      notes: data.get("notes") || "",
+      input_source: data.get("input_source"),
+    };
+    if (data.get("seed") !== "") body.seed = Number(data.get("seed"));
+    $("#participant-error").textContent = "";
+    try {
+      const created = await api("/api/participants", { method: "POST", body });
+      const link = `${location.origin}${created.join_url}`;
+      const copy = h("button", { class: "secondary", text: "Copy" });
+      copy.addEventListener("click", () => navigator.clipboard && navigator.clipboard.writeText(link));
+      $("#join-link").replaceChildren(
+        h("strong", {}, `Join link for ${created.id}`),
+        " (shown once: the token is stored only hashed) ",
+        h("br"),
+        h("code", { id: "join-url" }, link),
+        " ",
+        copy,
+      );
+      $("#join-link").hidden = false;
+      form.reset();
+      await loadParticipants();
+    } catch (e) {
+      $("#participant-error").textContent = e.message;
+    }
+  });
+}
