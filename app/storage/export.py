@@ -83,8 +83,12 @@ def open_readonly(db: Path) -> sqlite3.Connection:
     if not path.is_file():
         raise ExportError(f"database {path} does not exist")
     conn = sqlite3.connect(f"file:{path.resolve()}?mode=ro", uri=True, timeout=10.0)
-    conn.execute("PRAGMA query_only = ON")
-    missing = [t for t in EXPORT_TABLES if not _has_table(conn, t)]
+    try:
+        conn.execute("PRAGMA query_only = ON")
+        missing = [t for t in EXPORT_TABLES if not _has_table(conn, t)]
+    except sqlite3.DatabaseError as error:
+        conn.close()
+        raise ExportError(f"{path} cannot be read as a database: {error}") from None
     if missing:
         conn.close()
         raise ExportError(f"{path} is not a RaceLab database (no table {missing[0]})")

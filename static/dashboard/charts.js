@@ -21,7 +21,7 @@ export function blockingChart(groups) {
   const barW = 30;
   const groupW = 2 * barW + 40;
   const left = 48;
-  const top = 28;
+  const top = 44;
   const plotH = 220;
   const width = Math.max(360, left + groups.length * groupW + 20);
   const height = top + plotH + 56;
@@ -62,8 +62,10 @@ export function blockingChart(groups) {
   for (const [name, color] of Object.entries(CONTROLLER_COLORS)) {
     svg.append(s("rect", { x: lx, y: 8, width: 12, height: 12, fill: color }));
     svg.append(s("text", { x: lx + 16, y: 18, text: name }));
-    lx += 110;
+    lx += 100;
   }
+  svg.append(s("path", { d: `M${lx + 6},${9}L${lx + 11},${14}L${lx + 6},${19}L${lx + 1},${14}Z`, fill: "#fff", stroke: "#111" }));
+  svg.append(s("text", { x: lx + 16, y: 18, text: "paper" }));
   return svg;
 }
 
@@ -105,7 +107,7 @@ export function pathsChart(paths, track, { width = 640, height = 200 } = {}) {
   const xMax = Math.max(...xs) + 0.5;
   const wallLow = track.y_min - track.robot_size / 2;
   const wallHigh = track.y_max + track.robot_size / 2;
-  const left = 36;
+  const left = 40;
   const svg = frame(width, height, "paths of both robots");
   const sx = scale(xMin, xMax, left, width - 10);
   const sy = scale(wallLow - 0.1, wallHigh + 0.1, height - 26, 8);
@@ -116,7 +118,10 @@ export function pathsChart(paths, track, { width = 640, height = 200 } = {}) {
   for (const y of [wallLow, wallHigh]) {
     svg.append(s("line", { class: "axis", x1: sx(xMin), x2: sx(xMax), y1: sy(y), y2: sy(y), "stroke-width": 2 }));
   }
-  svg.append(s("text", { x: left - 4, y: sy(1.5) + 4, "text-anchor": "end", text: "y" }));
+  for (const y of [track.y_min, (track.y_min + track.y_max) / 2, track.y_max]) {
+    svg.append(s("line", { class: "gridline", x1: sx(xMin), x2: sx(xMax), y1: sy(y), y2: sy(y) }));
+    svg.append(s("text", { x: left - 4, y: sy(y) + 4, "text-anchor": "end", text: y.toFixed(2) }));
+  }
   for (const [role, color] of [["opponent", "var(--opponent)"], ["ego", "var(--ego)"]]) {
     svg.append(s("path", { d: pathOf(paths[role], sx, sy), fill: "none", stroke: color, "stroke-width": 2, "data-role": role }));
     const last = paths[role][paths[role].length - 1];

@@ -6,7 +6,7 @@ import { startLive, stopLive } from "./live.js";
 import { loadParticipants, setUpParticipants } from "./participants.js";
 import { loadResults, setStudyChoices } from "./results.js";
 import { loadStudies, resumeStudyJob, setUpStudies } from "./studies.js";
-import { loadTrials, setParticipantChoices, setUpTrials } from "./trials.js";
+import { closeReplay, loadTrials, setParticipantChoices, setUpTrials } from "./trials.js";
 
 const EXPORT_TABLES = ["participants", "plans", "studies", "trials", "ticks", "decisions", "data_dictionary"];
 let settings = null;
@@ -48,6 +48,7 @@ function showTab(name) {
   for (const button of document.querySelectorAll("#tabs button")) button.classList.toggle("active", button.dataset.tab === name);
   for (const section of document.querySelectorAll("section.tab")) section.hidden = section.id !== `tab-${name}`;
   document.body.dataset.tab = name;
+  if (name !== "trials") closeReplay();
   loaders[name]().catch(report);
 }
 

@@ -43,7 +43,8 @@ export function setParticipantChoices(people) {
   select.replaceChildren(h("option", { value: "" }, "all"), ...ids.map((id) => h("option", { value: id, selected: id === current }, id)));
 }
 
-function closeReplay() {
+/** Stop the replay (its 3D view costs CPU even when out of sight). */
+export function closeReplay() {
   const iframe = $("#replay-frame");
   iframe.hidden = true;
   iframe.removeAttribute("src");

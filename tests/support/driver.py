@@ -25,7 +25,9 @@ class DriveLog:
     sent: dict[int, dict] = field(default_factory=dict)
 
 
-async def drive(url: str, *, trials: int = 1, start: threading.Event | None = None, log: DriveLog | None = None):
+async def drive(
+    url: str, *, trials: int = 1, start: threading.Event | None = None, log: DriveLog | None = None
+):
     """Race ``trials`` trials: (wait for ``start``), send start, answer running states with inputs.
 
     Returns the DriveLog once the last trial has finished and the session is ready or done.

@@ -1,0 +1,171 @@
+"""The dashboard in Debian's chromium against a real server, with a scripted participant racing."""
+
+from __future__ import annotations
+
+import csv
+import io
+import sqlite3
+import zipfile
+
+import httpx
+import pytest
+
+from tests.support.browser import artifact
+from tests.support.driver import ScriptedParticipant
+
+TIMEOUT_MS = 60_000
+
+
+@pytest.fixture
+def page(browser):
+    context = browser.new_context(viewport={"width": 1400, "height": 1000}, accept_downloads=True)
+    page = context.new_page()
+    page.set_default_timeout(TIMEOUT_MS)
+    page.errors = []
+    page.console_lines = []
+    page.on("pageerror", lambda error: page.errors.append(str(error)))
+    page.on("console", lambda message: page.console_lines.append(message.text))
+    yield page
+    context.close()
+
+
+def log_in(page, server) -> None:
+    page.goto(f"{server.http}/dashboard")
+    page.fill("#token-input", "not-the-token")
+    page.click("#login-form button")
+    page.wait_for_selector("#login-error:has-text('not the experimenter token')")
+    page.fill("#token-input", server.token)
+    page.click("#login-form button")
+    page.wait_for_selector("#tab-participants:not([hidden])")
+    assert page.evaluate("sessionStorage.getItem('racelab.experimenterToken')") == server.token
+
+
+def test_experimenter_watches_a_live_trial_then_sees_replays_and_exports_it(page, live_server_factory):
+    server = live_server_factory()
+    log_in(page, server)
+
+    # create a participant with a plan of one trial per controller
+    page.fill("#new-participant [name=id]", "p01")
+    page.fill("#new-participant [name=practice]", "0")
+    page.fill("#new-participant [name=trials_per_controller]", "1")
+    page.fill("#new-participant [name=notes]", "browser test")
+    page.click("#new-participant button[type=submit]")
+    join_url = page.text_content("#join-url")
+    assert join_url.startswith(f"{server.http}/join?token=")
+    row = page.locator("#participants-table tr[data-participant=p01]")
+    assert "0 / 2" in row.text_content()
+    page.screenshot(path=artifact("dashboard-participants.png"), full_page=True)
+
+    # a scripted participant connects; the experimenter watches, pauses and resumes the race
+    token = join_url.split("token=", 1)[1]
+    driver = ScriptedParticipant(f"{server.ws}?token={token}").start()
+    page.click("#tabs [data-tab=live]")
+    page.wait_for_selector("[data-session=p01][data-phase=ready]")
+    driver.go.set()
+    card = page.locator("[data-session=p01]")
+    page.wait_for_selector("[data-session=p01][data-phase=running]")
+    card.locator("[data-action=pause]").click()
+    page.wait_for_selector("[data-session=p01][data-paused='1']")
+    assert card.locator("[data-role=phase]").text_content() == "paused"
+    assert card.locator("svg rect[data-role=ego]").count() == 1
+    assert card.locator("svg rect[data-role=opponent]").count() == 1
+    with server.client() as http:
+        paused_at = http.get("/api/sessions").json()[0]["t"]
+        page.wait_for_timeout(600)
+        assert http.get("/api/sessions").json()[0]["t"] == paused_at  # the race really waits
+    page.screenshot(path=artifact("dashboard-live-paused.png"), full_page=True)
+    card.locator("[data-action=resume]").click()
+    page.wait_for_selector("[data-session=p01][data-paused='0']")
+    log = driver.join()
+    assert log.errors == [] and any(s["phase"] == "finished" for s in log.states)
+    server.state.store.flush()
+    trial = (
+        sqlite3.connect(server.config.db)
+        .execute("select id, controller, outcome, decision_count from trials where participant_id = 'p01'")
+        .fetchone()
+    )
+    trial_id, controller, outcome, decisions = trial
+
+    # the finished trial is in the results
+    page.click("#tabs [data-tab=results]")
+    result = page.locator(f"#per-participant-table tr[data-participant=p01][data-controller={controller}]")
+    result.wait_for()
+    assert result.locator("[data-role=n]").text_content() == "1"
+    assert page.locator("#results-chart svg rect[data-opponent=human]").count() == 1
+    page.screenshot(path=artifact("dashboard-results.png"), full_page=True)
+
+    # its page: belief and P_c over time, both paths, the decisions; then its replay in Viser
+    page.click("#tabs [data-tab=trials]")
+    page.click(f"#trials-table tr[data-trial='{trial_id}']")
+    page.wait_for_selector(f"#trial-detail[data-trial='{trial_id}']")
+    assert outcome in page.text_content("#trial-title")
+    assert page.locator("#decisions-table tbody tr").count() == decisions
+    for series in ("P(0)", "P(1)", "P(2)", "Pc"):
+        assert page.locator(f"#belief-chart path[data-series='{series}']").count() == 1
+    assert page.locator("#paths-chart path[data-role=ego]").count() == 1
+    page.click("#replay-open")
+    page.wait_for_selector("#replay-frame:not([hidden])")
+    assert page.get_attribute("#replay-frame", "src").startswith("/viser-client/?playbackPath=blob%3A")
+    page.frame_locator("#replay-frame").locator("canvas").first.wait_for()
+    deadline_ms = 30_000  # viser's client reports on the console once it has decoded the recording
+    while deadline_ms > 0 and not any("File loaded!" in line for line in page.console_lines):
+        page.wait_for_timeout(200)
+        deadline_ms -= 200
+    assert any("File loaded! Saved with Viser version" in line for line in page.console_lines), (
+        page.console_lines
+    )
+    page.wait_for_timeout(1500)
+    page.locator("#trial-detail").screenshot(path=artifact("dashboard-replay.png"))
+    with httpx.Client(base_url=server.http, headers={"Authorization": f"Bearer {server.token}"}) as http:
+        recording = http.get(f"/api/trials/{trial_id}/replay.viser")
+    assert recording.status_code == 200 and len(recording.content) > 1000
+
+    # download the CSV export from the page
+    page.click("#tabs [data-tab=export]")
+    with page.expect_download() as download:
+        page.click("#export-csv")
+    assert download.value.suggested_filename == "racelab-export-csv.zip"
+    archive = zipfile.ZipFile(download.value.path())
+    rows = list(csv.DictReader(io.StringIO(archive.read("trials.csv").decode())))
+    assert [(int(r["id"]), r["participant_id"], r["outcome"]) for r in rows] == [(trial_id, "p01", outcome)]
+    assert "data_dictionary.csv" in archive.namelist()
+    with page.expect_download() as download:
+        page.click("[data-file='ticks.csv']")
+    with open(download.value.path(), encoding="utf-8") as handle:
+        ticks = list(csv.DictReader(handle))
+    assert len(ticks) > 0 and {t["trial_id"] for t in ticks} == {str(trial_id)}
+    page.screenshot(path=artifact("dashboard-export.png"), full_page=True)
+
+    # and delete the participant's data, confirming with their id
+    page.click("#tabs [data-tab=participants]")
+    page.click("[data-delete=p01]")
+    page.fill("[aria-label='confirm deleting p01']", "p01")
+    page.click("#participants-table button.danger")
+    page.wait_for_selector("#participants-table tr[data-participant=p01]", state="detached")
+    assert sqlite3.connect(server.config.db).execute("select count(*) from trials").fetchone()[0] == 0
+    assert page.errors == []
+
+
+def test_a_simulated_study_from_the_page_lands_in_the_chart(page, live_server_factory):
+    server = live_server_factory()
+    log_in(page, server)
+    page.click("#tabs [data-tab=studies]")
+    for kind in ("level1", "level2"):
+        page.uncheck(f"#new-study input[value={kind}]")
+    page.fill("#new-study [name=trials]", "2")
+    page.click("#new-study button[type=submit]")
+    page.wait_for_selector("#study-job[data-status=finished]")
+    assert "8 of 8 trials" in page.text_content("#study-progress")
+    assert page.locator("#study-bar").evaluate("bar => bar.style.width") == "100%"
+    page.wait_for_selector("#studies-table tr[data-study='1']")
+    page.screenshot(path=artifact("dashboard-study.png"), full_page=True)
+    page.click("#studies-table tr[data-study='1'] button")
+    page.wait_for_selector("#tab-results:not([hidden])")
+    page.wait_for_selector("#results-chart svg rect[data-opponent=random][data-controller=mixed]")
+    for kind in ("level0", "random"):
+        for controller in ("conventional", "mixed"):
+            bar = page.locator(f"#results-chart rect[data-opponent={kind}][data-controller={controller}]")
+            assert 0.0 <= float(bar.get_attribute("data-rate")) <= 1.0
+    assert page.locator("#comparisons-table tr[data-group=level0] [data-role=p]").text_content() != "–"
+    page.screenshot(path=artifact("dashboard-study-results.png"), full_page=True)
+    assert page.errors == []
