@@ -156,6 +156,7 @@ class StudyJobs:
         tasks = plan.tasks()
         chunks = [tasks[i : i + CHUNK_TRIALS] for i in range(0, len(tasks), CHUNK_TRIALS)]
         sink: StudySink | None = None
+        status, error_text = "failed", None
         try:
             sink = StudySink(self.db, plan)
             job.study_id = sink.study_id
@@ -180,16 +181,20 @@ class StudyJobs:
                         for future in pending:
                             future.cancel()
                         break
-            job.status = "cancelled" if job.cancel_requested.is_set() and job.done < job.total else "finished"
+            status = "cancelled" if job.cancel_requested.is_set() and job.done < job.total else "finished"
         except Exception as error:  # reported on the job; the server goes on
             log.exception("study job %d failed", job.id)
-            job.status, job.error = "failed", f"{type(error).__name__}: {error}"
+            error_text = f"{type(error).__name__}: {error}"
         finally:
             if sink is not None:
                 try:
-                    sink.close()
-                except Exception:
+                    sink.close()  # writes what is queued and ends the study row
+                except Exception as error:
                     log.exception("study job %d: closing its study failed", job.id)
+                    status, error_text = "failed", error_text or f"{type(error).__name__}: {error}"
+            # only now, with everything written, does the job stop being 'running'
             job._t1 = time.monotonic()
             job.finished = utc_now()
+            job.error = error_text
+            job.status = status
             log.info("study job %d %s: %d of %d trials", job.id, job.status, job.done, job.total)
