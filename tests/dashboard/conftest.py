@@ -7,7 +7,8 @@ from dataclasses import dataclass
 import httpx
 import pytest
 
-from tests.support.driver import DriveLog, ScriptedParticipant
+from tests.support.browser import launch
+from tests.support.driver import SHORT_TRIALS, DriveLog, ScriptedParticipant
 from tests.support.live import LiveServer, server_config
 
 
@@ -25,7 +26,8 @@ class RacedServer:
 @pytest.fixture(scope="session")
 def raced(tmp_path_factory) -> RacedServer:
     """p01 (no practice, one trial per controller: the same start seed) raced by a script, stored."""
-    with LiveServer(server_config(tmp_path_factory.mktemp("raced"))) as server, server.client() as http:
+    config = server_config(tmp_path_factory.mktemp("raced"), settings_overrides=SHORT_TRIALS)
+    with LiveServer(config) as server, server.client() as http:
         created = http.post(
             "/api/participants", json={"id": "p01", "practice": 0, "trials_per_controller": 1}
         )
@@ -35,3 +37,19 @@ def raced(tmp_path_factory) -> RacedServer:
         log = driver.join()
         server.state.store.flush()
         yield RacedServer(server, http, token, created.json()["plan"], log)
+
+
+@pytest.fixture(scope="module")
+def browser():
+    """Chromium for this folder's module only (shadows the session-wide one in tests/conftest.py).
+
+    While Playwright's sync API is running it holds an event loop on the main thread, so any
+    later test that calls ``asyncio.run`` there (tests/server/test_live_race.py) would fail;
+    closing the browser with its module avoids that.
+    """
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as playwright:
+        chromium = launch(playwright)
+        yield chromium
+        chromium.close()

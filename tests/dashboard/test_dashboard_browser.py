@@ -11,7 +11,7 @@ import httpx
 import pytest
 
 from tests.support.browser import artifact
-from tests.support.driver import ScriptedParticipant
+from tests.support.driver import SHORT_TRIALS, ScriptedParticipant
 
 TIMEOUT_MS = 60_000
 
@@ -41,7 +41,7 @@ def log_in(page, server) -> None:
 
 
 def test_experimenter_watches_a_live_trial_then_sees_replays_and_exports_it(page, live_server_factory):
-    server = live_server_factory()
+    server = live_server_factory(settings_overrides=SHORT_TRIALS)
     log_in(page, server)
 
     # create a participant with a plan of one trial per controller
@@ -147,7 +147,7 @@ def test_experimenter_watches_a_live_trial_then_sees_replays_and_exports_it(page
 
 
 def test_a_simulated_study_from_the_page_lands_in_the_chart(page, live_server_factory):
-    server = live_server_factory()
+    server = live_server_factory(settings_overrides=SHORT_TRIALS)
     log_in(page, server)
     page.click("#tabs [data-tab=studies]")
     for kind in ("level1", "level2"):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import sqlite3
 import time
 
@@ -49,7 +50,8 @@ def test_a_launched_study_stores_every_trial_as_sim(raced):
         (o, c, s) for o in ("level1", "random") for c in ("conventional", "mixed") for s in (7, 8, 9)
     }
     # the stored outcomes are the trials' own: re-run two of them here
-    workshop = Workshop(Settings())
+    workshop = Workshop(Settings.from_dict(json.loads(rows[0]["settings"])))
+    assert workshop.settings.trial.duration_s == raced.server.state.sessions.settings.trial.duration_s
     for row in rows[::5]:
         rerun = run_one(workshop, row["opponent_kind"], row["controller"], row["seed"])
         for key in ("outcome", "steps", "final_gap"):

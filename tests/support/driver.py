@@ -9,6 +9,9 @@ from dataclasses import dataclass, field
 
 import websockets
 
+SHORT_TRIALS = ["trial.duration_s=20"]
+"""Setting overrides for races of at most 20 s (100 steps), to keep tests fast; the rest is the paper's."""
+
 
 def script_input(t: float) -> dict:
     """Full throttle; steer left for the first 2 s, right for the next 2 s, then straight."""
