@@ -12,11 +12,12 @@ import os
 import tempfile
 import threading
 from collections import OrderedDict
+from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Depends, HTTPException, Query, Request, Response
+from fastapi import APIRouter, Depends, FastAPI, HTTPException, Query, Request, Response
 from fastapi.responses import FileResponse
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 from starlette.background import BackgroundTask
@@ -90,7 +91,7 @@ class DashboardServices:
 
 
 @asynccontextmanager
-async def lifespan(app):
+async def lifespan(app: FastAPI) -> AsyncIterator[None]:
     """Start the dashboard's services after the app's own start-up; stop them first."""
     services = DashboardServices(app.state.racelab.store.path)
     app.state.dashboard = services
@@ -160,14 +161,15 @@ def get_results(
 
 
 # ---------------------------------------------------------------------------------- trials
-def _trial_or_404(state, trial_id: int) -> dict:
+def _trial_or_404(state: Any, trial_id: int) -> dict:
     trial = state.store.get_trial(trial_id)
     if trial is None:
         raise HTTPException(404, f"no trial {trial_id}")
     return trial
 
 
-def _telemetry(state, services: DashboardServices, trial: dict) -> dict:
+def _telemetry(state: Any, services: DashboardServices, trial: dict) -> dict:
+    """Stored ticks and decisions, or (simulated trials without them) a deterministic re-run."""
     ticks, decisions = state.store.ticks(trial["id"]), state.store.decisions(trial["id"])
     if ticks or not can_recompute(trial):
         return {"source": "stored", "reproduced": None, "ticks": ticks, "decisions": decisions}
