@@ -143,9 +143,11 @@ export function topView(session, track, { width = 330, height = 110 } = {}) {
   const metre = sx(1) - sx(0);
   svg.append(s("rect", { x: 0, y: sy(wallHigh), width, height: sy(wallLow) - sy(wallHigh), fill: "#f3f4f6" }));
   for (let x = Math.ceil(xMin); x <= xMax; x += 1) {
-    svg.append(s("line", { class: "gridline", x1: sx(x), x2: sx(x), y1: sy(wallLow), y2: sy(wallHigh) }));
+    svg.append(s("line", { x1: sx(x), x2: sx(x), y1: sy(wallLow), y2: sy(wallHigh), stroke: "#dfe2e6" }));
   }
-  for (const y of [wallLow, wallHigh]) svg.append(s("line", { class: "axis", x1: 0, x2: width, y1: sy(y), y2: sy(y), "stroke-width": 2 }));
+  const middle = (track.y_min + track.y_max) / 2;
+  svg.append(s("line", { x1: 0, x2: width, y1: sy(middle), y2: sy(middle), stroke: "#c4c8ce", "stroke-dasharray": "6 6" }));
+  for (const y of [wallLow, wallHigh]) svg.append(s("line", { x1: 0, x2: width, y1: sy(y), y2: sy(y), stroke: "#6b7280", "stroke-width": 2 }));
   const size = track.robot_size * metre;
   for (const [role, color] of [["ego", "var(--ego)"], ["opponent", "var(--opponent)"]]) {
     const robot = session[role];
