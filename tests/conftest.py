@@ -32,9 +32,13 @@ def live_server_factory(tmp_path: Path):
         server.__exit__(None, None, None)
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def browser():
-    """Debian's headless chromium through Playwright, shared by the session's tests."""
+    """Debian's headless chromium through Playwright, shared by one module's tests.
+
+    Module scope, not session: Playwright's sync API holds an event loop on the main thread while
+    it runs, and a later test's ``asyncio.run`` would fail inside it.
+    """
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as playwright:

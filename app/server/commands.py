@@ -1,4 +1,4 @@
-"""The server's subcommands of ``racelab``: serve, replay, bench-server, token."""
+"""The server's subcommands of ``racelab``: serve, replay, bench-server, export, token."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ log = logging.getLogger(__name__)
 
 
 def add_commands(sub) -> None:
-    """Register serve, replay, bench-server and token on the CLI's subparsers."""
+    """Register serve, replay, bench-server, export and token on the CLI's subparsers."""
     serve = sub.add_parser("serve", help="run the live race server (FastAPI + uvicorn, Viser)")
     serve.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     serve.add_argument("--port", type=int, default=8000, help="HTTP port (default 8000)")
@@ -44,6 +44,17 @@ def add_commands(sub) -> None:
     load.add_argument("--no-viser", action="store_true", help="run the server without the Viser view")
     load.add_argument("--json", action="store_true", help="print the report as JSON")
     load.set_defaults(func=cmd_bench_server)
+
+    export = sub.add_parser("export", help="write participants, trials, ticks and decisions as CSV or JSON")
+    export.add_argument("--db", default="data/racelab.db", help="SQLite file (default data/racelab.db)")
+    export.add_argument("--format", choices=("csv", "json"), default="csv", help="file format (default csv)")
+    export.add_argument("--out", required=True, metavar="DIR", help="existing folder to write the files into")
+    export.add_argument(
+        "--tables",
+        metavar="T1,T2",
+        help="only these tables (participants,plans,studies,trials,ticks,decisions)",
+    )
+    export.set_defaults(func=cmd_export)
 
     token = sub.add_parser("token", help="make a new experimenter token (the old one stops working)")
     token.add_argument("--db", default="data/racelab.db", help="SQLite file")
@@ -152,6 +163,17 @@ def cmd_bench_server(args: argparse.Namespace) -> int:
         progress=None if args.json else lambda text: print(f"bench-server: {text}", flush=True),
     )
     print(json.dumps(report, indent=1) if args.json else format_load_bench(report))
+    return 0
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    """Write every exported table, the data dictionary and export_info.json into ``--out``."""
+    from app.storage.export import export_to_folder
+
+    tables = [t.strip() for t in args.tables.split(",") if t.strip()] if args.tables is not None else None
+    summary = export_to_folder(Path(args.db), Path(args.out), fmt=args.format, tables=tables)
+    rows = ", ".join(f"{table} {count}" for table, count in summary.rows.items())
+    print(f"wrote {len(summary.files)} files to {args.out} ({rows} rows)")
     return 0
 
 
