@@ -8,7 +8,7 @@ from typing import Annotated
 from fastapi import APIRouter, HTTPException, Query
 from pydantic import BaseModel, ConfigDict, Field
 
-from app.server.deps import Experimenter, Participant, State
+from app.server.deps import Experimenter, Participant, RowId, State
 from app.server.plans import make_plan
 
 router = APIRouter()
@@ -125,7 +125,7 @@ def list_trials(
 
 
 @router.get("/api/trials/{trial_id}")
-def get_trial(trial_id: int, state: State, _: Experimenter) -> dict:
+def get_trial(trial_id: RowId, state: State, _: Experimenter) -> dict:
     """One trial with its ticks and decisions."""
     trial = state.store.get_trial(trial_id)
     if trial is None:

@@ -25,7 +25,7 @@ from starlette.background import BackgroundTask
 from app.race.results import results
 from app.race.study import StudyPlan
 from app.race.telemetry import Recomputer, can_recompute
-from app.server.deps import Experimenter, State
+from app.server.deps import SQLITE_MAX_INT, Experimenter, RowId, State
 from app.server.study_jobs import JobBusy, StudyJobs
 from app.storage.export import (
     EXPORT_TABLES,
@@ -149,7 +149,7 @@ def get_settings(state: State, _: Experimenter) -> dict:
 def get_results(
     state: State,
     _: Experimenter,
-    study_id: Annotated[int | None, Query(ge=1)] = None,
+    study_id: Annotated[int | None, Query(ge=1, le=SQLITE_MAX_INT)] = None,
 ) -> dict:
     """Blocking rates per participant and controller, the study chart and the paired comparisons.
 
@@ -183,7 +183,7 @@ def _telemetry(state: Any, services: DashboardServices, trial: dict) -> dict:
 
 
 @router.get("/api/trials/{trial_id}/telemetry")
-def trial_telemetry(trial_id: int, state: State, services: Services, _: Experimenter) -> dict:
+def trial_telemetry(trial_id: RowId, state: State, services: Services, _: Experimenter) -> dict:
     """The trial with its ticks and decisions: stored, or re-run for a simulated trial (``source``).
 
     reproduced: for a re-run, whether it gave the stored outcome, time and final gap.
@@ -192,8 +192,12 @@ def trial_telemetry(trial_id: int, state: State, services: Services, _: Experime
     return {"trial": trial, **_telemetry(state, services, trial)}
 
 
-@router.get("/api/trials/{trial_id}/replay.viser")
-def trial_replay(trial_id: int, state: State, services: Services, _: Experimenter) -> Response:
+@router.get(
+    "/api/trials/{trial_id}/replay.viser",
+    response_class=Response,
+    responses={200: {"content": {VISER_MEDIA_TYPE: {}}, "description": "a Viser scene recording"}},
+)
+def trial_replay(trial_id: RowId, state: State, services: Services, _: Experimenter) -> Response:
     """The trial as a Viser recording; play it with ``/viser-client/?playbackPath=<its URL>``."""
     trial = _trial_or_404(state, trial_id)
     key = (trial_id, trial["status"], trial.get("steps"), trial.get("finished_at"))
@@ -251,7 +255,7 @@ def list_jobs(services: Services, _: Experimenter) -> list[dict]:
 
 
 @router.get("/api/studies/jobs/{job_id}")
-def get_job(job_id: int, services: Services, _: Experimenter) -> dict:
+def get_job(job_id: RowId, services: Services, _: Experimenter) -> dict:
     """One study job's progress: status, done of total, elapsed and estimated time left [s]."""
     job = services.jobs.get(job_id)
     if job is None:
@@ -260,7 +264,7 @@ def get_job(job_id: int, services: Services, _: Experimenter) -> dict:
 
 
 @router.post("/api/studies/jobs/{job_id}/cancel")
-def cancel_job(job_id: int, services: Services, _: Experimenter) -> dict:
+def cancel_job(job_id: RowId, services: Services, _: Experimenter) -> dict:
     """Stop a running study after the trials in progress (what finished stays stored)."""
     job = services.jobs.cancel(job_id)
     if job is None:
@@ -281,7 +285,11 @@ def _file(path: Path, filename: str, media_type: str) -> FileResponse:
     )
 
 
-@router.get("/api/export")
+@router.get(
+    "/api/export",
+    response_class=FileResponse,
+    responses={200: {"content": {"application/zip": {}}, "description": "a zip of the export"}},
+)
 def export_zip(
     state: State,
     _: Experimenter,
@@ -300,7 +308,13 @@ def export_zip(
     return _file(path, f"racelab-export-{fmt}.zip", "application/zip")
 
 
-@router.get("/api/export/{name}")
+@router.get(
+    "/api/export/{name}",
+    response_class=FileResponse,
+    responses={
+        200: {"content": {"text/csv": {}, "application/json": {}}, "description": "one exported file"}
+    },
+)
 def export_one(name: str, state: State, _: Experimenter) -> FileResponse:
     """One file of the export: ``<table>.csv|json`` or ``data_dictionary.csv|json``."""
     stem, _dot, fmt = name.rpartition(".")

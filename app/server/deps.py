@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import Depends, Header, HTTPException, Query, Request
+from fastapi import Depends, Header, HTTPException, Path, Query, Request
 
 
 def get_state(request: Request) -> Any:
@@ -47,3 +47,8 @@ def require_participant(
 
 Experimenter = Annotated[None, Depends(require_experimenter)]
 Participant = Annotated[dict, Depends(require_participant)]
+
+SQLITE_MAX_INT = 2**63 - 1
+"""Largest integer SQLite stores; a larger id can name no row."""
+RowId = Annotated[int, Path(ge=1, le=SQLITE_MAX_INT, description="a row id (1 .. 2^63 - 1)")]
+"""A trial, study or job id in a path."""

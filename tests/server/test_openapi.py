@@ -17,6 +17,9 @@ from schemathesis.checks import content_type_conformance, not_a_server_error
 
 from tests.support.live import LiveServer, server_config
 
+LONG_RUNNING = {"POST /api/studies"}
+"""Valid requests that start minutes of simulation: fuzzed with invalid bodies only (their own tests
+launch small studies)."""
 PARTICIPANT_OPERATIONS = {"/api/me", "/health", "/openapi.json"}
 """Paths a participant's token may reach (everything else is the experimenter's)."""
 
@@ -64,12 +67,14 @@ def test_no_generated_request_is_a_server_error(server, operations, mode):
 
     fuzzed = 0
     for operation in operations:
+        if mode is GenerationMode.POSITIVE and operation.label in LONG_RUNNING:
+            continue
         try:
             run_cases(operation, mode, 20, check)
             fuzzed += 1
         except Unsatisfiable:  # e.g. only a free-form path string: no invalid value exists
             assert mode is GenerationMode.NEGATIVE, operation.label
-    assert fuzzed >= (len(operations) if mode is GenerationMode.POSITIVE else 4)
+    assert fuzzed >= (len(operations) - len(LONG_RUNNING) if mode is GenerationMode.POSITIVE else 4)
 
 
 def test_a_participant_token_never_succeeds_on_experimenter_endpoints(server, operations):
