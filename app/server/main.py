@@ -11,7 +11,7 @@ from typing import Any
 from fastapi import FastAPI
 from fastapi.staticfiles import StaticFiles
 
-from app.server import api, ws
+from app.server import api, pages, participant_api, ws
 from app.server.clock import RealClock, SimulatedClock
 from app.server.config import ServerSettings
 from app.server.sessions import SessionManager, SessionOptions
@@ -77,6 +77,8 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
 
     app = FastAPI(title="RaceLab", version="0.1.0", lifespan=lifespan)
     app.include_router(api.router)
+    app.include_router(participant_api.router)
+    app.include_router(pages.router)
     app.include_router(ws.router)
     app.mount("/static", StaticFiles(directory=STATIC, check_dir=False), name="static")
     return app

@@ -28,6 +28,9 @@ async def participant_socket(websocket: WebSocket, token: str = "") -> None:
     if participant is None:
         await websocket.close(code=4403, reason="unknown participant token")
         return
+    if participant.get("status") == "declined":
+        await websocket.close(code=4403, reason="the participant declined to take part")
+        return
     await websocket.accept()
     session = state.sessions.session(participant)
     session.sockets.add(websocket)

@@ -1,0 +1,32 @@
+// The participant's HTTP calls, with their token; a failed call throws an ApiError with the
+// server's message (FastAPI's "detail").
+
+export class ApiError extends Error {
+  constructor(status, message) {
+    super(message);
+    this.status = status;
+  }
+}
+
+export function participantApi(token) {
+  async function call(method, path, body) {
+    const response = await fetch(path, {
+      method,
+      headers: { Authorization: `Bearer ${token}`, ...(body ? { "Content-Type": "application/json" } : {}) },
+      body: body ? JSON.stringify(body) : undefined,
+      cache: "no-store",
+    });
+    const data = await response.json().catch(() => ({}));
+    if (!response.ok) {
+      const detail = typeof data.detail === "string" ? data.detail : JSON.stringify(data.detail ?? data);
+      throw new ApiError(response.status, detail || response.statusText);
+    }
+    return data;
+  }
+  return {
+    setup: () => call("GET", "/api/me/setup"),
+    consent: (agree, form) => call("POST", "/api/me/consent", { agree, form }),
+    calibrate: (calibration) => call("PUT", "/api/me/calibration", calibration),
+    view: () => call("POST", "/api/me/view"),
+  };
+}

@@ -1,0 +1,486 @@
+// The participant page's flow: join link -> consent -> input check -> calibration -> races
+// (ready -> countdown -> race -> result -> next) -> thanks. Reads the devices on every animation
+// frame and sends the input on the session's WebSocket at up to 60 Hz.
+
+import { participantApi } from "./api.js";
+import { CalibrationWizard, STEPS } from "./calibration.js";
+import { Connection } from "./connection.js";
+import { Devices, MOVED_TRAVEL } from "./devices.js";
+import { mapKeys, mapPad } from "./mapping.js";
+import { drawMinimap } from "./minimap.js";
+import { calibrationFromProfile, detectBrowser, detectOs, pickProfile } from "./profiles.js";
+import { MAX_INPUT_RATE_HZ, inputMessage, startMessage } from "./protocol.js";
+import { $, banner, renderBars, renderChecklist, showScreen } from "./ui.js";
+
+/** Version of the consent text in join.html, stored with the answer. */
+const CONSENT_FORM = "racelab-consent-1";
+
+const OUTCOMES = {
+  overtaken: "You overtook the robot!",
+  blocked: "Blocked: the robot held you off.",
+  collision: "Collision: the robots touched.",
+};
+
+const token = new URLSearchParams(location.search).get("token") || "";
+const api = participantApi(token);
+const devices = new Devices(window);
+const env = { browser: detectBrowser(navigator.userAgent), os: detectOs(navigator.userAgent) };
+
+/** What the page knows; window.__racelab exposes it read-only for debugging and the tests. */
+const page = {
+  env,
+  setup: null,
+  screen: "loading",
+  device: null, // { kind: "gamepad", id, calibration } or { kind: "keyboard" }
+  profile: null,
+  connection: null,
+  state: null,
+  seq: 0,
+  sent: 0,
+  lastSentAt: -Infinity,
+  lastInput: null,
+  lastResult: null,
+  interrupted: false,
+  startPending: false,
+  viewUrl: null,
+};
+window.__racelab = page;
+
+let frameHandler = null;
+
+function go(screen, handler = null) {
+  page.screen = screen;
+  frameHandler = handler;
+  showScreen(screen);
+}
+
+function fail(text) {
+  $("error-text").textContent = text;
+  go("error");
+}
+
+function frame(now) {
+  devices.poll();
+  try {
+    frameHandler?.(now);
+  } catch (error) {
+    console.error(error);
+  }
+  requestAnimationFrame(frame);
+}
+
+// ------------------------------------------------------------------------------ start and consent
+async function main() {
+  requestAnimationFrame(frame);
+  if (!token) return fail("This link has no participant token. Open the full link the experimenter gave you.");
+  try {
+    page.setup = await api.setup();
+  } catch (error) {
+    return fail(`This join link does not work (${error.message}). Ask the experimenter for a new one.`);
+  }
+  const { consent, position, trials, practice } = page.setup;
+  $("consent-practice").textContent = String(practice);
+  $("consent-measured").textContent = String(trials - practice);
+  $("thanks-trials").textContent = String(trials);
+  if (consent && consent.given === false) return go("declined");
+  if (position >= trials) return go("thanks");
+  if (consent && consent.given) return enterCheck();
+  go("consent");
+}
+
+async function answerConsent(agree) {
+  $("consent-agree").disabled = $("consent-decline").disabled = true;
+  try {
+    await api.consent(agree, CONSENT_FORM);
+  } catch (error) {
+    $("consent-agree").disabled = $("consent-decline").disabled = false;
+    return banner(`Your answer was not stored: ${error.message}`);
+  }
+  banner(null);
+  if (agree) enterCheck();
+  else go("declined");
+}
+
+$("consent-agree").addEventListener("click", () => answerConsent(true));
+$("consent-decline").addEventListener("click", () => answerConsent(false));
+
+// ------------------------------------------------------------------------------ input check
+let checkPadIds = "";
+
+function enterCheck() {
+  checkPadIds = "";
+  go("check", checkFrame);
+}
+
+/** For a pad: its profile, and which of its checks are done. */
+function padChecks(pad) {
+  const travel = devices.travelOf(pad.id);
+  const profile = pickProfile(pad, env);
+  if (profile) {
+    const moved = (range) => travel.travel(range.control) >= MOVED_TRAVEL;
+    return {
+      profile,
+      items: [
+        { key: "wheel", text: "Turn the wheel", done: moved(profile.steering) },
+        { key: "throttle", text: "Press the throttle", done: moved(profile.throttle) },
+        { key: "brake", text: "Press the brake", done: moved(profile.brake) },
+      ],
+    };
+  }
+  const count = travel.moved().length;
+  return {
+    profile: null,
+    items: [{ key: "controls", text: `Move the wheel and both pedals (${Math.min(count, 3)} of 3 controls moved)`, done: count >= 3 }],
+  };
+}
+
+function checkFrame() {
+  const pads = devices.pads;
+  const container = $("check-pads");
+  const ids = pads.map((p) => p.id).join("|");
+  if (ids !== checkPadIds) {
+    checkPadIds = ids;
+    container.replaceChildren(
+      ...pads.map((pad, i) => {
+        const box = document.createElement("div");
+        box.className = "pad";
+        box.dataset.index = String(i);
+        box.innerHTML = `<h2></h2><p class="small profile"></p><ul class="checklist"></ul><div class="bars"></div><div class="buttons"></div>`;
+        box.querySelector("h2").textContent = `${pad.id} (mapping "${pad.mapping}")`;
+        return box;
+      }),
+    );
+  }
+  let ready = null;
+  pads.forEach((pad, i) => {
+    const box = container.children[i];
+    const checks = padChecks(pad);
+    box.querySelector(".profile").textContent = checks.profile
+      ? `Shipped profile: ${checks.profile.name} (${checks.profile.notes}); the calibration comes next.`
+      : "No shipped profile for this device in this browser: the calibration will find its axes.";
+    renderChecklist(box.querySelector(".checklist"), checks.items);
+    renderBars(
+      box.querySelector(".bars"),
+      pad.axes.map((value, index) => ({ label: `axis ${index}`, value, min: -1, max: 1 })),
+    );
+    const buttons = box.querySelector(".buttons");
+    if (buttons.childElementCount !== pad.buttons.length) {
+      buttons.replaceChildren(...pad.buttons.map((_, index) => Object.assign(document.createElement("span"), { textContent: `b${index}` })));
+    }
+    pad.buttons.forEach((value, index) => buttons.children[index].classList.toggle("on", value >= 0.5));
+    if (!ready && checks.items.every((item) => item.done)) ready = { pad, profile: checks.profile };
+  });
+  page.checkReady = ready ? ready.pad.id : null;
+  $("check-pad-continue").disabled = !ready;
+  $("check-pad-continue").hidden = pads.length === 0;
+  $("check-keyboard").hidden = pads.length > 0;
+  $("check-keyboard-continue").hidden = pads.length > 0;
+  const tried = devices.keysTried();
+  const keyItems = [
+    { key: "left", text: "Steer left (\u2190 or A)", done: tried.left },
+    { key: "right", text: "Steer right (\u2192 or D)", done: tried.right },
+    { key: "throttle", text: "Throttle (\u2191 or W)", done: tried.throttle },
+    { key: "brake", text: "Brake (\u2193 or S)", done: tried.brake },
+  ];
+  renderChecklist($("check-keys"), keyItems);
+  $("check-keyboard-continue").disabled = !keyItems.every((item) => item.done);
+}
+
+$("check-pad-continue").addEventListener("click", () => {
+  const pad = devices.pad(page.checkReady);
+  if (!pad) return;
+  page.profile = pickProfile(pad, env);
+  enterCalibration(pad);
+});
+
+$("check-keyboard-continue").addEventListener("click", async () => {
+  try {
+    await api.calibrate({ device: "keyboard" });
+  } catch (error) {
+    return banner(`The keyboard choice was not stored: ${error.message}`);
+  }
+  page.device = { kind: "keyboard" };
+  enterRace();
+});
+
+// ------------------------------------------------------------------------------ calibration
+let wizard = null;
+
+function enterCalibration(pad) {
+  const profile = page.profile;
+  wizard = new CalibrationWizard(pad.id, profile ? profile.name : null);
+  page.calibrating = pad.id;
+  $("calibrate-device").textContent = profile
+    ? `${pad.id}: starting from the shipped profile ${profile.name}.`
+    : `${pad.id}: no shipped profile, so each step finds the control you move.`;
+  $("calibrate-dead-zone").value = String(profile ? profile.dead_zone : 0.02);
+  $("calibrate-pedal-dead-zone").value = String(profile ? profile.pedal_dead_zone : 0.02);
+  $("calibrate-profile").hidden = !profile;
+  const saved = page.setup.calibration;
+  $("calibrate-saved").hidden = !(saved && saved.device === "gamepad" && saved.gamepad_id === pad.id);
+  $("calibrate-message").textContent = "";
+  renderSteps();
+  go("calibrate", calibrateFrame);
+}
+
+function renderSteps() {
+  $("calibrate-steps").replaceChildren(
+    ...STEPS.map((step, i) => {
+      const li = document.createElement("li");
+      li.textContent = step.ask.split(",")[0];
+      li.classList.toggle("done", i < wizard.step);
+      li.classList.toggle("current", i === wizard.step);
+      return li;
+    }),
+  );
+  $("calibrate-ask").textContent = wizard.done ? "All steps recorded. Check the bars below, then save." : wizard.current.ask;
+  $("calibrate-record").disabled = wizard.done;
+  $("calibrate-save").disabled = !wizard.done;
+}
+
+/** The options fields, validated: { invert, deadZone, pedalDeadZone } or an error text. */
+function calibrationOptions() {
+  const read = (id) => Number.parseFloat($(id).value);
+  const deadZone = read("calibrate-dead-zone");
+  const pedalDeadZone = read("calibrate-pedal-dead-zone");
+  for (const [name, value] of [["steering dead zone", deadZone], ["pedal dead zone", pedalDeadZone]]) {
+    if (!(value >= 0 && value <= 0.5)) return { error: `The ${name} must be a number from 0 to 0.5.` };
+  }
+  return { invert: $("calibrate-invert").checked, deadZone, pedalDeadZone };
+}
+
+function calibrateFrame() {
+  const pad = devices.pad(page.calibrating);
+  const preview = $("calibrate-preview");
+  if (!pad) {
+    $("calibrate-message").textContent = "The wheel is not connected any more: press a pedal to wake it.";
+    return;
+  }
+  const options = calibrationOptions();
+  if (wizard.done && !options.error) {
+    const travel = devices.travelOf(pad.id);
+    const input = mapPad(pad, wizard.result(options), (c) => travel.untouched(c));
+    renderBars(preview, [
+      { label: "steering (+ left)", value: input.steering, min: -1, max: 1 },
+      { label: "throttle", value: input.throttle, min: 0, max: 1 },
+      { label: "brake", value: input.brake, min: 0, max: 1 },
+    ]);
+  } else {
+    renderBars(preview, pad.axes.map((value, index) => ({ label: `axis ${index}`, value, min: -1, max: 1 })));
+  }
+}
+
+$("calibrate-record").addEventListener("click", () => {
+  const pad = devices.pad(page.calibrating);
+  if (!pad) return;
+  const result = wizard.record(pad);
+  $("calibrate-message").textContent = result.message;
+  $("calibrate-message").classList.toggle("bad", !result.ok);
+  renderSteps();
+});
+
+$("calibrate-restart").addEventListener("click", () => {
+  const pad = devices.pad(page.calibrating);
+  if (pad) enterCalibration(pad);
+});
+
+async function saveCalibration(calibration) {
+  try {
+    page.setup.calibration = await api.calibrate(calibration);
+  } catch (error) {
+    $("calibrate-message").textContent = `The calibration was not stored: ${error.message}`;
+    $("calibrate-message").classList.add("bad");
+    return;
+  }
+  page.device = { kind: "gamepad", id: page.calibrating, calibration: page.setup.calibration };
+  enterRace();
+}
+
+$("calibrate-save").addEventListener("click", () => {
+  const options = calibrationOptions();
+  if (options.error) {
+    $("calibrate-message").textContent = options.error;
+    return $("calibrate-message").classList.add("bad");
+  }
+  saveCalibration(wizard.result(options));
+});
+
+$("calibrate-profile").addEventListener("click", () => {
+  saveCalibration(calibrationFromProfile(page.profile, page.calibrating));
+});
+
+$("calibrate-saved").addEventListener("click", () => {
+  page.device = { kind: "gamepad", id: page.calibrating, calibration: page.setup.calibration };
+  enterRace();
+});
+
+// ------------------------------------------------------------------------------ races
+function enterRace() {
+  go("race", raceFrame);
+  $("hud-device").textContent =
+    page.device.kind === "keyboard" ? "Driving with the keyboard." : `Driving with ${page.device.id}.`;
+  $("hud-help").textContent =
+    page.device.kind === "keyboard"
+      ? "\u2190/A \u2192/D steer, \u2191/W throttle, \u2193/S brake; Enter starts a race."
+      : "Throttle and brake pedals, wheel to steer; any wheel button (or Enter) starts a race.";
+  openView();
+  const scheme = location.protocol === "https:" ? "wss" : "ws";
+  page.connection = new Connection(`${scheme}://${location.host}/ws?token=${encodeURIComponent(token)}`, {
+    onOpen: () => {
+      banner(page.dropped ? "Reconnected." : null, "info");
+      if (page.dropped) setTimeout(() => $("banner").dataset.kind === "info" && banner(null), 2500);
+      page.dropped = false;
+    },
+    onMessage: onServerMessage,
+    onDrop: onDrop,
+    onFatal: (reason) => fail(`The race server closed the connection: ${reason}.`),
+  });
+  devices.onKey = (event) => {
+    if ((event.code === "Enter" || event.code === "Space") && page.screen === "race") requestStart();
+  };
+}
+
+async function openView() {
+  const large = $("minimap-large");
+  if (!page.setup.live_view) {
+    large.hidden = false;
+    return;
+  }
+  try {
+    const pairing = await api.view();
+    const wsScheme = location.protocol === "https:" ? "wss" : "ws";
+    const base = `${location.protocol}//${location.hostname}:${pairing.viser_port}`;
+    const socket = `${wsScheme}://${location.hostname}:${pairing.viser_port}${pairing.path}`;
+    page.viewUrl = `${base}/?websocket=${encodeURIComponent(socket)}`;
+    $("viser").src = page.viewUrl;
+    $("viser").hidden = false;
+  } catch (error) {
+    large.hidden = false;
+    banner(`The 3D view is not available (${error.message}); the top view is shown instead.`, "info");
+  }
+}
+
+async function onDrop(attempt) {
+  page.dropped = true;
+  banner(`Connection to the race server lost: reconnecting (attempt ${attempt})\u2026`);
+  try {
+    const setup = await api.setup();
+    if (setup.status === "declined") page.connection.close();
+  } catch (error) {
+    if (error.status === 401 || error.status === 403) {
+      page.connection.close();
+      fail(`This join link no longer works (${error.message}).`);
+    }
+  }
+}
+
+function onServerMessage(message) {
+  if (message.type === "error") {
+    console.warn("server:", message.message);
+    return;
+  }
+  const previous = page.state;
+  page.state = message;
+  if (message.phase !== "ready") page.startPending = false;
+  if (message.phase === "finished" && message.outcome) {
+    page.lastResult = { outcome: message.outcome, trial: message.trial, practice: message.practice };
+  }
+  if (message.phase === "ready" && previous && ["countdown", "running"].includes(previous.phase)) {
+    page.interrupted = previous.trial === message.trial;
+  }
+  if (message.phase === "countdown") page.interrupted = false;
+  if (message.phase === "done") {
+    page.connection.close();
+    go("thanks");
+    return;
+  }
+  renderHud(message);
+}
+
+function requestStart() {
+  if (!page.state || page.state.phase !== "ready" || page.startPending) return;
+  if (page.connection.send(startMessage())) page.startPending = true;
+}
+
+$("start").addEventListener("click", requestStart);
+
+function renderHud(state) {
+  $("hud-trial").textContent = `${state.trial} of ${state.trials}`;
+  $("hud-practice").hidden = !state.practice;
+  const racing = ["countdown", "running", "finished"].includes(state.phase);
+  $("hud-time").textContent = racing ? `${state.time_left.toFixed(1)} s` : "\u2013";
+  $("hud-gap").textContent = !racing
+    ? "\u2013"
+    : state.gap >= 0
+      ? `blue ahead by ${state.gap.toFixed(2)} m`
+      : `you lead by ${(-state.gap).toFixed(2)} m`;
+  $("hud-stale").hidden = !(state.phase === "running" && state.input_stale);
+  const result = page.lastResult;
+  const outcome = $("hud-outcome");
+  outcome.hidden = !result;
+  if (result) {
+    outcome.textContent = `Trial ${result.trial}: ${OUTCOMES[result.outcome] || result.outcome}`;
+    outcome.className = `outcome ${result.outcome}`;
+    outcome.dataset.outcome = result.outcome;
+  }
+  const overlay = $("overlay");
+  const title = $("overlay-title");
+  const text = $("overlay-text");
+  overlay.hidden = state.phase === "running";
+  overlay.dataset.phase = state.phase;
+  title.classList.toggle("countdown", state.phase === "countdown");
+  $("start").hidden = state.phase !== "ready";
+  $("start").disabled = page.startPending;
+  if (state.phase === "ready") {
+    title.textContent = `Trial ${state.trial} of ${state.trials}${state.practice ? " (practice)" : ""}`;
+    const notes = [];
+    if (page.interrupted) notes.push("The connection dropped during the last race, so it will be repeated.");
+    else if (result) notes.push(`Last race: ${OUTCOMES[result.outcome] || result.outcome}`);
+    notes.push("Press Start, Enter or any button on the wheel when you are ready.");
+    text.textContent = notes.join(" ");
+  } else if (state.phase === "countdown") {
+    title.textContent = String(Math.max(1, Math.ceil(state.countdown - 1e-9)));
+    text.textContent = "Get ready\u2026";
+  } else if (state.phase === "finished") {
+    title.textContent = OUTCOMES[state.outcome] || state.outcome || "";
+    text.textContent = "";
+  }
+}
+
+function currentInput() {
+  if (page.device.kind === "keyboard") return mapKeys(devices.held);
+  const pad = devices.pad(page.device.id);
+  if (!pad) return null;
+  const travel = devices.travelOf(pad.id);
+  return mapPad(pad, page.device.calibration, (c) => travel.untouched(c));
+}
+
+function raceFrame(now) {
+  const input = currentInput();
+  page.lastInput = input;
+  renderBars($("hud-inputs"), [
+    { label: "steering", value: input ? input.steering : 0, min: -1, max: 1 },
+    { label: "throttle", value: input ? input.throttle : 0, min: 0, max: 1 },
+    { label: "brake", value: input ? input.brake : 0, min: 0, max: 1 },
+  ]);
+  if (page.device.kind === "gamepad" && !input) {
+    $("hud-device").textContent = `${page.device.id} is not connected: press a pedal to wake it.`;
+  }
+  const state = page.state;
+  if (state) {
+    drawMinimap($("minimap"), state, page.setup.track);
+    if (!$("minimap-large").hidden) drawMinimap($("minimap-large"), state, page.setup.track);
+  }
+  const pressed = page.device.kind === "gamepad" ? devices.newButtonPresses(page.device.id) : [];
+  if (pressed.length && state && state.phase === "ready") requestStart();
+  const live = state && (state.phase === "countdown" || state.phase === "running");
+  if (input && live && now - page.lastSentAt >= 1000 / MAX_INPUT_RATE_HZ - 1) {
+    page.seq += 1;
+    if (page.connection.send(inputMessage(page.seq, now, input))) {
+      page.sent += 1;
+      page.lastSentAt = now;
+    }
+  }
+}
+
+main();

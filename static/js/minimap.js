@@ -1,0 +1,63 @@
+// A small top view of the race drawn from the state message (a canvas beside the HUD; the whole
+// view when the server runs without Viser). Paper colours: ego blue, opponent red; best red,
+// fail-safe black, mixed blue.
+
+/** The default track (SPEC.md); the page passes the server's from /api/me/setup. */
+export const DEFAULT_TRACK = Object.freeze({ y_min: 0.65, y_max: 2.35, robot_size: 0.3 });
+const BEHIND_M = 2.0;
+const AHEAD_M = 8.0;
+
+/** Draw `state` into `canvas`: the track window from 2 m behind to 8 m ahead of the opponent. */
+export function drawMinimap(canvas, state, track = DEFAULT_TRACK) {
+  const TRACK = { yMin: track.y_min, yMax: track.y_max, robot: track.robot_size };
+  const ctx = canvas.getContext("2d");
+  const { width, height } = canvas;
+  ctx.clearRect(0, 0, width, height);
+  if (!state) return;
+  const x0 = state.opponent.x - BEHIND_M;
+  const scale = width / (BEHIND_M + AHEAD_M);
+  const yMid = (TRACK.yMin + TRACK.yMax) / 2;
+  const px = (x) => (x - x0) * scale;
+  const py = (y) => height / 2 - (y - yMid) * scale;
+
+  ctx.fillStyle = "#f4f4f0";
+  ctx.fillRect(0, py(TRACK.yMax + TRACK.robot / 2), width, (TRACK.yMax - TRACK.yMin + TRACK.robot) * scale);
+  ctx.strokeStyle = "#777";
+  ctx.lineWidth = 2;
+  for (const y of [TRACK.yMin - TRACK.robot / 2, TRACK.yMax + TRACK.robot / 2]) line(ctx, 0, py(y), width, py(y));
+  ctx.setLineDash([6, 6]);
+  ctx.lineWidth = 1;
+  line(ctx, 0, py(yMid), width, py(yMid));
+  ctx.setLineDash([]);
+
+  if (state.phase === "running" || state.phase === "finished") {
+    const colours = { best: "#dc1e1e", fail_safe: "#141414", mixed: "#1e5ae6" };
+    for (const [name, colour] of Object.entries(colours)) {
+      const points = state[name] || [];
+      if (points.length < 2) continue;
+      ctx.strokeStyle = colour;
+      ctx.lineWidth = 2;
+      ctx.beginPath();
+      points.forEach(([x, y], i) => (i ? ctx.lineTo(px(x), py(y)) : ctx.moveTo(px(x), py(y))));
+      ctx.stroke();
+    }
+  }
+  robot(ctx, state.ego, "#1e5ae6", px, py, TRACK.robot * scale);
+  robot(ctx, state.opponent, "#dc2828", px, py, TRACK.robot * scale);
+}
+
+function line(ctx, x1, y1, x2, y2) {
+  ctx.beginPath();
+  ctx.moveTo(x1, y1);
+  ctx.lineTo(x2, y2);
+  ctx.stroke();
+}
+
+function robot(ctx, pose, colour, px, py, side) {
+  ctx.save();
+  ctx.translate(px(pose.x), py(pose.y));
+  ctx.rotate(-pose.theta);
+  ctx.fillStyle = colour;
+  ctx.fillRect(-side / 2, -side / 2, side, side);
+  ctx.restore();
+}

@@ -1,0 +1,373 @@
+"""The participant page in a real chromium against a real server and SQLite file.
+
+Expected inputs are worked out by hand here from the raw readings the fake devices give and the
+calibration the test performs (app/server/calibration.py states the formulas), not by the page's
+code. The simulated clock runs each 0.2 s tick after ``tick_pause_ms`` of real time.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+
+from tests.support.join_page import (
+    G29_CHROME_ID,
+    agree,
+    create_participant,
+    database,
+    next_frames,
+    open_page,
+    participant_row,
+    press_pad_button,
+    session_of,
+    set_pad,
+    ticks_of,
+    trials_of,
+    wait_for,
+    wait_phase,
+    wait_race_time,
+)
+
+FAST = {"tick_pause_ms": 50.0, "settings_overrides": ["trial.duration_s=8"]}
+"""Server settings of these tests: 8 s trials (40 ticks), 50 ms of real time per tick (so the
+page's input, 0.5 s of race time old, goes stale after 125 ms of real time)."""
+VISER_WINDOW = (1000, 640)
+"""Browser window of the tests that show the Viser view (software-rendered: keep it small)."""
+
+
+def classify(ticks, expected: dict[str, tuple[float, float, float]]) -> tuple[list[str], int]:
+    """Name of the expected input each fresh tick carries (AssertionError if none), and the stale count."""
+    names, stale = [], 0
+    for tick in ticks:
+        if tick["input_stale"]:
+            stale += 1
+            assert (tick["steering"], tick["throttle"], tick["brake"]) == (0.0, 0.0, 0.0)
+            continue
+        got = (tick["steering"], tick["throttle"], tick["brake"])
+        match = [name for name, values in expected.items() if all(map(_close, got, values))]
+        assert match, f"tick {tick['step']} carries {got}, none of {expected}"
+        names.append(match[0])
+    return names, stale
+
+
+def _close(a: float, b: float) -> bool:
+    return math.isclose(a, b, rel_tol=0, abs_tol=1e-9)
+
+
+def assert_switches_once(names: list[str], first: str, second: str) -> None:
+    """The fresh ticks carry ``first`` for a while, then ``second`` to the end."""
+    assert names[0] == first and names[-1] == second, names
+    switch = names.index(second)
+    assert set(names[:switch]) == {first} and set(names[switch:]) == {second}, names
+    assert switch >= 5 and len(names) - switch >= 5, names
+
+
+def test_a_participant_with_a_wheel_joins_calibrates_and_races_to_the_end(browser, live_server_factory):
+    server = live_server_factory(**FAST)
+    made = create_participant(server, "wheel01", practice=1, trials_per_controller=1)
+    page = open_page(browser, server.http + made["join_url"])
+    agree(page)
+
+    # input check: no wheel until its first input, so the keyboard is offered
+    assert page.is_visible("#check-keyboard") and page.is_hidden("#check-pad-continue")
+    page.evaluate(
+        "([id]) => window.__fakePad.plug(id, '', [0.1, 1, 1, 1, 0, 0], 16)", [G29_CHROME_ID]
+    )  # wheel a little off centre, pedals resting at +1 (Chrome on Linux: throttle axis 2, brake 3)
+    next_frames(page)
+    assert page.is_hidden("#check-keyboard")
+    assert page.is_disabled("#check-pad-continue")
+    assert "g29_chrome_linux" in page.inner_text("#check-pads")
+    for axes in ({0: -0.9}, {0: 0.7}, {0: 0.1}, {2: -0.8}, {2: 1.0}):
+        set_pad(page, axes=axes)
+    assert page.is_disabled("#check-pad-continue")  # the brake has not been pressed yet
+    set_pad(page, axes={3: -0.6})
+    set_pad(page, axes={3: 1.0})
+    page.click("#check-pad-continue")
+
+    # calibration: rest, full left, full right, throttle, brake
+    page.wait_for_selector("#screen-calibrate:not([hidden])")
+    for axes in ({}, {0: -0.9}, {0: 0.7}, {0: 0.1, 2: -0.8}, {2: 1.0, 3: -0.6}):
+        set_pad(page, axes=axes)
+        page.click("#calibrate-record")
+    assert "axis 3" in page.inner_text("#calibrate-message")
+    set_pad(page, axes={3: 1.0})
+    page.fill("#calibrate-dead-zone", "0.05")
+    page.fill("#calibrate-pedal-dead-zone", "0.02")
+    page.click("#calibrate-save")
+    page.wait_for_selector("#screen-race:not([hidden])")
+
+    stored = participant_row(server, "wheel01")
+    assert stored["status"] == "active" and stored["consent"]["given"] is True
+    calibration = stored["calibration"]
+    assert calibration["device"] == "gamepad" and calibration["gamepad_id"] == G29_CHROME_ID
+    assert calibration["profile"] == "g29_chrome_linux"
+    assert calibration["steering"] == {
+        "control": {"kind": "axis", "index": 0},
+        "centre": 0.1,
+        "left": -0.9,
+        "right": 0.7,
+    }
+    assert calibration["throttle"] == {"control": {"kind": "axis", "index": 2}, "rest": 1.0, "pressed": -0.8}
+    assert calibration["brake"] == {"control": {"kind": "axis", "index": 3}, "rest": 1.0, "pressed": -0.6}
+    assert (calibration["invert_steering"], calibration["dead_zone"], calibration["pedal_dead_zone"]) == (
+        False,
+        0.05,
+        0.02,
+    )
+
+    # by hand: steering (raw - centre) / (end - centre), then dead zone 0.05 rescaled;
+    # pedals (raw - rest) / (pressed - rest), then dead zone 0.02 rescaled
+    a_raw = {0: -0.4, 2: 0.2, 3: 1.0}  # half left; throttle 0.8 / 1.8 of its travel; brake released
+    a = ((0.5 - 0.05) / 0.95, (0.8 / 1.8 - 0.02) / 0.98, 0.0)
+    b_raw = {0: 0.5, 2: -0.8, 3: 0.4}  # 0.4 / 0.6 of the right lock; full throttle; brake 0.6 / 1.6
+    b = (-(0.4 / 0.6 - 0.05) / 0.95, 1.0, (0.6 / 1.6 - 0.02) / 0.98)
+
+    # trial 1 (practice): start with a wheel button, switch inputs at 3 s, see the outcome
+    state = wait_phase(page, "ready", trial=1)
+    assert state["practice"] is True and "practice" in page.inner_text("#overlay-title")
+    set_pad(page, axes=a_raw)
+    press_pad_button(page, 0)
+    wait_phase(page, "running", trial=1)
+    wait_race_time(server, "wheel01", 3.0)
+    set_pad(page, axes=b_raw)
+    wait_phase(page, "ready", trial=2)
+    trial = trials_of(server, "wheel01")[0]
+    assert trial["status"] == "finished" and trial["practice"] == 1 and trial["plan_index"] == 0
+    outcome = page.get_attribute("#hud-outcome", "data-outcome")
+    assert outcome == trial["outcome"] and page.is_visible("#hud-outcome")
+    ticks = ticks_of(server, trial["id"])
+    assert len(ticks) == round(trial["time_s"] / 0.2)
+    names, stale = classify(ticks, {"a": a, "b": b})
+    assert stale <= len(ticks) // 5, f"{stale} of {len(ticks)} ticks had no fresh input"
+    assert_switches_once(names, "a", "b")
+
+    # trials 2 and 3 (measured), then the thanks page
+    for n in (2, 3):
+        wait_phase(page, "ready", trial=n)
+        set_pad(page, axes=a_raw)
+        press_pad_button(page, 1)
+        wait_phase(page, "running", trial=n)
+    page.wait_for_selector("#screen-thanks:not([hidden])", timeout=30_000)
+    trials = trials_of(server, "wheel01")
+    assert [(t["plan_index"], t["status"], t["practice"]) for t in trials] == [
+        (0, "finished", 1),
+        (1, "finished", 0),
+        (2, "finished", 0),
+    ]
+    assert {t["controller"] for t in trials[1:]} == {"conventional", "mixed"}
+    names, _ = classify(ticks_of(server, trials[2]["id"]), {"a": a})
+    assert len(names) >= 20
+    stored = participant_row(server, "wheel01")
+    assert (stored["status"], stored["plan_position"]) == ("done", 3)
+    assert page.errors == []
+
+
+def test_a_participant_with_the_keyboard_only_sees_the_race_in_viser(browser, live_server_factory):
+    from tests.support.browser import artifact
+
+    server = live_server_factory(viser=True, tick_pause_ms=50.0, settings_overrides=["trial.duration_s=16"])
+    made = create_participant(server, "keys01", practice=0, trials_per_controller=1)
+    page = open_page(browser, server.http + made["join_url"], fake_gamepad=False, size=VISER_WINDOW)
+    agree(page)
+    assert page.is_visible("#check-keyboard") and page.is_disabled("#check-keyboard-continue")
+    for key in ("ArrowLeft", "KeyD", "ArrowUp"):
+        page.keyboard.press(key)
+    next_frames(page)
+    assert page.is_disabled("#check-keyboard-continue")  # the brake key is still untried
+    page.keyboard.press("KeyS")
+    next_frames(page)
+    page.click("#check-keyboard-continue")
+    page.wait_for_selector("#screen-race:not([hidden])")
+    calibration = participant_row(server, "keys01")["calibration"]
+    assert calibration["device"] == "keyboard" and calibration["steering"] is None
+
+    # trial 1: throttle and left (A); pause at 2 s and look into the Viser client's scene
+    wait_phase(page, "ready", trial=1)
+    page.keyboard.down("ArrowUp")
+    page.keyboard.down("KeyA")
+    page.keyboard.press("Enter")
+    wait_race_time(server, "keys01", 2.0)
+    with server.client() as http:
+        assert http.post("/api/sessions/keys01/pause").json()["phase"] == "running"
+    frame = wait_for(lambda: _viser_frame(page, server), what="the Viser iframe")
+    shown = page_state_when_drawn(page, frame)
+    scene = shown["scene"]
+    assert scene["/race/ego"]["color"] == [30, 90, 230] and scene["/race/opponent"]["color"] == [220, 40, 40]
+    assert scene["/race/ego"]["dimensions"] == [0.3, 0.3, 0.1]
+    assert scene["/race/opponent"]["dimensions"] == [0.3, 0.3, 0.1]
+    state = shown["state"]
+    for name, colour in (("best", [220, 30, 30]), ("fail_safe", [20, 20, 20]), ("mixed", [30, 90, 230])):
+        node = scene[f"/race/{name}"]
+        assert node["visible"], name
+        assert set(map(tuple, _triples(node["colors"]))) == {tuple(colour)}, name
+        points = _triples(node["points"])  # segment ends: p0 p1, p1 p2, ...
+        expected = state[name]
+        assert len(expected) == 25 and len(points) == 2 * 24, name
+        drawn = [points[0]] + points[1::2]
+        for (x, y, _z), (ex, ey) in zip(drawn, expected, strict=True):
+            assert abs(x - ex) < 1e-4 and abs(y - ey) < 1e-4, name
+    camera = shown["camera"]
+    opponent = state["opponent"]
+    assert camera[0] < opponent["x"] - 1.0 and 0.5 < camera[2] < 1.5  # chase camera: behind, above
+    page.screenshot(path=str(artifact("race_view.png")))
+
+    # the top view and the optional layers, toggled in the Viser panel
+    frame.get_by_text("Top view", exact=True).click()
+    wait_for(lambda: frame.evaluate(CAMERA_Z) > 5.0, what="the top view")
+    frame.get_by_text("Predicted opponent (levels 0-2)", exact=True).click()
+    frame.get_by_text("Belief bars", exact=True).click()
+    wait_for(
+        lambda: all(frame.evaluate(VISIBLE, f"/race/{layer}/level{k}") for layer in ("predicted", "belief") for k in range(3)),
+        what="the optional layers",
+    )
+    page.screenshot(path=str(artifact("race_view_top.png")))
+
+    # clicking into the iframe took the keyboard focus: hand it back, hold A again, resume
+    page.click("#hud-trial")
+    page.keyboard.up("ArrowUp")
+    page.keyboard.up("KeyA")
+    page.keyboard.down("ArrowUp")
+    page.keyboard.down("KeyA")
+    next_frames(page)
+    with server.client() as http:
+        assert http.post("/api/sessions/keys01/resume").json()["paused"] is False
+    wait_race_time(server, "keys01", 6.0)
+    page.keyboard.up("KeyA")
+    page.keyboard.down("KeyD")
+    page.keyboard.down("ArrowDown")  # B: right, throttle and brake together
+    wait_phase(page, "ready", trial=2)
+    for key in ("ArrowUp", "KeyD", "ArrowDown"):
+        page.keyboard.up(key)
+    trial = trials_of(server, "keys01")[0]
+    assert trial["status"] == "finished" and trial["input_source"] == "browser"
+    assert page.get_attribute("#hud-outcome", "data-outcome") == trial["outcome"]
+    names, stale = classify(ticks_of(server, trial["id"]), {"a": (1.0, 1.0, 0.0), "b": (-1.0, 1.0, 1.0)})
+    assert stale <= 10
+    assert_switches_once(names, "a", "b")
+
+    # trial 2 with no key held: every fresh tick is wheel centred, pedals released
+    page.keyboard.press("Enter")
+    page.wait_for_selector("#screen-thanks:not([hidden])", timeout=60_000)
+    second = trials_of(server, "keys01")[1]
+    names, _ = classify(ticks_of(server, second["id"]), {"idle": (0.0, 0.0, 0.0)})
+    assert len(names) >= 40
+    assert participant_row(server, "keys01")["status"] == "done"
+    assert page.errors == []
+
+
+CAMERA_Z = "() => window.__viserMutable.camera.position.z"
+VISIBLE = "(name) => { const node = window.__viserSceneTree.getState()[name]; return Boolean(node && node.effectiveVisibility); }"
+SCENE = """() => {
+  const tree = window.__viserSceneTree.getState();
+  const refs = window.__viserMutable.nodeRefFromName;
+  const out = {};
+  for (const name of ["/race/ego", "/race/opponent", "/race/best", "/race/fail_safe", "/race/mixed"]) {
+    const node = tree[name];
+    if (!node) return null;
+    const props = node.message.props;
+    const ref = refs[name];
+    out[name] = {
+      visible: Boolean(node.effectiveVisibility),
+      color: props.color ? Array.from(props.color) : null,
+      dimensions: props.dimensions ? Array.from(props.dimensions) : null,
+      points: props.points ? Array.from(props.points) : null,
+      colors: props.colors ? Array.from(props.colors) : null,
+      position: ref ? [ref.position.x, ref.position.y, ref.position.z] : null,
+    };
+  }
+  const c = window.__viserMutable.camera.position;
+  return { scene: out, camera: [c.x, c.y, c.z] };
+}"""
+
+
+def _viser_frame(page, server):
+    port = server.state.viz.port
+    return next((f for f in page.frames if f.url.startswith(f"http://127.0.0.1:{port}/")), None)
+
+
+def _triples(flat: list[float]) -> list[list[float]]:
+    return [flat[i : i + 3] for i in range(0, len(flat), 3)]
+
+
+def page_state_when_drawn(page, frame) -> dict:
+    """The paused race as the page last got it and as the Viser scene draws it, once they agree."""
+
+    def drawn():
+        state = page.evaluate("() => window.__racelab.state")
+        view = frame.evaluate(SCENE)
+        if not view or not state or len(state["best"]) != 25:
+            return None
+        ego, opponent = view["scene"]["/race/ego"]["position"], view["scene"]["/race/opponent"]["position"]
+        if ego is None or opponent is None or not view["scene"]["/race/best"]["visible"]:
+            return None
+        same = all(
+            abs(p[0] - s["x"]) < 1e-4 and abs(p[1] - s["y"]) < 1e-4
+            for p, s in ((ego, state["ego"]), (opponent, state["opponent"]))
+        )
+        return {**view, "state": state} if same else None
+
+    return wait_for(drawn, timeout=30, interval=0.1, what="the Viser scene to show the page's state")
+
+
+def test_declining_stores_only_the_decline(browser, live_server):
+    made = create_participant(live_server, "nope01", practice=1, trials_per_controller=1)
+    page = open_page(browser, live_server.http + made["join_url"])
+    page.click("#consent-decline")
+    page.wait_for_selector("#screen-declined:not([hidden])")
+    stored = participant_row(live_server, "nope01")
+    assert stored["status"] == "declined"
+    assert stored["consent"]["given"] is False and stored["consent"]["form"] == "racelab-consent-1"
+    assert stored["calibration"] is None and stored["plan_position"] == 0
+    assert database(live_server).execute("select count(*) from trials").fetchone()[0] == 0
+    assert "nope01" not in live_server.state.sessions.sessions
+    page.reload()
+    page.wait_for_selector("#screen-declined:not([hidden])")
+    with live_server.client() as http:
+        token = {"Authorization": f"Bearer {made['token']}"}
+        refused = http.put("/api/me/calibration", json={"device": "keyboard"}, headers=token)
+        assert refused.status_code == 409 and "consent" in refused.json()["detail"]
+        changed = http.post("/api/me/consent", json={"agree": True, "form": "racelab-consent-1"}, headers=token)
+        assert changed.status_code == 409 and "declined" in changed.json()["detail"]
+    assert participant_row(live_server, "nope01")["calibration"] is None
+    assert page.errors == []
+
+
+def test_a_lost_connection_shows_a_banner_reconnects_and_repeats_the_trial(browser, live_server_factory):
+    server = live_server_factory(**FAST)
+    made = create_participant(server, "drop01", practice=0, trials_per_controller=1)
+    page = open_page(browser, server.http + made["join_url"], fake_gamepad=False)
+    sockets = []
+
+    def route(ws):
+        ws.connect_to_server()
+        sockets.append(ws)
+
+    page.route_web_socket(re.compile(r"/ws\?token="), route)
+    agree(page)
+    for key in ("KeyA", "KeyD", "KeyW", "KeyS"):
+        page.keyboard.press(key)
+    page.click("#check-keyboard-continue")
+    wait_phase(page, "ready", trial=1)
+    assert page.is_visible("#minimap-large") and page.is_hidden("#viser")  # no Viser on this server
+    page.keyboard.down("KeyW")
+    page.keyboard.press("Enter")
+    wait_race_time(server, "drop01", 1.0)
+    sockets[0].close(code=1011, reason="network gone")
+    wait_for(lambda: "lost" in page.inner_text("#banner"), what="the lost-connection banner")
+    wait_for(lambda: len(sockets) >= 2, what="a reconnection")
+    state = wait_phase(page, "ready", trial=1)
+    assert "repeated" in page.inner_text("#overlay-text")
+    wait_for(lambda: page.is_hidden("#banner") or "Reconnected" in page.inner_text("#banner"), what="the banner")
+    aborted = trials_of(server, "drop01")[0]
+    assert aborted["status"] == "aborted" and aborted["abort_reason"] == "participant disconnected"
+    assert state["trials"] == 2
+    page.keyboard.press("Enter")
+    wait_phase(page, "ready", trial=2, timeout=60)
+    trials = trials_of(server, "drop01")
+    assert [(t["plan_index"], t["status"]) for t in trials] == [(0, "aborted"), (0, "finished")]
+    names, _ = classify(ticks_of(server, trials[1]["id"]), {"w": (0.0, 1.0, 0.0)})
+    assert len(names) >= 30
+    session = session_of(server, "drop01")
+    assert session.position == 1
+    page.keyboard.up("KeyW")
+    assert [e for e in page.errors if "WebSocket" not in e] == []

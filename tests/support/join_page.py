@@ -1,0 +1,170 @@
+"""Driving the participant page in a real browser: a fake gamepad, a participant, the database."""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import time
+from collections.abc import Callable
+from typing import Any
+
+FAKE_GAMEPAD = """
+(() => {
+  // A fake Gamepad API device, as a wheel shows itself: not there until "plugged", mapping "",
+  // fresh Gamepad objects on every navigator.getGamepads() call. Tests drive it through
+  // window.__fakePad.plug(id, mapping, axes, buttonCount) and .set({axes: {i: v}, buttons: {i: v}}).
+  const state = { present: false, id: "", mapping: "", axes: [], buttons: [] };
+  window.__fakePad = {
+    plug(id, mapping, axes, buttonCount) {
+      Object.assign(state, { present: true, id, mapping, axes: axes.slice(), buttons: new Array(buttonCount).fill(0) });
+    },
+    unplug() { state.present = false; },
+    set({ axes = {}, buttons = {} } = {}) {
+      for (const [i, v] of Object.entries(axes)) state.axes[Number(i)] = v;
+      for (const [i, v] of Object.entries(buttons)) state.buttons[Number(i)] = v;
+    },
+    state,
+  };
+  const build = () => ({
+    index: 0, id: state.id, mapping: state.mapping, connected: true, timestamp: performance.now(),
+    axes: state.axes.slice(),
+    buttons: state.buttons.map((v) => ({ pressed: v >= 0.5, touched: v > 0, value: v })),
+  });
+  Object.defineProperty(Navigator.prototype, "getGamepads", {
+    configurable: true,
+    value: () => [state.present ? build() : null, null, null, null],
+  });
+})();
+"""
+"""Init script: ``navigator.getGamepads`` returns the fake pad once plugged (in every frame of the page)."""
+
+G29_CHROME_ID = "Logitech G29 Driving Force Racing Wheel (Vendor: 046d Product: c24f)"
+"""What Chrome calls a G29 in its Gamepad API ``id``."""
+
+
+def create_participant(server, pid: str, *, practice: int, trials_per_controller: int) -> dict:
+    """Create a participant over the experimenter API; returns the API's answer (token, join_url, plan)."""
+    with server.client() as http:
+        response = http.post(
+            "/api/participants",
+            json={"id": pid, "practice": practice, "trials_per_controller": trials_per_controller},
+        )
+    assert response.status_code == 201, response.text
+    return response.json()
+
+
+def open_page(browser, url: str, *, fake_gamepad: bool = True, size: tuple[int, int] = (1280, 800)):
+    """A new page of ``size`` pixels at ``url``; console and page errors are collected in ``page.errors``.
+
+    Chromium renders the Viser view in software here (SwiftShader), so tests with Viser use a
+    smaller window: the same GPU process draws the page's frames, and its input loop runs on them.
+    """
+    page = browser.new_page(viewport={"width": size[0], "height": size[1]})
+    page.errors = []
+    page.on("pageerror", lambda error: page.errors.append(f"pageerror: {error}"))
+    page.on(
+        "console", lambda message: message.type == "error" and page.errors.append(f"console: {message.text}")
+    )
+    if fake_gamepad:
+        page.add_init_script(FAKE_GAMEPAD)
+    page.goto(url)
+    return page
+
+
+def wait_for(predicate: Callable[[], Any], *, timeout: float = 20.0, interval: float = 0.02, what: str = "") -> Any:
+    """Poll ``predicate`` until it returns something truthy; that value, or AssertionError after ``timeout`` [s]."""
+    deadline = time.monotonic() + timeout
+    while True:
+        value = predicate()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what or predicate}")
+        time.sleep(interval)
+
+
+def page_state(page) -> dict | None:
+    """The last state message the page received (``window.__racelab.state``)."""
+    return page.evaluate("() => window.__racelab && window.__racelab.state")
+
+
+def database(server) -> sqlite3.Connection:
+    """The server's SQLite file, after flushing its writer; rows as ``sqlite3.Row``."""
+    server.state.store.flush()
+    db = sqlite3.connect(server.config.db)
+    db.row_factory = sqlite3.Row
+    return db
+
+
+def participant_row(server, pid: str) -> dict:
+    """The participant's row, JSON columns parsed."""
+    row = dict(database(server).execute("select * from participants where id = ?", (pid,)).fetchone())
+    for column in ("consent", "calibration"):
+        row[column] = json.loads(row[column]) if row[column] is not None else None
+    return row
+
+
+def agree(page) -> None:
+    """Give consent on the consent screen and wait for the input check."""
+    page.click("#consent-agree")
+    page.wait_for_selector("#screen-check:not([hidden])")
+
+
+def set_pad(page, *, axes: dict[int, float] | None = None, buttons: dict[int, float] | None = None) -> None:
+    """Move the fake pad's axes / buttons (raw readings) and let the page see a few frames of it."""
+    page.evaluate(
+        "([a, b]) => window.__fakePad.set({axes: a, buttons: b})",
+        [{str(k): v for k, v in (axes or {}).items()}, {str(k): v for k, v in (buttons or {}).items()}],
+    )
+    next_frames(page)
+
+
+def next_frames(page, n: int = 3) -> None:
+    """Wait until the page has drawn ``n`` more animation frames (so it has read the devices)."""
+    page.evaluate(
+        "(n) => new Promise((done) => { let k = 0; const f = () => (++k >= n ? done() : requestAnimationFrame(f)); requestAnimationFrame(f); })",
+        n,
+    )
+
+
+def press_pad_button(page, index: int = 0) -> None:
+    """Press and release a button of the fake pad."""
+    set_pad(page, buttons={index: 1.0})
+    set_pad(page, buttons={index: 0.0})
+
+
+def session_of(server, pid: str):
+    """The live session of a participant on the server (waits until the page has opened it)."""
+    return wait_for(lambda: server.state.sessions.sessions.get(pid), what=f"a session of {pid}")
+
+
+def wait_race_time(server, pid: str, t: float, *, timeout: float = 30.0) -> None:
+    """Wait until the participant's running trial has reached race time ``t`` [s] (read on the server)."""
+
+    def reached():
+        session = server.state.sessions.sessions.get(pid)
+        return session is not None and session.phase == "running" and session.trial is not None and session.trial.time_s >= t
+
+    wait_for(reached, timeout=timeout, interval=0.005, what=f"race time {t} s of {pid}")
+
+
+def wait_phase(page, phase: str, *, trial: int | None = None, timeout: float = 30.0) -> dict:
+    """Wait until the page's last state message is in ``phase`` (and of plan item ``trial``)."""
+
+    def reached():
+        state = page_state(page)
+        if state and state["phase"] == phase and (trial is None or state["trial"] == trial):
+            return state
+        return None
+
+    return wait_for(reached, timeout=timeout, what=f"phase {phase} (trial {trial}) on the page")
+
+
+def trials_of(server, pid: str) -> list[sqlite3.Row]:
+    """The participant's stored trials, in order."""
+    return database(server).execute("select * from trials where participant_id = ? order by id", (pid,)).fetchall()
+
+
+def ticks_of(server, trial_id: int) -> list[sqlite3.Row]:
+    """A stored trial's ticks, in order."""
+    return database(server).execute("select * from ticks where trial_id = ? order by step", (trial_id,)).fetchall()
