@@ -9,9 +9,10 @@ from pathlib import Path
 from typing import Any
 
 from fastapi import FastAPI
+from fastapi.exceptions import RequestValidationError
 from fastapi.staticfiles import StaticFiles
 
-from app.server import api, pages, participant_api, ws
+from app.server import api, errors, pages, participant_api, ws
 from app.server.clock import RealClock, SimulatedClock
 from app.server.config import ServerSettings
 from app.server.sessions import SessionManager, SessionOptions
@@ -76,6 +77,7 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
             own_store.close()
 
     app = FastAPI(title="RaceLab", version="0.1.0", lifespan=lifespan)
+    app.add_exception_handler(RequestValidationError, errors.validation_error)
     app.include_router(api.router)
     app.include_router(participant_api.router)
     app.include_router(pages.router)

@@ -96,9 +96,7 @@ def view(participant: Participant, state: State) -> ViewPairing:
     if state.viz is None:
         raise HTTPException(409, "this server runs without the live 3D view (--no-viser)")
     pairing = state.viz.pair(participant["id"])
-    return ViewPairing(
-        viser_port=state.viz.port, path=f"/pair/{pairing}", expires_s=state.viz.pairings.ttl_s
-    )
+    return ViewPairing(viser_port=state.viz.port, path=f"/pair/{pairing}", expires_s=state.viz.pairings.ttl_s)
 
 
 def _consent_given(participant: dict) -> bool | None:

@@ -32,8 +32,8 @@ TRACK_FROM_M = -5.0
 """Where the drawn track starts [m]."""
 TRACK_TO_M = 60.0
 """Where the drawn track ends [m] (a 60 s race at 0.61 m/s ends before ~40 m)."""
-TRACK_COLOR = np.array((110, 110, 110), dtype=np.uint8)
-"""Lateral bounds and centre line: grey."""
+TRACK_COLOR = np.array((60, 60, 60), dtype=np.uint8)
+"""Lateral bounds and centre line: dark grey."""
 ROBOT_HEIGHT_M = 0.1
 """Height of the robot boxes [m]."""
 TRAJECTORY_THICKNESS_M = 0.025
@@ -59,7 +59,7 @@ class ClientView:
             scene.configure_environment_map(None)
             scene.configure_default_lights(enabled=True, cast_shadow=False)
             lines = track_lines(self.track, TRACK_FROM_M, TRACK_TO_M)
-            scene.add_line_segments("/race/track", lines, segment_colors(lines, TRACK_COLOR), thickness=0.02)
+            scene.add_line_segments("/race/track", lines, segment_colors(lines, TRACK_COLOR), thickness=0.04)
             centre = 0.5 * (self.track.y_min + self.track.y_max)
             length = TRACK_TO_M - TRACK_FROM_M
             scene.add_grid(

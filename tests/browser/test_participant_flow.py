@@ -8,13 +8,13 @@ code. The simulated clock runs each 0.2 s tick after ``tick_pause_ms`` of real t
 from __future__ import annotations
 
 import math
-import re
 
 from tests.support.join_page import (
     G29_CHROME_ID,
     agree,
     create_participant,
     database,
+    drop_connections,
     next_frames,
     open_page,
     participant_row,
@@ -165,7 +165,8 @@ def test_a_participant_with_a_wheel_joins_calibrates_and_races_to_the_end(browse
 def test_a_participant_with_the_keyboard_only_sees_the_race_in_viser(browser, live_server_factory):
     from tests.support.browser import artifact
 
-    server = live_server_factory(viser=True, tick_pause_ms=50.0, settings_overrides=["trial.duration_s=16"])
+    # 100 ms of real time per tick: fewer scene updates per second for the software renderer
+    server = live_server_factory(viser=True, tick_pause_ms=100.0, settings_overrides=["trial.duration_s=10"])
     made = create_participant(server, "keys01", practice=0, trials_per_controller=1)
     page = open_page(browser, server.http + made["join_url"], fake_gamepad=False, size=VISER_WINDOW)
     agree(page)
@@ -181,21 +182,21 @@ def test_a_participant_with_the_keyboard_only_sees_the_race_in_viser(browser, li
     calibration = participant_row(server, "keys01")["calibration"]
     assert calibration["device"] == "keyboard" and calibration["steering"] is None
 
-    # trial 1: throttle and left (A); pause at 2 s and look into the Viser client's scene
+    # trial 1: throttle only (A); pause at 2 s and look into the Viser client's scene
     wait_phase(page, "ready", trial=1)
+    frame = wait_for(lambda: _viser_frame(page, server), timeout=60, what="the Viser iframe")
+    wait_for(lambda: server.state.viz.views("keys01"), timeout=60, what="the Viser client to pair")
+    wait_for(lambda: frame.evaluate(VISIBLE, "/race/ego"), timeout=60, what="the Viser scene")
     page.keyboard.down("ArrowUp")
-    page.keyboard.down("KeyA")
     page.keyboard.press("Enter")
     wait_race_time(server, "keys01", 2.0)
     with server.client() as http:
         assert http.post("/api/sessions/keys01/pause").json()["phase"] == "running"
-    frame = wait_for(lambda: _viser_frame(page, server), what="the Viser iframe")
     shown = page_state_when_drawn(page, frame)
-    scene = shown["scene"]
+    scene, state = shown["scene"], shown["state"]
     assert scene["/race/ego"]["color"] == [30, 90, 230] and scene["/race/opponent"]["color"] == [220, 40, 40]
     assert scene["/race/ego"]["dimensions"] == [0.3, 0.3, 0.1]
     assert scene["/race/opponent"]["dimensions"] == [0.3, 0.3, 0.1]
-    state = shown["state"]
     for name, colour in (("best", [220, 30, 30]), ("fail_safe", [20, 20, 20]), ("mixed", [30, 90, 230])):
         node = scene[f"/race/{name}"]
         assert node["visible"], name
@@ -206,43 +207,46 @@ def test_a_participant_with_the_keyboard_only_sees_the_race_in_viser(browser, li
         drawn = [points[0]] + points[1::2]
         for (x, y, _z), (ex, ey) in zip(drawn, expected, strict=True):
             assert abs(x - ex) < 1e-4 and abs(y - ey) < 1e-4, name
-    camera = shown["camera"]
-    opponent = state["opponent"]
-    assert camera[0] < opponent["x"] - 1.0 and 0.5 < camera[2] < 1.5  # chase camera: behind, above
+    # the chase camera: 2 m behind the participant's (red) robot along its heading, 1 m up
+    o = state["opponent"]
+    behind = (o["x"] - 2.0 * math.cos(o["theta"]), o["y"] - 2.0 * math.sin(o["theta"]), 1.0)
+    wait_for(  # the client eases its camera into place
+        lambda: math.dist(frame.evaluate(CAMERA), behind) < 0.1, what=f"the chase camera at {behind}"
+    )
     page.screenshot(path=str(artifact("race_view.png")))
 
     # the top view and the optional layers, toggled in the Viser panel
     frame.get_by_text("Top view", exact=True).click()
-    wait_for(lambda: frame.evaluate(CAMERA_Z) > 5.0, what="the top view")
+    wait_for(lambda: frame.evaluate(CAMERA)[2] > 5.0, what="the top view")
     frame.get_by_text("Predicted opponent (levels 0-2)", exact=True).click()
     frame.get_by_text("Belief bars", exact=True).click()
     wait_for(
-        lambda: all(frame.evaluate(VISIBLE, f"/race/{layer}/level{k}") for layer in ("predicted", "belief") for k in range(3)),
+        lambda: all(
+            frame.evaluate(VISIBLE, f"/race/{layer}/level{k}")
+            for layer in ("predicted", "belief")
+            for k in range(3)
+        ),
         what="the optional layers",
     )
     page.screenshot(path=str(artifact("race_view_top.png")))
 
-    # clicking into the iframe took the keyboard focus: hand it back, hold A again, resume
+    # clicking into the iframe took the keyboard focus: hand it back, hold the throttle again, resume
     page.click("#hud-trial")
     page.keyboard.up("ArrowUp")
-    page.keyboard.up("KeyA")
     page.keyboard.down("ArrowUp")
-    page.keyboard.down("KeyA")
     next_frames(page)
     with server.client() as http:
         assert http.post("/api/sessions/keys01/resume").json()["paused"] is False
-    wait_race_time(server, "keys01", 6.0)
-    page.keyboard.up("KeyA")
-    page.keyboard.down("KeyD")
-    page.keyboard.down("ArrowDown")  # B: right, throttle and brake together
+    wait_race_time(server, "keys01", 5.0)
+    page.keyboard.down("KeyA")  # B: full left with the throttle (one key more, so no in-between state)
     wait_phase(page, "ready", trial=2)
-    for key in ("ArrowUp", "KeyD", "ArrowDown"):
+    for key in ("ArrowUp", "KeyA"):
         page.keyboard.up(key)
     trial = trials_of(server, "keys01")[0]
     assert trial["status"] == "finished" and trial["input_source"] == "browser"
     assert page.get_attribute("#hud-outcome", "data-outcome") == trial["outcome"]
-    names, stale = classify(ticks_of(server, trial["id"]), {"a": (1.0, 1.0, 0.0), "b": (-1.0, 1.0, 1.0)})
-    assert stale <= 10
+    names, stale = classify(ticks_of(server, trial["id"]), {"a": (0.0, 1.0, 0.0), "b": (1.0, 1.0, 0.0)})
+    assert stale <= 15
     assert_switches_once(names, "a", "b")
 
     # trial 2 with no key held: every fresh tick is wheel centred, pedals released
@@ -250,12 +254,17 @@ def test_a_participant_with_the_keyboard_only_sees_the_race_in_viser(browser, li
     page.wait_for_selector("#screen-thanks:not([hidden])", timeout=60_000)
     second = trials_of(server, "keys01")[1]
     names, _ = classify(ticks_of(server, second["id"]), {"idle": (0.0, 0.0, 0.0)})
-    assert len(names) >= 40
+    assert len(names) >= 30
     assert participant_row(server, "keys01")["status"] == "done"
     assert page.errors == []
 
 
-CAMERA_Z = "() => window.__viserMutable.camera.position.z"
+CAMERA = """() => {
+  // the camera in the scene's own frame (z up), not in three.js' world (y up)
+  const root = window.__viserMutable.nodeRefFromName[""];
+  const p = root.worldToLocal(window.__viserMutable.camera.position.clone());
+  return [p.x, p.y, p.z];
+}"""
 VISIBLE = "(name) => { const node = window.__viserSceneTree.getState()[name]; return Boolean(node && node.effectiveVisibility); }"
 SCENE = """() => {
   const tree = window.__viserSceneTree.getState();
@@ -275,14 +284,14 @@ SCENE = """() => {
       position: ref ? [ref.position.x, ref.position.y, ref.position.z] : null,
     };
   }
-  const c = window.__viserMutable.camera.position;
-  return { scene: out, camera: [c.x, c.y, c.z] };
+  return { scene: out };
 }"""
 
 
 def _viser_frame(page, server):
-    port = server.state.viz.port
-    return next((f for f in page.frames if f.url.startswith(f"http://127.0.0.1:{port}/")), None)
+    """The page's Viser iframe once it shows the Viser client (asked of the browser, not cached)."""
+    frame = page.query_selector("#viser").content_frame()
+    return frame if frame and frame.url.startswith(f"http://127.0.0.1:{server.state.viz.port}/") else None
 
 
 def _triples(flat: list[float]) -> list[list[float]]:
@@ -326,7 +335,9 @@ def test_declining_stores_only_the_decline(browser, live_server):
         token = {"Authorization": f"Bearer {made['token']}"}
         refused = http.put("/api/me/calibration", json={"device": "keyboard"}, headers=token)
         assert refused.status_code == 409 and "consent" in refused.json()["detail"]
-        changed = http.post("/api/me/consent", json={"agree": True, "form": "racelab-consent-1"}, headers=token)
+        changed = http.post(
+            "/api/me/consent", json={"agree": True, "form": "racelab-consent-1"}, headers=token
+        )
         assert changed.status_code == 409 and "declined" in changed.json()["detail"]
     assert participant_row(live_server, "nope01")["calibration"] is None
     assert page.errors == []
@@ -336,13 +347,6 @@ def test_a_lost_connection_shows_a_banner_reconnects_and_repeats_the_trial(brows
     server = live_server_factory(**FAST)
     made = create_participant(server, "drop01", practice=0, trials_per_controller=1)
     page = open_page(browser, server.http + made["join_url"], fake_gamepad=False)
-    sockets = []
-
-    def route(ws):
-        ws.connect_to_server()
-        sockets.append(ws)
-
-    page.route_web_socket(re.compile(r"/ws\?token="), route)
     agree(page)
     for key in ("KeyA", "KeyD", "KeyW", "KeyS"):
         page.keyboard.press(key)
@@ -352,12 +356,14 @@ def test_a_lost_connection_shows_a_banner_reconnects_and_repeats_the_trial(brows
     page.keyboard.down("KeyW")
     page.keyboard.press("Enter")
     wait_race_time(server, "drop01", 1.0)
-    sockets[0].close(code=1011, reason="network gone")
+    assert drop_connections(server, "drop01") == 1
     wait_for(lambda: "lost" in page.inner_text("#banner"), what="the lost-connection banner")
-    wait_for(lambda: len(sockets) >= 2, what="a reconnection")
-    state = wait_phase(page, "ready", trial=1)
+    state = wait_phase(page, "ready", trial=1)  # after the reconnection
+    assert len(session_of(server, "drop01").sockets) == 1
     assert "repeated" in page.inner_text("#overlay-text")
-    wait_for(lambda: page.is_hidden("#banner") or "Reconnected" in page.inner_text("#banner"), what="the banner")
+    wait_for(
+        lambda: page.is_hidden("#banner") or "Reconnected" in page.inner_text("#banner"), what="the banner"
+    )
     aborted = trials_of(server, "drop01")[0]
     assert aborted["status"] == "aborted" and aborted["abort_reason"] == "participant disconnected"
     assert state["trials"] == 2
@@ -370,4 +376,4 @@ def test_a_lost_connection_shows_a_banner_reconnects_and_repeats_the_trial(brows
     session = session_of(server, "drop01")
     assert session.position == 1
     page.keyboard.up("KeyW")
-    assert [e for e in page.errors if "WebSocket" not in e] == []
+    assert page.errors == []

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import json
 import sqlite3
 import time
@@ -71,8 +72,14 @@ def open_page(browser, url: str, *, fake_gamepad: bool = True, size: tuple[int, 
     return page
 
 
-def wait_for(predicate: Callable[[], Any], *, timeout: float = 20.0, interval: float = 0.02, what: str = "") -> Any:
-    """Poll ``predicate`` until it returns something truthy; that value, or AssertionError after ``timeout`` [s]."""
+def wait_for(
+    predicate: Callable[[], Any], *, timeout: float = 20.0, interval: float = 0.02, what: str = "", page=None
+) -> Any:
+    """Poll ``predicate`` until it returns something truthy; that value, or AssertionError after ``timeout`` [s].
+
+    Pass ``page`` when the predicate reads what Playwright's events update (frames, routed
+    sockets): the sync API delivers events only while it waits itself, not during ``time.sleep``.
+    """
     deadline = time.monotonic() + timeout
     while True:
         value = predicate()
@@ -80,7 +87,10 @@ def wait_for(predicate: Callable[[], Any], *, timeout: float = 20.0, interval: f
             return value
         if time.monotonic() > deadline:
             raise AssertionError(f"timed out waiting for {what or predicate}")
-        time.sleep(interval)
+        if page is not None:
+            page.wait_for_timeout(interval * 1000)
+        else:
+            time.sleep(interval)
 
 
 def page_state(page) -> dict | None:
@@ -143,7 +153,12 @@ def wait_race_time(server, pid: str, t: float, *, timeout: float = 30.0) -> None
 
     def reached():
         session = server.state.sessions.sessions.get(pid)
-        return session is not None and session.phase == "running" and session.trial is not None and session.trial.time_s >= t
+        return (
+            session is not None
+            and session.phase == "running"
+            and session.trial is not None
+            and session.trial.time_s >= t
+        )
 
     wait_for(reached, timeout=timeout, interval=0.005, what=f"race time {t} s of {pid}")
 
@@ -162,9 +177,31 @@ def wait_phase(page, phase: str, *, trial: int | None = None, timeout: float = 3
 
 def trials_of(server, pid: str) -> list[sqlite3.Row]:
     """The participant's stored trials, in order."""
-    return database(server).execute("select * from trials where participant_id = ? order by id", (pid,)).fetchall()
+    return (
+        database(server)
+        .execute("select * from trials where participant_id = ? order by id", (pid,))
+        .fetchall()
+    )
 
 
 def ticks_of(server, trial_id: int) -> list[sqlite3.Row]:
     """A stored trial's ticks, in order."""
-    return database(server).execute("select * from ticks where trial_id = ? order by step", (trial_id,)).fetchall()
+    return (
+        database(server)
+        .execute("select * from ticks where trial_id = ? order by step", (trial_id,))
+        .fetchall()
+    )
+
+
+def drop_connections(server, pid: str) -> int:
+    """Close the participant's sockets from the server's side, as a network drop would end them.
+
+    Runs the close on the server's event loop (found through the session's running trial task).
+    Returns how many sockets were closed.
+    """
+    session = server.state.sessions.sessions[pid]
+    loop = session._task.get_loop()
+    sockets = list(session.sockets)
+    for socket in sockets:
+        asyncio.run_coroutine_threadsafe(socket.close(code=1012, reason="connection dropped"), loop).result(5)
+    return len(sockets)
