@@ -9,6 +9,10 @@ from __future__ import annotations
 
 import math
 
+import pytest
+import websockets
+from websockets.sync.client import connect
+
 from tests.support.join_page import (
     G29_CHROME_ID,
     agree,
@@ -166,7 +170,7 @@ def test_a_participant_with_the_keyboard_only_sees_the_race_in_viser(browser, li
     from tests.support.browser import artifact
 
     # 100 ms of real time per tick: fewer scene updates per second for the software renderer
-    server = live_server_factory(viser=True, tick_pause_ms=100.0, settings_overrides=["trial.duration_s=10"])
+    server = live_server_factory(viser=True, tick_pause_ms=100.0, settings_overrides=["trial.duration_s=8"])
     made = create_participant(server, "keys01", practice=0, trials_per_controller=1)
     page = open_page(browser, server.http + made["join_url"], fake_gamepad=False, size=VISER_WINDOW)
     agree(page)
@@ -237,7 +241,7 @@ def test_a_participant_with_the_keyboard_only_sees_the_race_in_viser(browser, li
     next_frames(page)
     with server.client() as http:
         assert http.post("/api/sessions/keys01/resume").json()["paused"] is False
-    wait_race_time(server, "keys01", 5.0)
+    wait_race_time(server, "keys01", 4.4)
     page.keyboard.down("KeyA")  # B: full left with the throttle (one key more, so no in-between state)
     wait_phase(page, "ready", trial=2)
     for key in ("ArrowUp", "KeyA"):
@@ -340,6 +344,12 @@ def test_declining_stores_only_the_decline(browser, live_server):
         )
         assert changed.status_code == 409 and "declined" in changed.json()["detail"]
     assert participant_row(live_server, "nope01")["calibration"] is None
+
+    url = f"{live_server.ws}?token={made['token']}"
+    with pytest.raises(websockets.InvalidStatus) as refused, connect(url, open_timeout=10) as ws:
+        ws.recv(timeout=10)  # no race for someone who declined
+    assert refused.value.response.status_code == 403
+    assert "nope01" not in live_server.state.sessions.sessions
     assert page.errors == []
 
 
