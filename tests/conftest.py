@@ -32,9 +32,13 @@ def live_server_factory(tmp_path: Path):
         server.__exit__(None, None, None)
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def browser():
-    """Debian's headless chromium through Playwright, shared by the session's tests."""
+    """Debian's headless chromium through Playwright, shared by one test module's tests.
+
+    Not session-wide: Playwright's sync API keeps an asyncio loop running in the main thread
+    while it is open, and ``asyncio.run`` in any later test module would then fail.
+    """
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as playwright:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import threading
 
 import numpy as np
+import viser
 
 from app.viz.scene import (
     EGO_COLOR,
@@ -46,7 +47,7 @@ _NO_SEGMENT = np.zeros((1, 2, 3))
 class ClientView:
     """The scene and panel of one connected client, paired with ``participant_id``."""
 
-    def __init__(self, client, *, participant_id: str, settings: Settings):
+    def __init__(self, client: viser.ClientHandle, *, participant_id: str, settings: Settings):
         self.client = client
         self.participant_id = participant_id
         self.track = settings.track
@@ -113,7 +114,12 @@ class ClientView:
             toggle.on_update(lambda _event: self.redraw())
 
     def draw(self, snapshot: RaceSnapshot) -> None:
-        """Show ``snapshot``: robots, trajectories, optional layers and the camera, as one update."""
+        """Show ``snapshot``: robots, trajectories, optional layers and the camera, as one update.
+
+        The update is batched with ``client.atomic()``: this scene is the client's own, and its
+        messages go through the client's buffer, which ``server.atomic()`` (the shared scene's
+        batch) does not hold back.
+        """
         with self._lock:
             self.latest = snapshot
             with self.client.atomic():

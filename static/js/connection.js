@@ -20,7 +20,6 @@ export class Connection {
     this.handlers = handlers;
     this.socket = null;
     this.attempt = 0;
-    this.everOpened = false;
     this.closed = false;
     this._open();
   }
@@ -47,7 +46,6 @@ export class Connection {
     this.socket = socket;
     socket.addEventListener("open", () => {
       this.attempt = 0;
-      this.everOpened = true;
       this.handlers.onOpen?.();
     });
     socket.addEventListener("message", (event) => {
