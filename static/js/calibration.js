@@ -8,11 +8,11 @@ export const RECORD_MIN_TRAVEL = 0.3;
 
 /** The steps, in order, with what the participant is asked to do. */
 export const STEPS = Object.freeze([
-  { key: "rest", ask: "Let go of the wheel so it sits centred, take your feet off both pedals, then press Record." },
-  { key: "left", ask: "Turn the wheel fully to the LEFT and hold it there, then press Record." },
-  { key: "right", ask: "Turn the wheel fully to the RIGHT and hold it there, then press Record." },
-  { key: "throttle", ask: "Press the THROTTLE (accelerator) pedal all the way down, then press Record." },
-  { key: "brake", ask: "Release the throttle, press the BRAKE pedal all the way down, then press Record." },
+  { key: "rest", label: "Wheel centred, pedals released", ask: "Let go of the wheel so it sits centred, take your feet off both pedals, then press Record." },
+  { key: "left", label: "Full left lock", ask: "Turn the wheel fully to the LEFT and hold it there, then press Record." },
+  { key: "right", label: "Full right lock", ask: "Turn the wheel fully to the RIGHT and hold it there, then press Record." },
+  { key: "throttle", label: "Throttle fully pressed", ask: "Press the THROTTLE (accelerator) pedal all the way down, then press Record." },
+  { key: "brake", label: "Brake fully pressed", ask: "Release the throttle, press the BRAKE pedal all the way down, then press Record." },
 ]);
 
 const same = (a, b) => a.kind === b.kind && a.index === b.index;

@@ -79,8 +79,9 @@ async function main() {
     return fail(`This join link does not work (${error.message}). Ask the experimenter for a new one.`);
   }
   const { consent, position, trials, practice } = page.setup;
-  $("consent-practice").textContent = String(practice);
-  $("consent-measured").textContent = String(trials - practice);
+  const races = (n, kind) => `${n} ${kind} race${n === 1 ? "" : "s"}`;
+  $("consent-practice").textContent = races(practice, "practice");
+  $("consent-measured").textContent = races(trials - practice, "measured");
   $("thanks-trials").textContent = String(trials);
   if (consent && consent.given === false) return go("declined");
   if (position >= trials) return go("thanks");
@@ -227,7 +228,7 @@ function renderSteps() {
   $("calibrate-steps").replaceChildren(
     ...STEPS.map((step, i) => {
       const li = document.createElement("li");
-      li.textContent = step.ask.split(",")[0];
+      li.textContent = step.label;
       li.classList.toggle("done", i < wizard.step);
       li.classList.toggle("current", i === wizard.step);
       return li;

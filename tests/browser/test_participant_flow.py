@@ -7,6 +7,7 @@ code. The simulated clock runs each 0.2 s tick after ``tick_pause_ms`` of real t
 
 from __future__ import annotations
 
+import json
 import math
 
 import pytest
@@ -233,6 +234,22 @@ def test_a_participant_with_the_keyboard_only_sees_the_race_in_viser(browser, li
         what="the optional layers",
     )
     page.screenshot(path=str(artifact("race_view_top.png")))
+    decision = (
+        database(server)
+        .execute(  # the decision the paused race is following
+            "select predicted, belief from decisions where trial_id = (select max(id) from trials) order by step desc"
+        )
+        .fetchone()
+    )
+    layers = frame.evaluate(LAYERS)
+    for level, expected in enumerate(json.loads(decision["predicted"])):
+        points = _triples(layers[f"/race/predicted/level{level}"]["points"])
+        assert len(expected) == 25 and len(points) == 2 * 24
+        for (x, y, _z), (ex, ey) in zip([points[0]] + points[1::2], expected, strict=True):
+            assert abs(x - ex) < 1e-4 and abs(y - ey) < 1e-4, level
+    for level, p in enumerate(json.loads(decision["belief"])):
+        assert state["belief"][level] == pytest.approx(p)
+        assert layers[f"/race/belief/level{level}"]["dimensions"][2] == pytest.approx(0.01 + p * 1.0)
 
     # clicking into the iframe took the keyboard focus: hand it back, hold the throttle again, resume
     page.click("#hud-trial")
@@ -270,6 +287,20 @@ CAMERA = """() => {
   return [p.x, p.y, p.z];
 }"""
 VISIBLE = "(name) => { const node = window.__viserSceneTree.getState()[name]; return Boolean(node && node.effectiveVisibility); }"
+LAYERS = """() => {
+  const tree = window.__viserSceneTree.getState();
+  const out = {};
+  for (let k = 0; k < 3; k++) {
+    for (const name of [`/race/predicted/level${k}`, `/race/belief/level${k}`]) {
+      const props = tree[name].message.props;
+      out[name] = {
+        points: props.points ? Array.from(props.points) : null,
+        dimensions: props.dimensions ? Array.from(props.dimensions) : null,
+      };
+    }
+  }
+  return out;
+}"""
 SCENE = """() => {
   const tree = window.__viserSceneTree.getState();
   const refs = window.__viserMutable.nodeRefFromName;
