@@ -34,10 +34,10 @@ def live_server_factory(tmp_path: Path):
 
 @pytest.fixture(scope="module")
 def browser():
-    """Debian's headless chromium through Playwright, shared by one module's tests.
+    """Debian's headless chromium through Playwright, shared by one test module's tests.
 
-    Module scope, not session: Playwright's sync API holds an event loop on the main thread while
-    it runs, and a later test's ``asyncio.run`` would fail inside it.
+    Not session-wide: Playwright's sync API keeps an asyncio loop running in the main thread
+    while it is open, and ``asyncio.run`` in any later test module would then fail.
     """
     from playwright.sync_api import sync_playwright
 

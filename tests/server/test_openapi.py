@@ -20,8 +20,8 @@ from tests.support.live import LiveServer, server_config
 LONG_RUNNING = {"POST /api/studies"}
 """Valid requests that start minutes of simulation: fuzzed with invalid bodies only (their own tests
 launch small studies)."""
-PARTICIPANT_OPERATIONS = {"/api/me", "/health", "/openapi.json"}
-"""Paths a participant's token may reach (everything else is the experimenter's)."""
+PUBLIC_OPERATIONS = {"/health", "/openapi.json"}
+"""Paths anyone may reach; ``/api/me`` and below are the participant's own; the rest the experimenter's."""
 
 
 @pytest.fixture(scope="module")
@@ -83,7 +83,7 @@ def test_a_participant_token_never_succeeds_on_experimenter_endpoints(server, op
     def check(case):
         response = case.call(base_url=server.http, headers=headers)
         assert response.status_code < 500
-        if case.path not in PARTICIPANT_OPERATIONS:
+        if case.path not in PUBLIC_OPERATIONS and not case.path.startswith("/api/me"):
             assert response.status_code in (403, 422), (case.method, case.path, response.status_code)
 
     for operation in operations:
