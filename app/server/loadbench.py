@@ -2,7 +2,8 @@
 
 A real server process (its own SQLite file, real clock) is started; N scripted participants
 connect over WebSockets, start their trials, send input at ``input_hz`` and start again whenever a
-trial ends. After ``seconds`` they disconnect (aborting the open trials) and the tick lateness the
+trial ends; with Viser each also pairs a Viser client (as the page's iframe does) that takes its
+scene updates, so the per-client drawing is part of the load. After ``seconds`` they disconnect (aborting the open trials) and the tick lateness the
 server stored for every running tick is read back from the database: how late each 0.2 s tick
 began after its deadline. The target (issue 3): 10 sessions on 2 cores, p99 <= 20 ms, max <= 50 ms.
 """
@@ -40,6 +41,8 @@ class ClientLog:
     states: int = 0
     errors: int = 0
     trials_started: int = 0
+    viser_messages: int = 0
+    """Messages this participant's paired Viser client received [-]."""
     running_arrivals: list[float] = field(default_factory=list)
     """Wall-clock arrival times of running-phase states [s]."""
 
@@ -76,8 +79,47 @@ def _start_server(db: Path, port: int, viser: bool) -> subprocess.Popen:
     raise RuntimeError("racelab serve did not answer /health within 60 s")
 
 
-async def _participant(url: str, stop_at: float, input_hz: float, index: int, log: ClientLog) -> None:
-    """Start trials back to back and steer a slow weave at ``input_hz`` until ``stop_at`` (monotonic)."""
+async def _viewer(url: str, stop_at: float, log: ClientLog) -> None:
+    """A Viser client paired with the participant: takes its scene updates until ``stop_at``.
+
+    Viser counts a client as connected once it reports its camera, so it sends one first, as
+    viser's own web client does.
+    """
+    import msgspec
+    import viser
+    import websockets
+    from viser import _messages
+
+    camera = _messages.ViewerCameraMessage(
+        wxyz=(1.0, 0.0, 0.0, 0.0),
+        position=(0.0, 0.0, 5.0),
+        fov=1.0,
+        near=0.01,
+        far=100.0,
+        image_height=480,
+        image_width=640,
+        look_at=(0.0, 0.0, 0.0),
+        up_direction=(0.0, 0.0, 1.0),
+    )
+    async with websockets.connect(
+        url, subprotocols=[f"viser-v{viser.__version__}"], max_size=None, max_queue=None
+    ) as ws:
+        await ws.send(msgspec.msgpack.encode(camera.as_serializable_dict()))
+        while time.monotonic() < stop_at:
+            try:
+                await asyncio.wait_for(ws.recv(), timeout=max(0.01, stop_at - time.monotonic()))
+            except TimeoutError:
+                return
+            log.viser_messages += 1
+
+
+async def _participant(
+    url: str, viewer_url: str | None, stop_at: float, input_hz: float, index: int, log: ClientLog
+) -> None:
+    """Start trials back to back and steer a slow weave at ``input_hz`` until ``stop_at`` (monotonic).
+
+    With ``viewer_url`` a paired Viser client takes the participant's scene, as the page's iframe does.
+    """
     import websockets
 
     async with websockets.connect(url, max_queue=None) as ws:
@@ -117,7 +159,8 @@ async def _participant(url: str, stop_at: float, input_hz: float, index: int, lo
                     log.trials_started += 1
                     await ws.send(json.dumps({"type": "start"}))
 
-        await asyncio.gather(send_inputs(), receive())
+        viewing = [_viewer(viewer_url, stop_at, log)] if viewer_url else []
+        await asyncio.gather(send_inputs(), receive(), *viewing)
 
 
 def _percentiles(values_ms: np.ndarray) -> dict[str, float]:
@@ -151,7 +194,7 @@ def run_load_bench(
         say(f"starting racelab serve on port {port} ({'with' if viser else 'without'} Viser)")
         server = _start_server(db, port, viser)
         try:
-            urls = []
+            urls, viewer_urls = [], []
             with httpx.Client(
                 base_url=f"http://127.0.0.1:{port}", headers={"Authorization": f"Bearer {token}"}
             ) as http:
@@ -161,7 +204,18 @@ def run_load_bench(
                         json={"id": f"load{i:02d}", "practice": 0, "trials_per_controller": 20},
                     )
                     created.raise_for_status()
+                    participant = {"Authorization": f"Bearer {created.json()['token']}"}
                     urls.append(f"ws://127.0.0.1:{port}/ws?token={created.json()['token']}")
+                    if viser:  # consent, then pair a Viser client as the page does
+                        http.post(
+                            "/api/me/consent", json={"agree": True, "form": "load-bench"}, headers=participant
+                        ).raise_for_status()
+                        pairing = http.post("/api/me/view", headers=participant)
+                        pairing.raise_for_status()
+                        view = pairing.json()
+                        viewer_urls.append(f"ws://127.0.0.1:{view['viser_port']}{view['path']}")
+                    else:
+                        viewer_urls.append(None)
             logs = [ClientLog() for _ in urls]
             say(f"{sessions} sessions racing for {seconds:.0f} s of real time")
             stop_at = time.monotonic() + seconds
@@ -169,8 +223,8 @@ def run_load_bench(
             async def everyone() -> None:
                 await asyncio.gather(
                     *(
-                        _participant(url, stop_at, input_hz, i, log)
-                        for i, (url, log) in enumerate(zip(urls, logs, strict=False))
+                        _participant(url, viewer, stop_at, input_hz, i, log)
+                        for i, (url, viewer, log) in enumerate(zip(urls, viewer_urls, logs, strict=True))
                     )
                 )
 
@@ -227,6 +281,7 @@ def run_load_bench(
         "inputs_sent": sum(log.sent for log in logs),
         "states_received": sum(log.states for log in logs),
         "errors": sum(log.errors for log in logs),
+        "viser_messages": sum(log.viser_messages for log in logs),
         "ego_solve_us_median": float(np.median(solve_us)) if len(solve_us) else math.nan,
         "targets": {"p99_ms": TARGET_P99_MS, "max_ms": TARGET_MAX_MS},
     }
@@ -248,7 +303,7 @@ def format_load_bench(report: dict) -> str:
             f"{report['input_hz']:.0f} Hz, Viser {'on' if report['viser'] else 'off'}, {report['cpus']} CPUs",
             f"ticks stored: {report['ticks']} in {report['trials']} trials; "
             f"inputs sent {report['inputs_sent']}, states received {report['states_received']}, "
-            f"errors {report['errors']}",
+            f"errors {report['errors']}, Viser messages to the paired viewers {report['viser_messages']}",
             f"tick lateness [ms]: p50 {late['p50']:.2f}  p99 {late['p99']:.2f}  max {late['max']:.2f}  "
             f"(target p99 <= {TARGET_P99_MS:.0f}, max <= {TARGET_MAX_MS:.0f}: {verdict}); "
             f"worst session p99 {report['worst_session_p99_ms']:.2f}",

@@ -1,0 +1,41 @@
+"""The load benchmark runs end to end (a smoke test of its plumbing; its figures are in the README)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_bench_server_races_paired_sessions_and_reads_lateness_back():
+    done = subprocess.run(
+        [sys.executable, "-m", "app.cli", "bench-server", "--sessions", "2", "--seconds", "6", "--json"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
+    assert done.returncode == 0, done.stderr
+    report = json.loads(done.stdout)
+    assert report["sessions"] == 2 and report["viser"] is True
+    # 6 s minus the 3 s countdown at 5 Hz: about 15 running ticks per session, read from SQLite
+    assert 10 <= report["ticks"] <= 2 * 20
+    assert report["lateness_ms"]["n"] == report["ticks"]
+    assert 0 <= report["lateness_ms"]["p50"] <= report["lateness_ms"]["p99"] <= report["lateness_ms"]["max"]
+    assert report["viser_messages"] >= report["ticks"] // 2  # the paired viewers got the scene
+    assert report["errors"] == 0 and report["inputs_sent"] > 2 * 5 * 60 * 0.8
+
+
+def test_bench_server_rejects_a_bad_option_in_one_line():
+    done = subprocess.run(
+        [sys.executable, "-m", "app.cli", "bench-server", "--sessions", "0"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert done.returncode == 2
+    assert done.stderr.strip().count("\n") == 0 and "--sessions" in done.stderr
