@@ -57,15 +57,16 @@ def _racelab(*args: str) -> list[str]:
     return [sys.executable, "-m", "app.cli", *args]
 
 
-def _start_server(db: Path, port: int, viser: bool) -> subprocess.Popen:
+def start_server_process(db: Path, port: int, *options: str) -> subprocess.Popen:
+    """A real ``racelab serve --port PORT --db DB OPTIONS...`` process, returned once /health answers.
+
+    Its stderr is a pipe (read on failure); the caller stops it (SIGINT ends it cleanly).
+    """
     import httpx
 
-    args = ["serve", "--port", str(port), "--db", str(db)]
-    args += ["--viser-port", str(_free_port())] if viser else ["--no-viser"]
     env = {**os.environ, "SDL_VIDEODRIVER": "dummy", "SDL_AUDIODRIVER": "dummy"}
-    server = subprocess.Popen(
-        _racelab(*args), env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
-    )
+    command = _racelab("serve", "--port", str(port), "--db", str(db), *options)
+    server = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:
         if server.poll() is not None:
@@ -76,6 +77,7 @@ def _start_server(db: Path, port: int, viser: bool) -> subprocess.Popen:
         except httpx.TransportError:
             time.sleep(0.1)
     server.kill()
+    server.wait()
     raise RuntimeError("racelab serve did not answer /health within 60 s")
 
 
@@ -192,7 +194,9 @@ def run_load_bench(
             _racelab("token", "--db", str(db)), capture_output=True, text=True, check=True
         ).stdout.strip()
         say(f"starting racelab serve on port {port} ({'with' if viser else 'without'} Viser)")
-        server = _start_server(db, port, viser)
+        server = start_server_process(
+            db, port, *(["--viser-port", str(_free_port())] if viser else ["--no-viser"])
+        )
         try:
             urls, viewer_urls = [], []
             with httpx.Client(

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from app.race.players import Workshop
+from app.race.telemetry import decision_row, tick_row
 from app.race.trial import StepRecord, Trial
 from app.server.messages import InputMessage, RobotView, StateMessage, finite_or_zero
 from controllers.config import Settings
@@ -239,58 +240,25 @@ class Session:
     def _store_step(
         self, record: StepRecord, inputs: HumanInput, stale: bool, age: float, late: float
     ) -> None:
-        ego_mpc, decision = record.ego_action.mpc, record.ego_action.decision
-        e, o = record.ego, record.opponent
         self.store.add_ticks(
             self.trial_id,
             [
                 {
-                    "step": record.step,
-                    "t": record.time_s,
-                    "ego_x": e.x,
-                    "ego_y": e.y,
-                    "ego_theta": e.theta,
-                    "ego_v": e.v,
-                    "ego_w": e.w,
-                    "opponent_x": o.x,
-                    "opponent_y": o.y,
-                    "opponent_theta": o.theta,
-                    "opponent_v": o.v,
-                    "opponent_w": o.w,
+                    **tick_row(record),
                     "steering": inputs.steering,
                     "throttle": inputs.throttle,
                     "brake": inputs.brake,
                     "input_seq": self.input.seq,
                     "input_age_s": min(age, 1e6),
                     "input_stale": stale,
-                    "ego_mpc_status": ego_mpc.status if ego_mpc else None,
-                    "opponent_mpc_status": None,
-                    "ego_solve_us": ego_mpc.solve_s * 1e6 if ego_mpc else None,
                     "lateness_s": late,
                 }
             ],
         )
+        decision = record.ego_action.decision
         if decision is not None:
             self.last_decision = decision
-            self.store.add_decisions(
-                self.trial_id,
-                [
-                    {
-                        "step": decision.step,
-                        "t": decision.time_s,
-                        "belief": decision.belief.tolist(),
-                        "potential": decision.potential,
-                        "estimated_level": decision.estimated_level,
-                        "fail_level": decision.fail_level,
-                        "best_level": decision.best_level,
-                        "fail_safe_level": decision.fail_safe_level,
-                        "best": decision.best.points().tolist(),
-                        "fail_safe": decision.fail_safe.points().tolist(),
-                        "mixed": decision.mixed.points().tolist(),
-                        "predicted": decision.game.opponent_predictions().tolist(),
-                    }
-                ],
-            )
+            self.store.add_decisions(self.trial_id, [decision_row(decision)])
 
     # --- what the page sees -------------------------------------------------------------
     def state(self) -> StateMessage:

@@ -7,7 +7,6 @@ with the telemetry that was flushed, and the participant's plan resumes at that 
 from __future__ import annotations
 
 import json
-import os
 import signal
 import sqlite3
 import subprocess
@@ -19,6 +18,7 @@ import httpx
 import pytest
 from websockets.sync.client import connect
 
+from app.server.loadbench import start_server_process
 from tests.support.live import free_port
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -31,27 +31,8 @@ def racelab(*args: str) -> list[str]:
 
 def start_server(db: Path, port: int) -> subprocess.Popen:
     """``racelab serve`` on ``port`` with a simulated clock; returns once /health answers."""
-    env = {**os.environ, "SDL_VIDEODRIVER": "dummy", "SDL_AUDIODRIVER": "dummy"}
-    command = racelab("serve", "--port", str(port), "--db", str(db), "--no-viser", "--clock", "simulated") + [
-        "--tick-pause-ms",
-        "10",
-        "--countdown",
-        "0.2",
-    ]
-    server = subprocess.Popen(
-        command, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
-    )
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
-        if server.poll() is not None:
-            raise RuntimeError(f"racelab serve exited: {server.stderr.read()}")
-        try:
-            if httpx.get(f"http://127.0.0.1:{port}/health", timeout=1).status_code == 200:
-                return server
-        except httpx.TransportError:
-            time.sleep(0.1)
-    server.kill()
-    raise RuntimeError("racelab serve did not answer /health within 60 s")
+    options = ("--no-viser", "--clock", "simulated", "--tick-pause-ms", "10", "--countdown", "0.2")
+    return start_server_process(db, port, *options)
 
 
 def next_state(ws) -> dict:
