@@ -66,6 +66,7 @@ class MpcResult:
     iterations: SQP iterations (0 for a fallback without a solve; -1 when unknown).
     solve_s: wall time of the solve [s].
     status: "ok", "fallback_shift" (shifted previous plan) or "fallback_stop" (safe slow-down).
+    The arrays of a converged solve are read-only (the tracker keeps them as its fallback plan).
     """
 
     ok: bool
@@ -268,6 +269,7 @@ class _TrackerBase:
         self._plan: np.ndarray | None = None  # last successful plan (N, 2)
         self._plan_next = 0  # its first unused row
         self._last_v = 0.0
+        self._x_shape, self._u_shape = (self.horizon, 3), (self.horizon, 2)
 
     def reset(self) -> None:
         """Forget the warm start, the previous plan and the remembered speed (a new trial)."""
@@ -285,17 +287,19 @@ class _TrackerBase:
         state = np.asarray(state, dtype=float).ravel()
         x_ref = np.asarray(x_ref, dtype=float)
         u_ref = np.asarray(u_ref, dtype=float)
-        n = self.horizon
-        if state.shape[0] < 3 or x_ref.shape != (n, 3) or u_ref.shape != (n, 2):
+        if state.shape[0] < 3 or x_ref.shape != self._x_shape or u_ref.shape != self._u_shape:
+            n = self.horizon
             raise ValueError(
                 f"need state (3,), x_ref ({n}, 3), u_ref ({n}, 2); got {state.shape}, "
                 f"{x_ref.shape}, {u_ref.shape}"
             )
-        if not (math.isfinite(state[0]) and math.isfinite(state[1]) and math.isfinite(state[2])):
+        pose = state[:4].tolist()
+        if not (math.isfinite(pose[0]) and math.isfinite(pose[1]) and math.isfinite(pose[2])):
             raise ValueError(f"state must be finite, got {state[:3]}")
-        if state.shape[0] > 3 and math.isfinite(state[3]):
-            self._last_v = float(state[3])
-        self.counters["solves"] += 1
+        if len(pose) > 3 and math.isfinite(pose[3]):
+            self._last_v = pose[3]
+        counters = self.counters
+        counters["solves"] += 1
         start = time.perf_counter()
         try:
             solved = self._solve(state, x_ref, u_ref)
@@ -306,10 +310,10 @@ class _TrackerBase:
         if solved is not None and solved[0]:
             _, inputs, predicted, iterations = solved
             self._plan, self._plan_next = inputs, 1
-            v, w = float(inputs[0, 0]), float(inputs[0, 1])
+            v, w = inputs[0].tolist()
             self._last_v = v
             return MpcResult(True, (v, w), predicted, inputs, iterations, solve_s, "ok")
-        self.counters["failures"] += 1
+        counters["failures"] += 1
         iterations = solved[3] if solved is not None else 0
         return self._fallback(state[:3], iterations, solve_s)
 
@@ -386,6 +390,15 @@ class MpcTracker(_TrackerBase):
         self._shift = form.n_p + 5 * n
         self._warm = False
         self._last_out = np.full(form.n_out, np.nan)
+        # Views of the input vector, filled in place at every solve.
+        inp = self._inp
+        self._in_state = inp[:3]
+        self._in_x_ref = inp[self._slices[0]].reshape(n, 3)
+        self._in_u_ref = inp[self._slices[1]].reshape(n, 2)
+        self._in_guess = inp[self._guess]
+        self._finite = np.empty(form.n_out, dtype=bool)
+        self._kept = 5 * n + 3 * (n + 1)  # z, lam_x, lam_g, states: what a result keeps
+        self._tolerance = float(config.tolerance)
 
     def _cache_key(self) -> dict[str, Any]:
         form, c = self._form, self.config
@@ -418,34 +431,39 @@ class MpcTracker(_TrackerBase):
         self, state: np.ndarray, x_ref: np.ndarray, u_ref: np.ndarray
     ) -> tuple[bool, np.ndarray, np.ndarray, int]:
         n, inp = self.horizon, self._inp
-        inp[:3] = state[:3]
-        inp[self._slices[0]] = x_ref.ravel()
-        inp[self._slices[1]] = u_ref.ravel()
+        self._in_state[:] = state[:3]
+        self._in_x_ref[:] = x_ref
+        self._in_u_ref[:] = u_ref
         if self._warm:
             inp[self._shift] = 1.0
         else:  # cold start from the reference inputs
-            guess = inp[self._guess]
+            guess = self._in_guess
             guess[: 2 * n] = np.clip(u_ref, self._lb_u, self._ub_u).ravel()
             guess[2 * n :] = 0.0
             inp[self._shift] = 0.0
-        if self._native is not None:
-            out = self._native.out
-            self._native.call()
-            iterations = self._native.iterations()
+        native = self._native
+        if native is not None:
+            out = native.out
+            native.call()
+            iterations = native.iterations()
             success = True
         else:
             out = self._last_out = np.asarray(self._function(inp)).ravel()
             stats = self._function.stats()
             iterations, success = int(stats["iter_count"]), bool(stats["success"])
-        ok = (
-            success and bool(np.isfinite(out).all()) and kkt_converged(out[-_METRICS:], self.config.tolerance)
-        )
+        ok = False
+        if success and np.isfinite(out, out=self._finite).all():
+            primal, stationarity, complementarity = out[-_METRICS:].tolist()
+            tol = self._tolerance
+            ok = primal <= tol and stationarity <= tol and complementarity <= tol  # kkt_converged
         if ok:
-            inp[self._guess] = out[: 5 * n]
+            self._in_guess[:] = out[: 5 * n]
             self._warm = True
-        inputs = out[: 2 * n].reshape(n, 2).copy()
-        predicted = out[5 * n : 5 * n + 3 * (n + 1)].reshape(n + 1, 3).copy()
-        inputs.flags.writeable = False  # kept as the fallback plan
+        # One read-only snapshot: the inputs are kept as the fallback plan, the states are returned.
+        kept = out[: self._kept].copy()
+        kept.setflags(write=False)
+        inputs = kept[: 2 * n].reshape(n, 2)
+        predicted = kept[5 * n :].reshape(n + 1, 3)
         return ok, inputs, predicted, iterations
 
     def last_metrics(self) -> dict[str, float]:
