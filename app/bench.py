@@ -82,6 +82,7 @@ def time_decisions(workshop: Workshop, pairs) -> dict[str, dict[str, float]]:
         path[:] = (o.x, o.y)
         ego.reset(0)
         ego.decide(Observation(0, 0.0, e, o, path[:1]))  # a first decision, so the timed one updates P
+        model.forget()  # the timed decision plays its game from scratch
         decision = ego.decide(Observation(5, 1.0, e, o, path[:6]))
         decision_s.append(decision.decision_s)
     return {"decision_us": _summary(game_s), "ego_decision_us": _summary(decision_s)}

@@ -24,7 +24,7 @@ from controllers.belief import (
     update_belief,
 )
 from controllers.config import Settings
-from controllers.levelk import Game, GameModel, play
+from controllers.levelk import Game, GameModel
 from controllers.mixing import mix, update_potential
 from controllers.players import Action, Observation
 from controllers.trajectories import CandidateLibrary, Trajectory, tracking_reference
@@ -90,7 +90,7 @@ class EgoController:
         """Play the game at this step and set the reference to track until the next decision."""
         started = time.perf_counter()
         settings = self.settings
-        game = play(self.model, ego=observation.own, opponent=observation.other)
+        game = self.model.play(observation.own, observation.other)
         previous_level = estimated_level(self.belief)
         distances = matched = None
         if self._predictions is not None:

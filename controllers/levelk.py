@@ -51,19 +51,51 @@ class GameModel:
         self.long_size = (self.na + 1) ** 2
         self.lat_shape = (library.points, (self.ny + 1) ** 2)
         self.a1, self.y1 = self.na + 1, self.ny + 1
+        w = settings.reward
+        self._limits = (settings.ego.v_max, settings.opponent.v_max)
+        self._block, self._track_width = w.block, w.track_width
+        self._gaps = np.empty(self.lat_shape)  # scratch for |gap| capped at t_w
+        self._last: tuple[RobotState, RobotState, Game] | None = None
+        lib = library
+        self.profile_columns = tuple(
+            (
+                [robot * (self.a1 + self.y1) + lib.grid_acceleration_index[c] for c in range(lib.count)],
+                [robot * (self.a1 + self.y1) + self.a1 + lib.grid_target_index[c] for c in range(lib.count)],
+            )
+            for robot in (0, 1)
+        )
+        """Per robot (ego 0, opponent 1): each candidate's x and y profile column in ``Game.boundary``."""
+
+    def play(self, ego: RobotState, opponent: RobotState) -> Game:
+        """``play(self, ego=ego, opponent=opponent)``, remembered for the last pair of state objects.
+
+        The ego and a level-K opponent that decide at the same step play the very same game (both
+        model the ego as 'ego'); the second one gets the first one's result. States are immutable,
+        so the same two objects always give the same game.
+        """
+        last = self._last
+        if last is not None and last[0] is ego and last[1] is opponent:
+            return last[2]
+        game = play(self, ego=ego, opponent=opponent)
+        self._last = (ego, opponent, game)
+        return game
+
+    def forget(self) -> None:
+        """Drop the remembered game (e.g. to time a decision from scratch)."""
+        self._last = None
 
     def feature_vector(self, ego: RobotState, opponent: RobotState) -> np.ndarray:
         """f for this pair of states (plain Python on purpose: numpy costs more on 20 numbers)."""
-        s = self.settings
-        horizon = self.library.horizon_s
+        horizon, accelerations = self.library.horizon_s, self._accelerations
         values = [1.0]
-        for state, v_max in ((ego, s.ego.v_max), (opponent, s.opponent.v_max)):
+        for state, v_max in zip((ego, opponent), self._limits, strict=True):
             c, sn = math.cos(state.theta), math.sin(state.theta)
-            v, a, turn = state.v, state.a, state.v * state.w
+            v, a, x = state.v, state.a, state.x
+            turn = v * state.w
             vx = v * c
-            values += [state.x, state.y, vx, v * sn, a * c - turn * sn, a * sn + turn * c]
-            distance, v_end = longitudinal_target(vx, self._accelerations, horizon, v_max)
-            values += [state.x + d for d in distance]
+            values += (x, state.y, vx, v * sn, a * c - turn * sn, a * sn + turn * c)
+            distance, v_end = longitudinal_target(vx, accelerations, horizon, v_max)
+            values += [x + d for d in distance]
             values += v_end
         return np.array(values)
 
@@ -102,10 +134,13 @@ class GameModel:
 
     def reward_matrix(self, f: np.ndarray) -> np.ndarray:
         """The opponent's reward R^o (C+1, C+1) [m] for features f; last row/column stationary."""
-        w = self.settings.reward
         out = self.reward_map @ f
-        gaps = out[self.long_size :].reshape(self.lat_shape)
-        lateral = w.block * np.minimum(np.abs(gaps), w.track_width).sum(axis=0)
+        gaps = self._gaps
+        np.abs(out[self.long_size :].reshape(self.lat_shape), out=gaps)
+        np.minimum(gaps, self._track_width, out=gaps)
+        lateral = gaps.sum(axis=0)
+        if self._block != 1.0:  # w3 = 1 (the paper's) needs no product: x * 1.0 == x
+            lateral = self._block * lateral
         lib = self.library
         return out[: self.long_size][lib.pair_long_index] + lateral[lib.pair_lat_index]
 
@@ -129,11 +164,8 @@ class Game:
 
     def _columns(self, robot: int, candidates: tuple[int, ...] | list[int]) -> np.ndarray:
         """(6, 2 n) boundary values: the n candidates' x profiles, then their y profiles."""
-        m, lib = self.model, self.model.library
-        base = robot * (m.a1 + m.y1)
-        idx = [base + lib.grid_acceleration_index[c] for c in candidates]
-        idx += [base + m.a1 + lib.grid_target_index[c] for c in candidates]
-        return self.boundary[:, idx]
+        x_column, y_column = self.model.profile_columns[robot]
+        return self.boundary[:, [x_column[c] for c in candidates] + [y_column[c] for c in candidates]]
 
     def trajectories(self, robot: str, candidates: list[int]) -> list[Trajectory]:
         """The candidates of 'ego' or 'opponent' as trajectories, sampled in one product."""
@@ -153,7 +185,8 @@ class Game:
         """(3, N_t, 2) positions of the level-0, 1, 2 opponents [m]."""
         n = len(self.opponent_choice)
         positions = self.model.library.position_map @ self._columns(1, self.opponent_choice)
-        return np.stack((positions[:, :n].T, positions[:, n:].T), axis=2)
+        # [level, j, axis] = positions[j, axis * n + level]
+        return positions.reshape(len(positions), 2, n).transpose(2, 0, 1).copy()
 
 
 def solve_levels(reward: np.ndarray) -> tuple[tuple[int, ...], tuple[int, ...]]:
@@ -162,8 +195,15 @@ def solve_levels(reward: np.ndarray) -> tuple[tuple[int, ...], tuple[int, ...]]:
     Returns (opponent_choice for levels 0..2, ego_choice for levels 0..3). The opponent maximises
     R^o, the ego maximises -R^o (minimises R^o); rewards equal within 1e-9 m are ties, and ties
     go to the lowest index.
+
+    "Equal within 1e-9 m" means equal once rounded to the 1e-9 m grid, as ``np.round(reward, 9)``
+    rounds. The choices compare the grid indices rint(R * 1e9) instead, which ``np.round`` then
+    divides by 1e9: for every |R| < 8e6 m that division keeps distinct indices distinct and in
+    order (their spacing, 1e-9, exceeds the spacing of doubles there), so the choices are the
+    same, one numpy call cheaper.
     """
-    r = np.round(reward, 9)
+    r = reward * 1e9
+    np.rint(r, out=r)
     c = r.shape[0] - 1
     game = r[:c, :c]
     opponent_reply = game.argmax(axis=0).tolist()  # best opponent candidate per ego candidate

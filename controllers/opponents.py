@@ -9,7 +9,7 @@ import numpy as np
 
 from controllers.config import Settings
 from controllers.human import RELEASED, HumanInput, InputScript, map_input
-from controllers.levelk import OPPONENT_LEVELS, GameModel, play
+from controllers.levelk import OPPONENT_LEVELS, GameModel
 from controllers.players import Action, Observation
 from controllers.trajectories import CandidateLibrary, Trajectory, tracking_reference
 
@@ -67,7 +67,7 @@ class LevelKOpponent(_Tracking):
         """Decide every decision period, track the level-k candidate in between."""
         decision = None
         if observation.step % self.settings.decision_steps == 0 or self._reference is None:
-            game = play(self.model, ego=observation.other, opponent=observation.own)
+            game = self.model.play(observation.other, observation.own)
             self._reference = game.opponent_trajectory(self.level)
             self._since = observation.step
             decision = OpponentDecision(observation.step, game.opponent_choice[self.level], self._reference)

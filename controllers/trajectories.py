@@ -138,17 +138,28 @@ def longitudinal_target(
     [0, horizon_s] [s], for each a_set [m/s^2] (accelerate, then cruise at the cap, or stop)."""
     distances, ends = [], []
     for a in accelerations:
-        cuts = [0.0, horizon_s]
-        if a != 0.0:
-            cuts += [t for t in ((0.0 - v0) / a, (v_max - v0) / a) if 0.0 < t < horizon_s]
-            cuts.sort()
+        # Segments between 0, the times the speed reaches 0 and v_max (if inside), and horizon_s;
+        # the speed is linear on each, so its mean is the speed at the segment's middle.
+        half = a * 0.5
+        t0 = 0.0
         distance = 0.0
-        for t0, t1 in zip(cuts, cuts[1:], strict=False):
-            v_mid = v0 + a * 0.5 * (t0 + t1)
-            if v_mid >= v_max:
-                distance += v_max * (t1 - t0)
-            elif v_mid > 0.0:
-                distance += v_mid * (t1 - t0)  # exact: the speed is linear on the segment
+        if a != 0.0:
+            t_stop, t_cap = (0.0 - v0) / a, (v_max - v0) / a
+            if t_cap < t_stop:
+                t_stop, t_cap = t_cap, t_stop
+            for t1 in (t_stop, t_cap):
+                if 0.0 < t1 < horizon_s:
+                    v_mid = v0 + half * (t0 + t1)
+                    if v_mid >= v_max:
+                        distance += v_max * (t1 - t0)
+                    elif v_mid > 0.0:
+                        distance += v_mid * (t1 - t0)  # exact: the speed is linear on the segment
+                    t0 = t1
+        v_mid = v0 + half * (t0 + horizon_s)
+        if v_mid >= v_max:
+            distance += v_max * (horizon_s - t0)
+        elif v_mid > 0.0:
+            distance += v_mid * (horizon_s - t0)
         distances.append(distance)
         ends.append(min(max(v0 + a * horizon_s, 0.0), v_max))
     return distances, ends
