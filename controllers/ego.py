@@ -27,12 +27,14 @@ from controllers.config import Settings
 from controllers.levelk import Game, GameModel
 from controllers.mixing import mix, update_potential
 from controllers.players import Action, Observation
+from controllers.records import fast_init
 from controllers.trajectories import CandidateLibrary, Trajectory, tracking_reference
 
 if TYPE_CHECKING:
     from controllers.mpc import MpcTracker
 
 
+@fast_init
 @dataclass(frozen=True)
 class EgoDecision:
     """Everything the ego decided at one decision step (one trace line).
@@ -74,6 +76,8 @@ class EgoController:
         self.kind = "mixed" if mixing else "conventional"
         self.tracker = tracker
         self.model = model or GameModel(CandidateLibrary(settings.trajectory, settings.trial.dt), settings)
+        self._decision_steps = settings.decision_steps
+        self._horizon = settings.mpc.horizon
         self.reset(0)
 
     def reset(self, seed: int) -> None:
@@ -133,11 +137,12 @@ class EgoController:
     def act(self, observation: Observation) -> Action:
         """Decide on decision steps, then track the mixed reference for this step."""
         decision = None
-        if observation.step % self.settings.decision_steps == 0 or self._reference is None:
+        if observation.step % self._decision_steps == 0 or self._reference is None:
             decision = self.decide(observation)
         own = observation.own
         x_ref, u_ref = tracking_reference(
-            self._reference, offset=observation.step - self._decision_step, horizon=self.settings.mpc.horizon
+            self._reference, offset=observation.step - self._decision_step, horizon=self._horizon
         )
         result = self.tracker.track(np.array([own.x, own.y, own.theta]), x_ref=x_ref, u_ref=u_ref)
-        return Action(result.u[0], result.u[1], mpc=result, decision=decision)
+        v, w = result.u
+        return Action(v, w, mpc=result, decision=decision)

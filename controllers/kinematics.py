@@ -5,7 +5,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from controllers.records import fast_init
 
+
+@fast_init
 @dataclass(frozen=True)
 class RobotState:
     """Pose and the inputs applied over the last step.

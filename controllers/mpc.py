@@ -44,6 +44,7 @@ import casadi as ca
 import numpy as np
 
 from controllers.config import MpcConfig, RobotLimits, TrackConfig
+from controllers.records import fast_init
 
 log = logging.getLogger(__name__)
 
@@ -55,6 +56,7 @@ QP_MAX_ITER = 50
 _METRICS = 3  # primal, stationarity, complementarity
 
 
+@fast_init
 @dataclass(frozen=True)
 class MpcResult:
     """One tracking step.

@@ -11,12 +11,14 @@ from controllers.config import Settings
 from controllers.human import RELEASED, HumanInput, InputScript, map_input
 from controllers.levelk import OPPONENT_LEVELS, GameModel
 from controllers.players import Action, Observation
+from controllers.records import fast_init
 from controllers.trajectories import CandidateLibrary, Trajectory, tracking_reference
 
 if TYPE_CHECKING:
-    from controllers.mpc import MpcTracker
+    from controllers.mpc import MpcResult, MpcTracker
 
 
+@fast_init
 @dataclass(frozen=True)
 class OpponentDecision:
     """An opponent's decision: the candidate index it chose (-1 when not from the grid) and its path."""
@@ -36,14 +38,20 @@ class _Tracking:
         self.library = self.model.library
         self._reference: Trajectory | None = None
         self._since = 0
+        self._decision_steps = settings.decision_steps
+        self._horizon = settings.mpc.horizon
 
-    def _follow(self, observation: Observation) -> Action:
+    def _track(self, observation: Observation) -> MpcResult:
         own = observation.own
         x_ref, u_ref = tracking_reference(
-            self._reference, offset=observation.step - self._since, horizon=self.settings.mpc.horizon
+            self._reference, offset=observation.step - self._since, horizon=self._horizon
         )
-        result = self.tracker.track(np.array([own.x, own.y, own.theta]), x_ref=x_ref, u_ref=u_ref)
-        return Action(result.u[0], result.u[1], mpc=result)
+        return self.tracker.track(np.array([own.x, own.y, own.theta]), x_ref=x_ref, u_ref=u_ref)
+
+    def _follow(self, observation: Observation, decision: OpponentDecision | None = None) -> Action:
+        result = self._track(observation)
+        v, w = result.u
+        return Action(v, w, mpc=result, decision=decision)
 
 
 class LevelKOpponent(_Tracking):
@@ -66,13 +74,12 @@ class LevelKOpponent(_Tracking):
     def act(self, observation: Observation) -> Action:
         """Decide every decision period, track the level-k candidate in between."""
         decision = None
-        if observation.step % self.settings.decision_steps == 0 or self._reference is None:
+        if observation.step % self._decision_steps == 0 or self._reference is None:
             game = self.model.play(observation.other, observation.own)
             self._reference = game.opponent_trajectory(self.level)
             self._since = observation.step
             decision = OpponentDecision(observation.step, game.opponent_choice[self.level], self._reference)
-        action = self._follow(observation)
-        return Action(action.v, action.w, mpc=action.mpc, decision=decision)
+        return self._follow(observation, decision)
 
 
 class RandomOpponent(_Tracking):
@@ -101,9 +108,7 @@ class RandomOpponent(_Tracking):
             target=float(lib.grid_target[choice]),
         )
         self._since = observation.step
-        action = self._follow(observation)
-        decision = OpponentDecision(observation.step, choice, self._reference)
-        return Action(action.v, action.w, mpc=action.mpc, decision=decision)
+        return self._follow(observation, OpponentDecision(observation.step, choice, self._reference))
 
 
 class HumanOpponent:
@@ -162,6 +167,7 @@ class GreedyOpponent(_Tracking):
     def __init__(self, settings: Settings, *, tracker: MpcTracker, model: GameModel | None = None):
         super().__init__(settings, tracker, model)
         self._pedals = HumanOpponent(settings)
+        self._full_throttle = HumanInput(0.0, settings.human.throttle_pressed, settings.human.brake_rest)
 
     def reset(self, seed: int) -> None:
         """Start a trial with a cold tracker."""
@@ -177,14 +183,13 @@ class GreedyOpponent(_Tracking):
         """Full-throttle speed, MPC turn rate towards the current lateral target."""
         s = self.settings
         decision = None
-        if observation.step % s.decision_steps == 0 or self._reference is None:
+        if observation.step % self._decision_steps == 0 or self._reference is None:
             target = self.target(observation.own.y, observation.other.y)
             self._reference = self.library.single(
                 observation.own, v_max=s.opponent.v_max, acceleration=s.human.accel_limit, target=target
             )
             self._since = observation.step
             decision = OpponentDecision(observation.step, -1, self._reference)
-        tracked = self._follow(observation)
-        full = HumanInput(0.0, s.human.throttle_pressed, s.human.brake_rest)
-        pedals = self._pedals.command(full, observation)
-        return Action(pedals.v, tracked.w, mpc=tracked.mpc, decision=decision, inputs=pedals.inputs)
+        tracked = self._track(observation)
+        pedals = self._pedals.command(self._full_throttle, observation)
+        return Action(pedals.v, tracked.u[1], mpc=tracked, decision=decision, inputs=pedals.inputs)

@@ -8,8 +8,10 @@ from typing import Any, Protocol
 import numpy as np
 
 from controllers.kinematics import RobotState
+from controllers.records import fast_init
 
 
+@fast_init
 @dataclass(frozen=True)
 class Observation:
     """The world as a driver sees it at one step.
@@ -26,6 +28,7 @@ class Observation:
     other_path: np.ndarray
 
 
+@fast_init
 @dataclass(frozen=True)
 class Action:
     """A driver's command for one step: v [m/s], w [rad/s], and what produced it.

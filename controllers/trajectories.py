@@ -52,11 +52,16 @@ class Trajectory:
         w_ref = th_ref' = (x' y'' - y' x'') / v^2 [rad/s], 0 where the speed is ~0).
         """
         if self._reference is None:
-            (px, py), (vx, vy), (ax, ay) = self.samples.transpose(0, 2, 1)
+            samples = self.samples
+            vx, vy = samples[1, :, 0], samples[1, :, 1]
+            ax, ay = samples[2, :, 0], samples[2, :, 1]
             speed_sq = vx * vx + vy * vy
-            states = np.stack((px, py, np.arctan2(vy, vx)), axis=1)
-            turn = np.where(speed_sq > 1e-12, (vx * ay - vy * ax) / np.maximum(speed_sq, 1e-12), 0.0)
-            inputs = np.stack((np.sqrt(speed_sq), turn), axis=1)
+            states = np.empty((samples.shape[1], 3))
+            states[:, :2] = samples[0]
+            states[:, 2] = np.arctan2(vy, vx)
+            inputs = np.empty((samples.shape[1], 2))
+            inputs[:, 0] = np.sqrt(speed_sq)
+            inputs[:, 1] = np.where(speed_sq > 1e-12, (vx * ay - vy * ax) / np.maximum(speed_sq, 1e-12), 0.0)
             self._reference = (states, inputs)
         return self._reference
 
@@ -125,10 +130,15 @@ class CandidateLibrary:
 
     def single(self, state: RobotState, *, v_max: float, acceleration: float, target: float) -> Trajectory:
         """One quintic for (a_set [m/s^2], y_T [m]), e.g. the greedy opponent's."""
-        bx, by = self.boundary(
-            state, v_max=v_max, accelerations=np.array([acceleration]), targets=np.array([target])
+        vx, vy = state.velocity()
+        ax, ay = state.acceleration()
+        (distance,), (v_end,) = longitudinal_target(vx, [float(acceleration)], self.horizon_s, v_max)
+        x = state.x
+        # The (6, 2) boundary values of ``boundary`` for one candidate: x column, then y column.
+        boundary = np.array(
+            [[x, state.y], [vx, vy], [ax, ay], [x + distance, float(target)], [v_end, 0.0], [0.0, 0.0]]
         )
-        return Trajectory(self.sample(np.concatenate((bx, by), axis=1)))
+        return Trajectory(self.sample(boundary))
 
 
 def longitudinal_target(

@@ -15,6 +15,7 @@ from app.race.world import footprints_overlap, keep_on_track
 from controllers.config import Settings
 from controllers.kinematics import RobotState, step
 from controllers.players import Action, Driver, Observation
+from controllers.records import fast_init
 
 OUTCOMES = ("overtaken", "collision", "blocked")
 """overtaken: the opponent got ahead with no collision before; collision: the footprints
@@ -32,6 +33,7 @@ def initial_states(settings: Settings, seed: int) -> tuple[RobotState, RobotStat
     return ego, opponent
 
 
+@fast_init
 @dataclass(frozen=True)
 class StepRecord:
     """One step of a trial: the states after it, the actions that made them and any outcome.
@@ -102,6 +104,7 @@ class Trial:
         self._ego_path[0] = (self.ego.x, self.ego.y)
         self._opponent_path[0] = (self.opponent.x, self.opponent.y)
         self.decision_s: list[float] = []
+        self._dt, self._track = settings.trial.dt, settings.track
         ego.reset(seed)
         opponent.reset(seed)
         self._counters_at_start = {role: dict(c) for role, c in self._tracker_counters().items()}
@@ -124,35 +127,38 @@ class Trial:
 
     def step(self) -> StepRecord:
         """Both drivers act on the same state; the robots move by dt; the outcome is judged."""
-        if self.finished:
+        if self.outcome is not None:
             raise RuntimeError("the trial is finished")
-        k, dt, t = self.step_index, self.settings.trial.dt, self.time_s
+        k, dt = self.step_index, self._dt
+        t = k * dt
+        ego_before, opponent_before = self.ego, self.opponent
         ego_action = self.ego_driver.act(
-            Observation(k, t, self.ego, self.opponent, self._opponent_path[: k + 1])
+            Observation(k, t, ego_before, opponent_before, self._opponent_path[: k + 1])
         )
         opponent_action = self.opponent_driver.act(
-            Observation(k, t, self.opponent, self.ego, self._ego_path[: k + 1])
+            Observation(k, t, opponent_before, ego_before, self._ego_path[: k + 1])
         )
-        if ego_action.decision is not None and hasattr(ego_action.decision, "decision_s"):
-            self.decision_s.append(ego_action.decision.decision_s)
-        track = self.settings.track
-        ego, ego_wall = keep_on_track(step(self.ego, ego_action.v, ego_action.w, dt), track)
+        decision = ego_action.decision
+        if decision is not None and hasattr(decision, "decision_s"):
+            self.decision_s.append(decision.decision_s)
+        track = self._track
+        ego, ego_wall = keep_on_track(step(ego_before, ego_action.v, ego_action.w, dt), track)
         opponent, opponent_wall = keep_on_track(
-            step(self.opponent, opponent_action.v, opponent_action.w, dt), track
+            step(opponent_before, opponent_action.v, opponent_action.w, dt), track
         )
         self.ego, self.opponent = ego, opponent
         self.step_index = k + 1
-        self._ego_path[k + 1] = (ego.x, ego.y)
-        self._opponent_path[k + 1] = (opponent.x, opponent.y)
+        self._ego_path[k + 1] = ego.x, ego.y
+        self._opponent_path[k + 1] = opponent.x, opponent.y
         if footprints_overlap(ego, opponent, track.robot_size):
             self.outcome = "collision"
         elif opponent.x > ego.x:
             self.outcome = "overtaken"
-        elif self.step_index >= self.max_steps:
+        elif k + 1 >= self.max_steps:
             self.outcome = "blocked"
         return StepRecord(
             k,
-            self.time_s,
+            (k + 1) * dt,
             ego,
             opponent,
             ego_action,
