@@ -8,7 +8,11 @@ column are the stationary robots, and every level's choice from it.
 
 from __future__ import annotations
 
+import ctypes
+import logging
 import math
+import shutil
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,6 +20,8 @@ import numpy as np
 from controllers.config import Settings
 from controllers.kinematics import RobotState
 from controllers.trajectories import CandidateLibrary, Trajectory, longitudinal_target
+
+log = logging.getLogger(__name__)
 
 OPPONENT_LEVELS = 3
 """Opponent levels modelled: 0, 1, 2."""
@@ -32,9 +38,15 @@ class GameModel:
     candidate's x depends only on its acceleration and its y only on its lateral target, so the
     blocks are over the A distinct accelerations and the Y distinct targets (plus a stationary
     profile each), and the (C+1) x (C+1) matrix is gathered from them.
+
+    compiled: 'auto' (the C features and level choices of ``controllers.game_compiled`` when gcc
+    or a cached library is there, else numpy), 'yes' (required) or 'no' (numpy). Both give the
+    same numbers bit for bit; ``compiled`` (bool) says which one runs.
     """
 
-    def __init__(self, library: CandidateLibrary, settings: Settings):
+    def __init__(self, library: CandidateLibrary, settings: Settings, *, compiled: str = "auto"):
+        if compiled not in ("auto", "yes", "no"):
+            raise ValueError(f"compiled must be 'auto', 'yes' or 'no', got {compiled!r}")
         self.library = library
         self.settings = settings
         self.na, self.ny = len(library.accelerations), len(library.targets)
@@ -54,7 +66,6 @@ class GameModel:
         w = settings.reward
         self._limits = (settings.ego.v_max, settings.opponent.v_max)
         self._block, self._track_width = w.block, w.track_width
-        self._gaps = np.empty(self.lat_shape)  # scratch for |gap| capped at t_w
         self._last: tuple[RobotState, RobotState, Game] | None = None
         lib = library
         self.profile_columns = tuple(
@@ -65,6 +76,15 @@ class GameModel:
             for robot in (0, 1)
         )
         """Per robot (ego 0, opponent 1): each candidate's x and y profile column in ``Game.boundary``."""
+        self._native: _NativeGame | None = None
+        if compiled == "yes" or (compiled == "auto" and shutil.which("gcc")):
+            try:
+                self._native = _NativeGame(self)
+            except Exception as exc:
+                if compiled == "yes":
+                    raise RuntimeError(f"compiled='yes' but the C game is unavailable: {exc}") from exc
+                log.warning("level-K game in C unavailable (%s); using numpy", exc)
+        self.compiled = self._native is not None
 
     def play(self, ego: RobotState, opponent: RobotState) -> Game:
         """``play(self, ego=ego, opponent=opponent)``, remembered for the last pair of state objects.
@@ -134,9 +154,11 @@ class GameModel:
 
     def reward_matrix(self, f: np.ndarray) -> np.ndarray:
         """The opponent's reward R^o (C+1, C+1) [m] for features f; last row/column stationary."""
-        out = self.reward_map @ f
-        gaps = self._gaps
-        np.abs(out[self.long_size :].reshape(self.lat_shape), out=gaps)
+        return self.reward_from_products(self.reward_map @ f)
+
+    def reward_from_products(self, out: np.ndarray) -> np.ndarray:
+        """R^o from ``reward_map @ f`` (the longitudinal block, then every lateral gap)."""
+        gaps = np.abs(out[self.long_size :].reshape(self.lat_shape))
         np.minimum(gaps, self._track_width, out=gaps)
         lateral = gaps.sum(axis=0)
         if self._block != 1.0:  # w3 = 1 (the paper's) needs no product: x * 1.0 == x
@@ -218,8 +240,103 @@ def solve_levels(reward: np.ndarray) -> tuple[tuple[int, ...], tuple[int, ...]]:
     return tuple(opponent), tuple(ego)
 
 
+class _NativeGame:
+    """The C features and level choices for one model, with preallocated buffers (one caller at a
+    time: a lock guards them, so a model shared by threads stays correct)."""
+
+    def __init__(self, model: GameModel):
+        from controllers import game_compiled
+
+        lib = game_compiled.load()
+        library, s = model.library, model.settings
+        c = library.count
+        self.model = model
+        self.params = np.array(
+            [model.na, library.horizon_s, *model._limits, *model._accelerations], dtype=float
+        )
+        self.f = np.zeros(model.features)
+        self.out = np.zeros(model.reward_map.shape[0])
+        self.dims = np.array(
+            [model.long_size, *model.lat_shape, c, OPPONENT_LEVELS, EGO_LEVELS], dtype=np.int64
+        )
+        self.weights = np.array([s.reward.block, s.reward.track_width], dtype=float)
+        self.pair_long = np.ascontiguousarray(library.pair_long_index, dtype=np.int64)
+        self.pair_lat = np.ascontiguousarray(library.pair_lat_index, dtype=np.int64)
+        self.lateral = np.zeros(model.lat_shape[1])
+        self.reward = np.zeros((c + 1, c + 1))
+        self.scaled = np.zeros((c + 1, c + 1))
+        self.choices = np.zeros(OPPONENT_LEVELS + EGO_LEVELS, dtype=np.int64)
+        address = ctypes.c_void_p
+        self._features = lib.racelab_game_features
+        self._feature_args = (address(self.params.ctypes.data), address(self.f.ctypes.data))
+        self._levels = lib.racelab_game_levels
+        self._level_args = tuple(
+            address(a.ctypes.data)
+            for a in (
+                self.out,
+                self.dims,
+                self.weights,
+                self.pair_long,
+                self.pair_lat,
+                self.lateral,
+                self.reward,
+                self.scaled,
+                self.choices,
+            )
+        )
+        self._lib = lib  # keeps the library loaded
+        self._lock = threading.Lock()
+
+    def features(self, ego: RobotState, opponent: RobotState) -> np.ndarray:
+        """``GameModel.feature_vector`` in C."""
+        with self._lock:
+            self._features(
+                ego.x, ego.y, ego.theta, ego.v, ego.w, ego.a,
+                opponent.x, opponent.y, opponent.theta, opponent.v, opponent.w, opponent.a,
+                *self._feature_args,
+            )  # fmt: skip
+            return self.f.copy()
+
+    def levels(self, out: np.ndarray) -> tuple[np.ndarray, tuple[int, ...], tuple[int, ...]]:
+        """``reward_from_products`` and ``solve_levels`` in C, for the products ``out``."""
+        with self._lock:
+            self.out[:] = out
+            self._levels(*self._level_args)
+            choices = self.choices.tolist()
+            return self.reward.copy(), tuple(choices[:OPPONENT_LEVELS]), tuple(choices[OPPONENT_LEVELS:])
+
+    def play(self, ego: RobotState, opponent: RobotState) -> Game:
+        model = self.model
+        with self._lock:
+            self._features(
+                ego.x, ego.y, ego.theta, ego.v, ego.w, ego.a,
+                opponent.x, opponent.y, opponent.theta, opponent.v, opponent.w, opponent.a,
+                *self._feature_args,
+            )  # fmt: skip
+            np.matmul(model.reward_map, self.f, out=self.out)  # the numpy path's own product
+            self._levels(*self._level_args)
+            features, reward = self.f.copy(), self.reward.copy()
+            choices = self.choices.tolist()
+        c = model.library.count
+        return Game(
+            model,
+            features,
+            model.boundary_map @ features,
+            reward[:c, :c],
+            tuple(choices[:OPPONENT_LEVELS]),
+            tuple(choices[OPPONENT_LEVELS:]),
+        )
+
+
 def play(model: GameModel, *, ego: RobotState, opponent: RobotState) -> Game:
     """Candidates of both robots, the reward matrix and every level's choice at this state."""
+    if model._native is not None:
+        return model._native.play(ego, opponent)
+    return play_numpy(model, ego=ego, opponent=opponent)
+
+
+def play_numpy(model: GameModel, *, ego: RobotState, opponent: RobotState) -> Game:
+    """``play`` on the numpy path, whatever the model's ``compiled`` (the reference for the C one)."""
     features = model.feature_vector(ego, opponent)
     reward = model.reward_matrix(features)
     opponent_choice, ego_choice = solve_levels(reward)

@@ -175,7 +175,7 @@ def load(function: ca.Function, key: dict[str, Any], *, n_in: int, n_out: int) -
     path = library_path(key)
     if not path.exists():
         path.parent.mkdir(parents=True, exist_ok=True)
-        with _build_lock(path.with_suffix(".lock")):
+        with build_lock(path.with_suffix(".lock")):
             if not path.exists():
                 log.info("building the MPC solver in C: %s", path)
                 build(function, path)
@@ -183,7 +183,8 @@ def load(function: ca.Function, key: dict[str, Any], *, n_in: int, n_out: int) -
 
 
 @contextlib.contextmanager
-def _build_lock(lock_path: Path) -> Iterator[None]:
+def build_lock(lock_path: Path) -> Iterator[None]:
+    """Hold an exclusive lock on ``lock_path`` (where ``fcntl`` exists) while building."""
     try:
         import fcntl
     except ImportError:  # not POSIX: builds may be repeated, never corrupted
