@@ -398,9 +398,10 @@ class MpcTracker(_TrackerBase):
         self._in_x_ref = inp[self._slices[0]].reshape(n, 3)
         self._in_u_ref = inp[self._slices[1]].reshape(n, 2)
         self._in_guess = inp[self._guess]
-        self._finite = np.empty(form.n_out, dtype=bool)
         self._kept = 5 * n + 3 * (n + 1)  # z, lam_x, lam_g, states: what a result keeps
         self._tolerance = float(config.tolerance)
+        if self._native is not None:
+            self._native.configure_check(tolerance=self._tolerance, guess_offset=form.n_p, n_guess=5 * n)
 
     def _cache_key(self) -> dict[str, Any]:
         form, c = self._form, self.config
@@ -444,22 +445,17 @@ class MpcTracker(_TrackerBase):
             guess[2 * n :] = 0.0
             inp[self._shift] = 0.0
         native = self._native
-        if native is not None:
+        if native is not None:  # the same checks and warm-start copy, in C
             out = native.out
-            native.call()
-            iterations = native.iterations()
-            success = True
+            ok, iterations = native.checked_call()
         else:
             out = self._last_out = np.asarray(self._function(inp)).ravel()
             stats = self._function.stats()
             iterations, success = int(stats["iter_count"]), bool(stats["success"])
-        ok = False
-        if success and np.isfinite(out, out=self._finite).all():
-            primal, stationarity, complementarity = out[-_METRICS:].tolist()
-            tol = self._tolerance
-            ok = primal <= tol and stationarity <= tol and complementarity <= tol  # kkt_converged
+            ok = success and bool(np.isfinite(out).all()) and kkt_converged(out[-_METRICS:], self._tolerance)
+            if ok:
+                self._in_guess[:] = out[: 5 * n]
         if ok:
-            self._in_guess[:] = out[: 5 * n]
             self._warm = True
         # One read-only snapshot: the inputs are kept as the fallback plan, the states are returned.
         kept = out[: self._kept].copy()

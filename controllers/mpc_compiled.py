@@ -39,7 +39,31 @@ BUILD_TIMEOUT_S = 600.0
 """Longest compile [s]."""
 
 _ITER_GETTER = "racelab_mpc_iterations"
+_CHECKED = "racelab_mpc_checked"
+# One call for a solve and its acceptance test: the step function, then the checks that
+# MpcTracker._solve makes on the interpreted path (every output finite, the three convergence
+# metrics at the end of the output <= tol: controllers.mpc.kkt_converged), then, when they pass,
+# the solution, multipliers and all (the first n_guess outputs), copied into the input's
+# warm-start slot. info: [n_out, n_guess, guess offset in the input, iterations (written)].
+# Returns -1 when the step function fails, 0 when the checks fail, 1 when the solve is accepted.
+_CHECKED_SOURCE = f"""
+#include <math.h>
+CASADI_SYMBOL_EXPORT int {_CHECKED}(const casadi_real** arg, casadi_real** res, casadi_int* iw,
+                                  casadi_real* w, int mem, casadi_real tol, casadi_int* info) {{
+  int flag = {FUNCTION}(arg, res, iw, w, mem);
+  info[3] = {_ITER_GETTER}();
+  if (flag) return -1;
+  const casadi_real* out = res[0];
+  casadi_int n_out = info[0], i;
+  for (i = 0; i < n_out; ++i) if (!isfinite(out[i])) return 0;
+  if (!(out[n_out - 3] <= tol && out[n_out - 2] <= tol && out[n_out - 1] <= tol)) return 0;
+  casadi_real* guess = (casadi_real*)arg[0] + info[2];
+  for (i = 0; i < info[1]; ++i) guess[i] = out[i];
+  return 1;
+}}
+"""
 _SOURCES = ("mpc.py", "mpc_compiled.py")
+_METRICS = 3  # the output ends with (primal, stationarity, complementarity)
 
 
 def cache_dir() -> Path:
@@ -71,7 +95,7 @@ def build(function: ca.Function, path: Path) -> None:
         generator.add(function)
         generator.generate(tmp + os.sep)
         source = Path(tmp) / "racelab_mpc.c"
-        source.write_text(_add_iteration_counter(source.read_text()))
+        source.write_text(_add_iteration_counter(source.read_text()) + _CHECKED_SOURCE)
         target = Path(tmp) / path.name
         proc = subprocess.run(
             [gcc, *CFLAGS, str(source), "-o", str(target), "-lm"],
@@ -149,7 +173,30 @@ class NativeFunction:
         )
         self._iterations = getattr(lib, _ITER_GETTER)
         self._iterations.restype = ctypes.c_longlong
+        self._checked = getattr(lib, _CHECKED)
+        self._checked.restype = ctypes.c_int
+        self._info = np.array([n_out, 0, 0, -1], dtype=np.int64)
+        self._checked_args = self._args + (ctypes.c_double(0.0), ctypes.c_void_p(self._info.ctypes.data))
         self.path = path
+
+    def configure_check(self, *, tolerance: float, guess_offset: int, n_guess: int) -> None:
+        """Set what ``checked_call`` accepts (metrics <= tolerance) and where it copies the first
+        ``n_guess`` outputs of an accepted solve (``inp[guess_offset:]``)."""
+        if not 0 <= guess_offset <= len(self.inp) - n_guess or n_guess > len(self.out) - _METRICS:
+            raise ValueError("warm-start slot out of range")
+        self._info[1], self._info[2] = n_guess, guess_offset
+        self._checked_args = self._args + (
+            ctypes.c_double(tolerance),
+            ctypes.c_void_p(self._info.ctypes.data),
+        )
+
+    def checked_call(self) -> tuple[bool, int]:
+        """``call()`` plus the acceptance test and the warm-start copy, in C: (accepted, SQP
+        iterations); raises RuntimeError on a nonzero return code of the step function."""
+        code = self._checked(*self._checked_args)
+        if code < 0:
+            raise RuntimeError(f"{FUNCTION} returned an error")
+        return code == 1, int(self._info[3])
 
     def call(self) -> None:
         """Evaluate ``out`` from ``inp``; raises RuntimeError on a nonzero return code."""
