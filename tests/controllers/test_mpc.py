@@ -191,6 +191,23 @@ def test_compiled_and_interpreted_agree(compiled, interpreted):
         assert a.iterations == b.iterations
 
 
+@needs_gcc
+def test_compiled_acceptance_in_c_matches_the_python_rules():
+    """checked_call's verdict and warm-start copy are the interpreted path's rules, applied in C."""
+    tracker = make("yes", max_iter=3)  # some solves stop short and must be rejected
+    native, tol = tracker._native, MpcConfig().tolerance
+    verdicts = []
+    for state, x_ref, u_ref in random_problems(seed=3, count=40):
+        result = tracker.track(state, x_ref=x_ref, u_ref=u_ref)
+        out = native.out
+        expected = bool(np.isfinite(out).all()) and mpc.kkt_converged(out[-3:], tol)
+        assert (result.status == "ok") == expected
+        if expected:
+            np.testing.assert_array_equal(native.inp[tracker._guess], out[: 5 * N])
+        verdicts.append(expected)
+    assert any(verdicts) and not all(verdicts)
+
+
 def test_opti_baseline_agrees_with_mpc(interpreted):
     opti = mpc.OptiTracker(limits=LIMITS, track=TRACK, config=MpcConfig(), dt=DT)
     assert not opti.compiled
