@@ -18,7 +18,7 @@ from app.race.trial import Trial
 from controllers.config import Settings
 from controllers.ego import EgoController
 from controllers.kinematics import RobotState
-from controllers.levelk import play
+from controllers.levelk import play, play_numpy
 from controllers.mpc import OptiTracker
 from controllers.players import Observation
 from controllers.trajectories import tracking_reference
@@ -66,26 +66,34 @@ def random_states(settings: Settings, n: int, seed: int = 0) -> list[tuple[Robot
 
 
 def time_decisions(workshop: Workshop, pairs) -> dict[str, dict[str, float]]:
-    """The level-K game (both robots, all levels) and the ego's whole decision, per state [us]."""
+    """The level-K game (both robots, all levels) and the ego's whole decision, per state [us].
+
+    ``decision_us`` is the game as the model plays it (in C when the model is compiled);
+    ``decision_numpy_us`` the numpy path on the same states, timed alternately with it.
+    """
     model = workshop.model
-    game_s, decision_s = [], []
+    game_s, numpy_s, decision_s = [], [], []
     ego = EgoController(workshop.settings, mixing=True, tracker=workshop.tracker("ego"), model=model)
     path = np.zeros((11, 2))
     for i, (e, o) in enumerate(pairs):
-        started = time.perf_counter()
-        play(model, ego=e, opponent=o)
-        game_s.append(time.perf_counter() - started)
-        if i % 2 == 0:  # the opponent's view: the same game from its side
-            started = time.perf_counter()
-            play(model, ego=o, opponent=e)
-            game_s.append(time.perf_counter() - started)
+        views = ((e, o), (o, e)) if i % 2 == 0 else ((e, o),)  # even: also the opponent's side
+        runs = ((play, game_s), (play_numpy, numpy_s))
+        for runner, times in runs if i % 4 < 2 else runs[::-1]:
+            for a, b in views:
+                started = time.perf_counter()
+                runner(model, ego=a, opponent=b)
+                times.append(time.perf_counter() - started)
         path[:] = (o.x, o.y)
         ego.reset(0)
         ego.decide(Observation(0, 0.0, e, o, path[:1]))  # a first decision, so the timed one updates P
         model.forget()  # the timed decision plays its game from scratch
         decision = ego.decide(Observation(5, 1.0, e, o, path[:6]))
         decision_s.append(decision.decision_s)
-    return {"decision_us": _summary(game_s), "ego_decision_us": _summary(decision_s)}
+    return {
+        "decision_us": {**_summary(game_s), "compiled": model.compiled},
+        "decision_numpy_us": _summary(numpy_s),
+        "ego_decision_us": _summary(decision_s),
+    }
 
 
 def tracking_problems(settings: Settings, n: int) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
@@ -178,26 +186,30 @@ def run_bench(*, samples: int = 2000, trials: int = 5, quick: bool = False) -> d
 
 def format_bench(report: dict) -> str:
     """The report as a table."""
-    d, e, m, mi = (
+    d, dn, e, m, mi = (
         report["decision_us"],
+        report["decision_numpy_us"],
         report["ego_decision_us"],
         report["mpc_us"],
         report["mpc_interpreted_us"],
     )
     b = report["baseline"]
+    game = "C game" if d["compiled"] else "numpy game, no gcc"
     lines = [
-        f"{'measure':<44} {'median':>10} {'p99':>10}",
-        f"{'level-K decision, both robots, all levels':<44} {d['median']:>7.1f} us {d['p99']:>7.1f} us",
-        f"{'ego decision (game + belief + mixing)':<44} {e['median']:>7.1f} us {e['p99']:>7.1f} us",
-        f"{'MPC solve, ' + ('compiled' if m['compiled'] else 'interpreted (no gcc)'):<44} "
+        f"{'measure':<50} {'median':>10} {'p99':>10}",
+        f"{f'level-K decision, both robots, all levels ({game})':<50} {d['median']:>7.1f} us {d['p99']:>7.1f} us",
+        f"{'level-K decision, numpy path':<50} {dn['median']:>7.1f} us {dn['p99']:>7.1f} us",
+        f"{'ego decision (game + belief + mixing)':<50} {e['median']:>7.1f} us {e['p99']:>7.1f} us",
+        f"{'MPC solve, ' + ('compiled' if m['compiled'] else 'interpreted (no gcc)'):<50} "
         f"{m['median']:>7.1f} us {m['p99']:>7.1f} us",
-        f"{'MPC solve, interpreted':<44} {mi['median']:>7.1f} us {mi['p99']:>7.1f} us",
-        f"{'MPC solve, baseline Opti + ipopt':<44} {b['mpc_us']['median']:>7.1f} us {b['mpc_us']['p99']:>7.1f} us",
-        f"{'60 s trial, ours':<44} {report['trial_s']['median']:>8.3f} s",
-        f"{'60 s trial, interpreted MPC':<44} {report['trial_interpreted_s']['median']:>8.3f} s",
-        f"{'60 s trial, baseline Opti + ipopt':<44} {b['trial_s']['median']:>8.3f} s",
+        f"{'MPC solve, interpreted':<50} {mi['median']:>7.1f} us {mi['p99']:>7.1f} us",
+        f"{'MPC solve, baseline Opti + ipopt':<50} {b['mpc_us']['median']:>7.1f} us {b['mpc_us']['p99']:>7.1f} us",
+        f"{'60 s trial, ours':<50} {report['trial_s']['median']:>8.3f} s",
+        f"{'60 s trial, interpreted MPC':<50} {report['trial_interpreted_s']['median']:>8.3f} s",
+        f"{'60 s trial, baseline Opti + ipopt':<50} {b['trial_s']['median']:>8.3f} s",
         f"speedup per trial vs baseline: {report['speedup_trial']:.1f} x; per MPC solve: {report['speedup_mpc']:.1f} x",
         f"MPC failures: compiled {m['failures']}, interpreted {mi['failures']}, baseline {b['mpc_us']['failures']}",
         f"paper's decision time: {report['paper_decision_ms']} ms (MATLAB) vs ours {d['median'] / 1000:.3f} ms",
+        f"decision, C game vs numpy path: {dn['median'] / d['median']:.1f} x faster (median)",
     ]
     return "\n".join(lines)

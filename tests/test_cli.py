@@ -173,7 +173,15 @@ def test_bench_quick_reports_every_promised_key():
     done = racelab("bench", "--quick", "--json")
     assert done.returncode == 0, done.stderr
     report = json.loads(done.stdout)
-    for key in ("decision_us", "mpc_us", "trial_s", "baseline", "speedup_trial"):
+    for key in (
+        "decision_us",
+        "decision_numpy_us",
+        "ego_decision_us",
+        "mpc_us",
+        "trial_s",
+        "baseline",
+        "speedup_trial",
+    ):
         assert key in report
     assert report["decision_us"]["median"] > 0 and report["baseline"]["mpc_us"]["median"] > 0
     assert report["mpc_us"]["failures"] == 0
