@@ -40,8 +40,9 @@ class GameModel:
     profile each), and the (C+1) x (C+1) matrix is gathered from them.
 
     compiled: 'auto' (the C features and level choices of ``controllers.game_compiled`` when gcc
-    or a cached library is there, else numpy), 'yes' (required) or 'no' (numpy). Both give the
-    same numbers bit for bit; ``compiled`` (bool) says which one runs.
+    is on PATH, as for the MPC; else numpy), 'yes' (required; a cached library will do) or 'no'
+    (numpy). Both give the same numbers bit for bit; ``compiled`` (bool) says which one runs.
+    A model may be shared between threads (the C path locks its buffers).
     """
 
     def __init__(self, library: CandidateLibrary, settings: Settings, *, compiled: str = "auto"):
