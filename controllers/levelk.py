@@ -8,7 +8,11 @@ column are the stationary robots, and every level's choice from it.
 
 from __future__ import annotations
 
+import ctypes
+import logging
 import math
+import shutil
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,6 +20,8 @@ import numpy as np
 from controllers.config import Settings
 from controllers.kinematics import RobotState
 from controllers.trajectories import CandidateLibrary, Trajectory, longitudinal_target
+
+log = logging.getLogger(__name__)
 
 OPPONENT_LEVELS = 3
 """Opponent levels modelled: 0, 1, 2."""
@@ -32,9 +38,16 @@ class GameModel:
     candidate's x depends only on its acceleration and its y only on its lateral target, so the
     blocks are over the A distinct accelerations and the Y distinct targets (plus a stationary
     profile each), and the (C+1) x (C+1) matrix is gathered from them.
+
+    compiled: 'auto' (the C features and level choices of ``controllers.game_compiled`` when gcc
+    is on PATH, as for the MPC; else numpy), 'yes' (required; a cached library will do) or 'no'
+    (numpy). Both give the same numbers bit for bit; ``compiled`` (bool) says which one runs.
+    A model may be shared between threads (the C path locks its buffers).
     """
 
-    def __init__(self, library: CandidateLibrary, settings: Settings):
+    def __init__(self, library: CandidateLibrary, settings: Settings, *, compiled: str = "auto"):
+        if compiled not in ("auto", "yes", "no"):
+            raise ValueError(f"compiled must be 'auto', 'yes' or 'no', got {compiled!r}")
         self.library = library
         self.settings = settings
         self.na, self.ny = len(library.accelerations), len(library.targets)
@@ -51,19 +64,59 @@ class GameModel:
         self.long_size = (self.na + 1) ** 2
         self.lat_shape = (library.points, (self.ny + 1) ** 2)
         self.a1, self.y1 = self.na + 1, self.ny + 1
+        w = settings.reward
+        self._limits = (settings.ego.v_max, settings.opponent.v_max)
+        self._block, self._track_width = w.block, w.track_width
+        self._last: tuple[RobotState, RobotState, Game] | None = None
+        lib = library
+        self.profile_columns = tuple(
+            (
+                [robot * (self.a1 + self.y1) + lib.grid_acceleration_index[c] for c in range(lib.count)],
+                [robot * (self.a1 + self.y1) + self.a1 + lib.grid_target_index[c] for c in range(lib.count)],
+            )
+            for robot in (0, 1)
+        )
+        """Per robot (ego 0, opponent 1): each candidate's x and y profile column in ``Game.boundary``."""
+        self._native: _NativeGame | None = None
+        if compiled == "yes" or (compiled == "auto" and shutil.which("gcc")):
+            try:
+                self._native = _NativeGame(self)
+            except Exception as exc:
+                if compiled == "yes":
+                    raise RuntimeError(f"compiled='yes' but the C game is unavailable: {exc}") from exc
+                log.warning("level-K game in C unavailable (%s); using numpy", exc)
+        self.compiled = self._native is not None
+
+    def play(self, ego: RobotState, opponent: RobotState) -> Game:
+        """``play(self, ego=ego, opponent=opponent)``, remembered for the last pair of state objects.
+
+        The ego and a level-K opponent that decide at the same step play the very same game (both
+        model the ego as 'ego'); the second one gets the first one's result. States are immutable,
+        so the same two objects always give the same game.
+        """
+        last = self._last
+        if last is not None and last[0] is ego and last[1] is opponent:
+            return last[2]
+        game = play(self, ego=ego, opponent=opponent)
+        self._last = (ego, opponent, game)
+        return game
+
+    def forget(self) -> None:
+        """Drop the remembered game (e.g. to time a decision from scratch)."""
+        self._last = None
 
     def feature_vector(self, ego: RobotState, opponent: RobotState) -> np.ndarray:
         """f for this pair of states (plain Python on purpose: numpy costs more on 20 numbers)."""
-        s = self.settings
-        horizon = self.library.horizon_s
+        horizon, accelerations = self.library.horizon_s, self._accelerations
         values = [1.0]
-        for state, v_max in ((ego, s.ego.v_max), (opponent, s.opponent.v_max)):
+        for state, v_max in zip((ego, opponent), self._limits, strict=True):
             c, sn = math.cos(state.theta), math.sin(state.theta)
-            v, a, turn = state.v, state.a, state.v * state.w
+            v, a, x = state.v, state.a, state.x
+            turn = v * state.w
             vx = v * c
-            values += [state.x, state.y, vx, v * sn, a * c - turn * sn, a * sn + turn * c]
-            distance, v_end = longitudinal_target(vx, self._accelerations, horizon, v_max)
-            values += [state.x + d for d in distance]
+            values += (x, state.y, vx, v * sn, a * c - turn * sn, a * sn + turn * c)
+            distance, v_end = longitudinal_target(vx, accelerations, horizon, v_max)
+            values += [x + d for d in distance]
             values += v_end
         return np.array(values)
 
@@ -102,10 +155,15 @@ class GameModel:
 
     def reward_matrix(self, f: np.ndarray) -> np.ndarray:
         """The opponent's reward R^o (C+1, C+1) [m] for features f; last row/column stationary."""
-        w = self.settings.reward
-        out = self.reward_map @ f
-        gaps = out[self.long_size :].reshape(self.lat_shape)
-        lateral = w.block * np.minimum(np.abs(gaps), w.track_width).sum(axis=0)
+        return self.reward_from_products(self.reward_map @ f)
+
+    def reward_from_products(self, out: np.ndarray) -> np.ndarray:
+        """R^o from ``reward_map @ f`` (the longitudinal block, then every lateral gap)."""
+        gaps = np.abs(out[self.long_size :].reshape(self.lat_shape))
+        np.minimum(gaps, self._track_width, out=gaps)
+        lateral = gaps.sum(axis=0)
+        if self._block != 1.0:  # w3 = 1 (the paper's) needs no product: x * 1.0 == x
+            lateral = self._block * lateral
         lib = self.library
         return out[: self.long_size][lib.pair_long_index] + lateral[lib.pair_lat_index]
 
@@ -129,11 +187,8 @@ class Game:
 
     def _columns(self, robot: int, candidates: tuple[int, ...] | list[int]) -> np.ndarray:
         """(6, 2 n) boundary values: the n candidates' x profiles, then their y profiles."""
-        m, lib = self.model, self.model.library
-        base = robot * (m.a1 + m.y1)
-        idx = [base + lib.grid_acceleration_index[c] for c in candidates]
-        idx += [base + m.a1 + lib.grid_target_index[c] for c in candidates]
-        return self.boundary[:, idx]
+        x_column, y_column = self.model.profile_columns[robot]
+        return self.boundary[:, [x_column[c] for c in candidates] + [y_column[c] for c in candidates]]
 
     def trajectories(self, robot: str, candidates: list[int]) -> list[Trajectory]:
         """The candidates of 'ego' or 'opponent' as trajectories, sampled in one product."""
@@ -153,7 +208,8 @@ class Game:
         """(3, N_t, 2) positions of the level-0, 1, 2 opponents [m]."""
         n = len(self.opponent_choice)
         positions = self.model.library.position_map @ self._columns(1, self.opponent_choice)
-        return np.stack((positions[:, :n].T, positions[:, n:].T), axis=2)
+        # [level, j, axis] = positions[j, axis * n + level]
+        return positions.reshape(len(positions), 2, n).transpose(2, 0, 1).copy()
 
 
 def solve_levels(reward: np.ndarray) -> tuple[tuple[int, ...], tuple[int, ...]]:
@@ -162,8 +218,15 @@ def solve_levels(reward: np.ndarray) -> tuple[tuple[int, ...], tuple[int, ...]]:
     Returns (opponent_choice for levels 0..2, ego_choice for levels 0..3). The opponent maximises
     R^o, the ego maximises -R^o (minimises R^o); rewards equal within 1e-9 m are ties, and ties
     go to the lowest index.
+
+    "Equal within 1e-9 m" means equal once rounded to the 1e-9 m grid, as ``np.round(reward, 9)``
+    rounds. The choices compare the grid indices rint(R * 1e9) instead, which ``np.round`` then
+    divides by 1e9: for every |R| < 8e6 m that division keeps distinct indices distinct and in
+    order (their spacing, 1e-9, exceeds the spacing of doubles there), so the choices are the
+    same, one numpy call cheaper.
     """
-    r = np.round(reward, 9)
+    r = reward * 1e9
+    np.rint(r, out=r)
     c = r.shape[0] - 1
     game = r[:c, :c]
     opponent_reply = game.argmax(axis=0).tolist()  # best opponent candidate per ego candidate
@@ -178,8 +241,103 @@ def solve_levels(reward: np.ndarray) -> tuple[tuple[int, ...], tuple[int, ...]]:
     return tuple(opponent), tuple(ego)
 
 
+class _NativeGame:
+    """The C features and level choices for one model, with preallocated buffers (one caller at a
+    time: a lock guards them, so a model shared by threads stays correct)."""
+
+    def __init__(self, model: GameModel):
+        from controllers import game_compiled
+
+        lib = game_compiled.load()
+        library, s = model.library, model.settings
+        c = library.count
+        self.model = model
+        self.params = np.array(
+            [model.na, library.horizon_s, *model._limits, *model._accelerations], dtype=float
+        )
+        self.f = np.zeros(model.features)
+        self.out = np.zeros(model.reward_map.shape[0])
+        self.dims = np.array(
+            [model.long_size, *model.lat_shape, c, OPPONENT_LEVELS, EGO_LEVELS], dtype=np.int64
+        )
+        self.weights = np.array([s.reward.block, s.reward.track_width], dtype=float)
+        self.pair_long = np.ascontiguousarray(library.pair_long_index, dtype=np.int64)
+        self.pair_lat = np.ascontiguousarray(library.pair_lat_index, dtype=np.int64)
+        self.lateral = np.zeros(model.lat_shape[1])
+        self.reward = np.zeros((c + 1, c + 1))
+        self.scaled = np.zeros((c + 1, c + 1))
+        self.choices = np.zeros(OPPONENT_LEVELS + EGO_LEVELS, dtype=np.int64)
+        address = ctypes.c_void_p
+        self._features = lib.racelab_game_features
+        self._feature_args = (address(self.params.ctypes.data), address(self.f.ctypes.data))
+        self._levels = lib.racelab_game_levels
+        self._level_args = tuple(
+            address(a.ctypes.data)
+            for a in (
+                self.out,
+                self.dims,
+                self.weights,
+                self.pair_long,
+                self.pair_lat,
+                self.lateral,
+                self.reward,
+                self.scaled,
+                self.choices,
+            )
+        )
+        self._lib = lib  # keeps the library loaded
+        self._lock = threading.Lock()
+
+    def features(self, ego: RobotState, opponent: RobotState) -> np.ndarray:
+        """``GameModel.feature_vector`` in C."""
+        with self._lock:
+            self._features(
+                ego.x, ego.y, ego.theta, ego.v, ego.w, ego.a,
+                opponent.x, opponent.y, opponent.theta, opponent.v, opponent.w, opponent.a,
+                *self._feature_args,
+            )  # fmt: skip
+            return self.f.copy()
+
+    def levels(self, out: np.ndarray) -> tuple[np.ndarray, tuple[int, ...], tuple[int, ...]]:
+        """``reward_from_products`` and ``solve_levels`` in C, for the products ``out``."""
+        with self._lock:
+            self.out[:] = out
+            self._levels(*self._level_args)
+            choices = self.choices.tolist()
+            return self.reward.copy(), tuple(choices[:OPPONENT_LEVELS]), tuple(choices[OPPONENT_LEVELS:])
+
+    def play(self, ego: RobotState, opponent: RobotState) -> Game:
+        model = self.model
+        with self._lock:
+            self._features(
+                ego.x, ego.y, ego.theta, ego.v, ego.w, ego.a,
+                opponent.x, opponent.y, opponent.theta, opponent.v, opponent.w, opponent.a,
+                *self._feature_args,
+            )  # fmt: skip
+            np.matmul(model.reward_map, self.f, out=self.out)  # the numpy path's own product
+            self._levels(*self._level_args)
+            features, reward = self.f.copy(), self.reward.copy()
+            choices = self.choices.tolist()
+        c = model.library.count
+        return Game(
+            model,
+            features,
+            model.boundary_map @ features,
+            reward[:c, :c],
+            tuple(choices[:OPPONENT_LEVELS]),
+            tuple(choices[OPPONENT_LEVELS:]),
+        )
+
+
 def play(model: GameModel, *, ego: RobotState, opponent: RobotState) -> Game:
     """Candidates of both robots, the reward matrix and every level's choice at this state."""
+    if model._native is not None:
+        return model._native.play(ego, opponent)
+    return play_numpy(model, ego=ego, opponent=opponent)
+
+
+def play_numpy(model: GameModel, *, ego: RobotState, opponent: RobotState) -> Game:
+    """``play`` on the numpy path, whatever the model's ``compiled`` (the reference for the C one)."""
     features = model.feature_vector(ego, opponent)
     reward = model.reward_matrix(features)
     opponent_choice, ego_choice = solve_levels(reward)

@@ -52,11 +52,16 @@ class Trajectory:
         w_ref = th_ref' = (x' y'' - y' x'') / v^2 [rad/s], 0 where the speed is ~0).
         """
         if self._reference is None:
-            (px, py), (vx, vy), (ax, ay) = self.samples.transpose(0, 2, 1)
+            samples = self.samples
+            vx, vy = samples[1, :, 0], samples[1, :, 1]
+            ax, ay = samples[2, :, 0], samples[2, :, 1]
             speed_sq = vx * vx + vy * vy
-            states = np.stack((px, py, np.arctan2(vy, vx)), axis=1)
-            turn = np.where(speed_sq > 1e-12, (vx * ay - vy * ax) / np.maximum(speed_sq, 1e-12), 0.0)
-            inputs = np.stack((np.sqrt(speed_sq), turn), axis=1)
+            states = np.empty((samples.shape[1], 3))
+            states[:, :2] = samples[0]
+            states[:, 2] = np.arctan2(vy, vx)
+            inputs = np.empty((samples.shape[1], 2))
+            inputs[:, 0] = np.sqrt(speed_sq)
+            inputs[:, 1] = np.where(speed_sq > 1e-12, (vx * ay - vy * ax) / np.maximum(speed_sq, 1e-12), 0.0)
             self._reference = (states, inputs)
         return self._reference
 
@@ -125,10 +130,15 @@ class CandidateLibrary:
 
     def single(self, state: RobotState, *, v_max: float, acceleration: float, target: float) -> Trajectory:
         """One quintic for (a_set [m/s^2], y_T [m]), e.g. the greedy opponent's."""
-        bx, by = self.boundary(
-            state, v_max=v_max, accelerations=np.array([acceleration]), targets=np.array([target])
+        vx, vy = state.velocity()
+        ax, ay = state.acceleration()
+        (distance,), (v_end,) = longitudinal_target(vx, [float(acceleration)], self.horizon_s, v_max)
+        x = state.x
+        # The (6, 2) boundary values of ``boundary`` for one candidate: x column, then y column.
+        boundary = np.array(
+            [[x, state.y], [vx, vy], [ax, ay], [x + distance, float(target)], [v_end, 0.0], [0.0, 0.0]]
         )
-        return Trajectory(self.sample(np.concatenate((bx, by), axis=1)))
+        return Trajectory(self.sample(boundary))
 
 
 def longitudinal_target(
@@ -138,17 +148,28 @@ def longitudinal_target(
     [0, horizon_s] [s], for each a_set [m/s^2] (accelerate, then cruise at the cap, or stop)."""
     distances, ends = [], []
     for a in accelerations:
-        cuts = [0.0, horizon_s]
-        if a != 0.0:
-            cuts += [t for t in ((0.0 - v0) / a, (v_max - v0) / a) if 0.0 < t < horizon_s]
-            cuts.sort()
+        # Segments between 0, the times the speed reaches 0 and v_max (if inside), and horizon_s;
+        # the speed is linear on each, so its mean is the speed at the segment's middle.
+        half = a * 0.5
+        t0 = 0.0
         distance = 0.0
-        for t0, t1 in zip(cuts, cuts[1:], strict=False):
-            v_mid = v0 + a * 0.5 * (t0 + t1)
-            if v_mid >= v_max:
-                distance += v_max * (t1 - t0)
-            elif v_mid > 0.0:
-                distance += v_mid * (t1 - t0)  # exact: the speed is linear on the segment
+        if a != 0.0:
+            t_stop, t_cap = (0.0 - v0) / a, (v_max - v0) / a
+            if t_cap < t_stop:
+                t_stop, t_cap = t_cap, t_stop
+            for t1 in (t_stop, t_cap):
+                if 0.0 < t1 < horizon_s:
+                    v_mid = v0 + half * (t0 + t1)
+                    if v_mid >= v_max:
+                        distance += v_max * (t1 - t0)
+                    elif v_mid > 0.0:
+                        distance += v_mid * (t1 - t0)  # exact: the speed is linear on the segment
+                    t0 = t1
+        v_mid = v0 + half * (t0 + horizon_s)
+        if v_mid >= v_max:
+            distance += v_max * (horizon_s - t0)
+        elif v_mid > 0.0:
+            distance += v_mid * (horizon_s - t0)
         distances.append(distance)
         ends.append(min(max(v0 + a * horizon_s, 0.0), v_max))
     return distances, ends
