@@ -303,6 +303,11 @@ class _TrackerBase:
         counters = self.counters
         counters["solves"] += 1
         start = time.perf_counter()
+        if not (np.isfinite(x_ref).all() and np.isfinite(u_ref).all()):
+            # Generated code can report a NaN problem as solved; neither path may try.
+            log.debug("MPC reference is not finite: falling back")
+            counters["failures"] += 1
+            return self._fallback(state[:3], 0, time.perf_counter() - start)
         try:
             solved = self._solve(state, x_ref, u_ref)
         except Exception:  # a failed solve must never stop the race

@@ -285,12 +285,17 @@ def test_reset_forgets_the_plan_and_a_longer_state_gives_the_speed():
     assert stop.u == pytest.approx((0.4 - 0.5 * DT, 0.0))
 
 
-def test_non_finite_reference_is_a_failure_not_a_crash(interpreted):
-    interpreted.reset()
+@pytest.mark.parametrize("variant", VARIANTS)
+@pytest.mark.parametrize("where", ["x_ref", "u_ref"])
+def test_non_finite_reference_is_a_failure_not_a_crash(variant, where):
+    # The generated code once reported a NaN problem as solved in 0 iterations: both backends
+    # must count it as a failure and fall back (no plan yet: the safe slow-down).
+    tracker = make(variant)
     x_ref, u_ref = straight()
-    x_ref[2, 1] = math.nan
-    result = interpreted.track([0.0, 1.5, 0.0], x_ref=x_ref, u_ref=u_ref)
+    (x_ref if where == "x_ref" else u_ref)[2, 1] = math.nan
+    result = tracker.track([0.0, 1.5, 0.0], x_ref=x_ref, u_ref=u_ref)
     assert result.status == "fallback_stop" and not result.ok
+    assert tracker.counters["failures"] == 1 == tracker.counters["fallback_stop"]
     check_invariants(result)
 
 
