@@ -24,13 +24,10 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import logging
-import os
 import shutil
-import subprocess
-import tempfile
 from pathlib import Path
 
-from controllers.mpc_compiled import build_lock, cache_dir
+from controllers.mpc_compiled import build_lock, cache_dir, compile_library
 
 log = logging.getLogger(__name__)
 
@@ -185,24 +182,7 @@ def json_key() -> str:
 
 def build(path: Path) -> None:
     """Compile the source to ``path`` (atomic: built next to it, then moved into place)."""
-    gcc = shutil.which("gcc")
-    if gcc is None:
-        raise RuntimeError("gcc not found on PATH")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=path.parent, prefix=".build-") as tmp:
-        source = Path(tmp) / "racelab_game.c"
-        source.write_text(SOURCE)
-        target = Path(tmp) / path.name
-        proc = subprocess.run(
-            [gcc, *CFLAGS, str(source), "-o", str(target), "-lm"],
-            capture_output=True,
-            text=True,
-            timeout=BUILD_TIMEOUT_S,
-            check=False,
-        )
-        if proc.returncode != 0:
-            raise RuntimeError(f"gcc failed ({proc.returncode}): {proc.stderr.strip()[-2000:]}")
-        os.replace(target, path)
+    compile_library(SOURCE, path, cflags=CFLAGS, timeout_s=BUILD_TIMEOUT_S)
 
 
 def load() -> ctypes.CDLL:

@@ -84,29 +84,44 @@ def library_path(key: dict[str, Any], directory: Path | None = None) -> Path:
     return (directory or cache_dir()) / f"mpc_{digest.hexdigest()[:20]}.so"
 
 
-def build(function: ca.Function, path: Path) -> None:
-    """Generate C for ``function`` (plus an iteration counter), compile it and move it to ``path``."""
+def compile_library(
+    source: str, path: Path, *, cflags: tuple[str, ...] = CFLAGS, timeout_s: float = BUILD_TIMEOUT_S
+) -> None:
+    """Compile C ``source`` with gcc into the shared library ``path``.
+
+    Atomic: built in a temporary directory next to ``path``, then moved into place, so a process
+    never loads a half-written file. RuntimeError if gcc is missing or fails.
+    """
     gcc = shutil.which("gcc")
     if gcc is None:
         raise RuntimeError("gcc not found on PATH")
     path.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=path.parent, prefix=".build-") as tmp:
-        generator = ca.CodeGenerator("racelab_mpc.c", {"with_header": False})
-        generator.add(function)
-        generator.generate(tmp + os.sep)
-        source = Path(tmp) / "racelab_mpc.c"
-        source.write_text(_add_iteration_counter(source.read_text()) + _CHECKED_SOURCE)
+        source_file = Path(tmp) / f"{path.stem}.c"
+        source_file.write_text(source)
         target = Path(tmp) / path.name
         proc = subprocess.run(
-            [gcc, *CFLAGS, str(source), "-o", str(target), "-lm"],
+            [gcc, *cflags, str(source_file), "-o", str(target), "-lm"],
             capture_output=True,
             text=True,
-            timeout=BUILD_TIMEOUT_S,
+            timeout=timeout_s,
             check=False,
         )
         if proc.returncode != 0:
             raise RuntimeError(f"gcc failed ({proc.returncode}): {proc.stderr.strip()[-2000:]}")
         os.replace(target, path)
+
+
+def build(function: ca.Function, path: Path) -> None:
+    """Generate C for ``function`` (plus an iteration counter), compile it and move it to ``path``."""
+    if shutil.which("gcc") is None:
+        raise RuntimeError("gcc not found on PATH")
+    with tempfile.TemporaryDirectory(prefix="racelab-mpc-") as tmp:
+        generator = ca.CodeGenerator("racelab_mpc.c", {"with_header": False})
+        generator.add(function)
+        generator.generate(tmp + os.sep)
+        code = (Path(tmp) / "racelab_mpc.c").read_text()
+    compile_library(_add_iteration_counter(code) + _CHECKED_SOURCE, path)
 
 
 def _add_iteration_counter(code: str) -> str:
