@@ -97,6 +97,24 @@ def update_participant(participant_id: str, body: ParticipantUpdate, state: Stat
     return _public(state.store.get_participant(participant_id))
 
 
+class JoinLink(BaseModel):
+    """A participant's new token (shown once) and join link."""
+
+    id: str
+    token: str
+    join_url: str
+
+
+@router.post("/api/participants/{participant_id}/link")
+def new_join_link(participant_id: str, state: State, _: Experimenter) -> JoinLink:
+    """A new join link for a participant who lost theirs; the old link stops working."""
+    _participant_or_404(state, participant_id)
+    if participant_id == "sim":
+        raise HTTPException(422, "the simulated participant 'sim' cannot join")
+    token = state.store.reset_participant_token(participant_id)
+    return JoinLink(id=participant_id, token=token, join_url=f"/join?token={token}")
+
+
 @router.delete("/api/participants/{participant_id}")
 def delete_participant(
     participant_id: str,

@@ -574,6 +574,25 @@ class Store:
         log.info("created participant %s", participant_id)
         return token
 
+    def reset_participant_token(self, participant_id: str) -> str:
+        """A new token for ``participant_id`` (the old one, and its join link, stop working).
+
+        KeyError if there is no such participant.
+        """
+        token = new_token()
+
+        def job(db: Database) -> None:
+            with db.atomic():
+                cursor = db.execute(
+                    "UPDATE participants SET token_hash = ? WHERE id = ?", [hash_token(token), participant_id]
+                )
+                if cursor.rowcount != 1:
+                    raise KeyError(f"no participant {participant_id!r}")
+
+        self._call(job, "reset_participant_token")
+        log.info("new token for participant %s", participant_id)
+        return token
+
     def ensure_sim_participant(self) -> None:
         """Create participant 'sim' (empty plan) unless it exists."""
 

@@ -33,9 +33,14 @@ function row(p) {
     setTimeout(() => (save.textContent = "Save"), 1500);
   });
   const actions = h("td", {});
+  const relink = h("button", { class: "secondary", text: "New link", "data-relink": p.id });
+  relink.addEventListener("click", async () => {
+    if (!confirm(`Make a new join link for ${p.id}? The old link stops working.`)) return;
+    showLink(await api(`/api/participants/${encodeURIComponent(p.id)}/link`, { method: "POST" }));
+  });
   const remove = h("button", { class: "secondary", text: "Delete…", "data-delete": p.id });
   remove.addEventListener("click", () => actions.replaceChildren(confirmDelete(p.id, actions, remove)));
-  actions.append(remove);
+  actions.append(relink, " ", remove);
   return h(
     "tr",
     { "data-participant": p.id },
@@ -67,6 +72,21 @@ function confirmDelete(id, cell, original) {
   return h("span", {}, typed, " ", go, " ", cancel, " ", error);
 }
 
+function showLink(created) {
+  const link = `${location.origin}${created.join_url}`;
+  const copy = h("button", { class: "secondary", text: "Copy" });
+  copy.addEventListener("click", () => navigator.clipboard && navigator.clipboard.writeText(link));
+  $("#join-link").replaceChildren(
+    h("strong", {}, `Join link for ${created.id}`),
+    " (shown once: the token is stored only hashed; \"New link\" makes another) ",
+    h("br"),
+    h("code", { id: "join-url" }, link),
+    " ",
+    copy,
+  );
+  $("#join-link").hidden = false;
+}
+
 export function setUpParticipants() {
   const form = $("#new-participant");
   form.addEventListener("submit", async (event) => {
@@ -83,18 +103,7 @@ export function setUpParticipants() {
     $("#participant-error").textContent = "";
     try {
       const created = await api("/api/participants", { method: "POST", body });
-      const link = `${location.origin}${created.join_url}`;
-      const copy = h("button", { class: "secondary", text: "Copy" });
-      copy.addEventListener("click", () => navigator.clipboard && navigator.clipboard.writeText(link));
-      $("#join-link").replaceChildren(
-        h("strong", {}, `Join link for ${created.id}`),
-        " (shown once: the token is stored only hashed) ",
-        h("br"),
-        h("code", { id: "join-url" }, link),
-        " ",
-        copy,
-      );
-      $("#join-link").hidden = false;
+      showLink(created);
       form.reset();
       await loadParticipants();
     } catch (e) {

@@ -23,6 +23,7 @@ EXPERIMENTER_ENDPOINTS = [
     ("POST", "/api/studies/jobs/1/cancel", None),
     ("GET", "/api/export?format=csv", None),
     ("GET", "/api/export/trials.csv", None),
+    ("POST", "/api/participants/p01/link", None),
 ]
 
 

@@ -136,8 +136,19 @@ def test_experimenter_watches_a_live_trial_then_sees_replays_and_exports_it(page
     assert len(ticks) > 0 and {t["trial_id"] for t in ticks} == {str(trial_id)}
     page.screenshot(path=artifact("dashboard-export.png"), full_page=True)
 
-    # and delete the participant's data, confirming with their id
+    # a lost link is replaced: the new token works, the old one no longer does
     page.click("#tabs [data-tab=participants]")
+    page.once("dialog", lambda dialog: dialog.accept())
+    page.click("[data-relink=p01]")
+    page.wait_for_function(
+        "old => (document.querySelector('#join-url') || {}).textContent !== old", arg=join_url
+    )
+    new_token = page.text_content("#join-url").split("token=", 1)[1]
+    for participant_token, expected in ((token, 403), (new_token, 200)):
+        me = httpx.get(f"{server.http}/api/me", headers={"Authorization": f"Bearer {participant_token}"})
+        assert me.status_code == expected
+
+    # and delete the participant's data, confirming with their id
     page.click("[data-delete=p01]")
     page.fill("[aria-label='confirm deleting p01']", "p01")
     page.click("#participants-table button.danger")

@@ -202,3 +202,23 @@ def test_replay_of_a_stored_human_trial_reproduces_it(live_server):
         "select ego_x - opponent_x from ticks where trial_id = ? order by step desc limit 1", (trial_id,)
     ).fetchone()[0]
     assert math.isclose(replayed["final_gap"], final_x, abs_tol=1e-9)
+
+
+def test_a_new_join_link_replaces_the_old_one(live_server):
+    with live_server.client() as http:
+        old = http.post("/api/participants", json={"id": "p09", "practice": 0, "trials_per_controller": 1})
+        old_token = old.json()["token"]
+        renewed = http.post("/api/participants/p09/link")
+        assert renewed.status_code == 200
+        new_token = renewed.json()["token"]
+        assert renewed.json()["join_url"] == f"/join?token={new_token}" and new_token != old_token
+        assert http.post("/api/participants/nobody/link").status_code == 404
+    import httpx
+
+    with httpx.Client(base_url=live_server.http) as anonymous:
+        for token, expected in ((old_token, 403), (new_token, 200)):
+            assert (
+                anonymous.get("/api/me", headers={"Authorization": f"Bearer {token}"}).status_code == expected
+            )
+        participant = {"Authorization": f"Bearer {new_token}"}
+        assert anonymous.post("/api/participants/p09/link", headers=participant).status_code == 403
