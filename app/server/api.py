@@ -127,7 +127,7 @@ def delete_participant(
     if confirm != participant_id:
         raise HTTPException(400, "confirm the deletion with ?confirm=<the participant's id>")
     state.sessions.forget(participant_id)
-    state.store.delete_participant(participant_id)
+    state.store.delete_participant(participant_id).result()  # deleted before we answer
     return {"deleted": participant_id}
 
 
