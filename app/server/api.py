@@ -38,12 +38,22 @@ class ParticipantUpdate(_Body):
     status: str | None = Field(None, pattern="^(invited|active|done|withdrawn)$")
 
 
-class CreatedParticipant(BaseModel):
-    """The new participant, their token (shown once) and join link."""
+class JoinLink(BaseModel):
+    """A participant's token (shown once) and the join link that carries it."""
 
     id: str
     token: str
     join_url: str
+
+    @classmethod
+    def for_token(cls, participant_id: str, token: str, **more) -> JoinLink:
+        """The answer for ``token``, with the page's link ``/join?token=...``."""
+        return cls(id=participant_id, token=token, join_url=f"/join?token={token}", **more)
+
+
+class CreatedParticipant(JoinLink):
+    """The new participant, their token (shown once), join link and plan."""
+
     plan: dict
 
 
@@ -70,7 +80,7 @@ def create_participant(body: NewParticipant, state: State, _: Experimenter) -> C
     token = state.store.create_participant(
         body.id, plan=plan, notes=body.notes, input_source=body.input_source
     )
-    return CreatedParticipant(id=body.id, token=token, join_url=f"/join?token={token}", plan=plan)
+    return CreatedParticipant.for_token(body.id, token, plan=plan)
 
 
 @router.get("/api/participants")
@@ -97,14 +107,6 @@ def update_participant(participant_id: str, body: ParticipantUpdate, state: Stat
     return _public(state.store.get_participant(participant_id))
 
 
-class JoinLink(BaseModel):
-    """A participant's new token (shown once) and join link."""
-
-    id: str
-    token: str
-    join_url: str
-
-
 @router.post("/api/participants/{participant_id}/link")
 def new_join_link(participant_id: str, state: State, _: Experimenter) -> JoinLink:
     """A new join link for a participant who lost theirs; the old link stops working."""
@@ -112,7 +114,7 @@ def new_join_link(participant_id: str, state: State, _: Experimenter) -> JoinLin
     if participant_id == "sim":
         raise HTTPException(422, "the simulated participant 'sim' cannot join")
     token = state.store.reset_participant_token(participant_id)
-    return JoinLink(id=participant_id, token=token, join_url=f"/join?token={token}")
+    return JoinLink.for_token(participant_id, token)
 
 
 @router.delete("/api/participants/{participant_id}")

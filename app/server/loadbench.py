@@ -40,7 +40,6 @@ class ClientLog:
     sent: int = 0
     states: int = 0
     errors: int = 0
-    trials_started: int = 0
     viser_messages: int = 0
     """Messages this participant's paired Viser client received [-]."""
     running_arrivals: list[float] = field(default_factory=list)
@@ -158,7 +157,6 @@ async def _participant(
                 if message["phase"] == "running":
                     log.running_arrivals.append(time.monotonic())
                 elif message["phase"] == "ready":
-                    log.trials_started += 1
                     await ws.send(json.dumps({"type": "start"}))
 
         viewing = [_viewer(viewer_url, stop_at, log)] if viewer_url else []
@@ -244,19 +242,12 @@ def run_load_bench(
             server.stderr.close()
         connection = sqlite3.connect(db)
         try:
-            lateness = np.array([r[0] for r in connection.execute("SELECT lateness_s FROM ticks")]) * 1e3
-            per_session = [
-                float(np.percentile(np.array([r[0] for r in rows]) * 1e3, 99))
-                for rows in (
-                    connection.execute(
-                        "SELECT k.lateness_s FROM ticks k JOIN trials t ON t.id = k.trial_id "
-                        "WHERE t.participant_id = ?",
-                        (f"load{i:02d}",),
-                    ).fetchall()
-                    for i in range(sessions)
-                )
-                if rows
-            ]
+            rows = connection.execute(
+                "SELECT t.participant_id, k.lateness_s FROM ticks k JOIN trials t ON t.id = k.trial_id"
+            ).fetchall()
+            owners = np.array([r[0] for r in rows])
+            lateness = np.array([r[1] for r in rows], dtype=float) * 1e3
+            per_session = [float(np.percentile(lateness[owners == who], 99)) for who in np.unique(owners)]
             trials = connection.execute("SELECT COUNT(*) FROM trials").fetchone()[0]
             solve_us = np.array(
                 [
@@ -268,9 +259,7 @@ def run_load_bench(
             )
         finally:
             connection.close()
-    intervals = np.concatenate(
-        [np.diff(log.running_arrivals) for log in logs if len(log.running_arrivals) > 1]
-    )
+    intervals = np.concatenate([np.zeros(0), *(np.diff(log.running_arrivals) for log in logs)])
     report = {
         "sessions": sessions,
         "seconds": seconds,
@@ -281,7 +270,7 @@ def run_load_bench(
         "trials": int(trials),
         "lateness_ms": _percentiles(lateness),
         "worst_session_p99_ms": max(per_session) if per_session else math.nan,
-        "state_interval_ms": _percentiles(intervals * 1e3) if len(intervals) else _percentiles(np.array([])),
+        "state_interval_ms": _percentiles(intervals * 1e3),
         "inputs_sent": sum(log.sent for log in logs),
         "states_received": sum(log.states for log in logs),
         "errors": sum(log.errors for log in logs),

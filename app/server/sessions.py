@@ -42,7 +42,6 @@ class InputState:
     seq: int = -1
     t_client: float = 0.0
     received: float = -1e9
-    stale_ticks: int = 0
 
 
 @dataclass
@@ -78,8 +77,9 @@ class Session:
     trial_id: int | None = None
     last_decision: Any = None
     paused: bool = False
+    abort_reason: str = "aborted"
     lateness: list[float] = field(default_factory=list)
-    on_change: Callable[[Session], None] | None = None
+    on_change: Callable[[Session, StateMessage], None] | None = None
 
     def __post_init__(self) -> None:
         self.workshop = Workshop(self.settings)
@@ -99,7 +99,6 @@ class Session:
             message.seq,
             message.t_client,
             self.clock.now(),
-            self.input.stale_ticks,
         )
 
     def _current_input(self) -> tuple[HumanInput, bool, float]:
@@ -198,7 +197,7 @@ class Session:
                 await asyncio.sleep(0.05)
                 deadline = self.clock.now()
             if self._abort.is_set():
-                self.store.abort_trial(self.trial_id, getattr(self, "abort_reason", "aborted"))
+                self.store.abort_trial(self.trial_id, self.abort_reason)
                 self.phase, self.trial = "ready", None
                 await self._broadcast()
                 return
@@ -298,11 +297,12 @@ class Session:
         )
 
     async def _broadcast(self) -> None:
+        state = self.state()  # built once per change, for the listeners and every socket
         if self.on_change is not None:
-            self.on_change(self)
+            self.on_change(self, state)
         if not self.sockets:
             return
-        text = self.state().model_dump_json()
+        text = state.model_dump_json()
         for socket in list(self.sockets):
             try:
                 await asyncio.wait_for(socket.send_text(text), timeout=0.5)
@@ -331,7 +331,8 @@ class SessionManager:
         self.wheel_factory = wheel_factory
         self.sessions: dict[str, Session] = {}
         self.executor = ThreadPoolExecutor(max_workers=4, thread_name_prefix="race")
-        self.listeners: list[Callable[[Session], None]] = []
+        self.listeners: list[Callable[[Session, StateMessage], None]] = []
+        """Called with the session and its new state at every change (the live view draws it)."""
 
     def session(self, participant: dict) -> Session:
         """The live session of ``participant``, created at its plan position on first use."""
@@ -355,9 +356,9 @@ class SessionManager:
             )
         return self.sessions[pid]
 
-    def _changed(self, session: Session) -> None:
+    def _changed(self, session: Session, state: StateMessage) -> None:
         for listener in list(self.listeners):
-            listener(session)
+            listener(session, state)
 
     def forget(self, participant_id: str) -> None:
         """Drop a session (its participant was deleted)."""

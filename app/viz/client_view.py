@@ -17,6 +17,7 @@ from app.viz.scene import (
     EGO_COLOR,
     LEVEL_COLORS,
     OPPONENT_COLOR,
+    ROBOT_HEIGHT_M,
     TRAJECTORY_COLORS,
     RaceSnapshot,
     belief_bars,
@@ -35,8 +36,6 @@ TRACK_TO_M = 60.0
 """Where the drawn track ends [m] (a 60 s race at 0.61 m/s ends before ~40 m)."""
 TRACK_COLOR = np.array((60, 60, 60), dtype=np.uint8)
 """Lateral bounds and centre line: dark grey."""
-ROBOT_HEIGHT_M = 0.1
-"""Height of the robot boxes [m]."""
 TRAJECTORY_THICKNESS_M = 0.025
 """Width of the drawn ego trajectories [m]."""
 PREDICTION_THICKNESS_M = 0.015

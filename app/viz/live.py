@@ -53,10 +53,11 @@ class LiveView:
         with self._lock:
             return [v for v in self._views.values() if v.participant_id == participant_id]
 
-    def update(self, session) -> None:
-        """Draw ``session``'s current state for its clients (called on every session change)."""
+    def update(self, session, state=None) -> None:
+        """Draw ``session``'s state (``state``, its StateMessage of this change, else built now)
+        for its clients; the session manager calls this on every session change."""
         try:
-            snapshot = snapshot_of(session)
+            snapshot = snapshot_of(session, state)
         except Exception:  # drawing never stops a race
             log.exception("live view: cannot read the state of %s", session.participant_id)
             return
@@ -106,9 +107,10 @@ def _request_path(server: viser.ViserServer, client_id: int) -> str | None:
     return getattr(request, "path", None)
 
 
-def snapshot_of(session) -> RaceSnapshot:
-    """The drawable state of a live session: its state message plus the opponent predictions."""
-    state = session.state()
+def snapshot_of(session, state=None) -> RaceSnapshot:
+    """The drawable state of a live session: its state message (``state``, else built now) plus
+    the opponent predictions."""
+    state = state if state is not None else session.state()
     decision = session.last_decision
     predicted = (
         np.asarray(decision.game.opponent_predictions(), dtype=float)

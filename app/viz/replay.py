@@ -26,6 +26,7 @@ from app.race.trial import initial_states
 from app.viz.scene import (
     EGO_COLOR,
     OPPONENT_COLOR,
+    ROBOT_HEIGHT_M,
     TRAJECTORY_COLORS,
     heading_quaternion,
     polyline_segments,
@@ -40,8 +41,6 @@ CAMERA_POSITION = (-1.8, -2.1, 1.7)
 """Where the viewer's camera starts, relative to the followed point [m]."""
 CAMERA_LOOK_AT = (0.6, 0.0, 0.0)
 """Where the camera looks, relative to the followed point [m]."""
-ROBOT_HEIGHT_M = 0.1
-"""Height of the robot boxes [m]."""
 PATH_COLORS = {"ego": (120, 160, 240), "opponent": (240, 140, 140)}
 """Paths driven so far: lighter ego blue and opponent red."""
 

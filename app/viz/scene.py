@@ -15,6 +15,8 @@ OPPONENT_COLOR = (220, 40, 40)
 """Opponent robot: red (paper)."""
 TRAJECTORY_COLORS = {"best": (220, 30, 30), "fail_safe": (20, 20, 20), "mixed": (30, 90, 230)}
 """The paper's colours: best red, fail-safe black, mixed blue."""
+ROBOT_HEIGHT_M = 0.1
+"""Height of the drawn robot boxes, live and in replays [m]."""
 LEVEL_COLORS = [(120, 200, 120), (230, 170, 40), (170, 90, 200)]
 """Predicted level-0/1/2 opponent trajectories."""
 

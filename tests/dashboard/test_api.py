@@ -36,6 +36,21 @@ def db_rows(raced, sql: str, params=()) -> list[sqlite3.Row]:
         conn.close()
 
 
+def open_human_trial(raced, participant_id: str, *, plan_index: int | None, practice: bool) -> int:
+    """Start a human trial of ``participant_id`` straight in the store (mixed, seed 1); its id."""
+    return raced.server.state.store.start_trial(
+        participant_id=participant_id,
+        plan_index=plan_index,
+        practice=practice,
+        controller="mixed",
+        opponent_kind="human",
+        seed=1,
+        settings=raced.server.state.sessions.settings.to_dict(),
+        code_version="test",
+        input_source="browser",
+    )
+
+
 def human_trials(raced) -> list[sqlite3.Row]:
     return db_rows(raced, "select * from trials where participant_id = 'p01' order by id")
 
@@ -153,17 +168,7 @@ def test_replay_of_a_human_trial_draws_its_telemetry(raced):
 
 def test_replay_without_telemetry_is_refused(raced):
     store = raced.server.state.store
-    trial_id = store.start_trial(
-        participant_id="p01",
-        plan_index=None,
-        practice=True,
-        controller="mixed",
-        opponent_kind="human",
-        seed=1,
-        settings=raced.server.state.sessions.settings.to_dict(),
-        code_version="test",
-        input_source="browser",
-    )
+    trial_id = open_human_trial(raced, "p01", plan_index=None, practice=True)
     store.abort_trial(trial_id, "test: no ticks").result()
     response = raced.http.get(f"/api/trials/{trial_id}/replay.viser")
     assert response.status_code == 409 and "no telemetry" in response.json()["detail"]
@@ -192,17 +197,7 @@ def test_delete_needs_the_id_repeated_and_removes_every_trial(raced):
     http = raced.http
     assert http.post("/api/participants", json={"id": "gone", "trials_per_controller": 1}).status_code == 201
     store = raced.server.state.store
-    trial_id = store.start_trial(
-        participant_id="gone",
-        plan_index=0,
-        practice=False,
-        controller="mixed",
-        opponent_kind="human",
-        seed=1,
-        settings=raced.server.state.sessions.settings.to_dict(),
-        code_version="test",
-        input_source="browser",
-    )
+    trial_id = open_human_trial(raced, "gone", plan_index=0, practice=False)
     store.add_ticks(trial_id, [{"step": 0, "t": 0.2, "ego_x": 0.1}])
     store.abort_trial(trial_id, "test").result()
     assert http.delete("/api/participants/gone").status_code == 400
