@@ -288,16 +288,6 @@ class _NativeGame:
         self._lib = lib  # keeps the library loaded
         self._lock = threading.Lock()
 
-    def features(self, ego: RobotState, opponent: RobotState) -> np.ndarray:
-        """``GameModel.feature_vector`` in C."""
-        with self._lock:
-            self._features(
-                ego.x, ego.y, ego.theta, ego.v, ego.w, ego.a,
-                opponent.x, opponent.y, opponent.theta, opponent.v, opponent.w, opponent.a,
-                *self._feature_args,
-            )  # fmt: skip
-            return self.f.copy()
-
     def levels(self, out: np.ndarray) -> tuple[np.ndarray, tuple[int, ...], tuple[int, ...]]:
         """``reward_from_products`` and ``solve_levels`` in C, for the products ``out``."""
         with self._lock:
