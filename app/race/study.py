@@ -63,13 +63,15 @@ class StudyPlan:
 _WORKSHOP: Workshop | None = None
 
 
-def _init_worker(settings: dict) -> None:
+def init_worker(settings: dict) -> None:
+    """Process-pool initializer: build this worker's drivers once, from ``Settings.to_dict()``."""
     global _WORKSHOP
     _WORKSHOP = Workshop(Settings.from_dict(settings))
 
 
-def _run_chunk(tasks: list[tuple[str, str, int]]) -> list[dict]:
-    assert _WORKSHOP is not None
+def run_chunk(tasks: list[tuple[str, str, int]]) -> list[dict]:
+    """The summaries of ``(opponent, controller, seed)`` tasks, in this (initialised) worker."""
+    assert _WORKSHOP is not None, "worker not initialised"
     return [run_one(_WORKSHOP, *task) for task in tasks]
 
 
@@ -92,12 +94,12 @@ def run_trials(plan: StudyPlan, *, workers: int = 1, chunk: int = 10) -> Iterato
     chunks = [tasks[i : i + chunk] for i in range(0, len(tasks), chunk)]
     settings = plan.settings.to_dict()
     if workers <= 1:
-        _init_worker(settings)
+        init_worker(settings)
         for part in chunks:
-            yield from _run_chunk(part)
+            yield from run_chunk(part)
         return
-    with ProcessPoolExecutor(max_workers=workers, initializer=_init_worker, initargs=(settings,)) as pool:
-        for results in pool.map(_run_chunk, chunks):
+    with ProcessPoolExecutor(max_workers=workers, initializer=init_worker, initargs=(settings,)) as pool:
+        for results in pool.map(run_chunk, chunks):
             yield from results
 
 

@@ -18,11 +18,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from app.race.players import Workshop
-from app.race.study import StudyPlan, run_one
+from app.race.study import StudyPlan, init_worker, run_chunk
 from app.storage.store import utc_now
 from app.storage.study_sink import StudySink
-from controllers.config import Settings
 
 log = logging.getLogger(__name__)
 
@@ -31,18 +29,6 @@ CHUNK_TRIALS = 4
 
 JOB_STATUSES = ("running", "finished", "cancelled", "failed")
 """A job runs, then finishes, is cancelled or fails."""
-
-_WORKSHOP: Workshop | None = None
-
-
-def _init_worker(settings: dict) -> None:
-    global _WORKSHOP
-    _WORKSHOP = Workshop(Settings.from_dict(settings))
-
-
-def _run_chunk(tasks: list[tuple[str, str, int]]) -> list[dict]:
-    assert _WORKSHOP is not None, "worker not initialised"
-    return [run_one(_WORKSHOP, *task) for task in tasks]
 
 
 class JobBusy(RuntimeError):
@@ -167,10 +153,10 @@ class StudyJobs:
             with ProcessPoolExecutor(
                 max_workers=job.workers,
                 mp_context=context,
-                initializer=_init_worker,
+                initializer=init_worker,
                 initargs=(plan.settings.to_dict(),),
             ) as pool:
-                pending = {pool.submit(_run_chunk, chunk) for chunk in chunks}
+                pending = {pool.submit(run_chunk, chunk) for chunk in chunks}
                 while pending:
                     done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
                     for future in done:
