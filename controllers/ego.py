@@ -4,7 +4,9 @@ Every ``decision.period_s`` the controller plays the level-K game from the curre
 updates its belief about the opponent's level from how the opponent really moved since the
 previous decision, and mixes the best response to the estimated level with the fail-safe
 response to the least likely one. Between decisions it tracks that reference with the MPC.
-``mixing=False`` is the paper's conventional level-K baseline (P_c held at 0).
+``mixing=False`` is the paper's conventional level-K baseline (P_c held at 0); ``safety=True``
+is the 'safe' controller: the mixed one with its best and fail-safe responses taken among the
+candidates that keep clear of every predicted opponent (``controllers.safety``).
 """
 
 from __future__ import annotations
@@ -28,6 +30,15 @@ from controllers.levelk import Game, GameModel
 from controllers.mixing import mix, update_potential
 from controllers.players import Action, Observation
 from controllers.records import fast_init
+from controllers.safety import (
+    bumper_gap,
+    clearances,
+    constant_velocity_path,
+    escape_trajectory,
+    give_way_gap,
+    give_way_side,
+    safe_reply,
+)
 from controllers.trajectories import CandidateLibrary, Trajectory, tracking_reference
 
 if TYPE_CHECKING:
@@ -45,7 +56,10 @@ class EgoDecision:
     estimated_level: k* = argmax P; fail_level: k_fail; potential: P_c [-];
     best_level, fail_safe_level: the ego levels used (k* + 1, k_fail + 1);
     best, fail_safe, mixed: the ego's reference trajectories; game: candidates and choices;
-    decision_s: wall time of the decision [s].
+    decision_s: wall time of the decision [s]; clearance: the safe controller's smallest predicted
+    clearance of the reference it tracks [m] (None for the other controllers); filtered: whether
+    its safety filter changed the choice of the mixed controller; giving_way: whether the safe
+    controller is giving way (``mixed`` is then its escape to the track edge).
     """
 
     step: int
@@ -63,17 +77,30 @@ class EgoDecision:
     mixed: Trajectory
     game: Game
     decision_s: float
+    clearance: float | None = None
+    filtered: bool = False
+    giving_way: bool = False
 
 
 class EgoController:
-    """The leading robot's mind; ``mixing`` selects the paper's controller or its baseline."""
+    """The leading robot's mind; ``mixing`` selects the paper's controller or its baseline,
+    ``safety`` (with mixing) the safe controller."""
 
     def __init__(
-        self, settings: Settings, *, mixing: bool, tracker: MpcTracker, model: GameModel | None = None
+        self,
+        settings: Settings,
+        *,
+        mixing: bool,
+        tracker: MpcTracker,
+        model: GameModel | None = None,
+        safety: bool = False,
     ):
+        if safety and not mixing:
+            raise ValueError("the safe controller mixes: safety=True needs mixing=True")
         self.settings = settings
         self.mixing = mixing
-        self.kind = "mixed" if mixing else "conventional"
+        self.safety = safety
+        self.kind = "safe" if safety else "mixed" if mixing else "conventional"
         self.tracker = tracker
         self.model = model or GameModel(CandidateLibrary(settings.trajectory, settings.trial.dt), settings)
         self._decision_steps = settings.decision_steps
@@ -88,6 +115,8 @@ class EgoController:
         self._predictions: np.ndarray | None = None
         self._decision_step = 0
         self._reference: Trajectory | None = None
+        self._reference_step = 0
+        self._edge: float | None = None  # the safe controller's give-way target [m], when giving way
         self.tracker.reset()
 
     def decide(self, observation: Observation) -> EgoDecision:
@@ -111,11 +140,29 @@ class EgoController:
             self.potential = update_potential(
                 self.potential, level_changed=k_star != previous_level, config=settings.mixing
             )
-        best, fail_safe = game.trajectories("ego", [game.ego_choice[k_star + 1], game.ego_choice[k_fail + 1]])
+        predictions = game.opponent_predictions()
+        choices = [game.ego_choice[k_star + 1], game.ego_choice[k_fail + 1]]
+        clearance, filtered = None, False
+        if self.safety:
+            safe_choices, clearance_of = self._safe_choices(game, predictions, observation, (k_star, k_fail))
+            filtered = safe_choices != choices
+            choices = safe_choices
+        best, fail_safe = game.trajectories("ego", choices)
         mixed = mix(best, fail_safe, self.potential)
-        self._predictions = game.opponent_predictions()
+        if self.safety:
+            clearance = float(clearance_of[choices[0]])
+            if self.potential > 0.0 and choices[0] != choices[1]:
+                mixed_clearance = self._clearance(mixed.points()[None], predictions, observation)[0]
+                if mixed_clearance < settings.safety.margin <= clearance:
+                    mixed, filtered = best, True  # the blend cuts a corner: track the safe best
+                else:
+                    clearance = float(mixed_clearance)
+        self._predictions = predictions
         self._decision_step = observation.step
+        if self._edge is not None:
+            mixed = self._escape(observation)
         self._reference = mixed
+        self._reference_step = observation.step
         return EgoDecision(
             step=observation.step,
             time_s=observation.time_s,
@@ -132,16 +179,77 @@ class EgoController:
             mixed=mixed,
             game=game,
             decision_s=time.perf_counter() - started,
+            clearance=clearance,
+            filtered=filtered,
+            giving_way=self._edge is not None,
         )
+
+    def _escape(self, observation: Observation, edge: float | None = None) -> Trajectory:
+        s = self.settings
+        target = self._edge if edge is None else edge
+        return escape_trajectory(
+            self.model.library, observation.own, v_max=s.ego.v_max, target_y=target, config=s.safety
+        )
+
+    def _watch_gap(self, observation: Observation) -> None:
+        """Start giving way when the opponent is about to reach the ego's back; stop when it fell back."""
+        s = self.settings
+        own, other = observation.own, observation.other
+        gap = bumper_gap(own, other, s.track.robot_size)
+        trigger = give_way_gap(own, other, (s.ego.v_max, s.opponent.v_max), s.safety)
+        if self._edge is None and gap < trigger:
+            self._edge, self._reference = self._best_escape(observation)
+            self._reference_step = observation.step
+        elif self._edge is not None and gap > trigger + s.safety.release_gap:
+            self._edge = None  # the next decision blocks again
+
+    def _best_escape(self, observation: Observation) -> tuple[float, Trajectory]:
+        """The escape to the track edge that keeps clearer of the opponent's predictions (the last
+        decision's levels, from now on, and its current velocity); ties: the ego's side."""
+        track = self.settings.track
+        first = give_way_side(observation.own, observation.other, track)
+        edges = (first, track.y_min if first == track.y_max else track.y_max)
+        escapes = [self._escape(observation, edge) for edge in edges]
+        offset = observation.step - self._decision_step
+        predictions = self._predictions[:, offset:] if self._predictions is not None else np.empty((0, 0, 2))
+        n = predictions.shape[1]
+        paths = np.stack([e.points() for e in escapes])
+        if n:
+            clearance = self._clearance(paths[:, :n], predictions, observation)
+        else:
+            clearance = self._clearance(paths, np.empty((0, paths.shape[1], 2)), observation)
+        pick = 1 if round(float(clearance[1]), 9) > round(float(clearance[0]), 9) else 0
+        return edges[pick], escapes[pick]
+
+    def _clearance(self, paths: np.ndarray, predictions: np.ndarray, observation: Observation) -> np.ndarray:
+        """Smallest clearance [m] of (K, N_t, 2) ego paths against the opponent's predictions (the
+        three levels and its current velocity) over the safety horizon."""
+        settings = self.settings
+        n = min(paths.shape[1], max(1, round(settings.safety.horizon_s / settings.trial.dt)) + 1)
+        constant = constant_velocity_path(observation.other, n, settings.trial.dt)
+        opponent = np.concatenate((predictions[:, :n], constant[None]))
+        return clearances(paths[:, :n], opponent, settings.track.robot_size)
+
+    def _safe_choices(
+        self, game: Game, predictions: np.ndarray, observation: Observation, levels: tuple[int, int]
+    ) -> tuple[list[int], np.ndarray]:
+        """The ego's safe best responses to the opponent levels ``levels`` (k*, k_fail), and every
+        candidate's clearance [m]."""
+        clearance = self._clearance(game.candidate_positions("ego"), predictions, observation)
+        safe = clearance >= self.settings.safety.margin
+        rows = [game.reward[game.opponent_choice[k]] for k in levels]
+        return [safe_reply(row, safe, clearance) for row in rows], clearance
 
     def act(self, observation: Observation) -> Action:
         """Decide on decision steps, then track the mixed reference for this step."""
         decision = None
         if observation.step % self._decision_steps == 0 or self._reference is None:
             decision = self.decide(observation)
+        if self.safety:
+            self._watch_gap(observation)
         own = observation.own
         x_ref, u_ref = tracking_reference(
-            self._reference, offset=observation.step - self._decision_step, horizon=self._horizon
+            self._reference, offset=observation.step - self._reference_step, horizon=self._horizon
         )
         result = self.tracker.track(np.array([own.x, own.y, own.theta]), x_ref=x_ref, u_ref=u_ref)
         v, w = result.u

@@ -185,7 +185,7 @@ class Game:
     opponent_choice: tuple[int, ...]
     ego_choice: tuple[int, ...]
 
-    def _columns(self, robot: int, candidates: tuple[int, ...] | list[int]) -> np.ndarray:
+    def _columns(self, robot: int, candidates: tuple[int, ...] | list[int] | range) -> np.ndarray:
         """(6, 2 n) boundary values: the n candidates' x profiles, then their y profiles."""
         x_column, y_column = self.model.profile_columns[robot]
         return self.boundary[:, [x_column[c] for c in candidates] + [y_column[c] for c in candidates]]
@@ -195,6 +195,12 @@ class Game:
         n = len(candidates)
         samples = self.model.library.sample(self._columns(0 if robot == "ego" else 1, candidates))
         return [Trajectory(samples[:, :, [i, n + i]]) for i in range(n)]
+
+    def candidate_positions(self, robot: str) -> np.ndarray:
+        """(C, N_t, 2) positions [m] of every candidate of 'ego' or 'opponent'."""
+        c = self.model.library.count
+        positions = self.model.library.position_map @ self._columns(0 if robot == "ego" else 1, range(c))
+        return positions.reshape(len(positions), 2, c).transpose(2, 0, 1)
 
     def ego_trajectory(self, level: int) -> Trajectory:
         """The level-``level`` ego's candidate."""

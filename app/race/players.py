@@ -20,8 +20,9 @@ from controllers.opponents import (
 from controllers.players import Driver
 from controllers.trajectories import CandidateLibrary
 
-CONTROLLERS = ("conventional", "mixed")
-"""The ego controllers: the paper's baseline (P_c held at 0) and its adaptive mixing."""
+CONTROLLERS = ("conventional", "mixed", "safe")
+"""The ego controllers: the paper's baseline (P_c held at 0), its adaptive mixing, and the mixed
+controller with collision avoidance against the predicted opponent (``controllers.safety``)."""
 SIMULATED_OPPONENTS = ("level0", "level1", "level2", "random", "greedy")
 """Opponent kinds that need no person and no file."""
 
@@ -54,7 +55,7 @@ def parse_opponent(text: str) -> OpponentSpec:
 
 
 def parse_controller(text: str) -> str:
-    """'mixed' or 'conventional'; ValueError otherwise."""
+    """'conventional', 'mixed' or 'safe'; ValueError otherwise."""
     if text not in CONTROLLERS:
         raise ValueError(f"unknown controller {text!r}; choose from {', '.join(CONTROLLERS)}")
     return text
@@ -81,10 +82,14 @@ class Workshop:
         return self._trackers[role]
 
     def ego(self, controller: str) -> EgoController:
-        """The ego controller 'mixed' or 'conventional'."""
+        """The ego controller 'conventional', 'mixed' or 'safe'."""
         parse_controller(controller)
         return EgoController(
-            self.settings, mixing=controller == "mixed", tracker=self.tracker("ego"), model=self.model
+            self.settings,
+            mixing=controller != "conventional",
+            safety=controller == "safe",
+            tracker=self.tracker("ego"),
+            model=self.model,
         )
 
     def opponent(self, spec: OpponentSpec, *, script: InputScript | None = None) -> Driver:

@@ -1,0 +1,117 @@
+"""Collision avoidance of the 'safe' controller: a clearance filter on the ego's candidates.
+
+Every ego candidate is checked against every prediction of the opponent over the safety horizon:
+the three level-k opponents of the game and a constant-velocity extrapolation of the opponent's
+current motion (which covers the random, greedy and human opponents that no level predicts).
+The clearance of two square footprints of side ``size`` at one instant is
+``max(|dx|, |dy|) - size``: the gap between their axis-aligned boxes along the axis that
+separates them best (negative: they overlap). A candidate is safe when its smallest clearance
+over the horizon and the predictions is at least the margin. The ego's best and fail-safe
+responses are then taken among the safe candidates only, with the game's own tie rule.
+
+No candidate keeps clear of an opponent that is faster and right behind: blocking it ends in a
+rear-end collision sooner or later. So the ego gives way once the opponent, closing at its top
+speed, could reach the ego's back within ``yield_s``: it drives at full speed to the track edge on
+its side of the opponent (a faster lateral quintic than the candidates') and stays there, and
+resumes blocking only when the opponent has fallen back by ``release_gap`` (see
+controllers/README.md for why this design).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from controllers.config import SafetyConfig, TrackConfig
+from controllers.kinematics import RobotState
+from controllers.trajectories import CandidateLibrary, Trajectory
+
+
+def constant_velocity_path(state: RobotState, points: int, dt: float) -> np.ndarray:
+    """(points, 2) positions [m] of a robot that keeps its speed [m/s] and heading, every ``dt`` [s]."""
+    t = np.arange(points) * dt
+    vx, vy = state.velocity()
+    return np.stack((state.x + vx * t, state.y + vy * t), axis=1)
+
+
+def clearances(ego: np.ndarray, opponent: np.ndarray, size: float) -> np.ndarray:
+    """Smallest clearance [m] of each ego path against every opponent path.
+
+    ego: (K, n, 2) candidate positions [m]; opponent: (P, n, 2) predicted positions [m] at the same
+    instants; size: footprint side [m]. Returns (K,) min over instants and predictions of
+    max(|dx|, |dy|) - size.
+    """
+    gaps = np.abs(ego[:, None, :, :] - opponent[None, :, :, :]).max(axis=3) - size
+    return gaps.min(axis=(1, 2))
+
+
+def safe_reply(reward_row: np.ndarray, safe: np.ndarray, clearance: np.ndarray) -> int:
+    """The ego's best candidate against one opponent candidate, among the safe ones.
+
+    reward_row: R^o[i_opp, :] [m] (the ego minimises it); safe: (C,) bool mask; clearance: (C,)
+    clearances [m]. Rewards equal on the 1e-9 m grid tie, ties go to the lowest index (as
+    ``levelk.solve_levels``). With no safe candidate: the one with the largest clearance.
+    """
+    if not safe.any():
+        return int(np.argmax(np.round(clearance, 9)))
+    scaled = np.rint(reward_row * 1e9)
+    scaled[~safe] = np.inf
+    return int(np.argmin(scaled))
+
+
+def give_way_gap(limits: tuple[float, float], config: SafetyConfig) -> float:
+    """Bumper gap [m] below which the ego gives way: what an opponent at its top speed closes on the
+    ego at its own in ``yield_s``, plus the margin. limits: (ego, opponent) v_max [m/s]."""
+    return max(limits[1] - limits[0], 0.0) * config.yield_s + config.margin
+
+
+def bumper_gap(ego: RobotState, opponent: RobotState, size: float) -> float:
+    """Longitudinal gap between the ego's back and the opponent's front [m] (footprints of side ``size``)."""
+    return ego.x - opponent.x - size
+
+
+def lateral_quintic(y0: float, vy0: float, ay0: float, target: float, duration_s: float, t: np.ndarray):
+    """Position, velocity, acceleration (3, len(t)) of a quintic from (y0, vy0, ay0) to (target, 0, 0)
+    in ``duration_s`` [s], held at the target after it; ``t`` [s]."""
+    T = duration_s
+    conditions = np.array(
+        [
+            [1, 0, 0, 0, 0, 0],
+            [0, 1, 0, 0, 0, 0],
+            [0, 0, 2, 0, 0, 0],
+            [1, T, T**2, T**3, T**4, T**5],
+            [0, 1, 2 * T, 3 * T**2, 4 * T**3, 5 * T**4],
+            [0, 0, 2, 6 * T, 12 * T**2, 20 * T**3],
+        ]
+    )
+    a = np.linalg.solve(conditions, np.array([y0, vy0, ay0, target, 0.0, 0.0]))
+    tc = np.minimum(t, T)[:, None]
+    powers = np.arange(6)
+    p = (tc**powers) @ a
+    v = (powers[1:] * tc ** (powers[1:] - 1)) @ a[1:]
+    acc = (powers[2:] * (powers[2:] - 1) * tc ** (powers[2:] - 2)) @ a[2:]
+    held = t >= T
+    p[held], v[held], acc[held] = target, 0.0, 0.0
+    return np.stack((p, v, acc))
+
+
+def escape_trajectory(
+    library: CandidateLibrary, state: RobotState, *, v_max: float, target_y: float, config: SafetyConfig
+) -> Trajectory:
+    """The give-way reference: the library's fastest longitudinal profile (largest a_set), and a
+    quintic to ``target_y`` [m] in ``escape_s``, held there."""
+    base = library.single(
+        state, v_max=v_max, acceleration=float(library.accelerations.max()), target=target_y
+    )
+    samples = base.samples.copy()
+    vy, ay = state.velocity()[1], state.acceleration()[1]
+    t = np.arange(library.points) * library.dt
+    samples[:, :, 1] = lateral_quintic(state.y, vy, ay, target_y, config.escape_s, t)
+    return Trajectory(samples)
+
+
+def give_way_side(ego: RobotState, opponent: RobotState, track: TrackConfig) -> float:
+    """The track edge [m] (robot centre at the wall) on the ego's side of the opponent (ties: the
+    side with more room)."""
+    if ego.y > opponent.y or (ego.y == opponent.y and track.y_max - ego.y >= ego.y - track.y_min):
+        return track.y_max
+    return track.y_min
