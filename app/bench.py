@@ -141,11 +141,16 @@ def time_trials(workshop: Workshop, n: int) -> dict[str, float]:
     return {"median": statistics.median(walls), "min": min(walls), "n": n, "outcomes": sorted(outcomes)}
 
 
-def run_bench(*, samples: int = 2000, trials: int = 5, quick: bool = False) -> dict:
-    """Every timing of the README's benchmark table, in one run on this machine."""
+def run_bench(
+    *, samples: int = 2000, trials: int = 5, quick: bool = False, settings: Settings | None = None
+) -> dict:
+    """Every timing of the README's benchmark table, in one run on this machine.
+
+    settings: what to measure (default: the paper's), e.g. a 5 x 5 or 7 x 7 candidate library.
+    """
     if quick:
         samples, trials = min(samples, 200), min(trials, 1)
-    settings = Settings()
+    settings = settings if settings is not None else Settings()
     compiled_settings = settings.with_overrides(["mpc.compiled=auto"])
     interpreted_settings = settings.with_overrides(["mpc.compiled=no"])
     ours = Workshop(compiled_settings)
@@ -181,6 +186,7 @@ def run_bench(*, samples: int = 2000, trials: int = 5, quick: bool = False) -> d
         "speedup_trial": trial_opti["median"] / trial_ours["median"],
         "speedup_mpc": mpc_opti["median"] / mpc["median"],
         "paper_decision_ms": PAPER_DECISION_MS,
+        "candidates": len(settings.trajectory.accelerations) * len(settings.trajectory.lateral_targets),
     }
 
 

@@ -6,12 +6,14 @@ import os
 import sys
 import time
 from collections.abc import Callable, Iterator
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 
+from tqdm import tqdm
+
+from app.race.executors import Executor, make_executor
 from app.race.players import Workshop, parse_controller, parse_opponent
+from app.race.runner import SIMULATED, Cell, run_cells, run_one
 from app.race.stats import wilson_interval
-from app.race.trial import Trial
 from controllers.config import Settings
 
 PAPER_BLOCKING_RATE = {
@@ -43,7 +45,7 @@ class StudyPlan:
         if self.trials <= 0:
             raise ValueError(f"trials must be > 0, got {self.trials}")
         for name in self.opponents:
-            if parse_opponent(name).kind not in ("level0", "level1", "level2", "random", "greedy"):
+            if parse_opponent(name).kind not in SIMULATED:
                 raise ValueError(f"opponent {name!r} cannot be simulated in a study")
         for name in self.controllers:
             parse_controller(name)
@@ -75,32 +77,28 @@ def run_chunk(tasks: list[tuple[str, str, int]]) -> list[dict]:
     return [run_one(_WORKSHOP, *task) for task in tasks]
 
 
-def run_one(workshop: Workshop, opponent: str, controller: str, seed: int) -> dict:
-    """One simulated trial's summary (outcome, times, gap, MPC counters) with its cell and seed."""
-    trial = Trial(
-        workshop.settings,
-        ego=workshop.ego(controller),
-        opponent=workshop.opponent(parse_opponent(opponent)),
-        seed=seed,
-    )
-    summary = trial.run().to_dict()
-    summary.update(opponent=opponent, controller=controller)
-    return summary
+def study_cells(plan: StudyPlan) -> list[Cell]:
+    """The plan's cells, opponent by opponent, controller by controller."""
+    return [
+        Cell(plan.settings, o, c, plan.trials, plan.seed) for o in plan.opponents for c in plan.controllers
+    ]
 
 
-def run_trials(plan: StudyPlan, *, workers: int = 1, chunk: int = 10) -> Iterator[dict]:
-    """Every trial's summary as it finishes (order not guaranteed with several workers)."""
-    tasks = plan.tasks()
-    chunks = [tasks[i : i + chunk] for i in range(0, len(tasks), chunk)]
-    settings = plan.settings.to_dict()
-    if workers <= 1:
-        init_worker(settings)
-        for part in chunks:
-            yield from run_chunk(part)
-        return
-    with ProcessPoolExecutor(max_workers=workers, initializer=init_worker, initargs=(settings,)) as pool:
-        for results in pool.map(run_chunk, chunks):
-            yield from results
+def run_trials(
+    plan: StudyPlan, *, workers: int = 1, chunk: int = 10, executor: Executor | None = None
+) -> Iterator[dict]:
+    """Every trial's summary as it finishes (order not guaranteed with several workers).
+
+    executor: where to run (default: ``workers`` local processes, or this process for 1).
+    """
+    own = executor is None
+    executor = executor or make_executor(workers=workers)
+    try:
+        for _, summary in run_cells(study_cells(plan), executor, chunk=chunk):
+            yield summary
+    finally:
+        if own:
+            executor.close()
 
 
 def summarise(plan: StudyPlan, trials: list[dict]) -> list[dict]:
@@ -138,37 +136,34 @@ def summarise(plan: StudyPlan, trials: list[dict]) -> list[dict]:
 
 
 class Progress:
-    """A progress bar on stderr: redrawn in place on a terminal, a line per 10 % otherwise."""
+    """A tqdm progress bar on stderr with rate and ETA ('trials' by default)."""
 
-    def __init__(self, total: int, *, label: str = "trials", stream=None):
-        self.total, self.label, self.done = total, label, 0
-        self.stream = stream or sys.stderr
-        self.started = time.perf_counter()
-        self._last_draw = 0.0
-        self._last_decile = -1
-        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+    def __init__(self, total: int, *, label: str = "trials", stream=None, initial: int = 0):
+        self.total, self.label = total, label
+        self._bar = tqdm(
+            total=total,
+            initial=initial,
+            unit=f" {label}" if not label.startswith(" ") else label,
+            file=stream or sys.stderr,
+            dynamic_ncols=True,
+            mininterval=0.2,
+            smoothing=0.1,
+        )
+
+    @property
+    def done(self) -> int:
+        """Items counted so far [-]."""
+        return int(self._bar.n)
 
     def advance(self, n: int = 1) -> None:
-        """Count ``n`` more finished items and redraw when due."""
-        self.done += n
-        now = time.perf_counter()
-        decile = self.done * 10 // max(self.total, 1)
-        if self.tty and (now - self._last_draw > 0.1 or self.done == self.total):
-            self._last_draw = now
-            self.stream.write("\r" + self.line() + ("\n" if self.done == self.total else ""))
-            self.stream.flush()
-        elif not self.tty and decile != self._last_decile:
-            self._last_decile = decile
-            self.stream.write(self.line() + "\n")
-            self.stream.flush()
+        """Count ``n`` more finished items."""
+        self._bar.update(n)
+        if self._bar.n >= self.total:
+            self.close()
 
-    def line(self) -> str:
-        """'[#####-----] 500/1000 trials 50 % 3.1 s, ~3.1 s left'."""
-        fraction = self.done / max(self.total, 1)
-        elapsed = time.perf_counter() - self.started
-        left = elapsed / fraction - elapsed if fraction > 0 else float("nan")
-        bar = "#" * int(fraction * 30) + "-" * (30 - int(fraction * 30))
-        return f"[{bar}] {self.done}/{self.total} {self.label} {fraction:4.0%} {elapsed:.1f} s, ~{left:.1f} s left"
+    def close(self) -> None:
+        """Draw the last state and end the bar's line."""
+        self._bar.close()
 
 
 def run_study(
@@ -177,11 +172,17 @@ def run_study(
     workers: int = 1,
     progress: Progress | None = None,
     on_trial: Callable[[dict], None] | None = None,
+    executor: Executor | None = None,
 ) -> dict:
-    """Run the plan; returns {"config": ..., "rows": [...], "trials": [...], "wall_s": ...}."""
+    """Run the plan; returns {"config": ..., "rows": [...], "trials": [...], "wall_s": ...}.
+
+    executor: where to run (default: ``workers`` local processes); its worker count is reported.
+    """
     started = time.perf_counter()
     trials = []
-    for summary in run_trials(plan, workers=workers):
+    if executor is not None:
+        workers = executor.workers
+    for summary in run_trials(plan, workers=workers, executor=executor):
         trials.append(summary)
         if on_trial is not None:
             on_trial(summary)
