@@ -1,0 +1,256 @@
+"""Result rows and trial telemetry -> matplotlib figures (the dashboard keeps its own SVG).
+
+Every function takes plain rows (as ``racelab study`` / ``racelab sweep`` write them, or the
+``ticks`` / ``decisions`` rows of a stored trial) and returns a ``Figure``; ``save`` writes it as
+SVG and PNG. Colours: ego blue, opponent red; best red, fail-safe black, mixed blue (as the paper).
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.patches import Rectangle  # noqa: E402
+
+from app.race.stats import wilson_interval  # noqa: E402
+
+CONTROLLER_COLORS = {"conventional": "#8c8c8c", "mixed": "#1f5fd6", "safe": "#2a9d4a"}
+"""Bar and line colour of each ego controller."""
+REFERENCE_COLORS = {"best": "#d62020", "fail_safe": "#141414", "mixed": "#1e5ae6"}
+"""The paper's colours of the three references."""
+RATES = {
+    "blocking": ("blocked", "collision"),
+    "clean": ("blocked",),
+    "collision": ("collision",),
+    "overtake": ("overtaken",),
+}
+"""Each plotted rate and the outcomes it counts (blocking as the paper counts it)."""
+
+
+def save(figure: Figure, stem: Path, formats: Sequence[str] = ("svg", "png")) -> list[Path]:
+    """Write ``stem.svg`` and ``stem.png`` (150 dpi); returns the paths."""
+    paths = []
+    for extension in formats:
+        path = stem.with_suffix(f".{extension}")
+        figure.savefig(path, dpi=150, bbox_inches="tight")
+        paths.append(path)
+    plt.close(figure)
+    return paths
+
+
+def _rate(row: dict, name: str) -> tuple[float, float, float]:
+    n = row["trials"]
+    hits = sum(row[o] for o in RATES[name])
+    low, high = wilson_interval(hits, n)
+    return (hits / n if n else 0.0), low, high
+
+
+def result_figure(rows: list[dict], *, paper: dict | None = None, title: str = "") -> Figure:
+    """The paper's result figure: blocking and clean rate per opponent kind and controller.
+
+    rows: {"opponent", "controller", "trials", "blocked", "collision", "overtaken"} per cell;
+    paper: {(opponent, controller): blocking rate} drawn as diamonds. Whiskers: 95 % Wilson.
+    """
+    opponents = list(dict.fromkeys(r["opponent"] for r in rows))
+    controllers = list(dict.fromkeys(r["controller"] for r in rows))
+    cell = {(r["opponent"], r["controller"]): r for r in rows}
+    figure, axes = plt.subplots(1, 2, figsize=(11, 3.8), sharey=True)
+    width = 0.8 / max(len(controllers), 1)
+    for ax, name in zip(axes, ("blocking", "clean"), strict=True):
+        for j, controller in enumerate(controllers):
+            xs, values, errors = [], [], [[], []]
+            for i, opponent in enumerate(opponents):
+                row = cell.get((opponent, controller))
+                if row is None:
+                    continue
+                value, low, high = _rate(row, name)
+                xs.append(i - 0.4 + width * (j + 0.5))
+                values.append(value * 100)
+                errors[0].append((value - low) * 100)
+                errors[1].append((high - value) * 100)
+                if paper and name == "blocking" and (opponent, controller) in paper:
+                    ax.plot(xs[-1], paper[(opponent, controller)] * 100, "D", color="black", ms=5, zorder=5)
+            ax.bar(
+                xs,
+                values,
+                width * 0.92,
+                yerr=errors,
+                capsize=3,
+                label=controller,
+                color=CONTROLLER_COLORS.get(controller),
+            )
+        ax.set_xticks(range(len(opponents)), opponents)
+        ax.set_ylim(0, 105)
+        ax.set_title(
+            f"{name} rate" + (" (blocked + collision)" if name == "blocking" else " (blocked, no collision)")
+        )
+        ax.grid(axis="y", alpha=0.3)
+    axes[0].set_ylabel("rate [%] (95 % Wilson interval)")
+    handles, labels = axes[0].get_legend_handles_labels()
+    if paper:
+        handles.append(plt.Line2D([], [], marker="D", color="black", ls="none"))
+        labels.append("paper")
+    axes[1].legend(handles, labels, loc="lower right", fontsize=8)
+    if title:
+        figure.suptitle(title)
+    figure.tight_layout()
+    return figure
+
+
+def _numeric(values: list[str]) -> bool:
+    try:
+        [float(v) for v in values]
+    except (TypeError, ValueError):
+        return False
+    return True
+
+
+def sweep_figures(rows: list[dict], *, rates: Sequence[str] = tuple(RATES)) -> dict[str, Figure]:
+    """One figure per swept setting: each rate (rows of panels) against it, per opponent (columns),
+    a line per controller (and per value of the other swept settings), 95 % Wilson bands."""
+    if not rows or not rows[0]["point"]:
+        return {}
+    axes_names = list(rows[0]["point"])
+    opponents = list(dict.fromkeys(r["opponent"] for r in rows))
+    figures = {}
+    for axis in axes_names:
+        values = list(dict.fromkeys(str(r["point"][axis]) for r in rows))
+        numeric = _numeric(values)
+        position = {v: (float(v) if numeric else i) for i, v in enumerate(values)}
+        figure, panels = plt.subplots(
+            len(rates),
+            len(opponents),
+            figsize=(3.1 * len(opponents), 2.3 * len(rates)),
+            sharex=True,
+            sharey=True,
+            squeeze=False,
+        )
+        lines: dict[tuple, list[dict]] = defaultdict(list)
+        for r in rows:
+            others = tuple((k, v) for k, v in r["point"].items() if k != axis)
+            lines[(r["opponent"], r["controller"], others)].append(r)
+        styles = ["-", "--", ":", "-."]
+        other_keys = list(dict.fromkeys(key[2] for key in lines))
+        for (opponent, controller, others), members in lines.items():
+            members.sort(key=lambda r: position[str(r["point"][axis])])
+            col = opponents.index(opponent)
+            label = controller + (" " + ", ".join(f"{k}={v}" for k, v in others) if others else "")
+            style = styles[other_keys.index(others) % len(styles)]
+            xs = [position[str(r["point"][axis])] for r in members]
+            for row_index, name in enumerate(rates):
+                ax = panels[row_index][col]
+                triples = [_rate(r, name) for r in members]
+                color = CONTROLLER_COLORS.get(controller)
+                ax.plot(xs, [t[0] * 100 for t in triples], style, marker="o", ms=3, color=color, label=label)
+                ax.fill_between(
+                    xs,
+                    [t[1] * 100 for t in triples],
+                    [t[2] * 100 for t in triples],
+                    color=color,
+                    alpha=0.15,
+                    lw=0,
+                )
+        for row_index, name in enumerate(rates):
+            panels[row_index][0].set_ylabel(f"{name} [%]")
+            for col, opponent in enumerate(opponents):
+                ax = panels[row_index][col]
+                ax.set_ylim(-3, 103)
+                ax.grid(alpha=0.3)
+                if row_index == 0:
+                    ax.set_title(opponent)
+                if row_index == len(rates) - 1:
+                    ax.set_xlabel(axis)
+                    if not numeric:
+                        ax.set_xticks(range(len(values)), values)
+        handles, labels = panels[0][0].get_legend_handles_labels()
+        figure.legend(
+            handles,
+            labels,
+            loc="upper center",
+            ncol=min(len(labels), 6),
+            fontsize=8,
+            bbox_to_anchor=(0.5, 1.0 + 0.25 / len(rates)),
+        )
+        figure.tight_layout()
+        figures[axis] = figure
+    return figures
+
+
+def belief_figure(decisions: list[dict], *, title: str = "") -> Figure:
+    """The paper's level-estimation figure: P(k) of opponent levels 0..2 and P_c at every decision."""
+    figure, (top, bottom) = plt.subplots(2, 1, figsize=(7, 4.2), sharex=True, height_ratios=(2, 1))
+    t = [d["t"] for d in decisions]
+    for k, color in enumerate(("#e07b00", "#7a3db8", "#158a8a")):
+        top.step(t, [d["belief"][k] for d in decisions], where="post", color=color, label=f"P(level {k})")
+    top.set_ylim(0, 1)
+    top.set_ylabel("belief P(k)")
+    top.legend(fontsize=8, ncol=3, loc="upper right")
+    top.grid(alpha=0.3)
+    bottom.step(t, [d["potential"] for d in decisions], where="post", color="black")
+    bottom.set_ylabel("P_c")
+    bottom.set_xlabel("time [s]")
+    bottom.grid(alpha=0.3)
+    if title:
+        top.set_title(title)
+    figure.tight_layout()
+    return figure
+
+
+def case_figure(
+    ticks: list[dict],
+    decisions: list[dict],
+    *,
+    at: Sequence[int],
+    size: float = 0.3,
+    track=(0.65, 2.35),
+    title: str = "",
+) -> Figure:
+    """The paper's case figure: both robots' paths, and at the chosen decisions (indices into
+    ``decisions``) the robots' squares and the best, fail-safe and mixed references."""
+    chosen = [decisions[i] for i in at if 0 <= i < len(decisions)]
+    figure, ax = plt.subplots(figsize=(11, 3.2))
+    ax.plot([t["ego_x"] for t in ticks], [t["ego_y"] for t in ticks], color="#1e5ae6", lw=1, label="ego path")
+    ax.plot(
+        [t["opponent_x"] for t in ticks],
+        [t["opponent_y"] for t in ticks],
+        color="#d62020",
+        lw=1,
+        label="opponent path",
+    )
+    by_step = {t["step"]: t for t in ticks}
+    for n, decision in enumerate(chosen):
+        before = by_step.get(decision["step"] - 1)
+        for name in ("best", "fail_safe", "mixed"):
+            points = decision[name]
+            ax.plot(
+                [p[0] for p in points],
+                [p[1] for p in points],
+                color=REFERENCE_COLORS[name],
+                lw=1.6 if name == "mixed" else 1.0,
+                ls="-" if name == "mixed" else "--",
+                label=name.replace("_", "-") if n == 0 else None,
+            )
+        start = decision["mixed"][0]
+        ax.add_patch(
+            Rectangle((start[0] - size / 2, start[1] - size / 2), size, size, color="#1e5ae6", alpha=0.5)
+        )
+        if before is not None:
+            ox, oy = before["opponent_x"], before["opponent_y"]
+            ax.add_patch(Rectangle((ox - size / 2, oy - size / 2), size, size, color="#d62020", alpha=0.5))
+        ax.annotate(f"{decision['t']:.0f} s", (start[0], start[1] + size * 0.7), fontsize=7, ha="center")
+    for wall in track:
+        ax.axhline(wall, color="black", lw=0.8)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.legend(fontsize=7, ncol=5, loc="upper center", bbox_to_anchor=(0.5, -0.25))
+    if title:
+        ax.set_title(title)
+    figure.tight_layout()
+    return figure
