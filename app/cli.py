@@ -1,4 +1,4 @@
-"""The ``racelab`` command line: sim, study, bench, serve, replay, export."""
+"""The ``racelab`` command line: sim, study, sweep, figures, bench, serve, replay, export."""
 
 from __future__ import annotations
 
@@ -53,6 +53,16 @@ def _add_settings_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--settings-file", metavar="FILE", help="start from settings stored as JSON")
 
 
+def _add_backend_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--workers", type=int, default=2, help="local worker processes (1: this process)")
+    parser.add_argument(
+        "--cluster", metavar="local:N", help="run on a Dask LocalCluster of N processes (extra 'cluster')"
+    )
+    parser.add_argument(
+        "--scheduler", metavar="tcp://HOST:8786", help="run on an existing Dask cluster (extra 'cluster')"
+    )
+
+
 def cmd_sim(args: argparse.Namespace) -> int:
     """One trial; prints the outcome, its time and the final gap."""
     from app.inputs.script import load_script
@@ -104,6 +114,19 @@ def cmd_sim(args: argparse.Namespace) -> int:
     return 0
 
 
+def _executor(args: argparse.Namespace):
+    from app.race.executors import ExecutorError, make_executor
+
+    try:
+        return make_executor(workers=args.workers, cluster=args.cluster, scheduler=args.scheduler)
+    except ExecutorError as error:
+        raise CliError(str(error)) from None
+
+
+def _names(text: str) -> tuple[str, ...]:
+    return tuple(name.strip() for name in text.split(",") if name.strip())
+
+
 def cmd_study(args: argparse.Namespace) -> int:
     """Every opponent x controller, in parallel; prints the table and writes JSON."""
     from app.race.study import Progress, StudyPlan, format_table, run_study
@@ -111,30 +134,32 @@ def cmd_study(args: argparse.Namespace) -> int:
     settings = _settings(args)
     out = _output_path(args.out, "output")
     plan = StudyPlan(
-        opponents=tuple(o.strip() for o in args.opponents.split(",") if o.strip()),
-        controllers=tuple(c.strip() for c in args.controllers.split(",") if c.strip()),
+        opponents=_names(args.opponents),
+        controllers=_names(args.controllers),
         trials=args.trials,
         seed=args.seed,
         settings=settings,
     )
-    if args.workers < 1:
-        raise CliError(f"--workers must be >= 1, got {args.workers}")
     on_trial = None
     store = None
-    if args.db:
-        from app.storage.study_sink import StudySink
-
-        store = StudySink(Path(args.db), plan)
-        on_trial = store.add
-    progress = None if args.quiet else Progress(len(plan.tasks()))
+    executor = _executor(args)
     try:
-        result = run_study(plan, workers=args.workers, progress=progress, on_trial=on_trial)
+        if args.db:
+            from app.storage.study_sink import StudySink
+
+            store = StudySink(Path(args.db), plan)
+            on_trial = store.add
+        progress = None if args.quiet else Progress(len(plan.tasks()))
+        result = run_study(plan, progress=progress, on_trial=on_trial, executor=executor)
+        result["config"]["executor"] = executor.name
     finally:
+        executor.close()
         if store is not None:
             store.close()
     print(format_table(result["rows"]))
     print(
         f"seeds {plan.seed}..{plan.seed + plan.trials - 1}; {len(result['trials'])} trials in {result['wall_s']:.1f} s"
+        f" on {executor.name}"
     )
     if out is not None:
         out.write_text(json.dumps(result, indent=1))
@@ -142,11 +167,72 @@ def cmd_study(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    """A grid over settings x opponents x controllers; resumable; prints the table, writes JSON."""
+    from app.race.study import Progress
+    from app.race.sweep import SweepPlan, format_table, journal_path, parse_axis, run_sweep
+
+    settings = _settings(args)
+    out = _output_path(args.out, "output")
+    if args.trials < 1:
+        raise CliError(f"--trials must be >= 1, got {args.trials}")
+    if args.chunk < 1:
+        raise CliError(f"--chunk must be >= 1, got {args.chunk}")
+    plan = SweepPlan(
+        axes=tuple(parse_axis(text) for text in args.grid or []),
+        opponents=_names(args.opponents),
+        controllers=_names(args.controllers),
+        trials=args.trials,
+        seed=args.seed,
+        settings=settings,
+        baseline=args.baseline,
+    )
+    cells = plan.cells()  # checks every point's settings before anything runs
+    db = Path(args.db) if args.db else None
+    if db is not None and not db.parent.is_dir():
+        raise CliError(f"database folder {db.parent} does not exist")
+    executor = _executor(args)
+    bar: list = []
+
+    def on_progress(done: int, total: int) -> None:
+        if args.quiet:
+            return
+        if not bar:
+            bar.append(Progress(total, initial=done))
+            if done:
+                logging.getLogger(__name__).info("resuming: %d of %d trials journaled", done, total)
+        else:
+            bar[0].advance()
+
+    try:
+        result = run_sweep(plan, executor, out=out, db=db, chunk=args.chunk, on_progress=on_progress)
+    finally:
+        executor.close()
+        if bar:
+            bar[0].close()
+    print(format_table(result["rows"]))
+    print(
+        f"{len(cells)} cells, {len(result['trials'])} trials (seeds {plan.seed}..{plan.seed + plan.trials - 1}, "
+        f"{result['config']['resumed_trials']} from the journal) in {result['wall_s']:.1f} s on {executor.name}"
+    )
+    print(f"wrote {out} (journal {journal_path(out)})")
+    return 0
+
+
+def cmd_figures(args: argparse.Namespace) -> int:
+    """The paper's figures from a study, a sweep or a stored trial, as SVG and PNG."""
+    from app.figures.cli import render_figures
+
+    for path in render_figures(args):
+        print(f"wrote {path}")
+    return 0
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     """Decision, MPC and whole-trial timings beside the Opti + ipopt baseline."""
     from app.bench import format_bench, run_bench
 
-    report = run_bench(samples=args.samples, trials=args.trials, quick=args.quick)
+    report = run_bench(samples=args.samples, trials=args.trials, quick=args.quick, settings=_settings(args))
     print(json.dumps(report, indent=1) if args.json else format_bench(report))
     return 0
 
@@ -168,7 +254,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     sim = sub.add_parser("sim", help="run one trial and print its outcome")
     sim.add_argument("--opponent", default="level1", help="level0|level1|level2|random|greedy|scripted:FILE")
-    sim.add_argument("--controller", default="mixed", help="mixed|conventional")
+    sim.add_argument("--controller", default="mixed", help="mixed|conventional|safe")
     sim.add_argument("--seed", type=int, default=0, help="start and randomness of the trial")
     sim.add_argument("--trace", metavar="FILE.jsonl", help="write a line per decision and per step")
     sim.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -177,17 +263,47 @@ def build_parser() -> argparse.ArgumentParser:
 
     study = sub.add_parser("study", help="simulate every opponent x controller and compare with the paper")
     study.add_argument("--opponents", default="level0,level1,level2,random,greedy")
-    study.add_argument("--controllers", default="conventional,mixed")
+    study.add_argument("--controllers", default="conventional,mixed", help="of conventional,mixed,safe")
     study.add_argument("--trials", type=int, default=200, help="trials per cell; trial i uses seed + i")
     study.add_argument("--seed", type=int, default=0)
-    study.add_argument("--workers", type=int, default=2, help="parallel processes")
     study.add_argument("--out", metavar="FILE.json", help="write config, rows and every trial as JSON")
     study.add_argument(
         "--db", metavar="PATH", help="also store the trials in this SQLite file (participant 'sim')"
     )
     study.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_backend_options(study)
     _add_settings_options(study)
     study.set_defaults(func=cmd_study)
+
+    sweep = sub.add_parser("sweep", help="a grid over settings x opponents x controllers, resumable")
+    sweep.add_argument(
+        "--grid",
+        action="append",
+        metavar="SECTION.FIELD=START:STOP:STEP|V1,V2",
+        help="a swept setting, e.g. opponent.v_max=0.60:0.70:0.01 or trajectory.library=3x3,5x5 (repeatable)",
+    )
+    sweep.add_argument("--opponents", default="level0,level1,level2,random,greedy")
+    sweep.add_argument("--controllers", default="conventional,mixed,safe", help="of conventional,mixed,safe")
+    sweep.add_argument("--baseline", help="controller the others are compared with (default: the first)")
+    sweep.add_argument("--trials", type=int, default=200, help="trials per cell; trial i uses seed + i")
+    sweep.add_argument("--seed", type=int, default=0)
+    sweep.add_argument(
+        "--out", metavar="FILE.json", required=True, help="results; FILE.json.journal.jsonl holds the trials"
+    )
+    sweep.add_argument(
+        "--db", metavar="PATH", help="also store each finished cell as a study in this SQLite file"
+    )
+    sweep.add_argument("--chunk", type=int, default=10, help="trials per task sent to a worker")
+    sweep.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_backend_options(sweep)
+    _add_settings_options(sweep)
+    sweep.set_defaults(func=cmd_sweep)
+
+    figures = sub.add_parser("figures", help="the paper's figures from a study, a sweep or a stored trial")
+    from app.figures.cli import add_arguments as add_figure_arguments
+
+    add_figure_arguments(figures)
+    figures.set_defaults(func=cmd_figures)
 
     bench = sub.add_parser(
         "bench", help="measure decision, MPC and trial times beside an Opti+ipopt baseline"
@@ -196,6 +312,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--trials", type=int, default=5, help="60 s trials timed per variant")
     bench.add_argument("--quick", action="store_true", help="fewer samples (for a smoke test)")
     bench.add_argument("--json", action="store_true", help="print the report as JSON")
+    _add_settings_options(bench)
     bench.set_defaults(func=cmd_bench)
 
     settings = sub.add_parser("settings", help="list every setting and its default")
@@ -221,7 +338,7 @@ def main(argv: list[str] | None = None) -> int:
     logging.getLogger("httpx").setLevel(logging.WARNING)  # one line per request is noise here
     try:
         return args.func(args)
-    except (CliError, SettingsError, ValueError, OSError) as error:
+    except (CliError, SettingsError, ValueError, OSError) as error:  # includes Sweep/Figure/ExecutorError
         sys.stderr.write(f"racelab {args.command}: error: {error}\n")
         return 2
     except KeyboardInterrupt:

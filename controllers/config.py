@@ -55,6 +55,18 @@ class TrajectoryConfig:
     """Terminal lateral positions y_T of the candidates [m]."""
 
 
+CANDIDATE_LIBRARIES: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
+    "3x3": ((-0.05, 0.0, 0.05), (1.0, 1.5, 2.0)),
+    "5x5": ((-0.05, -0.025, 0.0, 0.025, 0.05), (1.0, 1.25, 1.5, 1.75, 2.0)),
+    "7x7": (
+        (-0.05, -0.05 * 2 / 3, -0.05 / 3, 0.0, 0.05 / 3, 0.05 * 2 / 3, 0.05),
+        (1.0, 1.0 + 1 / 6, 1.0 + 2 / 6, 1.5, 1.0 + 4 / 6, 1.0 + 5 / 6, 2.0),
+    ),
+}
+"""Named candidate grids (accelerations [m/s^2], lateral targets [m]): the paper's 3 x 3 and finer
+5 x 5 and 7 x 7 grids over the same ranges. ``--set trajectory.library=5x5`` sets both fields."""
+
+
 @dataclass(frozen=True)
 class RewardWeights:
     """Weights of the opponent's reward terms (paper eq. 7); the ego's reward is its negative."""
@@ -89,6 +101,24 @@ class MixingConfig:
     """Upper limit of the level-change potential P_c [-]."""
     pc_step: float = 0.05
     """Increase of P_c at a decision that keeps the estimated level [-]."""
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """Collision avoidance of the 'safe' controller against the predicted opponent (its README)."""
+
+    horizon_s: float = 4.8
+    """How far ahead each ego candidate is checked against the opponent's predictions [s]
+    (4.8: every sample of a 5 s candidate)."""
+    margin: float = 0.05
+    """Clearance kept beyond touching: the footprints' gap along x or y [m]."""
+    yield_s: float = 4.0
+    """Give way when the opponent, closing at the top-speed difference, could reach the ego's back
+    within this [s]."""
+    escape_s: float = 3.0
+    """Duration of the lateral move to the track edge when giving way [s]."""
+    release_gap: float = 0.3
+    """Resume blocking once the bumper gap exceeds the give-way gap by this much [m]."""
 
 
 @dataclass(frozen=True)
@@ -184,6 +214,7 @@ class Settings:
     reward: RewardWeights = field(default_factory=RewardWeights)
     belief: BeliefConfig = field(default_factory=BeliefConfig)
     mixing: MixingConfig = field(default_factory=MixingConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
     decision: DecisionConfig = field(default_factory=DecisionConfig)
     mpc: MpcConfig = field(default_factory=MpcConfig)
     start: StartConfig = field(default_factory=StartConfig)
@@ -206,6 +237,14 @@ class Settings:
             name, sep, raw = text.partition("=")
             if not sep:
                 raise SettingsError(f"setting {text!r} is not of the form section.field=value")
+            if name.strip() == "trajectory.library":
+                if raw.strip() not in CANDIDATE_LIBRARIES:
+                    known = ", ".join(CANDIDATE_LIBRARIES)
+                    raise SettingsError(f"setting trajectory.library: {raw.strip()!r} is not one of {known}")
+                accelerations, targets = CANDIDATE_LIBRARIES[raw.strip()]
+                data["trajectory"]["accelerations"] = list(accelerations)
+                data["trajectory"]["lateral_targets"] = list(targets)
+                continue
             parts = name.strip().split(".")
             if len(parts) != 2 or parts[0] not in data or parts[1] not in data[parts[0]]:
                 raise SettingsError(f"unknown setting {name.strip()!r}; known: {', '.join(known_settings())}")
@@ -231,6 +270,11 @@ class Settings:
             (self.mpc.compiled in ("auto", "yes", "no"), "mpc.compiled must be auto, yes or no"),
             (self.belief.window_steps >= 1, "belief.window_steps must be >= 1"),
             (0 <= self.mixing.pc_lim <= 1, "mixing.pc_lim must be in [0, 1]"),
+            (self.safety.horizon_s >= self.trial.dt, "safety.horizon_s must be >= trial.dt"),
+            (self.safety.margin >= 0, "safety.margin must be >= 0"),
+            (self.safety.yield_s >= 0, "safety.yield_s must be >= 0"),
+            (self.safety.escape_s >= self.trial.dt, "safety.escape_s must be >= trial.dt"),
+            (self.safety.release_gap >= 0, "safety.release_gap must be >= 0"),
             (self.decision.period_s >= self.trial.dt, "decision.period_s must be >= trial.dt"),
             (self.start.gap_max >= self.start.gap_min > 0, "start gaps must satisfy 0 < gap_min <= gap_max"),
             (self.human.accel_limit > 0, "human.accel_limit must be > 0"),
