@@ -151,6 +151,10 @@ class TrialConfig:
     """Sample time of the race loop [s]."""
     duration_s: float = 60.0
     """Longest trial [s]; a race still open then is 'blocked'."""
+    human_substeps: int = 1
+    """Sub-steps per dt of a human-driven robot [-]: it maps its latest input and moves by
+    dt / N, N times per step, with collision and overtake judged after each; 1 = the paper's
+    5 Hz race. Simulated opponents always move once per dt (controllers/README.md)."""
 
 
 @dataclass(frozen=True)
@@ -224,6 +228,7 @@ class Settings:
             (self.track.y_max > self.track.y_min, "track.y_max must exceed track.y_min"),
             (self.trial.dt > 0, "trial.dt must be > 0"),
             (self.trial.duration_s > 0, "trial.duration_s must be > 0"),
+            (1 <= self.trial.human_substeps <= 50, "trial.human_substeps must be in 1..50"),
             (self.trajectory.horizon_s >= self.trial.dt, "trajectory.horizon_s must be >= trial.dt"),
             (len(self.trajectory.accelerations) > 0, "trajectory.accelerations is empty"),
             (len(self.trajectory.lateral_targets) > 0, "trajectory.lateral_targets is empty"),

@@ -115,6 +115,8 @@ class HumanOpponent:
     """A person's wheel and pedals (or any source of ``HumanInput``) through the human mapping."""
 
     kind = "human"
+    human_style = True
+    """Moves by sub-steps when ``trial.human_substeps`` > 1 (a simulated opponent does not)."""
 
     def __init__(self, settings: Settings):
         self.settings = settings
@@ -128,17 +130,21 @@ class HumanOpponent:
         """The latest inputs; each step uses whatever was set last."""
         self.inputs = inputs
 
-    def command(self, inputs: HumanInput, observation: Observation) -> Action:
-        """(v, w) for ``inputs`` from the robot's current speed."""
+    def command(self, inputs: HumanInput, observation: Observation, dt: float | None = None) -> Action:
+        """(v, w) for ``inputs`` from the robot's current speed, held for ``dt`` [s] (default: a step)."""
         s = self.settings
         v, w = map_input(
-            inputs, current_speed=observation.own.v, mapping=s.human, limits=s.opponent, dt=s.trial.dt
+            inputs,
+            current_speed=observation.own.v,
+            mapping=s.human,
+            limits=s.opponent,
+            dt=s.trial.dt if dt is None else dt,
         )
         return Action(v, w, inputs=inputs)
 
-    def act(self, observation: Observation) -> Action:
-        """Map the latest inputs."""
-        return self.command(self.inputs, observation)
+    def act(self, observation: Observation, dt: float | None = None) -> Action:
+        """Map the latest inputs (for a sub-step of ``dt`` [s], or a whole step)."""
+        return self.command(self.inputs, observation, dt)
 
 
 class ScriptedOpponent(HumanOpponent):
@@ -150,9 +156,9 @@ class ScriptedOpponent(HumanOpponent):
         super().__init__(settings)
         self.script = script
 
-    def act(self, observation: Observation) -> Action:
-        """The script's inputs at this step's time."""
-        return self.command(self.script.at(observation.time_s), observation)
+    def act(self, observation: Observation, dt: float | None = None) -> Action:
+        """The script's inputs at this step's (or sub-step's) time."""
+        return self.command(self.script.at(observation.time_s), observation, dt)
 
 
 class GreedyOpponent(_Tracking):

@@ -7,13 +7,13 @@ only adds a clock and inputs around ``Trial.step``.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from app.race.world import footprints_overlap, keep_on_track
 from controllers.config import Settings
-from controllers.kinematics import RobotState, step
+from controllers.kinematics import RobotState, arc_step, step, wrap_angle
 from controllers.players import Action, Driver, Observation
 from controllers.records import fast_init
 
@@ -50,6 +50,32 @@ class StepRecord:
     opponent_action: Action
     wall_hits: tuple[bool, bool]
     outcome: str | None
+    opponent_substeps: tuple = ()
+    """The opponent's action of every sub-step (empty when it moved once per dt)."""
+
+
+@dataclass
+class _OpenStep:
+    """A step between ``begin_step`` and ``end_step``: what is fixed at its start, and progress."""
+
+    step: int
+    substeps: int
+    ego_before: RobotState
+    opponent_before: RobotState
+    ego_action: Action
+    ego_end: RobotState
+    ego_wall: bool
+    opponent_action: Action | None
+    done: int = 0
+    opponent_wall: bool = False
+    actions: list = field(default_factory=list)
+
+
+def ego_between(before: RobotState, action: Action, elapsed: float, track) -> RobotState:
+    """The ego part-way (``elapsed`` [s]) along the arc of its step, held inside the track."""
+    x, y, theta = arc_step(before.x, before.y, before.theta, action.v, action.w, elapsed)
+    y = min(max(y, track.y_min), track.y_max)
+    return RobotState(x, y, wrap_angle(theta), action.v, action.w, before.a)
 
 
 @dataclass
@@ -105,6 +131,8 @@ class Trial:
         self._opponent_path[0] = (self.opponent.x, self.opponent.y)
         self.decision_s: list[float] = []
         self._dt, self._track = settings.trial.dt, settings.track
+        self._time_s = 0.0
+        self._open: _OpenStep | None = None
         ego.reset(seed)
         opponent.reset(seed)
         self._counters_at_start = {role: dict(c) for role, c in self._tracker_counters().items()}
@@ -117,8 +145,8 @@ class Trial:
 
     @property
     def time_s(self) -> float:
-        """Race time so far [s]."""
-        return self.step_index * self.settings.trial.dt
+        """Race time so far [s] (a sub-step's time when the outcome came inside a step)."""
+        return self._time_s
 
     @property
     def gap(self) -> float:
@@ -126,45 +154,118 @@ class Trial:
         return self.ego.x - self.opponent.x
 
     def step(self) -> StepRecord:
-        """Both drivers act on the same state; the robots move by dt; the outcome is judged."""
+        """Both drivers act on the same state; the robots move by dt; the outcome is judged.
+
+        The one call per dt of every headless front end. A live server that must feed the
+        human's input at each sub-step's own time calls its parts instead: ``begin_step``,
+        then ``substep`` until it returns True, then ``end_step``.
+        """
+        self.begin_step()
+        while not self.substep():
+            pass
+        return self.end_step()
+
+    @property
+    def substeps(self) -> int:
+        """Sub-steps per dt of the opponent: ``trial.human_substeps`` for a human-style driver, else 1."""
+        if getattr(self.opponent_driver, "human_style", False):
+            return self.settings.trial.human_substeps
+        return 1
+
+    @property
+    def step_open(self) -> bool:
+        """Whether ``begin_step`` was called and ``end_step`` not yet."""
+        return self._open is not None
+
+    def begin_step(self) -> None:
+        """The ego decides and tracks on the state at this step (the opponent too, unless it sub-steps)."""
         if self.outcome is not None:
             raise RuntimeError("the trial is finished")
+        if self._open is not None:
+            raise RuntimeError("the step is already open")
         k, dt = self.step_index, self._dt
         t = k * dt
         ego_before, opponent_before = self.ego, self.opponent
         ego_action = self.ego_driver.act(
             Observation(k, t, ego_before, opponent_before, self._opponent_path[: k + 1])
         )
-        opponent_action = self.opponent_driver.act(
-            Observation(k, t, opponent_before, ego_before, self._ego_path[: k + 1])
-        )
+        n = self.substeps
+        opponent_action = None
+        if n == 1:
+            opponent_action = self.opponent_driver.act(
+                Observation(k, t, opponent_before, ego_before, self._ego_path[: k + 1])
+            )
         decision = ego_action.decision
         if decision is not None and hasattr(decision, "decision_s"):
             self.decision_s.append(decision.decision_s)
-        track = self._track
-        ego, ego_wall = keep_on_track(step(ego_before, ego_action.v, ego_action.w, dt), track)
-        opponent, opponent_wall = keep_on_track(
-            step(opponent_before, opponent_action.v, opponent_action.w, dt), track
+        ego_end, ego_wall = keep_on_track(step(ego_before, ego_action.v, ego_action.w, dt), self._track)
+        self._open = _OpenStep(
+            k, n, ego_before, opponent_before, ego_action, ego_end, ego_wall, opponent_action
         )
-        self.ego, self.opponent = ego, opponent
-        self.step_index = k + 1
-        self._ego_path[k + 1] = ego.x, ego.y
-        self._opponent_path[k + 1] = opponent.x, opponent.y
+
+    def substep(self) -> bool:
+        """The opponent moves by dt / N (the whole dt unless it sub-steps) and the outcome is judged.
+
+        True when the step is complete: its last sub-step is done or the outcome is decided.
+        """
+        o = self._open
+        if o is None:
+            raise RuntimeError("no step is open: call begin_step first")
+        k, dt, n, track = o.step, self._dt, o.substeps, self._track
+        if n == 1:
+            action = o.opponent_action
+            opponent, wall = keep_on_track(step(o.opponent_before, action.v, action.w, dt), track)
+            ego, time_s, last = o.ego_end, (k + 1) * dt, True
+        else:
+            i, sub_dt = o.done, dt / n
+            own = self.opponent
+            ego_now = o.ego_before if i == 0 else self.ego
+            action = self.opponent_driver.act(
+                Observation(k, k * dt + i * sub_dt, own, ego_now, self._ego_path[: k + 1]), sub_dt
+            )
+            opponent, wall = keep_on_track(step(own, action.v, action.w, sub_dt), track)
+            last = i + 1 == n
+            ego = o.ego_end if last else ego_between(o.ego_before, o.ego_action, (i + 1) * sub_dt, track)
+            time_s = (k + 1) * dt if last else k * dt + (i + 1) * sub_dt
+            o.actions.append(action)
+        o.done += 1
+        o.opponent_wall = o.opponent_wall or wall
+        self.ego, self.opponent, self._time_s = ego, opponent, time_s
         if footprints_overlap(ego, opponent, track.robot_size):
             self.outcome = "collision"
         elif opponent.x > ego.x:
             self.outcome = "overtaken"
-        elif k + 1 >= self.max_steps:
+        elif last and k + 1 >= self.max_steps:
             self.outcome = "blocked"
+        return last or self.outcome is not None
+
+    def end_step(self) -> StepRecord:
+        """Close the step: the record of its end (or of the sub-step that decided the outcome)."""
+        o = self._open
+        if o is None or (o.done < o.substeps and self.outcome is None):
+            raise RuntimeError("the step is not complete")
+        self._open = None
+        k, dt = o.step, self._dt
+        if o.substeps > 1:  # the step's acceleration, as one full step would report it
+            elapsed = self._time_s - k * dt
+            opp = self.opponent
+            self.opponent = replace(opp, a=(opp.v - o.opponent_before.v) / elapsed)
+            opponent_action, substeps = o.actions[-1], tuple(o.actions)
+        else:
+            opponent_action, substeps = o.opponent_action, ()
+        self.step_index = k + 1
+        self._ego_path[k + 1] = self.ego.x, self.ego.y
+        self._opponent_path[k + 1] = self.opponent.x, self.opponent.y
         return StepRecord(
             k,
-            (k + 1) * dt,
-            ego,
-            opponent,
-            ego_action,
+            self._time_s,
+            self.ego,
+            self.opponent,
+            o.ego_action,
             opponent_action,
-            (ego_wall, opponent_wall),
+            (o.ego_wall, o.opponent_wall),
             self.outcome,
+            substeps,
         )
 
     def run(self, on_step=None) -> TrialResult:

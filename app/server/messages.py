@@ -93,6 +93,25 @@ class RobotView(_Strict):
     v: float
 
 
+class SegmentView(_Strict):
+    """A robot over the current (sub-)step: start pose x, y [m], theta [rad], and the v [m/s],
+    w [rad/s] applied over it (the page moves the robot along this arc)."""
+
+    x: float
+    y: float
+    theta: float
+    v: float
+    w: float
+
+
+class MotionView(_Strict):
+    """Both robots' motion from now for ``duration`` [s] (0: standing); see app/viz/motion.py."""
+
+    duration: float
+    ego: SegmentView
+    opponent: SegmentView
+
+
 class StateMessage(_Strict):
     """The race as the participant's page shows it.
 
@@ -100,6 +119,9 @@ class StateMessage(_Strict):
     best / fail_safe / mixed: the ego's current reference points [[x, y], ...] [m];
     belief: P(level 0, 1, 2); potential: P_c; countdown: seconds left of the countdown [s];
     trial: 1-based number of this trial in the plan, of ``trials``; practice: a practice trial.
+    ego / opponent: the simulation's state (the end of the step being played); motion: the
+    arcs that lead there from the start of the step; paused: the experimenter paused the race;
+    aborted: why the last trial stopped early (it will be repeated), else null.
     """
 
     type: Literal["state"] = "state"
@@ -122,6 +144,16 @@ class StateMessage(_Strict):
     controller_hidden: bool = True
     input_stale: bool = False
     last_seq: int = -1
+    motion: MotionView | None = None
+    paused: bool = False
+    aborted: str | None = None
+
+
+class MotionMessage(_Strict):
+    """Sent at every sub-step between two state messages when the human's robot sub-steps."""
+
+    type: Literal["motion"] = "motion"
+    motion: MotionView
 
 
 class ErrorMessage(_Strict):
@@ -143,4 +175,6 @@ CLIENT_KEYS = {
 }
 """Keys of every client message, for the JavaScript side's test."""
 STATE_KEYS = sorted(StateMessage.model_fields)
+MOTION_KEYS = sorted(MotionMessage.model_fields)
+"""Keys of the motion message, for the JavaScript side's test."""
 """Keys of the state message, for the JavaScript side's test."""

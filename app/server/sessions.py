@@ -23,9 +23,19 @@ import numpy as np
 from app.race.players import Workshop
 from app.race.telemetry import decision_row, tick_row
 from app.race.trial import StepRecord, Trial
-from app.server.messages import InputMessage, RobotView, StateMessage, finite_or_zero
+from app.server.messages import (
+    InputMessage,
+    MotionMessage,
+    MotionView,
+    RobotView,
+    SegmentView,
+    StateMessage,
+    finite_or_zero,
+)
+from app.viz.motion import RaceMotion, Segment
 from controllers.config import Settings
 from controllers.human import RELEASED, HumanInput
+from controllers.kinematics import RobotState
 from controllers.opponents import HumanOpponent
 
 log = logging.getLogger(__name__)
@@ -78,7 +88,10 @@ class Session:
     last_decision: Any = None
     paused: bool = False
     abort_reason: str = "aborted"
+    last_abort: str | None = None
     lateness: list[float] = field(default_factory=list)
+    motion: RaceMotion | None = None
+    """The robots' current (sub-)step arcs on this session's clock; None when they stand."""
     on_change: Callable[[Session, StateMessage], None] | None = None
 
     def __post_init__(self) -> None:
@@ -145,7 +158,7 @@ class Session:
         item = self.item
         dt = self.settings.trial.dt
         try:
-            self.phase, self.outcome = "countdown", None
+            self.phase, self.outcome, self.last_abort, self.motion = "countdown", None, None, None
             deadline = self.clock.now()
             self.countdown_left = self.options.countdown_s
             while self.countdown_left > 1e-9:
@@ -154,7 +167,7 @@ class Session:
                 await self.clock.sleep_until(deadline)
                 self.countdown_left = max(0.0, self.countdown_left - dt)
                 if self._abort.is_set():
-                    self.phase = "ready"
+                    self.phase, self.last_abort = "ready", self.abort_reason
                     await self._broadcast()
                     return
             await self._race(item, dt)
@@ -198,7 +211,8 @@ class Session:
                 deadline = self.clock.now()
             if self._abort.is_set():
                 self.store.abort_trial(self.trial_id, self.abort_reason)
-                self.phase, self.trial = "ready", None
+                self.phase, self.trial, self.motion = "ready", None, None
+                self.last_abort = self.abort_reason
                 await self._broadcast()
                 return
             late = self.clock.now() - deadline
@@ -208,7 +222,12 @@ class Session:
             inputs, stale, age = self._current_input()
             stale_ticks += stale
             self.human.set_input(inputs)
-            record = await loop.run_in_executor(self.executor, trial.step)
+            if trial.substeps == 1:
+                started, before = self.clock.now(), (trial.ego, trial.opponent)
+                record = await loop.run_in_executor(self.executor, trial.step)
+                self.motion = _motion(started, dt, before, (record.ego, record.opponent))
+            else:
+                record = await self._substeps(trial, dt)
             self._store_step(record, inputs, stale, age, late)
             await self._broadcast()
         result = trial.result()
@@ -226,15 +245,43 @@ class Session:
             input_health={"stale_ticks": stale_ticks, "ticks": result.steps},
             mpc=result.mpc,
         )
-        self.phase, self.outcome = "finished", result.outcome
+        self.phase, self.outcome, self.motion = "finished", result.outcome, None
         await self._broadcast()
         await self.clock.sleep_until(self.clock.now() + self.options.result_s)
         self.position += 1
+        self.trial = None  # 'ready' shows the coming trial's start, not the last one's end
         self.store.update_participant(self.participant_id, plan_position=self.position)
         self.phase = "ready" if self.item is not None else "done"
         if self.phase == "done":
             self.store.update_participant(self.participant_id, status="done")
         await self._broadcast()
+
+    async def _substeps(self, trial: Trial, dt: float) -> StepRecord:
+        """One step whose human robot moves by dt / N at each sub-step's own time, with the input
+        of that moment; the page gets each sub-step's arcs as a motion message."""
+        n = trial.substeps
+        await asyncio.get_running_loop().run_in_executor(self.executor, trial.begin_step)
+        sub_deadline = started = self.clock.now()
+        for i in range(n):
+            if i > 0:
+                sub_deadline = started + i * dt / n
+                await self.clock.sleep_until(sub_deadline)
+                self.human.set_input(self._current_input()[0])
+            before = (trial.ego, trial.opponent)
+            complete = trial.substep()
+            self.motion = _motion(
+                max(sub_deadline, self.clock.now()), dt / n, before, (trial.ego, trial.opponent)
+            )
+            if complete:
+                break
+            await self._send_motion()
+        return trial.end_step()
+
+    async def _send_motion(self) -> None:
+        if not self.sockets or self.motion is None:
+            return
+        text = MotionMessage(motion=_motion_view(self.motion)).model_dump_json()
+        await self._send_all(text)
 
     def _store_step(
         self, record: StepRecord, inputs: HumanInput, stale: bool, age: float, late: float
@@ -275,6 +322,7 @@ class Session:
         empty: list[list[float]] = []
         items = self.plan["trials"]
         item = self.item
+        motion = self.motion if self.phase == "running" and self.motion is not None else None
         return StateMessage(
             phase=self.phase,
             t=t,
@@ -294,6 +342,9 @@ class Session:
             practice=bool(item["practice"]) if item else False,
             input_stale=self._current_input()[1],
             last_seq=self.input.seq,
+            motion=_motion_view(motion) if motion is not None else _standing_view(ego, opp),
+            paused=self.paused,
+            aborted=self.last_abort if self.phase == "ready" else None,
         )
 
     async def _broadcast(self) -> None:
@@ -302,12 +353,36 @@ class Session:
             self.on_change(self, state)
         if not self.sockets:
             return
-        text = state.model_dump_json()
+        await self._send_all(state.model_dump_json())
+
+    async def _send_all(self, text: str) -> None:
         for socket in list(self.sockets):
             try:
                 await asyncio.wait_for(socket.send_text(text), timeout=0.5)
             except Exception:  # a dead or slow socket is dropped; the race goes on
                 self.sockets.discard(socket)
+
+
+def _motion(
+    t0: float, duration: float, before: tuple[RobotState, RobotState], after: tuple[RobotState, RobotState]
+) -> RaceMotion:
+    """Both robots' arcs from ``before`` with the (v, w) that took them to ``after``."""
+    ego, opponent = (Segment(b.x, b.y, b.theta, a.v, a.w) for b, a in zip(before, after, strict=True))
+    return RaceMotion(t0, duration, ego, opponent)
+
+
+def _motion_view(motion: RaceMotion) -> MotionView:
+    def seg(s: Segment) -> SegmentView:
+        return SegmentView(x=s.x, y=s.y, theta=s.theta, v=s.v, w=s.w)
+
+    return MotionView(duration=motion.duration_s, ego=seg(motion.ego), opponent=seg(motion.opponent))
+
+
+def _standing_view(ego: RobotState, opponent: RobotState) -> MotionView:
+    def seg(s: RobotState) -> SegmentView:
+        return SegmentView(x=s.x, y=s.y, theta=s.theta, v=0.0, w=0.0)
+
+    return MotionView(duration=0.0, ego=seg(ego), opponent=seg(opponent))
 
 
 class SessionManager:
