@@ -25,6 +25,20 @@ def add_commands(sub) -> None:
     )
     serve.add_argument("--countdown", type=float, default=3.0, help="countdown before each trial [s]")
     serve.add_argument("--no-viser", action="store_true", help="do not start the Viser view")
+    serve.add_argument(
+        "--participant-view",
+        default="",
+        metavar="LAYERS",
+        help="what participants see besides the robots: comma list of plans,predictions,belief (default none)",
+    )
+    serve.add_argument(
+        "--view-host",
+        default=None,
+        help="another name of this server for the participants' 3D view (its own browser process)",
+    )
+    serve.add_argument(
+        "--view-hz", type=float, default=60.0, help="rate of the 3D views' motion frames [1/s] (default 60)"
+    )
     serve.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE", help="override a setting")
     serve.set_defaults(func=cmd_serve)
 
@@ -44,6 +58,15 @@ def add_commands(sub) -> None:
     load.add_argument("--no-viser", action="store_true", help="run the server without the Viser view")
     load.add_argument("--json", action="store_true", help="print the report as JSON")
     load.set_defaults(func=cmd_bench_server)
+
+    view = sub.add_parser(
+        "bench-view",
+        help="view benchmark: frame rates and steering latency of the participant page in chromium",
+    )
+    view.add_argument("--seconds", type=float, default=40.0, help="race time per run [s] (default 40)")
+    view.add_argument("--substeps", type=int, default=10, help="sub-steps of the second setting (default 10)")
+    view.add_argument("--json", action="store_true", help="print the report as JSON")
+    view.set_defaults(func=cmd_bench_view)
 
     export = sub.add_parser("export", help="write participants, trials, ticks and decisions as CSV or JSON")
     export.add_argument("--db", default="data/racelab.db", help="SQLite file (default data/racelab.db)")
@@ -80,11 +103,28 @@ def cmd_serve(args: argparse.Namespace) -> int:
         countdown_s=args.countdown,
         viser=not args.no_viser,
         settings_overrides=args.set or [],
+        participant_view=parse_view_layers(args.participant_view),
+        view_hz=args.view_hz,
+        view_host=args.view_host,
     )
     app = create_app(config)
     print(f"racelab: serving on http://{config.host}:{config.port} (database {config.db})", flush=True)
     uvicorn.run(app, host=config.host, port=config.port, log_level="info")
     return 0
+
+
+VIEW_LAYERS = ("plans", "predictions", "belief")
+"""Layers an experimenter may show participants: the ego's planned trajectories, the predicted
+opponent, the belief bars."""
+
+
+def parse_view_layers(text: str) -> list[str]:
+    """``plans,belief`` -> ['plans', 'belief']; ValueError naming --participant-view otherwise."""
+    layers = [part.strip() for part in (text or "").split(",") if part.strip()]
+    unknown = [layer for layer in layers if layer not in VIEW_LAYERS]
+    if unknown:
+        raise ValueError(f"--participant-view: unknown layer {unknown[0]!r}; known: {', '.join(VIEW_LAYERS)}")
+    return layers
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
@@ -163,6 +203,23 @@ def cmd_bench_server(args: argparse.Namespace) -> int:
         progress=None if args.json else lambda text: print(f"bench-server: {text}", flush=True),
     )
     print(json.dumps(report, indent=1) if args.json else format_load_bench(report))
+    return 0
+
+
+def cmd_bench_view(args: argparse.Namespace) -> int:
+    """Drive the participant page in chromium against real servers; print what it showed."""
+    import sys
+
+    from app.viz.viewbench import format_view_bench, run_view_bench
+
+    if args.seconds < 10:
+        raise ValueError("--seconds must be at least 10 (a run needs 20 steering inputs)")
+    if not 2 <= args.substeps <= 50:
+        raise ValueError("--substeps must be in 2..50")
+    report = run_view_bench(
+        seconds=args.seconds, substeps=args.substeps, progress=lambda text: print(text, file=sys.stderr)
+    )
+    print(json.dumps(report, indent=2) if args.json else format_view_bench(report))
     return 0
 
 

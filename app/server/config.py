@@ -32,3 +32,12 @@ class ServerSettings(BaseModel):
     """Folder of device profiles for the server-host wheel."""
     settings_overrides: list[str] = []
     """Algorithm setting overrides, as for ``racelab sim --set``."""
+    participant_view: list[str] = []
+    """What participants see besides the robots: any of 'plans', 'predictions', 'belief'
+    (default none: seeing the robot's plan changes how people drive)."""
+    view_host: str | None = None
+    """Host name participants' pages load the 3D view from: another name of this server (another
+    *site*) puts the view in its own browser process; default: the page swaps localhost and
+    127.0.0.1, else uses its own host."""
+    view_hz: float = Field(60.0, ge=5, le=120)
+    """Rate at which the 3D views' robots and cameras are moved [1/s]."""

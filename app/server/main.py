@@ -58,13 +58,16 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
             options=SessionOptions(countdown_s=config.countdown_s, result_s=config.result_s),
             code_version=current_code_version(),
             wheel_factory=_wheel_factory(config),
+            view_layers=frozenset(config.participant_view),
         )
         state = AppState(config, own_store, sessions, new_experimenter_token=token)
         app.state.racelab = state
         if config.viser:
             from app.viz.live import LiveView
 
-            state.viz = LiveView(host=config.host, port=config.viser_port, settings=settings)
+            state.viz = LiveView(
+                host=config.host, port=config.viser_port, settings=settings, frame_hz=config.view_hz
+            )
             state.viser_port = state.viz.port
             sessions.listeners.append(state.viz.update)
         if token:

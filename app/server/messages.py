@@ -27,6 +27,15 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True)
 
 
+class RawInput(_Strict):
+    """The device's own readings beside the mapped ones: a pad's axes [-1, 1] and buttons [0, 1],
+    or the keyboard controls held."""
+
+    axes: list[Annotated[float, Field(ge=-1.0, le=1.0)]] | None = Field(None, max_length=16)
+    buttons: list[Annotated[float, Field(ge=0.0, le=1.0)]] | None = Field(None, max_length=32)
+    keys: list[Literal["left", "right", "throttle", "brake"]] | None = Field(None, max_length=8)
+
+
 class InputMessage(_Strict):
     """The participant's wheel and pedals: steering [-1, 1] (+ left), throttle and brake [0, 1]."""
 
@@ -36,6 +45,7 @@ class InputMessage(_Strict):
     steering: float = Field(ge=-1.0, le=1.0)
     throttle: float = Field(ge=0.0, le=1.0)
     brake: float = Field(ge=0.0, le=1.0)
+    raw: RawInput | None = None
 
 
 class StartMessage(_Strict):

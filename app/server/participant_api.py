@@ -44,6 +44,9 @@ class ViewPairing(BaseModel):
 
     viser_port: int
     path: str = Field(description="websocket path for the Viser client: /pair/<pairing id>")
+    view_host: str | None = Field(
+        None, description="host name to load the view from (another site than the page's), if configured"
+    )
     expires_s: float = Field(description="the pairing id stays valid this long unless used [s]")
 
 
@@ -96,7 +99,12 @@ def view(participant: Participant, state: State) -> ViewPairing:
     if state.viz is None:
         raise HTTPException(409, "this server runs without the live 3D view (--no-viser)")
     pairing = state.viz.pair(participant["id"])
-    return ViewPairing(viser_port=state.viz.port, path=f"/pair/{pairing}", expires_s=state.viz.pairings.ttl_s)
+    return ViewPairing(
+        viser_port=state.viz.port,
+        path=f"/pair/{pairing}",
+        expires_s=state.viz.pairings.ttl_s,
+        view_host=state.config.view_host,
+    )
 
 
 def _consent_given(participant: dict) -> bool | None:

@@ -92,6 +92,8 @@ class Session:
     lateness: list[float] = field(default_factory=list)
     motion: RaceMotion | None = None
     """The robots' current (sub-)step arcs on this session's clock; None when they stand."""
+    view_layers: frozenset = frozenset()
+    """What the participant's 3D view shows besides the robots ('plans', 'predictions', 'belief')."""
     on_change: Callable[[Session, StateMessage], None] | None = None
 
     def __post_init__(self) -> None:
@@ -353,7 +355,16 @@ class Session:
             self.on_change(self, state)
         if not self.sockets:
             return
-        await self._send_all(state.model_dump_json())
+        await self._send_all(self.participant_state(state).model_dump_json())
+
+    def participant_state(self, state: StateMessage) -> StateMessage:
+        """``state`` without the layers the participant may not see (the robot's plan, the belief)."""
+        hidden: dict[str, Any] = {}
+        if "plans" not in self.view_layers:
+            hidden.update(best=[], fail_safe=[], mixed=[])
+        if "belief" not in self.view_layers:
+            hidden.update(belief=[1 / 3] * 3, potential=0.0)
+        return state.model_copy(update=hidden) if hidden else state
 
     async def _send_all(self, text: str) -> None:
         for socket in list(self.sockets):
@@ -397,6 +408,7 @@ class SessionManager:
         options: SessionOptions,
         code_version: str,
         wheel_factory: Callable[[str], Any] | None = None,
+        view_layers: frozenset = frozenset(),
     ):
         self.store = store
         self.settings = settings
@@ -404,6 +416,8 @@ class SessionManager:
         self.options = options
         self.code_version = code_version
         self.wheel_factory = wheel_factory
+        self.view_layers = view_layers
+        """Server-wide default of what participants see; a participant's plan may set its own ('view')."""
         self.sessions: dict[str, Session] = {}
         self.executor = ThreadPoolExecutor(max_workers=4, thread_name_prefix="race")
         self.listeners: list[Callable[[Session, StateMessage], None]] = []
@@ -428,6 +442,7 @@ class SessionManager:
                 input_source=source,
                 wheel=wheel,
                 on_change=self._changed,
+                view_layers=frozenset(participant["plan"].get("view", self.view_layers)),
             )
         return self.sessions[pid]
 

@@ -1,9 +1,19 @@
 """One Viser client's own scene: the race of the participant it is paired with.
 
 Everything lives in ``client.scene`` (not the shared server scene), so two participants watching
-at once each see only their own robots. Scene names, all under ``/race``: ``track``, ``ground``,
-``ego``, ``opponent``, ``best``, ``fail_safe``, ``mixed``, ``predicted/level0..2`` and
-``belief/level0..2``. The GUI panel holds the top-view toggle and the optional layers.
+at once each see only their own robots. Scene names, all under ``/race``: ``surface``, ``walls``,
+``marks``, ``ego`` and ``opponent`` (frames, each with a ``body`` and a ``nose`` that marks the
+front), ``best``, ``fail_safe``, ``mixed``, ``predicted/level0..2`` and ``belief/level0..2``.
+
+Two roles. A *participant* client has no panel (no toggles, no share or pairing URL) and shows
+only the layers the experimenter allowed it (``RaceSnapshot.layers``). An *observer* client (the
+experimenter's) shows everything and has a panel with the top view and the optional layers.
+
+Motion: ``draw`` takes each tick's snapshot (trajectories, belief, phase); ``frame`` is called
+by the live view's animator at display rate and moves the robots and the chase camera along the
+session's current arcs (``app.viz.motion``). The robots' pose messages are queued straight into
+the client's message buffer: viser's handle setters cost ~70 us a message, the direct queue
+~6 us, and the animator sends six messages per client per frame.
 """
 
 from __future__ import annotations
@@ -12,21 +22,27 @@ import threading
 
 import numpy as np
 import viser
+from viser import _messages
 
+from app.viz.motion import RaceMotion
 from app.viz.scene import (
     EGO_COLOR,
     LEVEL_COLORS,
     OPPONENT_COLOR,
     ROBOT_HEIGHT_M,
     TRAJECTORY_COLORS,
+    Pose,
     RaceSnapshot,
     belief_bars,
     chase_camera,
+    distance_marks,
+    follow_heading,
     heading_quaternion,
     polyline_segments,
     segment_colors,
     top_camera,
-    track_lines,
+    track_surface,
+    track_walls,
 )
 from controllers.config import Settings
 
@@ -34,46 +50,66 @@ TRACK_FROM_M = -5.0
 """Where the drawn track starts [m]."""
 TRACK_TO_M = 60.0
 """Where the drawn track ends [m] (a 60 s race at 0.61 m/s ends before ~40 m)."""
-TRACK_COLOR = np.array((60, 60, 60), dtype=np.uint8)
-"""Lateral bounds and centre line: dark grey."""
+SURFACE_COLOR = (88, 92, 99)
+"""Track surface: asphalt grey."""
+WALL_COLOR = (235, 235, 235)
+"""Track walls: white."""
+MARK_COLOR = np.array((200, 200, 200), dtype=np.uint8)
+"""Distance marks across the track, every metre."""
+NOSE_COLOR = (250, 250, 250)
+"""The white block on each robot's front half."""
+LABEL_EVERY_M = 5.0
+"""Distance labels beside the track, every 5 m."""
 TRAJECTORY_THICKNESS_M = 0.025
 """Width of the drawn ego trajectories [m]."""
 PREDICTION_THICKNESS_M = 0.015
 """Width of the drawn opponent predictions [m]."""
+ROLES = ("participant", "observer")
 _NO_SEGMENT = np.zeros((1, 2, 3))
+_POSE_TOLERANCE = 1e-7
 
 
 class ClientView:
-    """The scene and panel of one connected client, paired with ``participant_id``."""
+    """The scene (and, for an observer, the panel) of one connected client."""
 
-    def __init__(self, client: viser.ClientHandle, *, participant_id: str, settings: Settings):
+    def __init__(
+        self,
+        client: viser.ClientHandle,
+        *,
+        participant_id: str,
+        settings: Settings,
+        role: str = "participant",
+    ):
+        if role not in ROLES:
+            raise ValueError(f"unknown view role {role!r}")
         self.client = client
         self.participant_id = participant_id
+        self.role = role
         self.track = settings.track
         self.latest: RaceSnapshot | None = None
+        self.frames_sent = 0
         self._lock = threading.Lock()
+        self._drawn: tuple | None = None
+        self._camera_heading: float | None = None
+        self._camera_t: float | None = None
         scene, gui, size = client.scene, client.gui, settings.track.robot_size
         with client.atomic():
             # cheap to render (no environment map, no shadows): a lab PC without a GPU renders
             # this in software and still has time left for the page's 60 Hz input loop
             scene.configure_environment_map(None)
             scene.configure_default_lights(enabled=True, cast_shadow=False)
-            lines = track_lines(self.track, TRACK_FROM_M, TRACK_TO_M)
-            scene.add_line_segments("/race/track", lines, segment_colors(lines, TRACK_COLOR), thickness=0.04)
-            centre = 0.5 * (self.track.y_min + self.track.y_max)
-            length = TRACK_TO_M - TRACK_FROM_M
-            scene.add_grid(
-                "/race/ground",
-                width=length,
-                height=4.0,
-                position=(TRACK_FROM_M + length / 2, centre, -0.002),
-                cell_size=0.5,
-                section_size=5.0,
-                shadow_opacity=0.0,
-            )
-            box = {"dimensions": (size, size, ROBOT_HEIGHT_M), "cast_shadow": False, "receive_shadow": False}
-            self.ego = scene.add_box("/race/ego", color=EGO_COLOR, **box)
-            self.opponent = scene.add_box("/race/opponent", color=OPPONENT_COLOR, **box)
+            flat = {"cast_shadow": False, "receive_shadow": False}
+            centre, dims = track_surface(self.track, TRACK_FROM_M, TRACK_TO_M)
+            scene.add_box("/race/surface", color=SURFACE_COLOR, dimensions=dims, position=centre, **flat)
+            for i, (centre, dims) in enumerate(track_walls(self.track, TRACK_FROM_M, TRACK_TO_M)):
+                scene.add_box(f"/race/walls/{i}", color=WALL_COLOR, dimensions=dims, position=centre, **flat)
+            marks = distance_marks(self.track, 0.0, TRACK_TO_M)
+            scene.add_line_segments("/race/marks", marks, segment_colors(marks, MARK_COLOR), thickness=0.02)
+            label_y = self.track.y_min - size - 0.15
+            for x in np.arange(0.0, TRACK_TO_M + 1e-9, LABEL_EVERY_M):
+                scene.add_label(f"/race/labels/{int(x)}", f"{int(x)} m", position=(float(x), label_y, 0.0))
+            self.ego = self._robot(scene, "/race/ego", EGO_COLOR, size)
+            self.opponent = self._robot(scene, "/race/opponent", OPPONENT_COLOR, size)
             self.plans = {
                 name: scene.add_line_segments(
                     f"/race/{name}",
@@ -99,55 +135,86 @@ class ClientView:
                     f"/race/belief/level{level}",
                     color=color,
                     dimensions=(0.1, 0.1, 0.1),
-                    cast_shadow=False,
-                    receive_shadow=False,
                     visible=False,
+                    **flat,
                 )
                 for level, color in enumerate(LEVEL_COLORS)
             ]
             gui.configure_theme(show_logo=False, show_share_button=False, control_width="small")
-            self.top_view = gui.add_checkbox("Top view", initial_value=False)
-            self.show_predictions = gui.add_checkbox("Predicted opponent (levels 0-2)", initial_value=False)
-            self.show_belief = gui.add_checkbox("Belief bars", initial_value=False)
+            self.top_view = self.show_predictions = self.show_belief = None
+            if role == "observer":
+                self.top_view = gui.add_checkbox("Top view", initial_value=False)
+                self.show_predictions = gui.add_checkbox(
+                    "Predicted opponent (levels 0-2)", initial_value=True
+                )
+                self.show_belief = gui.add_checkbox("Belief bars", initial_value=True)
+            else:  # nothing to click for a participant: the panel (its server URL, dev settings) goes
+                gui.main_panel.minimize()
         for toggle in (self.top_view, self.show_predictions, self.show_belief):
-            toggle.on_update(lambda _event: self.redraw())
+            if toggle is not None:
+                toggle.on_update(lambda _event: self.redraw())
 
+    @staticmethod
+    def _robot(scene, name: str, color: tuple[int, int, int], size: float):
+        """A robot: a frame moved as one, with a coloured body and a white block on its front half."""
+        frame = scene.add_frame(name, show_axes=False, position=(0.0, 0.0, 0.0))
+        flat = {"cast_shadow": False, "receive_shadow": False}
+        scene.add_box(
+            f"{name}/body",
+            color=color,
+            dimensions=(size, size, ROBOT_HEIGHT_M),
+            position=(0, 0, ROBOT_HEIGHT_M / 2),
+            **flat,
+        )
+        scene.add_box(
+            f"{name}/nose",
+            color=NOSE_COLOR,
+            dimensions=(size * 0.3, size * 0.7, 0.02),
+            position=(size * 0.3, 0.0, ROBOT_HEIGHT_M + 0.01),
+            **flat,
+        )
+        return frame
+
+    # --- per tick -----------------------------------------------------------------------------
     def draw(self, snapshot: RaceSnapshot) -> None:
-        """Show ``snapshot``: robots, trajectories, optional layers and the camera, as one update.
+        """Show ``snapshot``'s trajectories and layers, as one update (the robots move in ``frame``).
 
-        The update is batched with ``client.atomic()``: this scene is the client's own, and its
-        messages go through the client's buffer, which ``server.atomic()`` (the shared scene's
-        batch) does not hold back.
+        Batched with ``client.atomic()``: this scene is the client's own, and its messages go
+        through the client's buffer, which ``server.atomic()`` (the shared scene's batch) does
+        not hold back.
         """
         with self._lock:
             self.latest = snapshot
             with self.client.atomic():
-                self._robots(snapshot)
                 self._plans(snapshot)
                 self._layers(snapshot)
-                self._camera(snapshot)
 
     def redraw(self) -> None:
-        """Draw the latest snapshot again (after a toggle changed)."""
+        """Draw the latest snapshot again (after a toggle changed), and the camera with it."""
         if self.latest is not None:
             self.draw(self.latest)
+            self._drawn = None
 
-    def _robots(self, s: RaceSnapshot) -> None:
-        for handle, pose in ((self.ego, s.ego), (self.opponent, s.opponent)):
-            handle.position = (pose.x, pose.y, ROBOT_HEIGHT_M / 2)
-            handle.wxyz = heading_quaternion(pose.theta)
+    def shows(self, layer: str) -> bool:
+        """Whether this client may show ``layer`` ('plans', 'predictions', 'belief')."""
+        if self.role == "observer":
+            toggle = {"predictions": self.show_predictions, "belief": self.show_belief}.get(layer)
+            return True if toggle is None else bool(toggle.value)
+        return self.latest is not None and layer in self.latest.layers
 
     def _plans(self, s: RaceSnapshot) -> None:
+        visible = s.shows_plans and self.shows("plans")
         for name, handle in self.plans.items():
-            segments = polyline_segments(getattr(s, name), z=0.02)
-            _set_lines(handle, segments, TRAJECTORY_COLORS[name], visible=s.shows_plans)
+            _set_lines(
+                handle, polyline_segments(getattr(s, name), z=0.02), TRAJECTORY_COLORS[name], visible=visible
+            )
 
     def _layers(self, s: RaceSnapshot) -> None:
-        show = self.show_predictions.value and s.shows_plans
+        show = s.shows_plans and self.shows("predictions")
         for level, handle in enumerate(self.predicted):
             points = s.predicted[level] if len(s.predicted) == 3 else np.zeros((0, 2))
             _set_lines(handle, polyline_segments(points, z=0.015), LEVEL_COLORS[level], visible=show)
-        show = bool(self.show_belief.value)
+        show = self.shows("belief")
         for handle, (centre, dimensions) in zip(
             self.bars, belief_bars(s.belief, ego=s.ego, track=self.track), strict=True
         ):
@@ -155,12 +222,56 @@ class ClientView:
             handle.dimensions = dimensions
             handle.visible = show
 
-    def _camera(self, s: RaceSnapshot) -> None:
-        pose = top_camera(s.opponent, self.track) if self.top_view.value else chase_camera(s.opponent)
-        camera = self.client.camera
-        camera.up_direction = pose.up
-        camera.position = pose.position
-        camera.look_at = pose.look_at
+    # --- per display frame ---------------------------------------------------------------------
+    def frame(self, motion: RaceMotion | None, now: float) -> bool:
+        """Move the robots and the camera to where ``motion`` has them at ``now`` [s, session clock].
+
+        Standing robots come from the latest snapshot. Sends nothing when nothing moved; True
+        when it sent a frame.
+        """
+        snapshot = self.latest
+        if motion is not None:
+            ego, opponent = motion.poses_at(now, y_min=self.track.y_min, y_max=self.track.y_max)
+        elif snapshot is not None:
+            ego, opponent = snapshot.ego, snapshot.opponent
+        else:
+            return False
+        heading = self._follow(opponent.theta, now)
+        key = (ego, opponent, round(heading, 7), self.top_view.value if self.top_view is not None else False)
+        if key == self._drawn:
+            return False
+        self._drawn = key
+        camera = top_camera(opponent, self.track) if key[3] else chase_camera(opponent, heading)
+        with self.client.atomic():
+            self._move(self.ego, ego)
+            self._move(self.opponent, opponent)
+            connection = self.client._websock_connection  # the camera handle's setters do likewise
+            connection.queue_message(_messages.SetCameraLookAtMessage(camera.look_at))
+            connection.queue_message(_messages.SetCameraPositionMessage(camera.position))
+            if self.frames_sent == 0:
+                self.client.camera.up_direction = camera.up
+        self.frames_sent += 1
+        return True
+
+    def _follow(self, theta: float, now: float) -> float:
+        if self._camera_heading is None or self._camera_t is None or now < self._camera_t:
+            self._camera_heading = theta
+        else:
+            self._camera_heading = follow_heading(self._camera_heading, theta, now - self._camera_t)
+            if abs(self._camera_heading - theta) < 1e-4:
+                self._camera_heading = theta
+        self._camera_t = now
+        return self._camera_heading
+
+    def _move(self, handle, pose: Pose) -> None:
+        """Queue a frame's position and orientation directly (see the module docstring)."""
+        impl = handle._impl
+        position = (pose.x, pose.y, 0.0)
+        wxyz = heading_quaternion(pose.theta)
+        impl.position[:] = position
+        impl.wxyz[:] = wxyz
+        impl.api._queue_scene_message(_messages.SetPositionMessage(impl.name, position))
+        impl.api._queue_scene_message(_messages.SetOrientationMessage(impl.name, wxyz))
 
 
 def _set_lines(handle, segments: np.ndarray, color: tuple[int, int, int], *, visible: bool) -> None:

@@ -1,16 +1,23 @@
 """The live Viser view: one ViserServer, one scene per connected client, each its own participant's race.
 
 A client is paired with a participant when it connects: the participant page opens it with the
-websocket path ``/pair/<id>`` (see ``app.viz.pairing``). Every session change (each tick, each
-phase change) is turned into a :class:`~app.viz.scene.RaceSnapshot` and drawn into the scenes of
-that participant's clients (``ClientView``), each as one atomic update. An unpaired client sees
-a notice instead of a race.
+websocket path ``/pair/<id>`` (see ``app.viz.pairing``); the experimenter's observer likewise,
+with a pairing of role 'observer'. Every session change (each tick, each phase change) is turned
+into a :class:`~app.viz.scene.RaceSnapshot` and drawn into the scenes of that participant's
+clients (``ClientView``), each as one atomic update. An unpaired client sees a notice instead of
+a race.
+
+Smooth motion: Viser applies node updates as they arrive and interpolates nothing, so an
+animator thread samples every session's current arcs (``Session.motion``) at ``frame_hz`` and
+moves each client's robots and camera (``ClientView.frame``); Viser's client replays the frames
+at the server's pace. A client whose robots stand still gets no frames.
 """
 
 from __future__ import annotations
 
 import logging
 import threading
+import time
 
 import numpy as np
 import viser
@@ -26,27 +33,46 @@ UNPAIRED_NOTICE = "This view is not paired with a participant: reload the partic
 """What a client sees whose websocket path carries no valid pairing id."""
 
 
+FRAME_HZ = 60.0
+"""Default rate at which the animator moves the robots of every watching client [1/s]."""
+
+
 class LiveView:
     """One ViserServer drawing every live session into its own clients' scenes."""
 
-    def __init__(self, *, host: str, port: int, settings: Settings, pairing_ttl_s: float = PAIRING_TTL_S):
+    def __init__(
+        self,
+        *,
+        host: str,
+        port: int,
+        settings: Settings,
+        pairing_ttl_s: float = PAIRING_TTL_S,
+        frame_hz: float = FRAME_HZ,
+    ):
         self.settings = settings
+        self.frame_hz = frame_hz
         self.pairings = Pairings(ttl_s=pairing_ttl_s)
         self._lock = threading.Lock()
         self._views: dict[int, ClientView] = {}
         self._latest: dict[str, RaceSnapshot] = {}
+        self._sessions: dict[str, object] = {}
+        self.frame_s: list[float] = []
+        """Wall time of recent animator passes over all clients [s] (the last 600)."""
         self.server = viser.ViserServer(host=host, port=port, verbose=False)
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
+        self._stop = threading.Event()
+        self._animator = threading.Thread(target=self._animate, name="viser-animator", daemon=True)
+        self._animator.start()
 
     @property
     def port(self) -> int:
         """The port Viser really got (it moves on to the next free one if asked for a taken one)."""
         return self.server.get_port()
 
-    def pair(self, participant_id: str) -> str:
-        """A pairing id for a Viser client that should show ``participant_id``'s race."""
-        return self.pairings.issue(participant_id)
+    def pair(self, participant_id: str, role: str = "participant") -> str:
+        """A pairing id for a Viser client that should show ``participant_id``'s race as ``role``."""
+        return self.pairings.issue(participant_id, role)
 
     def views(self, participant_id: str) -> list[ClientView]:
         """The connected clients paired with ``participant_id``."""
@@ -63,6 +89,7 @@ class LiveView:
             return
         with self._lock:
             self._latest[session.participant_id] = snapshot
+            self._sessions[session.participant_id] = session
         for view in self.views(session.participant_id):
             try:
                 view.draw(snapshot)
@@ -70,25 +97,64 @@ class LiveView:
                 log.exception("live view: drawing for client %s failed", view.client.client_id)
 
     def stop(self) -> None:
-        """Stop the Viser server."""
+        """Stop the animator and the Viser server."""
+        self._stop.set()
+        self._animator.join(timeout=2.0)
         self.server.stop()
+
+    def forget(self, participant_id: str) -> None:
+        """Drop what is kept of a participant's session (it was deleted)."""
+        with self._lock:
+            self._latest.pop(participant_id, None)
+            self._sessions.pop(participant_id, None)
+
+    # --- animation ----------------------------------------------------------------------------
+    def _animate(self) -> None:
+        period = 1.0 / self.frame_hz
+        deadline = time.monotonic()
+        while not self._stop.is_set():
+            started = time.monotonic()
+            self.animate_once()
+            self.frame_s = [*self.frame_s[-599:], time.monotonic() - started]
+            deadline += period
+            delay = deadline - time.monotonic()
+            if delay < -period:  # far behind (a stall): start a new schedule, do not burst
+                deadline, delay = time.monotonic(), 0.0
+            self._stop.wait(max(delay, 0.0))
+
+    def animate_once(self) -> int:
+        """Move every client's robots to where its session's arcs have them now; frames sent."""
+        with self._lock:
+            views = list(self._views.values())
+            sessions = dict(self._sessions)
+        sent = 0
+        for view in views:
+            session = sessions.get(view.participant_id)
+            motion = getattr(session, "motion", None) if session is not None else None
+            try:
+                now = session.clock.now() if session is not None else 0.0
+                sent += view.frame(motion, now)
+            except Exception:  # a client that left mid-frame; the others go on
+                log.debug("live view: frame for client %s failed", view.client.client_id, exc_info=True)
+        return sent
 
     # --- clients ------------------------------------------------------------------------------
     def _connect(self, client: viser.ClientHandle) -> None:
         path = _request_path(self.server, client.client_id)
-        participant_id = self.pairings.claim(pairing_id_from_path(path), client.client_id)
-        if participant_id is None:
+        pairing = self.pairings.claim_pairing(pairing_id_from_path(path), client.client_id)
+        if pairing is None:
             log.info("live view: client %s is not paired (path %r)", client.client_id, path)
             client.gui.add_markdown(UNPAIRED_NOTICE)
             client.scene.add_label("/notice", UNPAIRED_NOTICE, position=(0.0, 0.0, 0.0))
             return
-        view = ClientView(client, participant_id=participant_id, settings=self.settings)
+        participant_id = pairing.participant_id
+        view = ClientView(client, participant_id=participant_id, settings=self.settings, role=pairing.role)
         with self._lock:
             self._views[client.client_id] = view
             latest = self._latest.get(participant_id)
         if latest is not None:
             view.draw(latest)
-        log.info("live view: client %s follows %s", client.client_id, participant_id)
+        log.info("live view: client %s follows %s as %s", client.client_id, participant_id, pairing.role)
 
     def _disconnect(self, client: viser.ClientHandle) -> None:
         with self._lock:
@@ -126,4 +192,5 @@ def snapshot_of(session, state=None) -> RaceSnapshot:
         mixed=np.asarray(state.mixed, dtype=float).reshape(-1, 2),
         predicted=predicted,
         belief=np.asarray(state.belief, dtype=float),
+        layers=frozenset(getattr(session, "view_layers", ())),
     )

@@ -41,6 +41,8 @@ class Pairing:
     expires_at: float
     issued_at: float
     clients: set[int] = field(default_factory=set)
+    role: str = "participant"
+    """'participant' (the participant's own view) or 'observer' (the experimenter's)."""
 
 
 class Pairings:
@@ -52,7 +54,7 @@ class Pairings:
         self._lock = threading.Lock()
         self._by_id: dict[str, Pairing] = {}
 
-    def issue(self, participant_id: str) -> str:
+    def issue(self, participant_id: str, role: str = "participant") -> str:
         """A new pairing id for ``participant_id``, valid for ``ttl_s`` unless a client claims it."""
         now = self._clock()
         pairing_id = secrets.token_urlsafe(18)
@@ -65,11 +67,16 @@ class Pairings:
             )
             for _, key in own[: max(0, len(own) - MAX_PAIRINGS_PER_PARTICIPANT + 1)]:
                 del self._by_id[key]
-            self._by_id[pairing_id] = Pairing(participant_id, now + self.ttl_s, now)
+            self._by_id[pairing_id] = Pairing(participant_id, now + self.ttl_s, now, role=role)
         return pairing_id
 
     def claim(self, pairing_id: str | None, client_id: int) -> str | None:
         """The participant a connecting client follows, or None for an unknown or expired id."""
+        pairing = self.claim_pairing(pairing_id, client_id)
+        return pairing.participant_id if pairing is not None else None
+
+    def claim_pairing(self, pairing_id: str | None, client_id: int) -> Pairing | None:
+        """The pairing (participant and role) a connecting client takes, or None."""
         if pairing_id is None:
             return None
         now = self._clock()
@@ -78,7 +85,7 @@ class Pairings:
             if pairing is None or (not pairing.clients and now > pairing.expires_at):
                 return None
             pairing.clients.add(client_id)
-            return pairing.participant_id
+            return pairing
 
     def release(self, client_id: int) -> None:
         """A client left: its pairing stays valid for another ``ttl_s`` once no client holds it."""

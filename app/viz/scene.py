@@ -47,6 +47,42 @@ def heading_quaternion(theta: float) -> tuple[float, float, float, float]:
     return (math.cos(theta / 2), 0.0, 0.0, math.sin(theta / 2))
 
 
+def track_surface(
+    track: TrackConfig, x_from: float, x_to: float
+) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """(centre [m], dimensions [m]) of the drivable surface: the lateral range plus half a robot each side."""
+    y_low, y_high = track.y_min - track.robot_size / 2, track.y_max + track.robot_size / 2
+    return (
+        (0.5 * (x_from + x_to), 0.5 * (y_low + y_high), -0.01),
+        (x_to - x_from, y_high - y_low, 0.02),
+    )
+
+
+WALL_HEIGHT_M = 0.12
+"""Height of the drawn track walls [m]."""
+WALL_WIDTH_M = 0.05
+"""Width of the drawn track walls [m]."""
+
+
+def track_walls(
+    track: TrackConfig, x_from: float, x_to: float
+) -> list[tuple[tuple[float, float, float], tuple[float, float, float]]]:
+    """(centre [m], dimensions [m]) of the two walls, just outside the drivable surface."""
+    y_low, y_high = track.y_min - track.robot_size / 2, track.y_max + track.robot_size / 2
+    x, length = 0.5 * (x_from + x_to), x_to - x_from
+    return [
+        ((x, y - side * WALL_WIDTH_M / 2, WALL_HEIGHT_M / 2), (length, WALL_WIDTH_M, WALL_HEIGHT_M))
+        for y, side in ((y_low, 1.0), (y_high, -1.0))
+    ]
+
+
+def distance_marks(track: TrackConfig, x_from: float, x_to: float, every_m: float = 1.0) -> np.ndarray:
+    """(N, 2, 3) segments across the track surface every ``every_m`` [m] from x_from to x_to."""
+    y_low, y_high = track.y_min - track.robot_size / 2, track.y_max + track.robot_size / 2
+    xs = np.arange(math.ceil(x_from / every_m) * every_m, x_to + 1e-9, every_m)
+    return np.array([[[x, y_low, 0.001], [x, y_high, 0.001]] for x in xs])
+
+
 @dataclass(frozen=True)
 class Pose:
     """A robot as drawn: x, y [m], theta [rad] in the track frame."""
@@ -73,6 +109,8 @@ class RaceSnapshot:
     mixed: np.ndarray
     predicted: np.ndarray
     belief: np.ndarray
+    layers: frozenset[str] = frozenset()
+    """What the participant may see besides the robots: any of 'plans', 'predictions', 'belief'."""
 
     @property
     def shows_plans(self) -> bool:
@@ -89,6 +127,8 @@ class CameraPose:
     up: tuple[float, float, float] = (0.0, 0.0, 1.0)
 
 
+CHASE_HEADING_LAG_S = 0.25
+"""Chase camera: time constant with which its heading follows the robot's [s]."""
 CHASE_BACK_M = 2.0
 """Chase camera: distance behind the followed robot [m]."""
 CHASE_HEIGHT_M = 1.0
@@ -101,13 +141,22 @@ TOP_AHEAD_M = 2.0
 """Top view: how far ahead of the followed robot its centre lies [m]."""
 
 
-def chase_camera(pose: Pose) -> CameraPose:
-    """A camera behind and above ``pose``, looking along its heading."""
-    c, s = math.cos(pose.theta), math.sin(pose.theta)
+def chase_camera(pose: Pose, heading: float | None = None) -> CameraPose:
+    """A camera behind and above ``pose``, looking along ``heading`` [rad] (default: the robot's)."""
+    heading = pose.theta if heading is None else heading
+    c, s = math.cos(heading), math.sin(heading)
     return CameraPose(
         position=(pose.x - CHASE_BACK_M * c, pose.y - CHASE_BACK_M * s, CHASE_HEIGHT_M),
         look_at=(pose.x + CHASE_AHEAD_M * c, pose.y + CHASE_AHEAD_M * s, 0.0),
     )
+
+
+def follow_heading(current: float, target: float, elapsed_s: float) -> float:
+    """The chase camera's heading [rad] after ``elapsed_s`` [s] of first-order lag towards ``target``."""
+    if elapsed_s <= 0:
+        return current
+    error = (target - current + math.pi) % (2 * math.pi) - math.pi
+    return current + error * (1.0 - math.exp(-elapsed_s / CHASE_HEADING_LAG_S))
 
 
 def top_camera(pose: Pose, track: TrackConfig) -> CameraPose:

@@ -1,13 +1,17 @@
 // The participant page's flow: join link -> consent -> input check -> calibration -> races
-// (ready -> countdown -> race -> result -> next) -> thanks. Reads the devices on every animation
-// frame and sends the input on the session's WebSocket at up to 60 Hz.
+// (ready -> countdown -> race -> result -> next) -> thanks. During the races the devices are
+// sampled on a 60 Hz timer (not on animation frames, which drop to 9-20 fps when the 3D view
+// renders in software) and each sample is sent on the session's WebSocket; animation frames
+// only draw. The top view moves the robots along each step's arcs (motion.js).
 
 import { participantApi } from "./api.js";
 import { CalibrationWizard, STEPS } from "./calibration.js";
 import { Connection } from "./connection.js";
 import { Devices, MOVED_TRAVEL } from "./devices.js";
-import { mapKeys, mapPad } from "./mapping.js";
+import { KEYS, mapKeys, mapPad } from "./mapping.js";
 import { drawMinimap } from "./minimap.js";
+import { posesAt } from "./motion.js";
+import { viewHost } from "./viewhost.js";
 import { calibrationFromProfile, detectBrowser, detectOs, pickProfile } from "./profiles.js";
 import { MAX_INPUT_RATE_HZ, inputMessage, startMessage } from "./protocol.js";
 import { $, banner, renderBars, renderChecklist, showScreen } from "./ui.js";
@@ -43,6 +47,11 @@ const page = {
   interrupted: false,
   startPending: false,
   viewUrl: null,
+  motion: null, // { motion, arrived: performance.now() at arrival }
+  focused: true,
+  frameTimes: [], // performance.now() of recent animation frames (page health)
+  sampleTimes: [], // performance.now() of recent input samples (page health)
+  drawn: null, // { ego, opponent } poses the top view drew last
 };
 window.__racelab = page;
 
@@ -60,13 +69,20 @@ function fail(text) {
 }
 
 function frame(now) {
-  devices.poll();
+  if (page.screen !== "race") devices.poll(); // the races sample on their own timer
+  keepRecent(page.frameTimes, now);
   try {
     frameHandler?.(now);
   } catch (error) {
     console.error(error);
   }
   requestAnimationFrame(frame);
+}
+
+/** Keep the last second of timestamps [ms] in `list`, with `now` added. */
+function keepRecent(list, now) {
+  list.push(now);
+  while (list.length && list[0] < now - 1000) list.shift();
 }
 
 // ------------------------------------------------------------------------------ start and consent
@@ -316,6 +332,8 @@ $("calibrate-saved").addEventListener("click", () => {
 });
 
 // ------------------------------------------------------------------------------ races
+let sampler = null;
+
 function enterRace() {
   go("race", raceFrame);
   $("hud-device").textContent =
@@ -329,7 +347,10 @@ function enterRace() {
   page.connection = new Connection(`${scheme}://${location.host}/ws?token=${encodeURIComponent(token)}`, {
     onOpen: () => {
       banner(page.dropped ? "Reconnected." : null, "info");
-      if (page.dropped) setTimeout(() => $("banner").dataset.kind === "info" && banner(null), 2500);
+      if (page.dropped) {
+        setTimeout(() => $("banner").dataset.kind === "info" && banner(null), 2500);
+        openView(); // the server may have restarted: its 3D view needs a new pairing
+      }
       page.dropped = false;
     },
     onMessage: onServerMessage,
@@ -339,7 +360,30 @@ function enterRace() {
   devices.onKey = (event) => {
     if ((event.code === "Enter" || event.code === "Space") && page.screen === "race") requestStart();
   };
+  // Clicks on the 3D view land on this shield, so the keyboard focus never moves into the frame.
+  $("view-shield").addEventListener("pointerdown", (event) => {
+    event.preventDefault();
+    window.focus();
+  });
+  window.addEventListener("blur", () => setFocus(false));
+  window.addEventListener("focus", () => setFocus(true));
+  document.addEventListener("visibilitychange", () => setFocus(!document.hidden && document.hasFocus()));
+  setFocus(document.hasFocus());
+  if (sampler === null) sampler = setInterval(sampleInput, 1000 / MAX_INPUT_RATE_HZ);
 }
+
+/** The page has (or lost) the keyboard and the wheel: a participant must see it at once. */
+function setFocus(focused) {
+  page.focused = focused;
+  const lost = $("hud-focus");
+  lost.hidden = focused;
+  lost.textContent =
+    page.device && page.device.kind === "keyboard"
+      ? "This window lost the keyboard: your keys do nothing. Click here to drive again."
+      : "This window is in the background: click here so that your wheel drives again.";
+}
+
+$("hud-focus").addEventListener("click", () => window.focus());
 
 async function openView() {
   const large = $("minimap-large");
@@ -350,11 +394,15 @@ async function openView() {
   try {
     const pairing = await api.view();
     const wsScheme = location.protocol === "https:" ? "wss" : "ws";
-    const base = `${location.protocol}//${location.hostname}:${pairing.viser_port}`;
-    const socket = `${wsScheme}://${location.hostname}:${pairing.viser_port}${pairing.path}`;
+    const host = viewHost(pairing.view_host, location.hostname);
+    const base = `${location.protocol}//${host}:${pairing.viser_port}`;
+    const socket = `${wsScheme}://${host}:${pairing.viser_port}${pairing.path}`;
     page.viewUrl = `${base}/?websocket=${encodeURIComponent(socket)}`;
+    page.viewPairings = (page.viewPairings || 0) + 1;
     $("viser").src = page.viewUrl;
     $("viser").hidden = false;
+    $("view-shield").hidden = false;
+    large.hidden = true;
   } catch (error) {
     large.hidden = false;
     banner(`The 3D view is not available (${error.message}); the top view is shown instead.`, "info");
@@ -380,8 +428,14 @@ function onServerMessage(message) {
     console.warn("server:", message.message);
     return;
   }
+  if (message.type === "pong") return;
+  if (message.type === "motion") {
+    page.motion = { motion: message.motion, arrived: performance.now() };
+    return;
+  }
   const previous = page.state;
   page.state = message;
+  page.motion = message.motion ? { motion: message.motion, arrived: performance.now() } : null;
   if (message.phase !== "ready") page.startPending = false;
   if (message.phase === "finished" && message.outcome) {
     page.lastResult = { outcome: message.outcome, trial: message.trial, practice: message.practice };
@@ -399,11 +453,17 @@ function onServerMessage(message) {
 }
 
 function requestStart() {
-  if (!page.state || page.state.phase !== "ready" || page.startPending) return;
+  if (!page.state || page.state.phase !== "ready" || page.startPending || page.state.paused) return;
   if (page.connection.send(startMessage())) page.startPending = true;
 }
 
 $("start").addEventListener("click", requestStart);
+
+/** Whether `state` is the first measured trial after the practice ones. */
+function practiceJustOver(state) {
+  const practice = page.setup.practice;
+  return practice > 0 && !state.practice && state.trial === practice + 1;
+}
 
 function renderHud(state) {
   $("hud-trial").textContent = `${state.trial} of ${state.trials}`;
@@ -427,17 +487,29 @@ function renderHud(state) {
   const overlay = $("overlay");
   const title = $("overlay-title");
   const text = $("overlay-text");
-  overlay.hidden = state.phase === "running";
-  overlay.dataset.phase = state.phase;
-  title.classList.toggle("countdown", state.phase === "countdown");
-  $("start").hidden = state.phase !== "ready";
+  overlay.hidden = state.phase === "running" && !state.paused;
+  overlay.dataset.phase = state.paused ? "paused" : state.phase;
+  title.classList.toggle("countdown", state.phase === "countdown" && !state.paused);
+  $("start").hidden = state.phase !== "ready" || state.paused;
   $("start").disabled = page.startPending;
-  if (state.phase === "ready") {
-    title.textContent = `Trial ${state.trial} of ${state.trials}${state.practice ? " (practice)" : ""}`;
+  if (state.paused) {
+    title.textContent = "Paused by the experimenter";
+    text.textContent = "Please wait: the race goes on when the experimenter resumes it.";
+  } else if (state.phase === "ready") {
+    const measured = practiceJustOver(state);
+    title.textContent = measured
+      ? "Practice is over"
+      : `Trial ${state.trial} of ${state.trials}${state.practice ? " (practice)" : ""}`;
     const notes = [];
-    if (page.interrupted) notes.push("The connection dropped during the last race, so it will be repeated.");
+    if (measured) notes.push(`The next ${state.trials - state.trial + 1} races count. Drive as well as you can.`);
+    if (state.aborted) notes.push(`The last race was stopped (${state.aborted}), so it will be repeated.`);
+    else if (page.interrupted) notes.push("The connection dropped during the last race, so it will be repeated.");
     else if (result) notes.push(`Last race: ${OUTCOMES[result.outcome] || result.outcome}`);
-    notes.push("Press Start, Enter or any button on the wheel when you are ready.");
+    notes.push(
+      measured
+        ? `Trial ${state.trial} of ${state.trials}: press Start, Enter or any button on the wheel when you are ready.`
+        : "You start behind the blue robot, as shown. Press Start, Enter or any button on the wheel when you are ready.",
+    );
     text.textContent = notes.join(" ");
   } else if (state.phase === "countdown") {
     title.textContent = String(Math.max(1, Math.ceil(state.countdown - 1e-9)));
@@ -448,40 +520,77 @@ function renderHud(state) {
   }
 }
 
+/** The device's reading now: { input, raw } (input null when the wheel is not connected). */
 function currentInput() {
-  if (page.device.kind === "keyboard") return mapKeys(devices.held);
+  if (page.device.kind === "keyboard") {
+    const input = mapKeys(devices.held);
+    const keys = ["left", "right", "throttle", "brake"].filter((name) => KEYS[name].some((c) => devices.held.has(c)));
+    return { input, raw: { keys } };
+  }
   const pad = devices.pad(page.device.id);
-  if (!pad) return null;
+  if (!pad) return { input: null, raw: null };
   const travel = devices.travelOf(pad.id);
-  return mapPad(pad, page.device.calibration, (c) => travel.untouched(c));
+  return { input: mapPad(pad, page.device.calibration, (c) => travel.untouched(c)), raw: pad };
 }
 
-function raceFrame(now) {
-  const input = currentInput();
+/** The 60 Hz input loop: read the device, keep the reading for the HUD, send it while racing. */
+function sampleInput() {
+  if (page.screen !== "race" || !page.device) return;
+  const now = performance.now();
+  if (page.device.kind === "gamepad") devices.poll();
+  const { input, raw } = currentInput();
   page.lastInput = input;
-  renderBars($("hud-inputs"), [
-    { label: "steering", value: input ? input.steering : 0, min: -1, max: 1 },
-    { label: "throttle", value: input ? input.throttle : 0, min: 0, max: 1 },
-    { label: "brake", value: input ? input.brake : 0, min: 0, max: 1 },
-  ]);
-  if (page.device.kind === "gamepad" && !input) {
-    $("hud-device").textContent = `${page.device.id} is not connected: press a pedal to wake it.`;
-  }
+  keepRecent(page.sampleTimes, now);
   const state = page.state;
-  if (state) {
-    drawMinimap($("minimap"), state, page.setup.track);
-    if (!$("minimap-large").hidden) drawMinimap($("minimap-large"), state, page.setup.track);
+  if (page.device.kind === "gamepad") {
+    const pressed = devices.newButtonPresses(page.device.id);
+    if (pressed.length && state && state.phase === "ready") requestStart();
   }
-  const pressed = page.device.kind === "gamepad" ? devices.newButtonPresses(page.device.id) : [];
-  if (pressed.length && state && state.phase === "ready") requestStart();
   const live = state && (state.phase === "countdown" || state.phase === "running");
-  if (input && live && now - page.lastSentAt >= 1000 / MAX_INPUT_RATE_HZ - 1) {
+  if (input && live) {
     page.seq += 1;
-    if (page.connection.send(inputMessage(page.seq, now, input))) {
+    if (page.connection.send(inputMessage(page.seq, now, input, raw))) {
       page.sent += 1;
       page.lastSentAt = now;
     }
   }
+}
+
+/** Where the top view draws the robots now: on the current arcs, else the state's poses. */
+function drawnPoses(state, now) {
+  if (page.motion) return posesAt(page.motion.motion, page.motion.arrived, now, page.setup.track);
+  return { ego: state.ego, opponent: state.opponent };
+}
+
+function raceFrame(now) {
+  const input = page.lastInput;
+  const steering = input ? input.steering : 0;
+  renderBars($("hud-inputs"), [
+    // drawn as the wheel turns: a left turn (+) fills to the left
+    { label: "steering", value: -steering, min: -1, max: 1, text: steeringText(steering), reading: steering },
+    { label: "throttle", value: input ? input.throttle : 0, min: 0, max: 1 },
+    { label: "brake", value: input ? input.brake : 0, min: 0, max: 1 },
+  ]);
+  const device = $("hud-device");
+  if (page.device.kind === "gamepad") {
+    const connected = Boolean(input);
+    device.textContent = connected
+      ? `Driving with ${page.device.id}.`
+      : `${page.device.id} is not connected: press a pedal to wake it.`;
+    device.classList.toggle("warning", !connected);
+  }
+  const state = page.state;
+  if (state) {
+    const poses = drawnPoses(state, now);
+    page.drawn = poses;
+    drawMinimap($("minimap"), state, page.setup.track, poses);
+    if (!$("minimap-large").hidden) drawMinimap($("minimap-large"), state, page.setup.track, poses);
+  }
+}
+
+function steeringText(steering) {
+  if (Math.abs(steering) < 0.005) return "centre";
+  return `${steering > 0 ? "left" : "right"} ${Math.abs(steering).toFixed(2)}`;
 }
 
 main();

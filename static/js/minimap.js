@@ -7,14 +7,19 @@ export const DEFAULT_TRACK = Object.freeze({ y_min: 0.65, y_max: 2.35, robot_siz
 const BEHIND_M = 2.0;
 const AHEAD_M = 8.0;
 
-/** Draw `state` into `canvas`: the track window from 2 m behind to 8 m ahead of the opponent. */
-export function drawMinimap(canvas, state, track = DEFAULT_TRACK) {
+/**
+ * Draw `state` into `canvas`: the track window from 2 m behind to 8 m ahead of the opponent.
+ * `poses` ({ ego, opponent }, default the state's) are where the robots are drawn: the page
+ * passes the poses on the current arcs (motion.js) so that they move at the frame rate.
+ */
+export function drawMinimap(canvas, state, track = DEFAULT_TRACK, poses = null) {
+  const drawn = poses || { ego: state.ego, opponent: state.opponent };
   const TRACK = { yMin: track.y_min, yMax: track.y_max, robot: track.robot_size };
   const ctx = canvas.getContext("2d");
   const { width, height } = canvas;
   ctx.clearRect(0, 0, width, height);
   if (!state) return;
-  const x0 = state.opponent.x - BEHIND_M;
+  const x0 = drawn.opponent.x - BEHIND_M;
   const scale = width / (BEHIND_M + AHEAD_M);
   const yMid = (TRACK.yMin + TRACK.yMax) / 2;
   const px = (x) => (x - x0) * scale;
@@ -42,8 +47,13 @@ export function drawMinimap(canvas, state, track = DEFAULT_TRACK) {
       ctx.stroke();
     }
   }
-  robot(ctx, state.ego, "#1e5ae6", px, py, TRACK.robot * scale);
-  robot(ctx, state.opponent, "#dc2828", px, py, TRACK.robot * scale);
+  ctx.strokeStyle = "#c8c8c8";
+  ctx.lineWidth = 1;
+  for (let x = Math.ceil(x0); x <= x0 + BEHIND_M + AHEAD_M; x += 1) {
+    line(ctx, px(x), py(TRACK.yMax + TRACK.robot / 2), px(x), py(TRACK.yMin - TRACK.robot / 2));
+  }
+  robot(ctx, drawn.ego, "#1e5ae6", px, py, TRACK.robot * scale);
+  robot(ctx, drawn.opponent, "#dc2828", px, py, TRACK.robot * scale);
 }
 
 function line(ctx, x1, y1, x2, y2) {
@@ -59,5 +69,7 @@ function robot(ctx, pose, colour, px, py, side) {
   ctx.rotate(-pose.theta);
   ctx.fillStyle = colour;
   ctx.fillRect(-side / 2, -side / 2, side, side);
+  ctx.fillStyle = "#fff"; // the front
+  ctx.fillRect(side * 0.15, -side * 0.35, side * 0.3, side * 0.7);
   ctx.restore();
 }

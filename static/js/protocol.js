@@ -3,17 +3,20 @@
 
 /** Keys of every client -> server message, sorted. */
 export const CLIENT_KEYS = Object.freeze({
-  input: ["brake", "seq", "steering", "t_client", "throttle", "type"],
+  input: ["brake", "raw", "seq", "steering", "t_client", "throttle", "type"],
   start: ["type"],
   ping: ["type"],
 });
 
 /** Keys of the server's state message, sorted. */
 export const STATE_KEYS = Object.freeze([
-  "belief", "best", "controller_hidden", "countdown", "ego", "fail_safe", "gap", "input_stale",
-  "last_seq", "mixed", "opponent", "outcome", "phase", "potential", "practice", "t", "time_left",
-  "trial", "trials", "type",
+  "aborted", "belief", "best", "controller_hidden", "countdown", "ego", "fail_safe", "gap",
+  "input_stale", "last_seq", "mixed", "motion", "opponent", "outcome", "paused", "phase",
+  "potential", "practice", "t", "time_left", "trial", "trials", "type",
 ]);
+
+/** Keys of the server's motion message (sent between two states when the robot sub-steps). */
+export const MOTION_KEYS = Object.freeze(["motion", "type"]);
 
 /** Phases of a trial: ready -> countdown -> running -> finished -> (next) ready ... -> done. */
 export const PHASES = Object.freeze(["ready", "countdown", "running", "finished", "done"]);
@@ -23,12 +26,27 @@ export const MAX_INPUT_RATE_HZ = 60;
 
 const clip = (v, lo, hi) => (Number.isFinite(v) ? Math.min(Math.max(v, lo), hi) : 0);
 
+/** Raw device values sent beside the mapped ones: at most 16 axes, 32 buttons, 8 keys. */
+export const RAW_LIMITS = Object.freeze({ axes: 16, buttons: 32, keys: 8 });
+const KEY_NAMES = new Set(["left", "right", "throttle", "brake"]);
+const round4 = (v) => Math.round(v * 1e4) / 1e4;
+
+/** The raw part of an input message: { axes, buttons } of a pad, or { keys } held. */
+export function rawValues({ axes, buttons, keys } = {}) {
+  const raw = {};
+  if (axes) raw.axes = Array.from(axes).slice(0, RAW_LIMITS.axes).map((v) => round4(clip(v, -1, 1)));
+  if (buttons) raw.buttons = Array.from(buttons).slice(0, RAW_LIMITS.buttons).map((v) => round4(clip(v, 0, 1)));
+  if (keys) raw.keys = Array.from(keys).filter((k) => KEY_NAMES.has(k)).slice(0, RAW_LIMITS.keys);
+  return raw;
+}
+
 /**
  * An input message: steering [-1, 1] (+1 full left), throttle and brake [0, 1], a sequence
- * number (integer, increasing) and the client's clock tClient [ms] (performance.now()).
+ * number (integer, increasing), the client's clock tClient [ms] (performance.now()) and the
+ * raw device values (see rawValues).
  */
-export function inputMessage(seq, tClient, { steering, throttle, brake }) {
-  return {
+export function inputMessage(seq, tClient, { steering, throttle, brake }, raw = null) {
+  const message = {
     type: "input",
     seq: Math.max(0, Math.floor(seq)),
     t_client: Math.max(0, Number.isFinite(tClient) ? tClient : 0),
@@ -36,6 +54,8 @@ export function inputMessage(seq, tClient, { steering, throttle, brake }) {
     throttle: clip(throttle, 0, 1),
     brake: clip(brake, 0, 1),
   };
+  if (raw) message.raw = rawValues(raw);
+  return message;
 }
 
 /** Leave 'ready': start the next trial's countdown. */
@@ -48,7 +68,11 @@ export const pingMessage = () => ({ type: "ping" });
 export function parseServerMessage(text) {
   const message = JSON.parse(text);
   if (message === null || typeof message !== "object") throw new Error("not a JSON object");
-  if (message.type === "error") return message;
+  if (message.type === "error" || message.type === "pong") return message;
+  if (message.type === "motion") {
+    if (!message.motion) throw new Error("motion message without motion");
+    return message;
+  }
   if (message.type !== "state") throw new Error(`unknown message type ${message.type}`);
   const missing = STATE_KEYS.filter((key) => !(key in message));
   if (missing.length) throw new Error(`state message without ${missing.join(", ")}`);

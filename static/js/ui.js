@@ -54,8 +54,8 @@ export function renderBars(container, rows) {
       fill.style.left = "0";
       fill.style.width = `${fraction * 100}%`;
     }
-    value.textContent = v.toFixed(3);
-    value.dataset.value = String(v);
+    value.textContent = row.text ?? v.toFixed(3);
+    value.dataset.value = String(row.reading ?? v);
   });
 }
 
