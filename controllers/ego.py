@@ -196,7 +196,7 @@ class EgoController:
         s = self.settings
         own, other = observation.own, observation.other
         gap = bumper_gap(own, other, s.track.robot_size)
-        trigger = give_way_gap(own, other, (s.ego.v_max, s.opponent.v_max), s.safety)
+        trigger = give_way_gap((s.ego.v_max, s.opponent.v_max), s.safety)
         if self._edge is None and gap < trigger:
             self._edge, self._reference = self._best_escape(observation)
             self._reference_step = observation.step
