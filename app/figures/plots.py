@@ -114,7 +114,7 @@ def _numeric(values: list[str]) -> bool:
 def sweep_figures(rows: list[dict], *, rates: Sequence[str] = tuple(RATES)) -> dict[str, Figure]:
     """One figure per swept setting: each rate (rows of panels) against it, per opponent (columns),
     a line per controller (and per value of the other swept settings), 95 % Wilson bands."""
-    if not rows or not rows[0]["point"]:
+    if not rows or not rows[0].get("point"):
         return {}
     axes_names = list(rows[0]["point"])
     opponents = list(dict.fromkeys(r["opponent"] for r in rows))

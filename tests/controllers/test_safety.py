@@ -1,0 +1,103 @@
+"""The safe controller's clearance filter, escape and give-way rule, and its closed loop."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from app.race.players import Workshop, parse_opponent
+from app.race.trial import Trial
+from controllers.config import SafetyConfig, Settings
+from controllers.kinematics import RobotState
+from controllers.safety import (
+    bumper_gap,
+    clearances,
+    constant_velocity_path,
+    escape_trajectory,
+    give_way_gap,
+    safe_reply,
+)
+from controllers.trajectories import CandidateLibrary
+
+
+def test_clearance_is_the_box_gap_along_the_better_axis_by_hand():
+    # one ego path of two instants against two predictions; size 0.3
+    ego = np.array([[[0.0, 0.0], [1.0, 0.0]]])
+    opponent = np.array(
+        [
+            [[-0.5, 0.1], [0.6, 0.0]],  # gaps: max(0.5, 0.1) - 0.3 = 0.2; max(0.4, 0) - 0.3 = 0.1
+            [[0.0, 0.45], [1.0, 1.0]],  # max(0, 0.45) - 0.3 = 0.15; max(0, 1) - 0.3 = 0.7
+        ]
+    )
+    assert clearances(ego, opponent, 0.3) == pytest.approx([0.1])
+    overlapping = np.array([[[0.1, 0.1], [1.0, 5.0]]])
+    assert clearances(ego, overlapping, 0.3)[0] == pytest.approx(-0.2)  # max(0.1, 0.1) - 0.3
+
+
+def test_safe_reply_takes_the_best_safe_candidate_with_lowest_index_ties():
+    row = np.array([1.0, 0.5, 0.5, 0.2])  # the ego minimises R^o
+    clearance = np.array([1.0, 1.0, 1.0, -1.0])
+    assert safe_reply(row, np.array([True, True, True, True]), clearance) == 3
+    assert safe_reply(row, clearance > 0, clearance) == 1  # 3 unsafe; 1 and 2 tie: lowest index
+    none_safe = np.array([-0.3, -0.1, -0.2, -0.4])
+    assert safe_reply(row, none_safe > 0, none_safe) == 1  # the largest clearance
+
+
+def test_constant_velocity_path_and_gaps_by_hand():
+    state = RobotState(1.0, 1.5, 0.0, 0.5)
+    path = constant_velocity_path(state, 3, 0.2)
+    assert path == pytest.approx(np.array([[1.0, 1.5], [1.1, 1.5], [1.2, 1.5]]))
+    # (0.70 - 0.60) m/s * 4 s + 0.05 m; no advantage: the margin alone
+    assert give_way_gap((0.60, 0.70), SafetyConfig()) == pytest.approx(0.45)
+    assert give_way_gap((0.60, 0.55), SafetyConfig()) == pytest.approx(0.05)
+    assert bumper_gap(RobotState(2.0, 1.5, 0.0), RobotState(1.0, 1.0, 0.0), 0.3) == pytest.approx(0.7)
+
+
+def test_escape_reaches_the_edge_in_escape_s_at_full_speed():
+    settings = Settings()
+    library = CandidateLibrary(settings.trajectory, settings.trial.dt)
+    state = RobotState(3.0, 1.4, 0.0, 0.55)
+    config = SafetyConfig(escape_s=3.0)
+    escape = escape_trajectory(library, state, v_max=0.6, target_y=2.35, config=config)
+    fastest = library.single(state, v_max=0.6, acceleration=0.05, target=2.35)
+    assert escape.x == pytest.approx(fastest.x)  # the same longitudinal profile
+    y = escape.y
+    assert y[0, 0] == pytest.approx(1.4) and y[1, 0] == pytest.approx(0.0)
+    step_at_3s = round(3.0 / settings.trial.dt)
+    assert y[0, step_at_3s:] == pytest.approx(2.35) and y[1, step_at_3s:] == pytest.approx(0.0)
+    assert np.all(np.diff(y[0, : step_at_3s + 1]) > 0)  # monotone to the edge
+
+
+@pytest.fixture(scope="module")
+def fast_opponent_workshop():
+    return Workshop(Settings().with_overrides(["opponent.v_max=0.68"]))
+
+
+@pytest.mark.parametrize("opponent", ["level0", "greedy"])
+def test_safe_gives_way_where_mixed_is_rear_ended(fast_opponent_workshop, opponent):
+    # At 0.68 m/s the mixed controller's closing trials end in rear-end collisions (README sweep);
+    # the safe one lets the opponent by instead, on the same seeds.
+    w = fast_opponent_workshop
+    outcomes = {}
+    for controller in ("mixed", "safe"):
+        outcomes[controller] = [
+            Trial(w.settings, ego=w.ego(controller), opponent=w.opponent(parse_opponent(opponent)), seed=s)
+            .run()
+            .outcome
+            for s in range(3)
+        ]
+    assert outcomes["mixed"].count("collision") >= 2
+    assert "collision" not in outcomes["safe"]
+
+
+def test_safe_equals_mixed_while_the_opponent_stays_far():
+    # A random opponent never closes in (README): the filter never acts and the trial is mixed's.
+    w = Workshop(Settings())
+    runs = {}
+    for controller in ("mixed", "safe"):
+        trial = Trial(
+            w.settings, ego=w.ego(controller), opponent=w.opponent(parse_opponent("random")), seed=4
+        )
+        result = trial.run()
+        runs[controller] = (result.outcome, result.steps, result.final_gap)
+    assert runs["safe"] == runs["mixed"]

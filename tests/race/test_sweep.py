@@ -1,0 +1,133 @@
+"""Sweeps: the grid, paired seeds, the journal's resume, SQLite cells, rates and paired tests."""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+
+import pytest
+
+from app.race.executors import InlineExecutor, ProcessExecutor
+from app.race.players import Workshop
+from app.race.runner import run_one
+from app.race.sweep import SweepError, SweepPlan, journal_path, paired_test, parse_axis, rates, run_sweep
+from controllers.config import Settings
+
+
+def test_grid_axes_parse_ranges_inclusively_and_lists():
+    assert parse_axis("opponent.v_max=0.60:0.63:0.01") == ("opponent.v_max", ("0.60", "0.61", "0.62", "0.63"))
+    assert parse_axis("mixing.pc_lim=0.1,0.2") == ("mixing.pc_lim", ("0.1", "0.2"))
+    assert parse_axis("trajectory.library=3x3,5x5")[1] == ("3x3", "5x5")
+    for bad in (
+        "opponent.v_max",
+        "nope.x=1,2",
+        "opponent.v_max=0.7:0.6:0.01",
+        "opponent.v_max=1:2:0",
+        "a.b=1:x:1",
+    ):
+        with pytest.raises(SweepError):
+            parse_axis(bad)
+    plan = SweepPlan(
+        axes=(parse_axis("opponent.v_max=0.6,abc"),), opponents=("level0",), controllers=("mixed",), trials=1
+    )
+    with pytest.raises(SweepError, match="opponent.v_max"):
+        plan.cells()
+
+
+def test_rates_and_paired_test_by_hand():
+    cell = [{"seed": s, "outcome": o} for s, o in enumerate(["blocked", "collision", "overtaken", "blocked"])]
+    row = rates(cell)
+    assert (row["blocked"], row["collision"], row["overtaken"]) == (2, 1, 1)
+    assert row["blocking_rate"] == 0.75 and row["clean_rate"] == 0.5 and row["overtake_rate"] == 0.25
+    assert 0 < row["clean_low"] < 0.5 < row["clean_high"] < 1
+    other = [{"seed": s, "outcome": "blocked"} for s in range(4)]
+    test = paired_test(cell, other, ("blocked",))
+    # seeds 1 and 2 blocked only by the second: 2 discordant pairs one way, p = 2 * (1/2)^2
+    assert test == {"pairs": 4, "only_first": 0, "only_second": 2, "p_value": pytest.approx(0.5)}
+
+
+PLAN = SweepPlan(
+    axes=(("opponent.v_max", ("0.61", "0.66")),),
+    opponents=("level1",),
+    controllers=("mixed", "safe"),
+    trials=3,
+    seed=5,
+)
+
+
+def expected_outcomes() -> dict:
+    """Each cell's trials run directly, one by one (independent of the runner and the journal)."""
+    out = {}
+    for v in ("0.61", "0.66"):
+        workshop = Workshop(Settings().with_overrides([f"opponent.v_max={v}"]))
+        for controller in ("mixed", "safe"):
+            for seed in (5, 6, 7):
+                s = run_one(workshop, "level1", controller, seed)
+                out[(v, controller, seed)] = (s["outcome"], s["steps"], s["final_gap"])
+    return out
+
+
+def outcomes_of(result: dict) -> dict:
+    return {
+        (t["point"]["opponent.v_max"], t["controller"], t["seed"]): (t["outcome"], t["steps"], t["final_gap"])
+        for t in result["trials"]
+    }
+
+
+@pytest.fixture(scope="module")
+def expected():
+    return expected_outcomes()
+
+
+def test_sweep_matches_direct_trials_and_stores_a_study_per_cell(tmp_path, expected):
+    out, db = tmp_path / "s.json", tmp_path / "s.db"
+    executor = ProcessExecutor(2)
+    try:
+        result = run_sweep(PLAN, executor, out=out, db=db, chunk=2)
+    finally:
+        executor.close()
+    assert outcomes_of(result) == expected
+    assert json.loads(out.read_text())["rows"] == json.loads(json.dumps(result["rows"]))
+    safe_fast = next(
+        r for r in result["rows"] if r["controller"] == "safe" and r["point"]["opponent.v_max"] == "0.66"
+    )
+    assert safe_fast["baseline"] == "mixed" and safe_fast["clean_paired"]["pairs"] == 3
+    with sqlite3.connect(db) as connection:
+        studies = connection.execute(
+            "SELECT id, status, json_extract(config, '$.sweep.point') FROM studies ORDER BY id"
+        ).fetchall()
+        trials = connection.execute("SELECT study_id, controller, seed, outcome FROM trials").fetchall()
+    assert len(studies) == 4 and {s[1] for s in studies} == {"finished"}
+    assert {json.loads(s[2])["opponent.v_max"] for s in studies} == {"0.61", "0.66"}
+    assert len(trials) == 12
+
+
+def test_an_interrupted_sweep_resumes_from_its_journal(tmp_path, expected):
+    out, db = tmp_path / "s.json", tmp_path / "s.db"
+    seen = []
+
+    class Interrupt(Exception):
+        pass
+
+    def stop_after_five(done: int, total: int) -> None:
+        seen.append(done)
+        if done == 5:
+            raise Interrupt
+
+    with pytest.raises(Interrupt):
+        run_sweep(PLAN, InlineExecutor(), out=out, db=db, chunk=2, on_progress=stop_after_five)
+    journal = journal_path(out)
+    with journal.open("a") as handle:
+        handle.write('{"cell": "[[[\\"opponent')  # a line cut short by the interrupt
+    ran = []
+    result = run_sweep(
+        PLAN, InlineExecutor(), out=out, db=db, chunk=2, on_progress=lambda d, t: ran.append(d)
+    )
+    assert result["config"]["resumed_trials"] == 5 and ran[0] == 5 and ran[-1] == 12
+    assert outcomes_of(result) == expected
+    with sqlite3.connect(db) as connection:
+        assert connection.execute("SELECT count(*) FROM studies").fetchone()[0] == 4  # no cell twice
+        assert connection.execute("SELECT count(*) FROM trials").fetchone()[0] == 12
+    other = SweepPlan(axes=PLAN.axes, opponents=("level0",), controllers=PLAN.controllers, trials=3, seed=5)
+    with pytest.raises(SweepError, match="another sweep"):
+        run_sweep(other, InlineExecutor(), out=out)
