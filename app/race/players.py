@@ -20,9 +20,12 @@ from controllers.opponents import (
 from controllers.players import Driver
 from controllers.trajectories import CandidateLibrary
 
-CONTROLLERS = ("conventional", "mixed", "safe")
-"""The ego controllers: the paper's baseline (P_c held at 0), its adaptive mixing, and the mixed
-controller with collision avoidance against the predicted opponent (``controllers.safety``)."""
+CONTROLLERS = ("conventional", "mixed")
+"""The paper's ego controllers: its baseline (P_c held at 0) and its adaptive mixing; the ones a
+participant's plan alternates and every results chart lists."""
+EGO_CONTROLLERS = (*CONTROLLERS, "safe")
+"""Every ego controller: the paper's two and 'safe', the mixed controller with collision avoidance
+against the predicted opponent (``controllers.safety``)."""
 SIMULATED_OPPONENTS = ("level0", "level1", "level2", "random", "greedy")
 """Opponent kinds that need no person and no file."""
 
@@ -56,8 +59,8 @@ def parse_opponent(text: str) -> OpponentSpec:
 
 def parse_controller(text: str) -> str:
     """'conventional', 'mixed' or 'safe'; ValueError otherwise."""
-    if text not in CONTROLLERS:
-        raise ValueError(f"unknown controller {text!r}; choose from {', '.join(CONTROLLERS)}")
+    if text not in EGO_CONTROLLERS:
+        raise ValueError(f"unknown controller {text!r}; choose from {', '.join(EGO_CONTROLLERS)}")
     return text
 
 

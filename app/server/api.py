@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import re
-from typing import Annotated
+from typing import Annotated, Literal
 
 from fastapi import APIRouter, HTTPException, Query
 from pydantic import BaseModel, ConfigDict, Field
@@ -29,6 +29,9 @@ class NewParticipant(_Body):
     seed: int | None = Field(None, ge=0, le=2**31 - 1)
     notes: str = Field("", max_length=2000)
     input_source: str = Field("browser", pattern=r"^(browser|pygame(:[A-Za-z0-9_.-]{1,64})?)$")
+    controllers: list[Literal["conventional", "mixed", "safe"]] = Field(
+        ["conventional", "mixed"], min_length=1, max_length=3, description="ego controllers of the plan"
+    )
 
 
 class ParticipantUpdate(_Body):
@@ -68,6 +71,8 @@ def create_participant(body: NewParticipant, state: State, _: Experimenter) -> C
     """Create a participant with a counterbalanced plan; returns the join link with their token."""
     if body.id == "sim":
         raise HTTPException(422, "the id 'sim' is reserved for simulated studies")
+    if len(set(body.controllers)) != len(body.controllers):
+        raise HTTPException(422, "each controller may appear only once")
     if state.store.get_participant(body.id) is not None:
         raise HTTPException(409, f"participant {body.id!r} exists")
     number = sum(1 for p in state.store.list_participants() if p["id"] != "sim")
@@ -76,6 +81,7 @@ def create_participant(body: NewParticipant, state: State, _: Experimenter) -> C
         practice=body.practice,
         trials_per_controller=body.trials_per_controller,
         seed=body.seed if body.seed is not None else number,
+        controllers=tuple(body.controllers),
     )
     token = state.store.create_participant(
         body.id, plan=plan, notes=body.notes, input_source=body.input_source

@@ -117,14 +117,14 @@ class _Body(BaseModel):
 
 
 Opponent = Literal["level0", "level1", "level2", "random", "greedy"]
-Controller = Literal["conventional", "mixed"]
+Controller = Literal["conventional", "mixed", "safe"]
 
 
 class NewStudy(_Body):
     """A simulated study: each opponent x controller, ``trials`` seeds from ``seed``."""
 
     opponents: list[Opponent] = Field(min_length=1, max_length=5)
-    controllers: list[Controller] = Field(["conventional", "mixed"], min_length=1, max_length=2)
+    controllers: list[Controller] = Field(["conventional", "mixed"], min_length=1, max_length=3)
     trials: int = Field(20, ge=1, le=1000)
     seed: int = Field(0, ge=0, le=2**31 - 1)
     workers: int = Field(1, ge=1, le=max(1, os.cpu_count() or 1))

@@ -7,7 +7,14 @@ import numpy as np
 from app.race.players import CONTROLLERS
 
 
-def make_plan(number: int, *, practice: int, trials_per_controller: int, seed: int) -> dict:
+def make_plan(
+    number: int,
+    *,
+    practice: int,
+    trials_per_controller: int,
+    seed: int,
+    controllers: tuple[str, ...] = CONTROLLERS,
+) -> dict:
     """The plan of the ``number``-th participant (0-based, in order of creation).
 
     Counterbalanced across participants: even numbers start with 'conventional', odd with
@@ -15,22 +22,26 @@ def make_plan(number: int, *, practice: int, trials_per_controller: int, seed: i
     controllers meet the same N start seeds, each in its own seeded shuffled order, so the
     comparison is paired. Practice trials come first, alternating controllers, with seeds of
     their own. Returns {"practice_count", "trials_per_controller", "seed", "first", "trials": [...]},
-    each trial {"index", "controller", "seed", "practice"}.
+    each trial {"index", "controller", "seed", "practice"}. ``controllers`` (default the paper's
+    two; e.g. with 'safe') rotate alike: participant n starts with the (n mod k)-th.
     """
     if practice < 0 or trials_per_controller < 1:
         raise ValueError("a plan needs practice >= 0 and trials_per_controller >= 1")
+    if not controllers or len(set(controllers)) != len(controllers):
+        raise ValueError("a plan needs distinct controllers")
     rng = np.random.default_rng([seed, number])
-    first = CONTROLLERS[number % 2]
-    second = CONTROLLERS[(number + 1) % 2]
+    k = len(controllers)
+    rotation = tuple(controllers[(number + i) % k] for i in range(k))
+    first = rotation[0]
     starts = [int(s) for s in rng.integers(0, 2**31 - 1, size=trials_per_controller)]
-    order = {c: [int(s) for s in rng.permutation(starts)] for c in (first, second)}
+    order = {c: [int(s) for s in rng.permutation(starts)] for c in rotation}
     items = []
     for i in range(practice):
         items.append(
-            {"controller": (first, second)[i % 2], "seed": int(rng.integers(0, 2**31 - 1)), "practice": True}
+            {"controller": rotation[i % k], "seed": int(rng.integers(0, 2**31 - 1)), "practice": True}
         )
     for i in range(trials_per_controller):
-        for controller in (first, second):
+        for controller in rotation:
             items.append({"controller": controller, "seed": order[controller][i], "practice": False})
     for index, item in enumerate(items):
         item["index"] = index

@@ -2,7 +2,7 @@
 
 import { pathOf, s, scale, ticks } from "./dom.js";
 
-const CONTROLLER_COLORS = { conventional: "var(--conventional)", mixed: "var(--mixed)" };
+const CONTROLLER_COLORS = { conventional: "var(--conventional)", mixed: "var(--mixed)", safe: "var(--safe)" };
 const LEVEL_COLORS = ["var(--level0)", "var(--level1)", "var(--level2)"];
 
 function frame(width, height, label) {
