@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import signal
 import sys
 from pathlib import Path
 
@@ -123,6 +124,10 @@ def _executor(args: argparse.Namespace):
         raise CliError(str(error)) from None
 
 
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
 def _names(text: str) -> tuple[str, ...]:
     return tuple(name.strip() for name in text.split(",") if name.strip())
 
@@ -169,6 +174,7 @@ def cmd_study(args: argparse.Namespace) -> int:
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     """A grid over settings x opponents x controllers; resumable; prints the table, writes JSON."""
+    from app.race.executors import InlineExecutor
     from app.race.study import Progress
     from app.race.sweep import SweepPlan, format_table, journal_path, parse_axis, run_sweep
 
@@ -191,8 +197,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     db = Path(args.db) if args.db else None
     if db is not None and not db.parent.is_dir():
         raise CliError(f"database folder {db.parent} does not exist")
-    executor = _executor(args)
+    executor = _executor(args) if not args.report else InlineExecutor()
     bar: list = []
+    signal.signal(signal.SIGTERM, _interrupt)  # kill PID stops a sweep as Ctrl-C does (journal intact)
 
     def on_progress(done: int, total: int) -> None:
         if args.quiet:
@@ -205,7 +212,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             bar[0].advance()
 
     try:
-        result = run_sweep(plan, executor, out=out, db=db, chunk=args.chunk, on_progress=on_progress)
+        result = run_sweep(
+            plan, executor, out=out, db=db, chunk=args.chunk, on_progress=on_progress, run=not args.report
+        )
     finally:
         executor.close()
         if bar:
@@ -295,6 +304,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sweep.add_argument("--chunk", type=int, default=10, help="trials per task sent to a worker")
     sweep.add_argument("--quiet", action="store_true", help="no progress bar")
+    sweep.add_argument(
+        "--report", action="store_true", help="run nothing: the table and JSON of what the journal holds"
+    )
     _add_backend_options(sweep)
     _add_settings_options(sweep)
     sweep.set_defaults(func=cmd_sweep)

@@ -115,6 +115,9 @@ class SafetyConfig:
     yield_s: float = 4.0
     """Give way when the opponent, closing at the top-speed difference, could reach the ego's back
     within this [s]."""
+    watch_s: float = 1.0
+    """Every step, the tracked reference is checked this far ahead against the opponent's
+    constant-velocity path; closer than the margin: give way [s]."""
     escape_s: float = 3.0
     """Duration of the lateral move to the track edge when giving way [s]."""
     release_gap: float = 0.3
@@ -279,6 +282,7 @@ class Settings:
             (self.safety.margin >= 0, "safety.margin must be >= 0"),
             (self.safety.yield_s >= 0, "safety.yield_s must be >= 0"),
             (self.safety.escape_s >= self.trial.dt, "safety.escape_s must be >= trial.dt"),
+            (self.safety.watch_s >= self.trial.dt, "safety.watch_s must be >= trial.dt"),
             (self.safety.release_gap >= 0, "safety.release_gap must be >= 0"),
             (self.decision.period_s >= self.trial.dt, "decision.period_s must be >= trial.dt"),
             (self.start.gap_max >= self.start.gap_min > 0, "start gaps must satisfy 0 < gap_min <= gap_max"),

@@ -197,29 +197,32 @@ class EgoController:
         own, other = observation.own, observation.other
         gap = bumper_gap(own, other, s.track.robot_size)
         trigger = give_way_gap((s.ego.v_max, s.opponent.v_max), s.safety)
-        if self._edge is None and gap < trigger:
+        if self._edge is None and (gap < trigger or self._crossing(observation)):
             self._edge, self._reference = self._best_escape(observation)
             self._reference_step = observation.step
         elif self._edge is not None and gap > trigger + s.safety.release_gap:
             self._edge = None  # the next decision blocks again
 
+    def _crossing(self, observation: Observation) -> bool:
+        """Whether the tracked reference comes closer than the margin to the opponent's
+        constant-velocity path within ``watch_s``."""
+        s = self.settings
+        n = max(2, round(s.safety.watch_s / s.trial.dt) + 1)
+        offset = observation.step - self._reference_step
+        ahead = self._reference.points()[offset : offset + n]
+        if len(ahead) < 2:
+            return False
+        opponent = constant_velocity_path(observation.other, len(ahead), s.trial.dt)
+        return bool(clearances(ahead[None], opponent[None], s.track.robot_size)[0] < s.safety.margin)
+
     def _best_escape(self, observation: Observation) -> tuple[float, Trajectory]:
-        """The escape to the track edge that keeps clearer of the opponent's predictions (the last
-        decision's levels, from now on, and its current velocity); ties: the ego's side."""
-        track = self.settings.track
-        first = give_way_side(observation.own, observation.other, track)
-        edges = (first, track.y_min if first == track.y_max else track.y_max)
-        escapes = [self._escape(observation, edge) for edge in edges]
-        offset = observation.step - self._decision_step
-        predictions = self._predictions[:, offset:] if self._predictions is not None else np.empty((0, 0, 2))
-        n = predictions.shape[1]
-        paths = np.stack([e.points() for e in escapes])
-        if n:
-            clearance = self._clearance(paths[:, :n], predictions, observation)
-        else:
-            clearance = self._clearance(paths, np.empty((0, paths.shape[1], 2)), observation)
-        pick = 1 if round(float(clearance[1]), 9) > round(float(clearance[0]), 9) else 0
-        return edges[pick], escapes[pick]
+        """The escape to the track edge on the ego's side of where the opponent's current velocity
+        takes it within ``watch_s`` (never across its path)."""
+        s = self.settings
+        other = observation.other
+        ahead_y = other.y + other.velocity()[1] * s.safety.watch_s
+        edge = give_way_side(observation.own.y, ahead_y, s.track)
+        return edge, self._escape(observation, edge)
 
     def _clearance(self, paths: np.ndarray, predictions: np.ndarray, observation: Observation) -> np.ndarray:
         """Smallest clearance [m] of (K, N_t, 2) ego paths against the opponent's predictions (the

@@ -3,16 +3,17 @@
 Every ego candidate is checked against every prediction of the opponent over the safety horizon:
 the three level-k opponents of the game and a constant-velocity extrapolation of the opponent's
 current motion (which covers the random, greedy and human opponents that no level predicts).
-The clearance of two square footprints of side ``size`` at one instant is
-``max(|dx|, |dy|) - size``: the gap between their axis-aligned boxes along the axis that
-separates them best (negative: they overlap). A candidate is safe when its smallest clearance
+The clearance of two square footprints at one instant is the gap between the axis-aligned boxes
+around the turned squares along the axis that separates them best (negative: they may overlap). A candidate is safe when its smallest clearance
 over the horizon and the predictions is at least the margin. The ego's best and fail-safe
 responses are then taken among the safe candidates only, with the game's own tie rule.
 
 No candidate keeps clear of an opponent that is faster and right behind: blocking it ends in a
 rear-end collision sooner or later. So the ego gives way once the opponent, closing at its top
 speed, could reach the ego's back within ``yield_s``: it drives at full speed to the track edge on
-its side of the opponent (a faster lateral quintic than the candidates') and stays there, and
+its side of where the opponent's current velocity takes it (a faster lateral quintic than the candidates') and stays there, and
+it does the same at any step when the reference it tracks would come closer than the margin to
+the opponent's constant-velocity path within ``watch_s`` (crossing traffic between decisions); it
 resumes blocking only when the opponent has fallen back by ``release_gap`` (see
 controllers/README.md for why this design).
 """
@@ -33,14 +34,32 @@ def constant_velocity_path(state: RobotState, points: int, dt: float) -> np.ndar
     return np.stack((state.x + vx * t, state.y + vy * t), axis=1)
 
 
+def half_extent(theta: np.ndarray | float, size: float) -> np.ndarray | float:
+    """Half-side [m] of the axis-aligned box around a square footprint of side ``size`` [m] turned
+    by ``theta`` [rad]: (size / 2)(|cos| + |sin|), the same along x and y."""
+    return 0.5 * size * (np.abs(np.cos(theta)) + np.abs(np.sin(theta)))
+
+
+def path_headings(paths: np.ndarray) -> np.ndarray:
+    """(..., n) headings [rad] along (..., n, 2) paths, from each point to the next (the last repeats)."""
+    steps = np.diff(paths, axis=-2)
+    steps = np.concatenate((steps, steps[..., -1:, :]), axis=-2) if steps.shape[-2] else np.zeros_like(paths)
+    return np.arctan2(steps[..., 1], steps[..., 0])
+
+
 def clearances(ego: np.ndarray, opponent: np.ndarray, size: float) -> np.ndarray:
     """Smallest clearance [m] of each ego path against every opponent path.
 
     ego: (K, n, 2) candidate positions [m]; opponent: (P, n, 2) predicted positions [m] at the same
-    instants; size: footprint side [m]. Returns (K,) min over instants and predictions of
-    max(|dx|, |dy|) - size.
+    instants; size: footprint side [m]. The clearance at one instant is the gap between the
+    axis-aligned boxes around the two turned footprints (headings along each path):
+    max(|dx|, |dy|) - (h_ego + h_opponent), negative when the boxes overlap. Returns (K,) minima
+    over instants and predictions.
     """
-    gaps = np.abs(ego[:, None, :, :] - opponent[None, :, :, :]).max(axis=3) - size
+    reach = (
+        half_extent(path_headings(ego), size)[:, None, :] + half_extent(path_headings(opponent), size)[None]
+    )
+    gaps = np.abs(ego[:, None, :, :] - opponent[None, :, :, :]).max(axis=3) - reach
     return gaps.min(axis=(1, 2))
 
 
@@ -65,8 +84,9 @@ def give_way_gap(limits: tuple[float, float], config: SafetyConfig) -> float:
 
 
 def bumper_gap(ego: RobotState, opponent: RobotState, size: float) -> float:
-    """Longitudinal gap between the ego's back and the opponent's front [m] (footprints of side ``size``)."""
-    return ego.x - opponent.x - size
+    """Longitudinal gap [m] between the boxes around the two turned footprints of side ``size`` [m]:
+    the ego's back to the opponent's front."""
+    return ego.x - opponent.x - half_extent(ego.theta, size) - half_extent(opponent.theta, size)
 
 
 def lateral_quintic(y0: float, vy0: float, ay0: float, target: float, duration_s: float, t: np.ndarray):
@@ -109,9 +129,9 @@ def escape_trajectory(
     return Trajectory(samples)
 
 
-def give_way_side(ego: RobotState, opponent: RobotState, track: TrackConfig) -> float:
-    """The track edge [m] (robot centre at the wall) on the ego's side of the opponent (ties: the
-    side with more room)."""
-    if ego.y > opponent.y or (ego.y == opponent.y and track.y_max - ego.y >= ego.y - track.y_min):
+def give_way_side(ego_y: float, opponent_y: float, track: TrackConfig) -> float:
+    """The track edge [m] (robot centre at the wall) on the ego's side of the opponent's lateral
+    position ``opponent_y`` [m] (ties: the side with more room)."""
+    if ego_y > opponent_y or (ego_y == opponent_y and track.y_max - ego_y >= ego_y - track.y_min):
         return track.y_max
     return track.y_min

@@ -363,14 +363,19 @@ def run_sweep(
     db: Path | None = None,
     chunk: int = 10,
     on_progress: Callable[[int, int], None] | None = None,
+    run: bool = True,
 ) -> dict:
     """Run (or resume) the sweep; writes ``out`` (JSON) and returns it as a dict.
 
     on_progress(done, total) is called once with the journaled count, then after every trial.
+    run=False only reports what the journal holds (a sweep running elsewhere, or interrupted):
+    cells short of trials report the trials they have.
     """
     started = time.perf_counter()
     cells = plan.cells()
     by_key = {cell.key: cell for cell in cells}
+    if not run and not journal_path(out).exists():
+        raise SweepError(f"no journal {journal_path(out)} to report from")
     journal = Journal(journal_path(out), plan)
     store = CellStore(db, plan) if db is not None else None
     total = sum(cell.trials for cell in cells)
@@ -383,7 +388,7 @@ def run_sweep(
             for cell in cells:
                 if len(journal.trials.get(cell.key, {})) == cell.trials:
                     store.add(cell, list(journal.trials[cell.key].values()))
-        for key, summary in _stream(cells, executor, chunk, journal):
+        for key, summary in _stream(cells, executor, chunk, journal) if run else ():
             journal.add(key, summary)
             done += 1
             if on_progress is not None:
@@ -393,7 +398,7 @@ def run_sweep(
                 store.add(cell, list(journal.trials[key].values()))
     finally:
         journal.close()
-    rows = summarise(plan, cells, journal.trials)
+    rows = [row for row in summarise(plan, cells, journal.trials) if row["trials"]]
     trials = [
         {"point": dict(cell.point), **summary}
         for cell in cells

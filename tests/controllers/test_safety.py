@@ -21,16 +21,21 @@ from controllers.trajectories import CandidateLibrary
 
 
 def test_clearance_is_the_box_gap_along_the_better_axis_by_hand():
-    # one ego path of two instants against two predictions; size 0.3
+    # one ego path of two instants (heading 0) against two predictions (heading 0); size 0.3
     ego = np.array([[[0.0, 0.0], [1.0, 0.0]]])
     opponent = np.array(
         [
-            [[-0.5, 0.1], [0.6, 0.0]],  # gaps: max(0.5, 0.1) - 0.3 = 0.2; max(0.4, 0) - 0.3 = 0.1
-            [[0.0, 0.45], [1.0, 1.0]],  # max(0, 0.45) - 0.3 = 0.15; max(0, 1) - 0.3 = 0.7
+            [[-0.5, 0.1], [0.6, 0.1]],  # gaps: max(0.5, 0.1) - 0.3 = 0.2; max(0.4, 0.1) - 0.3 = 0.1
+            [[0.0, 0.45], [1.0, 0.45]],  # max(0, 0.45) - 0.3 = 0.15 at both instants
         ]
     )
     assert clearances(ego, opponent, 0.3) == pytest.approx([0.1])
-    overlapping = np.array([[[0.1, 0.1], [1.0, 5.0]]])
+    # an opponent moving at 45 degrees: its box's half side is 0.15 (cos 45 + sin 45) = 0.2121
+    diagonal = np.array([[[-0.6, -0.6], [-0.5, -0.5]]])
+    half = 0.15 * 2 * np.sqrt(0.5)
+    # first instant: max(0.6, 0.6) - (0.15 + half); second: max(1.5, 0.5) - (0.15 + half)
+    assert clearances(ego, diagonal, 0.3)[0] == pytest.approx(0.6 - 0.15 - half)
+    overlapping = np.array([[[0.1, 0.1], [1.1, 0.1]]])
     assert clearances(ego, overlapping, 0.3)[0] == pytest.approx(-0.2)  # max(0.1, 0.1) - 0.3
 
 
@@ -51,6 +56,10 @@ def test_constant_velocity_path_and_gaps_by_hand():
     assert give_way_gap((0.60, 0.70), SafetyConfig()) == pytest.approx(0.45)
     assert give_way_gap((0.60, 0.55), SafetyConfig()) == pytest.approx(0.05)
     assert bumper_gap(RobotState(2.0, 1.5, 0.0), RobotState(1.0, 1.0, 0.0), 0.3) == pytest.approx(0.7)
+    turned = 0.15 * (np.cos(0.5) + np.sin(0.5))  # a footprint turned by 0.5 rad reaches further
+    assert bumper_gap(RobotState(2.0, 1.5, 0.5), RobotState(1.0, 1.0, 0.0), 0.3) == pytest.approx(
+        1.0 - 0.15 - turned
+    )
 
 
 def test_escape_reaches_the_edge_in_escape_s_at_full_speed():
