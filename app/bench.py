@@ -219,3 +219,57 @@ def format_bench(report: dict) -> str:
         f"decision, C game vs numpy path: {dn['median'] / d['median']:.1f} x faster (median)",
     ]
     return "\n".join(lines)
+
+
+def time_libraries(samples: int = 300, rounds: int = 3) -> dict[str, dict[str, float]]:
+    """Per candidate library (``CANDIDATE_LIBRARIES``), side by side in alternating rounds on the same
+    random states: the level-K game and the mixed and safe controllers' whole decision, medians [us]."""
+    from controllers.config import CANDIDATE_LIBRARIES
+
+    shops = {
+        name: Workshop(Settings().with_overrides([f"trajectory.library={name}"]))
+        for name in CANDIDATE_LIBRARIES
+    }
+    states = random_states(Settings(), samples)
+    times: dict[str, dict[str, list[float]]] = {n: {"game": [], "mixed": [], "safe": []} for n in shops}
+    path = np.zeros((11, 2))
+    for _ in range(rounds):
+        for name, workshop in shops.items():
+            model = workshop.model
+            egos = {
+                kind: EgoController(
+                    workshop.settings,
+                    mixing=True,
+                    safety=kind == "safe",
+                    tracker=workshop.tracker("ego"),
+                    model=model,
+                )
+                for kind in ("mixed", "safe")
+            }
+            for e, o in states:
+                started = time.perf_counter()
+                play(model, ego=e, opponent=o)
+                times[name]["game"].append(time.perf_counter() - started)
+                path[:] = (o.x, o.y)
+                for kind, ego in egos.items():
+                    ego.reset(0)
+                    ego.decide(Observation(0, 0.0, e, o, path[:1]))
+                    model.forget()
+                    times[name][kind].append(ego.decide(Observation(5, 1.0, e, o, path[:6])).decision_s)
+    return {
+        name: {
+            "candidates": float(workshop.model.library.count),
+            **{f"{kind}_us": statistics.median(values) * 1e6 for kind, values in times[name].items()},
+        }
+        for name, workshop in shops.items()
+    }
+
+
+def format_libraries(report: dict[str, dict[str, float]]) -> str:
+    """The candidate libraries' decision costs as a table."""
+    lines = [f"{'library':<8} {'cands':>5} {'game us':>9} {'mixed decision us':>18} {'safe decision us':>17}"]
+    for name, r in report.items():
+        lines.append(
+            f"{name:<8} {int(r['candidates']):>5} {r['game_us']:>9.1f} {r['mixed_us']:>18.1f} {r['safe_us']:>17.1f}"
+        )
+    return "\n".join(lines)

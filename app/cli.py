@@ -239,8 +239,12 @@ def cmd_figures(args: argparse.Namespace) -> int:
 
 def cmd_bench(args: argparse.Namespace) -> int:
     """Decision, MPC and whole-trial timings beside the Opti + ipopt baseline."""
-    from app.bench import format_bench, run_bench
+    from app.bench import format_bench, format_libraries, run_bench, time_libraries
 
+    if args.libraries:
+        report = time_libraries(samples=min(args.samples, 300))
+        print(json.dumps(report, indent=1) if args.json else format_libraries(report))
+        return 0
     report = run_bench(samples=args.samples, trials=args.trials, quick=args.quick, settings=_settings(args))
     print(json.dumps(report, indent=1) if args.json else format_bench(report))
     return 0
@@ -324,6 +328,11 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--trials", type=int, default=5, help="60 s trials timed per variant")
     bench.add_argument("--quick", action="store_true", help="fewer samples (for a smoke test)")
     bench.add_argument("--json", action="store_true", help="print the report as JSON")
+    bench.add_argument(
+        "--libraries",
+        action="store_true",
+        help="only the decision cost of each candidate library, side by side",
+    )
     _add_settings_options(bench)
     bench.set_defaults(func=cmd_bench)
 
