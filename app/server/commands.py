@@ -26,6 +26,9 @@ def add_commands(sub) -> None:
     serve.add_argument("--countdown", type=float, default=3.0, help="countdown before each trial [s]")
     serve.add_argument("--no-viser", action="store_true", help="do not start the Viser view")
     serve.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE", help="override a setting")
+    serve.add_argument(
+        "--consent", metavar="FILE", help="consent text, Markdown or HTML (default: the shipped template)"
+    )
     serve.set_defaults(func=cmd_serve)
 
     replay = sub.add_parser("replay", help="race a stored human trial's inputs against another controller")
@@ -80,8 +83,9 @@ def cmd_serve(args: argparse.Namespace) -> int:
         countdown_s=args.countdown,
         viser=not args.no_viser,
         settings_overrides=args.set or [],
+        consent=Path(args.consent) if args.consent else None,
     )
-    app = create_app(config)
+    app = create_app(config)  # reads the consent file: ValueError (exit 2) when it is unusable
     print(f"racelab: serving on http://{config.host}:{config.port} (database {config.db})", flush=True)
     uvicorn.run(app, host=config.host, port=config.port, log_level="info")
     return 0

@@ -32,3 +32,5 @@ class ServerSettings(BaseModel):
     """Folder of device profiles for the server-host wheel."""
     settings_overrides: list[str] = []
     """Algorithm setting overrides, as for ``racelab sim --set``."""
+    consent: Path | None = None
+    """Consent text participants read (Markdown or HTML file); None: the shipped template."""

@@ -209,9 +209,9 @@ def run_load_bench(
                     participant = {"Authorization": f"Bearer {created.json()['token']}"}
                     urls.append(f"ws://127.0.0.1:{port}/ws?token={created.json()['token']}")
                     if viser:  # consent, then pair a Viser client as the page does
-                        http.post(
-                            "/api/me/consent", json={"agree": True, "form": "load-bench"}, headers=participant
-                        ).raise_for_status()
+                        form = http.get("/api/me/consent", headers=participant).json()
+                        answer = {"agree": True, "text_sha256": form["text_sha256"]}
+                        http.post("/api/me/consent", json=answer, headers=participant).raise_for_status()
                         pairing = http.post("/api/me/view", headers=participant)
                         pairing.raise_for_status()
                         view = pairing.json()

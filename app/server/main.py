@@ -15,6 +15,7 @@ from fastapi.staticfiles import StaticFiles
 from app.server import api, dashboard_api, dashboard_pages, errors, pages, participant_api, ws
 from app.server.clock import RealClock, SimulatedClock
 from app.server.config import ServerSettings
+from app.server.consent import ConsentText, load_consent
 from app.server.sessions import SessionManager, SessionOptions
 from app.storage.store import Store
 from app.storage.study_sink import current_code_version
@@ -34,11 +35,13 @@ class AppState:
     viser_port: int | None = None
     viz: Any = None
     new_experimenter_token: str | None = None
+    consent: ConsentText | None = None
 
 
 def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI:
     """The server: opens the store at start-up (creating the experimenter token the first time)."""
     settings = Settings().with_overrides(list(config.settings_overrides))
+    consent = load_consent(config.consent)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
@@ -59,7 +62,7 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
             code_version=current_code_version(),
             wheel_factory=_wheel_factory(config),
         )
-        state = AppState(config, own_store, sessions, new_experimenter_token=token)
+        state = AppState(config, own_store, sessions, new_experimenter_token=token, consent=consent)
         app.state.racelab = state
         if config.viser:
             from app.viz.live import LiveView

@@ -13,16 +13,26 @@ from app.storage.store import utc_now
 
 router = APIRouter(prefix="/api/me", tags=["participant"])
 
-CONSENT_VERSION_PATTERN = r"^[A-Za-z0-9_.-]{1,40}$"
+SHA256_PATTERN = r"^[0-9a-f]{64}$"
 
 
 class ConsentAnswer(BaseModel):
-    """The participant's answer to the consent form, and which version of the form they read."""
+    """The participant's answer to the consent text, and which text (its hash) they read."""
 
     model_config = ConfigDict(extra="forbid", strict=True)
 
     agree: bool
-    form: str = Field(pattern=CONSENT_VERSION_PATTERN, description="version of the consent text shown")
+    text_sha256: str = Field(pattern=SHA256_PATTERN, description="SHA-256 of the consent text shown (hex)")
+
+
+class ConsentForm(BaseModel):
+    """The consent text the server runs with (``racelab serve --consent FILE`` or the template)."""
+
+    name: str = Field(description="file name of the text")
+    format: str = Field(description="'markdown' or 'html': the file's format")
+    text_sha256: str = Field(description="SHA-256 of the file's exact bytes (hex): send it with the answer")
+    html: str = Field(description="the text rendered and sanitised: safe to insert into the page")
+    text: str = Field(description="the file's text, exactly as hashed")
 
 
 class Setup(BaseModel):
@@ -64,9 +74,28 @@ def setup(participant: Participant, state: State) -> Setup:
     )
 
 
+@router.get("/consent")
+def consent_form(participant: Participant, state: State) -> ConsentForm:
+    """The consent text to show, with the hash an answer must carry."""
+    text = state.consent
+    return ConsentForm(
+        name=text.name, format=text.format, text_sha256=text.sha256, html=text.html, text=text.text
+    )
+
+
 @router.post("/consent")
 def consent(answer: ConsentAnswer, participant: Participant, state: State) -> dict:
-    """Record consent (status 'active') or its refusal (status 'declined', and nothing else stored)."""
+    """Record consent (status 'active') or its refusal (status 'declined', and nothing else stored).
+
+    409 when the answer names another text than the current one (the page must show it again).
+    """
+    current = state.consent
+    if answer.text_sha256 != current.sha256:
+        raise HTTPException(
+            409,
+            f"the answer is for another consent text (sha256 {answer.text_sha256[:12]}...) than the "
+            f"server's ({current.name}, sha256 {current.sha256[:12]}...): reload the page and read it again",
+        )
     given = _consent_given(participant)
     if given is not None:
         if given == answer.agree:
@@ -74,7 +103,7 @@ def consent(answer: ConsentAnswer, participant: Participant, state: State) -> di
         if given:
             raise HTTPException(409, "consent was already given; to withdraw, tell the experimenter")
         raise HTTPException(409, "you declined to take part; the experimenter can reset this")
-    record = {"given": answer.agree, "form": answer.form, "at": utc_now()}
+    record = {"given": answer.agree, "form": current.name, "text_sha256": current.sha256, "at": utc_now()}
     status = "active" if answer.agree else "declined"
     state.store.update_participant(participant["id"], consent=record, status=status).result()
     return {"consent": record, "status": status}

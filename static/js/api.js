@@ -25,7 +25,8 @@ export function participantApi(token) {
   }
   return {
     setup: () => call("GET", "/api/me/setup"),
-    consent: (agree, form) => call("POST", "/api/me/consent", { agree, form }),
+    consentForm: () => call("GET", "/api/me/consent"),
+    consent: (agree, textSha256) => call("POST", "/api/me/consent", { agree, text_sha256: textSha256 }),
     calibrate: (calibration) => call("PUT", "/api/me/calibration", calibration),
     view: () => call("POST", "/api/me/view"),
   };

@@ -3,17 +3,15 @@
 // frame and sends the input on the session's WebSocket at up to 60 Hz.
 
 import { participantApi } from "./api.js";
-import { CalibrationWizard, STEPS } from "./calibration.js";
 import { Connection } from "./connection.js";
-import { Devices, MOVED_TRAVEL } from "./devices.js";
+import { ConsentScreen } from "./consent.js";
+import { Devices } from "./devices.js";
 import { mapKeys, mapPad } from "./mapping.js";
 import { drawMinimap } from "./minimap.js";
-import { calibrationFromProfile, detectBrowser, detectOs, pickProfile } from "./profiles.js";
+import { detectBrowser, detectOs } from "./profiles.js";
 import { MAX_INPUT_RATE_HZ, inputMessage, startMessage } from "./protocol.js";
-import { $, banner, renderBars, renderChecklist, showScreen } from "./ui.js";
-
-/** Version of the consent text in join.html, stored with the answer. */
-const CONSENT_FORM = "racelab-consent-1";
+import { SetupScreens } from "./setup.js";
+import { $, banner, renderBars, showScreen } from "./ui.js";
 
 const OUTCOMES = {
   overtaken: "You overtook the robot!",
@@ -78,242 +76,40 @@ async function main() {
   } catch (error) {
     return fail(`This join link does not work (${error.message}). Ask the experimenter for a new one.`);
   }
-  const { consent, position, trials, practice } = page.setup;
-  const races = (n, kind) => `${n} ${kind} race${n === 1 ? "" : "s"}`;
-  $("consent-practice").textContent = races(practice, "practice");
-  $("consent-measured").textContent = races(trials - practice, "measured");
+  const { consent, position, trials } = page.setup;
   $("thanks-trials").textContent = String(trials);
   if (consent && consent.given === false) return go("declined");
   if (position >= trials) return go("thanks");
   if (consent && consent.given) return enterCheck();
+  try {
+    await consentScreen.load();
+  } catch (error) {
+    return fail(`The consent text could not be loaded (${error.message}). Ask the experimenter.`);
+  }
   go("consent");
 }
 
-async function answerConsent(agree) {
-  $("consent-agree").disabled = $("consent-decline").disabled = true;
-  try {
-    await api.consent(agree, CONSENT_FORM);
-  } catch (error) {
-    $("consent-agree").disabled = $("consent-decline").disabled = false;
-    return banner(`Your answer was not stored: ${error.message}`);
-  }
-  banner(null);
-  if (agree) enterCheck();
-  else go("declined");
-}
-
-$("consent-agree").addEventListener("click", () => answerConsent(true));
-$("consent-decline").addEventListener("click", () => answerConsent(false));
-
-// ------------------------------------------------------------------------------ input check
-let checkPadIds = "";
+// ------------------------------------------------------------------------------ consent and setup
+// (static/js/consent.js and static/js/setup.js): consent -> input check -> calibration -> races
+const consentScreen = new ConsentScreen({
+  api,
+  page,
+  answered: (agree) => (agree ? enterCheck() : go("declined")),
+});
+const setupScreens = new SetupScreens({
+  api,
+  devices,
+  page,
+  go,
+  done: (device) => {
+    page.device = device;
+    enterRace();
+  },
+});
 
 function enterCheck() {
-  checkPadIds = "";
-  go("check", checkFrame);
+  setupScreens.enterCheck();
 }
-
-/** For a pad: its profile, and which of its checks are done. */
-function padChecks(pad) {
-  const travel = devices.travelOf(pad.id);
-  const profile = pickProfile(pad, env);
-  if (profile) {
-    const moved = (range) => travel.travel(range.control) >= MOVED_TRAVEL;
-    return {
-      profile,
-      items: [
-        { key: "wheel", text: "Turn the wheel", done: moved(profile.steering) },
-        { key: "throttle", text: "Press the throttle", done: moved(profile.throttle) },
-        { key: "brake", text: "Press the brake", done: moved(profile.brake) },
-      ],
-    };
-  }
-  const count = travel.moved().length;
-  return {
-    profile: null,
-    items: [{ key: "controls", text: `Move the wheel and both pedals (${Math.min(count, 3)} of 3 controls moved)`, done: count >= 3 }],
-  };
-}
-
-function checkFrame() {
-  const pads = devices.pads;
-  const container = $("check-pads");
-  const ids = pads.map((p) => p.id).join("|");
-  if (ids !== checkPadIds) {
-    checkPadIds = ids;
-    container.replaceChildren(
-      ...pads.map((pad, i) => {
-        const box = document.createElement("div");
-        box.className = "pad";
-        box.dataset.index = String(i);
-        box.innerHTML = `<h2></h2><p class="small profile"></p><ul class="checklist"></ul><div class="bars"></div><div class="buttons"></div>`;
-        box.querySelector("h2").textContent = `${pad.id} (mapping "${pad.mapping}")`;
-        return box;
-      }),
-    );
-  }
-  let ready = null;
-  pads.forEach((pad, i) => {
-    const box = container.children[i];
-    const checks = padChecks(pad);
-    box.querySelector(".profile").textContent = checks.profile
-      ? `Shipped profile: ${checks.profile.name} (${checks.profile.notes}); the calibration comes next.`
-      : "No shipped profile for this device in this browser: the calibration will find its axes.";
-    renderChecklist(box.querySelector(".checklist"), checks.items);
-    renderBars(
-      box.querySelector(".bars"),
-      pad.axes.map((value, index) => ({ label: `axis ${index}`, value, min: -1, max: 1 })),
-    );
-    const buttons = box.querySelector(".buttons");
-    if (buttons.childElementCount !== pad.buttons.length) {
-      buttons.replaceChildren(...pad.buttons.map((_, index) => Object.assign(document.createElement("span"), { textContent: `b${index}` })));
-    }
-    pad.buttons.forEach((value, index) => buttons.children[index].classList.toggle("on", value >= 0.5));
-    if (!ready && checks.items.every((item) => item.done)) ready = { pad, profile: checks.profile };
-  });
-  page.checkReady = ready ? ready.pad.id : null;
-  $("check-pad-continue").disabled = !ready;
-  $("check-pad-continue").hidden = pads.length === 0;
-  $("check-keyboard").hidden = pads.length > 0;
-  $("check-keyboard-continue").hidden = pads.length > 0;
-  const tried = devices.keysTried();
-  const keyItems = [
-    { key: "left", text: "Steer left (\u2190 or A)", done: tried.left },
-    { key: "right", text: "Steer right (\u2192 or D)", done: tried.right },
-    { key: "throttle", text: "Throttle (\u2191 or W)", done: tried.throttle },
-    { key: "brake", text: "Brake (\u2193 or S)", done: tried.brake },
-  ];
-  renderChecklist($("check-keys"), keyItems);
-  $("check-keyboard-continue").disabled = !keyItems.every((item) => item.done);
-}
-
-$("check-pad-continue").addEventListener("click", () => {
-  const pad = devices.pad(page.checkReady);
-  if (!pad) return;
-  page.profile = pickProfile(pad, env);
-  enterCalibration(pad);
-});
-
-$("check-keyboard-continue").addEventListener("click", async () => {
-  try {
-    await api.calibrate({ device: "keyboard" });
-  } catch (error) {
-    return banner(`The keyboard choice was not stored: ${error.message}`);
-  }
-  page.device = { kind: "keyboard" };
-  enterRace();
-});
-
-// ------------------------------------------------------------------------------ calibration
-let wizard = null;
-
-function enterCalibration(pad) {
-  const profile = page.profile;
-  wizard = new CalibrationWizard(pad.id, profile ? profile.name : null);
-  page.calibrating = pad.id;
-  $("calibrate-device").textContent = profile
-    ? `${pad.id}: starting from the shipped profile ${profile.name}.`
-    : `${pad.id}: no shipped profile, so each step finds the control you move.`;
-  $("calibrate-dead-zone").value = String(profile ? profile.dead_zone : 0.02);
-  $("calibrate-pedal-dead-zone").value = String(profile ? profile.pedal_dead_zone : 0.02);
-  $("calibrate-profile").hidden = !profile;
-  const saved = page.setup.calibration;
-  $("calibrate-saved").hidden = !(saved && saved.device === "gamepad" && saved.gamepad_id === pad.id);
-  $("calibrate-message").textContent = "";
-  renderSteps();
-  go("calibrate", calibrateFrame);
-}
-
-function renderSteps() {
-  $("calibrate-steps").replaceChildren(
-    ...STEPS.map((step, i) => {
-      const li = document.createElement("li");
-      li.textContent = step.label;
-      li.classList.toggle("done", i < wizard.step);
-      li.classList.toggle("current", i === wizard.step);
-      return li;
-    }),
-  );
-  $("calibrate-ask").textContent = wizard.done ? "All steps recorded. Check the bars below, then save." : wizard.current.ask;
-  $("calibrate-record").disabled = wizard.done;
-  $("calibrate-save").disabled = !wizard.done;
-}
-
-/** The options fields, validated: { invert, deadZone, pedalDeadZone } or an error text. */
-function calibrationOptions() {
-  const read = (id) => Number.parseFloat($(id).value);
-  const deadZone = read("calibrate-dead-zone");
-  const pedalDeadZone = read("calibrate-pedal-dead-zone");
-  for (const [name, value] of [["steering dead zone", deadZone], ["pedal dead zone", pedalDeadZone]]) {
-    if (!(value >= 0 && value <= 0.5)) return { error: `The ${name} must be a number from 0 to 0.5.` };
-  }
-  return { invert: $("calibrate-invert").checked, deadZone, pedalDeadZone };
-}
-
-function calibrateFrame() {
-  const pad = devices.pad(page.calibrating);
-  const preview = $("calibrate-preview");
-  if (!pad) {
-    $("calibrate-message").textContent = "The wheel is not connected any more: press a pedal to wake it.";
-    return;
-  }
-  const options = calibrationOptions();
-  if (wizard.done && !options.error) {
-    const travel = devices.travelOf(pad.id);
-    const input = mapPad(pad, wizard.result(options), (c) => travel.untouched(c));
-    renderBars(preview, [
-      { label: "steering (+ left)", value: input.steering, min: -1, max: 1 },
-      { label: "throttle", value: input.throttle, min: 0, max: 1 },
-      { label: "brake", value: input.brake, min: 0, max: 1 },
-    ]);
-  } else {
-    renderBars(preview, pad.axes.map((value, index) => ({ label: `axis ${index}`, value, min: -1, max: 1 })));
-  }
-}
-
-$("calibrate-record").addEventListener("click", () => {
-  const pad = devices.pad(page.calibrating);
-  if (!pad) return;
-  const result = wizard.record(pad);
-  $("calibrate-message").textContent = result.message;
-  $("calibrate-message").classList.toggle("bad", !result.ok);
-  renderSteps();
-});
-
-$("calibrate-restart").addEventListener("click", () => {
-  const pad = devices.pad(page.calibrating);
-  if (pad) enterCalibration(pad);
-});
-
-async function saveCalibration(calibration) {
-  try {
-    page.setup.calibration = await api.calibrate(calibration);
-  } catch (error) {
-    $("calibrate-message").textContent = `The calibration was not stored: ${error.message}`;
-    $("calibrate-message").classList.add("bad");
-    return;
-  }
-  page.device = { kind: "gamepad", id: page.calibrating, calibration: page.setup.calibration };
-  enterRace();
-}
-
-$("calibrate-save").addEventListener("click", () => {
-  const options = calibrationOptions();
-  if (options.error) {
-    $("calibrate-message").textContent = options.error;
-    return $("calibrate-message").classList.add("bad");
-  }
-  saveCalibration(wizard.result(options));
-});
-
-$("calibrate-profile").addEventListener("click", () => {
-  saveCalibration(calibrationFromProfile(page.profile, page.calibrating));
-});
-
-$("calibrate-saved").addEventListener("click", () => {
-  page.device = { kind: "gamepad", id: page.calibrating, calibration: page.setup.calibration };
-  enterRace();
-});
 
 // ------------------------------------------------------------------------------ races
 function enterRace() {

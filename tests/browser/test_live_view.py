@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from urllib.parse import quote
 
-from tests.support.join_page import create_participant, wait_for
+from tests.support.join_page import consent_answer, create_participant, wait_for
 
 POSITION = """(name) => {
   const ref = window.__viserMutable && window.__viserMutable.nodeRefFromName[name];
@@ -24,9 +24,8 @@ def open_viser(browser, server, path: str):
 def pairing_path(server, made: dict) -> str:
     with server.client() as http:
         auth = {"Authorization": f"Bearer {made['token']}"}
-        assert (
-            http.post("/api/me/consent", json={"agree": True, "form": "t"}, headers=auth).status_code == 200
-        )
+        answer = consent_answer(http, headers=auth)
+        assert http.post("/api/me/consent", json=answer, headers=auth).status_code == 200
         response = http.post("/api/me/view", headers=auth)
     assert response.status_code == 200, response.text
     body = response.json()

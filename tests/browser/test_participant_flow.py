@@ -17,6 +17,7 @@ from websockets.sync.client import connect
 from tests.support.join_page import (
     G29_CHROME_ID,
     agree,
+    consent_answer,
     create_participant,
     database,
     drop_connections,
@@ -81,7 +82,7 @@ def test_a_participant_with_a_wheel_joins_calibrates_and_races_to_the_end(browse
     next_frames(page)
     assert page.is_hidden("#check-keyboard")
     assert page.is_disabled("#check-pad-continue")
-    assert "g29_chrome_linux" in page.inner_text("#check-pads")
+    assert "g29_chrome_linux" in page.text_content("#check-pads")  # in the experimenter details
     for axes in ({0: -0.9}, {0: 0.7}, {0: 0.1}, {2: -0.8}, {2: 1.0}):
         set_pad(page, axes=axes)
     assert page.is_disabled("#check-pad-continue")  # the brake has not been pressed yet
@@ -94,8 +95,9 @@ def test_a_participant_with_a_wheel_joins_calibrates_and_races_to_the_end(browse
     for axes in ({}, {0: -0.9}, {0: 0.7}, {0: 0.1, 2: -0.8}, {2: 1.0, 3: -0.6}):
         set_pad(page, axes=axes)
         page.click("#calibrate-record")
-    assert "axis 3" in page.inner_text("#calibrate-message")
+    assert "axis 3" in page.text_content("#calibrate-found")
     set_pad(page, axes={3: 1.0})
+    page.check("#details-toggle")  # the dead zones are experimenter details
     page.fill("#calibrate-dead-zone", "0.05")
     page.fill("#calibrate-pedal-dead-zone", "0.02")
     page.click("#calibrate-save")
@@ -360,7 +362,7 @@ def test_declining_stores_only_the_decline(browser, live_server):
     page.wait_for_selector("#screen-declined:not([hidden])")
     stored = participant_row(live_server, "nope01")
     assert stored["status"] == "declined"
-    assert stored["consent"]["given"] is False and stored["consent"]["form"] == "racelab-consent-1"
+    assert stored["consent"]["given"] is False and stored["consent"]["form"] == "consent_template.md"
     assert stored["calibration"] is None and stored["plan_position"] == 0
     assert database(live_server).execute("select count(*) from trials").fetchone()[0] == 0
     assert "nope01" not in live_server.state.sessions.sessions
@@ -370,9 +372,8 @@ def test_declining_stores_only_the_decline(browser, live_server):
         token = {"Authorization": f"Bearer {made['token']}"}
         refused = http.put("/api/me/calibration", json={"device": "keyboard"}, headers=token)
         assert refused.status_code == 409 and "consent" in refused.json()["detail"]
-        changed = http.post(
-            "/api/me/consent", json={"agree": True, "form": "racelab-consent-1"}, headers=token
-        )
+        answer = consent_answer(http, headers=token)
+        changed = http.post("/api/me/consent", json=answer, headers=token)
         assert changed.status_code == 409 and "declined" in changed.json()["detail"]
     assert participant_row(live_server, "nope01")["calibration"] is None
 

@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
+from pathlib import Path
 
 import httpx
 import pytest
 
-from tests.support.join_page import create_participant, participant_row
+from tests.support.join_page import consent_answer, create_participant, participant_row
+
+TEMPLATE = Path(__file__).resolve().parents[2] / "data" / "consent_template.md"
 
 GAMEPAD = {
     "device": "gamepad",
@@ -56,25 +60,36 @@ def test_setup_reports_progress_and_consent_is_recorded_once(live_server):
         }
         assert http.put("/api/me/calibration", json=GAMEPAD).status_code == 409  # no consent yet
         assert http.post("/api/me/view").status_code == 409
-        bad = http.post("/api/me/consent", json={"agree": "yes", "form": "racelab-consent-1"})
+        form = http.get("/api/me/consent").json()
+        template = TEMPLATE.read_bytes()
+        assert form["name"] == "consent_template.md" and form["format"] == "markdown"
+        assert form["text_sha256"] == hashlib.sha256(template).hexdigest()
+        assert form["text"] == template.decode()
+        assert "<h2>Ethics approval</h2>" in form["html"]
+        sha = form["text_sha256"]
+        bad = http.post("/api/me/consent", json={"agree": "yes", "text_sha256": sha})
         assert bad.status_code == 422
-        bad = http.post("/api/me/consent", json={"agree": True, "form": "no spaces allowed"})
+        bad = http.post("/api/me/consent", json={"agree": True, "text_sha256": "not-a-hash"})
         assert bad.status_code == 422
-        given = http.post("/api/me/consent", json={"agree": True, "form": "racelab-consent-1"})
+        stale = http.post("/api/me/consent", json={"agree": True, "text_sha256": "0" * 64})
+        assert stale.status_code == 409 and "another consent text" in stale.json()["detail"]
+        assert participant_row(live_server, "c01")["consent"] is None
+        given = http.post("/api/me/consent", json={"agree": True, "text_sha256": sha})
         assert given.status_code == 200 and given.json()["status"] == "active"
-        again = http.post("/api/me/consent", json={"agree": True, "form": "racelab-consent-1"})
+        again = http.post("/api/me/consent", json={"agree": True, "text_sha256": sha})
         assert again.status_code == 200 and again.json()["consent"] == given.json()["consent"]
-        withdraw = http.post("/api/me/consent", json={"agree": False, "form": "racelab-consent-1"})
+        withdraw = http.post("/api/me/consent", json={"agree": False, "text_sha256": sha})
         assert withdraw.status_code == 409 and "withdraw" in withdraw.json()["detail"]
         assert http.get("/api/me/setup").json()["consent"]["given"] is True
     stored = participant_row(live_server, "c01")
-    assert stored["status"] == "active" and stored["consent"]["form"] == "racelab-consent-1"
+    assert stored["status"] == "active" and stored["consent"]["form"] == "consent_template.md"
+    assert stored["consent"]["text_sha256"] == hashlib.sha256(template).hexdigest()
 
 
 def test_a_calibration_is_validated_and_stored(live_server):
     made = create_participant(live_server, "cal01", practice=0, trials_per_controller=1)
     with participant_client(live_server, made["token"]) as http:
-        http.post("/api/me/consent", json={"agree": True, "form": "f1"}).raise_for_status()
+        http.post("/api/me/consent", json=consent_answer(http)).raise_for_status()
         saved = http.put("/api/me/calibration", json=GAMEPAD)
         assert saved.status_code == 200
         assert {k: v for k, v in saved.json().items() if k != "saved_at"} == GAMEPAD
@@ -122,7 +137,7 @@ def _with(path: str, value) -> dict:
 def test_a_bad_calibration_gets_one_clear_422(live_server, body, message):
     made = create_participant(live_server, "bad01", practice=0, trials_per_controller=1)
     with participant_client(live_server, made["token"]) as http:
-        http.post("/api/me/consent", json={"agree": True, "form": "f1"}).raise_for_status()
+        http.post("/api/me/consent", json=consent_answer(http)).raise_for_status()
         response = http.put("/api/me/calibration", json=body)
     assert response.status_code == 422
     assert message in json.dumps(response.json()["detail"])
@@ -132,7 +147,7 @@ def test_a_bad_calibration_gets_one_clear_422(live_server, body, message):
 def test_nan_in_a_calibration_is_refused(live_server):
     made = create_participant(live_server, "nan01", practice=0, trials_per_controller=1)
     with participant_client(live_server, made["token"]) as http:
-        http.post("/api/me/consent", json={"agree": True, "form": "f1"}).raise_for_status()
+        http.post("/api/me/consent", json=consent_answer(http)).raise_for_status()
         text = json.dumps(GAMEPAD).replace('"dead_zone": 0.01', '"dead_zone": NaN')
         response = http.put("/api/me/calibration", content=text, headers={"Content-Type": "application/json"})
     assert response.status_code == 422
@@ -151,7 +166,7 @@ def test_a_view_pairing_names_the_viser_port_and_a_fresh_path(live_server_factor
     server = live_server_factory(viser=True)
     made = create_participant(server, "v01", practice=0, trials_per_controller=1)
     with participant_client(server, made["token"]) as http:
-        http.post("/api/me/consent", json={"agree": True, "form": "f1"}).raise_for_status()
+        http.post("/api/me/consent", json=consent_answer(http)).raise_for_status()
         first, second = http.post("/api/me/view").json(), http.post("/api/me/view").json()
         assert http.get("/api/me/setup").json()["live_view"] is True
         health = http.get("/health").json()

@@ -114,6 +114,13 @@ def participant_row(server, pid: str) -> dict:
     return row
 
 
+def consent_answer(http, *, agree: bool = True, headers: dict | None = None) -> dict:
+    """A consent answer for the server's current consent text (hash as ``GET /api/me/consent`` gives it)."""
+    form = http.get("/api/me/consent", headers=headers)
+    assert form.status_code == 200, form.text
+    return {"agree": agree, "text_sha256": form.json()["text_sha256"]}
+
+
 def agree(page) -> None:
     """Give consent on the consent screen and wait for the input check."""
     page.click("#consent-agree")

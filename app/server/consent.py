@@ -1,0 +1,102 @@
+"""The consent text participants read: the experimenter's Markdown or HTML file, or the shipped template.
+
+The text is read once at start. Its SHA-256 (of the file's exact bytes, UTF-8) is what the stored
+consent record names, and what an answer must carry. The page gets it rendered as safe HTML:
+Markdown is rendered with raw HTML turned off, and both Markdown and HTML files go through an
+allow-list sanitiser (nh3), so nothing in the file can run script on the participant's page.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+from pathlib import Path
+
+import nh3
+from markdown_it import MarkdownIt
+
+TEMPLATE = Path(__file__).resolve().parents[2] / "data" / "consent_template.md"
+"""The shipped consent template, found from the package (not the working directory)."""
+
+MAX_BYTES = 200_000
+"""Largest consent file taken [bytes]."""
+
+ALLOWED_TAGS = frozenset(
+    {"h1", "h2", "h3", "h4", "h5", "h6", "p", "br", "hr", "ul", "ol", "li", "strong", "b", "em", "i", "u"}
+    | {"a", "blockquote", "code", "pre", "table", "thead", "tbody", "tr", "th", "td", "dl", "dt", "dd"}
+    | {"small", "sub", "sup", "abbr", "span", "div", "section"}
+)
+"""Elements the page shows; every other element is dropped (script, style, iframe, form, img... with their content where it is code)."""
+ALLOWED_ATTRIBUTES = {"a": {"href", "title"}, "abbr": {"title"}, "th": {"scope"}, "td": {"colspan"}}
+URL_SCHEMES = frozenset({"http", "https", "mailto", "tel"})
+
+
+@dataclass(frozen=True)
+class ConsentText:
+    """One consent text: where it came from, its exact text, its hash and its safe HTML."""
+
+    name: str
+    """File name (no folder), shown to the experimenter and stored with the answer."""
+    format: str
+    """'markdown' or 'html'."""
+    text: str
+    """The file's text, exactly as read."""
+    sha256: str
+    """SHA-256 of the text's UTF-8 bytes (64 hex digits)."""
+    html: str
+    """The text rendered and sanitised for the page."""
+
+
+def load_consent(path: Path | None = None) -> ConsentText:
+    """The consent text of ``path`` (.md, .markdown, .html or .htm), or the shipped template.
+
+    Raises ValueError with one line naming the problem: a missing, unreadable, empty, non-UTF-8 or
+    oversized file, or an unknown extension.
+    """
+    source = Path(path) if path is not None else TEMPLATE
+    suffix = source.suffix.lower()
+    if suffix in (".md", ".markdown"):
+        kind = "markdown"
+    elif suffix in (".html", ".htm"):
+        kind = "html"
+    else:
+        raise ValueError(f"consent file {source}: use a Markdown (.md) or HTML (.html) file, not {suffix!r}")
+    try:
+        data = source.read_bytes()
+    except FileNotFoundError:
+        raise ValueError(f"consent file {source} does not exist") from None
+    except OSError as error:
+        raise ValueError(f"consent file {source} cannot be read ({error.strerror or error})") from None
+    if len(data) > MAX_BYTES:
+        raise ValueError(f"consent file {source} is {len(data)} bytes; at most {MAX_BYTES} are taken")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise ValueError(f"consent file {source} is not UTF-8 text (byte {error.start})") from None
+    if not text.strip():
+        raise ValueError(f"consent file {source} is empty")
+    html = render_markdown(text) if kind == "markdown" else text
+    return ConsentText(
+        name=source.name,
+        format=kind,
+        text=text,
+        sha256=hashlib.sha256(data).hexdigest(),
+        html=sanitise(html),
+    )
+
+
+def render_markdown(text: str) -> str:
+    """CommonMark (and tables) as HTML, raw HTML in the text shown as text, unsafe links dropped."""
+    return MarkdownIt("commonmark", {"html": False}).enable("table").render(text)
+
+
+def sanitise(html: str) -> str:
+    """Only ALLOWED_TAGS and ALLOWED_ATTRIBUTES, links of URL_SCHEMES; script and style content removed."""
+    return nh3.clean(
+        html,
+        tags=set(ALLOWED_TAGS),
+        attributes={tag: set(names) for tag, names in ALLOWED_ATTRIBUTES.items()},
+        url_schemes=set(URL_SCHEMES),
+        link_rel="noopener noreferrer",
+        strip_comments=True,
+    )
