@@ -12,6 +12,8 @@ export class ConsentScreen {
   constructor({ api, page, answered }) {
     Object.assign(this, { api, page, answered });
     this.form = null;
+    $("consent-text").addEventListener("scroll", () => this.updateScrollNote());
+    new ResizeObserver(() => this.updateScrollNote()).observe($("consent-text")); // also when first shown
     $("consent-agree").addEventListener("click", () => this.answer(true));
     $("consent-decline").addEventListener("click", () => this.answer(false));
   }
@@ -20,11 +22,21 @@ export class ConsentScreen {
   async load() {
     this.form = await this.api.consentForm();
     this.page.consentForm = { name: this.form.name, text_sha256: this.form.text_sha256 };
-    $("consent-text").innerHTML = this.form.html;
+    const article = $("consent-text");
+    article.innerHTML = this.form.html;
+    article.scrollTop = 0;
+    this.updateScrollNote();
     $("consent-source").textContent = `Consent text: ${this.form.name} (${this.form.format}), SHA-256 ${this.form.text_sha256}`;
     const { trials, practice } = this.page.setup;
     $("consent-plan").textContent =
       `This session: ${races(practice, "practice")} and ${races(trials - practice, "measured")}, each at most one minute.`;
+  }
+
+  /** "Scroll to read all of it" while part of the text is out of view below. */
+  updateScrollNote() {
+    const article = $("consent-text");
+    const more = article.scrollHeight - article.scrollTop - article.clientHeight > 4;
+    $("consent-scroll").hidden = !more;
   }
 
   async answer(agree) {

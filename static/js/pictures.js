@@ -13,31 +13,41 @@ function svgElement(markup, label) {
   return svg;
 }
 
-const arrowHead = `<marker id="arrow-head" viewBox="0 0 10 10" refX="5" refY="5" markerWidth="4" markerHeight="4" orient="auto-start-reverse"><path d="M0 0 L10 5 L0 10 z" fill="currentColor"/></marker>`;
+let pictures = 0;
+
+/** An arrow-head marker with an id of its own (an id shared with a hidden picture would not draw). */
+function arrowHead() {
+  const id = `arrow-head-${++pictures}`;
+  return {
+    id,
+    defs: `<defs><marker id="${id}" viewBox="0 0 10 10" refX="5" refY="5" markerWidth="3" markerHeight="3" orient="auto-start-reverse"><path d="M0 0 L10 5 L0 10 z" fill="#1e5ae6"/></marker></defs>`,
+  };
+}
 
 /** A steering wheel (left) and three pedals (right): clutch (unused), brake, accelerator. */
 export function rigPicture({ pedals = true } = {}) {
+  const head = arrowHead();
   const pedal = (key, x, label) => `
     <g class="pedal part" data-part="${key}">
-      <rect class="pedal-body" x="${x}" y="92" width="30" height="70" rx="6"/>
-      <rect class="pedal-fill" x="${x}" y="162" width="30" height="0" rx="6"/>
-      <path class="hint down" d="M${x + 15} 52 v28" marker-end="url(#arrow-head)"/>
-      <text x="${x + 15}" y="182" text-anchor="middle">${label}</text>
+      <rect class="pedal-body" x="${x}" y="94" width="40" height="70" rx="7"/>
+      <rect class="pedal-fill" x="${x}" y="164" width="40" height="0" rx="7"/>
+      <path class="hint down" d="M${x + 20} 40 v40" marker-end="url(#${head.id})"/>
+      <text x="${x + 20}" y="190" text-anchor="middle">${label}</text>
     </g>`;
   const box = pedals
     ? `<g class="pedals">
-        <rect class="plate" x="196" y="84" width="124" height="86" rx="8"/>
-        ${pedal("clutch", 202, "")}
-        ${pedal("brake", 243, "brake")}
-        ${pedal("throttle", 284, "accelerator")}
+        <rect class="plate" x="200" y="86" width="192" height="86" rx="8"/>
+        ${pedal("clutch", 208, "")}
+        ${pedal("brake", 268, "brake")}
+        ${pedal("throttle", 328, "accelerator")}
       </g>`
     : "";
   return svgElement(
-    `<svg xmlns="${SVG}" class="picture rig" viewBox="0 0 ${pedals ? 330 : 200} 196">
-      <defs>${arrowHead}</defs>
+    `<svg xmlns="${SVG}" class="picture rig" viewBox="0 0 ${pedals ? 400 : 200} 200">
+      ${head.defs}
       <g class="part" data-part="wheel">
-        <path class="hint left" d="M62 24 A82 82 0 0 0 22 70" marker-end="url(#arrow-head)"/>
-        <path class="hint right" d="M138 24 A82 82 0 0 1 178 70" marker-end="url(#arrow-head)"/>
+        <path class="hint left" d="M66 22 A82 82 0 0 0 24 62" marker-end="url(#${head.id})"/>
+        <path class="hint right" d="M134 22 A82 82 0 0 1 176 62" marker-end="url(#${head.id})"/>
         <g class="wheel" style="transform-origin: 100px 100px">
           <circle class="rim" cx="100" cy="100" r="66"/>
           <path class="spoke" d="M36 104 H82 M118 104 H164 M100 118 V164"/>
@@ -53,9 +63,10 @@ export function rigPicture({ pedals = true } = {}) {
 
 /** A gamepad: left stick steers, right trigger speeds up, left trigger slows down. */
 export function gamepadPicture() {
+  const head = arrowHead();
   return svgElement(
     `<svg xmlns="${SVG}" class="picture gamepad" viewBox="0 0 300 196">
-      <defs>${arrowHead}</defs>
+      ${head.defs}
       <g class="pedal part" data-part="brake">
         <rect class="pedal-body" x="58" y="28" width="54" height="26" rx="8"/>
         <rect class="pedal-fill" x="58" y="54" width="54" height="0" rx="8"/>
@@ -68,8 +79,8 @@ export function gamepadPicture() {
       </g>
       <path class="body" d="M70 60 H230 C270 60 292 120 290 160 C288 186 256 190 236 166 L214 140 H86 L64 166 C44 190 12 186 10 160 C8 120 30 60 70 60 z"/>
       <g class="part" data-part="wheel">
-        <path class="hint left" d="M68 152 H40" marker-end="url(#arrow-head)"/>
-        <path class="hint right" d="M120 152 H148" marker-end="url(#arrow-head)"/>
+        <path class="hint left" d="M68 152 H40" marker-end="url(#${head.id})"/>
+        <path class="hint right" d="M120 152 H148" marker-end="url(#${head.id})"/>
         <circle class="stick-base" cx="94" cy="104" r="24"/>
         <circle class="stick" cx="94" cy="104" r="15"/>
       </g>
@@ -123,11 +134,11 @@ export function keysPicture() {
       <text x="${lx}" y="${ly}" text-anchor="middle">${label}</text>
     </g>`;
   return svgElement(
-    `<svg xmlns="${SVG}" class="picture keys" viewBox="0 0 270 176">
-      ${key("throttle", 107, 14, "M135 28 l12 16 h-8 v14 h-8 v-14 h-8 z", "speed up", 215, 47)}
-      ${key("left", 43, 78, "M57 106 l16 -12 v8 h14 v8 h-14 v8 z", "steer left", 71, 160)}
-      ${key("brake", 107, 78, "M135 120 l12 -16 h-8 v-14 h-8 v14 h-8 z", "slow down", 135, 160)}
-      ${key("right", 171, 78, "M213 106 l-16 -12 v8 h-14 v8 h14 v8 z", "steer right", 199, 160)}
+    `<svg xmlns="${SVG}" class="picture keys" viewBox="0 0 300 176">
+      ${key("throttle", 122, 14, "M150 28 l12 16 h-8 v14 h-8 v-14 h-8 z", "speed up", 228, 47)}
+      ${key("left", 38, 78, "M52 106 l16 -12 v8 h14 v8 h-14 v8 z", "steer left", 66, 160)}
+      ${key("brake", 122, 78, "M150 120 l12 -16 h-8 v-14 h-8 v14 h-8 z", "slow down", 150, 160)}
+      ${key("right", 206, 78, "M248 106 l-16 -12 v8 h-14 v8 h14 v8 z", "steer right", 234, 160)}
     </svg>`,
     "the arrow keys: up speeds up, down slows down, left and right steer",
   );

@@ -40,6 +40,15 @@ const STEP_POSES = {
   brake: { brake: 1, hints: ["brake"], focus: ["brake"] },
 };
 
+/** What a recorded step says. */
+const STEP_GOT = {
+  rest: "Got it: the resting position.",
+  left: "Got it: full left.",
+  right: "Got it: full right.",
+  throttle: "Got it: speeding up.",
+  brake: "Got it: slowing down.",
+};
+
 /** What went wrong in a step, in plain words. */
 const STEP_RETRY = {
   wheel: {
@@ -346,7 +355,7 @@ export class SetupScreens {
       const key = this.wizard.current.key;
       const result = this.wizard.record(pad);
       if (result.ok) {
-        this.showMessage("Got it.");
+        this.showMessage(STEP_GOT[key]);
         $("calibrate-found").append(Object.assign(document.createElement("li"), { textContent: result.message }));
       } else {
         this.showMessage(STEP_RETRY[this.kind][key] || result.message, false);
