@@ -244,6 +244,7 @@ export class SetupScreens {
       } catch (error) {
         return banner(`The keyboard choice was not stored: ${error.message}`);
       }
+      banner(null);
       this.done({ kind: "keyboard" });
     });
   }
