@@ -208,8 +208,11 @@ class Session:
         while not trial.finished:
             deadline += dt
             await self.clock.sleep_until(deadline)
-            while self.paused and not self._abort.is_set():
-                await asyncio.sleep(0.05)
+            if self.paused and not self._abort.is_set():
+                self.motion = None  # the robots stand where the last step ended
+                await self._broadcast()  # the page shows "Paused by the experimenter"
+                while self.paused and not self._abort.is_set():
+                    await asyncio.sleep(0.05)
                 deadline = self.clock.now()
             if self._abort.is_set():
                 self.store.abort_trial(self.trial_id, self.abort_reason)
@@ -444,6 +447,8 @@ class SessionManager:
                 on_change=self._changed,
                 view_layers=frozenset(participant["plan"].get("view", self.view_layers)),
             )
+            session = self.sessions[pid]
+            self._changed(session, session.state())  # the views show the coming start at once
         return self.sessions[pid]
 
     def _changed(self, session: Session, state: StateMessage) -> None:

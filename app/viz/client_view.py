@@ -107,7 +107,13 @@ class ClientView:
             scene.add_line_segments("/race/marks", marks, segment_colors(marks, MARK_COLOR), thickness=0.02)
             label_y = self.track.y_min - size - 0.15
             for x in np.arange(0.0, TRACK_TO_M + 1e-9, LABEL_EVERY_M):
-                scene.add_label(f"/race/labels/{int(x)}", f"{int(x)} m", position=(float(x), label_y, 0.0))
+                scene.add_label(
+                    f"/race/labels/{int(x)}",
+                    f"{int(x)} m",
+                    position=(float(x), label_y, 0.0),
+                    font_size_mode="scene",
+                    font_scene_height=0.18,
+                )
             self.ego = self._robot(scene, "/race/ego", EGO_COLOR, size)
             self.opponent = self._robot(scene, "/race/opponent", OPPONENT_COLOR, size)
             self.plans = {

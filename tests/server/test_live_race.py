@@ -70,7 +70,8 @@ def test_a_whole_trial_over_the_socket_is_stored(live_server):
     finished = next(s for s in states if s["phase"] == "finished")
     assert finished["outcome"] in ("blocked", "collision", "overtaken")
     running = [s for s in states if s["phase"] == "running"]
-    assert all(len(s["mixed"]) == 25 for s in running[1:])
+    # by default a participant sees neither the robot's plan nor the belief (README: participant view)
+    assert all(s["mixed"] == [] and s["best"] == [] and s["belief"] == [1 / 3] * 3 for s in running)
     live_server.state.store.flush()
 
     db = sqlite3.connect(live_server.config.db)

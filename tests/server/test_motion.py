@@ -1,0 +1,121 @@
+"""What the page animates: each running state's arcs lead from the step's start to its end, and
+the robot's plan reaches a participant only when the experimenter allows it."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+
+import pytest
+
+from tests.server.test_live_race import drive_one_trial
+from tests.support.live import LiveServer, server_config
+
+
+def arc_end(segment: dict, dt: float, y_min: float, y_max: float) -> tuple[float, float]:
+    """Unicycle moved dt with constant (v, w), written out here independently of app/viz/motion."""
+    x, y, th, v, w = (segment[k] for k in ("x", "y", "theta", "v", "w"))
+    if abs(w) < 1e-12:
+        x, y = x + v * dt * math.cos(th), y + v * dt * math.sin(th)
+    else:
+        x += v / w * (math.sin(th + w * dt) - math.sin(th))
+        y -= v / w * (math.cos(th + w * dt) - math.cos(th))
+    return x, min(max(y, y_min), y_max)
+
+
+def _race(server) -> list[dict]:
+    with server.client() as http:
+        made = http.post("/api/participants", json={"id": "m01", "practice": 0, "trials_per_controller": 1})
+        assert made.status_code == 201, made.text
+    states, errors, _ = asyncio.run(drive_one_trial(f"{server.ws}?token={made.json()['token']}"))
+    assert errors == []
+    return states
+
+
+def test_each_running_state_carries_the_arcs_that_lead_to_it(live_server):
+    states = _race(live_server)
+    running = [s for s in states if s["phase"] == "running" and s["t"] > 0]
+    assert len(running) > 20
+    track = live_server.state.sessions.settings.track
+    turning = 0
+    for s in running:
+        motion = s["motion"]
+        assert motion["duration"] == pytest.approx(0.2)
+        for robot in ("ego", "opponent"):
+            end = arc_end(motion[robot], 0.2, track.y_min, track.y_max)
+            assert end == pytest.approx((s[robot]["x"], s[robot]["y"]), abs=1e-9)
+        turning += abs(motion["opponent"]["w"]) > 0.1
+    assert turning >= 5  # the script steers: the arcs are curves, not straight jumps
+    for s in states:
+        if s["phase"] in ("countdown", "ready", "finished"):
+            assert s["motion"]["duration"] == 0.0  # standing: nothing to animate
+
+
+def test_the_experimenter_can_show_the_plan_to_participants(tmp_path):
+    server = LiveServer(server_config(tmp_path, participant_view=["plans", "belief"]))
+    with server:
+        running = [s for s in _race(server) if s["phase"] == "running"]
+    assert all(len(s["mixed"]) == 25 and len(s["best"]) == 25 for s in running[1:])
+    assert any(s["belief"] != [1 / 3] * 3 for s in running)
+
+
+def test_sub_steps_stream_the_human_robots_arcs_between_states(tmp_path):
+    """With 5 sub-steps the page gets, between two states, a motion message per sub-step: 0.04 s
+    arcs that chain (each starts where the previous one ends) and end at the next state."""
+    import json
+
+    import websockets
+
+    server = LiveServer(
+        server_config(tmp_path, settings_overrides=["trial.human_substeps=5", "trial.duration_s=12"])
+    )
+
+    async def drive(url: str) -> list[dict]:
+        out = []
+        async with websockets.connect(url) as ws:
+            await ws.send(json.dumps({"type": "start"}))
+            seq = 0
+            while True:
+                message = json.loads(await asyncio.wait_for(ws.recv(), timeout=30))
+                out.append(message)
+                if message["type"] == "state" and message["phase"] == "finished":
+                    return out
+                if message["type"] == "state" and message["phase"] == "running":
+                    seq += 1
+                    steering = 0.8 if (seq // 10) % 2 else -0.8
+                    await ws.send(
+                        json.dumps(
+                            {
+                                "type": "input",
+                                "seq": seq,
+                                "t_client": seq,
+                                "steering": steering,
+                                "throttle": 1,
+                                "brake": 0,
+                            }
+                        )
+                    )
+
+    with server:
+        with server.client() as http:
+            made = http.post(
+                "/api/participants", json={"id": "s01", "practice": 0, "trials_per_controller": 1}
+            )
+        messages = asyncio.run(drive(f"{server.ws}?token={made.json()['token']}"))
+        track = server.state.sessions.settings.track
+    motions = [m for m in messages if m["type"] == "motion"]
+    assert len(motions) > 40
+    chained = 0
+    previous = None
+    for m in messages:
+        motion = m["motion"]
+        if m["type"] == "state" and (m["phase"] != "running" or m["t"] == 0):
+            previous = None
+            continue
+        assert motion["duration"] == pytest.approx(0.04)
+        if previous is not None:
+            end = arc_end(previous["opponent"], 0.04, track.y_min, track.y_max)
+            assert end == pytest.approx((motion["opponent"]["x"], motion["opponent"]["y"]), abs=1e-9)
+            chained += 1
+        previous = motion
+    assert chained > 40
