@@ -1,7 +1,7 @@
 """Typed, frozen settings for the controller, the opponents and the race.
 
-Every algorithm setting lives here with the paper's value (or SPEC.md's decision) as
-its default and its unit in the field docstring. ``Settings`` is the one object stored
+Every algorithm setting lives here with the paper's value (or the decision documented in
+controllers/README.md) as its default and its unit in the field docstring. ``Settings`` is the one object stored
 with every result; ``Settings.with_overrides(["opponent.v_max=0.65"])`` is how the
 command line asks "what if" without editing code.
 """
@@ -125,7 +125,7 @@ class MpcConfig:
 
 @dataclass(frozen=True)
 class StartConfig:
-    """Flying start of a trial (SPEC.md; the paper gives only 'up to 2 m')."""
+    """Flying start of a trial (controllers/README.md; the paper gives only 'up to 2 m')."""
 
     speed: float = 0.5
     """Initial speed of both robots, heading +x [m/s]."""

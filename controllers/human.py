@@ -1,4 +1,4 @@
-"""Human-style inputs (steering wheel, pedals) and their mapping to (v, w) (SPEC.md, opponent 3).
+"""Human-style inputs (steering wheel, pedals) and their mapping to (v, w) (controllers/README.md, Opponents).
 
 Steering is in [-1, 1], +1 turning fully left (counter-clockwise, towards +y); throttle and
 brake are pedal readings that the calibration maps to [0, 1].

@@ -1,4 +1,4 @@
-"""Opponent models (SPEC.md, Sec. V-A): constant level-k, random, greedy, human and scripted."""
+"""Opponent models (controllers/README.md, Sec. V-A): constant level-k, random, greedy, human and scripted."""
 
 from __future__ import annotations
 
