@@ -43,13 +43,13 @@ def test_sim_prints_outcome_and_writes_a_documented_trace(tmp_path):
     )
     lines = [json.loads(line) for line in trace.read_text().splitlines()]
     assert lines[0]["type"] == "trial" and lines[0]["settings"]["opponent"]["v_max"] == 0.61
-    readme = (ROOT / "README.md").read_text()
+    readme = (ROOT / "app" / "race" / "README.md").read_text()
     for line in (
         next(x for x in lines if x["type"] == "decision"),
         next(x for x in lines if x["type"] == "step"),
     ):
         for key in line:
-            assert f"`{key}`" in readme, f"trace field {key} is not documented in the README"
+            assert f"`{key}`" in readme, f"trace field {key} is not documented in app/race/README.md"
 
 
 def test_study_writes_the_promised_json(tmp_path):

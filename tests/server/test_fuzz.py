@@ -1,7 +1,7 @@
 """Hypothesis-generated socket messages: each gets exactly the answer an independent oracle expects.
 
-The oracle below restates the protocol from the README ("The live server"), not from the code:
-a message is valid when it is a JSON object of at most 1024 bytes whose type is input, start or
+The oracle below restates the protocol from app/server/README.md (the socket protocol), not from
+the code: a message is valid when it is a JSON object of at most 1024 bytes whose type is input, start or
 ping, with exactly that type's keys, and (for input) finite numbers in range.
 """
 
