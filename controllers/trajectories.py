@@ -104,30 +104,6 @@ class CandidateLibrary:
         """(6, K) boundary values -> (3, N_t, K) sampled position, velocity, acceleration."""
         return (self.sample_map @ boundary).reshape(3, self.points, boundary.shape[1])
 
-    def boundary(
-        self, state: RobotState, *, v_max: float, accelerations: np.ndarray, targets: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Boundary values (6, K) in x and in y for candidates (a_set [m/s^2], y_T [m]) from ``state``."""
-        vx, vy = state.velocity()
-        ax, ay = state.acceleration()
-        distance, v_end = longitudinal_target(vx, np.asarray(accelerations).tolist(), self.horizon_s, v_max)
-        k = len(targets)
-        bx = np.empty((6, k))
-        bx[0], bx[1], bx[2] = state.x, vx, ax
-        bx[3], bx[4], bx[5] = state.x + np.array(distance), v_end, 0.0
-        by = np.empty((6, k))
-        by[0], by[1], by[2] = state.y, vy, ay
-        by[3], by[4], by[5] = targets, 0.0, 0.0
-        return bx, by
-
-    def candidates(self, state: RobotState, *, v_max: float) -> tuple[np.ndarray, np.ndarray]:
-        """The grid's candidates of a robot: sampled x and y, each (3, N_t, C)."""
-        bx, by = self.boundary(
-            state, v_max=v_max, accelerations=self.grid_acceleration, targets=self.grid_target
-        )
-        samples = self.sample(np.concatenate((bx, by), axis=1))
-        return samples[:, :, : self.count], samples[:, :, self.count :]
-
     def single(self, state: RobotState, *, v_max: float, acceleration: float, target: float) -> Trajectory:
         """One quintic for (a_set [m/s^2], y_T [m]), e.g. the greedy opponent's."""
         vx, vy = state.velocity()

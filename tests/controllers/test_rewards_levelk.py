@@ -7,8 +7,9 @@ from hypothesis import strategies as st
 from controllers.config import RewardWeights, Settings
 from controllers.kinematics import RobotState
 from controllers.levelk import GameModel, play, solve_levels
-from controllers.rewards import opponent_reward, reward_terms
 from controllers.trajectories import CandidateLibrary
+from tests.reference.rewards import opponent_reward, reward_terms
+from tests.support.candidates import grid_candidates
 
 
 def test_reward_terms_by_hand():
@@ -48,8 +49,8 @@ def test_fast_reward_matrix_equals_the_plain_formula():
             rng.uniform(-0.5, 0.5),
         )
         game = play(model, ego=e, opponent=o)
-        ex, ey = lib.candidates(e, v_max=0.6)
-        ox, oy = lib.candidates(o, v_max=0.61)
+        ex, ey = grid_candidates(lib, e, v_max=0.6)
+        ox, oy = grid_candidates(lib, o, v_max=0.61)
         plain = opponent_reward(ox[0], oy[0], ex[0], ey[0], s.reward)
         assert np.allclose(game.reward, plain, atol=1e-9)
         # stationary columns: ego still at its position, opponent still at its position

@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 from controllers.config import Settings, TrajectoryConfig
 from controllers.kinematics import RobotState
 from controllers.trajectories import CandidateLibrary, longitudinal_target, tracking_reference
+from tests.support.candidates import boundary, grid_candidates
 
 LIB = CandidateLibrary(TrajectoryConfig(), 0.2)
 
@@ -39,11 +40,11 @@ def test_longitudinal_target_by_hand():
 
 def test_sample_matches_an_independent_quintic_solve():
     state = RobotState(1.0, 1.2, 0.2, 0.5, 0.3, 0.1)
-    x, y = LIB.candidates(state, v_max=0.6)
+    x, y = grid_candidates(LIB, state, v_max=0.6)
     T = 5.0
     for c in (0, 4, 8):
-        bx, by = LIB.boundary(
-            state, v_max=0.6, accelerations=LIB.grid_acceleration[[c]], targets=LIB.grid_target[[c]]
+        bx, by = boundary(
+            LIB, state, v_max=0.6, accelerations=LIB.grid_acceleration[[c]], targets=LIB.grid_target[[c]]
         )
         for samples, b in ((x, bx[:, 0]), (y, by[:, 0])):
             # independent: solve the 6x6 Vandermonde-like system with numpy.polyfit-free lstsq
@@ -72,13 +73,13 @@ def test_sample_matches_an_independent_quintic_solve():
 def test_boundary_conditions_hold_for_any_state(x, y, theta, v, w, a):
     state = RobotState(x, y, theta, v, w, a)
     lib = CandidateLibrary(TrajectoryConfig(), 0.2)
-    xs, ys = lib.candidates(state, v_max=0.6)
+    xs, ys = grid_candidates(lib, state, v_max=0.6)
     vx, vy = state.velocity()
     ax, ay = state.acceleration()
     assert np.allclose(xs[:, 0, :].T, [x, vx, ax], atol=1e-9)
     assert np.allclose(ys[:, 0, :].T, [y, vy, ay], atol=1e-9)
     # terminal boundary values: the spec's targets, and a quintic through them ends there
-    bx, by = lib.boundary(state, v_max=0.6, accelerations=lib.grid_acceleration, targets=lib.grid_target)
+    bx, by = boundary(lib, state, v_max=0.6, accelerations=lib.grid_acceleration, targets=lib.grid_target)
     T = 5.0
     for b in (bx, by):
         # polynomial through the boundary values evaluated at T returns pT, vT, aT

@@ -1,4 +1,5 @@
-"""Rewards of the racing game (paper Sec. III-A, eq. 6-7), vectorized over candidate pairs.
+"""The reward terms of eq. 6-7 over candidate pairs, as plain array formulas (moved out of the product:
+only tests used them; the game computes the same matrix through ``controllers.levelk.GameModel``).
 
 All rewards are the opponent's; the game is zero-sum, so the ego's reward is their negative.
 """
@@ -6,8 +7,6 @@ All rewards are the opponent's; the game is zero-sum, so the ego's reward is the
 from __future__ import annotations
 
 import numpy as np
-
-from controllers.config import RewardWeights
 
 
 def reward_terms(
@@ -32,13 +31,11 @@ def reward_terms(
     return position, relative, block
 
 
-def opponent_reward(
-    opponent_x: np.ndarray,
-    opponent_y: np.ndarray,
-    ego_x: np.ndarray,
-    ego_y: np.ndarray,
-    weights: RewardWeights,
-) -> np.ndarray:
-    """The opponent's reward matrix R^o (Co, Ce) = w1 R_pos + w2 R_rel + w3 R_block [m]."""
+def opponent_reward(opponent_x, opponent_y, ego_x, ego_y, weights) -> np.ndarray:
+    """The opponent's reward matrix R^o (Co, Ce) = w1 R_pos + w2 R_rel + w3 R_block [m].
+
+    weights: anything with ``position``, ``relative``, ``block`` and ``track_width`` (e.g. the
+    settings' ``reward`` section).
+    """
     position, relative, block = reward_terms(opponent_x, opponent_y, ego_x, ego_y, weights.track_width)
     return weights.position * position + weights.relative * relative + weights.block * block
