@@ -63,12 +63,20 @@ def test_same_seed_same_trace(workshop):
     assert [without_timings(line) for line in first] == [without_timings(line) for line in second]
 
 
-def test_belief_identifies_a_constant_level_opponent(workshop):
-    for level in (0, 2):
-        _, lines = traced_run(workshop, f"level{level}", "conventional", seed=2)
+@pytest.mark.parametrize("controller", ["conventional", "mixed"])
+@pytest.mark.parametrize("level", [0, 1, 2])
+def test_belief_identifies_every_constant_level(workshop, level, controller):
+    for seed in range(4):
+        _, lines = traced_run(workshop, f"level{level}", controller, seed=seed)
         decisions = [line for line in lines if line["type"] == "decision"]
-        last = decisions[-1]
-        assert last["belief"][level] == max(last["belief"]), (level, last["belief"])
+        assert len(decisions) >= 30, seed  # every one of these trials lasts at least 30 s
+        # from the fifth decision on, the estimate is the opponent's level at every decision
+        assert [d["k_star"] for d in decisions[4:]] == [level] * len(decisions[4:]), seed
+        belief = decisions[-1]["belief"]
+        others = [p for k, p in enumerate(belief) if k != level]
+        assert belief[level] >= max(others) + 0.01, (seed, belief)  # a strict maximum, not a tie
+        if level != 1:  # the level two away never matches: its share has all but vanished
+            assert belief[2 - level] < 0.01, (seed, belief)
 
 
 def test_scripted_opponent_replays_its_inputs(workshop):
@@ -133,3 +141,38 @@ def test_outcomes():
     # never catching up: blocked after 60 s
     result = Trial(s, ego=_Fixed(0.6), opponent=_Fixed(0.3), seed=0).run()
     assert result.outcome == "blocked" and result.steps == 300
+
+
+def _exact_start(gap: float, y0: float):
+    return SETTINGS.with_overrides(
+        [
+            f"start.gap_min={gap}",
+            f"start.gap_max={gap}",
+            f"start.opponent_y_min={y0}",
+            f"start.opponent_y_max={y0}",
+        ]
+    )
+
+
+def test_level_with_the_ego_is_not_yet_an_overtake():
+    # Binary-exact steps: the ego 0.125 m, the opponent 0.25 m per step from 1 m behind. After
+    # 8 steps both are at x = 1.0 exactly (not ahead); after the 9th the opponent leads.
+    s = _exact_start(1.0, 2.2)
+    trial = Trial(s, ego=_Fixed(0.625), opponent=_Fixed(1.25), seed=0)
+    records = [trial.step() for _ in range(8)]
+    assert trial.ego.x == trial.opponent.x == 1.0 and records[-1].outcome is None
+    record = trial.step()
+    assert record.outcome == "overtaken" and record.step == 8 and math.isclose(record.time_s, 1.8)
+    with pytest.raises(RuntimeError, match="finished"):
+        trial.step()
+
+
+def test_a_step_that_overlaps_and_gets_ahead_is_a_collision():
+    # 0.25 m apart laterally (the footprints overlap in y), 0.35 m behind (no overlap in x); in
+    # one step the opponent gains 0.4 m: it ends 0.05 m ahead and overlapping.
+    s = _exact_start(0.35, 1.75)
+    trial = Trial(s, ego=_Fixed(0.625), opponent=_Fixed(2.625), seed=0)
+    record = trial.step()
+    assert trial.opponent.x > trial.ego.x and footprints_overlap(trial.ego, trial.opponent, 0.3)
+    assert record.outcome == "collision" and trial.result().outcome == "collision"
+    assert trial.result().time_s == pytest.approx(0.2) and trial.result().steps == 1
