@@ -1,4 +1,4 @@
-"""Fixtures every test folder may use: a live server and a real browser."""
+"""Fixtures every test folder may use (a live server, a real browser), and the CI rule on skips."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ from pathlib import Path
 import pytest
 
 from tests.support.browser import launch
+from tests.support.ci_skips import pytest_configure  # noqa: F401  (with CI=true a skip fails the run)
 from tests.support.live import LiveServer, server_config
 
 

@@ -18,7 +18,7 @@ from controllers.levelk import GameModel, play, play_numpy, solve_levels
 from controllers.trajectories import CandidateLibrary
 
 HAVE_GCC = shutil.which("gcc") is not None
-pytestmark = pytest.mark.skipif(not HAVE_GCC, reason="gcc not found: the C game cannot be built")
+"""Without gcc the C game's tests skip (and fail a CI run); the fallback's test runs everywhere."""
 
 SETTINGS = Settings()
 
@@ -38,6 +38,8 @@ def model(compiled: str, settings: Settings = SETTINGS) -> GameModel:
 
 @pytest.fixture(scope="module")
 def native() -> GameModel:
+    if not HAVE_GCC:
+        pytest.skip("gcc not found: the C game cannot be built")
     m = model("yes")
     assert m.compiled
     return m

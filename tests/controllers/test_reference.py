@@ -1,4 +1,5 @@
-"""Every decision of 108 real traced trials, replayed through the independent reference.
+"""Every decision of 108 real traced trials (and 18 on the forced numpy path), replayed through the
+independent reference.
 
 The trials run in-process on the real engine (C game when gcc is there, compiled MPC), six
 opponent kinds x both controllers x 9 seeds; each trial's trace is read as a consumer would
@@ -18,6 +19,8 @@ from app.race.trace import decision_line, step_line
 from app.race.trial import Trial
 from controllers.config import Settings
 from controllers.human import InputScript
+from controllers.levelk import GameModel
+from controllers.trajectories import CandidateLibrary
 from tests.reference.decision import DECISION_STEPS, WINDOW, ReferenceEgo
 
 SETTINGS = Settings()
@@ -101,3 +104,19 @@ def test_every_decision_matches_the_reference(workshop, opponent, controller):
     assert compared >= 9 * 3  # every trial decides at least at 0, 1 and 2 s
     if opponent.startswith("level"):  # the estimate reaches the opponent's level
         assert int(opponent[-1]) in levels_seen
+
+
+@pytest.fixture(scope="module")
+def numpy_workshop() -> Workshop:
+    """A workshop whose game is forced onto the numpy path (what a machine without gcc runs)."""
+    workshop = Workshop(SETTINGS)
+    library = CandidateLibrary(SETTINGS.trajectory, SETTINGS.trial.dt)
+    workshop.model = GameModel(library, SETTINGS, compiled="no")
+    assert not workshop.model.compiled
+    return workshop
+
+
+@pytest.mark.parametrize("opponent", OPPONENTS)
+def test_the_numpy_path_matches_the_reference_too(numpy_workshop, opponent):
+    for seed in range(3):
+        compare_trial(traced_trial(numpy_workshop, opponent, "mixed", seed), "mixed")
