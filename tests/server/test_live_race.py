@@ -6,6 +6,8 @@ import asyncio
 import json
 import math
 import sqlite3
+from collections.abc import Callable
+from typing import Any
 
 import websockets
 
@@ -19,13 +21,20 @@ def script_input(t: float) -> dict:
     return {"steering": steering, "throttle": 1.0, "brake": 0.0}
 
 
-async def drive_one_trial(url: str, *, bad_messages: bool = False) -> tuple[list[dict], list[dict], dict]:
-    """Start a trial, answer every running state with the scripted input; returns states, errors, sent."""
+async def drive_one_trial(
+    url: str, *, bad_messages: bool = False, clock_of: Callable[[], Any] | None = None
+) -> tuple[list[dict], list[dict], dict]:
+    """Start a trial, answer every running state with the scripted input; returns states, errors, sent.
+
+    clock_of: the session's ``LockstepClock`` (looked up once the socket is open): the client
+    tells it after handling each state, so the simulated clock never outruns the client.
+    """
     states, errors, sent = [], [], {}
     seq = 0
     async with websockets.connect(url) as ws:
         first = json.loads(await ws.recv())
         assert first["type"] == "state" and first["phase"] == "ready"
+        clock = clock_of() if clock_of is not None else None
         await ws.send(json.dumps({"type": "start"}))
         if bad_messages:
             for bad in [
@@ -51,11 +60,14 @@ async def drive_one_trial(url: str, *, bad_messages: bool = False) -> tuple[list
                 values = script_input(message["t"])
                 sent[seq] = values
                 await ws.send(json.dumps({"type": "input", "seq": seq, "t_client": seq * 16.7, **values}))
+            if clock is not None:
+                clock.answered()
             if message["phase"] in ("ready", "done") and any(s["phase"] == "finished" for s in states):
                 return states, errors, sent
 
 
 def test_a_whole_trial_over_the_socket_is_stored(live_server):
+    live_server.use_lockstep_clocks()
     with live_server.client() as http:
         created = http.post(
             "/api/participants", json={"id": "p01", "practice": 0, "trials_per_controller": 1}
@@ -63,7 +75,9 @@ def test_a_whole_trial_over_the_socket_is_stored(live_server):
         assert created.status_code == 201, created.text
         token = created.json()["token"]
         plan = created.json()["plan"]
-    states, errors, sent = asyncio.run(drive_one_trial(f"{live_server.ws}?token={token}"))
+    states, errors, sent = asyncio.run(
+        drive_one_trial(f"{live_server.ws}?token={token}", clock_of=lambda: live_server.session_clock("p01"))
+    )
     assert errors == []
     phases = [s["phase"] for s in states]
     assert phases[0] == "countdown" and "running" in phases and "finished" in phases
@@ -82,9 +96,12 @@ def test_a_whole_trial_over_the_socket_is_stored(live_server):
     )
     ticks = db.execute("select * from ticks where trial_id = ? order by step", (trial["id"],)).fetchall()
     assert len(ticks) == round(trial["time_s"] / 0.2)
-    # every stored tick used an input the client really sent (matched by its sequence number)
+    # every stored tick used an input the client really sent (matched by its sequence number):
+    # in step with the simulated clock, the client answers every state before the next tick, so
+    # tick k uses the answer to the k-th running state and no input ever goes stale
     used = [t for t in ticks if t["input_seq"] > 0 and not t["input_stale"]]
-    assert len(used) >= len(ticks) - 3
+    assert used == ticks
+    assert [t["input_seq"] for t in ticks] == list(range(1, len(ticks) + 1))
     for t in used:
         values = sent[t["input_seq"]]
         assert (t["steering"], t["throttle"], t["brake"]) == (

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import socket
 import threading
 import time
@@ -10,6 +11,7 @@ from pathlib import Path
 import httpx
 import uvicorn
 
+from app.server.clock import SimulatedClock
 from app.server.config import ServerSettings
 from app.server.main import create_app
 
@@ -18,6 +20,33 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+class LockstepClock(SimulatedClock):
+    """Simulated time in step with a test client: it moves to the next deadline only after the
+    client has answered the last state it got (``answered()``, called from the client's thread),
+    then yields ``pause_s`` of real time so the server reads that answer before its next tick.
+
+    A loaded machine then slows the race down instead of letting the simulated clock outrun the
+    client (whose inputs would go stale). ``patience_s`` of real time without an answer lets the
+    clock move on anyway, so a client that stops answering cannot hang the server.
+    """
+
+    def __init__(self, pause_s: float = 0.002, patience_s: float = 10.0):
+        super().__init__(pause_s)
+        self.patience_s = patience_s
+        self._answered = threading.Event()
+
+    def answered(self) -> None:
+        """The client has handled the latest state (and sent its input, if any)."""
+        self._answered.set()
+
+    async def sleep_until(self, deadline: float) -> None:
+        give_up = time.monotonic() + self.patience_s
+        while not self._answered.is_set() and time.monotonic() < give_up:
+            await asyncio.sleep(0.0005)
+        self._answered.clear()
+        await super().sleep_until(deadline)
 
 
 class LiveServer:
@@ -53,6 +82,16 @@ class LiveServer:
     @property
     def ws(self) -> str:
         return f"ws://127.0.0.1:{self.config.port}/ws"
+
+    def use_lockstep_clocks(self) -> None:
+        """Sessions created from now on run on a ``LockstepClock`` (see ``session_clock``) with the
+        configured pause between ticks (10 ms: the client's answers stay below the socket's flood limit)."""
+        pause_s = self.config.tick_pause_ms / 1000.0
+        self.state.sessions.clock_factory = lambda: LockstepClock(pause_s)
+
+    def session_clock(self, participant_id: str):
+        """The clock of a participant's live session (it exists once the socket is open)."""
+        return self.state.sessions.sessions[participant_id].clock
 
     def client(self) -> httpx.Client:
         return httpx.Client(base_url=self.http, headers={"Authorization": f"Bearer {self.token}"}, timeout=30)
