@@ -11,7 +11,7 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install -q -e ".[test]"
 	touch $(STAMP)
 
-.PHONY: setup serve test lint chromium study bench
+.PHONY: setup serve test lint chromium study bench pinned mutation mutation-results
 setup: $(STAMP)
 
 serve: $(STAMP)
@@ -34,3 +34,22 @@ study: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/racelab bench
+
+# The pinned regression table (tests/race/pinned_outcomes.json): rewrite it after a decided change
+# of results, and commit it with that change (tests/race/test_pinned.py fails on any other change).
+pinned: $(STAMP)
+	$(BIN)/python -m tests.race.pinned --write
+
+# Mutation testing (mutmut 3, configured in pyproject.toml), not part of `make test`: long and
+# CPU-heavy, so it runs niced. MUTANTS selects mutant names (globs), e.g.
+#   make mutation MUTANTS='controllers.belief.* controllers.mixing.*'
+# and an empty MUTANTS runs every module of the configured scope. `make mutation-results` lists
+# the survivors; `.venv/bin/mutmut show NAME` shows one.
+MUTANTS ?= controllers.ego.* controllers.belief.* controllers.mixing.* controllers.levelk.* app.race.trial.* app.race.world.* app.server.plans.*
+mutation: $(STAMP)
+	$(BIN)/pip install -q -e ".[test,mutation]"
+	rm -rf mutants
+	SDL_VIDEODRIVER=dummy SDL_AUDIODRIVER=dummy nice -n 10 $(BIN)/mutmut run $(foreach m,$(MUTANTS),"$(m)")
+
+mutation-results: $(STAMP)
+	$(BIN)/mutmut results

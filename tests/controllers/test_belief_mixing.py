@@ -5,6 +5,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from controllers.belief import (
+    best_matches,
     estimated_level,
     initial_belief,
     least_likely_level,
@@ -31,6 +32,12 @@ def test_update_by_hand():
     assert np.allclose(p, [2 / 9, 5 / 9, 2 / 9])
     p = update_belief(p, np.array([0.0, 0.0, 1.0]), CFG)  # 0 and 1 tie: both +0.5, / 2
     assert np.allclose(p, [(2 / 9 + 0.5) / 2, (5 / 9 + 0.5) / 2, (2 / 9) / 2])
+
+
+def test_best_matches_include_the_tolerance_edge():
+    assert best_matches(np.array([1.0, 2.0, 3.0]), 0.0).tolist() == [True, False, False]
+    assert best_matches(np.array([0.0, 1e-9, 2e-9]), 1e-9).tolist() == [True, True, False]
+    assert best_matches(np.array([0.5, 0.5, 0.7]), 0.0).tolist() == [True, True, False]
 
 
 def test_all_three_tied_leaves_the_belief_unchanged():

@@ -18,23 +18,15 @@ from app.race.players import Workshop, parse_opponent
 from app.race.trace import decision_line, step_line
 from app.race.trial import Trial
 from controllers.config import Settings
-from controllers.human import InputScript
 from controllers.levelk import GameModel
 from controllers.trajectories import CandidateLibrary
+from tests.race.pinned import weaving_script
 from tests.reference.decision import DECISION_STEPS, WINDOW, ReferenceEgo
 
 SETTINGS = Settings()
 OPPONENTS = ("level0", "level1", "level2", "random", "greedy", "scripted")
 SEEDS = range(9)
 POINTS_ATOL = 1e-9  # m: the reference solves each quintic on its own, so rounding differs
-
-
-def weaving_script(seed: int) -> InputScript:
-    """A human-style driver: full throttle, weaving across the track, a brake tap every 9 s."""
-    t = np.arange(0.0, 60.0, 0.1)
-    steering = 0.7 * np.sin(2 * np.pi * t / (5.0 + seed) + seed)
-    brake = ((t % 9.0) < 0.6).astype(float)
-    return InputScript(t, steering, np.ones_like(t), brake)
 
 
 def traced_trial(workshop: Workshop, opponent: str, controller: str, seed: int) -> list[dict]:
