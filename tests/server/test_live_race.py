@@ -84,7 +84,9 @@ def test_a_whole_trial_over_the_socket_is_stored(live_server):
     finished = next(s for s in states if s["phase"] == "finished")
     assert finished["outcome"] in ("blocked", "collision", "overtaken")
     running = [s for s in states if s["phase"] == "running"]
-    assert all(len(s["mixed"]) == 25 for s in running[1:])
+    # by default the participant sees neither the robot's plan nor its belief (participant_view)
+    assert all(s["mixed"] == s["best"] == s["fail_safe"] == [] for s in running)
+    assert all(s["belief"] == [1 / 3] * 3 and s["potential"] == 0.0 for s in running)
     live_server.state.store.flush()
 
     db = sqlite3.connect(live_server.config.db)
