@@ -41,3 +41,5 @@ class ServerSettings(BaseModel):
     127.0.0.1, else uses its own host."""
     view_hz: float = Field(60.0, ge=5, le=120)
     """Rate at which the 3D views' robots and cameras are moved [1/s]."""
+    consent: Path | None = None
+    """Consent text participants read (Markdown or HTML file); None: the shipped template."""

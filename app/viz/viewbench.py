@@ -181,6 +181,7 @@ def _drive(browser, base: str, participant_token: str, device: str, seconds: flo
             page.evaluate("(a) => window.__fakePad.set({axes: a})", {str(k): v for k, v in axes.items()})
             page.wait_for_timeout(60)
         page.click("#check-pad-continue")
+        page.check("#details-toggle")  # the shipped-profile shortcut is an experimenter detail
         page.click("#calibrate-profile")
     page.wait_for_selector("#screen-race:not([hidden])")
     page.wait_for_function("() => window.__racelab.state && window.__racelab.state.phase === 'ready'")
