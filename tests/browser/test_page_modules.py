@@ -41,7 +41,8 @@ def test_the_protocol_module_uses_the_servers_keys(modules):
     assert keys == {"client": CLIENT_KEYS, "state": STATE_KEYS}
     built = modules(
         """return {
-          input: protocol.inputMessage(7, 1234.5, { steering: 2, throttle: -0.5, brake: NaN }),
+          input: protocol.inputMessage(7, 1234.5, { steering: 2, throttle: -0.5, brake: NaN },
+            { axes: [0.5, -3, 0.123456], buttons: [1, 0.25] }),
           start: protocol.startMessage(),
           ping: protocol.pingMessage(),
         };"""
@@ -51,6 +52,8 @@ def test_the_protocol_module_uses_the_servers_keys(modules):
         parse_client_message(json.dumps(message))  # the server takes what the page builds
     # out-of-range and non-finite values are clipped before they are sent
     assert (built["input"]["steering"], built["input"]["throttle"], built["input"]["brake"]) == (1, 0, 0)
+    # raw device values travel beside the mapped ones, clipped and rounded to 1e-4
+    assert built["input"]["raw"] == {"axes": [0.5, -1, 0.1235], "buttons": [1, 0.25]}
     state = {key: 0 for key in STATE_KEYS} | {"type": "state"}
     assert modules("return protocol.parseServerMessage(arg).type;", json.dumps(state)) == "state"
     del state["time_left"]
