@@ -224,8 +224,9 @@ class ClientView:
         for handle, (centre, dimensions) in zip(
             self.bars, belief_bars(s.belief, ego=s.ego, track=self.track), strict=True
         ):
-            handle.position = centre
-            handle.dimensions = dimensions
+            if show:  # a hidden layer sends nothing (each message costs the client a render)
+                handle.position = centre
+                handle.dimensions = dimensions
             handle.visible = show
 
     # --- per display frame ---------------------------------------------------------------------
@@ -282,7 +283,7 @@ class ClientView:
 
 def _set_lines(handle, segments: np.ndarray, color: tuple[int, int, int], *, visible: bool) -> None:
     """Replace a line handle's segments (hidden when there are none)."""
-    if len(segments) == 0:
+    if len(segments) == 0 or not visible:
         handle.visible = False
         return
     if handle.points.shape != segments.shape or not np.allclose(handle.points, segments):

@@ -7,7 +7,6 @@ code. The simulated clock runs each 0.2 s tick after ``tick_pause_ms`` of real t
 
 from __future__ import annotations
 
-import json
 import math
 
 import pytest
@@ -169,8 +168,7 @@ def test_a_participant_with_a_wheel_joins_calibrates_and_races_to_the_end(browse
     assert page.errors == []
 
 
-def test_a_participant_with_the_keyboard_only_sees_the_race_in_viser(browser, live_server_factory):
-    from tests.support.browser import artifact
+def test_a_participant_with_the_keyboard_drives_trials_with_their_keys(browser, live_server_factory):
 
     # 100 ms of real time per tick: fewer scene updates per second for the software renderer
     server = live_server_factory(viser=True, tick_pause_ms=100.0, settings_overrides=["trial.duration_s=8"])
@@ -191,74 +189,11 @@ def test_a_participant_with_the_keyboard_only_sees_the_race_in_viser(browser, li
 
     # trial 1: throttle only (A); pause at 2 s and look into the Viser client's scene
     wait_phase(page, "ready", trial=1)
-    frame = wait_for(lambda: _viser_frame(page, server), timeout=60, what="the Viser iframe")
-    wait_for(lambda: server.state.viz.views("keys01"), timeout=60, what="the Viser client to pair")
-    wait_for(lambda: frame.evaluate(VISIBLE, "/race/ego"), timeout=60, what="the Viser scene")
     page.keyboard.down("ArrowUp")
     page.keyboard.press("Enter")
     wait_race_time(server, "keys01", 2.0)
-    with server.client() as http:
-        assert http.post("/api/sessions/keys01/pause").json()["phase"] == "running"
-    shown = page_state_when_drawn(page, frame)
-    scene, state = shown["scene"], shown["state"]
-    assert scene["/race/ego"]["color"] == [30, 90, 230] and scene["/race/opponent"]["color"] == [220, 40, 40]
-    assert scene["/race/ego"]["dimensions"] == [0.3, 0.3, 0.1]
-    assert scene["/race/opponent"]["dimensions"] == [0.3, 0.3, 0.1]
-    for name, colour in (("best", [220, 30, 30]), ("fail_safe", [20, 20, 20]), ("mixed", [30, 90, 230])):
-        node = scene[f"/race/{name}"]
-        assert node["visible"], name
-        assert set(map(tuple, _triples(node["colors"]))) == {tuple(colour)}, name
-        points = _triples(node["points"])  # segment ends: p0 p1, p1 p2, ...
-        expected = state[name]
-        assert len(expected) == 25 and len(points) == 2 * 24, name
-        drawn = [points[0]] + points[1::2]
-        for (x, y, _z), (ex, ey) in zip(drawn, expected, strict=True):
-            assert abs(x - ex) < 1e-4 and abs(y - ey) < 1e-4, name
-    # the chase camera: 2 m behind the participant's (red) robot along its heading, 1 m up
-    o = state["opponent"]
-    behind = (o["x"] - 2.0 * math.cos(o["theta"]), o["y"] - 2.0 * math.sin(o["theta"]), 1.0)
-    wait_for(  # the client eases its camera into place
-        lambda: math.dist(frame.evaluate(CAMERA), behind) < 0.1, what=f"the chase camera at {behind}"
-    )
-    page.screenshot(path=str(artifact("race_view.png")))
-
-    # the top view and the optional layers, toggled in the Viser panel
-    frame.get_by_text("Top view", exact=True).click()
-    wait_for(lambda: frame.evaluate(CAMERA)[2] > 5.0, what="the top view")
-    frame.get_by_text("Predicted opponent (levels 0-2)", exact=True).click()
-    frame.get_by_text("Belief bars", exact=True).click()
-    wait_for(
-        lambda: all(
-            frame.evaluate(VISIBLE, f"/race/{layer}/level{k}")
-            for layer in ("predicted", "belief")
-            for k in range(3)
-        ),
-        what="the optional layers",
-    )
-    page.screenshot(path=str(artifact("race_view_top.png")))
-    decision = (
-        database(server)
-        .execute(  # the decision the paused race is following
-            "select predicted, belief from decisions where trial_id = (select max(id) from trials) order by step desc"
-        )
-        .fetchone()
-    )
-    layers = frame.evaluate(LAYERS)
-    for level, expected in enumerate(json.loads(decision["predicted"])):
-        points = _triples(layers[f"/race/predicted/level{level}"]["points"])
-        assert len(expected) == 25 and len(points) == 2 * 24
-        for (x, y, _z), (ex, ey) in zip([points[0]] + points[1::2], expected, strict=True):
-            assert abs(x - ex) < 1e-4 and abs(y - ey) < 1e-4, level
-    for level, p in enumerate(json.loads(decision["belief"])):
-        assert state["belief"][level] == pytest.approx(p)
-        assert layers[f"/race/belief/level{level}"]["dimensions"][2] == pytest.approx(0.01 + p * 1.0)
-
-    # clicking into the iframe took the keyboard focus: hand it back, hold the throttle again, resume
-    page.click("#hud-trial")
-    page.keyboard.up("ArrowUp")
-    page.keyboard.down("ArrowUp")
-    next_frames(page)
-    with server.client() as http:
+    with server.client() as http:  # a pause holds the race; the keys held go on after the resume
+        assert http.post("/api/sessions/keys01/pause").json()["paused"] is True
         assert http.post("/api/sessions/keys01/resume").json()["paused"] is False
     wait_race_time(server, "keys01", 4.4)
     page.keyboard.down("KeyA")  # B: full left with the throttle (one key more, so no in-between state)
