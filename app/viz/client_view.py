@@ -107,7 +107,13 @@ class ClientView:
             scene.add_line_segments("/race/marks", marks, segment_colors(marks, MARK_COLOR), thickness=0.02)
             label_y = self.track.y_min - size - 0.15
             for x in np.arange(0.0, TRACK_TO_M + 1e-9, LABEL_EVERY_M):
-                scene.add_label(f"/race/labels/{int(x)}", f"{int(x)} m", position=(float(x), label_y, 0.0))
+                scene.add_label(
+                    f"/race/labels/{int(x)}",
+                    f"{int(x)} m",
+                    position=(float(x), label_y, 0.0),
+                    font_size_mode="scene",
+                    font_scene_height=0.18,
+                )
             self.ego = self._robot(scene, "/race/ego", EGO_COLOR, size)
             self.opponent = self._robot(scene, "/race/opponent", OPPONENT_COLOR, size)
             self.plans = {
@@ -218,8 +224,9 @@ class ClientView:
         for handle, (centre, dimensions) in zip(
             self.bars, belief_bars(s.belief, ego=s.ego, track=self.track), strict=True
         ):
-            handle.position = centre
-            handle.dimensions = dimensions
+            if show:  # a hidden layer sends nothing (each message costs the client a render)
+                handle.position = centre
+                handle.dimensions = dimensions
             handle.visible = show
 
     # --- per display frame ---------------------------------------------------------------------
@@ -276,7 +283,7 @@ class ClientView:
 
 def _set_lines(handle, segments: np.ndarray, color: tuple[int, int, int], *, visible: bool) -> None:
     """Replace a line handle's segments (hidden when there are none)."""
-    if len(segments) == 0:
+    if len(segments) == 0 or not visible:
         handle.visible = False
         return
     if handle.points.shape != segments.shape or not np.allclose(handle.points, segments):
