@@ -80,7 +80,7 @@ export class SetupScreens {
     Object.assign(this, { api, devices, page, go, done });
     this.env = page.env;
     this.checkPadIds = "";
-    this.seenPads = new Map(); // id -> friendly name, of every pad seen on the check screen
+    this.seenPads = new Map(); // id -> { name, kind } of every pad seen on the check screen
     this.wizard = null;
     this.keys = keysPicture();
     $("check-keys-picture").replaceChildren(this.keys);
@@ -174,7 +174,7 @@ export class SetupScreens {
     }
     let ready = null;
     pads.forEach((pad, i) => {
-      this.seenPads.set(pad.id, friendlyName(pad));
+      this.seenPads.set(pad.id, { name: friendlyName(pad), kind: kindOf(pickProfile(pad, this.env)) });
       const box = container.children[i];
       const checks = this.padChecks(pad);
       box.querySelector(".profile").textContent = checks.profile
@@ -203,13 +203,16 @@ export class SetupScreens {
     });
     const lost = pads.length === 0 ? [...this.seenPads.values()] : [];
     $("check-lost").hidden = lost.length === 0;
-    $("check-lost").textContent = lost.length
-      ? `${lost[0]} is not connected any more: turn the wheel or press a pedal to wake it.`
-      : "";
+    $("check-lost").textContent = !lost.length
+      ? ""
+      : lost[0].kind === "gamepad"
+        ? `${lost[0].name} is not connected any more: press a button on it to wake it.`
+        : `${lost[0].name} is not connected any more: turn the wheel or press a pedal to wake it.`;
     this.page.checkReady = ready ? ready.pad.id : null;
     $("check-pad-continue").disabled = !ready;
     $("check-pad-continue").hidden = pads.length === 0;
-    $("check-pad-continue").textContent = ready && kindOf(ready.profile) === "gamepad" ? "Continue with the gamepad" : "Continue with the wheel";
+    const shown = ready ? ready.profile : pads.length ? pickProfile(pads[0], this.env) : null;
+    $("check-pad-continue").textContent = kindOf(shown) === "gamepad" ? "Continue with the gamepad" : "Continue with the wheel";
     $("check-choices").hidden = pads.length > 0;
     $("check-keyboard-continue").hidden = pads.length > 0;
     $("check-hint").textContent = pads.length
