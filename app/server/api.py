@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+import time
 from typing import Annotated
 
 from fastapi import APIRouter, HTTPException, Query
@@ -155,8 +156,27 @@ def get_trial(trial_id: RowId, state: State, _: Experimenter) -> dict:
 
 @router.get("/api/sessions")
 def list_sessions(state: State, _: Experimenter) -> list[dict]:
-    """Every live session: phase, time, gap, belief, P_c, input health and tick lateness."""
-    return [_session_summary(s) for s in state.sessions.sessions.values()]
+    """Every live session: phase, time, gap, belief, P_c, input health, tick lateness and the
+    participant page's health (its frame rate, input rate, focus, 3D view)."""
+    return [_session_summary(s, state.viz) for s in state.sessions.sessions.values()]
+
+
+class ObserverPairing(BaseModel):
+    """How to open an experimenter's Viser client on a participant's race."""
+
+    viser_port: int
+    path: str = Field(description="websocket path for the Viser client: /pair/<pairing id>")
+    url_path: str = Field(description="the client's page on the Viser port, with its websocket path")
+
+
+@router.post("/api/sessions/{participant_id}/observe")
+def observe_session(participant_id: str, state: State, _: Experimenter) -> ObserverPairing:
+    """A pairing for an observer: a Viser client showing the race with every layer (409 without Viser)."""
+    if state.viz is None:
+        raise HTTPException(409, "this server runs without the live 3D view (--no-viser)")
+    _participant_or_404(state, participant_id)
+    path = f"/pair/{state.viz.pair(participant_id, role='observer')}"
+    return ObserverPairing(viser_port=state.viz.port, path=path, url_path=f"/?websocket={{ws}}{path}")
 
 
 @router.post("/api/sessions/{participant_id}/{action}")
@@ -173,7 +193,7 @@ def control_session(participant_id: str, action: str, state: State, _: Experimen
         session.abort("aborted by the experimenter")
     else:
         raise HTTPException(404, f"unknown action {action!r}; use pause, resume or abort")
-    return _session_summary(session)
+    return _session_summary(session, state.viz)
 
 
 @router.get("/api/me")
@@ -203,7 +223,25 @@ def _public(participant: dict) -> dict:
     return {k: v for k, v in participant.items() if k != "token_hash"}
 
 
-def _session_summary(session) -> dict:
+PAGE_HEALTH_STALE_S = 3.0
+"""A page health report older than this counts as lost [s]."""
+
+
+def page_health(session, viz) -> dict:
+    """The participant page as the experimenter should see it: its last report (frame rate, input
+    rate, focus, visibility, device), how old it is, and the 3D view's state from the Viser side."""
+    report = dict(session.page_health or {})
+    age = time.monotonic() - report.pop("received_s") if report else None
+    return {
+        **report,
+        "report_age_s": age,
+        "reporting": age is not None and age <= PAGE_HEALTH_STALE_S,
+        "view": viz.view_state(session.participant_id) if viz is not None else "off",
+        "observers": viz.observers(session.participant_id) if viz is not None else 0,
+    }
+
+
+def _session_summary(session, viz=None) -> dict:
     state = session.state()
     lateness = sorted(session.lateness) or [0.0]
     return {
@@ -221,4 +259,5 @@ def _session_summary(session) -> dict:
         "lateness_max_ms": lateness[-1] * 1e3,
         "ego": state.ego.model_dump(),
         "opponent": state.opponent.model_dump(),
+        "page": page_health(session, viz),
     }

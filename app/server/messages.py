@@ -54,13 +54,29 @@ class StartMessage(_Strict):
     type: Literal["start"]
 
 
+class HealthMessage(_Strict):
+    """The participant page's own health, sent about once a second: its animation frames per
+    second, its input samples per second, whether it has the keyboard (focus) and is visible, and
+    whether the wheel it drives with is connected (null for the keyboard)."""
+
+    type: Literal["health"]
+    fps: float = Field(ge=0, le=1000)
+    input_hz: float = Field(ge=0, le=1000)
+    focused: bool
+    visible: bool
+    device: Literal["keyboard", "gamepad", "none"]
+    device_connected: bool | None = None
+
+
 class PingMessage(_Strict):
     """Keep-alive; answered by a state message."""
 
     type: Literal["ping"]
 
 
-ClientMessage = Annotated[InputMessage | StartMessage | PingMessage, Field(discriminator="type")]
+ClientMessage = Annotated[
+    InputMessage | StartMessage | PingMessage | HealthMessage, Field(discriminator="type")
+]
 _CLIENT = TypeAdapter(ClientMessage)
 
 
@@ -68,7 +84,7 @@ class MessageError(ValueError):
     """A client message the server rejects; the text is sent back as an error message."""
 
 
-def parse_client_message(text: str | bytes) -> InputMessage | StartMessage | PingMessage:
+def parse_client_message(text: str | bytes) -> InputMessage | StartMessage | PingMessage | HealthMessage:
     """The message in ``text``, or MessageError naming what is wrong with it."""
     if len(text) > MAX_MESSAGE_BYTES:
         raise MessageError(f"message of {len(text)} bytes exceeds {MAX_MESSAGE_BYTES}")
@@ -80,7 +96,7 @@ def parse_client_message(text: str | bytes) -> InputMessage | StartMessage | Pin
         raise MessageError(str(error)) from None
     if not isinstance(data, dict) or "type" not in data:
         raise MessageError("a message must be a JSON object with a 'type'")
-    if data["type"] not in ("input", "start", "ping"):
+    if data["type"] not in ("input", "start", "ping", "health"):
         raise MessageError(f"unknown message type {str(data['type'])[:40]!r}")
     try:
         return _CLIENT.validate_python(data)
@@ -182,6 +198,7 @@ CLIENT_KEYS = {
     "input": sorted(InputMessage.model_fields),
     "start": sorted(StartMessage.model_fields),
     "ping": sorted(PingMessage.model_fields),
+    "health": sorted(HealthMessage.model_fields),
 }
 """Keys of every client message, for the JavaScript side's test."""
 STATE_KEYS = sorted(StateMessage.model_fields)

@@ -94,6 +94,8 @@ class Session:
     """The robots' current (sub-)step arcs on this session's clock; None when they stand."""
     view_layers: frozenset = frozenset()
     """What the participant's 3D view shows besides the robots ('plans', 'predictions', 'belief')."""
+    page_health: dict | None = None
+    """The page's last health report (HealthMessage fields and received_s), None before one."""
     on_change: Callable[[Session, StateMessage], None] | None = None
 
     def __post_init__(self) -> None:
@@ -127,6 +129,10 @@ class Session:
         if age > self.options.input_timeout_s:
             return RELEASED, True, age
         return self.input.inputs, False, age
+
+    def set_health(self, message) -> None:
+        """Keep the page's latest health report, with when it arrived (monotonic)."""
+        self.page_health = {**message.model_dump(exclude={"type"}), "received_s": time.monotonic()}
 
     # --- plan ---------------------------------------------------------------------------
     @property

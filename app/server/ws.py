@@ -11,6 +11,7 @@ from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 from app.server.messages import (
     MAX_MESSAGES_PER_S,
     ErrorMessage,
+    HealthMessage,
     InputMessage,
     MessageError,
     StartMessage,
@@ -59,6 +60,8 @@ async def participant_socket(websocket: WebSocket, token: str = "") -> None:
                 continue
             if isinstance(parsed, InputMessage):
                 session.set_input(parsed)
+            elif isinstance(parsed, HealthMessage):
+                session.set_health(parsed)
             elif isinstance(parsed, StartMessage):
                 if not session.request_start():
                     await _error(websocket, f"cannot start now: the session is {session.phase}")

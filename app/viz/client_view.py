@@ -19,6 +19,7 @@ the client's message buffer: viser's handle setters cost ~70 us a message, the d
 from __future__ import annotations
 
 import threading
+import time
 
 import numpy as np
 import viser
@@ -88,6 +89,12 @@ class ClientView:
         self.track = settings.track
         self.latest: RaceSnapshot | None = None
         self.frames_sent = 0
+        self.reports = 0
+        """Camera reports from the client: it sends one whenever its render loop moved the camera."""
+        self.last_report_s: float | None = None
+        """When the last camera report arrived [s, monotonic]."""
+        self.last_frame_s: float | None = None
+        """When the animator last sent this client a frame [s, monotonic]."""
         self._lock = threading.Lock()
         self._drawn: tuple | None = None
         self._camera_heading: float | None = None
@@ -147,8 +154,9 @@ class ClientView:
                 for level, color in enumerate(LEVEL_COLORS)
             ]
             gui.configure_theme(show_logo=False, show_share_button=False, control_width="small")
-            self.top_view = self.show_predictions = self.show_belief = None
+            self.top_view = self.show_predictions = self.show_belief = self.readout = None
             if role == "observer":
+                self.readout = gui.add_markdown(f"**{participant_id}**: waiting for the race")
                 self.top_view = gui.add_checkbox("Top view", initial_value=False)
                 self.show_predictions = gui.add_checkbox(
                     "Predicted opponent (levels 0-2)", initial_value=True
@@ -159,6 +167,20 @@ class ClientView:
         for toggle in (self.top_view, self.show_predictions, self.show_belief):
             if toggle is not None:
                 toggle.on_update(lambda _event: self.redraw())
+        client.camera.on_update(self._reported)
+
+    def _reported(self, _camera) -> None:
+        self.reports += 1
+        self.last_report_s = time.monotonic()
+
+    def health(self, now_s: float, *, stale_s: float = 1.0) -> str:
+        """'drawing' when the client's render loop answers the frames sent to it, 'frozen' when it
+        has not for ``stale_s`` [s] while frames went out, else 'paired' (nothing to draw)."""
+        if self.last_frame_s is None or now_s - self.last_frame_s > stale_s:
+            return "paired"
+        if self.last_report_s is not None and now_s - self.last_report_s <= stale_s:
+            return "drawing"
+        return "frozen"
 
     @staticmethod
     def _robot(scene, name: str, color: tuple[int, int, int], size: float):
@@ -194,6 +216,8 @@ class ClientView:
             with self.client.atomic():
                 self._plans(snapshot)
                 self._layers(snapshot)
+                if self.readout is not None:
+                    self.readout.content = observer_readout(self.participant_id, snapshot)
 
     def redraw(self) -> None:
         """Draw the latest snapshot again (after a toggle changed), and the camera with it."""
@@ -258,6 +282,7 @@ class ClientView:
             if self.frames_sent == 0:
                 self.client.camera.up_direction = camera.up
         self.frames_sent += 1
+        self.last_frame_s = time.monotonic()
         return True
 
     def _follow(self, theta: float, now: float) -> float:
@@ -279,6 +304,12 @@ class ClientView:
         impl.wxyz[:] = wxyz
         impl.api._queue_scene_message(_messages.SetPositionMessage(impl.name, position))
         impl.api._queue_scene_message(_messages.SetOrientationMessage(impl.name, wxyz))
+
+
+def observer_readout(participant_id: str, s: RaceSnapshot) -> str:
+    """The observer panel's line: phase, the belief P(level 0, 1, 2) and P_c of the last decision."""
+    belief = " / ".join(f"{p:.2f}" for p in np.asarray(s.belief, dtype=float).reshape(-1))
+    return f"**{participant_id}** ({s.phase}): P(level 0/1/2) = {belief}, P_c = {s.potential:.2f}"
 
 
 def _set_lines(handle, segments: np.ndarray, color: tuple[int, int, int], *, visible: bool) -> None:

@@ -96,6 +96,20 @@ class LiveView:
             except Exception:  # a client that left mid-draw; the next tick draws the others
                 log.exception("live view: drawing for client %s failed", view.client.client_id)
 
+    def view_state(self, participant_id: str) -> str:
+        """The participant's own 3D view: 'none' (no client), 'paired', 'drawing' or 'frozen'
+        (see ``ClientView.health``); the best of its clients."""
+        now = time.monotonic()
+        states = {v.health(now) for v in self.views(participant_id) if v.role == "participant"}
+        for state in ("drawing", "frozen", "paired"):
+            if state in states:
+                return state
+        return "none"
+
+    def observers(self, participant_id: str) -> int:
+        """Experimenter clients watching the participant's race."""
+        return sum(v.role == "observer" for v in self.views(participant_id))
+
     def stop(self) -> None:
         """Stop the animator and the Viser server."""
         self._stop.set()
@@ -192,5 +206,6 @@ def snapshot_of(session, state=None) -> RaceSnapshot:
         mixed=np.asarray(state.mixed, dtype=float).reshape(-1, 2),
         predicted=predicted,
         belief=np.asarray(state.belief, dtype=float),
+        potential=float(state.potential),
         layers=frozenset(getattr(session, "view_layers", ())),
     )

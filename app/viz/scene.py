@@ -109,6 +109,8 @@ class RaceSnapshot:
     mixed: np.ndarray
     predicted: np.ndarray
     belief: np.ndarray
+    potential: float = 0.0
+    """The level-change potential P_c of the last decision [-]."""
     layers: frozenset[str] = frozenset()
     """What the participant may see besides the robots: any of 'plans', 'predictions', 'belief'."""
 

@@ -13,7 +13,7 @@ import { drawMinimap } from "./minimap.js";
 import { posesAt } from "./motion.js";
 import { viewHost } from "./viewhost.js";
 import { detectBrowser, detectOs } from "./profiles.js";
-import { MAX_INPUT_RATE_HZ, inputMessage, startMessage } from "./protocol.js";
+import { MAX_INPUT_RATE_HZ, healthMessage, inputMessage, startMessage } from "./protocol.js";
 import { SetupScreens } from "./setup.js";
 import { $, banner, renderBars, showScreen } from "./ui.js";
 
@@ -166,6 +166,26 @@ function enterRace() {
   document.addEventListener("visibilitychange", () => setFocus(!document.hidden && document.hasFocus()));
   setFocus(document.hasFocus());
   if (sampler === null) sampler = setInterval(sampleInput, 1000 / MAX_INPUT_RATE_HZ);
+  if (reporter === null) reporter = setInterval(reportHealth, 1000);
+}
+
+let reporter = null;
+
+/** Once a second: how this page is doing, for the experimenter's Live card. */
+function reportHealth() {
+  if (!page.connection || !page.device) return;
+  const now = performance.now();
+  const recent = (list) => list.filter((t) => t >= now - 1000).length;
+  page.connection.send(
+    healthMessage({
+      fps: recent(page.frameTimes),
+      inputHz: recent(page.sampleTimes),
+      focused: page.focused,
+      visible: !document.hidden,
+      device: page.device.kind,
+      deviceConnected: page.device.kind === "gamepad" ? Boolean(page.lastInput) : null,
+    }),
+  );
 }
 
 /** The page has (or lost) the keyboard and the wheel: a participant must see it at once. */

@@ -6,6 +6,7 @@ export const CLIENT_KEYS = Object.freeze({
   input: ["brake", "raw", "seq", "steering", "t_client", "throttle", "type"],
   start: ["type"],
   ping: ["type"],
+  health: ["device", "device_connected", "focused", "fps", "input_hz", "type", "visible"],
 });
 
 /** Keys of the server's state message, sorted. */
@@ -60,6 +61,20 @@ export function inputMessage(seq, tClient, { steering, throttle, brake }, raw = 
 
 /** Leave 'ready': start the next trial's countdown. */
 export const startMessage = () => ({ type: "start" });
+
+/** The page's health for the experimenter: frames and input samples per second, focus, device. */
+export function healthMessage({ fps, inputHz, focused, visible, device, deviceConnected }) {
+  const rate = (v) => Math.min(Math.max(Number.isFinite(v) ? v : 0, 0), 1000);
+  return {
+    type: "health",
+    fps: rate(fps),
+    input_hz: rate(inputHz),
+    focused: Boolean(focused),
+    visible: Boolean(visible),
+    device: ["keyboard", "gamepad"].includes(device) ? device : "none",
+    device_connected: device === "gamepad" ? Boolean(deviceConnected) : null,
+  };
+}
 
 /** Keep-alive; the server answers with a state message. */
 export const pingMessage = () => ({ type: "ping" });

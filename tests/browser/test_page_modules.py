@@ -45,6 +45,8 @@ def test_the_protocol_module_uses_the_servers_keys(modules):
             { axes: [0.5, -3, 0.123456], buttons: [1, 0.25] }),
           start: protocol.startMessage(),
           ping: protocol.pingMessage(),
+          health: protocol.healthMessage({ fps: 14.5, inputHz: 2000, focused: 0, visible: true,
+                                          device: "gamepad", deviceConnected: 1 }),
         };"""
     )
     for kind, message in built.items():
@@ -52,6 +54,15 @@ def test_the_protocol_module_uses_the_servers_keys(modules):
         parse_client_message(json.dumps(message))  # the server takes what the page builds
     # out-of-range and non-finite values are clipped before they are sent
     assert (built["input"]["steering"], built["input"]["throttle"], built["input"]["brake"]) == (1, 0, 0)
+    assert built["health"] == {
+        "type": "health",
+        "fps": 14.5,
+        "input_hz": 1000,
+        "focused": False,
+        "visible": True,
+        "device": "gamepad",
+        "device_connected": True,
+    }
     # raw device values travel beside the mapped ones, clipped and rounded to 1e-4
     assert built["input"]["raw"] == {"axes": [0.5, -1, 0.1235], "buttons": [1, 0.25]}
     state = {key: 0 for key in STATE_KEYS} | {"type": "state"}

@@ -1,0 +1,103 @@
+"""The experimenter's side of a live race in chromium (issue 12): a Viser observer that shows the
+ego's plan as it changes at each decision, and the participant page's health in /api/sessions."""
+
+from __future__ import annotations
+
+import json
+
+from tests.browser.test_race_view import IN_FRAME, SMALL, keyboard_to_race, viser_frame
+from tests.support.browser import artifact
+from tests.support.join_page import create_participant, database, open_page, wait_for, wait_phase
+
+POINTS = """(name) => {
+  const node = window.__viserSceneTree && window.__viserSceneTree.getState()[name];
+  if (!node) return null;
+  const p = node.message.props.points;
+  return { visible: Boolean(node.effectiveVisibility), points: p ? Array.from(p) : [] };
+}"""
+
+
+def _session(server, pid: str) -> dict:
+    with server.client() as http:
+        return next(s for s in http.get("/api/sessions").json() if s["participant_id"] == pid)
+
+
+def test_an_observer_sees_the_plan_change_at_each_decision_and_the_page_health(browser, live_server_factory):
+    server = live_server_factory(
+        viser=True, clock="real", countdown_s=0.4, settings_overrides=["trial.duration_s=9"]
+    )
+    made = create_participant(server, "obs01", practice=0, trials_per_controller=1)
+    page = open_page(browser, server.http + made["join_url"], fake_gamepad=False, size=SMALL)
+    keyboard_to_race(page)
+    wait_phase(page, "ready", trial=1)
+    participant_view = viser_frame(page)
+    with server.client() as http:
+        pairings = [http.post("/api/sessions/obs01/observe") for _ in range(2)]
+    assert all(p.status_code == 200 for p in pairings)
+    observers = []
+    for pairing in pairings:  # two observers at once, each its own Viser client
+        body = pairing.json()
+        port = body["viser_port"]
+        observer = browser.new_page(viewport={"width": 640, "height": 400})
+        observer.goto(f"http://127.0.0.1:{port}/?websocket=ws://127.0.0.1:{port}{body['path']}")
+        observers.append(observer)
+    wait_for(lambda: server.state.viz.observers("obs01") == 2, timeout=60, what="two observers")
+    page.keyboard.down("ArrowUp")
+    page.keyboard.press("Enter")
+    wait_phase(page, "running", trial=1)
+
+    def plans(frame) -> dict | None:
+        shown = {name: frame.evaluate(POINTS, f"/race/{name}") for name in ("best", "fail_safe", "mixed")}
+        return (
+            shown
+            if all(s and s["visible"] and len(s["points"]) == 24 * 2 * 3 for s in shown.values())
+            else None
+        )
+
+    first = [wait_for(lambda o=o: plans(o), timeout=30, what="the observer's plans") for o in observers]
+    # the participant's own view draws none of it
+    assert participant_view.evaluate(IN_FRAME, "/race/best")["visible"] is False
+    # the page reports its health; the Viser side sees the participant's 3D view drawing
+    health = wait_for(
+        lambda: (s := _session(server, "obs01")["page"])["reporting"] and s, what="a health report"
+    )
+    assert health["fps"] > 1 and health["input_hz"] > 10 and health["focused"] is True
+    assert health["device"] == "keyboard" and health["observers"] == 2
+    wait_for(lambda: _session(server, "obs01")["page"]["view"] == "drawing", what="the 3D view drawing")
+    observers[0].screenshot(path=str(artifact("observer.png")))
+    # the next decision (1 s later) changes the plan the observers show: compared with the database
+    wait_for(lambda: plans(observers[0]) != first[0], timeout=10, what="a new plan at the next decision")
+    drawn = plans(observers[0])
+    decisions = (
+        database(server).execute("select best, fail_safe, mixed from decisions order by step").fetchall()
+    )
+
+    def polyline(flat: list[float]) -> list[tuple[float, float]]:
+        ends = [flat[i : i + 3] for i in range(0, len(flat), 3)]  # p0 p1, p1 p2, ...
+        return [(p[0], p[1]) for p in [ends[0], *ends[1::2]]]
+
+    def same(a, b) -> bool:
+        return len(a) == len(b) and all(
+            abs(x - u) < 1e-4 and abs(y - v) < 1e-4 for (x, y), (u, v) in zip(a, b, strict=True)
+        )
+
+    # what the observer draws is a decision the database holds, all three references of it
+    assert any(
+        all(
+            same(polyline(drawn[name]["points"]), json.loads(d[name]))
+            for name in ("best", "fail_safe", "mixed")
+        )
+        for d in decisions
+    )
+    # the participant loses the keyboard, then closes the 3D view: the Live card's fields change
+    page.evaluate("() => window.dispatchEvent(new Event('blur'))")
+    wait_for(lambda: _session(server, "obs01")["page"]["focused"] is False, what="focus lost in the report")
+    page.evaluate("() => document.getElementById('viser').remove()")
+    wait_for(
+        lambda: _session(server, "obs01")["page"]["view"] in ("frozen", "none"),
+        timeout=15,
+        what="the view lost",
+    )
+    for observer in observers:
+        observer.close()
+    assert page.errors == []
