@@ -66,6 +66,8 @@ TRAJECTORY_THICKNESS_M = 0.025
 PREDICTION_THICKNESS_M = 0.015
 """Width of the drawn opponent predictions [m]."""
 ROLES = ("participant", "observer")
+SOFTWARE_WARNING_ID = "webgl-software-rendering"
+"""Id of the notification Viser's client shows when WebGL renders in software."""
 _NO_SEGMENT = np.zeros((1, 2, 3))
 _POSE_TOLERANCE = 1e-7
 
@@ -281,6 +283,10 @@ class ClientView:
             connection.queue_message(_messages.SetCameraPositionMessage(camera.position))
             if self.frames_sent == 0:
                 self.client.camera.up_direction = camera.up
+            if self.role == "participant" and self.frames_sent in (0, 60):
+                # Viser's client warns about software rendering in a corner of the view: a
+                # participant cannot act on it (the lab's machine is what it is), so it goes
+                connection.queue_message(_messages.RemoveNotificationMessage(SOFTWARE_WARNING_ID))
         self.frames_sent += 1
         self.last_frame_s = time.monotonic()
         return True
