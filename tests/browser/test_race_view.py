@@ -261,3 +261,41 @@ def _token(db) -> str:
         check=True,
     )
     return out.stdout.strip().split()[-1]
+
+
+@pytest.mark.parametrize("size", [(1280, 720), (1920, 1080)])
+def test_the_race_screens_fit_the_window(browser, live_server_factory, size):
+    """Every race step at the smallest and largest screens a lab uses, kept as screenshots."""
+    server = live_server_factory(
+        viser=True, clock="real", countdown_s=1.0, result_s=1.5, settings_overrides=["trial.duration_s=2.4"]
+    )
+    pid = f"fit{size[0]}"
+    made = create_participant(server, pid, practice=0, trials_per_controller=1)
+    page = open_page(browser, server.http + made["join_url"], fake_gamepad=False, size=size)
+    keyboard_to_race(page)
+    wait_phase(page, "ready", trial=1)
+    viser_frame(page)
+
+    def fits(step: str) -> None:
+        page.screenshot(path=str(artifact(f"race_{step}_{size[0]}x{size[1]}.png")))
+        scroll = page.evaluate(
+            "() => [document.documentElement.scrollWidth, document.documentElement.scrollHeight]"
+        )
+        assert scroll[0] <= size[0] and scroll[1] <= size[1], f"{step}: the page scrolls ({scroll})"
+
+    fits("ready")
+    page.keyboard.down("ArrowUp")
+    page.keyboard.press("Enter")
+    wait_phase(page, "countdown", trial=1)
+    fits("countdown")
+    wait_phase(page, "running", trial=1)
+    wait_race_time(server, pid, 1.0)
+    fits("running")
+    wait_phase(page, "finished", trial=1)
+    fits("finished")
+    page.keyboard.up("ArrowUp")
+    wait_phase(page, "ready", trial=2)
+    page.keyboard.press("Enter")
+    page.wait_for_selector("#screen-thanks:not([hidden])", timeout=60_000)
+    fits("thanks")
+    assert page.errors == []
