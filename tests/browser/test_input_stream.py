@@ -1,0 +1,64 @@
+"""Everything the participant did is stored: the page's whole input stream (60 Hz, raw values
+beside the mapped ones) equals the `inputs` rows of the trial, message for message."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from tests.browser.test_race_view import keyboard_to_race
+from tests.support.join_page import create_participant, database, open_page, trials_of, wait_phase
+
+LOG_SENT = """() => {
+  // every input message the page hands to its socket, as sent
+  const connection = window.__racelab.connection;
+  const send = connection.send.bind(connection);
+  window.__sent = [];
+  connection.send = (message) => {
+    const ok = send(message);
+    if (ok && message.type === "input") window.__sent.push(JSON.parse(JSON.stringify(message)));
+    return ok;
+  };
+  return true;
+}"""
+
+
+def test_the_stored_input_stream_equals_what_the_page_sent(browser, live_server_factory):
+    server = live_server_factory(clock="real", countdown_s=0.5, settings_overrides=["trial.duration_s=3"])
+    made = create_participant(server, "stream01", practice=0, trials_per_controller=1)
+    page = open_page(browser, server.http + made["join_url"], fake_gamepad=False)
+    keyboard_to_race(page)
+    wait_phase(page, "ready", trial=1)
+    assert page.evaluate(LOG_SENT)
+    page.keyboard.down("ArrowUp")
+    page.keyboard.press("Enter")
+    wait_phase(page, "running", trial=1)
+    page.wait_for_timeout(800)
+    page.keyboard.down("ArrowLeft")
+    page.wait_for_timeout(600)
+    page.keyboard.up("ArrowLeft")
+    wait_phase(page, "finished", trial=1, timeout=30)
+    page.keyboard.up("ArrowUp")
+    sent = page.evaluate("() => window.__sent")
+    trial = trials_of(server, "stream01")[0]
+    rows = database(server).execute("select * from inputs where trial_id = ? order by n", (trial["id"],)).fetchall()
+    assert len(rows) >= 0.9 * 55 * 3  # about 60 a second through countdown and race
+    by_seq = {m["seq"]: m for m in sent}
+    seqs = [r["seq"] for r in rows]
+    assert seqs == sorted(seqs) and seqs == list(range(seqs[0], seqs[-1] + 1))  # in order, none lost
+    for row in rows:
+        message = by_seq[row["seq"]]
+        assert row["t_client"] == pytest.approx(message["t_client"])
+        assert (row["steering"], row["throttle"], row["brake"]) == (
+            message["steering"],
+            message["throttle"],
+            message["brake"],
+        )
+        assert json.loads(row["raw"]) == message["raw"]
+    held = {tuple(json.loads(r["raw"])["keys"]) for r in rows}
+    assert ("left", "throttle") in held and ("throttle",) in held
+    # wall-clock receive times increase with the page's send times (both in order)
+    received = [r["received_unix_s"] for r in rows]
+    assert received == sorted(received)
+    assert page.errors == []
