@@ -45,8 +45,8 @@ const STEP_GOT = {
   rest: "Got it: the resting position.",
   left: "Got it: full left.",
   right: "Got it: full right.",
-  throttle: "Got it: speeding up.",
-  brake: "Got it: slowing down.",
+  throttle: { wheel: "Got it: the accelerator.", gamepad: "Got it: speeding up." },
+  brake: { wheel: "Got it: the brake.", gamepad: "Got it: slowing down." },
 };
 
 /** What went wrong in a step, in plain words. */
@@ -359,7 +359,8 @@ export class SetupScreens {
       const key = this.wizard.current.key;
       const result = this.wizard.record(pad);
       if (result.ok) {
-        this.showMessage(STEP_GOT[key]);
+        const got = STEP_GOT[key];
+        this.showMessage(typeof got === "string" ? got : got[this.kind]);
         $("calibrate-found").append(Object.assign(document.createElement("li"), { textContent: result.message }));
       } else {
         this.showMessage(STEP_RETRY[this.kind][key] || result.message, false);
