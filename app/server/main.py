@@ -73,6 +73,7 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
             )
             state.viser_port = state.viz.port
             sessions.listeners.append(state.viz.update)
+            sessions.motion_listeners.append(state.viz.wake)
         if token:
             log.info("experimenter token (shown once, stored hashed): %s", token)
         yield

@@ -97,6 +97,8 @@ class Session:
     page_health: dict | None = None
     """The page's last health report (HealthMessage fields and received_s), None before one."""
     on_change: Callable[[Session, StateMessage], None] | None = None
+    on_motion: Callable[[Session], None] | None = None
+    """Called when the arcs change between two states (each sub-step)."""
 
     def __post_init__(self) -> None:
         self.workshop = Workshop(self.settings)
@@ -289,6 +291,8 @@ class Session:
         return trial.end_step()
 
     async def _send_motion(self) -> None:
+        if self.on_motion is not None:
+            self.on_motion(self)
         if not self.sockets or self.motion is None:
             return
         text = MotionMessage(motion=_motion_view(self.motion)).model_dump_json()
@@ -431,6 +435,8 @@ class SessionManager:
         self.executor = ThreadPoolExecutor(max_workers=4, thread_name_prefix="race")
         self.listeners: list[Callable[[Session, StateMessage], None]] = []
         """Called with the session and its new state at every change (the live view draws it)."""
+        self.motion_listeners: list[Callable[[Session], None]] = []
+        """Called with the session when its arcs change between two states (each sub-step)."""
 
     def session(self, participant: dict) -> Session:
         """The live session of ``participant``, created at its plan position on first use."""
@@ -451,11 +457,16 @@ class SessionManager:
                 input_source=source,
                 wheel=wheel,
                 on_change=self._changed,
+                on_motion=self._moved,
                 view_layers=frozenset(participant["plan"].get("view", self.view_layers)),
             )
             session = self.sessions[pid]
             self._changed(session, session.state())  # the views show the coming start at once
         return self.sessions[pid]
+
+    def _moved(self, session: Session) -> None:
+        for listener in list(self.motion_listeners):
+            listener(session)
 
     def _changed(self, session: Session, state: StateMessage) -> None:
         for listener in list(self.listeners):

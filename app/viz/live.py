@@ -62,6 +62,7 @@ class LiveView:
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
         self._stop = threading.Event()
+        self._wake = threading.Event()
         self._animator = threading.Thread(target=self._animate, name="viser-animator", daemon=True)
         self._animator.start()
 
@@ -90,6 +91,7 @@ class LiveView:
         with self._lock:
             self._latest[session.participant_id] = snapshot
             self._sessions[session.participant_id] = session
+        self.wake()
         for view in self.views(session.participant_id):
             try:
                 view.draw(snapshot)
@@ -110,9 +112,15 @@ class LiveView:
         """Experimenter clients watching the participant's race."""
         return sum(v.role == "observer" for v in self.views(participant_id))
 
+    def wake(self, *_args) -> None:
+        """A session's arcs changed: draw a frame now rather than at the next frame time, so that
+        a new step shows without waiting up to 1 / frame_hz."""
+        self._wake.set()
+
     def stop(self) -> None:
         """Stop the animator and the Viser server."""
         self._stop.set()
+        self._wake.set()
         self._animator.join(timeout=2.0)
         self.server.stop()
 
@@ -134,7 +142,9 @@ class LiveView:
             delay = deadline - time.monotonic()
             if delay < -period:  # far behind (a stall): start a new schedule, do not burst
                 deadline, delay = time.monotonic(), 0.0
-            self._stop.wait(max(delay, 0.0))
+            if self._wake.wait(max(delay, 0.0)):  # woken by a new step: a frame now, then on schedule
+                self._wake.clear()
+                deadline = time.monotonic()
 
     def animate_once(self) -> int:
         """Move every client's robots to where its session's arcs have them now; frames sent."""
