@@ -42,7 +42,11 @@ def test_the_stored_input_stream_equals_what_the_page_sent(browser, live_server_
     page.keyboard.up("ArrowUp")
     sent = page.evaluate("() => window.__sent")
     trial = trials_of(server, "stream01")[0]
-    rows = database(server).execute("select * from inputs where trial_id = ? order by n", (trial["id"],)).fetchall()
+    rows = (
+        database(server)
+        .execute("select * from inputs where trial_id = ? order by n", (trial["id"],))
+        .fetchall()
+    )
     assert len(rows) >= 0.9 * 55 * 3  # about 60 a second through countdown and race
     by_seq = {m["seq"]: m for m in sent}
     seqs = [r["seq"] for r in rows]

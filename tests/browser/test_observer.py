@@ -9,11 +9,18 @@ from tests.browser.test_race_view import IN_FRAME, SMALL, keyboard_to_race, vise
 from tests.support.browser import artifact
 from tests.support.join_page import create_participant, database, open_page, wait_for, wait_phase
 
-POINTS = """(name) => {
-  const node = window.__viserSceneTree && window.__viserSceneTree.getState()[name];
-  if (!node) return null;
-  const p = node.message.props.points;
-  return { visible: Boolean(node.effectiveVisibility), points: p ? Array.from(p) : [] };
+PLANS = """() => {
+  // the three references in one task: the client applies a tick's update as one batch
+  const tree = window.__viserSceneTree && window.__viserSceneTree.getState();
+  if (!tree) return null;
+  const out = {};
+  for (const name of ["best", "fail_safe", "mixed"]) {
+    const node = tree[`/race/${name}`];
+    if (!node) return null;
+    const p = node.message.props.points;
+    out[name] = { visible: Boolean(node.effectiveVisibility), points: p ? Array.from(p) : [] };
+  }
+  return out;
 }"""
 
 
@@ -47,12 +54,9 @@ def test_an_observer_sees_the_plan_change_at_each_decision_and_the_page_health(b
     wait_phase(page, "running", trial=1)
 
     def plans(frame) -> dict | None:
-        shown = {name: frame.evaluate(POINTS, f"/race/{name}") for name in ("best", "fail_safe", "mixed")}
-        return (
-            shown
-            if all(s and s["visible"] and len(s["points"]) == 24 * 2 * 3 for s in shown.values())
-            else None
-        )
+        shown = frame.evaluate(PLANS)
+        ok = shown and all(s["visible"] and len(s["points"]) == 24 * 2 * 3 for s in shown.values())
+        return shown if ok else None
 
     first = [wait_for(lambda o=o: plans(o), timeout=30, what="the observer's plans") for o in observers]
     # the participant's own view draws none of it

@@ -178,12 +178,12 @@ def test_a_participant_sees_the_race_only_and_keeps_the_keyboard(browser, live_s
     page.keyboard.down("ArrowLeft")
     wait_for(lambda: page.evaluate("() => window.__racelab.lastInput.steering") == 1, what="left held")
     # the steering bar fills towards the turn: a full left lock fills the left half
-    fill = page.evaluate(
-        """() => { const bar = document.querySelectorAll('#hud-inputs .bar')[0].firstChild;
+    bar = """() => { const bar = document.querySelectorAll('#hud-inputs .bar')[0].firstChild;
                    return [bar.style.left, bar.style.width,
                            document.querySelectorAll('#hud-inputs .value')[0].textContent]; }"""
+    wait_for(
+        lambda: page.evaluate(bar) == ["0%", "50%", "left 1.00"], what="the steering bar filled to the left"
     )
-    assert fill == ["0%", "50%", "left 1.00"]
     wait_race_time(server, "view01", 1.0)
     with server.client() as http:  # the experimenter pauses: the participant is told, the race holds
         assert http.post("/api/sessions/view01/pause").status_code == 200
