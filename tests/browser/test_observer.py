@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import json
 
-from tests.browser.test_race_view import IN_FRAME, SMALL, keyboard_to_race, viser_frame
+from tests.browser.test_race_view import IN_FRAME, ready_with_view
 from tests.support.browser import artifact
-from tests.support.join_page import create_participant, database, open_page, wait_for, wait_phase
+from tests.support.join_page import database, wait_for, wait_phase
 
 PLANS = """() => {
   // the three references in one task: the client applies a tick's update as one batch
@@ -33,11 +33,7 @@ def test_an_observer_sees_the_plan_change_at_each_decision_and_the_page_health(b
     server = live_server_factory(
         viser=True, clock="real", countdown_s=0.4, settings_overrides=["trial.duration_s=9"]
     )
-    made = create_participant(server, "obs01", practice=0, trials_per_controller=1)
-    page = open_page(browser, server.http + made["join_url"], fake_gamepad=False, size=SMALL)
-    keyboard_to_race(page)
-    wait_phase(page, "ready", trial=1)
-    participant_view = viser_frame(page)
+    page, participant_view, _ = ready_with_view(browser, server, "obs01")
     with server.client() as http:
         pairings = [http.post("/api/sessions/obs01/observe") for _ in range(2)]
     assert all(p.status_code == 200 for p in pairings)

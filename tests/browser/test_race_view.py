@@ -49,6 +49,16 @@ def keyboard_to_race(page) -> None:
     page.wait_for_selector("#screen-race:not([hidden])")
 
 
+def ready_with_view(browser, server, pid: str, *, practice: int = 0, size=None):
+    """A keyboard participant's page at the first 'ready', its Viser iframe showing the race:
+    (page, Viser frame, the creation answer)."""
+    made = create_participant(server, pid, practice=practice, trials_per_controller=1)
+    page = open_page(browser, server.http + made["join_url"], fake_gamepad=False, size=size or SMALL)
+    keyboard_to_race(page)
+    wait_phase(page, "ready", trial=1)
+    return page, viser_frame(page), made
+
+
 def viser_frame(page, timeout: float = 60.0):
     """The page's Viser iframe once its scene holds the participant's robot."""
 
@@ -106,11 +116,7 @@ def test_the_race_moves_every_frame_along_the_simulated_arcs(browser, live_serve
     server = live_server_factory(
         viser=True, clock="real", countdown_s=0.4, settings_overrides=["trial.duration_s=4"]
     )
-    made = create_participant(server, "arcs01", practice=0, trials_per_controller=1)
-    page = open_page(browser, server.http + made["join_url"], fake_gamepad=False, size=SMALL)
-    keyboard_to_race(page)
-    wait_phase(page, "ready", trial=1)
-    frame = viser_frame(page)
+    page, frame, _ = ready_with_view(browser, server, "arcs01")
     assert frame.evaluate(VIEW_PROBE) and page.evaluate(PAGE_PROBE)
     page.keyboard.down("ArrowUp")
     page.keyboard.press("Enter")
@@ -136,11 +142,13 @@ def test_the_race_moves_every_frame_along_the_simulated_arcs(browser, live_serve
     for name, frames in (("3D view", view), ("top view", hud)):
         poses = np.asarray(frames)[:, 1:]
         changed = np.any(np.abs(np.diff(poses, axis=0)) > 1e-9, axis=1)
-        # stepped motion would change the pose on 5 frames a second; the strict figure (0.9 of the
-        # frame rate on a quiet machine) is racelab bench-view's: on a loaded CI machine the
-        # software renderer also draws settle frames between the server's motion frames
+        # stepped motion changes the drawn pose at most 5 times a second (one step each 0.2 s),
+        # whatever the frame rate; the strict figure (0.9 x the frame rate on a quiet machine)
+        # is racelab bench-view's: a loaded CI core also draws settle frames in between
         span_s = (frames[-1][0] - frames[0][0]) / 1000
-        assert changed.sum() / span_s > 2 * 5, f"{name}: {changed.sum() / span_s:.1f} poses per second"
+        fps = (len(frames) - 1) / span_s
+        assert fps > 7, f"{name}: {fps:.1f} frames per second cannot show motion between steps"
+        assert changed.sum() / span_s > 6, f"{name}: {changed.sum() / span_s:.1f} poses per second"
         assert changed.mean() >= 0.6, f"{name}: {changed.mean():.2f} of the frames show a new pose"
         assert off_arcs(frames, ticks, (x0, y0, 0.0)) < 2e-3
     assert page.errors == []
@@ -148,11 +156,7 @@ def test_the_race_moves_every_frame_along_the_simulated_arcs(browser, live_serve
 
 def test_a_participant_sees_the_race_only_and_keeps_the_keyboard(browser, live_server_factory):
     server = live_server_factory(viser=True, tick_pause_ms=50.0, settings_overrides=["trial.duration_s=4"])
-    made = create_participant(server, "view01", practice=1, trials_per_controller=1)
-    page = open_page(browser, server.http + made["join_url"], fake_gamepad=False, size=SMALL)
-    keyboard_to_race(page)
-    wait_phase(page, "ready", trial=1)
-    frame = viser_frame(page)
+    page, frame, made = ready_with_view(browser, server, "view01", practice=1)
     # before the countdown: the coming trial's start layout, not the origin
     seed = made["plan"]["trials"][0]["seed"]
     expected = start_pose(seed)
@@ -270,11 +274,7 @@ def test_the_race_screens_fit_the_window(browser, live_server_factory, size):
         viser=True, clock="real", countdown_s=1.0, result_s=1.5, settings_overrides=["trial.duration_s=2.4"]
     )
     pid = f"fit{size[0]}"
-    made = create_participant(server, pid, practice=0, trials_per_controller=1)
-    page = open_page(browser, server.http + made["join_url"], fake_gamepad=False, size=size)
-    keyboard_to_race(page)
-    wait_phase(page, "ready", trial=1)
-    viser_frame(page)
+    page, _, _ = ready_with_view(browser, server, pid, size=size)
 
     def fits(step: str) -> None:
         page.screenshot(path=str(artifact(f"race_{step}_{size[0]}x{size[1]}.png")))
