@@ -94,7 +94,11 @@ class Session:
     """The robots' current (sub-)step arcs on this session's clock; None when they stand."""
     view_layers: frozenset = frozenset()
     """What the participant's 3D view shows besides the robots ('plans', 'predictions', 'belief')."""
+    page_health: dict | None = None
+    """The page's last health report (HealthMessage fields and received_s), None before one."""
     on_change: Callable[[Session, StateMessage], None] | None = None
+    on_motion: Callable[[Session], None] | None = None
+    """Called when the arcs change between two states (each sub-step)."""
 
     def __post_init__(self) -> None:
         self.workshop = Workshop(self.settings)
@@ -127,6 +131,10 @@ class Session:
         if age > self.options.input_timeout_s:
             return RELEASED, True, age
         return self.input.inputs, False, age
+
+    def set_health(self, message) -> None:
+        """Keep the page's latest health report, with when it arrived (monotonic)."""
+        self.page_health = {**message.model_dump(exclude={"type"}), "received_s": time.monotonic()}
 
     # --- plan ---------------------------------------------------------------------------
     @property
@@ -208,8 +216,11 @@ class Session:
         while not trial.finished:
             deadline += dt
             await self.clock.sleep_until(deadline)
-            while self.paused and not self._abort.is_set():
-                await asyncio.sleep(0.05)
+            if self.paused and not self._abort.is_set():
+                self.motion = None  # the robots stand where the last step ended
+                await self._broadcast()  # the page shows "Paused by the experimenter"
+                while self.paused and not self._abort.is_set():
+                    await asyncio.sleep(0.05)
                 deadline = self.clock.now()
             if self._abort.is_set():
                 self.store.abort_trial(self.trial_id, self.abort_reason)
@@ -280,6 +291,8 @@ class Session:
         return trial.end_step()
 
     async def _send_motion(self) -> None:
+        if self.on_motion is not None:
+            self.on_motion(self)
         if not self.sockets or self.motion is None:
             return
         text = MotionMessage(motion=_motion_view(self.motion)).model_dump_json()
@@ -422,6 +435,8 @@ class SessionManager:
         self.executor = ThreadPoolExecutor(max_workers=4, thread_name_prefix="race")
         self.listeners: list[Callable[[Session, StateMessage], None]] = []
         """Called with the session and its new state at every change (the live view draws it)."""
+        self.motion_listeners: list[Callable[[Session], None]] = []
+        """Called with the session when its arcs change between two states (each sub-step)."""
 
     def session(self, participant: dict) -> Session:
         """The live session of ``participant``, created at its plan position on first use."""
@@ -442,9 +457,16 @@ class SessionManager:
                 input_source=source,
                 wheel=wheel,
                 on_change=self._changed,
+                on_motion=self._moved,
                 view_layers=frozenset(participant["plan"].get("view", self.view_layers)),
             )
+            session = self.sessions[pid]
+            self._changed(session, session.state())  # the views show the coming start at once
         return self.sessions[pid]
+
+    def _moved(self, session: Session) -> None:
+        for listener in list(self.motion_listeners):
+            listener(session)
 
     def _changed(self, session: Session, state: StateMessage) -> None:
         for listener in list(self.listeners):

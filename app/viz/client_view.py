@@ -19,6 +19,7 @@ the client's message buffer: viser's handle setters cost ~70 us a message, the d
 from __future__ import annotations
 
 import threading
+import time
 
 import numpy as np
 import viser
@@ -65,6 +66,8 @@ TRAJECTORY_THICKNESS_M = 0.025
 PREDICTION_THICKNESS_M = 0.015
 """Width of the drawn opponent predictions [m]."""
 ROLES = ("participant", "observer")
+SOFTWARE_WARNING_ID = "webgl-software-rendering"
+"""Id of the notification Viser's client shows when WebGL renders in software."""
 _NO_SEGMENT = np.zeros((1, 2, 3))
 _POSE_TOLERANCE = 1e-7
 
@@ -88,6 +91,12 @@ class ClientView:
         self.track = settings.track
         self.latest: RaceSnapshot | None = None
         self.frames_sent = 0
+        self.reports = 0
+        """Camera reports from the client: it sends one whenever its render loop moved the camera."""
+        self.last_report_s: float | None = None
+        """When the last camera report arrived [s, monotonic]."""
+        self.last_frame_s: float | None = None
+        """When the animator last sent this client a frame [s, monotonic]."""
         self._lock = threading.Lock()
         self._drawn: tuple | None = None
         self._camera_heading: float | None = None
@@ -107,7 +116,13 @@ class ClientView:
             scene.add_line_segments("/race/marks", marks, segment_colors(marks, MARK_COLOR), thickness=0.02)
             label_y = self.track.y_min - size - 0.15
             for x in np.arange(0.0, TRACK_TO_M + 1e-9, LABEL_EVERY_M):
-                scene.add_label(f"/race/labels/{int(x)}", f"{int(x)} m", position=(float(x), label_y, 0.0))
+                scene.add_label(
+                    f"/race/labels/{int(x)}",
+                    f"{int(x)} m",
+                    position=(float(x), label_y, 0.0),
+                    font_size_mode="scene",
+                    font_scene_height=0.18,
+                )
             self.ego = self._robot(scene, "/race/ego", EGO_COLOR, size)
             self.opponent = self._robot(scene, "/race/opponent", OPPONENT_COLOR, size)
             self.plans = {
@@ -141,8 +156,9 @@ class ClientView:
                 for level, color in enumerate(LEVEL_COLORS)
             ]
             gui.configure_theme(show_logo=False, show_share_button=False, control_width="small")
-            self.top_view = self.show_predictions = self.show_belief = None
+            self.top_view = self.show_predictions = self.show_belief = self.readout = None
             if role == "observer":
+                self.readout = gui.add_markdown(f"**{participant_id}**: waiting for the race")
                 self.top_view = gui.add_checkbox("Top view", initial_value=False)
                 self.show_predictions = gui.add_checkbox(
                     "Predicted opponent (levels 0-2)", initial_value=True
@@ -153,6 +169,20 @@ class ClientView:
         for toggle in (self.top_view, self.show_predictions, self.show_belief):
             if toggle is not None:
                 toggle.on_update(lambda _event: self.redraw())
+        client.camera.on_update(self._reported)
+
+    def _reported(self, _camera) -> None:
+        self.reports += 1
+        self.last_report_s = time.monotonic()
+
+    def health(self, now_s: float, *, stale_s: float = 1.0) -> str:
+        """'drawing' when the client's render loop answers the frames sent to it, 'frozen' when it
+        has not for ``stale_s`` [s] while frames went out, else 'paired' (nothing to draw)."""
+        if self.last_frame_s is None or now_s - self.last_frame_s > stale_s:
+            return "paired"
+        if self.last_report_s is not None and now_s - self.last_report_s <= stale_s:
+            return "drawing"
+        return "frozen"
 
     @staticmethod
     def _robot(scene, name: str, color: tuple[int, int, int], size: float):
@@ -188,6 +218,8 @@ class ClientView:
             with self.client.atomic():
                 self._plans(snapshot)
                 self._layers(snapshot)
+                if self.readout is not None:
+                    self.readout.content = observer_readout(self.participant_id, snapshot)
 
     def redraw(self) -> None:
         """Draw the latest snapshot again (after a toggle changed), and the camera with it."""
@@ -218,8 +250,9 @@ class ClientView:
         for handle, (centre, dimensions) in zip(
             self.bars, belief_bars(s.belief, ego=s.ego, track=self.track), strict=True
         ):
-            handle.position = centre
-            handle.dimensions = dimensions
+            if show:  # a hidden layer sends nothing (each message costs the client a render)
+                handle.position = centre
+                handle.dimensions = dimensions
             handle.visible = show
 
     # --- per display frame ---------------------------------------------------------------------
@@ -250,7 +283,12 @@ class ClientView:
             connection.queue_message(_messages.SetCameraPositionMessage(camera.position))
             if self.frames_sent == 0:
                 self.client.camera.up_direction = camera.up
+            if self.role == "participant" and self.frames_sent in (0, 60):
+                # Viser's client warns about software rendering in a corner of the view: a
+                # participant cannot act on it (the lab's machine is what it is), so it goes
+                connection.queue_message(_messages.RemoveNotificationMessage(SOFTWARE_WARNING_ID))
         self.frames_sent += 1
+        self.last_frame_s = time.monotonic()
         return True
 
     def _follow(self, theta: float, now: float) -> float:
@@ -274,9 +312,15 @@ class ClientView:
         impl.api._queue_scene_message(_messages.SetOrientationMessage(impl.name, wxyz))
 
 
+def observer_readout(participant_id: str, s: RaceSnapshot) -> str:
+    """The observer panel's line: phase, the belief P(level 0, 1, 2) and P_c of the last decision."""
+    belief = " / ".join(f"{p:.2f}" for p in np.asarray(s.belief, dtype=float).reshape(-1))
+    return f"**{participant_id}** ({s.phase}): P(level 0/1/2) = {belief}, P_c = {s.potential:.2f}"
+
+
 def _set_lines(handle, segments: np.ndarray, color: tuple[int, int, int], *, visible: bool) -> None:
     """Replace a line handle's segments (hidden when there are none)."""
-    if len(segments) == 0:
+    if len(segments) == 0 or not visible:
         handle.visible = False
         return
     if handle.points.shape != segments.shape or not np.allclose(handle.points, segments):
