@@ -176,3 +176,50 @@ def test_a_step_that_overlaps_and_gets_ahead_is_a_collision():
     assert trial.opponent.x > trial.ego.x and footprints_overlap(trial.ego, trial.opponent, 0.3)
     assert record.outcome == "collision" and trial.result().outcome == "collision"
     assert trial.result().time_s == pytest.approx(0.2) and trial.result().steps == 1
+
+
+class _FixedHuman(_Fixed):
+    """A constant command from a human-style driver: it moves by sub-steps."""
+
+    human_style = True
+
+    def act(self, observation, dt=None):
+        return super().act(observation)
+
+
+def _substep_settings(gap: float, y0: float, *extra: str):
+    # dt = 0.25 s and 4 sub-steps of 0.0625 s: every position below is exact in binary
+    return _exact_start(gap, y0).with_overrides(["trial.dt=0.25", "trial.human_substeps=4", *extra])
+
+
+def test_with_sub_steps_the_overtake_is_judged_at_its_sub_step():
+    # ego 0.5 m/s, opponent 1.0 m/s from 1 m behind: level at t = 2.0 s (the end of step 8), not
+    # yet an overtake; ahead after the next sub-step, at t = 2.0625 s
+    s = _substep_settings(1.0, 2.2)
+    trial = Trial(s, ego=_Fixed(0.5), opponent=_FixedHuman(1.0), seed=0)
+    assert trial.substeps == 4
+    records = [trial.step() for _ in range(8)]
+    assert trial.ego.x == trial.opponent.x == 1.0 and records[-1].outcome is None
+    assert len(records[-1].opponent_substeps) == 4
+    record = trial.step()
+    assert record.outcome == "overtaken" and record.step == 8 and record.time_s == 2.0625
+    assert len(record.opponent_substeps) == 1  # the step ended at the sub-step that decided it
+    assert trial.result().time_s == 2.0625 and trial.result().steps == 9
+    assert (trial.ego.x, trial.opponent.x) == (1.03125, 1.0625)  # the ego part-way along its arc
+
+
+def test_with_sub_steps_a_collision_inside_a_step_wins_at_its_sub_step():
+    # 0.25 m apart laterally, 0.35 m behind; the opponent gains 0.5 m per step, 0.125 m per
+    # sub-step: the footprints overlap once the x gap is below 0.3 m, after the first sub-step
+    s = _substep_settings(0.35, 1.75)
+    trial = Trial(s, ego=_Fixed(0.5), opponent=_FixedHuman(2.5), seed=0)
+    record = trial.step()
+    assert record.outcome == "collision" and record.time_s == 0.0625
+    assert trial.ego.x - trial.opponent.x == 0.35 - 0.125
+
+
+def test_with_sub_steps_blocked_only_at_the_end_of_the_last_step():
+    s = _substep_settings(1.0, 2.2, "trial.duration_s=1.0")
+    trial = Trial(s, ego=_Fixed(0.5), opponent=_FixedHuman(0.5), seed=0)
+    result = trial.run()
+    assert result.outcome == "blocked" and result.steps == 4 and result.time_s == 1.0
