@@ -1,0 +1,116 @@
+"""Claims of app/server/README.md that no other test checks, each against a real server."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import sqlite3
+
+import websockets
+
+from tests.support.driver import SHORT_TRIALS, drive
+
+
+def new_participant(server, pid: str) -> str:
+    with server.client() as http:
+        created = http.post("/api/participants", json={"id": pid, "practice": 0, "trials_per_controller": 1})
+        assert created.status_code == 201, created.text
+        return created.json()["token"]
+
+
+def test_past_120_messages_in_a_second_the_rest_are_dropped_with_one_error(live_server):
+    token = new_participant(live_server, "flood")
+
+    async def flood() -> list[dict]:
+        async with websockets.connect(f"{live_server.ws}?token={token}") as ws:
+            assert json.loads(await ws.recv())["phase"] == "ready"
+            await asyncio.sleep(1.1)  # the next message opens a fresh one-second window
+            for seq in range(1, 201):  # 200 valid inputs, sent within a few ms
+                message = {"type": "input", "seq": seq, "t_client": seq, "steering": 0.0, "throttle": 0.5}
+                await ws.send(json.dumps(message | {"brake": 0.0}))
+            answers = []
+            with_timeout = asyncio.wait_for
+            try:
+                while True:
+                    answers.append(json.loads(await with_timeout(ws.recv(), timeout=0.5)))
+            except TimeoutError:
+                pass
+            await asyncio.sleep(1.0)  # a new window: the socket takes messages again
+            await ws.send(json.dumps({"type": "ping"}))
+            answers.append(json.loads(await with_timeout(ws.recv(), timeout=5)))
+            return answers
+
+    answers = asyncio.run(flood())
+    errors = [a for a in answers if a["type"] == "error"]
+    assert [e["message"] for e in errors] == ["more than 120 messages per second; dropping"]
+    assert answers[-1]["type"] == "state"  # the ping after the window is answered
+    # inputs 1..120 were taken, 121..200 dropped: the latest input the session holds is number 120
+    assert answers[-1]["last_seq"] == 120
+
+
+def test_a_socket_closed_during_the_countdown_stores_nothing_and_the_plan_stays(live_server_factory):
+    server = live_server_factory(countdown_s=30.0)
+    token = new_participant(server, "early")
+
+    async def start_then_leave() -> None:
+        async with websockets.connect(f"{server.ws}?token={token}") as ws:
+            assert json.loads(await ws.recv())["phase"] == "ready"
+            await ws.send(json.dumps({"type": "start"}))
+            while json.loads(await asyncio.wait_for(ws.recv(), timeout=10))["phase"] != "countdown":
+                pass
+
+    async def come_back() -> dict:
+        async with websockets.connect(f"{server.ws}?token={token}") as ws:
+            return json.loads(await ws.recv())
+
+    asyncio.run(start_then_leave())
+    session = server.state.sessions.sessions["early"]
+    for _ in range(200):  # the countdown notices the abort at its next tick
+        if session.phase == "ready":
+            break
+        asyncio.run(asyncio.sleep(0.05))
+    again = asyncio.run(come_back())
+    assert (
+        again["phase"] == "ready" and again["trial"] == 1 and again["aborted"] == "participant disconnected"
+    )
+    server.state.store.flush()
+    db = sqlite3.connect(server.config.db)
+    assert db.execute("select count(*) from trials where participant_id = 'early'").fetchone()[0] == 0
+    assert db.execute("select plan_position from participants where id = 'early'").fetchone()[0] == 0
+
+
+def test_patch_changes_notes_and_status_only(live_server):
+    new_participant(live_server, "p20")
+    with live_server.client() as http:
+        changed = http.patch("/api/participants/p20", json={"notes": "left-handed", "status": "withdrawn"})
+        assert changed.status_code == 200, changed.text
+        assert (changed.json()["notes"], changed.json()["status"]) == ("left-handed", "withdrawn")
+        again = http.get("/api/participants/p20").json()
+        assert (again["notes"], again["status"]) == ("left-handed", "withdrawn")
+        assert http.patch("/api/participants/p20", json={"status": "winning"}).status_code == 422
+        assert http.patch("/api/participants/p20", json={"plan_position": 3}).status_code == 422
+        assert http.patch("/api/participants/nobody", json={"notes": "x"}).status_code == 404
+    db = sqlite3.connect(live_server.config.db)
+    row = db.execute("select notes, status, plan_position from participants where id = 'p20'").fetchone()
+    assert row == ("left-handed", "withdrawn", 0)
+
+
+def test_trials_are_listed_and_read_with_their_ticks_and_decisions(live_server_factory):
+    server = live_server_factory(settings_overrides=SHORT_TRIALS)
+    token = new_participant(server, "p21")
+    log = asyncio.run(drive(f"{server.ws}?token={token}"))
+    server.state.store.flush()
+    with server.client() as http:
+        listed = http.get("/api/trials", params={"participant_id": "p21"}).json()
+        assert len(listed) == 1 and listed[0]["status"] == "finished"
+        assert http.get("/api/trials", params={"status": "aborted", "participant_id": "p21"}).json() == []
+        assert http.get("/api/trials", params={"status": "lost"}).status_code == 422
+        trial = http.get(f"/api/trials/{listed[0]['id']}").json()
+        assert http.get("/api/trials/999999").status_code == 404
+    finished = next(s for s in log.states if s["phase"] == "finished")
+    assert trial["outcome"] == finished["outcome"]
+    steps = round(trial["time_s"] / 0.2)
+    assert [t["step"] for t in trial["ticks"]] == list(range(steps))
+    assert [d["step"] for d in trial["decisions"]] == list(range(0, steps, 5))
+    db = sqlite3.connect(server.config.db)
+    assert db.execute("select count(*) from ticks where trial_id = ?", (trial["id"],)).fetchone()[0] == steps
