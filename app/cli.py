@@ -156,7 +156,9 @@ def cmd_settings(args: argparse.Namespace) -> int:
     defaults = Settings().to_dict()
     for name in known_settings():
         section, field = name.split(".")
-        print(f"{name} = {json.dumps(defaults[section][field])}")
+        value = defaults[section][field]
+        # as --set takes it back: a string bare (--set mpc.compiled=auto), the rest as JSON
+        print(f"{name} = {value if isinstance(value, str) else json.dumps(value)}")
     return 0
 
 

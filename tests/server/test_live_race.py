@@ -241,3 +241,60 @@ def test_a_new_join_link_replaces_the_old_one(live_server):
             )
         participant = {"Authorization": f"Bearer {new_token}"}
         assert anonymous.post("/api/participants/p09/link", headers=participant).status_code == 403
+
+
+def test_replay_against_the_other_controller_races_the_inputs_the_client_sent(live_server_factory):
+    import subprocess
+    import sys
+
+    from app.race.players import Workshop
+    from app.race.trial import Trial
+    from controllers.config import Settings
+    from controllers.human import InputScript
+    from controllers.opponents import ScriptedOpponent
+    from tests.support.driver import SHORT_TRIALS
+
+    live_server = live_server_factory(settings_overrides=SHORT_TRIALS)
+    live_server.use_lockstep_clocks()
+    with live_server.client() as http:
+        token = http.post(
+            "/api/participants", json={"id": "p05", "practice": 0, "trials_per_controller": 1}
+        ).json()["token"]
+    _, _, sent = asyncio.run(
+        drive_one_trial(f"{live_server.ws}?token={token}", clock_of=lambda: live_server.session_clock("p05"))
+    )
+    live_server.state.store.flush()
+    db = sqlite3.connect(live_server.config.db)
+    trial_id, controller, seed, settings_json, steps = db.execute(
+        "select t.id, t.controller, t.seed, t.settings, count(k.step) from trials t"
+        " join ticks k on k.trial_id = t.id where t.participant_id = 'p05' group by t.id"
+    ).fetchone()
+    other = "mixed" if controller == "conventional" else "conventional"
+    done = subprocess.run(
+        [sys.executable, "-m", "app.cli", "replay", str(trial_id), "--controller", other]
+        + ["--db", str(live_server.config.db), "--json"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 0, done.stderr
+    replayed = json.loads(done.stdout)
+    assert (replayed["controller"], replayed["original_controller"]) == (other, controller)
+    # Independently of the stored ticks: in step with the clock, tick k used the client's k+1-th
+    # input, from time k * dt; those inputs against the other controller, same seed and settings.
+    settings = Settings.from_dict(json.loads(settings_json))
+    inputs = [sent[k + 1] for k in range(steps)]
+    script = InputScript(
+        [k * settings.trial.dt for k in range(steps)],
+        [i["steering"] for i in inputs],
+        [i["throttle"] for i in inputs],
+        [i["brake"] for i in inputs],
+    )
+    expected = Trial(
+        settings,
+        ego=Workshop(settings).ego(other),
+        opponent=ScriptedOpponent(settings, script=script),
+        seed=seed,
+    ).run()
+    assert (replayed["outcome"], replayed["steps"]) == (expected.outcome, expected.steps)
+    assert math.isclose(replayed["final_gap"], expected.final_gap, abs_tol=1e-9)
