@@ -266,3 +266,24 @@ def test_the_calibration_wizard_finds_each_control_and_refuses_what_did_not_move
         "pedal_dead_zone": 0.01,
     }
     Calibration.model_validate(got["result"])  # and the server stores what the wizard makes
+
+
+def test_reconnection_waits_half_a_second_then_doubles_up_to_5_s(modules):
+    # A socket to a port that refuses: every attempt drops at once. The page's timer is
+    # recorded (and run without the wait) to read the schedule the README promises.
+    delays = modules(
+        """const { Connection } = await import("/static/js/connection.js");
+        const realSetTimeout = window.setTimeout;
+        const delays = [];
+        return await new Promise((resolve) => {
+          window.setTimeout = (fn, ms) => { delays.push(ms); return realSetTimeout(fn, 0); };
+          const connection = new Connection("ws://127.0.0.1:9/ws", {
+            onDrop(attempt) {
+              if (attempt < 7) return;
+              connection.close();
+              realSetTimeout(() => { window.setTimeout = realSetTimeout; resolve(delays); }, 0);
+            },
+          });
+        });"""
+    )
+    assert delays == [500, 1000, 2000, 4000, 5000, 5000, 5000]

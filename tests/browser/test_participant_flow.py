@@ -39,6 +39,13 @@ page's input, 0.5 s of race time old, goes stale after 125 ms of real time)."""
 VISER_WINDOW = (1000, 640)
 """Browser window of the tests that show the Viser view (software-rendered: keep it small)."""
 
+OUTCOME_TEXTS = {
+    "overtaken": "You overtook the robot!",
+    "blocked": "Blocked: the robot held you off.",
+    "collision": "Collision: the robots touched.",
+}
+"""The outcome texts as static/README.md promises them."""
+
 
 def classify(ticks, expected: dict[str, tuple[float, float, float]]) -> tuple[list[str], int]:
     """Name of the expected input each fresh tick carries (AssertionError if none), and the stale count."""
@@ -140,6 +147,7 @@ def test_a_participant_with_a_wheel_joins_calibrates_and_races_to_the_end(browse
     assert trial["status"] == "finished" and trial["practice"] == 1 and trial["plan_index"] == 0
     outcome = page.get_attribute("#hud-outcome", "data-outcome")
     assert outcome == trial["outcome"] and page.is_visible("#hud-outcome")
+    assert page.inner_text("#hud-outcome") == f"Trial 1: {OUTCOME_TEXTS[outcome]}"
     ticks = ticks_of(server, trial["id"])
     assert len(ticks) == round(trial["time_s"] / 0.2)
     names, stale = classify(ticks, {"a": a, "b": b})
@@ -266,6 +274,7 @@ def test_a_participant_with_the_keyboard_only_sees_the_race_in_viser(browser, li
     trial = trials_of(server, "keys01")[0]
     assert trial["status"] == "finished" and trial["input_source"] == "browser"
     assert page.get_attribute("#hud-outcome", "data-outcome") == trial["outcome"]
+    assert page.inner_text("#hud-outcome") == f"Trial 1: {OUTCOME_TEXTS[trial['outcome']]}"
     names, stale = classify(ticks_of(server, trial["id"]), {"a": (0.0, 1.0, 0.0), "b": (1.0, 1.0, 0.0)})
     assert stale <= 15
     assert_switches_once(names, "a", "b")
