@@ -114,3 +114,25 @@ def test_trials_are_listed_and_read_with_their_ticks_and_decisions(live_server_f
     assert [d["step"] for d in trial["decisions"]] == list(range(0, steps, 5))
     db = sqlite3.connect(server.config.db)
     assert db.execute("select count(*) from ticks where trial_id = ?", (trial["id"],)).fetchone()[0] == steps
+
+
+def test_settings_are_the_servers_own(live_server_factory):
+    server = live_server_factory(settings_overrides=["opponent.v_max=0.65", "mixing.pc_lim=0.3"])
+    with server.client() as http:
+        settings = http.get("/api/settings").json()
+    assert settings["opponent"]["v_max"] == 0.65 and settings["mixing"]["pc_lim"] == 0.3
+    assert settings["ego"]["v_max"] == 0.60  # the rest: the defaults
+
+
+def test_participants_created_in_turn_alternate_their_first_controller(live_server):
+    with live_server.client() as http:
+        plans = [
+            http.post(
+                "/api/participants", json={"id": f"c{n}", "practice": 0, "trials_per_controller": 2}
+            ).json()["plan"]
+            for n in range(4)
+        ]
+    assert [p["first"] for p in plans] == ["conventional", "mixed", "conventional", "mixed"]
+    assert [p["trials"][0]["controller"] for p in plans] == [p["first"] for p in plans]
+    # each gets its own start seeds (the plan's seed defaults to the participant's number)
+    assert len({tuple(t["seed"] for t in p["trials"]) for p in plans}) == 4
