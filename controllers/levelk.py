@@ -196,10 +196,6 @@ class Game:
         samples = self.model.library.sample(self._columns(0 if robot == "ego" else 1, candidates))
         return [Trajectory(samples[:, :, [i, n + i]]) for i in range(n)]
 
-    def ego_trajectory(self, level: int) -> Trajectory:
-        """The level-``level`` ego's candidate."""
-        return self.trajectories("ego", [self.ego_choice[level]])[0]
-
     def opponent_trajectory(self, level: int) -> Trajectory:
         """The level-``level`` opponent's candidate."""
         return self.trajectories("opponent", [self.opponent_choice[level]])[0]

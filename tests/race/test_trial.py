@@ -205,7 +205,9 @@ def test_with_sub_steps_the_overtake_is_judged_at_its_sub_step():
     assert record.outcome == "overtaken" and record.step == 8 and record.time_s == 2.0625
     assert len(record.opponent_substeps) == 1  # the step ended at the sub-step that decided it
     assert trial.result().time_s == 2.0625 and trial.result().steps == 9
-    assert (trial.ego.x, trial.opponent.x) == (1.03125, 1.0625)  # the ego part-way along its arc
+    # the ego part-way along its arc, with the command of its step and its acceleration before it
+    assert record.ego == RobotState(1.03125, 1.5, 0.0, 0.5, 0.0, 0.0)
+    assert record.opponent.x == 1.0625
 
 
 def test_with_sub_steps_a_collision_inside_a_step_wins_at_its_sub_step():

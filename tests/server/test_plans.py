@@ -77,7 +77,7 @@ PINNED = [
     [(-1, 5), (0, 0), (2, -3)],
 )
 def test_invalid_sizes_are_refused(practice, trials_per_controller):
-    with pytest.raises(ValueError, match="practice >= 0 and trials_per_controller >= 1"):
+    with pytest.raises(ValueError, match=r"^a plan needs practice >= 0 and trials_per_controller >= 1$"):
         make_plan(0, practice=practice, trials_per_controller=trials_per_controller, seed=0)
 
 
