@@ -158,9 +158,15 @@ def test_without_gcc_the_numpy_path_runs(monkeypatch, tmp_path, caplog):
     monkeypatch.setattr(game_compiled, "build", broken)
     with caplog.at_level(logging.WARNING, logger="controllers.levelk"):
         assert not model("auto").compiled
-    assert "using numpy" in caplog.text
-    with pytest.raises(ValueError):
+    assert [r.getMessage() for r in caplog.records if r.name == "controllers.levelk"] == [
+        "level-K game in C unavailable (gcc failed (1)); using numpy"
+    ]
+    with pytest.raises(ValueError, match=r"^compiled must be 'auto', 'yes' or 'no', got 'maybe'$"):
         model("maybe")
+
+
+def test_auto_builds_the_c_game_when_gcc_is_there(native):
+    assert model("auto").compiled  # gcc on PATH (the native fixture skips without it)
 
 
 def test_shared_game_of_one_step(native):

@@ -1,6 +1,7 @@
 """Reward terms by hand, the level-K choices of constructed games, and the tie rules."""
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -26,10 +27,15 @@ def test_reward_terms_by_hand():
     assert np.isclose(total[0, 0], 1 * 3 + 0.5 * -12 + 1 * 0.7)
 
 
-def test_fast_reward_matrix_equals_the_plain_formula():
-    s = Settings()
+WEIGHTS = ["reward.position=0.8", "reward.relative=0.3", "reward.block=2.0", "reward.track_width=0.25"]
+
+
+@pytest.mark.parametrize("compiled", ["no", "auto"])
+@pytest.mark.parametrize("overrides", [[], WEIGHTS], ids=["paper", "other-weights"])
+def test_fast_reward_matrix_equals_the_plain_formula(compiled, overrides):
+    s = Settings().with_overrides(overrides)
     lib = CandidateLibrary(s.trajectory, s.trial.dt)
-    model = GameModel(lib, s)
+    model = GameModel(lib, s, compiled=compiled)
     rng = np.random.default_rng(1)
     for _ in range(20):
         e = RobotState(
