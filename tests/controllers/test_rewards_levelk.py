@@ -65,6 +65,11 @@ def test_fast_reward_matrix_equals_the_plain_formula(compiled, overrides):
         opp0 = int(np.argmax(np.round(opponent_reward(ox[0], oy[0], *still_e, s.reward)[:, 0], 9)))
         ego0 = int(np.argmin(np.round(opponent_reward(*still_o, ex[0], ey[0], s.reward)[0], 9)))
         assert game.opponent_choice[0] == opp0 and game.ego_choice[0] == ego0
+        # the whole matrix, its stationary row and column too: R^o against a standing robot
+        full = model.reward_matrix(model.feature_vector(e, o))
+        assert np.allclose(full[:9, 9], opponent_reward(ox[0], oy[0], *still_e, s.reward)[:, 0], atol=1e-9)
+        assert np.allclose(full[9, :9], opponent_reward(*still_o, ex[0], ey[0], s.reward)[0], atol=1e-9)
+        assert np.isclose(full[9, 9], opponent_reward(*still_o, *still_e, s.reward)[0, 0], atol=1e-9)
 
 
 def test_solve_levels_on_a_constructed_matrix():
