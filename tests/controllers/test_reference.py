@@ -22,6 +22,7 @@ from controllers.levelk import GameModel
 from controllers.trajectories import CandidateLibrary
 from tests.race.pinned import weaving_script
 from tests.reference.decision import DECISION_STEPS, WINDOW, ReferenceEgo
+from tests.support.mutation import under_mutation
 
 SETTINGS = Settings()
 OPPONENTS = ("level0", "level1", "level2", "random", "greedy", "scripted")
@@ -92,12 +93,13 @@ def workshop() -> Workshop:
 def test_every_decision_matches_the_reference(workshop, opponent, controller):
     compared = 0
     levels_seen: set[int] = set()
-    for seed in SEEDS:
+    seeds = SEEDS if not under_mutation() else SEEDS[:3]
+    for seed in seeds:
         lines = traced_trial(workshop, opponent, controller, seed)
         compared += compare_trial(lines, controller)
         estimates = [line["k_star"] for line in lines if line["type"] == "decision"]
         levels_seen |= set(estimates)
-    assert compared >= 9 * 3  # every trial decides at least at 0, 1 and 2 s
+    assert compared >= len(seeds) * 3  # every trial decides at least at 0, 1 and 2 s
     if opponent.startswith("level"):  # the estimate reaches the opponent's level
         assert int(opponent[-1]) in levels_seen
 
@@ -114,5 +116,5 @@ def numpy_workshop() -> Workshop:
 
 @pytest.mark.parametrize("opponent", OPPONENTS)
 def test_the_numpy_path_matches_the_reference_too(numpy_workshop, opponent):
-    for seed in range(3):
+    for seed in range(3 if not under_mutation() else 1):
         compare_trial(traced_trial(numpy_workshop, opponent, "mixed", seed), "mixed")

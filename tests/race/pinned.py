@@ -57,14 +57,14 @@ def run_row(workshop: Workshop, opponent: str, controller: str, seed: int) -> di
     }
 
 
-def current_rows() -> list[dict]:
-    """Every row of the table from the code as it is, with the default settings."""
+def current_rows(seeds: tuple[int, ...] = SEEDS) -> list[dict]:
+    """The table's rows (of ``seeds``) from the code as it is, with the default settings."""
     workshop = Workshop(Settings())
     return [
         run_row(workshop, opponent, controller, seed)
         for opponent in OPPONENTS
         for controller in CONTROLLERS
-        for seed in SEEDS
+        for seed in seeds
     ]
 
 

@@ -3,6 +3,7 @@
 import json
 
 from tests.race.pinned import CONTROLLERS, OPPONENTS, SEEDS, TABLE, current_rows, differences
+from tests.support.mutation import under_mutation
 
 
 def test_the_pinned_table_covers_every_cell():
@@ -13,7 +14,9 @@ def test_the_pinned_table_covers_every_cell():
 
 
 def test_results_are_as_pinned():
-    moved = differences(json.loads(TABLE.read_text())["rows"], current_rows())
+    seeds = SEEDS if not under_mutation() else SEEDS[:2]
+    pinned = [row for row in json.loads(TABLE.read_text())["rows"] if row["seed"] in seeds]
+    moved = differences(pinned, current_rows(seeds))
     assert not moved, "results moved (regenerate with `make pinned` if that is a decision):\n" + "\n".join(
         moved
     )

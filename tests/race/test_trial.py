@@ -1,5 +1,6 @@
 """Closed-loop trials of every opponent kind, determinism, outcomes and the world's rules."""
 
+import dataclasses
 import json
 import math
 
@@ -13,6 +14,7 @@ from app.race.world import footprints_overlap
 from controllers.config import Settings
 from controllers.human import InputScript
 from controllers.kinematics import RobotState
+from tests.support.mutation import under_mutation
 
 SETTINGS = Settings()
 
@@ -66,7 +68,7 @@ def test_same_seed_same_trace(workshop):
 @pytest.mark.parametrize("controller", ["conventional", "mixed"])
 @pytest.mark.parametrize("level", [0, 1, 2])
 def test_belief_identifies_every_constant_level(workshop, level, controller):
-    for seed in range(4):
+    for seed in range(4 if not under_mutation() else 2):
         _, lines = traced_run(workshop, f"level{level}", controller, seed=seed)
         decisions = [line for line in lines if line["type"] == "decision"]
         assert len(decisions) >= 30, seed  # every one of these trials lasts at least 30 s
@@ -201,6 +203,8 @@ def test_with_sub_steps_the_overtake_is_judged_at_its_sub_step():
     records = [trial.step() for _ in range(8)]
     assert trial.ego.x == trial.opponent.x == 1.0 and records[-1].outcome is None
     assert len(records[-1].opponent_substeps) == 4
+    # the step's acceleration, as one whole step reports it: 0.5 -> 1.0 m/s in 0.25 s, then none
+    assert (records[0].opponent.a, records[1].opponent.a) == (2.0, 0.0)
     record = trial.step()
     assert record.outcome == "overtaken" and record.step == 8 and record.time_s == 2.0625
     assert len(record.opponent_substeps) == 1  # the step ended at the sub-step that decided it
@@ -225,3 +229,22 @@ def test_with_sub_steps_blocked_only_at_the_end_of_the_last_step():
     trial = Trial(s, ego=_Fixed(0.5), opponent=_FixedHuman(0.5), seed=0)
     result = trial.run()
     assert result.outcome == "blocked" and result.steps == 4 and result.time_s == 1.0
+
+
+def test_result_summary():
+    s = _exact_start(1.0, 2.2)
+    trial = Trial(s, ego=_Fixed(0.625), opponent=_Fixed(1.25), seed=7)
+    result = trial.run()
+    summary = result.to_dict()
+    assert set(summary) == {
+        "seed", "outcome", "time_s", "steps", "final_gap", "decision_mean_s", "decision_max_s",
+        "decisions", "mpc", "wall_s",
+    }  # fmt: skip
+    assert (summary["seed"], summary["outcome"], summary["steps"]) == (7, "overtaken", 9)
+    assert summary["time_s"] == 1.8 and summary["final_gap"] == 1.125 - 1.25
+    assert (summary["decisions"], summary["decision_mean_s"], summary["decision_max_s"]) == (0, 0.0, 0.0)
+    assert summary["mpc"] == {} and summary["wall_s"] == result.wall_s > 0
+    timed = dataclasses.replace(result, decision_s=[0.001, 0.003])
+    assert timed.to_dict()["decision_mean_s"] == pytest.approx(0.002)
+    assert timed.to_dict()["decision_max_s"] == 0.003 and timed.to_dict()["decisions"] == 2
+    assert dataclasses.replace(result, time_s=1.2345678912).to_dict()["time_s"] == 1.234568
