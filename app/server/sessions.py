@@ -94,6 +94,8 @@ class Session:
     """The robots' current (sub-)step arcs on this session's clock; None when they stand."""
     view_layers: frozenset = frozenset()
     """What the participant's 3D view shows besides the robots ('plans', 'predictions', 'belief')."""
+    page_health: dict | None = None
+    """The page's last health report (HealthMessage fields and received_s), None before one."""
     on_change: Callable[[Session, StateMessage], None] | None = None
 
     def __post_init__(self) -> None:
@@ -127,6 +129,10 @@ class Session:
         if age > self.options.input_timeout_s:
             return RELEASED, True, age
         return self.input.inputs, False, age
+
+    def set_health(self, message) -> None:
+        """Keep the page's latest health report, with when it arrived (monotonic)."""
+        self.page_health = {**message.model_dump(exclude={"type"}), "received_s": time.monotonic()}
 
     # --- plan ---------------------------------------------------------------------------
     @property
@@ -208,8 +214,11 @@ class Session:
         while not trial.finished:
             deadline += dt
             await self.clock.sleep_until(deadline)
-            while self.paused and not self._abort.is_set():
-                await asyncio.sleep(0.05)
+            if self.paused and not self._abort.is_set():
+                self.motion = None  # the robots stand where the last step ended
+                await self._broadcast()  # the page shows "Paused by the experimenter"
+                while self.paused and not self._abort.is_set():
+                    await asyncio.sleep(0.05)
                 deadline = self.clock.now()
             if self._abort.is_set():
                 self.store.abort_trial(self.trial_id, self.abort_reason)
@@ -444,6 +453,8 @@ class SessionManager:
                 on_change=self._changed,
                 view_layers=frozenset(participant["plan"].get("view", self.view_layers)),
             )
+            session = self.sessions[pid]
+            self._changed(session, session.state())  # the views show the coming start at once
         return self.sessions[pid]
 
     def _changed(self, session: Session, state: StateMessage) -> None:
