@@ -248,3 +248,19 @@ def test_result_summary():
     assert timed.to_dict()["decision_mean_s"] == pytest.approx(0.002)
     assert timed.to_dict()["decision_max_s"] == 0.003 and timed.to_dict()["decisions"] == 2
     assert dataclasses.replace(result, time_s=1.2345678912).to_dict()["time_s"] == 1.234568
+
+
+def test_the_ego_part_way_along_its_arc():
+    from app.race.trial import ego_between
+    from controllers.kinematics import arc_step, wrap_angle
+    from controllers.players import Action
+
+    before = RobotState(1.0, 2.3, 0.4, 0.5, 0.2, 0.3)
+    action = Action(0.55, 0.5)
+    x, y, theta = arc_step(1.0, 2.3, 0.4, 0.55, 0.5, 0.1)
+    track = SETTINGS.track
+    # part-way: the step's command (v, w), the acceleration it started with, y held by the wall
+    assert ego_between(before, action, 0.1, track) == RobotState(
+        x, min(y, track.y_max), theta, 0.55, 0.5, 0.3
+    )
+    assert y > track.y_max  # the wall did hold it
