@@ -261,6 +261,6 @@ def test_the_ego_part_way_along_its_arc():
     track = SETTINGS.track
     # part-way: the step's command (v, w), the acceleration it started with, y held by the wall
     assert ego_between(before, action, 0.1, track) == RobotState(
-        x, min(y, track.y_max), theta, 0.55, 0.5, 0.3
+        x, min(y, track.y_max), wrap_angle(theta), 0.55, 0.5, 0.3
     )
     assert y > track.y_max  # the wall did hold it
