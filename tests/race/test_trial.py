@@ -255,9 +255,9 @@ def test_the_ego_part_way_along_its_arc():
     from controllers.kinematics import arc_step, wrap_angle
     from controllers.players import Action
 
-    before = RobotState(1.0, 2.3, 0.4, 0.5, 0.2, 0.3)
+    before = RobotState(1.0, 2.34, 0.4, 0.5, 0.2, 0.3)
     action = Action(0.55, 0.5)
-    x, y, theta = arc_step(1.0, 2.3, 0.4, 0.55, 0.5, 0.1)
+    x, y, theta = arc_step(1.0, 2.34, 0.4, 0.55, 0.5, 0.1)
     track = SETTINGS.track
     # part-way: the step's command (v, w), the acceleration it started with, y held by the wall
     assert ego_between(before, action, 0.1, track) == RobotState(
