@@ -264,3 +264,19 @@ def test_the_ego_part_way_along_its_arc():
         x, min(y, track.y_max), wrap_angle(theta), 0.55, 0.5, 0.3
     )
     assert y > track.y_max  # the wall did hold it
+
+
+def test_footprint_corners_and_the_walls():
+    from app.race.world import footprint, keep_on_track
+
+    corners = footprint(RobotState(2.0, 1.0, math.pi / 2), 0.3)
+    # turned a quarter: local (+-0.15, +-0.15) land at (2 -+ 0.15, 1 +- 0.15), one per corner
+    expected = {(1.85, 1.15), (1.85, 0.85), (2.15, 0.85), (2.15, 1.15)}
+    assert {(round(x, 12), round(y, 12)) for x, y in corners} == expected
+    track = SETTINGS.track
+    inside = RobotState(0.0, 1.5, 0.1, 0.5)
+    assert keep_on_track(inside, track) == (inside, False)
+    held, hit = keep_on_track(RobotState(0.0, 2.5, 0.1, 0.5), track)
+    assert hit and held == RobotState(0.0, track.y_max, 0.1, 0.5)
+    held, hit = keep_on_track(RobotState(0.0, 0.1, 0.1, 0.5), track)
+    assert hit and held.y == track.y_min
