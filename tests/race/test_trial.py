@@ -276,7 +276,23 @@ def test_footprint_corners_and_the_walls():
     track = SETTINGS.track
     inside = RobotState(0.0, 1.5, 0.1, 0.5)
     assert keep_on_track(inside, track) == (inside, False)
-    held, hit = keep_on_track(RobotState(0.0, 2.5, 0.1, 0.5), track)
-    assert hit and held == RobotState(0.0, track.y_max, 0.1, 0.5)
+    held, hit = keep_on_track(RobotState(0.0, 2.5, 0.1, 0.5, 0.2, 0.3), track)
+    assert hit and held == RobotState(0.0, track.y_max, 0.1, 0.5, 0.2, 0.3)  # only y changes
     held, hit = keep_on_track(RobotState(0.0, 0.1, 0.1, 0.5), track)
     assert hit and held.y == track.y_min
+
+
+def test_touching_squares_do_not_overlap_and_every_separating_axis_counts():
+    # side 0.5, binary-exact: edge to edge, either way round, is touching, not overlapping
+    a, b = RobotState(0.0, 0.0, 0.0), RobotState(0.5, 0.0, 0.0)
+    assert not footprints_overlap(a, b, 0.5) and not footprints_overlap(b, a, 0.5)
+    assert footprints_overlap(a, RobotState(0.499, 0.0, 0.0), 0.5)
+    # Only the first square's second edge normal (-sin, cos) separates these two: the second is
+    # turned 45 degrees against it, 0.37 m away along that normal (0.15 + 0.212 = 0.362 < 0.37).
+    theta = 0.3
+    normal = (-math.sin(theta), math.cos(theta))
+    first = RobotState(1.0, 1.5, theta)
+    second = RobotState(1.0 + 0.37 * normal[0], 1.5 + 0.37 * normal[1], theta + math.pi / 4)
+    assert not footprints_overlap(first, second, 0.3) and not footprints_overlap(second, first, 0.3)
+    closer = RobotState(1.0 + 0.35 * normal[0], 1.5 + 0.35 * normal[1], theta + math.pi / 4)
+    assert footprints_overlap(first, closer, 0.3)
