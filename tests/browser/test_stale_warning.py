@@ -8,8 +8,8 @@ from tests.support.join_page import agree, create_participant, page_state, ticks
 
 
 def test_the_hud_warns_while_the_inputs_do_not_reach_the_server(browser, live_server_factory):
-    # 50 ms of real time per tick: a 60 s race lasts 15 s, and 0.5 s of race time is 125 ms
-    server = live_server_factory(tick_pause_ms=50.0)
+    # 50 ms of real time per tick: a 10 s race lasts 2.5 s, and 0.5 s of race time is 125 ms
+    server = live_server_factory(tick_pause_ms=50.0, settings_overrides=["trial.duration_s=10"])
     made = create_participant(server, "stale01", practice=0, trials_per_controller=1)
     page = browser.new_page()
     dropping = {"on": False, "dropped": 0}
