@@ -1,20 +1,23 @@
-"""Results of stored trials: blocking rates with Wilson intervals, and paired controller comparisons.
+"""Results of stored trials: outcome rates with Wilson intervals, and paired controller comparisons.
 
 Works on trial rows as the Store returns them (``participant_id``, ``study_id``, ``controller``,
 ``opponent_kind``, ``seed``, ``status``, ``practice``, ``outcome``). Only finished, measured
-(non-practice) trials count. Blocking is ``blocked`` + ``collision``, as the paper counts it.
+(non-practice) trials count. Four rates per cell, each a fraction with its 95 % Wilson interval:
+blocking (``blocked`` + ``collision``, as the paper counts it), clean (``blocked`` alone: blocked
+without a collision), collision and overtake.
 
 Pairs: two trials pair up when they share participant, study, opponent kind and start seed but
 differ in controller (a participant's plan gives both controllers the same seeds; a simulated
-study gives trial i of every cell the seed ``seed + i``). With at least one pair the controllers
+study gives trial i of every cell the seed ``seed + i``). With at least one pair two controllers
 are compared by the exact McNemar test on the pairs; with none, by Fisher's exact test on all
-their trials.
+their trials. Both the blocking and the clean rate are tested, for every pair of controllers.
 """
 
 from __future__ import annotations
 
 from collections import defaultdict
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
+from itertools import combinations
 from typing import Any
 
 from app.race.players import CONTROLLERS, SIMULATED_OPPONENTS
@@ -25,8 +28,22 @@ from app.race.trial import OUTCOMES
 BLOCKING_OUTCOMES = frozenset({"blocked", "collision"})
 """Outcomes the paper counts as a successful block."""
 
+METRIC_OUTCOMES = {
+    "blocking": BLOCKING_OUTCOMES,
+    "clean": frozenset({"blocked"}),
+    "collision": frozenset({"collision"}),
+    "overtake": frozenset({"overtaken"}),
+}
+"""The outcomes each reported rate counts."""
+
+TESTED_METRICS = ("blocking", "clean")
+"""Rates compared between controllers by the paired test."""
+
+SHOWN_CONTROLLERS = ("conventional", "mixed")
+"""Controllers every group lists, even without trials; others appear when the data has them."""
+
 OPPONENT_ORDER = (*SIMULATED_OPPONENTS, "human")
-"""Order of the opponent groups in the study chart (the paper's figure, then ours)."""
+"""Order of the opponent groups (the paper's figure, then ours)."""
 
 
 def measured(trials: Iterable[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
@@ -38,26 +55,48 @@ def measured(trials: Iterable[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
     ]
 
 
+def paper_rates(opponent: str, controller: str) -> dict[str, float | None]:
+    """The rates the paper reports for a cell (blocking, and overtake = 1 - blocking), else None."""
+    blocking = PAPER_BLOCKING_RATE.get((opponent, controller))
+    return {
+        "blocking": blocking,
+        "clean": None,
+        "collision": None,
+        "overtake": None if blocking is None else round(1.0 - blocking, 6),
+    }
+
+
 def cell(trials: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
     """Counts and rates of a set of trials.
 
     Returns n, blocked, collision, overtaken, blocking (blocked + collision), blocking_rate with
-    its 95 % Wilson interval ci_low..ci_high, and clean_rate (blocked alone); rates as fractions,
-    None when n = 0.
+    its 95 % Wilson interval ci_low..ci_high, clean_rate, and ``rates``: for each of blocking,
+    clean, collision and overtake its count, rate, ci_low and ci_high; rates as fractions, None
+    when n = 0.
     """
     trials = list(trials)
     n = len(trials)
     counts = {k: sum(1 for t in trials if t["outcome"] == k) for k in ("blocked", "collision", "overtaken")}
-    blocking = counts["blocked"] + counts["collision"]
-    low, high = wilson_interval(blocking, n)
+    rates = {}
+    for metric, outcomes in METRIC_OUTCOMES.items():
+        count = sum(1 for t in trials if t["outcome"] in outcomes)
+        low, high = wilson_interval(count, n)
+        rates[metric] = {
+            "count": count,
+            "rate": count / n if n else None,
+            "ci_low": low if n else None,
+            "ci_high": high if n else None,
+        }
+    blocking = rates["blocking"]
     return {
         "n": n,
         **counts,
-        "blocking": blocking,
-        "blocking_rate": blocking / n if n else None,
-        "ci_low": low if n else None,
-        "ci_high": high if n else None,
-        "clean_rate": counts["blocked"] / n if n else None,
+        "blocking": blocking["count"],
+        "blocking_rate": blocking["rate"],
+        "ci_low": blocking["ci_low"],
+        "ci_high": blocking["ci_high"],
+        "clean_rate": rates["clean"]["rate"],
+        "rates": rates,
     }
 
 
@@ -66,7 +105,13 @@ def _opponent_rank(kind: str) -> tuple[int, str]:
 
 
 def _controller_rank(controller: str) -> tuple[int, str]:
-    return (CONTROLLERS.index(controller), controller) if controller in CONTROLLERS else (9, controller)
+    known = (*CONTROLLERS, *(c for c in ("safe",) if c not in CONTROLLERS))
+    return (known.index(controller), controller) if controller in known else (len(known), controller)
+
+
+def controllers_of(trials: Iterable[Mapping[str, Any]]) -> list[str]:
+    """conventional and mixed, then every other controller the trials hold, in a fixed order."""
+    return sorted(set(SHOWN_CONTROLLERS) | {t["controller"] for t in trials}, key=_controller_rank)
 
 
 def per_participant(trials: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
@@ -88,34 +133,13 @@ def per_participant(trials: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]
     return rows
 
 
-def study_chart(trials: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
-    """The whole study as the paper's result figure: per opponent kind, each controller's bar.
+def pair_up(
+    trials: Iterable[Mapping[str, Any]], first: str = "conventional", second: str = "mixed"
+) -> tuple[list[tuple[Mapping, Mapping]], list[Mapping]]:
+    """(first, second) controller trial pairs of the same participant, study, opponent kind and seed.
 
-    Every group lists both controllers (conventional, then mixed) even without trials, with the
-    blocking rate the paper reports where it reports one (``paper``, a fraction, else None).
-    """
-    by_kind: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
-    for t in measured(trials):
-        by_kind[t["opponent_kind"]][t["controller"]].append(t)
-    groups = []
-    for kind in sorted(by_kind, key=_opponent_rank):
-        controllers = sorted(set(CONTROLLERS) | set(by_kind[kind]), key=_controller_rank)
-        bars = [
-            {
-                "controller": c,
-                **cell(by_kind[kind].get(c, [])),
-                "paper": PAPER_BLOCKING_RATE.get((kind, c)),
-            }
-            for c in controllers
-        ]
-        groups.append({"opponent": kind, "bars": bars})
-    return groups
-
-
-def pair_up(trials: Iterable[Mapping[str, Any]]) -> tuple[list[tuple[Mapping, Mapping]], list[Mapping]]:
-    """(conventional, mixed) trial pairs of the same participant, study, opponent kind and seed.
-
-    Several trials under one key pair in id order; the rest are returned as unpaired.
+    Several trials under one key pair in id order; the rest (and other controllers' trials) are
+    returned as unpaired.
     """
     keyed: dict[tuple, dict[str, list]] = defaultdict(lambda: defaultdict(list))
     for t in trials:
@@ -123,76 +147,93 @@ def pair_up(trials: Iterable[Mapping[str, Any]]) -> tuple[list[tuple[Mapping, Ma
         keyed[key][t["controller"]].append(t)
     pairs, unpaired = [], []
     for by_controller in keyed.values():
-        first = sorted(by_controller.get("conventional", []), key=lambda t: t.get("id") or 0)
-        second = sorted(by_controller.get("mixed", []), key=lambda t: t.get("id") or 0)
-        k = min(len(first), len(second))
-        pairs.extend(zip(first[:k], second[:k], strict=True))
-        unpaired.extend(first[k:] + second[k:])
+        one = sorted(by_controller.get(first, []), key=lambda t: t.get("id") or 0)
+        two = sorted(by_controller.get(second, []), key=lambda t: t.get("id") or 0)
+        k = min(len(one), len(two))
+        pairs.extend(zip(one[:k], two[:k], strict=True))
+        unpaired.extend(one[k:] + two[k:])
         for controller, rest in by_controller.items():
-            if controller not in ("conventional", "mixed"):
+            if controller not in (first, second):
                 unpaired.extend(rest)
     return pairs, unpaired
 
 
-def compare(trials: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
-    """Conventional vs mixed on these trials: McNemar on the pairs, else Fisher on all.
+def paired_test(
+    first: list[Mapping[str, Any]],
+    second: list[Mapping[str, Any]],
+    pairs: list[tuple[Mapping, Mapping]],
+    success: Callable[[Mapping], bool],
+) -> dict[str, Any]:
+    """McNemar on ``pairs`` if there are any, else Fisher on all of ``first`` against ``second``.
 
-    Returns method ('mcnemar', 'fisher' or None when a controller has no trials), p_value, the
-    pair table (pairs, both_blocked, only_conventional, only_mixed, neither), unpaired trials,
-    and each controller's ``cell``.
+    Returns method ('mcnemar', 'fisher', or None when a side has no trials), p_value, and the
+    pair table: both, only_first, only_second, neither (counts of pairs).
     """
-    trials = measured(trials)
-    conventional = [t for t in trials if t["controller"] == "conventional"]
-    mixed = [t for t in trials if t["controller"] == "mixed"]
-    pairs, unpaired = pair_up(conventional + mixed)
-
-    def blocks(t: Mapping) -> bool:
-        return t["outcome"] in BLOCKING_OUTCOMES
-
     table = {
-        "both_blocked": sum(1 for a, b in pairs if blocks(a) and blocks(b)),
-        "only_conventional": sum(1 for a, b in pairs if blocks(a) and not blocks(b)),
-        "only_mixed": sum(1 for a, b in pairs if blocks(b) and not blocks(a)),
-        "neither": sum(1 for a, b in pairs if not blocks(a) and not blocks(b)),
+        "both": sum(1 for a, b in pairs if success(a) and success(b)),
+        "only_first": sum(1 for a, b in pairs if success(a) and not success(b)),
+        "only_second": sum(1 for a, b in pairs if success(b) and not success(a)),
+        "neither": sum(1 for a, b in pairs if not success(a) and not success(b)),
     }
-    first, second = cell(conventional), cell(mixed)
     if pairs:
-        method = "mcnemar"
-        p_value = mcnemar_exact(table["only_conventional"], table["only_mixed"])
-    elif conventional and mixed:
+        method, p_value = "mcnemar", mcnemar_exact(table["only_first"], table["only_second"])
+    elif first and second:
+        yes_first, yes_second = sum(map(success, first)), sum(map(success, second))
         method = "fisher"
-        p_value = fisher_exact(
-            first["blocking"],
-            first["n"] - first["blocking"],
-            second["blocking"],
-            second["n"] - second["blocking"],
-        )
+        p_value = fisher_exact(yes_first, len(first) - yes_first, yes_second, len(second) - yes_second)
     else:
         method, p_value = None, None
-    return {
-        "method": method,
-        "p_value": p_value,
-        "pairs": len(pairs),
-        **table,
-        "unpaired": len(unpaired),
-        "conventional": first,
-        "mixed": second,
-    }
+    return {"method": method, "p_value": p_value, **table}
 
 
-def comparisons(trials: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
-    """``compare`` for every opponent kind (humans pooled), then for each human participant."""
-    trials = measured(trials)
+def _groups(trials: list[Mapping[str, Any]]) -> list[tuple[str, str, str | None, list[Mapping]]]:
+    """(name, opponent, participant or None, trials): each opponent kind (humans pooled), each human."""
     out = []
-    kinds = sorted({t["opponent_kind"] for t in trials}, key=_opponent_rank)
-    for kind in kinds:
-        group = [t for t in trials if t["opponent_kind"] == kind]
-        out.append({"group": kind, "opponent": kind, "participant_id": None, **compare(group)})
+    for kind in sorted({t["opponent_kind"] for t in trials}, key=_opponent_rank):
+        out.append((kind, kind, None, [t for t in trials if t["opponent_kind"] == kind]))
     people = sorted({t["participant_id"] for t in trials if t["opponent_kind"] == "human"})
     for person in people:
         group = [t for t in trials if t["participant_id"] == person and t["opponent_kind"] == "human"]
+        out.append((f"human {person}", "human", person, group))
+    return out
+
+
+def group_results(trials: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """Per group (each opponent kind, humans pooled, each human): every controller's cell, and tests.
+
+    Each group: group (its name), opponent, participant_id (None for a pooled group), cells (one
+    per controller of ``controllers_of``: controller, ``cell`` and ``paper`` rates), and tests:
+    for every pair of controllers with trials in the group and each tested metric, the
+    ``paired_test`` result with metric, first, second, pairs and unpaired.
+    """
+    trials = measured(trials)
+    names = controllers_of(trials)
+    out = []
+    for name, kind, person, group in _groups(trials):
+        by_controller = {c: [t for t in group if t["controller"] == c] for c in names}
+        cells = [{"controller": c, **cell(by_controller[c]), "paper": paper_rates(kind, c)} for c in names]
+        tests = []
+        for first, second in combinations([c for c in names if by_controller[c]], 2):
+            pairs, unpaired = pair_up(by_controller[first] + by_controller[second], first, second)
+            for metric in TESTED_METRICS:
+                result = paired_test(
+                    by_controller[first],
+                    by_controller[second],
+                    pairs,
+                    lambda t, m=metric: t["outcome"] in METRIC_OUTCOMES[m],
+                )
+                tests.append(
+                    {
+                        "metric": metric,
+                        "first": first,
+                        "second": second,
+                        "pairs": len(pairs),
+                        "unpaired": len(unpaired),
+                        **result,
+                    }
+                )
         out.append(
-            {"group": f"human {person}", "opponent": "human", "participant_id": person, **compare(group)}
+            {"group": name, "opponent": kind, "participant_id": person, "cells": cells, "tests": tests}
         )
     return out
 
@@ -209,7 +250,7 @@ def results(trials: Iterable[Mapping[str, Any]], *, study_id: int | None = None)
     return {
         "study_id": study_id,
         "trials": len(kept),
+        "controllers": controllers_of(kept),
+        "groups": group_results(kept),
         "per_participant": per_participant(kept),
-        "chart": study_chart(kept),
-        "comparisons": comparisons(kept),
     }

@@ -15,6 +15,9 @@ def add_commands(sub) -> None:
     serve = sub.add_parser("serve", help="run the live race server (FastAPI + uvicorn, Viser)")
     serve.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     serve.add_argument("--port", type=int, default=8000, help="HTTP port (default 8000)")
+    serve.add_argument(
+        "--public-url", help="base URL of join links, e.g. http://lab-pc:8000 (default http://HOST:PORT)"
+    )
     serve.add_argument("--viser-port", type=int, default=8080, help="Viser port asked for (default 8080)")
     serve.add_argument("--db", default="data/racelab.db", help="SQLite file (default data/racelab.db)")
     serve.add_argument(
@@ -73,6 +76,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
     config = ServerSettings(
         host=args.host,
         port=args.port,
+        public_url=args.public_url,
         viser_port=args.viser_port,
         db=Path(args.db),
         clock=args.clock,

@@ -14,6 +14,8 @@ class ServerSettings(BaseModel):
     """Address to bind; 127.0.0.1 unless told otherwise."""
     port: int = Field(8000, ge=0, le=65535)
     """HTTP port (0: any free port)."""
+    public_url: str | None = Field(None, pattern=r"^https?://[^\s/?#]+(/[^\s?#]*)?$", max_length=500)
+    """Base URL participants open for join links, e.g. http://lab-pc:8000; None: http://host:port."""
     viser_port: int = Field(8080, ge=0, le=65535)
     """Port asked of Viser; it may move to the next free one."""
     db: Path = Path("data/racelab.db")

@@ -9,11 +9,13 @@ from __future__ import annotations
 
 import logging
 import os
+import socket
 import tempfile
 import threading
 from collections import OrderedDict
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from datetime import datetime
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -22,9 +24,13 @@ from fastapi.responses import FileResponse
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 from starlette.background import BackgroundTask
 
+from app.race.players import CONTROLLERS
 from app.race.results import results
 from app.race.study import StudyPlan
 from app.race.telemetry import Recomputer, can_recompute
+from app.server.api import ID_PATTERN
+from app.server.dashboard_live import LATENESS_TARGET_MS, racing_sessions, session_card
+from app.server.dashboard_trials import TrialFilter, search_trials
 from app.server.deps import SQLITE_MAX_INT, Experimenter, RowId, State
 from app.server.study_jobs import JobBusy, StudyJobs
 from app.storage.export import (
@@ -46,6 +52,10 @@ REPLAY_CACHE_SIZE = 16
 
 VISER_MEDIA_TYPE = "application/octet-stream"
 """Media type of a ``.viser`` recording."""
+EXPORT_ROWS_HEADER = "X-RaceLab-Export-Rows"
+"""Header of an export zip: rows written per table, as ``table=count,...``."""
+EXPORT_FILES_HEADER = "X-RaceLab-Export-Files"
+"""Header of an export zip: the files in it, comma-separated."""
 
 
 class DashboardServices:
@@ -117,18 +127,24 @@ class _Body(BaseModel):
 
 
 Opponent = Literal["level0", "level1", "level2", "random", "greedy"]
-Controller = Literal["conventional", "mixed"]
+Controller = Literal[CONTROLLERS]
+NAME_PATTERN = r"^[A-Za-z0-9_:.-]{1,64}$"
+TRIALS_SHOWN = 300
+"""Trials the list shows at most (the newest that match) [-]."""
 
 
 class NewStudy(_Body):
     """A simulated study: each opponent x controller, ``trials`` seeds from ``seed``."""
 
     opponents: list[Opponent] = Field(min_length=1, max_length=5)
-    controllers: list[Controller] = Field(["conventional", "mixed"], min_length=1, max_length=2)
+    controllers: list[Controller] = Field(["conventional", "mixed"], min_length=1, max_length=len(CONTROLLERS))
     trials: int = Field(20, ge=1, le=1000)
     seed: int = Field(0, ge=0, le=2**31 - 1)
     workers: int = Field(1, ge=1, le=max(1, os.cpu_count() or 1))
     set: list[str] = Field([], max_length=50, description="setting overrides, as racelab study --set")
+    while_racing: bool = Field(
+        False, description="start even while participants race (their tick lateness will suffer)"
+    )
 
     @field_validator("opponents", "controllers")
     @classmethod
@@ -136,6 +152,49 @@ class NewStudy(_Body):
         if len(set(values)) != len(values):
             raise ValueError("each name may appear only once")
         return values
+
+
+# ---------------------------------------------------------------------------------- server and live
+def public_url(config: Any) -> str:
+    """The base URL of join links: ``--public-url``, else http://HOST:PORT as the server listens.
+
+    A wildcard host (0.0.0.0, ::) is replaced by this machine's host name.
+    """
+    if config.public_url:
+        return config.public_url.rstrip("/")
+    host = config.host if config.host not in ("0.0.0.0", "::", "") else socket.gethostname()
+    if ":" in host:
+        host = f"[{host}]"
+    return f"http://{host}:{config.port}"
+
+
+@router.get("/api/dashboard/server")
+def server_info(state: State, _: Experimenter) -> dict:
+    """public_url (base of join links), the controllers, the tick lateness targets [ms], the cores."""
+    return {
+        "public_url": public_url(state.config),
+        "controllers": list(CONTROLLERS),
+        "lateness_target_ms": LATENESS_TARGET_MS,
+        "cpu_count": os.cpu_count() or 1,
+    }
+
+
+def _running_job(services: DashboardServices) -> dict | None:
+    running = [job.to_dict() for job in services.jobs.list() if job.status == "running"]
+    return running[-1] if running else None
+
+
+@router.get("/api/dashboard/live")
+def live(state: State, services: Services, _: Experimenter) -> dict:
+    """Every live session's card (the race now, or the next trial and the last outcome), and the
+    running simulated study, if any."""
+    sessions = state.sessions.sessions
+    return {
+        "sessions": [session_card(s, state.store) for s in list(sessions.values())],
+        "racing": racing_sessions(sessions),
+        "study": _running_job(services),
+        "lateness_target_ms": LATENESS_TARGET_MS,
+    }
 
 
 # ---------------------------------------------------------------------------------- results
@@ -161,6 +220,31 @@ def get_results(
 
 
 # ---------------------------------------------------------------------------------- trials
+@router.get("/api/dashboard/trials")
+def find_trials(
+    state: State,
+    _: Experimenter,
+    participant_id: Annotated[str | None, Query(pattern=ID_PATTERN)] = None,
+    study_id: Annotated[int | None, Query(ge=1, le=SQLITE_MAX_INT)] = None,
+    controller: Annotated[str | None, Query(pattern=NAME_PATTERN)] = None,
+    opponent: Annotated[str | None, Query(pattern=NAME_PATTERN)] = None,
+    outcome: Annotated[str | None, Query(pattern="^(blocked|collision|overtaken|aborted|running)$")] = None,
+    started_from: Annotated[datetime | None, Query(description="ISO-8601 with zone")] = None,
+    started_before: Annotated[datetime | None, Query(description="ISO-8601 with zone")] = None,
+) -> dict:
+    """The newest matching trials (at most 300, without settings), how many match, the filters' choices.
+
+    outcome: an outcome, or the status aborted / running; started_from <= started_at < started_before.
+    """
+    for moment in (started_from, started_before):
+        if moment is not None and moment.tzinfo is None:
+            raise HTTPException(422, "started_from / started_before need a time zone (e.g. ...Z or +01:00)")
+    chosen = TrialFilter(
+        participant_id, study_id, controller, opponent, outcome, started_from, started_before
+    )
+    return search_trials(state.store.path, chosen, limit=TRIALS_SHOWN)
+
+
 def _trial_or_404(state: Any, trial_id: int) -> dict:
     trial = state.store.get_trial(trial_id)
     if trial is None:
@@ -241,6 +325,14 @@ def launch_study(body: NewStudy, state: State, services: Services, _: Experiment
         )
     except (SettingsError, ValueError) as error:
         raise HTTPException(422, str(error)) from None
+    racing = racing_sessions(state.sessions.sessions)
+    if racing and not body.while_racing:
+        raise HTTPException(
+            409,
+            f"{len(racing)} participant(s) racing now ({', '.join(racing)}): a study on {body.workers} "
+            f"worker process(es) shares this machine's {os.cpu_count() or 1} cores and raises their tick "
+            "lateness; send while_racing=true to start it anyway",
+        )
     try:
         job = services.jobs.launch(plan, workers=body.workers)
     except JobBusy as error:
@@ -301,11 +393,14 @@ def export_zip(
     path = _temporary(".zip")
     try:
         with path.open("wb") as target:
-            export_to_zip(state.store.path, target, fmt=fmt, tables=chosen)
+            summary = export_to_zip(state.store.path, target, fmt=fmt, tables=chosen)
     except ExportError as error:
         path.unlink()
         raise HTTPException(422, str(error)) from None
-    return _file(path, f"racelab-export-{fmt}.zip", "application/zip")
+    response = _file(path, f"racelab-export-{fmt}.zip", "application/zip")
+    response.headers[EXPORT_ROWS_HEADER] = ",".join(f"{t}={n}" for t, n in summary.rows.items())
+    response.headers[EXPORT_FILES_HEADER] = ",".join(summary.files)
+    return response
 
 
 @router.get(

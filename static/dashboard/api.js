@@ -48,14 +48,21 @@ export async function api(path, { method = "GET", body } = {}) {
 
 /** The response body of `path` as a Blob (for downloads and recordings). */
 export async function blob(path) {
-  const response = await fetch(path, { headers: headers() });
-  if (!response.ok) throw await failure(response);
-  return response.blob();
+  return (await fetchBlob(path)).data;
 }
 
-/** Download `path` as a file named `filename` (fetched with the token, saved through a blob URL). */
-export async function download(path, filename) {
-  const data = await blob(path);
+async function fetchBlob(path) {
+  const response = await fetch(path, { headers: headers() });
+  if (!response.ok) throw await failure(response);
+  return { data: await response.blob(), response };
+}
+
+/**
+ * Download `path` as a file named `filename` (fetched with the token, saved through a blob URL).
+ * Returns {size} [bytes] and, for each entry of `wanted` ({key: header name}), that response header.
+ */
+export async function download(path, filename, wanted = {}) {
+  const { data, response } = await fetchBlob(path);
   const url = URL.createObjectURL(data);
   const link = document.createElement("a");
   link.href = url;
@@ -64,4 +71,7 @@ export async function download(path, filename) {
   link.click();
   link.remove();
   setTimeout(() => URL.revokeObjectURL(url), 60000);
+  const info = { size: data.size };
+  for (const [key, header] of Object.entries(wanted)) info[key] = response.headers.get(header);
+  return info;
 }

@@ -1,163 +1,353 @@
-// SVG charts: the study's blocking rates, a trial's belief and P_c, paths, and the live top view.
+// SVG charts: the results' rate charts, a trial's belief, P_c and paths, and the live top view.
+// Colours and fonts are written into the SVG (no CSS variables), so a downloaded chart looks the same.
 
 import { pathOf, s, scale, ticks } from "./dom.js";
 
-const CONTROLLER_COLORS = { conventional: "var(--conventional)", mixed: "var(--mixed)" };
-const LEVEL_COLORS = ["var(--level0)", "var(--level1)", "var(--level2)"];
+export const COLORS = {
+  ego: "#1e5ae6",
+  opponent: "#dc2828",
+  egoPath: "#1e5ae6",
+  opponentPath: "#dc2828",
+  wall: "#4b5563",
+  grid: "#e5e7eb",
+  axis: "#9aa1ab",
+  text: "#1f2328",
+  muted: "#6b7280",
+};
+export const CONTROLLER_COLORS = { conventional: "#8a8a8a", mixed: "#1e5ae6", safe: "#2e9e5b" };
+export const LEVEL_COLORS = ["#3c9a3c", "#e6a028", "#aa5ac8"];
+const OTHER_CONTROLLER = "#c07a2c";
+const FONT = "font-family: system-ui, -apple-system, 'Segoe UI', Roboto, sans-serif; font-size: 11px";
+
+export function controllerColor(name) {
+  return CONTROLLER_COLORS[name] || OTHER_CONTROLLER;
+}
 
 function frame(width, height, label) {
-  return s("svg", { width, height, viewBox: `0 0 ${width} ${height}`, role: "img", "aria-label": label });
+  const svg = s("svg", {
+    xmlns: "http://www.w3.org/2000/svg", width, height, viewBox: `0 0 ${width} ${height}`, role: "img", "aria-label": label,
+    style: FONT,
+  });
+  svg.append(s("rect", { x: 0, y: 0, width, height, fill: "#fff" }));
+  return svg;
+}
+
+function text(x, y, content, attrs = {}) {
+  return s("text", { x, y, fill: COLORS.text, ...attrs, text: content });
 }
 
 function yAxis(svg, sy, values, x0, x1, format) {
   for (const v of values) {
-    svg.append(s("line", { class: "gridline", x1: x0, x2: x1, y1: sy(v), y2: sy(v) }));
-    svg.append(s("text", { x: x0 - 6, y: sy(v) + 4, "text-anchor": "end", text: format(v) }));
+    svg.append(s("line", { stroke: COLORS.grid, x1: x0, x2: x1, y1: sy(v), y2: sy(v) }));
+    svg.append(text(x0 - 6, sy(v) + 4, format(v), { "text-anchor": "end" }));
   }
 }
 
-/** The paper's result figure: blocking rate of each controller for each opponent group, 95 % CI whiskers. */
-export function blockingChart(groups) {
-  const barW = 30;
-  const groupW = 2 * barW + 40;
-  const left = 48;
-  const top = 44;
-  const plotH = 220;
-  const width = Math.max(360, left + groups.length * groupW + 20);
-  const height = top + plotH + 56;
-  const svg = frame(width, height, "blocking rate per opponent and controller");
-  const sy = scale(0, 1, top + plotH, top);
-  yAxis(svg, sy, [0, 0.2, 0.4, 0.6, 0.8, 1], left, width - 10, (v) => `${Math.round(v * 100)} %`);
-  svg.append(s("line", { class: "axis", x1: left, x2: width - 10, y1: sy(0), y2: sy(0) }));
-  groups.forEach((group, g) => {
-    const x0 = left + 20 + g * groupW;
-    group.bars.forEach((bar, b) => {
-      const x = x0 + b * barW;
-      const color = CONTROLLER_COLORS[bar.controller] || "#999";
-      if (bar.n > 0) {
-        const y = sy(bar.blocking_rate);
-        const rect = s("rect", {
-          x: x + 2, y, width: barW - 4, height: sy(0) - y, fill: color,
-          "data-opponent": group.opponent, "data-controller": bar.controller, "data-rate": bar.blocking_rate,
-        });
-        rect.append(s("title", { text: `${group.opponent} ${bar.controller}: ${(100 * bar.blocking_rate).toFixed(1)} % of ${bar.n}` }));
-        svg.append(rect);
-        const cx = x + barW / 2;
-        svg.append(s("line", { x1: cx, x2: cx, y1: sy(bar.ci_low), y2: sy(bar.ci_high), stroke: "#111", "stroke-width": 1.2 }));
-        for (const v of [bar.ci_low, bar.ci_high]) {
-          svg.append(s("line", { x1: cx - 5, x2: cx + 5, y1: sy(v), y2: sy(v), stroke: "#111", "stroke-width": 1.2 }));
-        }
-        svg.append(s("text", { x: cx, y: sy(bar.ci_high) - 5, "text-anchor": "middle", text: `${Math.round(100 * bar.blocking_rate)}` }));
-      }
-      if (bar.paper !== null && bar.paper !== undefined) {
-        const cx = x + barW / 2;
-        const py = sy(bar.paper);
-        svg.append(s("path", { d: `M${cx},${py - 5}L${cx + 5},${py}L${cx},${py + 5}L${cx - 5},${py}Z`, fill: "#fff", stroke: "#111" }));
-      }
-      svg.append(s("text", { x: x + barW / 2, y: sy(0) + 14, "text-anchor": "middle", class: "muted", text: `n=${bar.n}` }));
-    });
-    svg.append(s("text", { x: x0 + barW, y: sy(0) + 32, "text-anchor": "middle", "font-weight": 600, text: group.opponent }));
-  });
+function yTitle(svg, x, yMid, title) {
+  svg.append(text(x, yMid, title, { transform: `rotate(-90 ${x} ${yMid})`, "text-anchor": "middle", "font-weight": 600 }));
+}
+
+function diamond(cx, cy, r = 5) {
+  return s("path", { d: `M${cx},${cy - r}L${cx + r},${cy}L${cx},${cy + r}L${cx - r},${cy}Z`, fill: "#fff", stroke: "#111", "stroke-width": 1.3 });
+}
+
+const ABBREVIATIONS = { conventional: "conv", mixed: "mixed", safe: "safe" };
+
+export function pText(p) {
+  if (p === null || p === undefined) return "–";
+  return p < 0.001 ? p.toExponential(1) : p < 0.01 ? p.toFixed(4) : p.toFixed(3);
+}
+
+/**
+ * One rate for every group and controller: bars with 95 % Wilson whiskers, % labels, n, the paper's rate (◇)
+ * and, for a tested rate, each pair's p-value under the group. Groups wrap into rows so that every bar has
+ * room for its label: labels never overlap.
+ */
+export function rateChart(groups, metric, { width = 1200, title = metric, yTitle: axisTitle = "trials [%]" } = {}) {
+  const controllers = groups.length ? groups[0].cells.map((c) => c.controller) : [];
+  const slot = 46;
+  const gap = 28;
+  const left = 62;
+  const right = 16;
+  const groupW = controllers.length * slot + gap;
+  const perRow = Math.max(1, Math.floor((width - left - right) / groupW));
+  const rows = Math.max(1, Math.ceil(groups.length / perRow));
+  const tested = groups.some((g) => g.tests.some((t) => t.metric === metric));
+  const testLines = tested ? Math.max(1, ...groups.map((g) => g.tests.filter((t) => t.metric === metric).length)) : 0;
+  const top = 56;
+  const plotH = 200;
+  const rowH = 24 + plotH + 50 + testLines * 14;
+  const height = top + rows * rowH;
+  const svg = frame(width, height, `${title} per group and controller`);
+  svg.dataset.metric = metric;
+  svg.append(text(left, 18, title, { "font-weight": 700, "font-size": "13px" }));
+  // legend
   let lx = left;
-  for (const [name, color] of Object.entries(CONTROLLER_COLORS)) {
-    svg.append(s("rect", { x: lx, y: 8, width: 12, height: 12, fill: color }));
-    svg.append(s("text", { x: lx + 16, y: 18, text: name }));
-    lx += 100;
+  for (const name of controllers) {
+    svg.append(s("rect", { x: lx, y: 30, width: 12, height: 12, fill: controllerColor(name) }));
+    svg.append(text(lx + 16, 40, name));
+    lx += 22 + 7 * name.length;
   }
-  svg.append(s("path", { d: `M${lx + 6},${9}L${lx + 11},${14}L${lx + 6},${19}L${lx + 1},${14}Z`, fill: "#fff", stroke: "#111" }));
-  svg.append(s("text", { x: lx + 16, y: 18, text: "paper" }));
+  svg.append(s("line", { x1: lx + 6, x2: lx + 6, y1: 29, y2: 43, stroke: "#111", "stroke-width": 1.2 }));
+  svg.append(text(lx + 14, 40, "95 % Wilson interval"));
+  lx += 140;
+  if (groups.some((g) => g.cells.some((c) => c.paper && c.paper[metric] !== null && c.paper[metric] !== undefined))) {
+    svg.append(diamond(lx + 6, 36));
+    svg.append(text(lx + 16, 40, "the paper's rate"));
+    lx += 110;
+  }
+  if (tested) svg.append(text(lx + 8, 40, "p: McNemar (pairs) or Fisher", { fill: COLORS.muted }));
+
+  groups.forEach((group, g) => {
+    const row = Math.floor(g / perRow);
+    const col = g % perRow;
+    const y0 = top + row * rowH + 24;
+    const sy = scale(0, 1, y0 + plotH, y0);
+    if (col === 0) {
+      yAxis(svg, sy, [0, 0.25, 0.5, 0.75, 1], left, left + Math.min(groups.length - g, perRow) * groupW, (v) => `${Math.round(v * 100)} %`);
+      yTitle(svg, 14, y0 + plotH / 2, axisTitle);
+      svg.append(s("line", { stroke: COLORS.axis, x1: left, x2: left + Math.min(groups.length - g, perRow) * groupW, y1: sy(0), y2: sy(0) }));
+    }
+    const x0 = left + col * groupW + gap / 2;
+    group.cells.forEach((cellData, b) => {
+      const x = x0 + b * slot;
+      const cx = x + slot / 2;
+      const r = cellData.rates[metric];
+      const paper = cellData.paper ? cellData.paper[metric] : null;
+      let labelTop = sy(0);
+      if (cellData.n > 0) {
+        const y = sy(r.rate);
+        const rect = s("rect", {
+          x: x + 5, y, width: slot - 10, height: Math.max(0, sy(0) - y), fill: controllerColor(cellData.controller),
+          "data-group": group.group, "data-opponent": group.opponent, "data-controller": cellData.controller, "data-rate": r.rate,
+        });
+        rect.append(s("title", { text: `${group.group} ${cellData.controller}: ${r.count} of ${cellData.n} (${(100 * r.rate).toFixed(1)} %), 95 % CI ${(100 * r.ci_low).toFixed(1)}–${(100 * r.ci_high).toFixed(1)} %` }));
+        svg.append(rect);
+        svg.append(s("line", { x1: cx, x2: cx, y1: sy(r.ci_low), y2: sy(r.ci_high), stroke: "#111", "stroke-width": 1.2 }));
+        for (const v of [r.ci_low, r.ci_high]) svg.append(s("line", { x1: cx - 5, x2: cx + 5, y1: sy(v), y2: sy(v), stroke: "#111", "stroke-width": 1.2 }));
+        labelTop = sy(r.ci_high);
+      }
+      if (paper !== null && paper !== undefined) {
+        svg.append(diamond(cx, sy(paper)));
+        labelTop = Math.min(labelTop, sy(paper) - 5);
+      }
+      if (cellData.n > 0) {
+        svg.append(text(cx, labelTop - 4, `${Math.round(100 * r.rate)} %`, { "text-anchor": "middle", "data-role": "label", "font-weight": 600 }));
+      }
+      svg.append(text(cx, sy(0) + 14, `n ${cellData.n}`, { "text-anchor": "middle", fill: COLORS.muted }));
+    });
+    const name = group.group.length > 22 ? `${group.group.slice(0, 21)}…` : group.group;
+    const label = text(x0 + (controllers.length * slot) / 2, sy(0) + 30, name, { "text-anchor": "middle", "font-weight": 600 });
+    label.append(s("title", { text: group.group }));
+    svg.append(label);
+    group.tests
+      .filter((t) => t.metric === metric)
+      .forEach((t, i) => {
+        const pair = group.cells.length > 2 ? `${ABBREVIATIONS[t.first] || t.first}–${ABBREVIATIONS[t.second] || t.second} ` : "";
+        const line = text(x0 + (controllers.length * slot) / 2, sy(0) + 44 + i * 14, `${pair}p ${pText(t.p_value)}`, {
+          "text-anchor": "middle", fill: t.p_value !== null && t.p_value < 0.05 ? "#b42318" : COLORS.muted,
+          "data-test": `${t.first}-${t.second}`, "data-p": t.p_value,
+        });
+        line.append(s("title", { text: `${t.first} vs ${t.second}, ${t.method === "mcnemar" ? `exact McNemar on ${t.pairs} pairs` : "Fisher's exact test (no pairs)"}` }));
+        svg.append(line);
+      });
+  });
   return svg;
 }
 
 /** Lines over time: series [{name, color, points: [[t, v], ...], step}], y in [0, yMax]. */
-export function timeChart(series, { yMax = 1, width = 640, height = 220, label = "over time", yFormat = (v) => v.toFixed(1) } = {}) {
-  const left = 44;
-  const right = 110;
+export function timeChart(series, { yMax = 1, width = 720, height = 220, label = "over time", yTitle: title = "", yFormat = (v) => v.toFixed(1), tMax: tEnd, guides = [] } = {}) {
+  const left = 62;
+  const right = 130;
   const top = 12;
-  const bottom = 30;
+  const bottom = 40;
   const all = series.flatMap((line) => line.points.map((p) => p[0]));
-  const tMax = Math.max(1, ...all);
+  const tMax = tEnd ?? Math.max(1, ...all);
   const svg = frame(width, height, label);
   const sx = scale(0, tMax, left, width - right);
   const sy = scale(0, yMax, height - bottom, top);
   yAxis(svg, sy, ticks(0, yMax, 4), left, width - right, yFormat);
+  if (title) yTitle(svg, 16, (top + height - bottom) / 2, title);
+  svg.append(s("line", { stroke: COLORS.axis, x1: left, x2: width - right, y1: sy(0), y2: sy(0) }));
   for (const t of ticks(0, tMax, 8)) {
-    svg.append(s("text", { x: sx(t), y: height - bottom + 16, "text-anchor": "middle", text: `${t}` }));
+    svg.append(s("line", { stroke: COLORS.axis, x1: sx(t), x2: sx(t), y1: sy(0), y2: sy(0) + 4 }));
+    svg.append(text(sx(t), height - bottom + 16, `${t}`, { "text-anchor": "middle" }));
   }
-  svg.append(s("text", { x: width - right, y: height - 4, "text-anchor": "end", text: "t [s]" }));
-  series.forEach((line, i) => {
+  svg.append(text((left + width - right) / 2, height - 6, "race time t [s]", { "text-anchor": "middle", "font-weight": 600 }));
+  for (const guide of guides) {
+    svg.append(s("line", { x1: left, x2: width - right, y1: sy(guide.value), y2: sy(guide.value), stroke: guide.color || "#444", "stroke-dasharray": "5 4" }));
+  }
+  const legend = [...series, ...guides.map((g) => ({ ...g, dashed: true }))];
+  series.forEach((line) => {
     let points = line.points;
     if (line.step && points.length) {
       points = points.flatMap((p, k) => (k ? [[p[0], points[k - 1][1]], p] : [p]));
       points.push([tMax, points[points.length - 1][1]]);
     }
-    svg.append(s("path", { d: pathOf(points, sx, sy), fill: "none", stroke: line.color, "stroke-width": line.width || 2, "data-series": line.name }));
-    svg.append(s("line", { x1: width - right + 10, x2: width - right + 28, y1: top + 10 + i * 16, y2: top + 10 + i * 16, stroke: line.color, "stroke-width": 3 }));
-    svg.append(s("text", { x: width - right + 32, y: top + 14 + i * 16, text: line.name }));
+    svg.append(s("path", { d: pathOf(points, sx, sy), fill: "none", stroke: line.color, "stroke-width": line.width || 2, "data-series": line.key || line.name }));
+  });
+  legend.forEach((line, i) => {
+    const y = top + 10 + i * 16;
+    svg.append(s("line", { x1: width - right + 12, x2: width - right + 32, y1: y, y2: y, stroke: line.color, "stroke-width": line.dashed ? 1.5 : 3, "stroke-dasharray": line.dashed ? "5 4" : undefined }));
+    svg.append(text(width - right + 36, y + 4, line.name));
   });
   return svg;
 }
 
-export { LEVEL_COLORS };
-
-/** Both robots' paths in the track frame [m], with the walls. paths: {ego: [[x, y]...], opponent: [...]}. */
-export function pathsChart(paths, track, { width = 640, height = 200 } = {}) {
-  const xs = [...paths.ego, ...paths.opponent].map((p) => p[0]);
-  const xMin = Math.min(...xs) - 0.5;
-  const xMax = Math.max(...xs) + 0.5;
+/**
+ * Both robots' paths in the track frame [m] at equal scale on both axes, with the walls, the start (○),
+ * the end (●) and a time mark every `markEvery` seconds. paths: {ego: [[t, x, y]...], opponent: [...]}.
+ */
+export function pathsChart(paths, track, { width = 900, names = { ego: "ego robot", opponent: "opponent" }, markEvery = 2 } = {}) {
+  const xs = [...paths.ego, ...paths.opponent].map((p) => p[1]);
+  const ys = [...paths.ego, ...paths.opponent].map((p) => p[2]);
   const wallLow = track.y_min - track.robot_size / 2;
   const wallHigh = track.y_max + track.robot_size / 2;
-  const left = 40;
-  const svg = frame(width, height, "paths of both robots");
-  const sx = scale(xMin, xMax, left, width - 10);
-  const sy = scale(wallLow - 0.1, wallHigh + 0.1, height - 26, 8);
-  for (const x of ticks(xMin, xMax, 10)) {
-    svg.append(s("line", { class: "gridline", x1: sx(x), x2: sx(x), y1: sy(wallLow), y2: sy(wallHigh) }));
-    svg.append(s("text", { x: sx(x), y: height - 10, "text-anchor": "middle", text: `${x}` }));
+  const xMin = Math.floor(Math.min(...xs) - 0.5);
+  const xMax = Math.ceil(Math.max(...xs) + 0.5);
+  const yLow = Math.min(wallLow, ...ys) - 0.15;
+  const yHigh = Math.max(wallHigh, ...ys) + 0.15;
+  const left = 62;
+  const right = 16;
+  const top = 34;
+  const bottom = 40;
+  const metre = (width - left - right) / (xMax - xMin);
+  const plotH = (yHigh - yLow) * metre;
+  const height = Math.round(top + plotH + bottom);
+  const svg = frame(width, height, "paths of both robots (equal scale)");
+  const sx = scale(xMin, xMax, left, width - right);
+  const sy = (y) => top + (yHigh - y) * metre;
+  for (const x of ticks(xMin, xMax, 12)) {
+    svg.append(s("line", { stroke: COLORS.grid, x1: sx(x), x2: sx(x), y1: sy(yHigh), y2: sy(yLow) }));
+    svg.append(text(sx(x), sy(yLow) + 14, `${x}`, { "text-anchor": "middle" }));
   }
-  for (const y of [wallLow, wallHigh]) {
-    svg.append(s("line", { class: "axis", x1: sx(xMin), x2: sx(xMax), y1: sy(y), y2: sy(y), "stroke-width": 2 }));
-  }
+  svg.append(text((left + width - right) / 2, height - 6, "x along the track [m]", { "text-anchor": "middle", "font-weight": 600 }));
   for (const y of [track.y_min, (track.y_min + track.y_max) / 2, track.y_max]) {
-    svg.append(s("line", { class: "gridline", x1: sx(xMin), x2: sx(xMax), y1: sy(y), y2: sy(y) }));
-    svg.append(s("text", { x: left - 4, y: sy(y) + 4, "text-anchor": "end", text: y.toFixed(2) }));
+    svg.append(s("line", { stroke: COLORS.grid, "stroke-dasharray": "3 3", x1: sx(xMin), x2: sx(xMax), y1: sy(y), y2: sy(y) }));
+    svg.append(text(left - 6, sy(y) + 4, y.toFixed(2), { "text-anchor": "end" }));
   }
-  for (const [role, color] of [["opponent", "var(--opponent)"], ["ego", "var(--ego)"]]) {
-    svg.append(s("path", { d: pathOf(paths[role], sx, sy), fill: "none", stroke: color, "stroke-width": 2, "data-role": role }));
-    const last = paths[role][paths[role].length - 1];
-    if (last) svg.append(s("circle", { cx: sx(last[0]), cy: sy(last[1]), r: 4, fill: color }));
+  yTitle(svg, 14, top + plotH / 2, "y [m]");
+  for (const y of [wallLow, wallHigh]) {
+    svg.append(s("line", { stroke: COLORS.wall, x1: sx(xMin), x2: sx(xMax), y1: sy(y), y2: sy(y), "stroke-width": 2.5, "data-role": "wall" }));
   }
+  for (const role of ["opponent", "ego"]) {
+    const color = role === "ego" ? COLORS.egoPath : COLORS.opponentPath;
+    const points = paths[role];
+    if (!points.length) continue;
+    svg.append(s("path", { d: pathOf(points.map((p) => [p[1], p[2]]), sx, sy), fill: "none", stroke: color, "stroke-width": 2.2, "data-role": role }));
+    const first = points[0];
+    const last = points[points.length - 1];
+    svg.append(s("circle", { cx: sx(first[1]), cy: sy(first[2]), r: 4.5, fill: "#fff", stroke: color, "stroke-width": 2 }));
+    svg.append(s("circle", { cx: sx(last[1]), cy: sy(last[2]), r: 4.5, fill: color }));
+    let next = markEvery;
+    for (const [t, x, y] of points) {
+      if (t + 1e-9 < next) continue;
+      svg.append(s("circle", { cx: sx(x), cy: sy(y), r: 2.5, fill: color, "data-mark": role }));
+      if (role === "ego") svg.append(text(sx(x), sy(y) - 6, `${Math.round(t)} s`, { "text-anchor": "middle", "font-size": "10px", fill: COLORS.muted }));
+      next += markEvery;
+    }
+  }
+  // legend
+  let lx = left;
+  const entries = [
+    ["ego", COLORS.egoPath, names.ego],
+    ["opponent", COLORS.opponentPath, names.opponent],
+  ];
+  for (const [, color, name] of entries) {
+    svg.append(s("line", { x1: lx, x2: lx + 20, y1: 14, y2: 14, stroke: color, "stroke-width": 3 }));
+    svg.append(text(lx + 24, 18, name));
+    lx += 34 + 6.5 * name.length;
+  }
+  svg.append(s("line", { x1: lx, x2: lx + 20, y1: 14, y2: 14, stroke: COLORS.wall, "stroke-width": 2.5 }));
+  svg.append(text(lx + 24, 18, "walls"));
+  lx += 70;
+  svg.append(s("circle", { cx: lx + 4, cy: 14, r: 4, fill: "#fff", stroke: COLORS.text, "stroke-width": 1.5 }));
+  svg.append(text(lx + 12, 18, "start"));
+  svg.append(s("circle", { cx: lx + 54, cy: 14, r: 4, fill: COLORS.text }));
+  svg.append(text(lx + 62, 18, "end"));
+  svg.append(s("circle", { cx: lx + 98, cy: 14, r: 2.5, fill: COLORS.text }));
+  svg.append(text(lx + 105, 18, `every ${markEvery} s (labelled on the ego path)`));
   return svg;
 }
 
-/** A small top view of a live session: the track around the robots, both 0.3 m squares. */
-export function topView(session, track, { width = 330, height = 110 } = {}) {
-  const centre = (session.ego.x + session.opponent.x) / 2;
-  const xMin = centre - 3;
-  const xMax = centre + 3;
+function niceLength(target) {
+  return [0.5, 1, 2, 5, 10, 20, 50].find((v) => v >= target) || 100;
+}
+
+/**
+ * A live session's top view at equal scale: a window along the track wide enough for both robots (at least
+ * `minSpan` m), the walls, both 0.3 m robots with their heading, a scale bar and the window's x range [m].
+ */
+export function topView(robots, track, { width = 420, minSpan = 6, paused = false } = {}) {
   const wallLow = track.y_min - track.robot_size / 2;
   const wallHigh = track.y_max + track.robot_size / 2;
-  const svg = frame(width, height, "top view");
-  const sx = scale(xMin, xMax, 0, width);
-  const sy = scale(wallLow - 0.15, wallHigh + 0.15, height, 0);
-  const metre = sx(1) - sx(0);
-  svg.append(s("rect", { x: 0, y: sy(wallHigh), width, height: sy(wallLow) - sy(wallHigh), fill: "#f3f4f6" }));
-  for (let x = Math.ceil(xMin); x <= xMax; x += 1) {
+  const xs = [robots.ego.x, robots.opponent.x];
+  const span = Math.max(minSpan, Math.max(...xs) - Math.min(...xs) + 2);
+  const centre = (Math.max(...xs) + Math.min(...xs)) / 2;
+  const xMin = centre - span / 2;
+  const xMax = centre + span / 2;
+  const ys = [robots.ego.y, robots.opponent.y];
+  const yLow = Math.min(wallLow, ...ys) - 0.2;
+  const yHigh = Math.max(wallHigh, ...ys) + 0.2;
+  const metre = width / span;
+  const plotH = (yHigh - yLow) * metre;
+  const height = Math.round(plotH + 24);
+  const svg = frame(width, height, "top view of both robots");
+  svg.dataset.xMin = xMin.toFixed(2);
+  svg.dataset.xMax = xMax.toFixed(2);
+  const sx = (x) => (x - xMin) * metre;
+  const sy = (y) => (yHigh - y) * metre;
+  svg.append(s("rect", { x: 0, y: sy(wallHigh), width, height: sy(wallLow) - sy(wallHigh), fill: paused ? "#fdf0d5" : "#f3f4f6" }));
+  const step = span > 24 ? 5 : span > 12 ? 2 : 1;
+  for (let x = Math.ceil(xMin / step) * step; x <= xMax; x += step) {
     svg.append(s("line", { x1: sx(x), x2: sx(x), y1: sy(wallLow), y2: sy(wallHigh), stroke: "#dfe2e6" }));
   }
   const middle = (track.y_min + track.y_max) / 2;
   svg.append(s("line", { x1: 0, x2: width, y1: sy(middle), y2: sy(middle), stroke: "#c4c8ce", "stroke-dasharray": "6 6" }));
-  for (const y of [wallLow, wallHigh]) svg.append(s("line", { x1: 0, x2: width, y1: sy(y), y2: sy(y), stroke: "#6b7280", "stroke-width": 2 }));
-  const size = track.robot_size * metre;
-  for (const [role, color] of [["ego", "var(--ego)"], ["opponent", "var(--opponent)"]]) {
-    const robot = session[role];
+  for (const y of [wallLow, wallHigh]) svg.append(s("line", { x1: 0, x2: width, y1: sy(y), y2: sy(y), stroke: COLORS.wall, "stroke-width": 2 }));
+  const size = Math.max(6, track.robot_size * metre);
+  for (const role of ["ego", "opponent"]) {
+    const robot = robots[role];
     const angle = (-robot.theta * 180) / Math.PI;
-    svg.append(
-      s("rect", {
-        x: sx(robot.x) - size / 2, y: sy(robot.y) - size / 2, width: size, height: size, fill: color,
-        transform: `rotate(${angle.toFixed(1)} ${sx(robot.x).toFixed(1)} ${sy(robot.y).toFixed(1)})`, "data-role": role,
-      }),
-    );
+    const cx = sx(robot.x);
+    const cy = sy(robot.y);
+    const group = s("g", { transform: `rotate(${angle.toFixed(1)} ${cx.toFixed(1)} ${cy.toFixed(1)})` });
+    group.append(s("rect", { x: cx - size / 2, y: cy - size / 2, width: size, height: size, fill: COLORS[role], "data-role": role, "data-x": robot.x }));
+    group.append(s("path", { d: `M${cx + size / 2},${cy}L${cx},${cy - size / 4}L${cx},${cy + size / 4}Z`, fill: "#fff" }));
+    svg.append(group);
   }
+  // scale bar and the window's x range, under the track
+  const bar = niceLength(span / 6);
+  const by = height - 8;
+  svg.append(s("line", { x1: 8, x2: 8 + bar * metre, y1: by, y2: by, stroke: COLORS.text, "stroke-width": 2, "data-role": "scale" }));
+  for (const x of [8, 8 + bar * metre]) svg.append(s("line", { x1: x, x2: x, y1: by - 4, y2: by + 1, stroke: COLORS.text, "stroke-width": 2 }));
+  svg.append(text(14 + bar * metre, by + 4, `${bar} m`));
+  svg.append(text(width - 6, by + 4, `x ${xMin.toFixed(1)} … ${xMax.toFixed(1)} m  →`, { "text-anchor": "end", fill: COLORS.muted }));
   return svg;
+}
+
+/** A standalone SVG document of `svg` (for downloads). */
+export function svgText(svg) {
+  return `<?xml version="1.0" encoding="UTF-8"?>\n${new XMLSerializer().serializeToString(svg)}`;
+}
+
+/** `svg` drawn into a PNG blob at `ratio` times its size. */
+export function pngBlob(svg, ratio = 2) {
+  return new Promise((resolve, reject) => {
+    const width = Number(svg.getAttribute("width"));
+    const height = Number(svg.getAttribute("height"));
+    const image = new Image();
+    image.onload = () => {
+      const canvas = document.createElement("canvas");
+      canvas.width = width * ratio;
+      canvas.height = height * ratio;
+      const context = canvas.getContext("2d");
+      context.fillStyle = "#fff";
+      context.fillRect(0, 0, canvas.width, canvas.height);
+      context.drawImage(image, 0, 0, canvas.width, canvas.height);
+      canvas.toBlob((blob) => (blob ? resolve(blob) : reject(new Error("PNG encoding failed"))), "image/png");
+    };
+    image.onerror = () => reject(new Error("the chart could not be drawn as PNG"));
+    image.src = `data:image/svg+xml;charset=utf-8,${encodeURIComponent(svgText(svg))}`;
+  });
 }

@@ -49,8 +49,35 @@ export function pValue(value) {
   return value < 0.001 ? value.toExponential(2) : value.toFixed(3);
 }
 
+const DATE_TIME = new Intl.DateTimeFormat("en-GB", {
+  year: "numeric", month: "2-digit", day: "2-digit", hour: "2-digit", minute: "2-digit", second: "2-digit",
+  hour12: false, timeZoneName: "short",
+});
+
+function parts(date) {
+  const out = {};
+  for (const part of DATE_TIME.formatToParts(date)) out[part.type] = part.value;
+  return out;
+}
+
+/** A stored time (ISO-8601 with zone) in this browser's zone, with the zone: "2026-12-15 16:29:33 CET". */
 export function when(iso) {
-  return iso ? iso.replace("T", " ").slice(0, 19) : "";
+  if (!iso) return "";
+  const date = new Date(iso);
+  if (Number.isNaN(date.getTime())) return iso;
+  const p = parts(date);
+  return `${p.year}-${p.month}-${p.day} ${p.hour}:${p.minute}:${p.second} ${p.timeZoneName}`;
+}
+
+/** The time of day of `date` with the zone: "16:29:33 CET". */
+export function clock(date = new Date()) {
+  const p = parts(date);
+  return `${p.hour}:${p.minute}:${p.second} ${p.timeZoneName}`;
+}
+
+/** This browser's time zone, e.g. "Europe/Berlin (CET)". */
+export function zoneName() {
+  return `${Intl.DateTimeFormat().resolvedOptions().timeZone} (${parts(new Date()).timeZoneName})`;
 }
 
 /** A linear map from [d0, d1] to [r0, r1]. */

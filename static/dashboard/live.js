@@ -1,14 +1,15 @@
-// Live sessions: polled from /api/sessions; top view, phase, time, gap, belief, P_c, input health, lateness.
+// Live sessions, polled from /api/dashboard/live: the race as it is now (top view with both robots, time, gap,
+// belief, P_c, input), or between trials the next trial and the last outcome; tick lateness against its target.
 
 import { api } from "./api.js";
-import { topView } from "./charts.js";
-import { $, fixed, h } from "./dom.js";
+import { LEVEL_COLORS, topView } from "./charts.js";
+import { $, clock, fixed, h } from "./dom.js";
 
-const LEVEL_COLORS = ["var(--level0)", "var(--level1)", "var(--level2)"];
+const OUTCOME_TEXT = { blocked: "blocked", collision: "collision (counts as blocked)", overtaken: "overtaken" };
 
-function bars(session, pcLim) {
+function bars(now, pcLim) {
   const grid = h("div", { class: "bars" });
-  session.belief.forEach((p, k) => {
+  now.belief.forEach((p, k) => {
     grid.append(
       h("span", {}, `P(${k})`),
       h("div", { class: "bar" }, h("div", { style: `width:${(100 * p).toFixed(1)}%;background:${LEVEL_COLORS[k]}` })),
@@ -17,8 +18,8 @@ function bars(session, pcLim) {
   });
   grid.append(
     h("span", {}, "Pc"),
-    h("div", { class: "bar" }, h("div", { style: `width:${Math.min(100, (100 * session.potential) / pcLim).toFixed(1)}%;background:#555` })),
-    h("span", { "data-potential": "" }, session.potential.toFixed(2)),
+    h("div", { class: "bar" }, h("div", { style: `width:${Math.min(100, (100 * now.potential) / pcLim).toFixed(1)}%;background:#555` })),
+    h("span", { "data-potential": "" }, now.potential.toFixed(2)),
   );
   return grid;
 }
@@ -40,76 +41,158 @@ function control(session, action, label, cls = "secondary") {
   return button;
 }
 
-function details(session, settings) {
-  const stale = session.input_stale && session.phase === "running";
-  return [
-    topView(session, settings.track),
-    h(
-      "dl",
-      { class: "kv" },
-      h("dt", {}, "Trial"), h("dd", {}, `${session.trial} of ${session.trials}`),
-      h("dt", {}, "Time"), h("dd", { "data-role": "time" }, `${fixed(session.t, 1)} s`),
-      h("dt", {}, "Gap (ego − opponent)"), h("dd", {}, `${fixed(session.gap, 2)} m`),
-      h("dt", {}, "Input"), h("dd", {}, h("span", { class: `badge ${stale ? "stale" : "ok"}` }, stale ? "stale (released)" : "ok")),
-      h("dt", {}, "Tick lateness"), h("dd", {}, `p99 ${fixed(session.lateness_p99_ms, 1)} ms, max ${fixed(session.lateness_max_ms, 1)} ms`),
-    ),
-    bars(session, settings.mixing.pc_lim),
-  ];
+function trialName(n, total, practice) {
+  return `trial ${n} of ${total} (${practice ? "practice" : "measured"})`;
+}
+
+function lastText(last) {
+  if (!last) return "none yet";
+  const kind = last.practice ? "practice" : "measured";
+  const which = last.plan_index === null || last.plan_index === undefined ? `trial ${last.id}` : `trial ${last.plan_index + 1}`;
+  if (last.status === "aborted") return `${which} (${kind}, ${last.controller}): aborted${last.abort_reason ? ` — ${last.abort_reason}` : ""}`;
+  return `${which} (${kind}, ${last.controller}): ${OUTCOME_TEXT[last.outcome] || last.outcome} at ${fixed(last.time_s, 1)} s, final gap ${fixed(last.final_gap, 2)} m`;
+}
+
+function latenessRow(lateness, target) {
+  if (!lateness.ticks) return h("span", { class: "muted" }, "no ticks yet");
+  const over = lateness.over.length > 0;
+  return h(
+    "span",
+    { "data-role": "lateness", "data-over": over ? "1" : "0" },
+    h("span", { class: `badge ${over ? "stale" : "ok"}` }, over ? `over target (${lateness.over.join(", ")})` : "within target"),
+    ` p99 ${fixed(lateness.p99_ms, 1)} ms, max ${fixed(lateness.max_ms, 1)} ms `,
+    h("span", { class: "muted" }, `(${lateness.of === "current" ? "this" : "last"} trial, ${lateness.ticks} ticks; target p99 ≤ ${target.p99} ms, max ≤ ${target.max} ms)`),
+  );
+}
+
+function legend() {
+  return h(
+    "div",
+    { class: "legend" },
+    h("span", { class: "swatch", style: "background:#1e5ae6" }), "ego robot ",
+    h("span", { class: "swatch", style: "background:#dc2828" }), "participant ",
+    h("span", { class: "muted" }, "▸ heading; grey lines every metre or more"),
+  );
+}
+
+function details(session, settings, target) {
+  const now = session.now;
+  const next = session.next;
+  const out = [];
+  const kv = h("dl", { class: "kv" });
+  if (now) {
+    out.push(topView(now, settings.track, { paused: session.paused }), legend());
+    kv.append(
+      h("dt", {}, "Trial"), h("dd", { "data-role": "trial" }, trialName(now.trial, session.trials, now.practice)),
+      h("dt", {}, "Time"), h("dd", { "data-role": "time" }, `${fixed(now.t, 1)} s of ${settings.trial.duration_s} s`),
+      h("dt", {}, "Gap (ego − participant)"), h("dd", { "data-role": "gap" }, `${fixed(now.gap, 2)} m`),
+    );
+    if (session.phase === "finished") kv.append(h("dt", {}, "Outcome"), h("dd", { "data-role": "outcome" }, OUTCOME_TEXT[now.outcome] || now.outcome));
+    else {
+      const stale = session.input_stale;
+      kv.append(h("dt", {}, "Input"), h("dd", {}, h("span", { class: `badge ${stale ? "stale" : "ok"}` }, stale ? "stale (released)" : "ok")));
+    }
+  } else {
+    if (next) out.push(topView(next, settings.track), legend());
+    const nextText = next
+      ? `${trialName(next.trial, session.trials, next.practice)}${next.countdown_s !== null ? `, starts in ${next.countdown_s.toFixed(1)} s` : ""} — robots at its start`
+      : "none: the plan is done";
+    kv.append(h("dt", {}, "Next"), h("dd", { "data-role": "next" }, nextText));
+  }
+  kv.append(
+    h("dt", {}, "Last trial"), h("dd", { "data-role": "last" }, lastText(session.last)),
+    h("dt", {}, "Tick lateness"), h("dd", {}, latenessRow(session.lateness, target)),
+  );
+  out.push(kv);
+  if (now && session.phase === "running") out.push(bars(now, settings.mixing.pc_lim));
+  return out;
 }
 
 const cards = new Map();
 
-/** The card of a session: its buttons stay put, the rest is redrawn at every poll. */
+/** The card of a session: its buttons and slots stay put, the rest is redrawn at every poll. */
 function card(session) {
   let entry = cards.get(session.participant_id);
   if (!entry) {
     const badge = h("span", { class: "badge", "data-role": "phase" });
+    const banner = h("div", { class: "paused-banner", hidden: true }, "PAUSED — the race waits for Resume");
     const body = h("div", {});
+    const pause = control(session, "pause", "Pause");
+    const resume = control(session, "resume", "Resume");
     const root = h(
       "div",
       { class: "card", "data-session": session.participant_id },
       h("h3", {}, session.participant_id, badge),
+      banner,
       body,
+      // Filled later by the participant page's health reports (frame rate, input rate, 3D view, focus).
+      h("div", { class: "slot", "data-slot": "page-health" }),
       h(
         "div",
         { class: "row" },
-        control(session, "pause", "Pause"),
-        control(session, "resume", "Resume"),
+        pause,
+        resume,
         control(session, "abort", "Abort", "danger"),
+        // Later: the "Watch in 3D" action of the live observer.
+        h("span", { class: "slot", "data-slot": "watch-3d" }),
       ),
     );
-    entry = { root, body, badge };
+    entry = { root, body, badge, banner, pause, resume };
     cards.set(session.participant_id, entry);
   }
   return entry;
 }
 
-function update(session, settings) {
+function update(session, settings, target) {
   const entry = card(session);
-  const phase = session.paused ? "paused" : session.phase;
+  const racing = session.phase === "running";
+  const phase = session.paused && racing ? "paused" : session.phase;
   entry.root.dataset.phase = session.phase;
   entry.root.dataset.paused = session.paused ? "1" : "0";
+  entry.root.classList.toggle("paused", session.paused && racing);
+  entry.banner.hidden = !(session.paused && racing);
   entry.badge.className = `badge ${phase}`;
   entry.badge.textContent = phase;
-  entry.body.replaceChildren(...details(session, settings));
+  entry.pause.disabled = !racing || session.paused;
+  entry.resume.disabled = !session.paused;
+  entry.resume.className = session.paused ? "" : "secondary";
+  entry.body.replaceChildren(...details(session, settings, target));
   return entry.root;
 }
 
+function studyNotice(study) {
+  const notice = $("#live-study");
+  notice.hidden = !study;
+  if (!study) return;
+  notice.textContent =
+    `Simulated study ${study.study_id ?? ""} is running (${study.done} of ${study.total} trials, ${study.workers} worker process(es)): ` +
+    "it shares this machine's cores with the races below; watch their tick lateness.";
+}
+
 let timer = null;
+let latest = null;
+
+/** The last live answer (sessions racing now), for the study launcher's warning. */
+export function lastLive() {
+  return latest;
+}
 
 export function startLive(settings) {
   async function poll() {
     try {
-      const sessions = await api("/api/sessions");
+      const data = await api("/api/dashboard/live");
+      latest = data;
+      const sessions = data.sessions;
       $("#live-empty").hidden = sessions.length > 0;
+      studyNotice(data.study);
       const live = new Set(sessions.map((session) => session.participant_id));
       for (const id of [...cards.keys()]) if (!live.has(id)) cards.delete(id);
-      const roots = sessions.map((session) => update(session, settings));
+      const roots = sessions.map((session) => update(session, settings, data.lateness_target_ms));
       const container = $("#live-sessions");
       if (roots.length !== container.children.length || roots.some((root, i) => container.children[i] !== root)) {
         container.replaceChildren(...roots);
       }
-      $("#live-updated").textContent = `updated ${new Date().toLocaleTimeString()}`;
+      $("#live-updated").textContent = `updated ${clock()}`;
     } catch (e) {
       $("#live-updated").textContent = `not updated: ${e.message}`;
     }

@@ -1,12 +1,12 @@
 // The dashboard: login, tabs, and wiring of each view.
 
 import { ApiError, api, download, setToken, token } from "./api.js";
-import { $, h } from "./dom.js";
+import { $, h, zoneName } from "./dom.js";
 import { startLive, stopLive } from "./live.js";
-import { loadParticipants, setUpParticipants } from "./participants.js";
+import { loadParticipants, setPublicUrl, setUpParticipants } from "./participants.js";
 import { loadResults, setStudyChoices } from "./results.js";
 import { loadStudies, resumeStudyJob, setUpStudies } from "./studies.js";
-import { closeReplay, loadTrials, setParticipantChoices, setUpTrials } from "./trials.js";
+import { closeReplay, loadTrials, setUpTrials } from "./trials.js";
 
 const EXPORT_TABLES = ["participants", "plans", "studies", "trials", "ticks", "decisions", "data_dictionary"];
 let settings = null;
@@ -30,16 +30,13 @@ async function studyDone() {
 }
 
 const loaders = {
-  participants: async () => setParticipantChoices(await loadParticipants()),
+  participants: loadParticipants,
   live: async () => {},
   results: async () => {
     await refreshStudies();
     await loadResults();
   },
-  trials: async () => {
-    setParticipantChoices(await loadParticipants());
-    await loadTrials();
-  },
+  trials: loadTrials,
   studies: refreshStudies,
   export: async () => {},
 };
@@ -55,26 +52,55 @@ function showTab(name) {
 function logout(message = "") {
   setToken(null);
   stopLive();
+  closeReplay();
+  document.body.dataset.auth = "out";
   $("#login").hidden = false;
   $("#tabs").hidden = true;
   $("#logout").hidden = true;
+  $("#zone").hidden = true;
   for (const section of document.querySelectorAll("section.tab")) section.hidden = true;
   $("#login-error").textContent = message;
 }
 
+function setControllerChoices(controllers) {
+  const fieldset = $("#study-controllers");
+  fieldset.replaceChildren(
+    h("legend", {}, "Controllers"),
+    ...controllers.map((name) =>
+      h("label", {}, h("input", { type: "checkbox", name: "controllers", value: name, checked: name !== "safe" || undefined }), ` ${name}`),
+    ),
+  );
+}
+
 async function enter() {
+  let server;
   try {
-    settings = await api("/api/settings");
+    [settings, server] = await Promise.all([api("/api/settings"), api("/api/dashboard/server")]);
   } catch (error) {
     logout(error instanceof ApiError && error.status === 403 ? "That is not the experimenter token." : error.message);
     return;
   }
+  setPublicUrl(server.public_url);
+  setControllerChoices(server.controllers);
+  document.body.dataset.auth = "in";
   $("#login").hidden = true;
   $("#tabs").hidden = false;
   $("#logout").hidden = false;
+  $("#zone").hidden = false;
+  $("#zone").textContent = `times in ${zoneName()}`;
   startLive(settings);
   showTab("participants");
   resumeStudyJob(studyDone).catch(report);
+}
+
+function exportReport(info, filename) {
+  const rows = (info.rows || "")
+    .split(",")
+    .filter(Boolean)
+    .map((pair) => pair.replace("=", " "))
+    .join(", ");
+  const files = (info.files || "").split(",").filter(Boolean);
+  return `Wrote ${filename} (${(info.size / 1024).toFixed(1)} KiB): ${files.length} files; rows: ${rows}.`;
 }
 
 function setUpExport() {
@@ -82,11 +108,18 @@ function setUpExport() {
   for (const fmt of ["csv", "json"]) {
     $(`#export-${fmt}`).addEventListener("click", async () => {
       status.textContent = "exporting…";
+      status.className = "muted";
       try {
-        await download(`/api/export?format=${fmt}`, `racelab-export-${fmt}.zip`);
-        status.textContent = "";
+        const filename = `racelab-export-${fmt}.zip`;
+        const info = await download(`/api/export?format=${fmt}`, filename, {
+          rows: "X-RaceLab-Export-Rows",
+          files: "X-RaceLab-Export-Files",
+        });
+        status.textContent = exportReport(info, filename);
+        status.className = "done";
       } catch (e) {
         status.textContent = e.message;
+        status.className = "error";
       }
     });
   }
@@ -95,7 +128,16 @@ function setUpExport() {
     for (const fmt of ["csv", "json"]) {
       const name = `${table}.${fmt}`;
       const link = h("a", { "data-file": name }, name);
-      link.addEventListener("click", () => download(`/api/export/${name}`, name).catch((e) => (status.textContent = e.message)));
+      link.addEventListener("click", async () => {
+        try {
+          const info = await download(`/api/export/${name}`, name);
+          status.textContent = `Wrote ${name} (${(info.size / 1024).toFixed(1)} KiB).`;
+          status.className = "done";
+        } catch (e) {
+          status.textContent = e.message;
+          status.className = "error";
+        }
+      });
       list.append(h("li", {}, link));
     }
   }

@@ -4,6 +4,43 @@ import { api } from "./api.js";
 import { $, fillTable, h, when } from "./dom.js";
 
 const STATUSES = ["new", "invited", "active", "done", "withdrawn"];
+const LINKS_KEY = "racelab.joinLinks";
+let publicUrl = location.origin;
+
+/** The base URL of join links (the server's --public-url, or the address it listens on). */
+export function setPublicUrl(url) {
+  publicUrl = url || location.origin;
+}
+
+// Join links made in this tab, by participant: the server keeps tokens hashed, so a link can be shown
+// again only where it was made (sessionStorage, like the experimenter token).
+function knownLinks() {
+  try {
+    return JSON.parse(sessionStorage.getItem(LINKS_KEY) || "{}");
+  } catch (_) {
+    return {};
+  }
+}
+
+function keepLink(id, link) {
+  const links = knownLinks();
+  links[id] = link;
+  sessionStorage.setItem(LINKS_KEY, JSON.stringify(links));
+}
+
+function copyButton(link) {
+  const copy = h("button", { class: "secondary", text: "Copy" });
+  copy.addEventListener("click", async () => {
+    try {
+      await navigator.clipboard.writeText(link);
+      copy.textContent = "Copied";
+    } catch (_) {
+      copy.textContent = "Select and copy";
+    }
+    setTimeout(() => (copy.textContent = "Copy"), 1500);
+  });
+  return copy;
+}
 
 export async function loadParticipants() {
   const people = (await api("/api/participants")).filter((p) => p.id !== "sim");
@@ -37,10 +74,15 @@ function row(p) {
   relink.addEventListener("click", async () => {
     if (!confirm(`Make a new join link for ${p.id}? The old link stops working.`)) return;
     showLink(await api(`/api/participants/${encodeURIComponent(p.id)}/link`, { method: "POST" }));
+    await loadParticipants();
   });
   const remove = h("button", { class: "secondary", text: "Delete…", "data-delete": p.id });
   remove.addEventListener("click", () => actions.replaceChildren(confirmDelete(p.id, actions, remove)));
   actions.append(relink, " ", remove);
+  const link = knownLinks()[p.id];
+  const linkCell = link
+    ? h("td", { class: "link" }, h("code", { "data-link": p.id }, link), " ", copyButton(link))
+    : h("td", { class: "muted" }, p.id === "sim" ? "" : "made elsewhere (New link makes one)");
   return h(
     "tr",
     { "data-participant": p.id },
@@ -50,6 +92,7 @@ function row(p) {
     h("td", {}, p.plan && p.plan.first ? p.plan.first : ""),
     h("td", {}, p.input_source),
     h("td", {}, when(p.created_at)),
+    linkCell,
     h("td", {}, notes, " ", save),
     actions,
   );
@@ -73,16 +116,15 @@ function confirmDelete(id, cell, original) {
 }
 
 function showLink(created) {
-  const link = `${location.origin}${created.join_url}`;
-  const copy = h("button", { class: "secondary", text: "Copy" });
-  copy.addEventListener("click", () => navigator.clipboard && navigator.clipboard.writeText(link));
+  const link = `${publicUrl}${created.join_url}`;
+  keepLink(created.id, link);
   $("#join-link").replaceChildren(
     h("strong", {}, `Join link for ${created.id}`),
-    " (shown once: the token is stored only hashed; \"New link\" makes another) ",
+    " (also kept on their row in this tab; the server stores the token only hashed: \"New link\" makes another) ",
     h("br"),
     h("code", { id: "join-url" }, link),
     " ",
-    copy,
+    copyButton(link),
   );
   $("#join-link").hidden = false;
 }

@@ -1,41 +1,92 @@
-// Results: the study chart, the paired comparisons and the per-participant table (computed server-side).
+// Results: per group the blocking, clean, collision and overtake rates of every controller (95 % Wilson
+// intervals, the paper's rates), the paired tests of the blocking and the clean rate, the per-participant table.
 
 import { api } from "./api.js";
-import { blockingChart } from "./charts.js";
-import { $, fillTable, h, percent, pValue, when } from "./dom.js";
+import { pText, pngBlob, rateChart, svgText } from "./charts.js";
+import { $, fillTable, h, percent, when } from "./dom.js";
 
-function rate(cell) {
-  return cell.n ? `${percent(cell.blocking_rate)} (${cell.blocking}/${cell.n})` : "–";
+export const METRICS = [
+  { key: "blocking", title: "Blocking rate: blocked + collision (as the paper counts it)", axis: "trials blocked [%]" },
+  { key: "clean", title: "Clean rate: blocked without a collision", axis: "trials blocked cleanly [%]" },
+  { key: "collision", title: "Collision rate", axis: "trials with a collision [%]" },
+  { key: "overtake", title: "Overtake rate (the paper's: 100 % − its blocking rate)", axis: "trials overtaken [%]" },
+];
+
+let lastData = null;
+
+function saveBlob(blob, filename) {
+  const url = URL.createObjectURL(blob);
+  const link = h("a", { href: url, download: filename });
+  document.body.append(link);
+  link.click();
+  link.remove();
+  setTimeout(() => URL.revokeObjectURL(url), 60000);
 }
 
-function ci(row) {
-  return row.n ? `[${percent(row.ci_low)}, ${percent(row.ci_high)}]` : "–";
+function chartBlock(data, metric, width) {
+  const svg = rateChart(data.groups, metric.key, { width, title: metric.title, yTitle: metric.axis });
+  const name = `racelab-${metric.key}-rate${data.study_id ? `-study-${data.study_id}` : ""}`;
+  const svgButton = h("button", { class: "secondary", text: "SVG", "data-download": `${metric.key}.svg` });
+  svgButton.addEventListener("click", () => saveBlob(new Blob([svgText(svg)], { type: "image/svg+xml" }), `${name}.svg`));
+  const pngButton = h("button", { class: "secondary", text: "PNG", "data-download": `${metric.key}.png` });
+  pngButton.addEventListener("click", async () => saveBlob(await pngBlob(svg), `${name}.png`));
+  return h("figure", { class: "chart", "data-chart": metric.key }, h("div", { class: "row downloads" }, "Download ", svgButton, pngButton), svg);
+}
+
+function drawCharts() {
+  const container = $("#results-charts");
+  if (!lastData) return;
+  if (!lastData.groups.length) {
+    container.replaceChildren(h("p", { class: "muted" }, "No finished measured trial yet."));
+    return;
+  }
+  const width = Math.max(640, Math.floor(container.clientWidth || 1200) - 2);
+  container.replaceChildren(...METRICS.map((metric) => chartBlock(lastData, metric, width)));
+}
+
+function rate(cell, metric) {
+  const r = cell.rates[metric];
+  return cell.n ? `${percent(r.rate)} (${r.count}/${cell.n})` : "–";
+}
+
+function ci(cell, metric) {
+  const r = cell.rates[metric];
+  return cell.n ? `${percent(r.ci_low, 0)}–${percent(r.ci_high, 0)}` : "–";
+}
+
+function testRows(data) {
+  const rows = [];
+  for (const group of data.groups) {
+    const cells = Object.fromEntries(group.cells.map((c) => [c.controller, c]));
+    for (const t of group.tests) {
+      rows.push(
+        h(
+          "tr",
+          { "data-group": group.group, "data-metric": t.metric, "data-pair": `${t.first}-${t.second}` },
+          h("td", {}, group.group),
+          h("td", {}, t.metric === "clean" ? "clean rate" : "blocking rate"),
+          h("td", {}, `${t.first} vs ${t.second}`),
+          h("td", { class: "num" }, rate(cells[t.first], t.metric)),
+          h("td", { class: "num" }, rate(cells[t.second], t.metric)),
+          h("td", { class: "num" }, t.pairs),
+          h("td", { class: "num" }, t.pairs ? `${t.only_first} / ${t.only_second}` : "–"),
+          h("td", { class: "num" }, t.unpaired),
+          h("td", {}, t.method === "mcnemar" ? "McNemar (exact)" : t.method === "fisher" ? "Fisher exact" : "–"),
+          h("td", { class: `num${t.p_value !== null && t.p_value < 0.05 ? " significant" : ""}`, "data-role": "p" }, pText(t.p_value)),
+        ),
+      );
+    }
+  }
+  return rows;
 }
 
 export async function loadResults() {
   const study = $("#results-study").value;
   const data = await api(`/api/results${study ? `?study_id=${study}` : ""}`);
-  $("#results-chart").replaceChildren(
-    data.chart.length ? blockingChart(data.chart) : h("p", { class: "muted" }, "No finished measured trial yet."),
-  );
-  fillTable(
-    $("#comparisons-table"),
-    data.comparisons.map((c) =>
-      h(
-        "tr",
-        { "data-group": c.group },
-        h("td", {}, c.group),
-        h("td", { class: "num" }, rate(c.conventional)),
-        h("td", { class: "num" }, rate(c.mixed)),
-        h("td", { class: "num" }, c.pairs),
-        h("td", { class: "num" }, c.only_conventional),
-        h("td", { class: "num" }, c.only_mixed),
-        h("td", { class: "num" }, c.unpaired),
-        h("td", {}, c.method === "mcnemar" ? "McNemar (exact)" : c.method === "fisher" ? "Fisher exact" : "needs both controllers"),
-        h("td", { class: "num", "data-role": "p" }, pValue(c.p_value)),
-      ),
-    ),
-  );
+  lastData = data;
+  $("#results-summary").textContent = `${data.trials} finished measured trial(s); controllers: ${data.controllers.join(", ")}.`;
+  drawCharts();
+  fillTable($("#comparisons-table"), testRows(data));
   fillTable(
     $("#per-participant-table"),
     data.per_participant.map((r) =>
@@ -49,13 +100,23 @@ export async function loadResults() {
         h("td", { class: "num" }, r.blocked),
         h("td", { class: "num" }, r.collision),
         h("td", { class: "num" }, r.overtaken),
-        h("td", { class: "num" }, percent(r.blocking_rate)),
-        h("td", { class: "num" }, ci(r)),
+        ...["blocking", "clean", "collision", "overtake"].flatMap((m) => [
+          h("td", { class: "num" }, percent(r.rates[m].rate)),
+          h("td", { class: "num muted" }, ci(r, m)),
+        ]),
       ),
     ),
   );
   return data;
 }
+
+let resizeTimer = null;
+window.addEventListener("resize", () => {
+  clearTimeout(resizeTimer);
+  resizeTimer = setTimeout(() => {
+    if (document.body.dataset.tab === "results") drawCharts();
+  }, 200);
+});
 
 /** Fill the study filter of the results view from the stored studies. */
 export function setStudyChoices(studies) {

@@ -2,6 +2,7 @@
 
 import { api } from "./api.js";
 import { $, fillTable, h, when } from "./dom.js";
+import { lastLive } from "./live.js";
 
 let polling = null;
 
@@ -64,7 +65,27 @@ function follow(jobId, onDone) {
 
 export function setUpStudies(onDone) {
   const form = $("#new-study");
-  form.addEventListener("submit", async (event) => {
+  async function launch(body) {
+    $("#study-error").textContent = "";
+    $("#study-warning").hidden = true;
+    try {
+      const job = await api("/api/studies", { method: "POST", body });
+      showJob(job);
+      follow(job.id, onDone);
+    } catch (e) {
+      if (e.status === 409 && !body.while_racing && /racing now/.test(e.message)) warn(body, e.message);
+      else $("#study-error").textContent = e.message;
+    }
+  }
+  function warn(body, message) {
+    const go = h("button", { class: "danger", text: "Start anyway", "data-action": "start-anyway" });
+    go.addEventListener("click", () => launch({ ...body, while_racing: true }));
+    const cancel = h("button", { class: "secondary", text: "Not now" });
+    cancel.addEventListener("click", () => ($("#study-warning").hidden = true));
+    $("#study-warning").replaceChildren(h("strong", {}, "Participants are racing. "), message.replace(/; send while_racing.*$/, "."), " ", go, " ", cancel);
+    $("#study-warning").hidden = false;
+  }
+  form.addEventListener("submit", (event) => {
     event.preventDefault();
     const data = new FormData(form);
     const body = {
@@ -74,15 +95,16 @@ export function setUpStudies(onDone) {
       seed: Number(data.get("seed")),
       workers: Number(data.get("workers")),
     };
-    $("#study-error").textContent = "";
-    try {
-      const job = await api("/api/studies", { method: "POST", body });
-      showJob(job);
-      follow(job.id, onDone);
-    } catch (e) {
-      $("#study-error").textContent = e.message;
-    }
+    launch(body);
   });
+  setInterval(() => {
+    const live = lastLive();
+    const racing = live ? live.racing : [];
+    $("#study-racing").hidden = racing.length === 0;
+    $("#study-racing").textContent = racing.length
+      ? `${racing.length} participant(s) racing now (${racing.join(", ")}): a study started now slows their ticks; you will be asked to confirm.`
+      : "";
+  }, 1000);
   $("#study-cancel").addEventListener("click", async () => {
     await api(`/api/studies/jobs/${$("#study-cancel").dataset.job}/cancel`, { method: "POST" });
   });

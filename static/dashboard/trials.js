@@ -1,30 +1,68 @@
-// Trials: the list, and one trial's belief and P_c over time, both paths, decisions, and its Viser replay.
+// Trials: the filtered list, and one trial's belief and P_c over time, both paths, decisions, and its Viser replay.
 
 import { api, blob, download } from "./api.js";
-import { LEVEL_COLORS, pathsChart, timeChart } from "./charts.js";
-import { $, fillTable, fixed, h } from "./dom.js";
+import { COLORS, LEVEL_COLORS, pathsChart, timeChart } from "./charts.js";
+import { $, fillTable, fixed, h, when } from "./dom.js";
 
-const SHOWN = 300;
 let replayUrl = null;
 let currentTrial = null;
 
+const FILTERS = ["participant_id", "study_id", "controller", "opponent", "outcome"];
+
+function filterQuery() {
+  const query = new URLSearchParams();
+  for (const name of FILTERS) {
+    const value = $(`#trials-filters [name=${name}]`).value;
+    if (value) query.set(name, value);
+  }
+  // dates are the experimenter's local days: from the start of the first to the end of the last
+  const from = $("#trials-filters [name=date_from]").value;
+  const to = $("#trials-filters [name=date_to]").value;
+  if (from) query.set("started_from", new Date(`${from}T00:00:00`).toISOString());
+  if (to) {
+    const end = new Date(`${to}T00:00:00`);
+    end.setDate(end.getDate() + 1);
+    query.set("started_before", end.toISOString());
+  }
+  return query.toString();
+}
+
+function setChoices(name, values, label = (v) => String(v)) {
+  const select = $(`#trials-filters [name=${name}]`);
+  const current = select.value;
+  const all = values.map(String);
+  if (current && !all.includes(current)) all.push(current);
+  select.replaceChildren(h("option", { value: "" }, "all"), ...all.map((v) => h("option", { value: v, selected: v === current }, label(v))));
+}
+
+function outcomeText(t) {
+  if (t.status === "finished") return t.outcome || "";
+  if (t.status === "aborted") return `aborted${t.abort_reason ? ` (${t.abort_reason})` : ""}`;
+  return t.status;
+}
+
 export async function loadTrials() {
-  const participant = $("#trials-participant").value;
-  const trials = await api(`/api/trials${participant ? `?participant_id=${encodeURIComponent(participant)}` : ""}`);
-  const newest = trials.slice(-SHOWN).reverse();
+  const data = await api(`/api/dashboard/trials?${filterQuery()}`);
+  setChoices("participant_id", data.choices.participants);
+  setChoices("study_id", data.choices.studies, (v) => `study ${v}`);
+  setChoices("controller", data.choices.controllers);
+  setChoices("opponent", data.choices.opponents);
+  setChoices("outcome", data.choices.outcomes);
   fillTable(
     $("#trials-table"),
-    newest.map((t) => {
+    data.trials.map((t) => {
       const tr = h(
         "tr",
         { "data-trial": t.id, class: currentTrial === t.id ? "selected" : undefined },
         h("td", { class: "num" }, t.id),
+        h("td", { "data-role": "date" }, when(t.started_at)),
         h("td", {}, t.participant_id),
+        h("td", { class: "num" }, t.study_id ?? ""),
         h("td", {}, t.controller),
         h("td", {}, t.opponent_kind),
         h("td", { class: "num" }, t.seed),
-        h("td", {}, t.status + (t.practice ? " (practice)" : "")),
-        h("td", {}, t.outcome || ""),
+        h("td", {}, t.practice ? "practice" : ""),
+        h("td", { "data-role": "outcome" }, outcomeText(t)),
         h("td", { class: "num" }, fixed(t.time_s, 1)),
         h("td", { class: "num" }, fixed(t.final_gap, 2)),
       );
@@ -32,15 +70,10 @@ export async function loadTrials() {
       return tr;
     }),
   );
-  $("#trials-more").textContent = trials.length > SHOWN ? `showing the newest ${SHOWN} of ${trials.length}` : `${trials.length} trial(s)`;
-  return trials;
-}
-
-export function setParticipantChoices(people) {
-  const select = $("#trials-participant");
-  const current = select.value;
-  const ids = [...people.map((p) => p.id), "sim"];
-  select.replaceChildren(h("option", { value: "" }, "all"), ...ids.map((id) => h("option", { value: id, selected: id === current }, id)));
+  $("#trials-more").textContent =
+    data.total > data.shown ? `showing the newest ${data.shown} of ${data.total} matching trials` : `${data.total} matching trial(s)`;
+  $("#trials-more").dataset.total = data.total;
+  return data;
 }
 
 /** Stop the replay (its 3D view costs CPU even when out of sight). */
@@ -48,9 +81,14 @@ export function closeReplay() {
   const iframe = $("#replay-frame");
   iframe.hidden = true;
   iframe.removeAttribute("src");
+  $("#replay-legend").hidden = true;
   if (replayUrl) URL.revokeObjectURL(replayUrl);
   replayUrl = null;
   $("#replay-status").textContent = "";
+}
+
+function opponentName(trial) {
+  return trial.opponent_kind === "human" ? `opponent: participant ${trial.participant_id}` : `opponent: simulated ${trial.opponent_kind}`;
 }
 
 export async function showTrial(id) {
@@ -66,27 +104,45 @@ export async function showTrial(id) {
     `Trial ${id}: ${trial.participant_id}, ${trial.controller} vs ${trial.opponent_kind}, seed ${trial.seed} — ` +
     `${trial.status}${trial.outcome ? `, ${trial.outcome} at ${fixed(trial.time_s, 1)} s, final gap ${fixed(trial.final_gap, 2)} m` : ""}`;
   $("#trial-source").textContent =
-    data.source === "stored"
+    `Started ${when(trial.started_at)}${trial.finished_at ? `, ended ${when(trial.finished_at)}` : ""}. ` +
+    (data.source === "stored"
       ? `${data.ticks.length} stored ticks, ${data.decisions.length} decisions.`
       : `Simulated trial: telemetry re-run from its stored settings and seed (${data.ticks.length} ticks) — ` +
-        (data.reproduced ? "the re-run reproduces the stored outcome, time and gap." : "WARNING: the re-run differs from the stored result.");
+        (data.reproduced ? "the re-run reproduces the stored outcome, time and gap." : "WARNING: the re-run differs from the stored result."));
   const decisions = data.decisions;
+  const tMax = Math.max(settings.trial.dt, ...data.ticks.map((t) => t.t));
+  const width = Math.max(560, Math.floor($("#trial-detail").clientWidth) - 4);
   const belief = [0, 1, 2].map((k) => ({
-    name: `P(${k})`,
+    name: `P(${k}): level ${k}`,
+    key: `P(${k})`,
     color: LEVEL_COLORS[k],
     step: true,
     points: decisions.map((d) => [d.t, d.belief[k]]),
   }));
-  const potential = { name: "Pc", color: "#444", step: true, width: 1.5, points: decisions.map((d) => [d.t, d.potential]) };
+  const beliefChart = timeChart(belief, { yMax: 1, width, tMax, label: "belief over time", yTitle: "probability" });
+  const pcLim = settings.mixing.pc_lim;
+  const potential = { name: "Pc", color: "#444", step: true, width: 1.8, points: decisions.map((d) => [d.t, d.potential]) };
+  const pcChart = timeChart([potential], {
+    yMax: Math.max(pcLim * 1.25, 0.05, ...decisions.map((d) => d.potential)), height: 170, width, tMax,
+    label: "P_c over time", yTitle: "Pc", yFormat: (v) => v.toFixed(2), guides: [{ name: `Pc,lim ${pcLim}`, value: pcLim, color: "#b42318" }],
+  });
+  const conventional = trial.controller === "conventional";
   $("#belief-chart").replaceChildren(
-    timeChart(belief, { yMax: 1, label: "belief over time" }),
-    timeChart([potential], { yMax: Math.max(settings.mixing.pc_lim, 0.05), height: 140, label: "P_c over time", yFormat: (v) => v.toFixed(2) }),
+    beliefChart,
+    pcChart,
+    conventional
+      ? h("p", { class: "note", "data-role": "pc-note" }, "Pc is 0 by design here: the conventional controller holds the level-change potential at 0 and always follows the best trajectory (it never mixes in the fail-safe one).")
+      : h("p", { class: "muted" }, `Mixing starts when Pc exceeds Pc,lim = ${pcLim}.`),
   );
   const paths = {
-    ego: data.ticks.map((t) => [t.ego_x, t.ego_y]),
-    opponent: data.ticks.map((t) => [t.opponent_x, t.opponent_y]),
+    ego: data.ticks.map((t) => [t.t, t.ego_x, t.ego_y]),
+    opponent: data.ticks.map((t) => [t.t, t.opponent_x, t.opponent_y]),
   };
-  $("#paths-chart").replaceChildren(paths.ego.length ? pathsChart(paths, settings.track) : h("p", { class: "muted" }, "No ticks."));
+  $("#paths-chart").replaceChildren(
+    paths.ego.length
+      ? pathsChart(paths, settings.track, { width, names: { ego: `ego robot (${trial.controller})`, opponent: opponentName(trial) } })
+      : h("p", { class: "muted" }, "No ticks."),
+  );
   fillTable(
     $("#decisions-table"),
     decisions.map((d) =>
@@ -104,6 +160,7 @@ export async function showTrial(id) {
       ),
     ),
   );
+  $("#replay-duration").textContent = `${fixed(tMax, 1)} s`;
   return data;
 }
 
@@ -119,7 +176,9 @@ async function openReplay() {
     const iframe = $("#replay-frame");
     iframe.src = `/viser-client/?playbackPath=${encodeURIComponent(replayUrl)}`;
     iframe.hidden = false;
-    $("#replay-status").textContent = `${(recording.size / 1024).toFixed(0)} KiB recording; timeline below the view (play, pause, seek, speed)`;
+    $("#replay-legend").hidden = false;
+    $("#replay-status").textContent = `${(recording.size / 1024).toFixed(0)} KiB recording`;
+    $("#replay-block").scrollIntoView({ block: "start", behavior: "instant" });
   } catch (e) {
     $("#replay-status").textContent = `no replay: ${e.message}`;
   }
@@ -127,7 +186,8 @@ async function openReplay() {
 
 export function setUpTrials() {
   $("#trials-refresh").addEventListener("click", loadTrials);
-  $("#trials-participant").addEventListener("change", loadTrials);
+  $("#trials-filters").addEventListener("change", loadTrials);
+  $("#trials-filters").addEventListener("reset", () => setTimeout(loadTrials));
   $("#replay-open").addEventListener("click", openReplay);
   $("#replay-download").addEventListener("click", async () => {
     if (currentTrial === null) return;
@@ -137,4 +197,5 @@ export function setUpTrials() {
       $("#replay-status").textContent = `no replay: ${e.message}`;
     }
   });
+  for (const [name, color] of [["ego", COLORS.ego], ["opponent", COLORS.opponent]]) $(`#replay-legend [data-swatch=${name}]`).style.background = color;
 }

@@ -98,16 +98,16 @@ def test_results_count_the_raced_trials(raced):
         # Wilson for 1 of 1: (0.2065, 1); for 0 of 1: (0, 0.7935), by hand with z = 1.96
         assert row["ci_low"] == pytest.approx(0.2065 if blocks else 0.0, abs=1e-4)
         assert row["ci_high"] == pytest.approx(1.0 if blocks else 0.7935, abs=1e-4)
-    human = next(g for g in data["chart"] if g["opponent"] == "human")
-    assert [b["controller"] for b in human["bars"]] == ["conventional", "mixed"]
-    assert [b["paper"] for b in human["bars"]] == [0.795, 0.91]
-    comparison = next(c for c in data["comparisons"] if c["group"] == "human p01")
+    human = next(g for g in data["groups"] if g["group"] == "human")
+    assert [c["controller"] for c in human["cells"]] == ["conventional", "mixed"]
+    assert [c["paper"]["blocking"] for c in human["cells"]] == [0.795, 0.91]
+    person = next(g for g in data["groups"] if g["group"] == "human p01")
+    comparison = next(t for t in person["tests"] if t["metric"] == "blocking")
     by_controller = {t["controller"]: t["outcome"] in ("blocked", "collision") for t in trials}
     assert comparison["method"] == "mcnemar" and comparison["pairs"] == 1 and comparison["unpaired"] == 0
-    assert comparison["only_conventional"] == int(
-        by_controller["conventional"] and not by_controller["mixed"]
-    )
-    assert comparison["only_mixed"] == int(by_controller["mixed"] and not by_controller["conventional"])
+    assert (comparison["first"], comparison["second"]) == ("conventional", "mixed")
+    assert comparison["only_first"] == int(by_controller["conventional"] and not by_controller["mixed"])
+    assert comparison["only_second"] == int(by_controller["mixed"] and not by_controller["conventional"])
     assert comparison["p_value"] == 1.0  # one pair can never be evidence
 
 

@@ -62,14 +62,15 @@ def test_a_launched_study_stores_every_trial_as_sim(raced):
     assert any(j["id"] == job["id"] for j in http.get("/api/studies/jobs").json())
     # the study's trials land in the results, alone under its filter
     data = http.get(f"/api/results?study_id={job['study_id']}").json()
-    chart = {g["opponent"]: g for g in data["chart"]}
-    assert set(chart) == {"level1", "random", "human"}
+    groups = {g["group"]: g for g in data["groups"]}
+    assert set(groups) == {"level1", "random", "human", "human p01"}
     for kind in ("level1", "random"):
-        for bar in chart[kind]["bars"]:
-            mine = [r for r in rows if r["opponent_kind"] == kind and r["controller"] == bar["controller"]]
-            assert bar["n"] == 3 and bar["blocking"] == sum(r["outcome"] != "overtaken" for r in mine)
-    level1 = next(c for c in data["comparisons"] if c["group"] == "level1")
-    assert level1["method"] == "mcnemar" and level1["pairs"] == 3
+        for cell in groups[kind]["cells"]:
+            mine = [r for r in rows if r["opponent_kind"] == kind and r["controller"] == cell["controller"]]
+            assert cell["n"] == 3 and cell["blocking"] == sum(r["outcome"] != "overtaken" for r in mine)
+    tests = {t["metric"]: t for t in groups["level1"]["tests"]}
+    assert tests["blocking"]["method"] == tests["clean"]["method"] == "mcnemar"
+    assert tests["clean"]["pairs"] == 3
     # and each simulated trial's telemetry is re-run on demand, reproducing the stored result
     telemetry = http.get(f"/api/trials/{rows[0]['id']}/telemetry").json()
     assert telemetry["source"] == "recomputed" and telemetry["reproduced"] is True
