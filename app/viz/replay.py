@@ -41,8 +41,10 @@ CAMERA_POSITION = (-1.8, -2.1, 1.7)
 """Where the viewer's camera starts, relative to the followed point [m]."""
 CAMERA_LOOK_AT = (0.6, 0.0, 0.0)
 """Where the camera looks, relative to the followed point [m]."""
-PATH_COLORS = {"ego": (120, 160, 240), "opponent": (240, 140, 140)}
+PATH_COLORS = {"ego": (90, 140, 240), "opponent": (240, 110, 110)}
 """Paths driven so far: lighter ego blue and opponent red."""
+PATH_THICKNESS = 0.035
+"""Line width of the paths driven so far (viser units, as the trajectories' 0.025)."""
 
 
 @dataclass(frozen=True)
@@ -153,7 +155,7 @@ class ReplayRecorder:
             segments = polyline_segments(points, z=0.005)
             if len(segments):
                 self.server.scene.add_line_segments(
-                    f"/race/path_{role}", segments, segment_colors(segments, color), thickness=0.01
+                    f"/race/path_{role}", segments, segment_colors(segments, color), thickness=PATH_THICKNESS
                 )
 
     def close(self) -> None:

@@ -51,6 +51,9 @@ function diamond(cx, cy, r = 5) {
   return s("path", { d: `M${cx},${cy - r}L${cx + r},${cy}L${cx},${cy + r}L${cx - r},${cy}Z`, fill: "#fff", stroke: "#111", "stroke-width": 1.3 });
 }
 
+const MIN_SLOT = 46; // px per bar: room for "100 %"
+const MAX_SLOT = 96;
+const MIN_GAP = 28;
 const ABBREVIATIONS = { conventional: "conv", mixed: "mixed", safe: "safe" };
 
 export function pText(p) {
@@ -65,38 +68,47 @@ export function pText(p) {
  */
 export function rateChart(groups, metric, { width = 1200, title = metric, yTitle: axisTitle = "trials [%]" } = {}) {
   const controllers = groups.length ? groups[0].cells.map((c) => c.controller) : [];
-  const slot = 46;
-  const gap = 28;
   const left = 62;
   const right = 16;
-  const groupW = controllers.length * slot + gap;
-  const perRow = Math.max(1, Math.floor((width - left - right) / groupW));
+  const plotW = width - left - right;
+  const perRow = Math.max(1, Math.min(groups.length, Math.floor(plotW / (controllers.length * MIN_SLOT + MIN_GAP))));
+  const groupW = plotW / perRow; // the groups share the width; each bar gets at least MIN_SLOT for its label
+  const slot = Math.min(MAX_SLOT, (groupW - MIN_GAP) / controllers.length);
+  const gap = groupW - controllers.length * slot;
   const rows = Math.max(1, Math.ceil(groups.length / perRow));
   const tested = groups.some((g) => g.tests.some((t) => t.metric === metric));
   const testLines = tested ? Math.max(1, ...groups.map((g) => g.tests.filter((t) => t.metric === metric).length)) : 0;
-  const top = 56;
+  // legend entries, wrapped onto as many lines as the width needs
+  const entries = controllers.map((name) => [22 + 7 * name.length, (x, y) => [
+    s("rect", { x, y: y - 10, width: 12, height: 12, fill: controllerColor(name) }),
+    text(x + 16, y, name),
+  ]]);
+  entries.push([150, (x, y) => [
+    s("line", { x1: x + 6, x2: x + 6, y1: y - 11, y2: y + 3, stroke: "#111", "stroke-width": 1.2 }),
+    text(x + 14, y, "95 % Wilson interval"),
+  ]]);
+  if (groups.some((g) => g.cells.some((c) => c.paper && c.paper[metric] !== null && c.paper[metric] !== undefined))) {
+    entries.push([120, (x, y) => [diamond(x + 6, y - 4), text(x + 16, y, "the paper's rate")]]);
+  }
+  if (tested) entries.push([190, (x, y) => [text(x, y, "p: McNemar (pairs) or Fisher", { fill: COLORS.muted })]]);
+  const legendNodes = [];
+  let lx = left;
+  let ly = 40;
+  for (const [w, draw] of entries) {
+    if (lx + w > width - right && lx > left) {
+      lx = left;
+      ly += 18;
+    }
+    legendNodes.push(...draw(lx, ly));
+    lx += w;
+  }
+  const top = ly + 16;
   const plotH = 200;
   const rowH = 24 + plotH + 50 + testLines * 14;
   const height = top + rows * rowH;
   const svg = frame(width, height, `${title} per group and controller`);
   svg.dataset.metric = metric;
-  svg.append(text(left, 18, title, { "font-weight": 700, "font-size": "13px" }));
-  // legend
-  let lx = left;
-  for (const name of controllers) {
-    svg.append(s("rect", { x: lx, y: 30, width: 12, height: 12, fill: controllerColor(name) }));
-    svg.append(text(lx + 16, 40, name));
-    lx += 22 + 7 * name.length;
-  }
-  svg.append(s("line", { x1: lx + 6, x2: lx + 6, y1: 29, y2: 43, stroke: "#111", "stroke-width": 1.2 }));
-  svg.append(text(lx + 14, 40, "95 % Wilson interval"));
-  lx += 140;
-  if (groups.some((g) => g.cells.some((c) => c.paper && c.paper[metric] !== null && c.paper[metric] !== undefined))) {
-    svg.append(diamond(lx + 6, 36));
-    svg.append(text(lx + 16, 40, "the paper's rate"));
-    lx += 110;
-  }
-  if (tested) svg.append(text(lx + 8, 40, "p: McNemar (pairs) or Fisher", { fill: COLORS.muted }));
+  svg.append(text(left, 18, title, { "font-weight": 700, "font-size": "13px" }), ...legendNodes);
 
   groups.forEach((group, g) => {
     const row = Math.floor(g / perRow);
@@ -299,6 +311,7 @@ export function topView(robots, track, { width = 420, minSpan = 6, paused = fals
   const sy = (y) => (yHigh - y) * metre;
   svg.append(s("rect", { x: 0, y: sy(wallHigh), width, height: sy(wallLow) - sy(wallHigh), fill: paused ? "#fdf0d5" : "#f3f4f6" }));
   const step = span > 24 ? 5 : span > 12 ? 2 : 1;
+  svg.dataset.grid = step;
   for (let x = Math.ceil(xMin / step) * step; x <= xMax; x += step) {
     svg.append(s("line", { x1: sx(x), x2: sx(x), y1: sy(wallLow), y2: sy(wallHigh), stroke: "#dfe2e6" }));
   }
@@ -321,7 +334,7 @@ export function topView(robots, track, { width = 420, minSpan = 6, paused = fals
   const by = height - 8;
   svg.append(s("line", { x1: 8, x2: 8 + bar * metre, y1: by, y2: by, stroke: COLORS.text, "stroke-width": 2, "data-role": "scale" }));
   for (const x of [8, 8 + bar * metre]) svg.append(s("line", { x1: x, x2: x, y1: by - 4, y2: by + 1, stroke: COLORS.text, "stroke-width": 2 }));
-  svg.append(text(14 + bar * metre, by + 4, `${bar} m`));
+  svg.append(text(14 + bar * metre, by + 4, `${bar} m`, { "data-role": "scale-label" }));
   svg.append(text(width - 6, by + 4, `x ${xMin.toFixed(1)} … ${xMax.toFixed(1)} m  →`, { "text-anchor": "end", fill: COLORS.muted }));
   return svg;
 }

@@ -65,14 +65,19 @@ function latenessRow(lateness, target) {
   );
 }
 
-function legend() {
+function legend(view) {
   return h(
     "div",
     { class: "legend" },
     h("span", { class: "swatch", style: "background:#1e5ae6" }), "ego robot ",
     h("span", { class: "swatch", style: "background:#dc2828" }), "participant ",
-    h("span", { class: "muted" }, "▸ heading; grey lines every metre or more"),
+    h("span", { class: "muted" }, `▸ heading; a grey line every ${view.dataset.grid} m; both robots always in view`),
   );
+}
+
+function view(robots, settings, paused = false) {
+  const svg = topView(robots, settings.track, { paused });
+  return [svg, legend(svg)];
 }
 
 function details(session, settings, target) {
@@ -81,7 +86,7 @@ function details(session, settings, target) {
   const out = [];
   const kv = h("dl", { class: "kv" });
   if (now) {
-    out.push(topView(now, settings.track, { paused: session.paused }), legend());
+    out.push(...view(now, settings, session.paused));
     kv.append(
       h("dt", {}, "Trial"), h("dd", { "data-role": "trial" }, trialName(now.trial, session.trials, now.practice)),
       h("dt", {}, "Time"), h("dd", { "data-role": "time" }, `${fixed(now.t, 1)} s of ${settings.trial.duration_s} s`),
@@ -93,7 +98,7 @@ function details(session, settings, target) {
       kv.append(h("dt", {}, "Input"), h("dd", {}, h("span", { class: `badge ${stale ? "stale" : "ok"}` }, stale ? "stale (released)" : "ok")));
     }
   } else {
-    if (next) out.push(topView(next, settings.track), legend());
+    if (next) out.push(...view(next, settings));
     const nextText = next
       ? `${trialName(next.trial, session.trials, next.practice)}${next.countdown_s !== null ? `, starts in ${next.countdown_s.toFixed(1)} s` : ""} — robots at its start`
       : "none: the plan is done";
@@ -119,6 +124,7 @@ function card(session) {
     const body = h("div", {});
     const pause = control(session, "pause", "Pause");
     const resume = control(session, "resume", "Resume");
+    const abort = control(session, "abort", "Abort", "danger");
     const root = h(
       "div",
       { class: "card", "data-session": session.participant_id },
@@ -132,12 +138,12 @@ function card(session) {
         { class: "row" },
         pause,
         resume,
-        control(session, "abort", "Abort", "danger"),
+        abort,
         // Later: the "Watch in 3D" action of the live observer.
         h("span", { class: "slot", "data-slot": "watch-3d" }),
       ),
     );
-    entry = { root, body, badge, banner, pause, resume };
+    entry = { root, body, badge, banner, pause, resume, abort };
     cards.set(session.participant_id, entry);
   }
   return entry;
@@ -156,6 +162,7 @@ function update(session, settings, target) {
   entry.pause.disabled = !racing || session.paused;
   entry.resume.disabled = !session.paused;
   entry.resume.className = session.paused ? "" : "secondary";
+  entry.abort.disabled = !["countdown", "running"].includes(session.phase);
   entry.body.replaceChildren(...details(session, settings, target));
   return entry.root;
 }

@@ -62,7 +62,7 @@ function row(p) {
     if (status.value === "new") return;
     await api(`/api/participants/${p.id}`, { method: "PATCH", body: { status: status.value } });
   });
-  const notes = h("input", { value: p.notes || "", maxlength: 2000, "aria-label": `notes of ${p.id}` });
+  const notes = h("input", { value: p.notes || "", maxlength: 2000, size: 16, "aria-label": `notes of ${p.id}` });
   const save = h("button", { class: "secondary", text: "Save" });
   save.addEventListener("click", async () => {
     await api(`/api/participants/${p.id}`, { method: "PATCH", body: { notes: notes.value } });

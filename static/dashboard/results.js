@@ -40,8 +40,14 @@ function drawCharts() {
     container.replaceChildren(h("p", { class: "muted" }, "No finished measured trial yet."));
     return;
   }
-  const width = Math.max(640, Math.floor(container.clientWidth || 1200) - 2);
-  container.replaceChildren(...METRICS.map((metric) => chartBlock(lastData, metric, width)));
+  // two charts a row when the groups fit in half the page, else one: either way they fill the width
+  const full = Math.max(640, Math.floor(container.clientWidth || 1200) - 2);
+  const groups = lastData.groups.length;
+  const controllers = lastData.controllers.length;
+  const half = Math.floor((full - 16) / 2);
+  const twoColumns = half >= 480 && 78 + groups * (controllers * 46 + 28) <= half;
+  container.classList.toggle("two-columns", twoColumns);
+  container.replaceChildren(...METRICS.map((metric) => chartBlock(lastData, metric, twoColumns ? half : full)));
 }
 
 function rate(cell, metric) {

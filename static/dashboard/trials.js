@@ -187,7 +187,11 @@ async function openReplay() {
 export function setUpTrials() {
   $("#trials-refresh").addEventListener("click", loadTrials);
   $("#trials-filters").addEventListener("change", loadTrials);
-  $("#trials-filters").addEventListener("reset", () => setTimeout(loadTrials));
+  $("#trials-filters").addEventListener("reset", (event) => {
+    event.preventDefault(); // a select's default is its last choice (the options are rebuilt): clear by hand
+    for (const field of event.target.elements) if (field.name) field.value = "";
+    loadTrials();
+  });
   $("#replay-open").addEventListener("click", openReplay);
   $("#replay-download").addEventListener("click", async () => {
     if (currentTrial === null) return;

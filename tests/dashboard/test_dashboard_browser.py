@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import csv
 import io
+import json
+import re
 import sqlite3
 import zipfile
 
@@ -18,7 +20,7 @@ TIMEOUT_MS = 60_000
 
 @pytest.fixture
 def page(browser):
-    context = browser.new_context(viewport={"width": 1400, "height": 1000}, accept_downloads=True)
+    context = browser.new_context(viewport={"width": 1280, "height": 720}, accept_downloads=True)
     page = context.new_page()
     page.set_default_timeout(TIMEOUT_MS)
     page.errors = []
@@ -91,8 +93,11 @@ def test_experimenter_watches_a_live_trial_then_sees_replays_and_exports_it(page
     result = page.locator(f"#per-participant-table tr[data-participant=p01][data-controller={controller}]")
     result.wait_for()
     assert result.locator("[data-role=n]").text_content() == "1"
-    assert page.locator("#results-chart svg rect[data-opponent=human]").count() == 1
-    page.screenshot(path=artifact("dashboard-results.png"), full_page=True)
+    for group in ("human", "human p01"):
+        bars = page.locator(f"#results-charts [data-chart=clean] rect[data-group='{group}']")
+        assert bars.count() == 1 and bars.get_attribute("data-controller") == controller
+        assert float(bars.get_attribute("data-rate")) == float(outcome == "blocked")
+    page.screenshot(path=artifact("dashboard-results-one-trial.png"), full_page=True)
 
     # its page: belief and P_c over time, both paths, the decisions; then its replay in Viser
     page.click("#tabs [data-tab=trials]")
@@ -103,6 +108,18 @@ def test_experimenter_watches_a_live_trial_then_sees_replays_and_exports_it(page
     for series in ("P(0)", "P(1)", "P(2)", "Pc"):
         assert page.locator(f"#belief-chart path[data-series='{series}']").count() == 1
     assert page.locator("#paths-chart path[data-role=ego]").count() == 1
+    # P_c of the conventional controller is 0 by design, and the page says so
+    assert page.locator("#belief-chart [data-role=pc-note]").count() == int(controller == "conventional")
+    # the paths view has equal scales: px per metre along x (tick labels) and across (walls 2.0 m apart)
+    ticks = page.locator("#paths-chart svg text").filter(has_text=re.compile(r"^-?\d+$")).all()
+    (x0, v0), (x1, v1) = [(float(t.get_attribute("x")), float(t.text_content())) for t in ticks[:2]]
+    walls = [float(w.get_attribute("y1")) for w in page.locator("#paths-chart line[data-role=wall]").all()]
+    track = sqlite3.connect(server.config.db).execute("select settings from trials").fetchone()[0]
+    track = json.loads(track)["track"]
+    across_m = track["y_max"] - track["y_min"] + track["robot_size"]
+    assert (x1 - x0) / (v1 - v0) == pytest.approx(abs(walls[1] - walls[0]) / across_m, rel=0.01)
+    time_s = sqlite3.connect(server.config.db).execute("select max(t) from ticks").fetchone()[0]
+    assert page.locator("#paths-chart [data-mark=ego]").count() == int(time_s // 2)  # a mark every 2 s
     page.click("#replay-open")
     page.wait_for_selector("#replay-frame:not([hidden])")
     assert page.get_attribute("#replay-frame", "src").startswith("/viser-client/?playbackPath=blob%3A")
@@ -115,7 +132,12 @@ def test_experimenter_watches_a_live_trial_then_sees_replays_and_exports_it(page
         page.console_lines
     )
     page.wait_for_timeout(1500)
-    page.locator("#trial-detail").screenshot(path=artifact("dashboard-replay.png"))
+    header = page.locator("header").bounding_box()
+    block = page.locator("#replay-block").bounding_box()
+    assert block["y"] >= header["y"] + header["height"]  # not under the sticky header
+    assert page.locator("#replay-legend").is_visible()
+    page.screenshot(path=artifact("dashboard-replay.png"))
+    page.locator("#trial-detail").screenshot(path=artifact("dashboard-trial-detail.png"))
     with httpx.Client(base_url=server.http, headers={"Authorization": f"Bearer {server.token}"}) as http:
         recording = http.get(f"/api/trials/{trial_id}/replay.viser")
     assert recording.status_code == 200 and len(recording.content) > 1000
@@ -129,11 +151,15 @@ def test_experimenter_watches_a_live_trial_then_sees_replays_and_exports_it(page
     rows = list(csv.DictReader(io.StringIO(archive.read("trials.csv").decode())))
     assert [(int(r["id"]), r["participant_id"], r["outcome"]) for r in rows] == [(trial_id, "p01", outcome)]
     assert "data_dictionary.csv" in archive.namelist()
+    report = page.text_content("#export-status")  # the page says what it wrote
+    assert report.startswith("Wrote racelab-export-csv.zip") and "trials 1," in report
+    assert f"{len(archive.namelist())} files" in report
     with page.expect_download() as download:
         page.click("[data-file='ticks.csv']")
     with open(download.value.path(), encoding="utf-8") as handle:
         ticks = list(csv.DictReader(handle))
     assert len(ticks) > 0 and {t["trial_id"] for t in ticks} == {str(trial_id)}
+    assert page.text_content("#export-status").startswith("Wrote ticks.csv")
     page.screenshot(path=artifact("dashboard-export.png"), full_page=True)
 
     # a lost link is replaced: the new token works, the old one no longer does
@@ -172,11 +198,14 @@ def test_a_simulated_study_from_the_page_lands_in_the_chart(page, live_server_fa
     page.screenshot(path=artifact("dashboard-study.png"), full_page=True)
     page.click("#studies-table tr[data-study='1'] button")
     page.wait_for_selector("#tab-results:not([hidden])")
-    page.wait_for_selector("#results-chart svg rect[data-opponent=random][data-controller=mixed]")
+    page.wait_for_selector("[data-chart=blocking] svg rect[data-group=random][data-controller=mixed]")
     for kind in ("level0", "random"):
         for controller in ("conventional", "mixed"):
-            bar = page.locator(f"#results-chart rect[data-opponent={kind}][data-controller={controller}]")
-            assert 0.0 <= float(bar.get_attribute("data-rate")) <= 1.0
-    assert page.locator("#comparisons-table tr[data-group=level0] [data-role=p]").text_content() != "–"
+            for chart in ("blocking", "clean", "collision", "overtake"):
+                bar = page.locator(f"[data-chart={chart}] rect[data-group={kind}][data-controller={controller}]")
+                assert 0.0 <= float(bar.get_attribute("data-rate")) <= 1.0
+    for metric in ("blocking", "clean"):
+        row = page.locator(f"#comparisons-table tr[data-group=level0][data-metric={metric}]")
+        assert row.locator("[data-role=p]").text_content() != "–"
     page.screenshot(path=artifact("dashboard-study-results.png"), full_page=True)
     assert page.errors == []

@@ -1,0 +1,325 @@
+"""The dashboard's views in Debian's chromium: login only, the live top view, result charts, the filters.
+
+Screenshots of every view go to test-artifacts/ at 1280x720 and 1920x1080.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import sqlite3
+import threading
+import time
+from dataclasses import dataclass, field
+from datetime import datetime
+from zoneinfo import ZoneInfo
+
+import pytest
+import websockets
+
+from app.storage.study_sink import StudySink
+from controllers.config import Settings
+from tests.support.browser import artifact
+from tests.support.driver import SHORT_TRIALS
+from tests.support.live import LiveServer, server_config
+
+TIMEOUT_MS = 60_000
+ZONE = "Europe/Berlin"
+"""The browser's time zone in these tests (not the machine's, so that zones really show)."""
+SIZES = {"small": (1280, 720), "large": (1920, 1080)}
+
+
+def new_page(browser, size="small"):
+    width, height = SIZES[size]
+    context = browser.new_context(viewport={"width": width, "height": height}, timezone_id=ZONE, accept_downloads=True)
+    page = context.new_page()
+    page.set_default_timeout(TIMEOUT_MS)
+    page.errors = []
+    page.on("pageerror", lambda error: page.errors.append(str(error)))
+    return page
+
+
+def log_in(page, server) -> None:
+    page.goto(f"{server.http}/dashboard")
+    page.fill("#token-input", server.token)
+    page.click("#login-form button")
+    page.wait_for_selector("#tab-participants:not([hidden])")
+
+
+class IdleParticipant:
+    """A participant who starts one trial and never touches the pedals; keeps the socket open until closed."""
+
+    def __init__(self, url: str):
+        self.url = url
+        self.stop = threading.Event()
+        self.error: BaseException | None = None
+        self.thread = threading.Thread(target=lambda: asyncio.run(self._run()), daemon=True)
+
+    async def _run(self) -> None:
+        try:
+            async with websockets.connect(self.url) as ws:
+                await ws.recv()
+                await ws.send(json.dumps({"type": "start"}))
+                while not self.stop.is_set():
+                    try:
+                        await asyncio.wait_for(ws.recv(), timeout=0.2)
+                    except TimeoutError:
+                        pass
+        except BaseException as error:  # reported by close()
+            self.error = error
+
+    def __enter__(self) -> IdleParticipant:
+        self.thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop.set()
+        self.thread.join(10)
+        assert self.error is None, self.error
+
+
+def test_nothing_but_the_login_shows_before_login(browser, live_server):
+    page = new_page(browser)
+    page.goto(f"{live_server.http}/dashboard")
+    page.wait_for_selector("#login-form")
+    visible = page.evaluate(
+        """() => [...document.querySelectorAll('main > section, header nav, header button, #zone')]
+            .filter((e) => e.offsetParent !== null || getComputedStyle(e).display !== 'none' && e.getClientRects().length)
+            .map((e) => e.id || e.tagName)"""
+    )
+    assert visible == ["login"]
+    assert "No participant is connected" not in page.inner_text("body")
+    page.screenshot(path=artifact("dashboard-login.png"))
+    page.fill("#token-input", "not-the-token")
+    page.click("#login-form button")
+    page.wait_for_selector("#login-error:has-text('not the experimenter token')")
+    assert page.locator("#tabs").is_hidden() and page.locator("#tab-live").is_hidden()
+    log_in(page, live_server)
+    assert page.locator("#tabs").is_visible() and page.locator("#logout").is_visible()
+    assert page.text_content("#zone").startswith(f"times in {ZONE} (CET)")
+    page.click("#logout")
+    page.wait_for_selector("#login:not([hidden])")
+    assert page.locator("#tabs").is_hidden() and page.locator("#tab-participants").is_hidden()
+    assert page.errors == []
+
+
+def robot_boxes(card) -> dict[str, dict]:
+    svg = card.locator("svg").first.bounding_box()
+    return svg, {role: card.locator(f"svg rect[data-role={role}]").bounding_box() for role in ("ego", "opponent")}
+
+
+def test_the_live_top_view_keeps_both_robots_in_sight_at_a_10_m_gap(browser, live_server_factory):
+    # 40 s races: the ego is 10 m ahead of an idle participant after about 15 s
+    server = live_server_factory(settings_overrides=["trial.duration_s=40"], public_url="http://lab-pc.example:8123")
+    with server.client() as http:
+        made = http.post("/api/participants", json={"id": "p10", "practice": 0, "trials_per_controller": 1})
+        token = made.json()["token"]
+        page = new_page(browser)
+        log_in(page, server)
+        # the join link of a participant made here is absolute, from --public-url, and kept on their row
+        page.fill("#new-participant [name=id]", "p11")
+        page.click("#new-participant button[type=submit]")
+        link = page.text_content("#join-url")
+        assert link.startswith("http://lab-pc.example:8123/join?token=")
+        page.wait_for_selector("[data-link=p11]")
+        assert page.text_content("[data-link=p11]") == link
+        assert "CET" in page.text_content("#participants-table tr[data-participant=p11]")
+        page.screenshot(path=artifact("dashboard-participants-public-url.png"), full_page=True)
+
+        page.click("#tabs [data-tab=live]")
+        card = page.locator("[data-session=p10]")
+        with IdleParticipant(f"{server.ws}?token={token}"):
+            gap = 0.0
+            while gap < 10.0:  # the ego drives away from the idle participant
+                sessions = http.get("/api/sessions").json()
+                gap = sessions[0]["gap"] if sessions and sessions[0]["phase"] == "running" else 0.0
+                time.sleep(0.01)
+                assert not sessions or sessions[0]["phase"] in ("ready", "countdown", "running"), sessions
+            http.post("/api/sessions/p10/pause")
+            paused_gap = http.get("/api/sessions").json()[0]["gap"]
+            assert paused_gap >= 10.0
+            page.wait_for_selector("[data-session=p10].paused")
+            page.wait_for_function(
+                "gap => document.querySelector('[data-session=p10] [data-role=gap]').textContent === gap",
+                arg=f"{paused_gap:.2f} m",
+            )
+            svg, robots = robot_boxes(card)
+            for box in robots.values():  # both squares inside the view, not at its edge
+                assert svg["x"] < box["x"] and box["x"] + box["width"] < svg["x"] + svg["width"]
+                assert svg["y"] < box["y"] and box["y"] + box["height"] < svg["y"] + svg["height"]
+            distance = robots["ego"]["x"] - robots["opponent"]["x"]
+            scale = card.locator("svg [data-role=scale]")
+            bar_m = float(card.locator("svg [data-role=scale-label]").text_content().split()[0])
+            bar_px = float(scale.get_attribute("x2")) - float(scale.get_attribute("x1"))
+            assert distance / (bar_px / bar_m) == pytest.approx(paused_gap, abs=0.3)  # the scale bar is right
+            assert card.locator(".paused-banner").is_visible()
+            assert card.locator("[data-action=pause]").is_disabled() and card.locator("[data-action=resume]").is_enabled()
+            assert "this trial" in card.locator("[data-role=lateness]").text_content()
+            page.screenshot(path=artifact("dashboard-live-paused-10m.png"), full_page=True)
+
+            # a simulated study is not started under the racing participant without a word
+            page.click("#tabs [data-tab=studies]")
+            page.wait_for_selector("#study-racing:not([hidden])")
+            page.click("#new-study button[type=submit]")
+            page.wait_for_selector("#study-warning:not([hidden])")
+            assert "racing now (p10)" in page.text_content("#study-warning")
+            page.screenshot(path=artifact("dashboard-study-warning.png"), full_page=True)
+            assert http.get("/api/studies/jobs").json() == []
+            page.click("#study-warning button.secondary")
+
+            # resumed, the card looks running again; once the trial ends it shows the next one and the outcome
+            page.click("#tabs [data-tab=live]")
+            card.locator("[data-action=resume]").click()
+            page.wait_for_selector("[data-session=p10][data-paused='0']:not(.paused)")
+            assert card.locator("[data-action=pause]").is_enabled()
+            page.wait_for_selector("[data-session=p10][data-phase=ready] [data-role=next]")
+            trial = sqlite3.connect(server.config.db).execute("select outcome, time_s from trials").fetchone()
+            assert card.locator("[data-role=next]").text_content().startswith("trial 2 of 2 (measured)")
+            assert f"{trial[0]} at {trial[1]:.1f} s" in card.locator("[data-role=last]").text_content()
+            assert card.locator("[data-role=time]").count() == 0  # no stale race figures
+            assert "last trial" in card.locator("[data-role=lateness]").text_content()
+            page.screenshot(path=artifact("dashboard-live-between-trials.png"), full_page=True)
+    assert page.errors == []
+
+
+@dataclass
+class ThreeControllerPlan:
+    """A study plan as StudySink reads it, with the third controller a StudyPlan does not know yet."""
+
+    opponents: tuple = ("level0",)
+    controllers: tuple = ("conventional", "mixed", "safe")
+    trials: int = 12
+    seed: int = 0
+    settings: Settings = field(default_factory=lambda: Settings().with_overrides(SHORT_TRIALS))
+
+    def tasks(self):
+        return [(o, c, self.seed + i) for o in self.opponents for c in self.controllers for i in range(self.trials)]
+
+
+OUTCOMES = {
+    # both block every trial (the paper's count); conventional collides in 9 of 12, mixed never
+    "conventional": ["collision"] * 9 + ["blocked"] * 3,
+    "mixed": ["blocked"] * 12,
+    "safe": ["overtaken"] + ["blocked"] * 11,
+}
+
+
+@pytest.fixture(scope="module")
+def study_server(tmp_path_factory):
+    """A server whose database holds study 1: level 0 against three controllers, outcomes as OUTCOMES."""
+    config = server_config(tmp_path_factory.mktemp("study"), settings_overrides=SHORT_TRIALS)
+    with LiveServer(config) as server:
+        with StudySink(config.db, ThreeControllerPlan(), code_version="test") as sink:
+            for controller, outcomes in OUTCOMES.items():
+                for seed, outcome in enumerate(outcomes):
+                    sink.add(
+                        {"seed": seed, "outcome": outcome, "time_s": 20.0, "final_gap": 1.0}
+                        | {"opponent": "level0", "controller": controller}
+                    )
+        yield server
+
+
+def overlapping(boxes: list[dict]) -> list[tuple[int, int]]:
+    def meet(a, b):
+        return a["x"] < b["x"] + b["width"] and b["x"] < a["x"] + a["width"] and a["y"] < b["y"] + b["height"] and (
+            b["y"] < a["y"] + a["height"]
+        )
+
+    return [(i, j) for i in range(len(boxes)) for j in range(i + 1, len(boxes)) if meet(boxes[i], boxes[j])]
+
+
+@pytest.mark.parametrize("size", ["small", "large"])
+def test_result_charts_show_controllers_that_differ_only_in_collisions(browser, study_server, size):
+    page = new_page(browser, size)
+    log_in(page, study_server)
+    page.click("#tabs [data-tab=results]")
+    clean = page.locator("#results-charts [data-chart=clean] svg")
+    clean.wait_for()
+
+    def rate(chart: str, controller: str) -> float:
+        bar = page.locator(f"[data-chart={chart}] rect[data-group=level0][data-controller={controller}]")
+        return float(bar.get_attribute("data-rate"))
+
+    assert rate("blocking", "conventional") == rate("blocking", "mixed") == 1.0
+    assert rate("clean", "conventional") == pytest.approx(3 / 12) and rate("clean", "mixed") == 1.0
+    assert rate("collision", "conventional") == pytest.approx(9 / 12) and rate("collision", "mixed") == 0.0
+    assert rate("overtake", "safe") == pytest.approx(1 / 12)
+    # the clean rate's paired test: 9 pairs where only mixed blocked cleanly, 0 the other way: 2 / 2^9
+    p_clean = page.locator("[data-chart=clean] text[data-test=conventional-mixed]")
+    assert float(p_clean.get_attribute("data-p")) == pytest.approx(2 / 2**9)
+    assert p_clean.text_content().startswith("conv–mixed p 0.0039")  # then its tooltip
+    assert float(page.locator("[data-chart=blocking] text[data-test=conventional-mixed]").get_attribute("data-p")) == 1.0
+    row = page.locator("#comparisons-table tr[data-group=level0][data-metric=clean][data-pair=conventional-mixed]")
+    assert row.locator("[data-role=p]").text_content() == "0.0039"
+    assert "McNemar" in row.text_content() and "9" in row.text_content()
+    # charts fill the page; every % label stands clear of the others; axes have titles; the paper's rate shows
+    page_width = page.evaluate("document.documentElement.clientWidth")
+    for chart in ("blocking", "clean", "collision", "overtake"):
+        svg = page.locator(f"[data-chart={chart}] svg")
+        assert svg.bounding_box()["width"] > 0.9 * page_width - 60
+        labels = [label.bounding_box() for label in svg.locator("[data-role=label]").all()]
+        assert len(labels) == 3 and overlapping(labels) == []
+        assert "%" in svg.locator("[data-role=label]").first.text_content()
+    assert "trials blocked [%]" in page.text_content("[data-chart=blocking] svg")
+    assert page.locator("[data-chart=blocking] svg path[fill='#fff']").count() >= 2  # the paper's 100 % (◇)
+    page.screenshot(path=artifact(f"dashboard-results-{size}.png"), full_page=True)
+
+    if size == "small":  # each chart downloads as SVG and as PNG
+        with page.expect_download() as svg_file:
+            page.click("[data-download='clean.svg']")
+        text = open(svg_file.value.path(), encoding="utf-8").read()
+        assert svg_file.value.suggested_filename == "racelab-clean-rate.svg"
+        assert text.startswith("<?xml") and 'data-controller="mixed"' in text and "var(--" not in text
+        with page.expect_download() as png_file:
+            page.click("[data-download='clean.png']")
+        data = open(png_file.value.path(), "rb").read()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n"
+        width = int.from_bytes(data[16:20], "big")
+        assert width == 2 * int(float(page.locator("[data-chart=clean] svg").get_attribute("width")))
+    assert page.errors == []
+
+
+def test_trial_filters(browser, study_server):
+    page = new_page(browser, "large")
+    log_in(page, study_server)
+    page.click("#tabs [data-tab=trials]")
+    page.wait_for_selector("#trials-table tbody tr")
+    db = sqlite3.connect(study_server.config.db)
+
+    def shown() -> list[int]:
+        return [int(r.get_attribute("data-trial")) for r in page.locator("#trials-table tbody tr").all()]
+
+    def choose(name: str, value: str, expected_sql: str, params=()) -> None:
+        page.select_option(f"#trials-filters [name={name}]", value)
+        expected = [r[0] for r in db.execute(f"select id from trials where {expected_sql} order by id desc", params)]
+        page.wait_for_function(
+            "n => document.querySelector('#trials-more').dataset.total === String(n)", arg=len(expected)
+        )
+        assert shown() == expected
+
+    assert len(shown()) == 36
+    date = page.locator("#trials-table tbody tr [data-role=date]").first.text_content()
+    assert date.endswith("CET") or date.endswith("CEST")
+    choose("controller", "conventional", "controller = 'conventional'")
+    choose("outcome", "collision", "controller = 'conventional' and outcome = 'collision'")
+    assert len(shown()) == 9
+    page.screenshot(path=artifact("dashboard-trials-filtered.png"), full_page=True)
+    choose("outcome", "", "controller = 'conventional'")
+    choose("controller", "", "1")
+    choose("opponent", "level0", "opponent_kind = 'level0'")
+    choose("study_id", "1", "study_id = 1")
+    choose("participant_id", "sim", "participant_id = 'sim' and study_id = 1")
+    choose("outcome", "overtaken", "participant_id = 'sim' and outcome = 'overtaken'")
+    assert len(shown()) == 1
+    # dates are the experimenter's local days
+    today = datetime.now(ZoneInfo(ZONE)).date()
+    page.fill("#trials-filters [name=date_from]", today.replace(year=today.year + 1).isoformat())
+    page.dispatch_event("#trials-filters [name=date_from]", "change")
+    page.wait_for_function("document.querySelector('#trials-more').dataset.total === '0'")
+    page.fill("#trials-filters [name=date_from]", today.isoformat())
+    page.fill("#trials-filters [name=date_to]", today.isoformat())
+    page.dispatch_event("#trials-filters [name=date_to]", "change")
+    page.wait_for_function("document.querySelector('#trials-more').dataset.total === '1'")
+    page.click("#trials-filters button[type=reset]")
+    page.wait_for_function("document.querySelector('#trials-more').dataset.total === '36'")
+    assert page.errors == []
