@@ -254,9 +254,13 @@ def test_result_charts_show_controllers_that_differ_only_in_collisions(browser, 
     assert "McNemar" in row.text_content() and "9" in row.text_content()
     # charts fill the page; every % label stands clear of the others; axes have titles; the paper's rate shows
     page_width = page.evaluate("document.documentElement.clientWidth")
+    rows: dict[float, float] = {}  # the charts of a row together span the page (one or two a row)
+    for chart in ("blocking", "clean", "collision", "overtake"):
+        box = page.locator(f"[data-chart={chart}] svg").bounding_box()
+        rows[round(box["y"])] = rows.get(round(box["y"]), 0.0) + box["width"]
+    assert len(rows) in (2, 4) and all(width > 0.9 * page_width - 60 for width in rows.values()), rows
     for chart in ("blocking", "clean", "collision", "overtake"):
         svg = page.locator(f"[data-chart={chart}] svg")
-        assert svg.bounding_box()["width"] > 0.9 * page_width - 60
         labels = [label.bounding_box() for label in svg.locator("[data-role=label]").all()]
         assert len(labels) == 3 and overlapping(labels) == []
         assert "%" in svg.locator("[data-role=label]").first.text_content()
