@@ -137,7 +137,9 @@ class NewStudy(_Body):
     """A simulated study: each opponent x controller, ``trials`` seeds from ``seed``."""
 
     opponents: list[Opponent] = Field(min_length=1, max_length=5)
-    controllers: list[Controller] = Field(["conventional", "mixed"], min_length=1, max_length=len(CONTROLLERS))
+    controllers: list[Controller] = Field(
+        ["conventional", "mixed"], min_length=1, max_length=len(CONTROLLERS)
+    )
     trials: int = Field(20, ge=1, le=1000)
     seed: int = Field(0, ge=0, le=2**31 - 1)
     workers: int = Field(1, ge=1, le=max(1, os.cpu_count() or 1))
@@ -422,14 +424,18 @@ def export_one(name: str, state: State, _: Experimenter) -> FileResponse:
             404, f"{error}; files: <table>.csv|json for {', '.join(EXPORT_TABLES)}, data_dictionary.csv|json"
         ) from None
     path = _temporary(f".{fmt}")
+    rows = None
     with path.open("w", newline="", encoding="utf-8") as handle:
         if stem == "data_dictionary":
             write_dictionary(fmt, handle)
         else:
             conn = open_readonly(state.store.path)
             try:
-                write_table(conn, stem, fmt, handle)
+                rows = write_table(conn, stem, fmt, handle)
             finally:
                 conn.close()
     media = "text/csv; charset=utf-8" if fmt == "csv" else "application/json"
-    return _file(path, name, media)
+    response = _file(path, name, media)
+    if rows is not None:
+        response.headers[EXPORT_ROWS_HEADER] = f"{stem}={rows}"
+    return response

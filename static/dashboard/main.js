@@ -100,7 +100,8 @@ function exportReport(info, filename) {
     .map((pair) => pair.replace("=", " "))
     .join(", ");
   const files = (info.files || "").split(",").filter(Boolean);
-  return `Wrote ${filename} (${(info.size / 1024).toFixed(1)} KiB): ${files.length} files; rows: ${rows}.`;
+  const kib = `${(info.size / 1024).toFixed(1)} KiB`;
+  return files.length ? `Exported ${filename} (${kib}): ${files.length} files; rows: ${rows}.` : `Exported ${filename} (${kib}${rows ? `; rows: ${rows}` : ""}).`;
 }
 
 function setUpExport() {
@@ -130,8 +131,8 @@ function setUpExport() {
       const link = h("a", { "data-file": name }, name);
       link.addEventListener("click", async () => {
         try {
-          const info = await download(`/api/export/${name}`, name);
-          status.textContent = `Wrote ${name} (${(info.size / 1024).toFixed(1)} KiB).`;
+          const info = await download(`/api/export/${name}`, name, { rows: "X-RaceLab-Export-Rows" });
+          status.textContent = exportReport(info, name);
           status.className = "done";
         } catch (e) {
           status.textContent = e.message;

@@ -100,7 +100,7 @@ export function setUpStudies(onDone) {
   setInterval(() => {
     const live = lastLive();
     const racing = live ? live.racing : [];
-    $("#study-racing").hidden = racing.length === 0;
+    $("#study-racing").hidden = racing.length === 0 || !$("#study-warning").hidden;
     $("#study-racing").textContent = racing.length
       ? `${racing.length} participant(s) racing now (${racing.join(", ")}): a study started now slows their ticks; you will be asked to confirm.`
       : "";

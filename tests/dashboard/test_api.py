@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import socket
 import sqlite3
 
 import httpx
 import numpy as np
 import pytest
 
+from app.server.config import ServerSettings
+from app.server.dashboard_api import public_url
 from app.viz.scene import EGO_COLOR, OPPONENT_COLOR, TRAJECTORY_COLORS
 from tests.support.viser_file import decode
 
@@ -24,6 +27,9 @@ EXPERIMENTER_ENDPOINTS = [
     ("GET", "/api/export?format=csv", None),
     ("GET", "/api/export/trials.csv", None),
     ("POST", "/api/participants/p01/link", None),
+    ("GET", "/api/dashboard/server", None),
+    ("GET", "/api/dashboard/live", None),
+    ("GET", "/api/dashboard/trials", None),
 ]
 
 
@@ -206,3 +212,74 @@ def test_delete_needs_the_id_repeated_and_removes_every_trial(raced):
     store.flush()
     assert db_rows(raced, "select count(*) from trials where participant_id = 'gone'")[0][0] == 0
     assert db_rows(raced, "select count(*) from ticks where trial_id = ?", (trial_id,))[0][0] == 0
+
+
+def test_join_links_default_to_the_address_the_server_listens_on(raced):
+    info = raced.http.get("/api/dashboard/server").json()
+    assert info["public_url"] == raced.server.http  # 127.0.0.1 and the port, as the test server binds
+    assert info["lateness_target_ms"] == {"p99": 20.0, "max": 50.0}
+    assert info["controllers"][:2] == ["conventional", "mixed"]
+
+
+@pytest.mark.parametrize(
+    ("host", "public", "expected"),
+    [
+        ("127.0.0.1", None, "http://127.0.0.1:8000"),
+        ("0.0.0.0", None, f"http://{socket.gethostname()}:8000"),
+        ("::1", None, "http://[::1]:8000"),
+        ("0.0.0.0", "https://lab.example.org/racelab/", "https://lab.example.org/racelab"),
+    ],
+)
+def test_public_url_of_a_server(host, public, expected):
+    config = ServerSettings(host=host, port=8000, public_url=public)
+    assert public_url(config) == expected
+
+
+def test_a_public_url_must_be_http(tmp_path):
+    for bad in ("ftp://lab", "lab-pc:8000", "http://lab pc", "http://lab/?token=1"):
+        with pytest.raises(ValueError, match="public_url"):
+            ServerSettings(public_url=bad)
+
+
+def test_the_live_answer_between_trials_names_the_next_trial_and_the_last_outcome(raced):
+    data = raced.http.get("/api/dashboard/live").json()
+    (card,) = [c for c in data["sessions"] if c["participant_id"] == "p01"]
+    assert card["phase"] == "done" and card["now"] is None and card["next"] is None  # both trials raced
+    last = [t for t in human_trials(raced) if t["status"] != "running"][-1]
+    assert card["last"]["id"] == last["id"] and card["last"]["outcome"] == last["outcome"]
+    # the lateness is of the session's last race (other tests add trials straight in the store)
+    sql = "select count(*) from ticks where trial_id = (select max(trial_id) from ticks)"
+    (ticks,) = db_rows(raced, sql)[0]
+    assert card["lateness"]["of"] == "last" and card["lateness"]["ticks"] == ticks > 0
+    assert data["racing"] == [] and data["study"] is None
+
+
+def test_the_trial_list_filters_in_sql_and_refuses_bad_filters(raced):
+    trials = human_trials(raced)
+    mine = raced.http.get("/api/dashboard/trials", params={"participant_id": "p01"}).json()
+    assert [t["id"] for t in mine["trials"]] == [t["id"] for t in reversed(trials)]
+    assert "settings" not in mine["trials"][0] and "p01" in mine["choices"]["participants"]
+    outcome = trials[0]["outcome"]
+    same = raced.http.get(
+        "/api/dashboard/trials", params={"participant_id": "p01", "outcome": outcome}
+    ).json()
+    assert same["total"] == sum(t["outcome"] == outcome for t in trials)
+    started = trials[0]["started_at"]
+    after = raced.http.get("/api/dashboard/trials", params={"participant_id": "p01", "started_from": started})
+    assert after.json()["total"] == len(trials)
+    before = raced.http.get(
+        "/api/dashboard/trials", params={"participant_id": "p01", "started_before": started}
+    )
+    assert before.json()["total"] == 0
+    for bad in (
+        {"started_from": "2026-01-01T00:00:00"},
+        {"outcome": "won"},
+        {"study_id": 0},
+        {"controller": "a b"},
+    ):
+        answer = raced.http.get("/api/dashboard/trials", params=bad)
+        assert answer.status_code == 422, bad
+    assert (
+        "time zone"
+        in raced.http.get("/api/dashboard/trials", params={"started_from": "2026-01-01T00:00"}).text
+    )

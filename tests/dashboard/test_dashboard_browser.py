@@ -152,14 +152,16 @@ def test_experimenter_watches_a_live_trial_then_sees_replays_and_exports_it(page
     assert [(int(r["id"]), r["participant_id"], r["outcome"]) for r in rows] == [(trial_id, "p01", outcome)]
     assert "data_dictionary.csv" in archive.namelist()
     report = page.text_content("#export-status")  # the page says what it wrote
-    assert report.startswith("Wrote racelab-export-csv.zip") and "trials 1," in report
+    assert report.startswith("Exported racelab-export-csv.zip") and "trials 1," in report
     assert f"{len(archive.namelist())} files" in report
     with page.expect_download() as download:
         page.click("[data-file='ticks.csv']")
     with open(download.value.path(), encoding="utf-8") as handle:
         ticks = list(csv.DictReader(handle))
     assert len(ticks) > 0 and {t["trial_id"] for t in ticks} == {str(trial_id)}
-    assert page.text_content("#export-status").startswith("Wrote ticks.csv")
+    assert page.text_content("#export-status").startswith(
+        f"Exported ticks.csv ("
+    ) and f"ticks {len(ticks)})" in (page.text_content("#export-status"))
     page.screenshot(path=artifact("dashboard-export.png"), full_page=True)
 
     # a lost link is replaced: the new token works, the old one no longer does
@@ -202,7 +204,9 @@ def test_a_simulated_study_from_the_page_lands_in_the_chart(page, live_server_fa
     for kind in ("level0", "random"):
         for controller in ("conventional", "mixed"):
             for chart in ("blocking", "clean", "collision", "overtake"):
-                bar = page.locator(f"[data-chart={chart}] rect[data-group={kind}][data-controller={controller}]")
+                bar = page.locator(
+                    f"[data-chart={chart}] rect[data-group={kind}][data-controller={controller}]"
+                )
                 assert 0.0 <= float(bar.get_attribute("data-rate")) <= 1.0
     for metric in ("blocking", "clean"):
         row = page.locator(f"#comparisons-table tr[data-group=level0][data-metric={metric}]")

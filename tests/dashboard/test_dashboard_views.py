@@ -31,7 +31,9 @@ SIZES = {"small": (1280, 720), "large": (1920, 1080)}
 
 def new_page(browser, size="small"):
     width, height = SIZES[size]
-    context = browser.new_context(viewport={"width": width, "height": height}, timezone_id=ZONE, accept_downloads=True)
+    context = browser.new_context(
+        viewport={"width": width, "height": height}, timezone_id=ZONE, accept_downloads=True
+    )
     page = context.new_page()
     page.set_default_timeout(TIMEOUT_MS)
     page.errors = []
@@ -105,12 +107,16 @@ def test_nothing_but_the_login_shows_before_login(browser, live_server):
 
 def robot_boxes(card) -> dict[str, dict]:
     svg = card.locator("svg").first.bounding_box()
-    return svg, {role: card.locator(f"svg rect[data-role={role}]").bounding_box() for role in ("ego", "opponent")}
+    return svg, {
+        role: card.locator(f"svg rect[data-role={role}]").bounding_box() for role in ("ego", "opponent")
+    }
 
 
 def test_the_live_top_view_keeps_both_robots_in_sight_at_a_10_m_gap(browser, live_server_factory):
     # 40 s races: the ego is 10 m ahead of an idle participant after about 15 s
-    server = live_server_factory(settings_overrides=["trial.duration_s=40"], public_url="http://lab-pc.example:8123")
+    server = live_server_factory(
+        settings_overrides=["trial.duration_s=40"], public_url="http://lab-pc.example:8123"
+    )
     with server.client() as http:
         made = http.post("/api/participants", json={"id": "p10", "practice": 0, "trials_per_controller": 1})
         token = made.json()["token"]
@@ -153,7 +159,10 @@ def test_the_live_top_view_keeps_both_robots_in_sight_at_a_10_m_gap(browser, liv
             bar_px = float(scale.get_attribute("x2")) - float(scale.get_attribute("x1"))
             assert distance / (bar_px / bar_m) == pytest.approx(paused_gap, abs=0.3)  # the scale bar is right
             assert card.locator(".paused-banner").is_visible()
-            assert card.locator("[data-action=pause]").is_disabled() and card.locator("[data-action=resume]").is_enabled()
+            assert (
+                card.locator("[data-action=pause]").is_disabled()
+                and card.locator("[data-action=resume]").is_enabled()
+            )
             assert "this trial" in card.locator("[data-role=lateness]").text_content()
             page.screenshot(path=artifact("dashboard-live-paused-10m.png"), full_page=True)
 
@@ -193,7 +202,12 @@ class ThreeControllerPlan:
     settings: Settings = field(default_factory=lambda: Settings().with_overrides(SHORT_TRIALS))
 
     def tasks(self):
-        return [(o, c, self.seed + i) for o in self.opponents for c in self.controllers for i in range(self.trials)]
+        return [
+            (o, c, self.seed + i)
+            for o in self.opponents
+            for c in self.controllers
+            for i in range(self.trials)
+        ]
 
 
 OUTCOMES = {
@@ -221,8 +235,11 @@ def study_server(tmp_path_factory):
 
 def overlapping(boxes: list[dict]) -> list[tuple[int, int]]:
     def meet(a, b):
-        return a["x"] < b["x"] + b["width"] and b["x"] < a["x"] + a["width"] and a["y"] < b["y"] + b["height"] and (
-            b["y"] < a["y"] + a["height"]
+        return (
+            a["x"] < b["x"] + b["width"]
+            and b["x"] < a["x"] + a["width"]
+            and a["y"] < b["y"] + b["height"]
+            and (b["y"] < a["y"] + a["height"])
         )
 
     return [(i, j) for i in range(len(boxes)) for j in range(i + 1, len(boxes)) if meet(boxes[i], boxes[j])]
@@ -248,8 +265,15 @@ def test_result_charts_show_controllers_that_differ_only_in_collisions(browser, 
     p_clean = page.locator("[data-chart=clean] text[data-test=conventional-mixed]")
     assert float(p_clean.get_attribute("data-p")) == pytest.approx(2 / 2**9)
     assert p_clean.text_content().startswith("conv–mixed p 0.0039")  # then its tooltip
-    assert float(page.locator("[data-chart=blocking] text[data-test=conventional-mixed]").get_attribute("data-p")) == 1.0
-    row = page.locator("#comparisons-table tr[data-group=level0][data-metric=clean][data-pair=conventional-mixed]")
+    assert (
+        float(
+            page.locator("[data-chart=blocking] text[data-test=conventional-mixed]").get_attribute("data-p")
+        )
+        == 1.0
+    )
+    row = page.locator(
+        "#comparisons-table tr[data-group=level0][data-metric=clean][data-pair=conventional-mixed]"
+    )
     assert row.locator("[data-role=p]").text_content() == "0.0039"
     assert "McNemar" in row.text_content() and "9" in row.text_content()
     # charts fill the page; every % label stands clear of the others; axes have titles; the paper's rate shows
@@ -295,7 +319,9 @@ def test_trial_filters(browser, study_server):
 
     def choose(name: str, value: str, expected_sql: str, params=()) -> None:
         page.select_option(f"#trials-filters [name={name}]", value)
-        expected = [r[0] for r in db.execute(f"select id from trials where {expected_sql} order by id desc", params)]
+        expected = [
+            r[0] for r in db.execute(f"select id from trials where {expected_sql} order by id desc", params)
+        ]
         page.wait_for_function(
             "n => document.querySelector('#trials-more').dataset.total === String(n)", arg=len(expected)
         )
