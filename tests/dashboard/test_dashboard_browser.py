@@ -160,7 +160,7 @@ def test_experimenter_watches_a_live_trial_then_sees_replays_and_exports_it(page
         ticks = list(csv.DictReader(handle))
     assert len(ticks) > 0 and {t["trial_id"] for t in ticks} == {str(trial_id)}
     assert page.text_content("#export-status").startswith(
-        f"Exported ticks.csv ("
+        "Exported ticks.csv ("
     ) and f"ticks {len(ticks)})" in (page.text_content("#export-status"))
     page.screenshot(path=artifact("dashboard-export.png"), full_page=True)
 

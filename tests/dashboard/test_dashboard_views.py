@@ -6,12 +6,14 @@ Screenshots of every view go to test-artifacts/ at 1280x720 and 1920x1080.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import sqlite3
 import threading
 import time
 from dataclasses import dataclass, field
 from datetime import datetime
+from pathlib import Path
 from zoneinfo import ZoneInfo
 
 import pytest
@@ -63,10 +65,8 @@ class IdleParticipant:
                 await ws.recv()
                 await ws.send(json.dumps({"type": "start"}))
                 while not self.stop.is_set():
-                    try:
+                    with contextlib.suppress(TimeoutError):
                         await asyncio.wait_for(ws.recv(), timeout=0.2)
-                    except TimeoutError:
-                        pass
         except BaseException as error:  # reported by close()
             self.error = error
 
@@ -295,12 +295,12 @@ def test_result_charts_show_controllers_that_differ_only_in_collisions(browser, 
     if size == "small":  # each chart downloads as SVG and as PNG
         with page.expect_download() as svg_file:
             page.click("[data-download='clean.svg']")
-        text = open(svg_file.value.path(), encoding="utf-8").read()
+        text = Path(svg_file.value.path()).read_text(encoding="utf-8")
         assert svg_file.value.suggested_filename == "racelab-clean-rate.svg"
         assert text.startswith("<?xml") and 'data-controller="mixed"' in text and "var(--" not in text
         with page.expect_download() as png_file:
             page.click("[data-download='clean.png']")
-        data = open(png_file.value.path(), "rb").read()
+        data = Path(png_file.value.path()).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n"
         width = int.from_bytes(data[16:20], "big")
         assert width == 2 * int(float(page.locator("[data-chart=clean] svg").get_attribute("width")))
