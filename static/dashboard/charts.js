@@ -105,10 +105,13 @@ export function rateChart(groups, metric, { width = 1200, title = metric, yTitle
   const top = ly + 16;
   const plotH = 200;
   const rowH = 24 + plotH + 50 + testLines * 14;
-  const height = top + rows * rowH;
+  const height = top + rows * rowH + 18;
   const svg = frame(width, height, `${title} per group and controller`);
   svg.dataset.metric = metric;
   svg.append(text(left, 18, title, { "font-weight": 700, "font-size": "13px" }), ...legendNodes);
+  svg.append(text(left + plotW / 2, height - 8, "group: simulated opponent kind, the humans pooled, each participant", {
+    "text-anchor": "middle", "font-weight": 600,
+  }));
 
   groups.forEach((group, g) => {
     const row = Math.floor(g / perRow);
