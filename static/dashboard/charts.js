@@ -262,6 +262,8 @@ export function pathsChart(paths, track, { width = 900, names = { ego: "ego robo
       next += markEvery;
     }
   }
+  svg.geometry = { sx, sy, metre, track };
+  svg.append(s("g", { "data-role": "cursor" }));
   // legend
   let lx = left;
   const entries = [
@@ -366,4 +368,82 @@ export function pngBlob(svg, ratio = 2) {
     image.onerror = () => reject(new Error("the chart could not be drawn as PNG"));
     image.src = `data:image/svg+xml;charset=utf-8,${encodeURIComponent(svgText(svg))}`;
   });
+}
+
+const PLAN_COLORS = { best: "#dc1e1e", fail_safe: "#141414", mixed: "#1e5ae6" };
+
+function robotAt(geometry, role, x, y, theta) {
+  const { sx, sy, metre, track } = geometry;
+  const size = Math.max(5, track.robot_size * metre);
+  const cx = sx(x);
+  const cy = sy(y);
+  const group = s("g", { transform: `rotate(${((-theta * 180) / Math.PI).toFixed(1)} ${cx.toFixed(1)} ${cy.toFixed(1)})` });
+  group.append(s("rect", { x: cx - size / 2, y: cy - size / 2, width: size, height: size, fill: COLORS[role], "data-role": `${role}-now` }));
+  group.append(s("path", { d: `M${cx + size / 2},${cy}L${cx},${cy - size / 4}L${cx},${cy + size / 4}Z`, fill: "#fff" }));
+  return group;
+}
+
+/**
+ * A timeline in race seconds under a paths chart: drag it, or play it, to put both robots where they were at
+ * that time and draw the ego's three references of the decision then (best, fail-safe, mixed). ticks and
+ * decisions as the telemetry endpoint gives them; returns the timeline's element.
+ */
+export function pathsTimeline(chart, ticks, decisions, { dt = 0.2 } = {}) {
+  const width = Number(chart.getAttribute("width"));
+  const left = 62;
+  const right = 16;
+  const tMax = Math.max(dt, ...ticks.map((t) => t.t));
+  const svg = frame(width, 44, "timeline of the paths view");
+  svg.dataset.role = "timeline";
+  const sx = scale(0, tMax, left, width - right);
+  svg.append(s("line", { x1: sx(0), x2: sx(tMax), y1: 14, y2: 14, stroke: COLORS.axis, "stroke-width": 4, "stroke-linecap": "round" }));
+  for (const t of ticks(0, tMax, 10)) {
+    svg.append(s("line", { x1: sx(t), x2: sx(t), y1: 18, y2: 23, stroke: COLORS.axis }));
+    svg.append(text(sx(t), 34, `${t} s`, { "text-anchor": "middle" }));
+  }
+  const handle = s("circle", { cx: sx(0), cy: 14, r: 7, fill: COLORS.ego, stroke: "#fff", "stroke-width": 2, "data-role": "handle" });
+  svg.append(handle);
+  const readout = text(left - 12, 18, "", { "text-anchor": "end", "font-weight": 600, "data-role": "readout" });
+  svg.append(readout);
+  const cursor = chart.querySelector("[data-role=cursor]");
+  const geometry = chart.geometry;
+  function show(time) {
+    const t = Math.min(tMax, Math.max(0, time));
+    handle.setAttribute("cx", sx(t));
+    readout.textContent = `${t.toFixed(1)} s`;
+    svg.dataset.t = t.toFixed(2);
+    const tick = [...ticks].reverse().find((row) => row.t <= t + 1e-9) || ticks[0];
+    const decision = [...decisions].reverse().find((d) => d.t <= t + 1e-9);
+    const nodes = [];
+    if (decision) {
+      for (const [name, color] of Object.entries(PLAN_COLORS)) {
+        const points = decision[name] || [];
+        if (points.length) {
+          nodes.push(s("path", { d: pathOf(points, geometry.sx, geometry.sy), fill: "none", stroke: color, "stroke-width": 1.6, "stroke-dasharray": name === "mixed" ? undefined : "4 3", "data-plan": name }));
+        }
+      }
+    }
+    if (tick) {
+      nodes.push(robotAt(geometry, "opponent", tick.opponent_x, tick.opponent_y, tick.opponent_theta));
+      nodes.push(robotAt(geometry, "ego", tick.ego_x, tick.ego_y, tick.ego_theta));
+    }
+    cursor.replaceChildren(...nodes);
+  }
+  function timeAt(event) {
+    const box = svg.getBoundingClientRect();
+    const x = ((event.clientX - box.left) * width) / box.width;
+    return ((x - left) / (width - left - right)) * tMax;
+  }
+  let dragging = false;
+  svg.addEventListener("pointerdown", (event) => {
+    dragging = true;
+    svg.setPointerCapture(event.pointerId);
+    show(timeAt(event));
+  });
+  svg.addEventListener("pointermove", (event) => dragging && show(timeAt(event)));
+  svg.addEventListener("pointerup", () => (dragging = false));
+  svg.style.cursor = "pointer";
+  svg.show = show;
+  show(0);
+  return svg;
 }

@@ -1,7 +1,7 @@
 // Trials: the filtered list, and one trial's belief and P_c over time, both paths, decisions, and its Viser replay.
 
 import { api, blob, download } from "./api.js";
-import { COLORS, LEVEL_COLORS, pathsChart, timeChart } from "./charts.js";
+import { COLORS, LEVEL_COLORS, pathsChart, pathsTimeline, timeChart } from "./charts.js";
 import { $, fillTable, fixed, h, when } from "./dom.js";
 
 let replayUrl = null;
@@ -138,11 +138,7 @@ export async function showTrial(id) {
     ego: data.ticks.map((t) => [t.t, t.ego_x, t.ego_y]),
     opponent: data.ticks.map((t) => [t.t, t.opponent_x, t.opponent_y]),
   };
-  $("#paths-chart").replaceChildren(
-    paths.ego.length
-      ? pathsChart(paths, settings.track, { width, names: { ego: `ego robot (${trial.controller})`, opponent: opponentName(trial) } })
-      : h("p", { class: "muted" }, "No ticks."),
-  );
+  $("#paths-chart").replaceChildren(...(paths.ego.length ? pathsWithTimeline(paths, data, trial, width) : [h("p", { class: "muted" }, "No ticks.")]));
   fillTable(
     $("#decisions-table"),
     decisions.map((d) =>
@@ -162,6 +158,49 @@ export async function showTrial(id) {
   );
   $("#replay-duration").textContent = `${fixed(tMax, 1)} s`;
   return data;
+}
+
+let playing = null;
+
+function pathsWithTimeline(paths, data, trial, width) {
+  const settings = trial.settings;
+  const chart = pathsChart(paths, settings.track, { width, names: { ego: `ego robot (${trial.controller})`, opponent: opponentName(trial) } });
+  const timeline = pathsTimeline(chart, data.ticks, data.decisions, { dt: settings.trial.dt });
+  const play = h("button", { class: "secondary", text: "Play", "data-action": "play-paths" });
+  const tMax = Math.max(...data.ticks.map((t) => t.t));
+  play.addEventListener("click", () => {
+    if (playing !== null) {
+      cancelAnimationFrame(playing);
+      playing = null;
+      play.textContent = "Play";
+      return;
+    }
+    let t = Number(timeline.dataset.t);
+    if (t >= tMax) t = 0;
+    let last = performance.now();
+    play.textContent = "Pause";
+    const frame = (now) => {
+      t += (now - last) / 1000;
+      last = now;
+      timeline.show(t);
+      if (t >= tMax || !timeline.isConnected) {
+        playing = null;
+        play.textContent = "Play";
+        return;
+      }
+      playing = requestAnimationFrame(frame);
+    };
+    playing = requestAnimationFrame(frame);
+  });
+  const caption = h(
+    "span",
+    { class: "muted" },
+    "Drag the timeline (race time in seconds) or play it at 1x: both robots where they were then, and the ego's references of the decision then: ",
+    h("span", { style: "color:#dc1e1e" }, "best (dashed red)"), ", ",
+    h("span", {}, "fail-safe (dashed black)"), ", ",
+    h("span", { style: "color:#1e5ae6" }, "mixed (blue)"), ".",
+  );
+  return [chart, timeline, h("div", { class: "row" }, play, caption)];
 }
 
 async function openReplay() {

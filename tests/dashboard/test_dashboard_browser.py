@@ -120,6 +120,25 @@ def test_experimenter_watches_a_live_trial_then_sees_replays_and_exports_it(page
     assert (x1 - x0) / (v1 - v0) == pytest.approx(abs(walls[1] - walls[0]) / across_m, rel=0.01)
     time_s = sqlite3.connect(server.config.db).execute("select max(t) from ticks").fetchone()[0]
     assert page.locator("#paths-chart [data-mark=ego]").count() == int(time_s // 2)  # a mark every 2 s
+    # the timeline under the paths is in seconds; a click at its middle puts both robots at that time
+    timeline = page.locator("#paths-chart svg[data-role=timeline]")
+    labels = timeline.locator("text").all_text_contents()
+    assert labels[0] == "0 s" and labels[-2].endswith(" s")
+    box = timeline.bounding_box()
+    chart_width = float(timeline.get_attribute("width"))
+    middle = 62 + (chart_width - 62 - 16) / 2  # the timeline's own margins, in its units
+    page.mouse.click(box["x"] + middle * box["width"] / chart_width, box["y"] + 14)
+    t = float(timeline.get_attribute("data-t"))
+    assert t == pytest.approx(time_s / 2, abs=0.2)
+    tick = sqlite3.connect(server.config.db).execute(
+        "select ego_x from ticks where t <= ? order by t desc limit 1", [t + 1e-9]
+    ).fetchone()
+    ego = page.locator("#paths-chart rect[data-role=ego-now]").bounding_box()
+    svg_box = page.locator("#paths-chart svg").first.bounding_box()
+    x_of = lambda metres: x0 + (metres - v0) * (x1 - x0) / (v1 - v0)  # noqa: E731
+    scale_px = svg_box["width"] / float(page.locator("#paths-chart svg").first.get_attribute("width"))
+    assert ego["x"] + ego["width"] / 2 == pytest.approx(svg_box["x"] + x_of(tick[0]) * scale_px, abs=3)
+    assert page.locator("#paths-chart [data-plan]").count() == 3
     page.click("#replay-open")
     page.wait_for_selector("#replay-frame:not([hidden])")
     assert page.get_attribute("#replay-frame", "src").startswith("/viser-client/?playbackPath=blob%3A")
