@@ -43,6 +43,9 @@ def add_commands(sub) -> None:
         "--view-hz", type=float, default=60.0, help="rate of the 3D views' motion frames [1/s] (default 60)"
     )
     serve.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE", help="override a setting")
+    serve.add_argument(
+        "--consent", metavar="FILE", help="consent text, Markdown or HTML (default: the shipped template)"
+    )
     serve.set_defaults(func=cmd_serve)
 
     replay = sub.add_parser("replay", help="race a stored human trial's inputs against another controller")
@@ -110,8 +113,9 @@ def cmd_serve(args: argparse.Namespace) -> int:
         participant_view=parse_view_layers(args.participant_view),
         view_hz=args.view_hz,
         view_host=args.view_host,
+        consent=Path(args.consent) if args.consent else None,
     )
-    app = create_app(config)
+    app = create_app(config)  # reads the consent file: ValueError (exit 2) when it is unusable
     print(f"racelab: serving on http://{config.host}:{config.port} (database {config.db})", flush=True)
     uvicorn.run(app, host=config.host, port=config.port, log_level="info")
     return 0
