@@ -130,9 +130,11 @@ def test_experimenter_watches_a_live_trial_then_sees_replays_and_exports_it(page
     page.mouse.click(box["x"] + middle * box["width"] / chart_width, box["y"] + 14)
     t = float(timeline.get_attribute("data-t"))
     assert t == pytest.approx(time_s / 2, abs=0.2)
-    tick = sqlite3.connect(server.config.db).execute(
-        "select ego_x from ticks where t <= ? order by t desc limit 1", [t + 1e-9]
-    ).fetchone()
+    tick = (
+        sqlite3.connect(server.config.db)
+        .execute("select ego_x from ticks where t <= ? order by t desc limit 1", [t + 1e-9])
+        .fetchone()
+    )
     ego = page.locator("#paths-chart rect[data-role=ego-now]").bounding_box()
     svg_box = page.locator("#paths-chart svg").first.bounding_box()
     x_of = lambda metres: x0 + (metres - v0) * (x1 - x0) / (v1 - v0)  # noqa: E731
