@@ -385,14 +385,14 @@ function robotAt(geometry, role, x, y, theta) {
 
 /**
  * A timeline in race seconds under a paths chart: drag it, or play it, to put both robots where they were at
- * that time and draw the ego's three references of the decision then (best, fail-safe, mixed). ticks and
+ * that time and draw the ego's three references of the decision then (best, fail-safe, mixed). rows (ticks) and
  * decisions as the telemetry endpoint gives them; returns the timeline's element.
  */
-export function pathsTimeline(chart, ticks, decisions, { dt = 0.2 } = {}) {
+export function pathsTimeline(chart, rows, decisions, { dt = 0.2 } = {}) {
   const width = Number(chart.getAttribute("width"));
   const left = 62;
   const right = 16;
-  const tMax = Math.max(dt, ...ticks.map((t) => t.t));
+  const tMax = Math.max(dt, ...rows.map((t) => t.t));
   const svg = frame(width, 44, "timeline of the paths view");
   svg.dataset.role = "timeline";
   const sx = scale(0, tMax, left, width - right);
@@ -412,7 +412,7 @@ export function pathsTimeline(chart, ticks, decisions, { dt = 0.2 } = {}) {
     handle.setAttribute("cx", sx(t));
     readout.textContent = `${t.toFixed(1)} s`;
     svg.dataset.t = t.toFixed(2);
-    const tick = [...ticks].reverse().find((row) => row.t <= t + 1e-9) || ticks[0];
+    const tick = [...rows].reverse().find((row) => row.t <= t + 1e-9) || rows[0];
     const decision = [...decisions].reverse().find((d) => d.t <= t + 1e-9);
     const nodes = [];
     if (decision) {

@@ -104,7 +104,7 @@ def test_experimenter_watches_a_live_trial_then_sees_replays_and_exports_it(page
     page.click(f"#trials-table tr[data-trial='{trial_id}']")
     page.wait_for_selector(f"#trial-detail[data-trial='{trial_id}']")
     assert outcome in page.text_content("#trial-title")
-    assert page.locator("#decisions-table tbody tr").count() == decisions
+    assert page.errors == [] and page.locator("#decisions-table tbody tr").count() == decisions, page.errors
     for series in ("P(0)", "P(1)", "P(2)", "Pc"):
         assert page.locator(f"#belief-chart path[data-series='{series}']").count() == 1
     assert page.locator("#paths-chart path[data-role=ego]").count() == 1
@@ -124,6 +124,7 @@ def test_experimenter_watches_a_live_trial_then_sees_replays_and_exports_it(page
     timeline = page.locator("#paths-chart svg[data-role=timeline]")
     labels = timeline.locator("text").all_text_contents()
     assert labels[0] == "0 s" and labels[-2].endswith(" s")
+    timeline.scroll_into_view_if_needed()
     box = timeline.bounding_box()
     chart_width = float(timeline.get_attribute("width"))
     middle = 62 + (chart_width - 62 - 16) / 2  # the timeline's own margins, in its units
