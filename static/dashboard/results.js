@@ -92,7 +92,11 @@ export async function loadResults() {
   lastData = data;
   $("#results-summary").textContent = `${data.trials} finished measured trial(s); controllers: ${data.controllers.join(", ")}.`;
   drawCharts();
-  fillTable($("#comparisons-table"), testRows(data));
+  const tests = testRows(data);
+  fillTable(
+    $("#comparisons-table"),
+    tests.length ? tests : [h("tr", {}, h("td", { colspan: 10, class: "muted" }, "No group has trials of two controllers yet: nothing to compare."))],
+  );
   fillTable(
     $("#per-participant-table"),
     data.per_participant.map((r) =>

@@ -142,7 +142,11 @@ def test_the_live_top_view_keeps_both_robots_in_sight_at_a_10_m_gap(browser, liv
                 time.sleep(0.01)
                 assert not sessions or sessions[0]["phase"] in ("ready", "countdown", "running"), sessions
             http.post("/api/sessions/p10/pause")
-            paused_gap = http.get("/api/sessions").json()[0]["gap"]
+            settled = None  # a step already under way when the pause came still lands: wait for it
+            while settled != (now := http.get("/api/sessions").json()[0]):
+                settled = now
+                time.sleep(0.3)
+            paused_gap = settled["gap"]
             assert paused_gap >= 10.0
             page.wait_for_selector("[data-session=p10].paused")
             page.wait_for_function(
