@@ -157,6 +157,8 @@ export async function showTrial(id) {
     ),
   );
   $("#replay-duration").textContent = `${fixed(tMax, 1)} s`;
+  const top = $("#trial-detail").getBoundingClientRect().top;
+  if (top > window.innerHeight * 0.8) $("#trial-detail").scrollIntoView({ block: "start" }); // below the list
   return data;
 }
 
