@@ -151,8 +151,11 @@ export function rateChart(groups, metric, { width = 1200, title = metric, yTitle
       }
       svg.append(text(cx, sy(0) + 14, `n ${cellData.n}`, { "text-anchor": "middle", fill: COLORS.muted }));
     });
-    const name = group.group.length > 22 ? `${group.group.slice(0, 21)}…` : group.group;
-    const label = text(x0 + (controllers.length * slot) / 2, sy(0) + 30, name, { "text-anchor": "middle", "font-weight": 600 });
+    const fits = Math.max(4, Math.floor((groupW - 8) / 7.5)); // characters of 11 px bold text in the group's width
+    const shown = group.participant_id || (group.group === "human" ? "humans pooled" : group.group);
+    const tail = Math.ceil((fits - 1) * 0.6); // a long id keeps its end, where ids usually differ
+    const name = shown.length > fits ? `${shown.slice(0, fits - 1 - tail)}…${shown.slice(-tail)}` : shown;
+    const label = text(x0 + (controllers.length * slot) / 2, sy(0) + 30, name, { "text-anchor": "middle", "font-weight": 600, "data-role": "group" });
     label.append(s("title", { text: group.group }));
     svg.append(label);
     group.tests
@@ -161,7 +164,7 @@ export function rateChart(groups, metric, { width = 1200, title = metric, yTitle
         const pair = group.cells.length > 2 ? `${ABBREVIATIONS[t.first] || t.first}–${ABBREVIATIONS[t.second] || t.second} ` : "";
         const line = text(x0 + (controllers.length * slot) / 2, sy(0) + 44 + i * 14, `${pair}p ${pText(t.p_value)}`, {
           "text-anchor": "middle", fill: t.p_value !== null && t.p_value < 0.05 ? "#b42318" : COLORS.muted,
-          "data-test": `${t.first}-${t.second}`, "data-p": t.p_value,
+          "data-group": group.group, "data-test": `${t.first}-${t.second}`, "data-p": t.p_value,
         });
         line.append(s("title", { text: `${t.first} vs ${t.second}, ${t.method === "mcnemar" ? `exact McNemar on ${t.pairs} pairs` : "Fisher's exact test (no pairs)"}` }));
         svg.append(line);

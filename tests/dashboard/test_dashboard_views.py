@@ -19,6 +19,7 @@ from zoneinfo import ZoneInfo
 import pytest
 import websockets
 
+from app.server.plans import make_plan
 from app.storage.study_sink import StudySink
 from controllers.config import Settings
 from tests.support.browser import artifact
@@ -234,7 +235,39 @@ def study_server(tmp_path_factory):
                         {"seed": seed, "outcome": outcome, "time_s": 20.0, "final_gap": 1.0}
                         | {"opponent": "level0", "controller": controller}
                     )
+        store = server.state.store
+        for number in range(PEOPLE):  # many participants with long ids: the charts must wrap, not overlap
+            person = f"participant-with-a-long-id-{number:02d}"
+            plan = make_plan(number, practice=0, trials_per_controller=1, seed=number)
+            store.create_participant(person, plan=plan)
+            for item in plan["trials"]:
+                trial_id = store.start_trial(
+                    participant_id=person,
+                    plan_index=item["index"],
+                    practice=False,
+                    controller=item["controller"],
+                    opponent_kind="human",
+                    seed=item["seed"],
+                    settings=server.state.sessions.settings.to_dict(),
+                    code_version="test",
+                    input_source="browser",
+                )
+                outcome = "collision" if item["controller"] == "conventional" and number % 2 else "blocked"
+                store.finish_trial(
+                    trial_id,
+                    outcome=outcome,
+                    time_s=20.0,
+                    final_gap=1.0,
+                    lateness=None,
+                    input_health=None,
+                    mpc=None,
+                )
+        store.flush()
         yield server
+
+
+PEOPLE = 14
+"""Human participants in the study server's database, each with a conventional and a mixed trial."""
 
 
 def overlapping(boxes: list[dict]) -> list[tuple[int, int]]:
@@ -266,12 +299,14 @@ def test_result_charts_show_controllers_that_differ_only_in_collisions(browser, 
     assert rate("collision", "conventional") == pytest.approx(9 / 12) and rate("collision", "mixed") == 0.0
     assert rate("overtake", "safe") == pytest.approx(1 / 12)
     # the clean rate's paired test: 9 pairs where only mixed blocked cleanly, 0 the other way: 2 / 2^9
-    p_clean = page.locator("[data-chart=clean] text[data-test=conventional-mixed]")
+    p_clean = page.locator("[data-chart=clean] text[data-group=level0][data-test=conventional-mixed]")
     assert float(p_clean.get_attribute("data-p")) == pytest.approx(2 / 2**9)
     assert p_clean.text_content().startswith("conv–mixed p 0.0039")  # then its tooltip
     assert (
         float(
-            page.locator("[data-chart=blocking] text[data-test=conventional-mixed]").get_attribute("data-p")
+            page.locator(
+                "[data-chart=blocking] text[data-group=level0][data-test=conventional-mixed]"
+            ).get_attribute("data-p")
         )
         == 1.0
     )
@@ -287,10 +322,13 @@ def test_result_charts_show_controllers_that_differ_only_in_collisions(browser, 
         box = page.locator(f"[data-chart={chart}] svg").bounding_box()
         rows[round(box["y"])] = rows.get(round(box["y"]), 0.0) + box["width"]
     assert len(rows) in (2, 4) and all(width > 0.9 * page_width - 60 for width in rows.values()), rows
+    # every group is drawn: level 0, the humans pooled, each participant
+    assert page.locator("[data-chart=clean] [data-role=group]").count() == 2 + PEOPLE
+    bars = 3 + 2 * (1 + PEOPLE)  # level 0: three controllers; the humans pooled and each: two
     for chart in ("blocking", "clean", "collision", "overtake"):
         svg = page.locator(f"[data-chart={chart}] svg")
-        labels = [label.bounding_box() for label in svg.locator("[data-role=label]").all()]
-        assert len(labels) == 3 and overlapping(labels) == []
+        labels = [label.bounding_box() for label in svg.locator("[data-role=label], [data-role=group]").all()]
+        assert len(labels) == bars + 2 + PEOPLE and overlapping(labels) == []
         assert "%" in svg.locator("[data-role=label]").first.text_content()
     assert "trials blocked [%]" in page.text_content("[data-chart=blocking] svg")
     assert page.locator("[data-chart=blocking] svg path[fill='#fff']").count() >= 2  # the paper's 100 % (◇)
@@ -331,12 +369,13 @@ def test_trial_filters(browser, study_server):
         )
         assert shown() == expected
 
-    assert len(shown()) == 36
+    everything = db.execute("select count(*) from trials").fetchone()[0]
+    assert len(shown()) == everything == 36 + 2 * PEOPLE
     date = page.locator("#trials-table tbody tr [data-role=date]").first.text_content()
     assert date.endswith("CET") or date.endswith("CEST")
     choose("controller", "conventional", "controller = 'conventional'")
     choose("outcome", "collision", "controller = 'conventional' and outcome = 'collision'")
-    assert len(shown()) == 9
+    assert len(shown()) == 9 + PEOPLE // 2
     page.screenshot(path=artifact("dashboard-trials-filtered.png"), full_page=True)
     choose("outcome", "", "controller = 'conventional'")
     choose("controller", "", "1")
@@ -353,7 +392,9 @@ def test_trial_filters(browser, study_server):
     page.fill("#trials-filters [name=date_from]", today.isoformat())
     page.fill("#trials-filters [name=date_to]", today.isoformat())
     page.dispatch_event("#trials-filters [name=date_to]", "change")
-    page.wait_for_function("document.querySelector('#trials-more').dataset.total === '1'")
+    page.wait_for_function("document.querySelector('#trials-more').dataset.total === '1'")  # sim, overtaken
     page.click("#trials-filters button[type=reset]")
-    page.wait_for_function("document.querySelector('#trials-more').dataset.total === '36'")
+    page.wait_for_function(
+        "n => document.querySelector('#trials-more').dataset.total === String(n)", arg=everything
+    )
     assert page.errors == []
