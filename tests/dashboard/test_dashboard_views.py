@@ -397,4 +397,10 @@ def test_trial_filters(browser, study_server):
     page.wait_for_function(
         "n => document.querySelector('#trials-more').dataset.total === String(n)", arg=everything
     )
+    # every tab at 1920 x 1080, kept for a look
+    ready = {"participants": " #participants-table tbody tr", "results": " [data-chart=overtake] svg"}
+    for tab in ("participants", "live", "results", "trials", "studies", "export"):
+        page.click(f"#tabs [data-tab={tab}]")
+        page.wait_for_selector(f"#tab-{tab}:not([hidden]){ready.get(tab, '')}")
+        page.screenshot(path=artifact(f"dashboard-{tab}-1920.png"))
     assert page.errors == []
