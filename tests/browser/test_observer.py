@@ -5,15 +5,22 @@ from __future__ import annotations
 
 import json
 
-from tests.browser.test_race_view import IN_FRAME, SMALL, keyboard_to_race, viser_frame
+from tests.browser.test_race_view import IN_FRAME, ready_with_view
 from tests.support.browser import artifact
-from tests.support.join_page import create_participant, database, open_page, wait_for, wait_phase
+from tests.support.join_page import database, wait_for, wait_phase
 
-POINTS = """(name) => {
-  const node = window.__viserSceneTree && window.__viserSceneTree.getState()[name];
-  if (!node) return null;
-  const p = node.message.props.points;
-  return { visible: Boolean(node.effectiveVisibility), points: p ? Array.from(p) : [] };
+PLANS = """() => {
+  // the three references in one task: the client applies a tick's update as one batch
+  const tree = window.__viserSceneTree && window.__viserSceneTree.getState();
+  if (!tree) return null;
+  const out = {};
+  for (const name of ["best", "fail_safe", "mixed"]) {
+    const node = tree[`/race/${name}`];
+    if (!node) return null;
+    const p = node.message.props.points;
+    out[name] = { visible: Boolean(node.effectiveVisibility), points: p ? Array.from(p) : [] };
+  }
+  return out;
 }"""
 
 
@@ -26,11 +33,7 @@ def test_an_observer_sees_the_plan_change_at_each_decision_and_the_page_health(b
     server = live_server_factory(
         viser=True, clock="real", countdown_s=0.4, settings_overrides=["trial.duration_s=9"]
     )
-    made = create_participant(server, "obs01", practice=0, trials_per_controller=1)
-    page = open_page(browser, server.http + made["join_url"], fake_gamepad=False, size=SMALL)
-    keyboard_to_race(page)
-    wait_phase(page, "ready", trial=1)
-    participant_view = viser_frame(page)
+    page, participant_view, _ = ready_with_view(browser, server, "obs01")
     with server.client() as http:
         pairings = [http.post("/api/sessions/obs01/observe") for _ in range(2)]
     assert all(p.status_code == 200 for p in pairings)
@@ -47,12 +50,9 @@ def test_an_observer_sees_the_plan_change_at_each_decision_and_the_page_health(b
     wait_phase(page, "running", trial=1)
 
     def plans(frame) -> dict | None:
-        shown = {name: frame.evaluate(POINTS, f"/race/{name}") for name in ("best", "fail_safe", "mixed")}
-        return (
-            shown
-            if all(s and s["visible"] and len(s["points"]) == 24 * 2 * 3 for s in shown.values())
-            else None
-        )
+        shown = frame.evaluate(PLANS)
+        ok = shown and all(s["visible"] and len(s["points"]) == 24 * 2 * 3 for s in shown.values())
+        return shown if ok else None
 
     first = [wait_for(lambda o=o: plans(o), timeout=30, what="the observer's plans") for o in observers]
     # the participant's own view draws none of it
