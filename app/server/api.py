@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import re
-import time
 from typing import Annotated
 
 from fastapi import APIRouter, HTTPException, Query
 from pydantic import BaseModel, ConfigDict, Field
 
 from app.server.deps import Experimenter, Participant, RowId, State
+from app.server.page_health import page_health
 from app.server.plans import make_plan
 
 router = APIRouter()
@@ -221,24 +221,6 @@ def _participant_or_404(state, participant_id: str) -> dict:
 
 def _public(participant: dict) -> dict:
     return {k: v for k, v in participant.items() if k != "token_hash"}
-
-
-PAGE_HEALTH_STALE_S = 3.0
-"""A page health report older than this counts as lost [s]."""
-
-
-def page_health(session, viz) -> dict:
-    """The participant page as the experimenter should see it: its last report (frame rate, input
-    rate, focus, visibility, device), how old it is, and the 3D view's state from the Viser side."""
-    report = dict(session.page_health or {})
-    age = time.monotonic() - report.pop("received_s") if report else None
-    return {
-        **report,
-        "report_age_s": age,
-        "reporting": age is not None and age <= PAGE_HEALTH_STALE_S,
-        "view": viz.view_state(session.participant_id) if viz is not None else "off",
-        "observers": viz.observers(session.participant_id) if viz is not None else 0,
-    }
 
 
 def _session_summary(session, viz=None) -> dict:

@@ -192,7 +192,7 @@ def live(state: State, services: Services, _: Experimenter) -> dict:
     running simulated study, if any."""
     sessions = state.sessions.sessions
     return {
-        "sessions": [session_card(s, state.store) for s in list(sessions.values())],
+        "sessions": [session_card(s, state.store, state.viz) for s in list(sessions.values())],
         "racing": racing_sessions(sessions),
         "study": _running_job(services),
         "lateness_target_ms": LATENESS_TARGET_MS,

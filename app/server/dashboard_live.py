@@ -15,6 +15,7 @@ import numpy as np
 
 from app.race.trial import initial_states
 from app.server.loadbench import TARGET_MAX_MS, TARGET_P99_MS
+from app.server.page_health import page_health
 
 RACING_PHASES = frozenset({"countdown", "running"})
 """Phases in which a participant is racing (a study started now slows their ticks)."""
@@ -63,8 +64,9 @@ def _last_trial(store: Any, participant_id: str) -> dict[str, Any] | None:
     }
 
 
-def session_card(session: Any, store: Any) -> dict[str, Any]:
-    """One Live card's data: the race now, or the next trial and the last outcome between trials."""
+def session_card(session: Any, store: Any, viz: Any = None) -> dict[str, Any]:
+    """One Live card's data: the race now, or the next trial and the last outcome between trials,
+    and the participant page's health (``page_health``)."""
     racing = session.phase == "running" or (session.phase == "finished" and session.trial is not None)
     items = session.plan["trials"]
     card: dict[str, Any] = {
@@ -75,6 +77,8 @@ def session_card(session: Any, store: Any) -> dict[str, Any]:
         "input_stale": None,
         "lateness": lateness_summary(list(session.lateness), current=session.phase == "running"),
         "last": _last_trial(store, session.participant_id),
+        "page": page_health(session, viz),
+        "watchable": viz is not None,
     }
     if racing:
         state = session.state()

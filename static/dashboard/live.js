@@ -143,7 +143,9 @@ function card(session) {
         h("span", { class: "slot", "data-slot": "watch-3d" }),
       ),
     );
-    entry = { root, body, badge, banner, pause, resume, abort };
+    const health = root.querySelector('[data-slot="page-health"]');
+    const watch = root.querySelector('[data-slot="watch-3d"]');
+    entry = { root, body, badge, banner, pause, resume, abort, health, watch };
     cards.set(session.participant_id, entry);
   }
   return entry;
@@ -164,7 +166,60 @@ function update(session, settings, target) {
   entry.resume.className = session.paused ? "" : "secondary";
   entry.abort.disabled = !["countdown", "running"].includes(session.phase);
   entry.body.replaceChildren(...details(session, settings, target));
+  entry.health.replaceChildren(...pageHealth(session.page, session.phase));
+  if (session.watchable && !entry.watch.childElementCount) entry.watch.append(watchButton(session));
   return entry.root;
+}
+
+/** Warnings of the participant page's own report: what would make a race a bad measurement. */
+export function healthWarnings(page, phase) {
+  const racing = phase === "countdown" || phase === "running";
+  const out = [];
+  if (!page.reporting) out.push(page.report_age_s === null ? "the page has not reported yet" : `no report for ${page.report_age_s.toFixed(0)} s`);
+  if (page.reporting) {
+    if (!page.focused) out.push("the page does not have the keyboard (focus lost)");
+    if (!page.visible) out.push("the page is hidden (another tab or window)");
+    if (page.device === "gamepad" && page.device_connected === false) out.push("the wheel is not connected");
+    if (page.input_hz < 50 && racing) out.push(`input sampled at ${page.input_hz.toFixed(0)} Hz (< 50)`);
+    if (page.fps < 10 && racing) out.push(`the page draws ${page.fps.toFixed(0)} frames per second (< 10)`);
+  }
+  if (page.view === "frozen") out.push("the 3D view is frozen: it draws none of the frames it is sent");
+  if (page.view === "none" && racing) out.push("no 3D view is connected");
+  return out;
+}
+
+function pageHealth(page, phase) {
+  if (!page) return [];
+  const warnings = healthWarnings(page, phase);
+  const facts = page.reporting
+    ? `${page.fps.toFixed(0)} fps, input ${page.input_hz.toFixed(0)} Hz, ${page.device}${page.focused ? ", focused" : ""}`
+    : "no report";
+  const view = { drawing: "drawing", frozen: "FROZEN", paired: "paired (idle)", none: "not connected", off: "off (--no-viser)" }[page.view] || page.view;
+  return [
+    h(
+      "div",
+      { class: "page-health", "data-role": "page-health", "data-ok": warnings.length ? "0" : "1" },
+      h("span", { class: `badge ${warnings.length ? "stale" : "ok"}` }, warnings.length ? "page: check" : "page: ok"),
+      ` Participant page: ${facts}; 3D view ${view}`,
+      page.observers ? h("span", { class: "muted" }, ` (${page.observers} watching)`) : "",
+      ...warnings.map((w) => h("div", { class: "warning", "data-warning": "" }, `⚠ ${w}`)),
+    ),
+  ];
+}
+
+function watchButton(session) {
+  const button = h("button", { class: "secondary", text: "Watch in 3D", "data-action": "watch" });
+  button.addEventListener("click", async () => {
+    // the window opens on the click (pop-up rules), then goes to the observer's Viser client
+    const view = window.open("about:blank", `watch-${session.participant_id}`);
+    const pairing = await api(`/api/sessions/${encodeURIComponent(session.participant_id)}/observe`, { method: "POST" });
+    const scheme = location.protocol === "https:" ? "wss" : "ws";
+    const socket = `${scheme}://${location.hostname}:${pairing.viser_port}${pairing.path}`;
+    const url = `${location.protocol}//${location.hostname}:${pairing.viser_port}/?websocket=${encodeURIComponent(socket)}`;
+    if (view) view.location = url;
+    button.dataset.url = url;
+  });
+  return button;
 }
 
 function studyNotice(study) {

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 
 from tests.browser.test_race_view import IN_FRAME, ready_with_view
+from tests.dashboard.test_dashboard_views import log_in
 from tests.support.browser import artifact
 from tests.support.join_page import database, wait_for, wait_phase
 
@@ -31,7 +32,7 @@ def _session(server, pid: str) -> dict:
 
 def test_an_observer_sees_the_plan_change_at_each_decision_and_the_page_health(browser, live_server_factory):
     server = live_server_factory(
-        viser=True, clock="real", countdown_s=0.4, settings_overrides=["trial.duration_s=9"]
+        viser=True, clock="real", countdown_s=0.4, settings_overrides=["trial.duration_s=20"]
     )
     page, participant_view, _ = ready_with_view(browser, server, "obs01")
     with server.client() as http:
@@ -89,15 +90,42 @@ def test_an_observer_sees_the_plan_change_at_each_decision_and_the_page_health(b
         )
         for d in decisions
     )
+    # the experimenter's Live card shows the page's health, and a way to watch in 3D
+    dashboard = browser.new_page(viewport={"width": 1280, "height": 800})
+    log_in(dashboard, server)
+    dashboard.click("#tabs [data-tab=live]")
+    card = '[data-session="obs01"] [data-role="page-health"]'
+    dashboard.wait_for_selector(card)
+    wait_for(lambda: dashboard.get_attribute(card, "data-ok") == "1", what="a healthy page on the Live card")
+    assert "3D view drawing" in dashboard.inner_text(card)
+    assert dashboard.is_visible('[data-session="obs01"] [data-action="watch"]')
+    # the participant's page is throttled: its input rate falls, the card warns
+    cdp = page.context.new_cdp_session(page)
+    cdp.send("Emulation.setCPUThrottlingRate", {"rate": 25})
+    wait_for(
+        lambda: _session(server, "obs01")["page"]["input_hz"] < 50, timeout=20, what="a slower input rate"
+    )
+    wait_for(lambda: "input sampled at" in dashboard.inner_text(card), timeout=20, what="the card's warning")
+    cdp.send("Emulation.setCPUThrottlingRate", {"rate": 1})
     # the participant loses the keyboard, then closes the 3D view: the Live card's fields change
     page.evaluate("() => window.dispatchEvent(new Event('blur'))")
     wait_for(lambda: _session(server, "obs01")["page"]["focused"] is False, what="focus lost in the report")
+    wait_for(lambda: "focus lost" in dashboard.inner_text(card), what="the focus warning on the card")
+    dashboard.screenshot(path=str(artifact("dashboard-live-page-health.png")))
     page.evaluate("() => document.getElementById('viser').remove()")
     wait_for(
         lambda: _session(server, "obs01")["page"]["view"] in ("frozen", "none"),
         timeout=15,
         what="the view lost",
     )
-    for observer in observers:
+    wait_for(
+        lambda: (
+            "3D view" in dashboard.inner_text(card)
+            and "FROZEN" in dashboard.inner_text(card)
+            or "not connected" in dashboard.inner_text(card)
+        ),
+        what="the lost view on the card",
+    )
+    for observer in (*observers, dashboard):
         observer.close()
     assert page.errors == []
