@@ -202,10 +202,6 @@ class Game:
         positions = self.model.library.position_map @ self._columns(0 if robot == "ego" else 1, range(c))
         return positions.reshape(len(positions), 2, c).transpose(2, 0, 1)
 
-    def ego_trajectory(self, level: int) -> Trajectory:
-        """The level-``level`` ego's candidate."""
-        return self.trajectories("ego", [self.ego_choice[level]])[0]
-
     def opponent_trajectory(self, level: int) -> Trajectory:
         """The level-``level`` opponent's candidate."""
         return self.trajectories("opponent", [self.opponent_choice[level]])[0]
