@@ -1,6 +1,6 @@
 """Device profiles: which joystick axes are the wheel and pedals, and what their raw readings mean.
 
-A profile lives in a JSON file under ``data/devices/`` (one object per file). Raw readings are what
+A profile lives in a JSON file under ``app/inputs/devices/`` (or the folder given to ``racelab serve --devices``) (one object per file). Raw readings are what
 pygame's ``Joystick.get_axis`` returns, in [-1, 1] (SDL's Sint16 divided by 32768). A profile turns
 them into a :class:`~controllers.human.HumanInput` that is already normalised: steering in [-1, 1]
 with +1 a full LEFT turn (counter-clockwise, towards +y), throttle and brake in [0, 1].
@@ -31,8 +31,8 @@ from controllers.human import HumanInput, pedal_fraction
 MAX_AXIS_INDEX = 15
 """Highest joystick axis index a profile may name [-]."""
 
-DEVICES_DIR = Path(__file__).resolve().parents[2] / "data" / "devices"
-"""The folder of the device profiles that ship with RaceLab."""
+DEVICES_DIR = Path(__file__).resolve().parent / "devices"
+"""The folder of the device profiles that ship with RaceLab (inside the package)."""
 
 _AXES = ("steering_axis", "throttle_axis", "brake_axis")
 _RAWS = (

@@ -232,7 +232,7 @@ class PygameWheel:
                 return d["index"]
         raise RuntimeError(
             f"no joystick matches a device profile ({', '.join(profiles) or 'none loaded'}); present: "
-            f"{_summary(devices)}; pass device_index and a profile, or add a profile under data/devices/"
+            f"{_summary(devices)}; pass device_index and a profile, or add a profile under app/inputs/devices/"
         )
 
     @staticmethod
@@ -243,7 +243,7 @@ class PygameWheel:
         if profile is None:
             raise RuntimeError(
                 f"joystick {name!r} matches no device profile ({', '.join(profiles) or 'none loaded'}); "
-                "pass the profile explicitly or add one under data/devices/"
+                "pass the profile explicitly or add one under app/inputs/devices/"
             )
         return profile
 

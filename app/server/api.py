@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import re
+from pathlib import Path
 from typing import Annotated
 
+from anyio import from_thread
 from fastapi import APIRouter, HTTPException, Query
 from pydantic import BaseModel, ConfigDict, Field
 
-from app.server.deps import Experimenter, Participant, RowId, State
+from app.server.consent import WITHDRAWN_REASON
+from app.server.deps import WRITE_WAIT_S, Experimenter, Participant, RowId, State
 from app.server.plans import make_plan
 
 router = APIRouter()
@@ -70,17 +73,37 @@ def create_participant(body: NewParticipant, state: State, _: Experimenter) -> C
         raise HTTPException(422, "the id 'sim' is reserved for simulated studies")
     if state.store.get_participant(body.id) is not None:
         raise HTTPException(409, f"participant {body.id!r} exists")
-    number = sum(1 for p in state.store.list_participants() if p["id"] != "sim")
-    plan = make_plan(
-        number,
-        practice=body.practice,
-        trials_per_controller=body.trials_per_controller,
-        seed=body.seed if body.seed is not None else number,
-    )
-    token = state.store.create_participant(
-        body.id, plan=plan, notes=body.notes, input_source=body.input_source
-    )
-    return CreatedParticipant.for_token(body.id, token, plan=plan)
+    _check_profile(body.input_source, state.config.devices)
+
+    def plan(number: int) -> dict:  # in the writer's transaction: numbers never repeat
+        seed = body.seed if body.seed is not None else number
+        return make_plan(
+            number, practice=body.practice, trials_per_controller=body.trials_per_controller, seed=seed
+        )
+
+    try:
+        token = state.store.create_participant(
+            body.id, plan=plan, notes=body.notes, input_source=body.input_source, wait_s=WRITE_WAIT_S
+        )
+    except ValueError as error:  # created by a concurrent request since the check above
+        raise HTTPException(409, str(error)) from None
+    return CreatedParticipant.for_token(body.id, token, plan=state.store.get_plan(body.id))
+
+
+def _check_profile(input_source: str, devices: Path) -> None:
+    """422 unless a 'pygame:NAME' source names a device profile the server has."""
+    if ":" not in input_source:
+        return
+    from app.inputs.profiles import load_profiles
+
+    name = input_source.split(":", 1)[1]
+    try:
+        profiles = load_profiles(Path(devices))
+    except ValueError as error:
+        raise HTTPException(422, f"the server's device profiles cannot be read: {error}") from None
+    if name not in profiles:
+        known = ", ".join(sorted(profiles)) or "none"
+        raise HTTPException(422, f"unknown device profile {name!r}; the server has: {known}")
 
 
 @router.get("/api/participants")
@@ -102,8 +125,9 @@ def update_participant(participant_id: str, body: ParticipantUpdate, state: Stat
     _participant_or_404(state, participant_id)
     fields = body.model_dump(exclude_none=True)
     if fields:
-        state.store.update_participant(participant_id, **fields)
-        state.store.flush()
+        state.store.update_participant(participant_id, wait_s=WRITE_WAIT_S, **fields)
+    if fields.get("status") == "withdrawn":  # nothing more is recorded: close their sockets
+        from_thread.run(state.sessions.disconnect, participant_id, WITHDRAWN_REASON)
     return _public(state.store.get_participant(participant_id))
 
 
@@ -113,7 +137,12 @@ def new_join_link(participant_id: str, state: State, _: Experimenter) -> JoinLin
     _participant_or_404(state, participant_id)
     if participant_id == "sim":
         raise HTTPException(422, "the simulated participant 'sim' cannot join")
-    token = state.store.reset_participant_token(participant_id)
+    token = state.store.reset_participant_token(participant_id, wait_s=WRITE_WAIT_S)
+    from_thread.run(
+        state.sessions.disconnect,
+        participant_id,
+        "this join link was replaced by a new one: ask the experimenter",
+    )
     return JoinLink.for_token(participant_id, token)
 
 
@@ -128,8 +157,12 @@ def delete_participant(
     _participant_or_404(state, participant_id)
     if confirm != participant_id:
         raise HTTPException(400, "confirm the deletion with ?confirm=<the participant's id>")
-    state.sessions.forget(participant_id)
-    state.store.delete_participant(participant_id).result()  # deleted before we answer
+    from_thread.run(
+        lambda: state.sessions.disconnect(
+            participant_id, "the experimenter removed you from the study", forget=True
+        )
+    )
+    state.store.delete_participant(participant_id, wait_s=WRITE_WAIT_S)  # deleted before we answer
     return {"deleted": participant_id}
 
 

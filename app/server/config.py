@@ -6,6 +6,8 @@ from pathlib import Path
 
 from pydantic import BaseModel, Field
 
+from app.inputs.profiles import DEVICES_DIR
+
 
 class ServerSettings(BaseModel):
     """Where the server listens and stores, and how its clock runs."""
@@ -28,7 +30,7 @@ class ServerSettings(BaseModel):
     """How long the outcome is shown before the next trial [s]."""
     viser: bool = True
     """Start the Viser view."""
-    devices: Path = Path("data/devices")
-    """Folder of device profiles for the server-host wheel."""
+    devices: Path = DEVICES_DIR
+    """Folder of device profiles for the server-host wheel (default: those in the package)."""
     settings_overrides: list[str] = []
     """Algorithm setting overrides, as for ``racelab sim --set``."""

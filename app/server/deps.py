@@ -48,6 +48,9 @@ def require_participant(
 Experimenter = Annotated[None, Depends(require_experimenter)]
 Participant = Annotated[dict, Depends(require_participant)]
 
+WRITE_WAIT_S = 3.0
+"""How long an API write waits for the database's write lock before it answers 503 [s]."""
+
 SQLITE_MAX_INT = 2**63 - 1
 """Largest integer SQLite stores; a larger id can name no row."""
 RowId = Annotated[int, Path(ge=1, le=SQLITE_MAX_INT, description="a row id (1 .. 2^63 - 1)")]

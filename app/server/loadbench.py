@@ -208,10 +208,10 @@ def run_load_bench(
                     created.raise_for_status()
                     participant = {"Authorization": f"Bearer {created.json()['token']}"}
                     urls.append(f"ws://127.0.0.1:{port}/ws?token={created.json()['token']}")
-                    if viser:  # consent, then pair a Viser client as the page does
-                        http.post(
-                            "/api/me/consent", json={"agree": True, "form": "load-bench"}, headers=participant
-                        ).raise_for_status()
+                    http.post(  # only a consenting participant may race
+                        "/api/me/consent", json={"agree": True, "form": "load-bench"}, headers=participant
+                    ).raise_for_status()
+                    if viser:  # pair a Viser client as the page does
                         pairing = http.post("/api/me/view", headers=participant)
                         pairing.raise_for_status()
                         view = pairing.json()

@@ -3,21 +3,25 @@
 from __future__ import annotations
 
 import logging
+import sqlite3
 from contextlib import asynccontextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from fastapi import FastAPI
+from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
 
 from app.server import api, dashboard_api, dashboard_pages, errors, pages, participant_api, ws
 from app.server.clock import RealClock, SimulatedClock
 from app.server.config import ServerSettings
+from app.server.security import Guard, redact_tokens
 from app.server.sessions import SessionManager, SessionOptions
 from app.storage.store import Store
 from app.storage.study_sink import current_code_version
+from app.storage.writer import StoreBusy, is_lock_error
 from controllers.config import Settings
 
 log = logging.getLogger(__name__)
@@ -42,6 +46,7 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
+        redact_tokens()  # after uvicorn configured its loggers
         own_store = store or Store(Path(config.db))
         token = own_store.ensure_experimenter_token()
         if config.clock == "simulated":
@@ -78,6 +83,11 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
 
     app = FastAPI(title="RaceLab", version="0.1.0", lifespan=lifespan)
     app.add_exception_handler(RequestValidationError, errors.validation_error)
+    app.add_exception_handler(StoreBusy, _busy)
+    app.add_exception_handler(sqlite3.OperationalError, _busy)
+    app.add_middleware(
+        Guard, viser_port=lambda: getattr(getattr(app.state, "racelab", None), "viser_port", None)
+    )
     app.include_router(api.router)
     app.include_router(participant_api.router)
     app.include_router(pages.router)
@@ -88,6 +98,19 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
     return app
 
 
+async def _busy(request: Request, error: Exception) -> JSONResponse:
+    """503 with Retry-After when another process holds the database's write lock (never a 500)."""
+    if isinstance(error, sqlite3.OperationalError) and not is_lock_error(error):
+        raise error
+    retry = getattr(error, "retry_after_s", 2.0)
+    log.warning("%s %s: database busy (%s)", request.method, request.url.path, error)
+    return JSONResponse(
+        status_code=503,
+        content={"detail": "the database is busy (another program is writing it); try again shortly"},
+        headers={"Retry-After": str(max(1, round(retry)))},
+    )
+
+
 def _wheel_factory(config: ServerSettings):
     def make(source: str):
         from app.inputs.profiles import load_profiles
@@ -95,6 +118,8 @@ def _wheel_factory(config: ServerSettings):
 
         profiles = load_profiles(Path(config.devices))
         name = source.split(":", 1)[1] if ":" in source else None
+        if name is not None and name not in profiles:
+            raise ValueError(f"no device profile {name!r} in {config.devices}")
         wheel = PygameWheel(profiles[name] if name else profiles)
         reader = WheelReader(wheel)
         reader.start()

@@ -1,7 +1,8 @@
 """Every message that crosses the participant's WebSocket: the one source of their shapes.
 
-Client -> server: ``InputMessage`` (up to 60 Hz), ``StartMessage`` (leave 'ready'),
-``PingMessage``. Server -> client: ``StateMessage`` every tick and on every phase change,
+Client -> server: ``InputMessage`` (up to 60 Hz, optionally with the raw device values
+``RawInput``), ``StartMessage`` (leave 'ready'), ``PingMessage``. Server -> client:
+``StateMessage`` every tick and on every phase change, ``PongMessage`` for a ping,
 ``ErrorMessage`` for a message the server rejected (the race goes on).
 ``static/js/protocol.js`` uses the same keys; a test compares them.
 """
@@ -17,7 +18,12 @@ from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
 MAX_MESSAGE_BYTES = 1024
 """Largest client message accepted [bytes]."""
 MAX_MESSAGES_PER_S = 120
-"""Client messages per second above which the excess is rejected as flooding [1/s]."""
+"""Client messages per second a participant may send, over all their sockets [1/s]."""
+BURST_MESSAGES = 480
+"""Messages a participant may send at once after a quiet spell (a stalled page's backlog: 8 s at
+60 Hz); the budget refills at ``MAX_MESSAGES_PER_S`` [-]."""
+RAW_KEY_NAMES = ("left", "right", "throttle", "brake")
+"""Keyboard controls a raw input may report as held."""
 
 PHASES = ("ready", "countdown", "running", "finished", "done")
 """A trial goes ready -> countdown -> running -> finished -> (next) ready ... -> done."""
@@ -27,8 +33,19 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True)
 
 
+class RawInput(_Strict):
+    """The device values the page mapped: gamepad axes [-1, 1], buttons [0, 1], held keys."""
+
+    axes: list[Annotated[float, Field(ge=-1.0, le=1.0)]] | None = Field(None, max_length=16)
+    buttons: list[Annotated[float, Field(ge=0.0, le=1.0)]] | None = Field(None, max_length=32)
+    keys: list[Literal["left", "right", "throttle", "brake"]] | None = Field(None, max_length=8)
+
+
 class InputMessage(_Strict):
-    """The participant's wheel and pedals: steering [-1, 1] (+ left), throttle and brake [0, 1]."""
+    """The participant's wheel and pedals: steering [-1, 1] (+ left), throttle and brake [0, 1].
+
+    raw (optional): the device values these were mapped from, stored with the input stream.
+    """
 
     type: Literal["input"]
     seq: int = Field(ge=0, le=2**53)
@@ -36,6 +53,11 @@ class InputMessage(_Strict):
     steering: float = Field(ge=-1.0, le=1.0)
     throttle: float = Field(ge=0.0, le=1.0)
     brake: float = Field(ge=0.0, le=1.0)
+    raw: RawInput | None = None
+
+    def raw_values(self) -> dict | None:
+        """The raw values as sent (only the keys the page sent), or None."""
+        return self.raw.model_dump(exclude_unset=True) if self.raw is not None else None
 
 
 class StartMessage(_Strict):
@@ -45,9 +67,15 @@ class StartMessage(_Strict):
 
 
 class PingMessage(_Strict):
-    """Keep-alive; answered by a state message."""
+    """Keep-alive; answered by a pong."""
 
     type: Literal["ping"]
+
+
+class PongMessage(_Strict):
+    """The answer to a ping (small: a ping costs the server next to nothing)."""
+
+    type: Literal["pong"] = "pong"
 
 
 ClientMessage = Annotated[InputMessage | StartMessage | PingMessage, Field(discriminator="type")]
@@ -142,5 +170,12 @@ CLIENT_KEYS = {
     "ping": sorted(PingMessage.model_fields),
 }
 """Keys of every client message, for the JavaScript side's test."""
+CLIENT_OPTIONAL_KEYS = {
+    kind: sorted(name for name, info in model.model_fields.items() if not info.is_required())
+    for kind, model in (("input", InputMessage), ("start", StartMessage), ("ping", PingMessage))
+}
+"""Keys a client message may leave out."""
+PONG = PongMessage().model_dump_json()
+"""The text of every pong."""
 STATE_KEYS = sorted(StateMessage.model_fields)
 """Keys of the state message, for the JavaScript side's test."""

@@ -8,7 +8,8 @@ from fastapi import APIRouter, HTTPException
 from pydantic import BaseModel, ConfigDict, Field
 
 from app.server.calibration import Calibration
-from app.server.deps import Participant, State
+from app.server.consent import consent_given, consent_refusal
+from app.server.deps import WRITE_WAIT_S, Participant, State
 from app.storage.store import utc_now
 
 router = APIRouter(prefix="/api/me", tags=["participant"])
@@ -67,7 +68,7 @@ def setup(participant: Participant, state: State) -> Setup:
 @router.post("/consent")
 def consent(answer: ConsentAnswer, participant: Participant, state: State) -> dict:
     """Record consent (status 'active') or its refusal (status 'declined', and nothing else stored)."""
-    given = _consent_given(participant)
+    given = consent_given(participant)
     if given is not None:
         if given == answer.agree:
             return {"consent": participant["consent"], "status": participant["status"]}
@@ -76,7 +77,7 @@ def consent(answer: ConsentAnswer, participant: Participant, state: State) -> di
         raise HTTPException(409, "you declined to take part; the experimenter can reset this")
     record = {"given": answer.agree, "form": answer.form, "at": utc_now()}
     status = "active" if answer.agree else "declined"
-    state.store.update_participant(participant["id"], consent=record, status=status).result()
+    state.store.update_participant(participant["id"], consent=record, status=status, wait_s=WRITE_WAIT_S)
     return {"consent": record, "status": status}
 
 
@@ -85,7 +86,7 @@ def calibration(body: Calibration, participant: Participant, state: State) -> di
     """Store the participant's device calibration (replacing any earlier one)."""
     _require_consent(participant)
     record = {**body.model_dump(), "saved_at": utc_now()}
-    state.store.update_participant(participant["id"], calibration=record).result()
+    state.store.update_participant(participant["id"], calibration=record, wait_s=WRITE_WAIT_S)
     return record
 
 
@@ -99,11 +100,9 @@ def view(participant: Participant, state: State) -> ViewPairing:
     return ViewPairing(viser_port=state.viz.port, path=f"/pair/{pairing}", expires_s=state.viz.pairings.ttl_s)
 
 
-def _consent_given(participant: dict) -> bool | None:
-    record = participant.get("consent")
-    return bool(record.get("given")) if isinstance(record, dict) else None
-
-
 def _require_consent(participant: dict) -> None:
-    if _consent_given(participant) is not True:
-        raise HTTPException(409, "consent is needed first (POST /api/me/consent)")
+    refusal = consent_refusal(participant)
+    if refusal is not None:
+        raise HTTPException(
+            409, f"{refusal} (POST /api/me/consent)" if consent_given(participant) is None else refusal
+        )

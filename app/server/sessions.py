@@ -1,7 +1,9 @@
 """Live participant sessions: each runs its own race on a fixed dt schedule in the event loop.
 
 A session follows its participant's plan: ready -> countdown -> running -> finished -> next
-ready, until done. ``Trial.step`` runs in a worker thread so one session's decisions and MPC
+ready, until done. One trial at a time: ``request_start`` decides it at once (and the Store
+refuses a second running trial of a participant in the same transaction as the insert). A
+participant has at most ``MAX_SOCKETS`` sockets and one message budget shared by them. ``Trial.step`` runs in a worker thread so one session's decisions and MPC
 never hold up another's ticks; the loop only sleeps to deadlines, applies the latest input and
 sends the state. A participant's last connection closing during a countdown or a race aborts
 that trial (stored as 'aborted'); the plan stays at that item, so a reconnect repeats it.
@@ -23,7 +25,14 @@ import numpy as np
 from app.race.players import Workshop
 from app.race.telemetry import decision_row, tick_row
 from app.race.trial import StepRecord, Trial
-from app.server.messages import InputMessage, RobotView, StateMessage, finite_or_zero
+from app.server.messages import (
+    BURST_MESSAGES,
+    MAX_MESSAGES_PER_S,
+    InputMessage,
+    RobotView,
+    StateMessage,
+    finite_or_zero,
+)
 from controllers.config import Settings
 from controllers.human import RELEASED, HumanInput
 from controllers.opponents import HumanOpponent
@@ -32,6 +41,41 @@ log = logging.getLogger(__name__)
 
 INPUT_TIMEOUT_S = 0.5
 """Input older than this counts as pedals released and wheel centred [s]."""
+
+
+MAX_SOCKETS = 4
+"""Sockets one participant may hold open at once; a further one is refused (the newest) [-]."""
+
+CLOSE_REFUSED = 4403
+"""Close code for a socket the server ends for good (its reason says why; the page shows it)."""
+
+
+@dataclass
+class MessageBudget:
+    """A token bucket: ``rate`` messages per second on average, up to ``burst`` at once.
+
+    Shared by a participant's sockets. Counted on arrival at the server, so the backlog a stalled
+    page sends at once after the stall passes (its budget filled meanwhile), while a flood is cut
+    to ``rate``. rate [1/s], burst [-].
+    """
+
+    rate: float = MAX_MESSAGES_PER_S
+    burst: float = BURST_MESSAGES
+    tokens: float = BURST_MESSAGES
+    at: float = field(default_factory=time.monotonic)
+    dropped: int = 0
+    """Messages refused so far [-]."""
+
+    def take(self, now: float | None = None) -> bool:
+        """Spend one message; False when the budget is empty (the message is dropped)."""
+        now = time.monotonic() if now is None else now
+        self.tokens = min(self.burst, self.tokens + (now - self.at) * self.rate)
+        self.at = now
+        if self.tokens >= 1.0:
+            self.tokens -= 1.0
+            return True
+        self.dropped += 1
+        return False
 
 
 @dataclass
@@ -80,6 +124,11 @@ class Session:
     abort_reason: str = "aborted"
     lateness: list[float] = field(default_factory=list)
     on_change: Callable[[Session, StateMessage], None] | None = None
+    budget: MessageBudget = field(default_factory=MessageBudget)
+    wheel_error: str | None = None
+    """Why the server-host wheel is unusable (told to the page), or None."""
+    countdown_inputs: list[dict] = field(default_factory=list)
+    """Input-stream rows of the countdown, stored once the trial has its id."""
 
     def __post_init__(self) -> None:
         self.workshop = Workshop(self.settings)
@@ -90,8 +139,12 @@ class Session:
             self.phase = "done"
 
     # --- inputs -------------------------------------------------------------------------
-    def set_input(self, message: InputMessage) -> None:
-        """Keep the latest input; each tick uses whatever came last."""
+    def set_input(self, message: InputMessage, received_unix_s: float | None = None) -> None:
+        """Keep the latest input (each tick uses whatever came last); store it in the input stream.
+
+        received_unix_s: the server's wall-clock receive time, UTC seconds since the epoch [s].
+        """
+        self._record_input(message, time.time() if received_unix_s is None else received_unix_s)
         if message.seq <= self.input.seq and self.input.seq >= 0 and message.seq != 0:
             return  # out of order: an older message must not overwrite a newer one
         self.input = InputState(
@@ -100,6 +153,31 @@ class Session:
             message.t_client,
             self.clock.now(),
         )
+
+    def _record_input(self, message: InputMessage, received_unix_s: float) -> None:
+        """Store every input of a countdown or race (the countdown's once its trial has an id)."""
+        if self.phase not in ("countdown", "running"):
+            return
+        row = {
+            "participant_id": self.participant_id,
+            "phase": self.phase,
+            "seq": message.seq,
+            "t_client": message.t_client,
+            "received_unix_s": received_unix_s,
+            "steering": message.steering,
+            "throttle": message.throttle,
+            "brake": message.brake,
+            "raw": message.raw_values(),
+        }
+        if self.phase == "running" and self.trial_id is not None:
+            self.store.add_inputs(self.trial_id, [row])
+        else:
+            self.countdown_inputs.append(row)
+
+    def _store_countdown_inputs(self) -> None:
+        rows, self.countdown_inputs = self.countdown_inputs, []
+        if rows:
+            self.store.add_inputs(self.trial_id, rows)
 
     def _current_input(self) -> tuple[HumanInput, bool, float]:
         if self.wheel is not None:  # a wheel held still sends no events: judge it by its polling
@@ -121,12 +199,27 @@ class Session:
         return items[self.position] if self.position < len(items) else None
 
     def request_start(self) -> bool:
-        """Start the next trial's countdown, if the session is ready; True if it started."""
-        if self.phase != "ready" or self.item is None:
+        """Start the next trial's countdown, if the session is ready; True if it started.
+
+        Decided at once, on the event loop: a second start before the first one runs finds the
+        session in its countdown and changes nothing.
+        """
+        if self.phase != "ready" or self.item is None or self.wheel_error is not None:
+            return False
+        if self._task is not None and not self._task.done():
             return False
         self._abort.clear()
+        self.phase, self.countdown_inputs = "countdown", []
         self._task = asyncio.get_running_loop().create_task(self._run_trial())
         return True
+
+    async def close_sockets(self, reason: str, code: int = CLOSE_REFUSED) -> None:
+        """Close every socket of this participant with ``code`` and ``reason`` (the page shows it)."""
+        sockets, self.sockets = list(self.sockets), set()
+        self.abort(reason)
+        for socket in sockets:
+            with contextlib.suppress(Exception):
+                await asyncio.wait_for(socket.close(code=code, reason=reason[:120]), timeout=1.0)
 
     def abort(self, reason: str) -> None:
         """Stop the current countdown or race; the trial is stored as aborted."""
@@ -186,6 +279,7 @@ class Session:
             code_version=self.code_version,
             input_source=self.input_source,
         )
+        self._store_countdown_inputs()
         self.phase = "running"
         await self._broadcast()
         stale_ticks = 0
@@ -206,10 +300,11 @@ class Session:
             if late > dt:  # far behind: start a new schedule rather than bursting to catch up
                 deadline = self.clock.now()
             inputs, stale, age = self._current_input()
+            read_unix_s = time.time()
             stale_ticks += stale
             self.human.set_input(inputs)
             record = await loop.run_in_executor(self.executor, trial.step)
-            self._store_step(record, inputs, stale, age, late)
+            self._store_step(record, inputs, stale, age, late, read_unix_s)
             await self._broadcast()
         result = trial.result()
         lateness = np.asarray(self.lateness) if self.lateness else np.zeros(1)
@@ -237,7 +332,7 @@ class Session:
         await self._broadcast()
 
     def _store_step(
-        self, record: StepRecord, inputs: HumanInput, stale: bool, age: float, late: float
+        self, record: StepRecord, inputs: HumanInput, stale: bool, age: float, late: float, read_unix_s: float
     ) -> None:
         self.store.add_ticks(
             self.trial_id,
@@ -251,6 +346,7 @@ class Session:
                     "input_age_s": min(age, 1e6),
                     "input_stale": stale,
                     "lateness_s": late,
+                    "wall_unix_s": read_unix_s,
                 }
             ],
         )
@@ -339,7 +435,6 @@ class SessionManager:
         pid = participant["id"]
         if pid not in self.sessions:
             source = participant.get("input_source") or "browser"
-            wheel = self.wheel_factory(source) if self.wheel_factory and source != "browser" else None
             self.sessions[pid] = Session(
                 participant_id=pid,
                 plan=participant["plan"],
@@ -351,10 +446,33 @@ class SessionManager:
                 executor=self.executor,
                 code_version=self.code_version,
                 input_source=source,
-                wheel=wheel,
                 on_change=self._changed,
             )
+            self.connect_wheel(self.sessions[pid])
         return self.sessions[pid]
+
+    def connect_wheel(self, session: Session) -> bool:
+        """Open the session's server-host wheel if it has none yet; False (and ``wheel_error`` set,
+        for the page) when it cannot be opened, e.g. no wheel is plugged in."""
+        if session.wheel is not None or session.input_source == "browser" or self.wheel_factory is None:
+            return True
+        try:
+            session.wheel = self.wheel_factory(session.input_source)
+        except Exception as error:  # no wheel, a bad profile: told to the page, the server goes on
+            session.wheel_error = f"the wheel on the experimenter's computer cannot be used: {error}"[:280]
+            log.warning("session %s: %s", session.participant_id, session.wheel_error)
+            return False
+        session.wheel_error = None
+        return True
+
+    async def disconnect(self, participant_id: str, reason: str, *, forget: bool = False) -> None:
+        """Close the participant's sockets with ``reason`` (their trial is aborted); ``forget``: drop
+        the session too (the participant was deleted)."""
+        session = self.sessions.get(participant_id)
+        if session is not None:
+            await session.close_sockets(reason)
+        if forget:
+            self.forget(participant_id)
 
     def _changed(self, session: Session, state: StateMessage) -> None:
         for listener in list(self.listeners):

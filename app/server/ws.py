@@ -1,4 +1,11 @@
-"""The participant's WebSocket: state out every tick, validated input in (up to 60 Hz)."""
+"""The participant's WebSocket: state out every tick, validated input in (up to 60 Hz).
+
+Only a participant who consented may connect (``consent.consent_refusal``), with at most
+``sessions.MAX_SOCKETS`` sockets at once: a further one is refused (the newest), with close code
+4403 and a reason. The participant's sockets share one message budget (``MessageBudget``):
+messages beyond it are dropped before they are parsed, with one error message per second. A ping
+is answered by a small pong. Socket closes the server decides carry code 4403 and a reason.
+"""
 
 from __future__ import annotations
 
@@ -8,16 +15,22 @@ import time
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
+from app.server.consent import consent_refusal
 from app.server.messages import (
     MAX_MESSAGES_PER_S,
+    PONG,
     ErrorMessage,
     InputMessage,
     MessageError,
     StartMessage,
     parse_client_message,
 )
+from app.server.sessions import CLOSE_REFUSED, MAX_SOCKETS
 
 router = APIRouter()
+
+ERROR_INTERVAL_S = 1.0
+"""At most one 'too many messages' error per socket in this time [s]."""
 
 
 @router.websocket("/ws")
@@ -26,44 +39,27 @@ async def participant_socket(websocket: WebSocket, token: str = "") -> None:
     state = websocket.app.state.racelab
     participant = state.store.participant_for_token(token) if token else None
     if participant is None:
-        await websocket.close(code=4403, reason="unknown participant token")
+        await websocket.close(code=CLOSE_REFUSED, reason="unknown participant token")
         return
-    if participant.get("status") == "declined":
-        await websocket.close(code=4403, reason="the participant declined to take part")
+    refusal = consent_refusal(participant)
+    if refusal is not None:
+        await websocket.close(code=CLOSE_REFUSED, reason=refusal)
         return
-    await websocket.accept()
     session = state.sessions.session(participant)
+    if len(session.sockets) >= MAX_SOCKETS:
+        await websocket.accept()  # accepted, so the page is told why
+        await websocket.close(
+            code=CLOSE_REFUSED,
+            reason=f"this link is already open {MAX_SOCKETS} times; close another tab or window",
+        )
+        return
     session.sockets.add(websocket)
-    await websocket.send_text(session.state().model_dump_json())
-    window_start, count = time.monotonic(), 0
     try:
-        while True:
-            message = await websocket.receive()
-            if message["type"] == "websocket.disconnect":
-                break
-            text = message.get("text")
-            if text is None:
-                text = (message.get("bytes") or b"").decode("utf-8", "replace")
-            now = time.monotonic()
-            if now - window_start >= 1.0:
-                window_start, count = now, 0
-            count += 1
-            if count > MAX_MESSAGES_PER_S:
-                if count == MAX_MESSAGES_PER_S + 1:
-                    await _error(websocket, f"more than {MAX_MESSAGES_PER_S} messages per second; dropping")
-                continue
-            try:
-                parsed = parse_client_message(text)
-            except MessageError as error:
-                await _error(websocket, str(error))
-                continue
-            if isinstance(parsed, InputMessage):
-                session.set_input(parsed)
-            elif isinstance(parsed, StartMessage):
-                if not session.request_start():
-                    await _error(websocket, f"cannot start now: the session is {session.phase}")
-            else:
-                await websocket.send_text(session.state().model_dump_json())
+        await websocket.accept()
+        await websocket.send_text(session.state().model_dump_json())
+        if session.wheel_error is not None:
+            await _error(websocket, session.wheel_error)
+        await _serve(websocket, state, session)
     except (WebSocketDisconnect, RuntimeError):
         pass
     finally:
@@ -72,6 +68,42 @@ async def participant_socket(websocket: WebSocket, token: str = "") -> None:
             session.abort("participant disconnected")
         with contextlib.suppress(Exception):
             await asyncio.sleep(0)
+
+
+async def _serve(websocket: WebSocket, state, session) -> None:
+    """Receive until the socket closes: budget, parse, act."""
+    last_error = -1e9
+    while True:
+        message = await websocket.receive()
+        if message["type"] == "websocket.disconnect":
+            return
+        received_unix_s = time.time()
+        if not session.budget.take():
+            now = time.monotonic()
+            if now - last_error >= ERROR_INTERVAL_S:
+                last_error = now
+                await _error(
+                    websocket,
+                    f"more than {MAX_MESSAGES_PER_S} messages per second from this participant; dropping",
+                )
+            continue
+        text = message.get("text")
+        if text is None:
+            text = (message.get("bytes") or b"").decode("utf-8", "replace")
+        try:
+            parsed = parse_client_message(text)
+        except MessageError as error:
+            await _error(websocket, str(error))
+            continue
+        if isinstance(parsed, InputMessage):
+            session.set_input(parsed, received_unix_s)
+        elif isinstance(parsed, StartMessage):
+            if not state.sessions.connect_wheel(session):
+                await _error(websocket, f"cannot start: {session.wheel_error}")
+            elif not session.request_start():
+                await _error(websocket, f"cannot start now: the session is {session.phase}")
+        else:
+            await websocket.send_text(PONG)
 
 
 async def _error(websocket: WebSocket, text: str) -> None:

@@ -172,12 +172,36 @@ def _m0002_trial_lookups(db: Database) -> None:
     db["trials"].create_index(["study_id"])
 
 
+@MIGRATIONS(name="0003_input_stream")
+def _m0003_input_stream(db: Database) -> None:
+    db["ticks"].add_column("wall_unix_s", float)
+    db["inputs"].create(
+        {
+            "trial_id": int,
+            "n": int,
+            "participant_id": str,
+            "phase": str,
+            "seq": int,
+            "t_client": float,
+            "received_unix_s": float,
+            "steering": float,
+            "throttle": float,
+            "brake": float,
+            "raw": str,
+        },
+        pk=("trial_id", "n"),
+        foreign_keys=[("trial_id", "trials", "id")],
+        not_null=["participant_id", "phase", "seq", "t_client", "received_unix_s"],
+    )
+
+
 JSON_COLUMNS: dict[str, frozenset[str]] = {
     "participants": frozenset({"consent", "calibration"}),
     "plans": frozenset({"trials"}),
     "studies": frozenset({"config"}),
     "trials": frozenset({"settings", "input_health", "mpc"}),
     "decisions": frozenset({"belief", "best", "fail_safe", "mixed", "predicted"}),
+    "inputs": frozenset({"raw"}),
 }
 """Columns that hold JSON text; the Store encodes and decodes them (dicts and lists)."""
 
@@ -284,6 +308,22 @@ COLUMNS: dict[str, dict[str, str]] = {
         "opponent_mpc_status": "opponent tracker status [-]; NULL for a human opponent",
         "ego_solve_us": "wall time of the ego's MPC solve [us]",
         "lateness_s": "how late the step started against the 5 Hz clock [s]",
+        "wall_unix_s": "wall-clock time the server read the step's input, UTC seconds since the Unix "
+        "epoch [s]; NULL for simulated trials and trials stored before this column existed",
+    },
+    "inputs": {
+        "trial_id": "trial the input message arrived in (its countdown or its race) [-]",
+        "n": "index of the message in the trial's input stream, in order of arrival at the server [-]",
+        "participant_id": "participant who sent it [-]",
+        "phase": "'countdown' or 'running' when the message arrived [-]",
+        "seq": "the page's sequence number of the message [-]",
+        "t_client": "the page's clock when it sent the message, as sent (performance.now()) [ms]",
+        "received_unix_s": "server wall-clock receive time, UTC seconds since the Unix epoch [s]",
+        "steering": "mapped steering the page sent, +1 full left [-1, 1]",
+        "throttle": "mapped throttle the page sent [0, 1]",
+        "brake": "mapped brake the page sent [0, 1]",
+        "raw": "raw device values the page sent (JSON {axes: [-1..1], buttons: [0..1], keys: [left|right|"
+        "throttle|brake]}, each key optional) [-]; NULL when the page sent none",
     },
     "decisions": {
         "trial_id": "trial the decision belongs to [-]",
@@ -308,6 +348,9 @@ TICK_COLUMNS: tuple[str, ...] = tuple(c for c in COLUMNS["ticks"] if c != "trial
 
 DECISION_COLUMNS: tuple[str, ...] = tuple(c for c in COLUMNS["decisions"] if c != "trial_id")
 """Columns a decision row may carry (``trial_id`` is set by the Store)."""
+
+INPUT_COLUMNS: tuple[str, ...] = tuple(c for c in COLUMNS["inputs"] if c not in ("trial_id", "n"))
+"""Columns an input row may carry (``trial_id`` and ``n`` are set by the Store)."""
 
 
 def migrate(db: Database) -> list[str]:

@@ -1,10 +1,12 @@
-"""The Store: one SQLite file in WAL mode, one writer thread, short-lived reader connections.
+"""The Store: every table's operations on one SQLite file in WAL mode, short-lived reader connections.
 
-Every write goes through a queue to a single writer thread that owns the ``sqlite_utils.Database``.
-Telemetry (ticks, decisions) is buffered there and inserted at least every ``batch_rows`` rows or
-``batch_s`` seconds, so a killed process loses at most about ``batch_s`` of it; a finished trial
-(its remaining telemetry and its row) is written in one transaction. Reads open their own
-connection, so they work from any thread while the writer writes.
+Every write goes through a queue to a single writer thread (``app.storage.writer``) that owns the
+``sqlite_utils.Database``, runs each write in a ``BEGIN IMMEDIATE`` transaction and retries while
+another process holds the lock. Telemetry (ticks, decisions, the input stream) is buffered there
+and inserted at least every ``batch_rows`` rows or ``batch_s`` seconds, so a killed process loses
+at most about ``batch_s`` of it; a finished trial (its remaining telemetry and its row) is
+written in one transaction. Reads open their own connection, so they work from any thread while
+the writer writes.
 
 Write methods return at once. Those whose result the caller needs (a token, a trial id) wait for
 the writer; the others return a ``concurrent.futures.Future``: ignore it, or call ``.result()``
@@ -18,7 +20,6 @@ import atexit
 import contextlib
 import json
 import logging
-import queue
 import re
 import sqlite3
 import threading
@@ -26,7 +27,7 @@ import time
 import weakref
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from concurrent.futures import Future
-from dataclasses import dataclass, field
+from concurrent.futures import TimeoutError as FutureTimeout
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, TypeVar
@@ -35,12 +36,14 @@ from sqlite_utils import Database
 
 from app.storage.schema import (
     DECISION_COLUMNS,
+    INPUT_COLUMNS,
     JSON_COLUMNS,
     SECRET_COLUMNS,
     TICK_COLUMNS,
     migrate,
 )
 from app.storage.tokens import hash_token, hashes_match, new_token
+from app.storage.writer import MAX_PENDING_ROWS, STOP, Job, StoreBusy, Telemetry, Writer
 
 log = logging.getLogger(__name__)
 
@@ -68,6 +71,10 @@ PLAN_ENTRY_KEYS = frozenset({"index", "controller", "seed", "practice"})
 """Keys every entry of a plan's ``trials`` list must carry."""
 
 _ID_CHARS = re.compile(r"[A-Za-z0-9_-]+")
+
+
+class TrialRunning(ValueError):
+    """The participant already has a running trial; a second one is refused."""
 
 
 def utc_now() -> str:
@@ -142,7 +149,11 @@ def _decode(table: str, row: sqlite3.Row) -> dict[str, Any]:
 
 
 def _telemetry_rows(
-    table: str, trial_id: int, rows: Iterable[Mapping[str, Any]], columns: tuple[str, ...]
+    table: str,
+    trial_id: int,
+    rows: Iterable[Mapping[str, Any]],
+    columns: tuple[str, ...],
+    required: str | None = "step",
 ) -> list[dict[str, Any]]:
     """Rows with every column of ``table`` (missing ones NULL), checked and encoded."""
     allowed = frozenset(columns)
@@ -151,8 +162,8 @@ def _telemetry_rows(
         unknown = set(row) - allowed
         if unknown:
             raise ValueError(f"unknown {table} columns {sorted(unknown)}; known: {list(columns)}")
-        if row.get("step") is None:
-            raise ValueError(f"every {table} row needs a 'step'")
+        if required is not None and row.get(required) is None:
+            raise ValueError(f"every {table} row needs a {required!r}")
         full = {"trial_id": trial_id}
         full.update({c: row.get(c) for c in columns})
         out.append(_encode(table, full))
@@ -221,162 +232,6 @@ def _count(db: Database, table: str, trial_id: int) -> int:
     return db.execute(f"SELECT count(*) FROM {table} WHERE trial_id = ?", [trial_id]).fetchone()[0]
 
 
-@dataclass
-class _Job:
-    fn: Callable[[Database], Any]
-    future: Future
-    name: str
-
-
-@dataclass
-class _Telemetry:
-    table: str
-    trial_id: int
-    rows: list[dict[str, Any]]
-
-
-@dataclass
-class _Buffer:
-    rows: list[dict[str, Any]] = field(default_factory=list)
-    deadline: float = 0.0
-
-
-_STOP = object()
-
-
-class _Writer:
-    """The thread that owns the Database: runs jobs in order and batches telemetry."""
-
-    def __init__(self, path: Path, *, batch_rows: int, batch_s: float):
-        self.path = path
-        self.batch_rows = batch_rows
-        self.batch_s = batch_s
-        self.queue: queue.SimpleQueue = queue.SimpleQueue()
-        self.buffers: dict[tuple[str, int], _Buffer] = {}
-        self.thread = threading.Thread(
-            target=self._run, name=f"racelab-store-writer[{path.name}]", daemon=True
-        )
-
-    # --- used by jobs, on the writer thread only ---
-    def take(self, table: str, trial_id: int) -> list[dict[str, Any]]:
-        """Remove and return the buffered rows of one trial and table."""
-        buffer = self.buffers.pop((table, trial_id), None)
-        return buffer.rows if buffer is not None else []
-
-    def put_back(self, table: str, trial_id: int, rows: list[dict[str, Any]]) -> None:
-        """Return rows taken by a job that failed, ahead of any buffered since."""
-        if rows:
-            buffer = self.buffers.setdefault((table, trial_id), _Buffer(deadline=time.monotonic()))
-            buffer.rows[:0] = rows
-
-    def drop(self, trial_ids: Iterable[int]) -> None:
-        """Forget the buffered rows of these trials (they were deleted)."""
-        ids = set(trial_ids)
-        for key in [k for k in self.buffers if k[1] in ids]:
-            del self.buffers[key]
-
-    def flush_all(self, db: Database) -> None:
-        """Insert every buffered row."""
-        for key in list(self.buffers):
-            self._flush(db, key)
-
-    def flush_trial(self, db: Database, trial_id: int) -> None:
-        """Insert the buffered rows of one trial."""
-        for key in [k for k in self.buffers if k[1] == trial_id]:
-            self._flush(db, key)
-
-    # --- the thread ---
-    def _flush(self, db: Database, key: tuple[str, int]) -> None:
-        table, trial_id = key
-        rows = self.buffers.pop(key).rows
-        try:
-            with db.atomic():
-                db[table].insert_all(rows)
-        except sqlite3.DatabaseError as error:
-            log.warning(
-                "batch of %d %s of trial %d failed (%s); inserting one by one",
-                len(rows),
-                table,
-                trial_id,
-                error,
-            )
-            lost = 0
-            for row in rows:
-                try:
-                    with db.atomic():
-                        db[table].insert(row)
-                except sqlite3.DatabaseError as row_error:
-                    lost += 1
-                    log.error(
-                        "lost %s row step=%s of trial %d: %s", table, row.get("step"), trial_id, row_error
-                    )
-            if lost:
-                log.error("lost %d of %d %s rows of trial %d", lost, len(rows), table, trial_id)
-
-    def _buffer(self, db: Database, item: _Telemetry) -> None:
-        key = (item.table, item.trial_id)
-        buffer = self.buffers.get(key)
-        if buffer is None:
-            buffer = self.buffers[key] = _Buffer(deadline=time.monotonic() + self.batch_s)
-        buffer.rows.extend(item.rows)
-        if len(buffer.rows) >= self.batch_rows:
-            self._flush(db, key)
-
-    def _flush_due(self, db: Database) -> None:
-        now = time.monotonic()
-        for key in [k for k, b in self.buffers.items() if b.deadline <= now]:
-            self._flush(db, key)
-
-    def _timeout(self) -> float | None:
-        if not self.buffers:
-            return None
-        return max(0.0, min(b.deadline for b in self.buffers.values()) - time.monotonic())
-
-    def _open(self) -> Database:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        db = Database(self.path)
-        db.conn.execute("PRAGMA busy_timeout = 10000")
-        db.conn.execute("PRAGMA foreign_keys = ON")
-        db.enable_wal()
-        return db
-
-    def _run(self) -> None:
-        db: Database | None = None
-        open_error: BaseException | None = None
-        try:
-            db = self._open()
-        except BaseException as error:  # reported to every job's future
-            open_error = error
-        while True:
-            try:
-                item = self.queue.get(timeout=self._timeout())
-            except queue.Empty:
-                item = None
-            if item is _STOP:
-                break
-            if db is None:
-                if isinstance(item, _Job) and item.future.set_running_or_notify_cancel():
-                    item.future.set_exception(open_error or RuntimeError("database not open"))
-                continue
-            if isinstance(item, _Telemetry):
-                self._buffer(db, item)
-            elif isinstance(item, _Job) and item.future.set_running_or_notify_cancel():
-                try:
-                    result = item.fn(db)
-                except BaseException as error:
-                    if db.conn.in_transaction:
-                        db.conn.rollback()
-                    item.future.set_exception(error)
-                else:
-                    item.future.set_result(result)
-            self._flush_due(db)
-        if db is not None:
-            try:
-                self.flush_all(db)
-            finally:
-                db.close()
-
-
 _OPEN_STORES: weakref.WeakSet[Store] = weakref.WeakSet()
 
 
@@ -400,7 +255,8 @@ class Store:
 
     path: the SQLite file (created with its folder if missing). abort_running: mark trials left
     'running' by a previous process as 'aborted' (the server does; a study writer sharing the file
-    with a running server must not). batch_rows, batch_s: telemetry batching [-], [s].
+    with a running server must not). batch_rows, batch_s: telemetry batching [-], [s];
+    max_pending_rows: telemetry held in memory at most while the database is locked [-].
     """
 
     def __init__(
@@ -410,11 +266,15 @@ class Store:
         abort_running: bool = True,
         batch_rows: int = BATCH_ROWS,
         batch_s: float = BATCH_S,
+        max_pending_rows: int = MAX_PENDING_ROWS,
     ):
         self.path = Path(path)
         self._lock = threading.Lock()
         self._closed = False
-        self._writer = _Writer(self.path, batch_rows=batch_rows, batch_s=batch_s)
+        self._input_counts: dict[int, int] = {}  # input rows numbered so far, per trial [-]
+        self._writer = Writer(
+            self.path, batch_rows=batch_rows, batch_s=batch_s, max_pending_rows=max_pending_rows
+        )
         self._writer.thread.start()
         try:
             # trials found 'running' at open and marked 'aborted' [-]
@@ -449,29 +309,53 @@ class Store:
         return len(ids)
 
     # ------------------------------------------------------------------ writer plumbing
-    def _submit(self, fn: Callable[[Database], T], name: str) -> Future[T]:
-        """Queue ``fn(db)`` for the writer thread; its Future holds the result."""
+    def _submit(self, fn: Callable[[Database], T], name: str, wait_s: float | None = None) -> Future[T]:
+        """Queue ``fn(db)`` for the writer thread; its Future holds the result.
+
+        wait_s: the job gives up (StoreBusy) if the write lock is not free within this [s].
+        """
         future: Future[T] = Future()
         future.job_name = name  # type: ignore[attr-defined]
+        deadline = time.monotonic() + wait_s if wait_s is not None else None
         with self._lock:
             if self._closed:
                 raise RuntimeError(f"store {self.path} is closed")
-            self._writer.queue.put(_Job(fn, future, name))
+            self._writer.put_job(Job(fn, future, name, deadline))
         return future
 
-    def _fire(self, fn: Callable[[Database], T], name: str) -> Future[T]:
-        future = self._submit(fn, name)
+    def _fire(self, fn: Callable[[Database], T], name: str, wait_s: float | None = None) -> Future[T]:
+        future = self._submit(fn, name, wait_s)
         future.add_done_callback(_log_failure)
+        if wait_s is not None:
+            self.wait(future, wait_s)
         return future
 
-    def _call(self, fn: Callable[[Database], T], name: str) -> T:
-        return self._submit(fn, name).result()
+    def _call(self, fn: Callable[[Database], T], name: str, wait_s: float | None = None) -> T:
+        future = self._submit(fn, name, wait_s)
+        return self.wait(future, wait_s) if wait_s is not None else future.result()
+
+    @staticmethod
+    def wait(future: Future[T], wait_s: float) -> T:
+        """The job's result within about ``wait_s`` [s]; StoreBusy (and the job cancelled) if it
+        is still queued behind a write waiting for the lock."""
+        try:
+            return future.result(timeout=wait_s)
+        except FutureTimeout:
+            if future.cancel():
+                raise StoreBusy(
+                    f"the database is busy; {getattr(future, 'job_name', 'the write')} not written"
+                ) from None
+            return future.result()  # running: it ends by its own deadline
 
     def _put_telemetry(self, table: str, trial_id: int, rows: list[dict[str, Any]]) -> None:
         with self._lock:
             if self._closed:
                 raise RuntimeError(f"store {self.path} is closed")
-            self._writer.queue.put(_Telemetry(table, trial_id, rows))
+            self._writer.put_telemetry(Telemetry(table, trial_id, rows))
+
+    def writer_stats(self) -> dict[str, Any]:
+        """What the writer holds and did: ``writer.WriterStats`` as a dict (rows [-], seconds [s])."""
+        return self._writer.snapshot()
 
     def flush(self, timeout: float | None = None) -> None:
         """Block until everything queued so far, buffered telemetry included, is written (timeout [s])."""
@@ -483,7 +367,7 @@ class Store:
             if self._closed:
                 return
             self._closed = True
-            self._writer.queue.put(_STOP)
+            self._writer.queue.put(STOP)
         self._writer.thread.join()
 
     def __enter__(self) -> Store:
@@ -549,18 +433,34 @@ class Store:
 
     # ------------------------------------------------------------------ participants and plans
     def create_participant(
-        self, participant_id: str, *, plan: Mapping[str, Any], notes: str = "", input_source: str = "browser"
+        self,
+        participant_id: str,
+        *,
+        plan: Mapping[str, Any] | Callable[[int], Mapping[str, Any]],
+        notes: str = "",
+        input_source: str = "browser",
+        wait_s: float | None = None,
     ) -> str:
         """Create a participant (status 'new') with its plan (keys ``PLAN_KEYS``); returns its new token.
 
-        ValueError for an invalid, reserved or existing id or a malformed plan.
+        plan: the plan, or a function of the participant's number (participants stored before it,
+        'sim' not counted) that makes it, called in the same transaction as the insert, so
+        participants created at the same time get distinct numbers. wait_s: StoreBusy if the
+        write lock is not free within this [s]. ValueError for an invalid, reserved or existing id
+        or a malformed plan.
         """
         validate_participant_id(participant_id)
-        plan_row = _plan_row(participant_id, plan)
+        fixed_row = None if callable(plan) else _plan_row(participant_id, plan)
         token = new_token()
 
         def job(db: Database) -> None:
             with db.atomic():
+                plan_row = fixed_row
+                if plan_row is None:
+                    number = db.execute(
+                        "SELECT count(*) FROM participants WHERE id != ?", [SIM_PARTICIPANT]
+                    ).fetchone()[0]
+                    plan_row = _plan_row(participant_id, plan(number))
                 _insert_participant(
                     db,
                     participant_id,
@@ -570,14 +470,14 @@ class Store:
                     token_hash=hash_token(token),
                 )
 
-        self._call(job, "create_participant")
+        self._call(job, "create_participant", wait_s)
         log.info("created participant %s", participant_id)
         return token
 
-    def reset_participant_token(self, participant_id: str) -> str:
+    def reset_participant_token(self, participant_id: str, *, wait_s: float | None = None) -> str:
         """A new token for ``participant_id`` (the old one, and its join link, stop working).
 
-        KeyError if there is no such participant.
+        KeyError if there is no such participant; StoreBusy if the lock is not free within wait_s [s].
         """
         token = new_token()
 
@@ -589,7 +489,7 @@ class Store:
                 if cursor.rowcount != 1:
                     raise KeyError(f"no participant {participant_id!r}")
 
-        self._call(job, "reset_participant_token")
+        self._call(job, "reset_participant_token", wait_s)
         log.info("new token for participant %s", participant_id)
         return token
 
@@ -649,10 +549,13 @@ class Store:
         """Every participant (as ``get_participant``), oldest first."""
         return self._participants()
 
-    def update_participant(self, participant_id: str, **fields: Any) -> Future[None]:
+    def update_participant(
+        self, participant_id: str, *, wait_s: float | None = None, **fields: Any
+    ) -> Future[None]:
         """Change status, notes, input_source, calibration (JSON), consent (JSON) or plan_position [-].
 
         ValueError at once for unknown fields; the Future fails with KeyError for an unknown id.
+        wait_s: wait for the write, StoreBusy if the lock is not free within this [s].
         """
         unknown = set(fields) - PARTICIPANT_FIELDS
         if unknown:
@@ -677,12 +580,13 @@ class Store:
                 if cursor.rowcount != 1:
                     raise KeyError(f"no participant {participant_id!r}")
 
-        return self._fire(job, "update_participant")
+        return self._fire(job, "update_participant", wait_s)
 
-    def delete_participant(self, participant_id: str) -> Future[bool]:
-        """Delete a participant with its plan, trials, ticks and decisions in one transaction.
+    def delete_participant(self, participant_id: str, *, wait_s: float | None = None) -> Future[bool]:
+        """Delete a participant with its plan, trials, ticks, decisions and inputs in one transaction.
 
         Deleting 'sim' also deletes every study. The Future holds whether the participant existed.
+        wait_s: wait for the write, StoreBusy if the lock is not free within this [s].
         """
         validate_participant_id(participant_id, allow_reserved=True)
 
@@ -697,6 +601,7 @@ class Store:
                 owned = "trial_id IN (SELECT id FROM trials WHERE participant_id = ?)"
                 db.execute(f"DELETE FROM ticks WHERE {owned}", [participant_id])
                 db.execute(f"DELETE FROM decisions WHERE {owned}", [participant_id])
+                db.execute(f"DELETE FROM inputs WHERE {owned}", [participant_id])
                 db.execute("DELETE FROM trials WHERE participant_id = ?", [participant_id])
                 db.execute("DELETE FROM plans WHERE participant_id = ?", [participant_id])
                 db.execute("DELETE FROM participants WHERE id = ?", [participant_id])
@@ -706,7 +611,7 @@ class Store:
             log.info("deleted participant %s and %d trial(s)", participant_id, len(trial_ids))
             return True
 
-        return self._fire(job, "delete_participant")
+        return self._fire(job, "delete_participant", wait_s)
 
     def get_plan(self, participant_id: str) -> dict[str, Any] | None:
         """The plan: seed, practice_count, trials_per_controller, first, trials, created_at; or None."""
@@ -730,7 +635,8 @@ class Store:
     ) -> int:
         """Store a new trial with status 'running' and return its id (waits for the writer).
 
-        KeyError for an unknown participant.
+        KeyError for an unknown participant; TrialRunning if the participant has a running trial
+        (one trial at a time per participant, decided in the same transaction).
         """
         row = _encode(
             "trials",
@@ -753,6 +659,11 @@ class Store:
             with db.atomic():
                 if not db.execute("SELECT 1 FROM participants WHERE id = ?", [participant_id]).fetchone():
                     raise KeyError(f"no participant {participant_id!r}")
+                running = db.execute(
+                    "SELECT id FROM trials WHERE participant_id = ? AND status = 'running'", [participant_id]
+                ).fetchone()
+                if running is not None and participant_id != SIM_PARTICIPANT:
+                    raise TrialRunning(f"participant {participant_id!r} already races trial {running[0]}")
                 return int(db["trials"].insert(row).last_pk)
 
         trial_id = self._call(job, "start_trial")
@@ -775,6 +686,21 @@ class Store:
         encoded = _telemetry_rows("decisions", trial_id, rows, DECISION_COLUMNS)
         if encoded:
             self._put_telemetry("decisions", trial_id, encoded)
+
+    def add_inputs(self, trial_id: int, rows: Iterable[Mapping[str, Any]]) -> None:
+        """Queue input-stream rows (columns ``schema.INPUT_COLUMNS``), numbered ``n`` in this order.
+
+        Written in batches, like ticks. ValueError at once for unknown columns.
+        """
+        encoded = _telemetry_rows("inputs", trial_id, rows, INPUT_COLUMNS, required="seq")
+        if not encoded:
+            return
+        with self._lock:
+            first = self._input_counts.get(trial_id, 0)
+            self._input_counts[trial_id] = first + len(encoded)
+        for n, row in enumerate(encoded, start=first):
+            row["n"] = n
+        self._put_telemetry("inputs", trial_id, encoded)
 
     def finish_trial(
         self,
@@ -826,6 +752,7 @@ class Store:
         def job(db: Database) -> None:
             buffered_ticks = self._writer.take("ticks", trial_id)
             buffered_decisions = self._writer.take("decisions", trial_id)
+            buffered_inputs = self._writer.take("inputs", trial_id)
             try:
                 with db.atomic():
                     row = db.execute("SELECT status FROM trials WHERE id = ?", [trial_id]).fetchone()
@@ -837,6 +764,8 @@ class Store:
                         db["ticks"].insert_all(buffered_ticks + tick_rows)
                     if buffered_decisions or decision_rows:
                         db["decisions"].insert_all(buffered_decisions + decision_rows)
+                    if buffered_inputs:
+                        db["inputs"].insert_all(buffered_inputs)
                     db["trials"].update(
                         trial_id,
                         {
@@ -849,7 +778,9 @@ class Store:
             except BaseException:
                 self._writer.put_back("ticks", trial_id, buffered_ticks)
                 self._writer.put_back("decisions", trial_id, buffered_decisions)
+                self._writer.put_back("inputs", trial_id, buffered_inputs)
                 raise
+            self._writer.taken_written(len(buffered_ticks) + len(buffered_decisions) + len(buffered_inputs))
             log.info("finished trial %d: %s at %.1f s", trial_id, outcome, time_s)
 
         return self._fire(job, "finish_trial")
@@ -901,6 +832,10 @@ class Store:
     def ticks(self, trial_id: int) -> list[dict[str, Any]]:
         """The trial's stored tick rows in step order."""
         return self._rows("ticks", "SELECT * FROM ticks WHERE trial_id = ? ORDER BY step", [trial_id])
+
+    def inputs(self, trial_id: int) -> list[dict[str, Any]]:
+        """The trial's stored input stream in order of arrival (``raw`` parsed)."""
+        return self._rows("inputs", "SELECT * FROM inputs WHERE trial_id = ? ORDER BY n", [trial_id])
 
     def decisions(self, trial_id: int) -> list[dict[str, Any]]:
         """The trial's stored decision rows in step order (JSON columns parsed)."""

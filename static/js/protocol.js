@@ -3,7 +3,7 @@
 
 /** Keys of every client -> server message, sorted. */
 export const CLIENT_KEYS = Object.freeze({
-  input: ["brake", "seq", "steering", "t_client", "throttle", "type"],
+  input: ["brake", "raw", "seq", "steering", "t_client", "throttle", "type"],
   start: ["type"],
   ping: ["type"],
 });

@@ -9,10 +9,10 @@ from pathlib import Path
 import pytest
 
 from app.server.calibration import Calibration
-from app.server.messages import CLIENT_KEYS, STATE_KEYS, parse_client_message
+from app.server.messages import CLIENT_KEYS, CLIENT_OPTIONAL_KEYS, STATE_KEYS, parse_client_message
 from tests.support.live import LiveServer, server_config
 
-DEVICES = Path(__file__).resolve().parents[2] / "data" / "devices"
+DEVICES = Path(__file__).resolve().parents[2] / "app" / "inputs" / "devices"
 
 
 @pytest.fixture(scope="module")
@@ -47,7 +47,8 @@ def test_the_protocol_module_uses_the_servers_keys(modules):
         };"""
     )
     for kind, message in built.items():
-        assert sorted(message) == CLIENT_KEYS[kind]
+        required = set(CLIENT_KEYS[kind]) - set(CLIENT_OPTIONAL_KEYS[kind])
+        assert required <= set(message) <= set(CLIENT_KEYS[kind])
         parse_client_message(json.dumps(message))  # the server takes what the page builds
     # out-of-range and non-finite values are clipped before they are sent
     assert (built["input"]["steering"], built["input"]["throttle"], built["input"]["brake"]) == (1, 0, 0)

@@ -8,7 +8,7 @@ import httpx
 import pytest
 
 from tests.support.driver import SHORT_TRIALS, DriveLog, ScriptedParticipant
-from tests.support.live import LiveServer, server_config
+from tests.support.live import LiveServer, give_consent, server_config
 
 
 @dataclass
@@ -31,7 +31,7 @@ def raced(tmp_path_factory) -> RacedServer:
             "/api/participants", json={"id": "p01", "practice": 0, "trials_per_controller": 1}
         )
         assert created.status_code == 201, created.text
-        token = created.json()["token"]
+        token = give_consent(server.http, created.json()["token"])
         driver = ScriptedParticipant(f"{server.ws}?token={token}", trials=2, wait_for_go=False).start()
         log = driver.join()
         server.state.store.flush()

@@ -12,6 +12,7 @@ import pytest
 
 from tests.support.browser import artifact
 from tests.support.driver import SHORT_TRIALS, ScriptedParticipant
+from tests.support.live import give_consent
 
 TIMEOUT_MS = 60_000
 
@@ -57,7 +58,7 @@ def test_experimenter_watches_a_live_trial_then_sees_replays_and_exports_it(page
     page.screenshot(path=artifact("dashboard-participants.png"), full_page=True)
 
     # a scripted participant connects; the experimenter watches, pauses and resumes the race
-    token = join_url.split("token=", 1)[1]
+    token = give_consent(server.http, join_url.split("token=", 1)[1])
     driver = ScriptedParticipant(f"{server.ws}?token={token}").start()
     page.click("#tabs [data-tab=live]")
     page.wait_for_selector("[data-session=p01][data-phase=ready]")

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 from websockets.sync.client import connect
 
-from tests.support.live import LiveServer, server_config
+from tests.support.live import LiveServer, give_consent, server_config
 
 ROOT = Path(__file__).resolve().parents[2]
 STEER, CLUTCH, THROTTLE, BRAKE = 0, 1, 2, 3  # the G29 profile's axes
@@ -39,7 +39,7 @@ def test_a_wheel_on_the_server_host_drives_the_opponent(virtual_g29, tmp_path):
     virtual_g29.set_axis(CLUTCH, 32767)
     virtual_g29.set_axis(BRAKE, 32767)
     virtual_g29.set_axis(THROTTLE, 32767)  # the pedal moves once, so a 0 below is a real reading
-    config = server_config(tmp_path, devices=ROOT / "data" / "devices")
+    config = server_config(tmp_path)  # the profiles that ship in the package
     with LiveServer(config) as server:
         with server.client() as http:
             created = http.post(
@@ -52,7 +52,8 @@ def test_a_wheel_on_the_server_host_drives_the_opponent(virtual_g29, tmp_path):
                 },
             )
             assert created.status_code == 201, created.text
-        with connect(f"{server.ws}?token={created.json()['token']}") as ws:
+        token = give_consent(server.http, created.json()["token"])
+        with connect(f"{server.ws}?token={token}") as ws:
             assert next(states(ws))["phase"] == "ready"
             virtual_g29.set_axis(THROTTLE, 0)
             ws.send(json.dumps({"type": "start"}))

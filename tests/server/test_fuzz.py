@@ -2,7 +2,9 @@
 
 The oracle below restates the protocol from the README ("The live server"), not from the code:
 a message is valid when it is a JSON object of at most 1024 bytes whose type is input, start or
-ping, with exactly that type's keys, and (for input) finite numbers in range.
+ping, with exactly that type's keys, and (for input) finite numbers in range and an optional
+``raw`` of at most 16 axes in [-1, 1], 32 buttons in [0, 1] and 8 key names. A ping is answered
+by a pong, every rejected message by one error.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from websockets.sync.client import connect
 
-from tests.support.live import LiveServer, server_config
+from tests.support.live import LiveServer, give_consent, server_config
 
 INPUT_KEYS = {"type", "seq", "t_client", "steering", "throttle", "brake"}
 OK_INPUT = {"type": "input", "seq": 3, "t_client": 1.5, "steering": -1, "throttle": 0.5, "brake": 0}
@@ -40,6 +42,8 @@ def expected_valid(text: str) -> bool:
         return False
     if data["type"] in ("start", "ping"):
         return set(data) == {"type"}
+    if "raw" in data and not expected_raw(data.pop("raw")):
+        return False
     if set(data) != INPUT_KEYS:
         return False
     seq, t_client = data["seq"], data["t_client"]
@@ -48,6 +52,29 @@ def expected_valid(text: str) -> bool:
     if not (is_number(t_client) and t_client >= 0):
         return False
     return all(is_number(data[k]) and lo <= data[k] <= hi for k, (lo, hi) in RANGES.items())
+
+
+def expected_raw(raw) -> bool:
+    """The raw device values' rule: null, or an object with optional axes, buttons and keys."""
+    if raw is None:
+        return True
+    if not isinstance(raw, dict) or not set(raw) <= {"axes", "buttons", "keys"}:
+        return False
+    limits = {"axes": (16, -1.0, 1.0), "buttons": (32, 0.0, 1.0)}
+    for name, (most, lo, hi) in limits.items():
+        values = raw.get(name)
+        if values is not None and not (
+            isinstance(values, list)
+            and len(values) <= most
+            and all(is_number(v) and lo <= v <= hi for v in values)
+        ):
+            return False
+    keys = raw.get("keys")
+    return keys is None or (
+        isinstance(keys, list)
+        and len(keys) <= 8
+        and all(k in ("left", "right", "throttle", "brake") for k in keys)
+    )
 
 
 numbers = st.one_of(
@@ -70,6 +97,19 @@ input_like = st.fixed_dictionaries(
         "extra": numbers,
     },
 )
+raw_values = st.one_of(
+    st.none(),
+    numbers,
+    st.fixed_dictionaries(
+        {},
+        optional={
+            "axes": st.lists(st.one_of(st.floats(-1, 1), numbers), max_size=18),
+            "buttons": st.lists(st.one_of(st.floats(0, 1), numbers), max_size=34),
+            "keys": st.lists(st.sampled_from(["left", "right", "throttle", "brake", "up", ""]), max_size=9),
+            "mouse": numbers,
+        },
+    ),
+)
 
 valid_input = st.fixed_dictionaries(
     {
@@ -87,9 +127,11 @@ valid_input = st.fixed_dictionaries(
 def one_field_wrong(draw) -> dict:
     """A valid input message with one key changed, dropped or added: the boundary cases."""
     message = dict(draw(valid_input))
-    key = draw(st.sampled_from([*sorted(INPUT_KEYS - {"type"}), "extra"]))
+    key = draw(st.sampled_from([*sorted(INPUT_KEYS - {"type"}), "extra", "raw"]))
     action = draw(st.sampled_from(["change", "drop"]))
-    if action == "drop" and key in message:
+    if key == "raw":
+        message["raw"] = draw(raw_values)
+    elif action == "drop" and key in message:
         del message[key]
     else:
         message[key] = draw(numbers)
@@ -119,7 +161,7 @@ def server(tmp_path_factory):
             token = http.post(
                 "/api/participants", json={"id": "fuzz", "practice": 0, "trials_per_controller": 1}
             ).json()["token"]
-        live.participant_token = token
+        live.participant_token = give_consent(live.http, token)
         yield live
 
 
@@ -130,10 +172,10 @@ def socket(server):
         yield ws
 
 
-def answers_until_state(ws) -> list[dict]:
-    """Everything the server says until the first state (the session is idle: only pings get one)."""
+def answers_until_pong(ws) -> list[dict]:
+    """Everything the server says until the first pong (the session is idle: only pings get one)."""
     replies = []
-    while not replies or replies[-1]["type"] != "state":
+    while not replies or replies[-1]["type"] != "pong":
         replies.append(json.loads(ws.recv(timeout=10)))
     return replies
 
@@ -150,15 +192,15 @@ def test_each_fuzzed_message_gets_the_answer_the_protocol_says(socket, text):
     if is_start:
         return  # a valid start would begin a race; the live-race tests cover it
     socket.send(text)
-    socket.send(json.dumps({"type": "ping"}))  # its state marks the end of the answers
-    replies = answers_until_state(socket)
-    if valid and json.loads(text)["type"] == "ping":  # the fuzzed ping got the first state
-        replies += answers_until_state(socket)
-    time.sleep(0.02)  # stay under the socket's flood limit (120 messages/s)
+    socket.send(json.dumps({"type": "ping"}))  # its pong marks the end of the answers
+    replies = answers_until_pong(socket)
+    if valid and json.loads(text)["type"] == "ping":  # the fuzzed ping got the first pong
+        assert replies == [{"type": "pong"}]
+        replies = answers_until_pong(socket)
+    time.sleep(0.02)  # stay under the participant's message budget (120 messages/s)
     errors = [r for r in replies if r["type"] == "error"]
-    states = [r for r in replies if r["type"] == "state"]
     assert len(errors) == (0 if valid else 1), (text, errors)
-    assert all(s["phase"] == "ready" for s in states)
+    assert replies[-1] == {"type": "pong"} and len(replies) == len(errors) + 1, replies
 
 
 def test_the_socket_still_serves_a_race_after_the_fuzzing_and_nothing_was_stored(server, socket):
@@ -183,3 +225,8 @@ def test_the_oracle_agrees_with_hand_made_cases():
     assert not expected_valid(json.dumps({**ok, "brake": float("nan")}))
     assert not expected_valid('{"type": "ping", "n": 1}')
     assert not expected_valid("[1]")
+    assert expected_valid(json.dumps({**ok, "raw": {"axes": [0.5, -1], "buttons": [1], "keys": ["left"]}}))
+    assert expected_valid(json.dumps({**ok, "raw": {}}))
+    assert not expected_valid(json.dumps({**ok, "raw": {"axes": [1.5]}}))
+    assert not expected_valid(json.dumps({**ok, "raw": {"keys": ["up"]}}))
+    assert not expected_valid(json.dumps({**ok, "raw": {"buttons": [0.5] * 33}}))

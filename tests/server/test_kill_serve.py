@@ -19,7 +19,7 @@ import pytest
 from websockets.sync.client import connect
 
 from app.server.loadbench import start_server_process
-from tests.support.live import free_port
+from tests.support.live import free_port, give_consent
 
 ROOT = Path(__file__).resolve().parents[2]
 pytestmark = pytest.mark.skipif(not hasattr(signal, "SIGKILL"), reason="needs SIGKILL")
@@ -93,7 +93,7 @@ def test_kill_9_of_racelab_serve_mid_trial(tmp_path):
             headers={"Authorization": f"Bearer {token}"},
         )
         assert created.status_code == 201, created.text
-        participant = created.json()["token"]
+        participant = give_consent(f"http://127.0.0.1:{port}", created.json()["token"])
         with connect(f"ws://127.0.0.1:{port}/ws?token={participant}") as ws:
             assert next_state(ws)["phase"] == "ready"
             finished = drive(ws)

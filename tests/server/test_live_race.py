@@ -11,6 +11,7 @@ import websockets
 
 from controllers.config import HumanMapping, RobotLimits
 from controllers.human import HumanInput, map_input
+from tests.support.live import give_consent
 
 
 def script_input(t: float) -> dict:
@@ -61,7 +62,7 @@ def test_a_whole_trial_over_the_socket_is_stored(live_server):
             "/api/participants", json={"id": "p01", "practice": 0, "trials_per_controller": 1}
         )
         assert created.status_code == 201, created.text
-        token = created.json()["token"]
+        token = give_consent(live_server.http, created.json()["token"])
         plan = created.json()["plan"]
     states, errors, sent = asyncio.run(drive_one_trial(f"{live_server.ws}?token={token}"))
     assert errors == []
@@ -118,6 +119,7 @@ def test_bad_messages_get_errors_and_the_race_goes_on(live_server):
         token = http.post(
             "/api/participants", json={"id": "p02", "practice": 0, "trials_per_controller": 1}
         ).json()["token"]
+    give_consent(live_server.http, token)
     states, errors, _ = asyncio.run(drive_one_trial(f"{live_server.ws}?token={token}", bad_messages=True))
     assert len(errors) == 7
     text = " ".join(e["message"] for e in errors)
@@ -171,6 +173,7 @@ def test_replay_of_a_stored_human_trial_reproduces_it(live_server):
         token = http.post(
             "/api/participants", json={"id": "p04", "practice": 0, "trials_per_controller": 1}
         ).json()["token"]
+    give_consent(live_server.http, token)
     asyncio.run(drive_one_trial(f"{live_server.ws}?token={token}"))
     live_server.state.store.flush()
     db = sqlite3.connect(live_server.config.db)

@@ -73,3 +73,18 @@ def server_config(tmp_path: Path, **overrides) -> ServerSettings:
     if values["viser"] and "viser_port" not in overrides:
         values["viser_port"] = free_port()
     return ServerSettings(**values)
+
+
+def give_consent(base_url: str, token: str) -> str:
+    """Answer the consent form 'I agree' for the participant with ``token``, as the page does.
+
+    The server lets only a consenting participant race; returns the token.
+    """
+    answer = httpx.post(
+        f"{base_url}/api/me/consent",
+        json={"agree": True, "form": "test"},
+        headers={"Authorization": f"Bearer {token}"},
+        timeout=30,
+    )
+    answer.raise_for_status()
+    return token

@@ -1,0 +1,30 @@
+"""Who may race: the consent rule every participant endpoint that starts or records anything applies."""
+
+from __future__ import annotations
+
+from typing import Any
+
+WITHDRAWN_REASON = "you withdrew from the study; nothing more is recorded"
+"""Why a withdrawn participant's sockets are closed and refused."""
+
+
+def consent_given(participant: dict[str, Any]) -> bool | None:
+    """True or False once the participant answered the consent form, None before."""
+    record = participant.get("consent")
+    return bool(record.get("given")) if isinstance(record, dict) else None
+
+
+def consent_refusal(participant: dict[str, Any]) -> str | None:
+    """Why this participant may not race or be recorded now, or None when they may.
+
+    A participant may once they consented (status 'active', later 'done'), and not after they
+    declined or withdrew.
+    """
+    status = participant.get("status")
+    if status == "declined" or consent_given(participant) is False:
+        return "the participant declined to take part"
+    if status == "withdrawn":
+        return WITHDRAWN_REASON
+    if consent_given(participant) is not True:
+        return "consent is needed first: open your join link and answer the consent form"
+    return None

@@ -1,0 +1,171 @@
+"""What every HTTP answer of the server gets, before any router runs: body limits, security headers,
+a same-origin ``playbackPath``, and log lines without tokens.
+
+- ``BodyLimit``: a request body over ``MAX_BODY_BYTES`` is answered 413 before it is read (by its
+  Content-Length) or as soon as the bytes received pass the limit (chunked bodies): nothing is
+  parsed and no auth check runs first.
+- ``SecurityHeaders``: Content-Security-Policy (scripts, styles, connections and frames from this
+  server only, the participant's Viser view excepted, and ``frame-ancestors 'self'``),
+  X-Frame-Options SAMEORIGIN, X-Content-Type-Options nosniff, Referrer-Policy no-referrer (a join
+  link's token never leaves in a Referer) on every answer. ``/viser-client/`` (viser's one-file
+  client build, which unpacks itself with inline scripts) gets a policy that allows its inline
+  code but still connects and loads from this server only; its ``?playbackPath=`` must be a path
+  on this server (400 otherwise).
+- ``redact_tokens``: a logging filter that replaces every ``token=...`` in a log line (uvicorn's
+  access log and websocket lines) by ``token=<redacted>``.
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+from typing import Any
+from urllib.parse import parse_qs, urlsplit
+
+MAX_BODY_BYTES = 256 * 1024
+"""Largest request body the server reads [bytes]; the largest real one (a calibration) is < 4 KiB."""
+
+_TOKEN = re.compile(r"(token=)[^&\s\"']+", re.IGNORECASE)
+
+Scope = dict[str, Any]
+
+
+def _policy(viser_port: int | None, *, inline: bool) -> str:
+    viser = f" http://*:{viser_port} https://*:{viser_port}" if viser_port else ""
+    viser_ws = f" ws://*:{viser_port} wss://*:{viser_port}" if viser_port else ""
+    script = "'self' 'unsafe-inline' 'unsafe-eval' blob:" if inline else "'self'"
+    style = "'self' 'unsafe-inline'"
+    return "; ".join(
+        [
+            "default-src 'self'",
+            f"script-src {script}",
+            f"style-src {style}",
+            "img-src 'self' data: blob:",
+            "font-src 'self' data:",
+            f"connect-src 'self' data: blob: ws: wss:{viser_ws}"
+            if inline
+            else f"connect-src 'self'{viser_ws}",
+            "worker-src 'self' blob:",
+            f"frame-src 'self'{viser}",
+            "frame-ancestors 'self'",
+            "base-uri 'none'",
+            "form-action 'self'",
+            "object-src 'none'",
+        ]
+    )
+
+
+def same_origin_path(value: str) -> bool:
+    """Whether ``value`` is a path on this server ('/...'), not another origin ('//host', 'http:...')."""
+    parts = urlsplit(value)
+    return (
+        not parts.scheme
+        and not parts.netloc
+        and value.startswith("/")
+        and not value.startswith("//")
+        and "\\" not in value
+    )
+
+
+async def _answer(send, status: int, text: str, headers: list[tuple[bytes, bytes]] = ()) -> None:
+    body = text.encode()
+    await send(
+        {
+            "type": "http.response.start",
+            "status": status,
+            "headers": [
+                (b"content-type", b"text/plain; charset=utf-8"),
+                (b"content-length", str(len(body)).encode()),
+                *headers,
+            ],
+        }
+    )
+    await send({"type": "http.response.body", "body": body})
+
+
+class _TooLarge(Exception):
+    pass
+
+
+class Guard:
+    """ASGI middleware: body limit, security headers and the ``playbackPath`` rule (see the module).
+
+    viser_port: a callable giving the participant view's Viser port (or None), for frame-src.
+    """
+
+    def __init__(self, app, *, viser_port=lambda: None, max_body_bytes: int = MAX_BODY_BYTES):
+        self.app = app
+        self.viser_port = viser_port
+        self.max_body_bytes = max_body_bytes
+
+    async def __call__(self, scope: Scope, receive, send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        path = scope.get("path", "")
+        viser_client = path.startswith("/viser-client")
+        headers = [
+            (b"content-security-policy", _policy(self.viser_port(), inline=viser_client).encode()),
+            (b"x-frame-options", b"SAMEORIGIN"),
+            (b"x-content-type-options", b"nosniff"),
+            (b"referrer-policy", b"no-referrer"),
+        ]
+        if viser_client:
+            query = parse_qs(scope.get("query_string", b"").decode("latin-1"))
+            for value in query.get("playbackPath", []):
+                if not same_origin_path(value):
+                    await _answer(send, 400, "playbackPath must be a path on this server (/...)", headers)
+                    return
+        declared = dict(scope.get("headers", [])).get(b"content-length")
+        if declared is not None and (not declared.isdigit() or int(declared) > self.max_body_bytes):
+            await _answer(send, 413, f"request body over {self.max_body_bytes} bytes", headers)
+            return
+        received = 0
+        started = False
+
+        async def limited_receive():
+            nonlocal received
+            message = await receive()
+            if message["type"] == "http.request":
+                received += len(message.get("body", b""))
+                if received > self.max_body_bytes:
+                    raise _TooLarge
+            return message
+
+        async def secured_send(message):
+            nonlocal started
+            if message["type"] == "http.response.start":
+                started = True
+                existing = {k.lower() for k, _ in message.get("headers", [])}
+                message = {
+                    **message,
+                    "headers": [*message.get("headers", []), *(h for h in headers if h[0] not in existing)],
+                }
+            await send(message)
+
+        try:
+            await self.app(scope, limited_receive, secured_send)
+        except _TooLarge:
+            if not started:
+                await _answer(send, 413, f"request body over {self.max_body_bytes} bytes", headers)
+
+
+class RedactTokens(logging.Filter):
+    """Replaces ``token=...`` in a record's message and arguments by ``token=<redacted>``."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if record.args:
+            record.args = tuple(
+                _TOKEN.sub(r"\1<redacted>", a) if isinstance(a, str) else a for a in record.args
+            )
+        if isinstance(record.msg, str) and "token=" in record.msg.lower():
+            record.msg = _TOKEN.sub(r"\1<redacted>", record.msg)
+        return True
+
+
+def redact_tokens() -> None:
+    """Install ``RedactTokens`` on uvicorn's loggers and their handlers (idempotent)."""
+    for name in ("uvicorn.access", "uvicorn.error", "uvicorn", "websockets"):
+        logger = logging.getLogger(name)
+        if not any(isinstance(f, RedactTokens) for f in logger.filters):
+            logger.addFilter(RedactTokens())
