@@ -1,13 +1,16 @@
 """Export the database as CSV or JSON files, one per table, with a data dictionary.
 
-Tables: ``EXPORT_TABLES`` (participants, plans, trials, ticks, decisions, studies); token hashes
+Tables: ``EXPORT_TABLES`` (participants, plans, studies, trials, ticks, decisions, inputs); token hashes
 (``schema.SECRET_COLUMNS``) and the credentials table are never exported. Every export folder
 holds ``<table>.<format>``, ``data_dictionary.<format>`` (table, column, meaning with its unit,
 from ``schema.COLUMNS``) and ``export_info.json`` (when, from which file, rows per table).
 
-CSV: a header of the table's columns in database order, then one line per row in primary-key
-order; NULL is an empty cell, numbers are written in Python's shortest round-trip form
-(``str(value)``), JSON columns keep their JSON text. JSON: a list of objects per table, JSON
+CSV (RFC 4180: CRLF line ends, a cell holding a line break or a CR is quoted): a header of the
+table's columns in database order, then one line per row in primary-key order; NULL is an empty cell, numbers are written in Python's shortest round-trip form
+(``str(value)``), JSON columns keep their JSON text. A text cell that starts with ``=``, ``+``,
+``-``, ``@``, a tab or a carriage return is written with a leading apostrophe (the OWASP rule
+against CSV injection: a spreadsheet would run it as a formula); numbers are written as they are,
+negative ones included; the data dictionary says so (``CSV_TEXT_RULE``). JSON: a list of objects per table, JSON
 columns parsed into nested values, non-finite numbers (which JSON cannot hold) as null. The database is read through a read-only connection, so a
 running server may keep writing.
 """
@@ -28,8 +31,19 @@ from typing import IO, Any
 from app.storage.schema import COLUMNS, JSON_COLUMNS, SECRET_COLUMNS
 from app.storage.store import utc_now
 
-EXPORT_TABLES: tuple[str, ...] = ("participants", "plans", "studies", "trials", "ticks", "decisions")
+EXPORT_TABLES: tuple[str, ...] = (
+    "participants",
+    "plans",
+    "studies",
+    "trials",
+    "ticks",
+    "decisions",
+    "inputs",
+)
 """Tables an export may hold, in the order they are written."""
+
+REQUIRED_TABLES: tuple[str, ...] = ("participants", "plans", "studies", "trials", "ticks", "decisions")
+"""Tables every RaceLab database has; a newer one (inputs) missing from an older file exports empty."""
 
 FORMATS: tuple[str, ...] = ("csv", "json")
 """Export formats."""
@@ -41,6 +55,7 @@ ORDER_BY = {
     "trials": "id",
     "ticks": "trial_id, step",
     "decisions": "trial_id, step",
+    "inputs": "trial_id, n",
 }
 """Row order of each exported table."""
 
@@ -85,7 +100,7 @@ def open_readonly(db: Path) -> sqlite3.Connection:
     conn = sqlite3.connect(f"file:{path.resolve()}?mode=ro", uri=True, timeout=10.0)
     try:
         conn.execute("PRAGMA query_only = ON")
-        missing = [t for t in EXPORT_TABLES if not _has_table(conn, t)]
+        missing = [t for t in REQUIRED_TABLES if not _has_table(conn, t)]
     except sqlite3.DatabaseError as error:
         conn.close()
         raise ExportError(f"{path} cannot be read as a database: {error}") from None
@@ -105,23 +120,42 @@ def _has_table(conn: sqlite3.Connection, table: str) -> bool:
 def exported_columns(conn: sqlite3.Connection, table: str) -> list[str]:
     """The table's columns in database order, secret ones left out."""
     secret = SECRET_COLUMNS.get(table, frozenset())
+    if not _has_table(conn, table):  # a file from before the table existed
+        return [c for c in COLUMNS[table] if c not in secret]
     return [row[1] for row in conn.execute(f"PRAGMA table_info({table})") if row[1] not in secret]
 
 
 def iter_rows(conn: sqlite3.Connection, table: str) -> Iterator[tuple[Any, ...]]:
     """The exported columns of every row of ``table``, in ``ORDER_BY`` order, as stored."""
+    if not _has_table(conn, table):
+        return
     columns = ", ".join(f'"{c}"' for c in exported_columns(conn, table))
     yield from conn.execute(f"SELECT {columns} FROM {table} ORDER BY {ORDER_BY[table]}")
 
 
+FORMULA_STARTS = ("=", "+", "-", "@", "\t", "\r")
+"""First characters that make a spreadsheet read a text cell as a formula (OWASP)."""
+
+CSV_TEXT_RULE = (
+    "CSV files only: a text cell that starts with =, +, -, @, a tab or a carriage return is written with "
+    "a leading apostrophe (') so that a spreadsheet does not run it as a formula (the OWASP rule against "
+    "CSV injection); drop that apostrophe to get the stored text. Numbers are written as they are."
+)
+"""How the CSV export writes text cells; a row of the data dictionary."""
+
+
 def csv_cell(value: Any) -> str:
-    """A stored value as a CSV cell: '' for NULL, ``str(value)`` otherwise."""
-    return "" if value is None else str(value)
+    """A stored value as a CSV cell: '' for NULL, ``str(value)`` for numbers, text made formula-safe."""
+    if value is None:
+        return ""
+    if isinstance(value, str):
+        return "'" + value if value.startswith(FORMULA_STARTS) else value
+    return str(value)
 
 
 def write_csv(conn: sqlite3.Connection, table: str, handle: IO[str]) -> int:
     """Write ``table`` as CSV to a text handle (opened with newline=''); returns the rows written."""
-    writer = csv.writer(handle, lineterminator="\n")
+    writer = csv.writer(handle, lineterminator="\r\n")  # RFC 4180: a CR in a cell is quoted
     writer.writerow(exported_columns(conn, table))
     count = 0
     for row in iter_rows(conn, table):
@@ -161,16 +195,16 @@ def data_dictionary() -> list[dict[str, str]]:
         for table in EXPORT_TABLES
         for column, meaning in COLUMNS[table].items()
         if column not in SECRET_COLUMNS.get(table, frozenset())
-    ]
+    ] + [{"table": "*", "column": "*", "meaning": CSV_TEXT_RULE}]
 
 
 def write_dictionary(fmt: str, handle: IO[str]) -> int:
     """Write the data dictionary in ``fmt`` to a text handle; returns its rows."""
     entries = data_dictionary()
     if fmt == "csv":
-        writer = csv.DictWriter(handle, fieldnames=["table", "column", "meaning"], lineterminator="\n")
+        writer = csv.DictWriter(handle, fieldnames=["table", "column", "meaning"], lineterminator="\r\n")
         writer.writeheader()
-        writer.writerows(entries)
+        writer.writerows({k: csv_cell(v) for k, v in entry.items()} for entry in entries)
     else:
         json.dump(entries, handle, indent=1)
         handle.write("\n")

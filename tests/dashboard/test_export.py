@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-TABLES = ("participants", "plans", "studies", "trials", "ticks", "decisions")
+TABLES = ("participants", "plans", "studies", "trials", "ticks", "decisions", "inputs")
 SECRET = {"participants": {"token_hash"}}
 JSON_COLUMNS = {
     "plans": {"trials"},
@@ -22,6 +22,7 @@ JSON_COLUMNS = {
     "trials": {"settings", "input_health", "mpc"},
     "decisions": {"belief", "best", "fail_safe", "mixed", "predicted"},
     "participants": {"consent", "calibration"},
+    "inputs": {"raw"},
 }
 
 
@@ -48,8 +49,14 @@ def database(path: Path) -> dict[str, tuple[list[str], list[tuple]]]:
 
 
 def as_csv_cells(row: tuple) -> list[str]:
-    """How the export promises to write a stored row: '' for NULL, str(value) otherwise."""
-    return ["" if v is None else str(v) for v in row]
+    """How the export promises to write a stored row: '' for NULL, str(value) for numbers, and a
+    leading apostrophe before text that starts with = + - @ tab or CR (OWASP)."""
+    return [
+        ""
+        if v is None
+        else ("'" + v if isinstance(v, str) and v[:1] in ("=", "+", "-", "@", "\t", "\r") else str(v))
+        for v in row
+    ]
 
 
 def read_csv(text: str) -> tuple[list[str], list[list[str]]]:
@@ -126,7 +133,8 @@ def test_json_export_matches_the_database_with_json_columns_parsed(populated, tm
         assert sorted(items, key=repr) == sorted(want, key=repr), table
     dictionary = json.loads((tmp_path / "data_dictionary.json").read_text())
     described = {(d["table"], d["column"]) for d in dictionary}
-    assert described == {(t, c) for t in TABLES for c in expected[t][0]}
+    assert described == {(t, c) for t in TABLES for c in expected[t][0]} | {("*", "*")}
+    assert "OWASP" in next(d["meaning"] for d in dictionary if d["table"] == "*")
     assert all(d["meaning"] for d in dictionary)
 
 
