@@ -6,6 +6,7 @@ import argparse
 import json
 import logging
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 from controllers.config import Settings, SettingsError, known_settings
@@ -19,6 +20,52 @@ class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # one line, no usage dump
         sys.stderr.write(f"{self.prog}: error: {message}\n")
         raise SystemExit(2)
+
+
+def int_at_least(low: int, high: int | None = None) -> Callable[[str], int]:
+    """An argparse type: an integer >= ``low`` (and <= ``high``); argparse names the option."""
+    wanted = f"an integer >= {low}" if high is None else f"an integer in [{low}, {high}]"
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be {wanted}, got {text!r}") from None
+        if value < low or (high is not None and value > high):
+            raise argparse.ArgumentTypeError(f"must be {wanted}, got {value}")
+        return value
+
+    return parse
+
+
+def float_in(low: float, high: float) -> Callable[[str], float]:
+    """An argparse type: a finite number in [low, high]."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"must be a number in [{low:g}, {high:g}], got {text!r}"
+            ) from None
+        if not low <= value <= high:  # NaN fails too
+            raise argparse.ArgumentTypeError(f"must be a number in [{low:g}, {high:g}], got {text}")
+        return value
+
+    return parse
+
+
+def existing_db(text: str) -> Path:
+    """An argparse type for ``--db`` of a command that needs the database to exist.
+
+    A mistyped path must not silently become a new, empty database; ``racelab serve`` creates one.
+    """
+    path = Path(text)
+    if not path.is_file():
+        raise argparse.ArgumentTypeError(
+            f"no database {path} (racelab serve --db {path} creates one; check the path)"
+        )
+    return path
 
 
 def _settings(args: argparse.Namespace) -> Settings:
@@ -169,7 +216,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim = sub.add_parser("sim", help="run one trial and print its outcome")
     sim.add_argument("--opponent", default="level1", help="level0|level1|level2|random|greedy|scripted:FILE")
     sim.add_argument("--controller", default="mixed", help="mixed|conventional")
-    sim.add_argument("--seed", type=int, default=0, help="start and randomness of the trial")
+    sim.add_argument("--seed", type=int_at_least(0), default=0, help="start and randomness of the trial")
     sim.add_argument("--trace", metavar="FILE.jsonl", help="write a line per decision and per step")
     sim.add_argument("--json", action="store_true", help="print the summary as JSON")
     _add_settings_options(sim)
@@ -178,12 +225,17 @@ def build_parser() -> argparse.ArgumentParser:
     study = sub.add_parser("study", help="simulate every opponent x controller and compare with the paper")
     study.add_argument("--opponents", default="level0,level1,level2,random,greedy")
     study.add_argument("--controllers", default="conventional,mixed")
-    study.add_argument("--trials", type=int, default=200, help="trials per cell; trial i uses seed + i")
-    study.add_argument("--seed", type=int, default=0)
-    study.add_argument("--workers", type=int, default=2, help="parallel processes")
+    study.add_argument(
+        "--trials", type=int_at_least(1), default=200, help="trials per cell; trial i uses seed + i"
+    )
+    study.add_argument("--seed", type=int_at_least(0), default=0)
+    study.add_argument("--workers", type=int_at_least(1), default=2, help="parallel processes")
     study.add_argument("--out", metavar="FILE.json", help="write config, rows and every trial as JSON")
     study.add_argument(
-        "--db", metavar="PATH", help="also store the trials in this SQLite file (participant 'sim')"
+        "--db",
+        metavar="PATH",
+        type=existing_db,
+        help="also store the trials in this existing SQLite file (participant 'sim')",
     )
     study.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_settings_options(study)
@@ -192,8 +244,10 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser(
         "bench", help="measure decision, MPC and trial times beside an Opti+ipopt baseline"
     )
-    bench.add_argument("--samples", type=int, default=2000, help="random states for decision and MPC timing")
-    bench.add_argument("--trials", type=int, default=5, help="60 s trials timed per variant")
+    bench.add_argument(
+        "--samples", type=int_at_least(1), default=2000, help="random states for decision and MPC timing"
+    )
+    bench.add_argument("--trials", type=int_at_least(1), default=5, help="60 s trials timed per variant")
     bench.add_argument("--quick", action="store_true", help="fewer samples (for a smoke test)")
     bench.add_argument("--json", action="store_true", help="print the report as JSON")
     bench.set_defaults(func=cmd_bench)

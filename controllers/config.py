@@ -219,11 +219,17 @@ class Settings:
     def validate(self) -> None:
         """Raise SettingsError for values that would make the race meaningless."""
         checks = [
-            (self.ego.v_max > 0 and self.opponent.v_max > 0, "v_max must be > 0"),
-            (self.ego.w_max > 0 and self.opponent.w_max > 0, "w_max must be > 0"),
+            (self.ego.v_max > 0, f"ego.v_max must be > 0, got {self.ego.v_max}"),
+            (self.opponent.v_max > 0, f"opponent.v_max must be > 0, got {self.opponent.v_max}"),
+            (self.ego.w_max > 0, f"ego.w_max must be > 0, got {self.ego.w_max}"),
+            (self.opponent.w_max > 0, f"opponent.w_max must be > 0, got {self.opponent.w_max}"),
             (self.track.y_max > self.track.y_min, "track.y_max must exceed track.y_min"),
-            (self.trial.dt > 0, "trial.dt must be > 0"),
-            (self.trial.duration_s > 0, "trial.duration_s must be > 0"),
+            (self.trial.dt > 0, f"trial.dt must be > 0, got {self.trial.dt}"),
+            (
+                self.trial.duration_s >= self.trial.dt > 0 or self.trial.dt <= 0,
+                f"trial.duration_s must be at least one step (trial.dt = {self.trial.dt} s), "
+                f"got {self.trial.duration_s}",
+            ),
             (self.trajectory.horizon_s >= self.trial.dt, "trajectory.horizon_s must be >= trial.dt"),
             (len(self.trajectory.accelerations) > 0, "trajectory.accelerations is empty"),
             (len(self.trajectory.lateral_targets) > 0, "trajectory.lateral_targets is empty"),

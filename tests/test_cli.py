@@ -115,7 +115,17 @@ def test_a_study_trial_reruns_identically_with_sim(tmp_path):
     [
         (["sim", "--opponent", "level7"], "unknown opponent 'level7'"),
         (["sim", "--controller", "fast"], "unknown controller 'fast'"),
-        (["study", "--trials", "0"], "trials must be > 0"),
+        (["study", "--trials", "0"], "argument --trials: must be an integer >= 1, got 0"),
+        (["sim", "--set", "trial.duration_s=0.1"], "trial.duration_s must be at least one step"),
+        (["bench", "--samples", "0"], "argument --samples: must be an integer >= 1, got 0"),
+        (["sim", "--seed", "-1"], "argument --seed: must be an integer >= 0, got -1"),
+        (["study", "--seed", "-1"], "argument --seed: must be an integer >= 0"),
+        (["sim", "--set", "opponent.v_max=0"], "opponent.v_max must be > 0"),
+        (["serve", "--countdown", "-1"], "argument --countdown: must be a number in [0, 60], got -1"),
+        (["serve", "--port", "70000"], "argument --port: must be an integer in [0, 65535]"),
+        (["token", "--db", "/no/such.db"], "argument --db: no database /no/such.db"),
+        (["study", "--trials", "1", "--db", "/no/such.db"], "argument --db: no database /no/such.db"),
+        (["replay", "1", "--db", "/no/such.db"], "argument --db: no database /no/such.db"),
         (["sim", "--trace", "/no/such/folder/t.jsonl"], "folder /no/such/folder does not exist"),
         (["study", "--trials", "1", "--out", "/no/such/folder/r.json"], "does not exist"),
         (["sim", "--set", "opponent.speed=1"], "unknown setting 'opponent.speed'"),
@@ -187,10 +197,26 @@ def test_bench_quick_reports_every_promised_key():
     assert report["mpc_us"]["failures"] == 0
 
 
+def test_serve_on_a_port_in_use_fails_before_it_makes_a_database(tmp_path):
+    import socket
+
+    db = tmp_path / "never.db"
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        done = racelab("serve", "--no-viser", "--port", str(port), "--db", str(db))
+    assert done.returncode == 2 and f"--port {port}: cannot listen" in done.stderr, done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1 and not db.exists() and "token" not in done.stdout
+
+
 def test_study_db_stores_trials_as_participant_sim(tmp_path):
     import sqlite3
 
+    from app.storage.store import Store
+
     db = tmp_path / "s.db"
+    Store(db).close()  # an existing database: a missing one is refused
     done = racelab(
         "study",
         "--opponents",

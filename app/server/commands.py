@@ -12,26 +12,36 @@ log = logging.getLogger(__name__)
 
 def add_commands(sub) -> None:
     """Register serve, replay, bench-server, export and token on the CLI's subparsers."""
+    from app.cli import existing_db, float_in, int_at_least
+
+    port = int_at_least(0, 65535)
     serve = sub.add_parser("serve", help="run the live race server (FastAPI + uvicorn, Viser)")
     serve.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
-    serve.add_argument("--port", type=int, default=8000, help="HTTP port (default 8000)")
-    serve.add_argument("--viser-port", type=int, default=8080, help="Viser port asked for (default 8080)")
-    serve.add_argument("--db", default="data/racelab.db", help="SQLite file (default data/racelab.db)")
+    serve.add_argument("--port", type=port, default=8000, help="HTTP port (default 8000)")
+    serve.add_argument("--viser-port", type=port, default=8080, help="Viser port asked for (default 8080)")
+    serve.add_argument(
+        "--db", default="data/racelab.db", help="SQLite file, created if missing (default data/racelab.db)"
+    )
     serve.add_argument(
         "--clock", choices=("real", "simulated"), default="real", help="5 Hz wall clock or simulated"
     )
     serve.add_argument(
-        "--tick-pause-ms", type=float, default=2.0, help="simulated clock: real ms between ticks"
+        "--tick-pause-ms", type=float_in(0, 1000), default=2.0, help="simulated clock: real ms between ticks"
     )
-    serve.add_argument("--countdown", type=float, default=3.0, help="countdown before each trial [s]")
+    serve.add_argument(
+        "--countdown", type=float_in(0, 60), default=3.0, help="countdown before each trial [s] (0-60)"
+    )
     serve.add_argument("--no-viser", action="store_true", help="do not start the Viser view")
+    serve.add_argument(
+        "--devices", metavar="DIR", help="folder of wheel device profiles (default: those in the package)"
+    )
     serve.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE", help="override a setting")
     serve.set_defaults(func=cmd_serve)
 
     replay = sub.add_parser("replay", help="race a stored human trial's inputs against another controller")
     replay.add_argument("trial_id", type=int, help="id of the stored trial")
     replay.add_argument("--controller", default="mixed", help="mixed|conventional")
-    replay.add_argument("--db", default="data/racelab.db", help="SQLite file")
+    replay.add_argument("--db", type=existing_db, default="data/racelab.db", help="SQLite file")
     replay.add_argument("--json", action="store_true", help="print the summary as JSON")
     replay.set_defaults(func=cmd_replay)
 
@@ -57,7 +67,12 @@ def add_commands(sub) -> None:
     export.set_defaults(func=cmd_export)
 
     token = sub.add_parser("token", help="make a new experimenter token (the old one stops working)")
-    token.add_argument("--db", default="data/racelab.db", help="SQLite file")
+    token.add_argument(
+        "--db",
+        type=existing_db,
+        default="data/racelab.db",
+        help="existing SQLite file (racelab serve makes one)",
+    )
     token.set_defaults(func=cmd_token)
 
 
@@ -70,7 +85,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
     from controllers.config import Settings
 
     Settings().with_overrides(args.set or [])  # fail fast on a bad override
-    config = ServerSettings(
+    values = dict(
         host=args.host,
         port=args.port,
         viser_port=args.viser_port,
@@ -81,10 +96,32 @@ def cmd_serve(args: argparse.Namespace) -> int:
         viser=not args.no_viser,
         settings_overrides=args.set or [],
     )
+    if args.devices is not None:
+        if not Path(args.devices).is_dir():
+            raise ValueError(f"--devices {args.devices}: no such folder")
+        values["devices"] = Path(args.devices)
+    config = ServerSettings(**values)
+    _check_port_free(config.host, config.port)  # before the database or a token is made
+    if not config.db.is_file():
+        print(f"racelab: creating a new database {config.db}", flush=True)
     app = create_app(config)
     print(f"racelab: serving on http://{config.host}:{config.port} (database {config.db})", flush=True)
     uvicorn.run(app, host=config.host, port=config.port, log_level="info")
     return 0
+
+
+def _check_port_free(host: str, port: int) -> None:
+    """ValueError naming --port when ``host:port`` cannot be bound (another server has it)."""
+    import socket
+
+    if port == 0:
+        return
+    with socket.socket() as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            probe.bind((host, port))
+        except OSError as error:
+            raise ValueError(f"--port {port}: cannot listen on {host}:{port} ({error.strerror})") from None
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
@@ -97,8 +134,6 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
     controller = parse_controller(args.controller)
     path = Path(args.db)
-    if not path.is_file():
-        raise ValueError(f"database {path} does not exist")
     store = Store(path)
     try:
         trial_row = store.get_trial(args.trial_id)

@@ -56,6 +56,14 @@ def _racelab(*args: str) -> list[str]:
     return [sys.executable, "-m", "app.cli", *args]
 
 
+def new_database(db: Path) -> str:
+    """Create the RaceLab database ``db`` and return its experimenter token."""
+    from app.storage.store import Store
+
+    with Store(db) as store:
+        return store.reset_experimenter_token()
+
+
 def start_server_process(db: Path, port: int, *options: str) -> subprocess.Popen:
     """A real ``racelab serve --port PORT --db DB OPTIONS...`` process, returned once /health answers.
 
@@ -188,9 +196,7 @@ def run_load_bench(
     say = progress or (lambda _text: None)
     with tempfile.TemporaryDirectory(prefix="racelab-load-") as folder:
         db, port = Path(folder) / "load.db", _free_port()
-        token = subprocess.run(
-            _racelab("token", "--db", str(db)), capture_output=True, text=True, check=True
-        ).stdout.strip()
+        token = new_database(db)
         say(f"starting racelab serve on port {port} ({'with' if viser else 'without'} Viser)")
         server = start_server_process(
             db, port, *(["--viser-port", str(_free_port())] if viser else ["--no-viser"])

@@ -18,7 +18,7 @@ import httpx
 import pytest
 from websockets.sync.client import connect
 
-from app.server.loadbench import start_server_process
+from app.server.loadbench import new_database, start_server_process
 from tests.support.live import free_port, give_consent
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -82,9 +82,7 @@ def rows(db: Path, sql: str, *params) -> list[tuple]:
 
 def test_kill_9_of_racelab_serve_mid_trial(tmp_path):
     db, port = tmp_path / "racelab.db", free_port()
-    token = subprocess.run(
-        racelab("token", "--db", str(db)), cwd=ROOT, capture_output=True, text=True, check=True
-    ).stdout.strip()
+    token = new_database(db)
     server = start_server(db, port)
     try:
         created = httpx.post(
