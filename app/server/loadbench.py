@@ -5,7 +5,13 @@ connect over WebSockets, start their trials, send input at ``input_hz`` and star
 trial ends; with Viser each also pairs a Viser client (as the page's iframe does) that takes its
 scene updates, so the per-client drawing is part of the load. After ``seconds`` they disconnect (aborting the open trials) and the tick lateness the
 server stored for every running tick is read back from the database: how late each 0.2 s tick
-began after its deadline. The target (issue 3): 10 sessions on 2 cores, p99 <= 20 ms, max <= 50 ms.
+began after its deadline. The target (issue 3): 10 sessions on 2 cores, p99 <= 20 ms, max <= 50 ms;
+(issue 10) up to 40 sessions, p99 <= 20 ms and max <= 100 ms.
+
+The simultaneous-start phase: the first half of the participants start at once at the beginning;
+the second half all start at the same instant ``BURST_AFTER_S`` later, while the first half races.
+The report gives the first half's tick lateness in the ``BURST_WINDOW_S`` after that instant
+(the starts must not delay racing sessions) and the lateness of the second half's first ticks.
 """
 
 from __future__ import annotations
@@ -30,7 +36,13 @@ import numpy as np
 TARGET_P99_MS = 20.0
 """Issue 3's target for the 99th percentile of tick lateness [ms]."""
 TARGET_MAX_MS = 50.0
-"""Issue 3's target for the worst tick lateness [ms]."""
+"""Issue 3's target for the worst tick lateness up to 10 sessions [ms]."""
+TARGET_MAX_MANY_MS = 100.0
+"""Issue 10's target for the worst tick lateness with more than 10 (up to 40) sessions [ms]."""
+BURST_AFTER_S = 5.0
+"""When the second half of the participants all start at once, after the first half [s]."""
+BURST_WINDOW_S = 6.0
+"""How long after that instant the racing half's lateness is reported (countdown and first ticks) [s]."""
 
 
 @dataclass
@@ -123,14 +135,22 @@ async def _viewer(url: str, stop_at: float, log: ClientLog) -> None:
 
 
 async def _participant(
-    url: str, viewer_url: str | None, stop_at: float, input_hz: float, index: int, log: ClientLog
+    url: str,
+    viewer_url: str | None,
+    stop_at: float,
+    input_hz: float,
+    index: int,
+    log: ClientLog,
+    start_at: float = 0.0,
 ) -> None:
     """Start trials back to back and steer a slow weave at ``input_hz`` until ``stop_at`` (monotonic).
 
-    With ``viewer_url`` a paired Viser client takes the participant's scene, as the page's iframe does.
+    The first start waits for ``start_at`` (monotonic). With ``viewer_url`` a paired Viser client
+    takes the participant's scene, as the page's iframe does.
     """
     import websockets
 
+    await asyncio.sleep(max(0.0, start_at - time.monotonic() - 2.0))  # connect shortly before
     async with websockets.connect(url, max_queue=None) as ws:
 
         async def send_inputs() -> None:
@@ -165,6 +185,7 @@ async def _participant(
                 if message["phase"] == "running":
                     log.running_arrivals.append(time.monotonic())
                 elif message["phase"] == "ready":
+                    await asyncio.sleep(max(0.0, start_at - time.monotonic()))
                     await ws.send(json.dumps({"type": "start"}))
 
         viewing = [_viewer(viewer_url, stop_at, log)] if viewer_url else []
@@ -225,13 +246,28 @@ def run_load_bench(
                     else:
                         viewer_urls.append(None)
             logs = [ClientLog() for _ in urls]
-            say(f"{sessions} sessions racing for {seconds:.0f} s of real time")
-            stop_at = time.monotonic() + seconds
+            first_half = (sessions + 1) // 2
+            say(
+                f"{sessions} sessions racing for {seconds:.0f} s of real time; {first_half} start at once, "
+                f"the other {sessions - first_half} all at once {BURST_AFTER_S:.0f} s later"
+            )
+            begin = time.monotonic()
+            stop_at = begin + seconds
+            burst_at = begin + BURST_AFTER_S
+            burst_unix_s = time.time() + BURST_AFTER_S
 
             async def everyone() -> None:
                 await asyncio.gather(
                     *(
-                        _participant(url, viewer, stop_at, input_hz, i, log)
+                        _participant(
+                            url,
+                            viewer,
+                            stop_at,
+                            input_hz,
+                            i,
+                            log,
+                            start_at=begin if i < first_half else burst_at,
+                        )
                         for i, (url, viewer, log) in enumerate(zip(urls, viewer_urls, logs, strict=True))
                     )
                 )
@@ -249,10 +285,24 @@ def run_load_bench(
         connection = sqlite3.connect(db)
         try:
             rows = connection.execute(
-                "SELECT t.participant_id, k.lateness_s FROM ticks k JOIN trials t ON t.id = k.trial_id"
+                "SELECT t.participant_id, k.lateness_s, k.wall_unix_s, k.step, t.id FROM ticks k "
+                "JOIN trials t ON t.id = k.trial_id"
             ).fetchall()
             owners = np.array([r[0] for r in rows])
             lateness = np.array([r[1] for r in rows], dtype=float) * 1e3
+            first_ids = {f"load{i:02d}" for i in range(first_half)}
+            window = [
+                r[1] * 1e3
+                for r in rows
+                if r[0] in first_ids
+                and r[2] is not None
+                and burst_unix_s <= r[2] <= burst_unix_s + BURST_WINDOW_S
+            ]
+            first_trials = {}
+            for r in rows:
+                if r[0] not in first_ids:
+                    first_trials[r[0]] = min(first_trials.get(r[0], r[4]), r[4])
+            starters = [r[1] * 1e3 for r in rows if first_trials.get(r[0]) == r[4] and r[3] < 5]
             per_session = [float(np.percentile(lateness[owners == who], 99)) for who in np.unique(owners)]
             trials = connection.execute("SELECT COUNT(*) FROM trials").fetchone()[0]
             solve_us = np.array(
@@ -266,6 +316,7 @@ def run_load_bench(
         finally:
             connection.close()
     intervals = np.concatenate([np.zeros(0), *(np.diff(log.running_arrivals) for log in logs)])
+    max_target = TARGET_MAX_MS if sessions <= 10 else TARGET_MAX_MANY_MS
     report = {
         "sessions": sessions,
         "seconds": seconds,
@@ -282,12 +333,18 @@ def run_load_bench(
         "errors": sum(log.errors for log in logs),
         "viser_messages": sum(log.viser_messages for log in logs),
         "ego_solve_us_median": float(np.median(solve_us)) if len(solve_us) else math.nan,
-        "targets": {"p99_ms": TARGET_P99_MS, "max_ms": TARGET_MAX_MS},
+        "simultaneous_start": {
+            "sessions": sessions - first_half,
+            "after_s": BURST_AFTER_S,
+            "racing_lateness_ms": _percentiles(np.asarray(window, dtype=float)),
+            "first_ticks_lateness_ms": _percentiles(np.asarray(starters, dtype=float)),
+        },
+        "targets": {"p99_ms": TARGET_P99_MS, "max_ms": max_target},
     }
     report["met"] = bool(
         report["ticks"] > 0
         and report["lateness_ms"]["p99"] <= TARGET_P99_MS
-        and report["lateness_ms"]["max"] <= TARGET_MAX_MS
+        and report["lateness_ms"]["max"] <= max_target
     )
     return report
 
@@ -295,6 +352,8 @@ def run_load_bench(
 def format_load_bench(report: dict) -> str:
     """The report as a few readable lines."""
     late, interval = report["lateness_ms"], report["state_interval_ms"]
+    burst = report["simultaneous_start"]
+    racing, starters = burst["racing_lateness_ms"], burst["first_ticks_lateness_ms"]
     verdict = "met" if report["met"] else "MISSED"
     return "\n".join(
         [
@@ -304,8 +363,11 @@ def format_load_bench(report: dict) -> str:
             f"inputs sent {report['inputs_sent']}, states received {report['states_received']}, "
             f"errors {report['errors']}, Viser messages to the paired viewers {report['viser_messages']}",
             f"tick lateness [ms]: p50 {late['p50']:.2f}  p99 {late['p99']:.2f}  max {late['max']:.2f}  "
-            f"(target p99 <= {TARGET_P99_MS:.0f}, max <= {TARGET_MAX_MS:.0f}: {verdict}); "
+            f"(target p99 <= {TARGET_P99_MS:.0f}, max <= {report['targets']['max_ms']:.0f}: {verdict}); "
             f"worst session p99 {report['worst_session_p99_ms']:.2f}",
+            f"{burst['sessions']} simultaneous starts at {burst['after_s']:.0f} s: racing sessions' lateness "
+            f"[ms] p99 {racing['p99']:.2f} max {racing['max']:.2f} (n {racing['n']}); the starters' first "
+            f"ticks p99 {starters['p99']:.2f} max {starters['max']:.2f}",
             f"state interval at the clients [ms]: p50 {interval['p50']:.1f}  p99 {interval['p99']:.1f}  "
             f"max {interval['max']:.1f} (nominal 200)",
         ]

@@ -111,6 +111,9 @@ class Session:
     executor: ThreadPoolExecutor
     code_version: str
     input_source: str = "browser"
+    build_executor: ThreadPoolExecutor | None = None
+    """Where trials are built (their trackers compiled): not the steps' pool, so simultaneous
+    starts never queue ahead of racing sessions' steps; None: the steps' pool."""
     wheel: Any = None
     phase: str = "ready"
     sockets: set = field(default_factory=set)
@@ -131,10 +134,11 @@ class Session:
     """Input-stream rows of the countdown, stored once the trial has its id."""
 
     def __post_init__(self) -> None:
-        self.workshop = Workshop(self.settings)
+        self._workshop: Workshop | None = None  # built off the loop (prepare, or the first trial)
         self.human = HumanOpponent(self.settings)
         self._task: asyncio.Task | None = None
         self._abort = asyncio.Event()
+        self._building: asyncio.Future | None = None  # the started trial, built during its countdown
         if self.position >= len(self.plan["trials"]):
             self.phase = "done"
 
@@ -210,8 +214,35 @@ class Session:
             return False
         self._abort.clear()
         self.phase, self.countdown_inputs = "countdown", []
-        self._task = asyncio.get_running_loop().create_task(self._run_trial())
+        loop = asyncio.get_running_loop()
+        self._building = loop.run_in_executor(
+            self.build_executor or self.executor, self._make_trial, self.item
+        )
+        self._task = loop.create_task(self._run_trial())
         return True
+
+    @property
+    def workshop(self) -> Workshop:
+        """The session's controller builder (its candidate library and trackers), made on first use."""
+        if self._workshop is None:
+            self._workshop = Workshop(self.settings)
+        return self._workshop
+
+    def prepare(self) -> None:
+        """Build the workshop and the ego's tracker ahead of the first start (in a worker thread)."""
+        self.workshop.tracker("ego")
+
+    def _make_trial(self, item: dict) -> Trial:
+        """The plan item's trial with the ego's tracker built (in a worker thread, ~20-70 ms)."""
+        ego = self.workshop.ego(item["controller"])
+        return Trial(self.settings, ego=ego, opponent=self.human, seed=item["seed"])
+
+    async def _built_trial(self, item: dict) -> Trial:
+        """The trial built since the start was asked for (during the countdown), or built now."""
+        building, self._building = self._building, None
+        if building is None:
+            building = asyncio.get_running_loop().run_in_executor(self.executor, self._make_trial, item)
+        return await building
 
     async def close_sockets(self, reason: str, code: int = CLOSE_REFUSED) -> None:
         """Close every socket of this participant with ``code`` and ``reason`` (the page shows it)."""
@@ -260,12 +291,7 @@ class Session:
 
     async def _race(self, item: dict, dt: float) -> None:
         loop = asyncio.get_running_loop()
-
-        def make_trial() -> Trial:  # builds the ego's tracker: off the event loop
-            ego = self.workshop.ego(item["controller"])
-            return Trial(self.settings, ego=ego, opponent=self.human, seed=item["seed"])
-
-        trial = await loop.run_in_executor(self.executor, make_trial)
+        trial = await self._built_trial(item)  # built off the loop during the countdown
         self.trial, self.last_decision, self.lateness = trial, None, []
         self.trial_id = await asyncio.to_thread(
             self.store.start_trial,
@@ -427,6 +453,8 @@ class SessionManager:
         self.wheel_factory = wheel_factory
         self.sessions: dict[str, Session] = {}
         self.executor = ThreadPoolExecutor(max_workers=4, thread_name_prefix="race")
+        self.build_executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="build")
+        """Builds trials one at a time (bounded): starts never crowd the steps' pool."""
         self.listeners: list[Callable[[Session, StateMessage], None]] = []
         """Called with the session and its new state at every change (the live view draws it)."""
 
@@ -444,11 +472,15 @@ class SessionManager:
                 options=self.options,
                 store=self.store,
                 executor=self.executor,
+                build_executor=self.build_executor,
                 code_version=self.code_version,
                 input_source=source,
                 on_change=self._changed,
             )
             self.connect_wheel(self.sessions[pid])
+            # build ahead, one session at a time, off the loop: the first start is then instant
+            with contextlib.suppress(RuntimeError):  # no running loop: built at the first start
+                asyncio.get_running_loop().run_in_executor(self.build_executor, self.sessions[pid].prepare)
         return self.sessions[pid]
 
     def connect_wheel(self, session: Session) -> bool:
@@ -495,3 +527,4 @@ class SessionManager:
             if session.wheel is not None:
                 session.wheel.stop()
         self.executor.shutdown(wait=False)
+        self.build_executor.shutdown(wait=False)
