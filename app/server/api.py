@@ -186,6 +186,13 @@ def get_trial(trial_id: RowId, state: State, _: Experimenter) -> dict:
     return {**trial, "ticks": state.store.ticks(trial_id), "decisions": state.store.decisions(trial_id)}
 
 
+@router.get("/api/store")
+def store_health(state: State, _: Experimenter) -> dict:
+    """The database writer: telemetry rows held in memory (now and at most), written, dropped, lock
+    retries and the longest lock wait [s] (``app.storage.writer.WriterStats``)."""
+    return state.store.writer_stats()
+
+
 @router.get("/api/sessions")
 def list_sessions(state: State, _: Experimenter) -> list[dict]:
     """Every live session: phase, time, gap, belief, P_c, input health and tick lateness."""

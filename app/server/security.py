@@ -83,10 +83,6 @@ async def _answer(send, status: int, text: str, headers: list[tuple[bytes, bytes
     await send({"type": "http.response.body", "body": body})
 
 
-class _TooLarge(Exception):
-    pass
-
-
 class Guard:
     """ASGI middleware: body limit, security headers and the ``playbackPath`` rule (see the module).
 
@@ -121,19 +117,23 @@ class Guard:
             await _answer(send, 413, f"request body over {self.max_body_bytes} bytes", headers)
             return
         received = 0
-        started = False
+        started = rejected = False
 
         async def limited_receive():
-            nonlocal received
+            nonlocal received, rejected
             message = await receive()
             if message["type"] == "http.request":
                 received += len(message.get("body", b""))
-                if received > self.max_body_bytes:
-                    raise _TooLarge
+                if received > self.max_body_bytes and not started:  # a chunked body past the limit
+                    rejected = True
+                    await _answer(send, 413, f"request body over {self.max_body_bytes} bytes", headers)
+                    return {"type": "http.disconnect"}
             return message
 
         async def secured_send(message):
             nonlocal started
+            if rejected:  # the 413 went out; the app's own answer is dropped
+                return
             if message["type"] == "http.response.start":
                 started = True
                 existing = {k.lower() for k, _ in message.get("headers", [])}
@@ -145,9 +145,9 @@ class Guard:
 
         try:
             await self.app(scope, limited_receive, secured_send)
-        except _TooLarge:
-            if not started:
-                await _answer(send, 413, f"request body over {self.max_body_bytes} bytes", headers)
+        except Exception:
+            if not rejected:
+                raise
 
 
 class RedactTokens(logging.Filter):

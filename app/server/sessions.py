@@ -254,7 +254,7 @@ class Session:
 
     def abort(self, reason: str) -> None:
         """Stop the current countdown or race; the trial is stored as aborted."""
-        if self.phase in ("countdown", "running"):
+        if self.phase in ("countdown", "running") and not self._abort.is_set():  # the first reason stays
             self._abort.set()
             self.abort_reason = reason
 

@@ -3,8 +3,10 @@
 Only a participant who consented may connect (``consent.consent_refusal``), with at most
 ``sessions.MAX_SOCKETS`` sockets at once: a further one is refused (the newest), with close code
 4403 and a reason. The participant's sockets share one message budget (``MessageBudget``):
-messages beyond it are dropped before they are parsed, with one error message per second. A ping
-is answered by a small pong. Socket closes the server decides carry code 4403 and a reason.
+messages beyond it are dropped before they are parsed, with one error message per second, and the
+socket is then read no faster than the budget refills (so a flood costs the event loop little
+and other sessions' ticks are not held up: a backlog already received would otherwise be drained
+without yielding). A ping is answered by a small pong. Socket closes the server decides carry code 4403 and a reason.
 """
 
 from __future__ import annotations
@@ -31,13 +33,15 @@ router = APIRouter()
 
 ERROR_INTERVAL_S = 1.0
 """At most one 'too many messages' error per socket in this time [s]."""
+YIELD_EVERY = 8
+"""Messages handled between two yields to the event loop [-]."""
 
 
 @router.websocket("/ws")
 async def participant_socket(websocket: WebSocket, token: str = "") -> None:
     """One participant connection; ``?token=`` is the participant's token."""
     state = websocket.app.state.racelab
-    participant = state.store.participant_for_token(token) if token else None
+    participant = await asyncio.to_thread(state.store.participant_for_token, token) if token else None
     if participant is None:
         await websocket.close(code=CLOSE_REFUSED, reason="unknown participant token")
         return
@@ -72,8 +76,11 @@ async def participant_socket(websocket: WebSocket, token: str = "") -> None:
 
 async def _serve(websocket: WebSocket, state, session) -> None:
     """Receive until the socket closes: budget, parse, act."""
-    last_error = -1e9
+    last_error, handled = -1e9, 0
     while True:
+        handled += 1
+        if handled % YIELD_EVERY == 0:  # a backlog is handed over without a pause: let others run
+            await asyncio.sleep(0)
         message = await websocket.receive()
         if message["type"] == "websocket.disconnect":
             return
@@ -86,6 +93,7 @@ async def _serve(websocket: WebSocket, state, session) -> None:
                     websocket,
                     f"more than {MAX_MESSAGES_PER_S} messages per second from this participant; dropping",
                 )
+            await asyncio.sleep(1.0 / MAX_MESSAGES_PER_S)  # read a flooding socket at the budget's pace
             continue
         text = message.get("text")
         if text is None:
