@@ -1,7 +1,7 @@
 """Typed, frozen settings for the controller, the opponents and the race.
 
-Every algorithm setting lives here with the paper's value (or SPEC.md's decision) as
-its default and its unit in the field docstring. ``Settings`` is the one object stored
+Every algorithm setting lives here with the paper's value (or the decision documented in
+controllers/README.md) as its default and its unit in the field docstring. ``Settings`` is the one object stored
 with every result; ``Settings.with_overrides(["opponent.v_max=0.65"])`` is how the
 command line asks "what if" without editing code.
 """
@@ -125,7 +125,7 @@ class MpcConfig:
 
 @dataclass(frozen=True)
 class StartConfig:
-    """Flying start of a trial (SPEC.md; the paper gives only 'up to 2 m')."""
+    """Flying start of a trial (controllers/README.md; the paper gives only 'up to 2 m')."""
 
     speed: float = 0.5
     """Initial speed of both robots, heading +x [m/s]."""
@@ -151,6 +151,10 @@ class TrialConfig:
     """Sample time of the race loop [s]."""
     duration_s: float = 60.0
     """Longest trial [s]; a race still open then is 'blocked'."""
+    human_substeps: int = 1
+    """Sub-steps per dt of a human-driven robot [-]: it maps its latest input and moves by
+    dt / N, N times per step, with collision and overtake judged after each; 1 = the paper's
+    5 Hz race. Simulated opponents always move once per dt (controllers/README.md)."""
 
 
 @dataclass(frozen=True)
@@ -230,6 +234,7 @@ class Settings:
                 f"trial.duration_s must be at least one step (trial.dt = {self.trial.dt} s), "
                 f"got {self.trial.duration_s}",
             ),
+            (1 <= self.trial.human_substeps <= 50, "trial.human_substeps must be in 1..50"),
             (self.trajectory.horizon_s >= self.trial.dt, "trajectory.horizon_s must be >= trial.dt"),
             (len(self.trajectory.accelerations) > 0, "trajectory.accelerations is empty"),
             (len(self.trajectory.lateral_targets) > 0, "trajectory.lateral_targets is empty"),

@@ -235,9 +235,9 @@ def run_load_bench(
                     created.raise_for_status()
                     participant = {"Authorization": f"Bearer {created.json()['token']}"}
                     urls.append(f"ws://127.0.0.1:{port}/ws?token={created.json()['token']}")
-                    http.post(  # only a consenting participant may race
-                        "/api/me/consent", json={"agree": True, "form": "load-bench"}, headers=participant
-                    ).raise_for_status()
+                    form = http.get("/api/me/consent", headers=participant).json()  # only a consenting
+                    answer = {"agree": True, "text_sha256": form["text_sha256"]}  # participant may race
+                    http.post("/api/me/consent", json=answer, headers=participant).raise_for_status()
                     if viser:  # pair a Viser client as the page does
                         pairing = http.post("/api/me/view", headers=participant)
                         pairing.raise_for_status()

@@ -17,6 +17,7 @@ from fastapi.staticfiles import StaticFiles
 from app.server import api, dashboard_api, dashboard_pages, errors, pages, participant_api, ws
 from app.server.clock import RealClock, SimulatedClock
 from app.server.config import ServerSettings
+from app.server.consent import ConsentText, load_consent
 from app.server.security import Guard, redact_tokens
 from app.server.sessions import SessionManager, SessionOptions
 from app.storage.store import Store
@@ -38,11 +39,13 @@ class AppState:
     viser_port: int | None = None
     viz: Any = None
     new_experimenter_token: str | None = None
+    consent: ConsentText | None = None
 
 
 def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI:
     """The server: opens the store at start-up (creating the experimenter token the first time)."""
     settings = Settings().with_overrides(list(config.settings_overrides))
+    consent = load_consent(config.consent)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
@@ -63,13 +66,16 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
             options=SessionOptions(countdown_s=config.countdown_s, result_s=config.result_s),
             code_version=current_code_version(),
             wheel_factory=_wheel_factory(config),
+            view_layers=frozenset(config.participant_view),
         )
-        state = AppState(config, own_store, sessions, new_experimenter_token=token)
+        state = AppState(config, own_store, sessions, new_experimenter_token=token, consent=consent)
         app.state.racelab = state
         if config.viser:
             from app.viz.live import LiveView
 
-            state.viz = LiveView(host=config.host, port=config.viser_port, settings=settings)
+            state.viz = LiveView(
+                host=config.host, port=config.viser_port, settings=settings, frame_hz=config.view_hz
+            )
             state.viser_port = state.viz.port
             sessions.listeners.append(state.viz.update)
         if token:

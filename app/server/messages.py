@@ -34,7 +34,8 @@ class _Strict(BaseModel):
 
 
 class RawInput(_Strict):
-    """The device values the page mapped: gamepad axes [-1, 1], buttons [0, 1], held keys."""
+    """The device's own readings beside the mapped ones: a pad's axes [-1, 1] and buttons [0, 1],
+    or the keyboard controls held."""
 
     axes: list[Annotated[float, Field(ge=-1.0, le=1.0)]] | None = Field(None, max_length=16)
     buttons: list[Annotated[float, Field(ge=0.0, le=1.0)]] | None = Field(None, max_length=32)
@@ -66,6 +67,20 @@ class StartMessage(_Strict):
     type: Literal["start"]
 
 
+class HealthMessage(_Strict):
+    """The participant page's own health, sent about once a second: its animation frames per
+    second, its input samples per second, whether it has the keyboard (focus) and is visible, and
+    whether the wheel it drives with is connected (null for the keyboard)."""
+
+    type: Literal["health"]
+    fps: float = Field(ge=0, le=1000)
+    input_hz: float = Field(ge=0, le=1000)
+    focused: bool
+    visible: bool
+    device: Literal["keyboard", "gamepad", "none"]
+    device_connected: bool | None = None
+
+
 class PingMessage(_Strict):
     """Keep-alive; answered by a pong."""
 
@@ -78,7 +93,9 @@ class PongMessage(_Strict):
     type: Literal["pong"] = "pong"
 
 
-ClientMessage = Annotated[InputMessage | StartMessage | PingMessage, Field(discriminator="type")]
+ClientMessage = Annotated[
+    InputMessage | StartMessage | PingMessage | HealthMessage, Field(discriminator="type")
+]
 _CLIENT = TypeAdapter(ClientMessage)
 
 
@@ -86,7 +103,7 @@ class MessageError(ValueError):
     """A client message the server rejects; the text is sent back as an error message."""
 
 
-def parse_client_message(text: str | bytes) -> InputMessage | StartMessage | PingMessage:
+def parse_client_message(text: str | bytes) -> InputMessage | StartMessage | PingMessage | HealthMessage:
     """The message in ``text``, or MessageError naming what is wrong with it."""
     if len(text) > MAX_MESSAGE_BYTES:
         raise MessageError(f"message of {len(text)} bytes exceeds {MAX_MESSAGE_BYTES}")
@@ -98,7 +115,7 @@ def parse_client_message(text: str | bytes) -> InputMessage | StartMessage | Pin
         raise MessageError(str(error)) from None
     if not isinstance(data, dict) or "type" not in data:
         raise MessageError("a message must be a JSON object with a 'type'")
-    if data["type"] not in ("input", "start", "ping"):
+    if data["type"] not in ("input", "start", "ping", "health"):
         raise MessageError(f"unknown message type {str(data['type'])[:40]!r}")
     try:
         return _CLIENT.validate_python(data)
@@ -121,6 +138,25 @@ class RobotView(_Strict):
     v: float
 
 
+class SegmentView(_Strict):
+    """A robot over the current (sub-)step: start pose x, y [m], theta [rad], and the v [m/s],
+    w [rad/s] applied over it (the page moves the robot along this arc)."""
+
+    x: float
+    y: float
+    theta: float
+    v: float
+    w: float
+
+
+class MotionView(_Strict):
+    """Both robots' motion from now for ``duration`` [s] (0: standing); see app/viz/motion.py."""
+
+    duration: float
+    ego: SegmentView
+    opponent: SegmentView
+
+
 class StateMessage(_Strict):
     """The race as the participant's page shows it.
 
@@ -128,6 +164,9 @@ class StateMessage(_Strict):
     best / fail_safe / mixed: the ego's current reference points [[x, y], ...] [m];
     belief: P(level 0, 1, 2); potential: P_c; countdown: seconds left of the countdown [s];
     trial: 1-based number of this trial in the plan, of ``trials``; practice: a practice trial.
+    ego / opponent: the simulation's state (the end of the step being played); motion: the
+    arcs that lead there from the start of the step; paused: the experimenter paused the race;
+    aborted: why the last trial stopped early (it will be repeated), else null.
     """
 
     type: Literal["state"] = "state"
@@ -150,6 +189,16 @@ class StateMessage(_Strict):
     controller_hidden: bool = True
     input_stale: bool = False
     last_seq: int = -1
+    motion: MotionView | None = None
+    paused: bool = False
+    aborted: str | None = None
+
+
+class MotionMessage(_Strict):
+    """Sent at every sub-step between two state messages when the human's robot sub-steps."""
+
+    type: Literal["motion"] = "motion"
+    motion: MotionView
 
 
 class ErrorMessage(_Strict):
@@ -168,14 +217,22 @@ CLIENT_KEYS = {
     "input": sorted(InputMessage.model_fields),
     "start": sorted(StartMessage.model_fields),
     "ping": sorted(PingMessage.model_fields),
+    "health": sorted(HealthMessage.model_fields),
 }
 """Keys of every client message, for the JavaScript side's test."""
 CLIENT_OPTIONAL_KEYS = {
     kind: sorted(name for name, info in model.model_fields.items() if not info.is_required())
-    for kind, model in (("input", InputMessage), ("start", StartMessage), ("ping", PingMessage))
+    for kind, model in (
+        ("input", InputMessage),
+        ("start", StartMessage),
+        ("ping", PingMessage),
+        ("health", HealthMessage),
+    )
 }
 """Keys a client message may leave out."""
 PONG = PongMessage().model_dump_json()
 """The text of every pong."""
 STATE_KEYS = sorted(StateMessage.model_fields)
 """Keys of the state message, for the JavaScript side's test."""
+MOTION_KEYS = sorted(MotionMessage.model_fields)
+"""Keys of the motion message, for the JavaScript side's test."""

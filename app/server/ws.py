@@ -1,6 +1,6 @@
 """The participant's WebSocket: state out every tick, validated input in (up to 60 Hz).
 
-Only a participant who consented may connect (``consent.consent_refusal``), with at most
+Only a participant who consented may connect (``access.consent_refusal``), with at most
 ``sessions.MAX_SOCKETS`` sockets at once: a further one is refused (the newest), with close code
 4403 and a reason. The participant's sockets share one message budget (``MessageBudget``):
 messages beyond it are dropped before they are parsed, with one error message per second, and the
@@ -17,11 +17,12 @@ import time
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
-from app.server.consent import consent_refusal
+from app.server.access import consent_refusal
 from app.server.messages import (
     MAX_MESSAGES_PER_S,
     PONG,
     ErrorMessage,
+    HealthMessage,
     InputMessage,
     MessageError,
     StartMessage,
@@ -105,6 +106,8 @@ async def _serve(websocket: WebSocket, state, session) -> None:
             continue
         if isinstance(parsed, InputMessage):
             session.set_input(parsed, received_unix_s)
+        elif isinstance(parsed, HealthMessage):
+            session.set_health(parsed)
         elif isinstance(parsed, StartMessage):
             if not state.sessions.connect_wheel(session):
                 await _error(websocket, f"cannot start: {session.wheel_error}")

@@ -297,11 +297,10 @@ def test_only_a_consenting_participant_races_and_status_changes_close_the_socket
     for pid, how in (("fresh", None), ("declines", False)):
         token = served.participant(pid, consent=False, trials_per_controller=1)
         if how is False:
-            httpx.post(
-                f"{served.http}/api/me/consent",
-                json={"agree": False, "form": "t"},
-                headers={"Authorization": f"Bearer {token}"},
-            ).raise_for_status()
+            headers = {"Authorization": f"Bearer {token}"}
+            form = httpx.get(f"{served.http}/api/me/consent", headers=headers).json()
+            answer = {"agree": False, "text_sha256": form["text_sha256"]}
+            httpx.post(f"{served.http}/api/me/consent", json=answer, headers=headers).raise_for_status()
         with pytest.raises(InvalidStatus) as refused, connect(f"{served.ws}?token={token}"):
             pass
         assert refused.value.response.status_code == 403

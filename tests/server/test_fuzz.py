@@ -1,10 +1,10 @@
 """Hypothesis-generated socket messages: each gets exactly the answer an independent oracle expects.
 
-The oracle below restates the protocol from the README ("The live server"), not from the code:
-a message is valid when it is a JSON object of at most 1024 bytes whose type is input, start or
-ping, with exactly that type's keys, and (for input) finite numbers in range and an optional
-``raw`` of at most 16 axes in [-1, 1], 32 buttons in [0, 1] and 8 key names. A ping is answered
-by a pong, every rejected message by one error.
+The oracle below restates the protocol from app/server/README.md (the socket protocol), not from
+the code: a message is valid when it is a JSON object of at most 1024 bytes whose type is input,
+start or ping, with exactly that type's keys, and (for input) finite numbers in range and an
+optional ``raw`` of at most 16 axes in [-1, 1], 32 buttons in [0, 1] and 8 key names. A ping is
+answered by a pong, every rejected message by one error.
 """
 
 from __future__ import annotations
