@@ -148,9 +148,9 @@ def test_the_page_download_holds_the_same_files(populated, tmp_path):
     names = set(archive.namelist())
     assert names == {f"{t}.csv" for t in TABLES} | {"data_dictionary.csv", "export_info.json"}
     for name in names - {"export_info.json"}:
-        assert archive.read(name).decode() == (tmp_path / name).read_text(), name
+        assert archive.read(name) == (tmp_path / name).read_bytes(), name  # CSV lines end in CRLF
     single = populated.http.get("/api/export/trials.csv")
-    assert single.status_code == 200 and single.text == (tmp_path / "trials.csv").read_text()
+    assert single.status_code == 200 and single.content == (tmp_path / "trials.csv").read_bytes()
     assert single.headers["content-type"].startswith("text/csv")
 
 

@@ -9,7 +9,7 @@ import math
 import pytest
 
 from tests.server.test_live_race import drive_one_trial
-from tests.support.live import LiveServer, server_config
+from tests.support.live import LiveServer, give_consent, server_config
 
 
 def arc_end(segment: dict, dt: float, y_min: float, y_max: float) -> tuple[float, float]:
@@ -27,7 +27,9 @@ def _race(server) -> list[dict]:
     with server.client() as http:
         made = http.post("/api/participants", json={"id": "m01", "practice": 0, "trials_per_controller": 1})
         assert made.status_code == 201, made.text
-    states, errors, _ = asyncio.run(drive_one_trial(f"{server.ws}?token={made.json()['token']}"))
+    states, errors, _ = asyncio.run(
+        drive_one_trial(f"{server.ws}?token={give_consent(server.http, made.json()['token'])}")
+    )
     assert errors == []
     return states
 
@@ -101,7 +103,7 @@ def test_sub_steps_stream_the_human_robots_arcs_between_states(tmp_path):
             made = http.post(
                 "/api/participants", json={"id": "s01", "practice": 0, "trials_per_controller": 1}
             )
-        messages = asyncio.run(drive(f"{server.ws}?token={made.json()['token']}"))
+        messages = asyncio.run(drive(f"{server.ws}?token={give_consent(server.http, made.json()['token'])}"))
         track = server.state.sessions.settings.track
     motions = [m for m in messages if m["type"] == "motion"]
     assert len(motions) > 40
