@@ -186,7 +186,7 @@ class Session:
             "raw": message.raw_values(),
         }
         if self.phase == "running" and self.trial_id is not None:
-            self.store.add_inputs(self.trial_id, [row])
+            self.store.add_input(self.trial_id, **row)
         else:
             self.countdown_inputs.append(row)
 

@@ -702,6 +702,43 @@ class Store:
             row["n"] = n
         self._put_telemetry("inputs", trial_id, encoded)
 
+    def add_input(
+        self,
+        trial_id: int,
+        *,
+        participant_id: str,
+        phase: str,
+        seq: int,
+        t_client: float,
+        received_unix_s: float,
+        steering: float,
+        throttle: float,
+        brake: float,
+        raw: Mapping[str, Any] | None,
+    ) -> None:
+        """Queue one input-stream row (a message the socket validated), numbered ``n`` in order.
+
+        The fast path of ``add_inputs`` for the 60 Hz stream: t_client [ms], received_unix_s [s
+        since the epoch, UTC], steering, throttle, brake [-]; raw: the device values or None.
+        """
+        with self._lock:
+            n = self._input_counts.get(trial_id, 0)
+            self._input_counts[trial_id] = n + 1
+        row = {
+            "trial_id": trial_id,
+            "n": n,
+            "participant_id": participant_id,
+            "phase": phase,
+            "seq": int(seq),
+            "t_client": float(t_client),
+            "received_unix_s": float(received_unix_s),
+            "steering": float(steering),
+            "throttle": float(throttle),
+            "brake": float(brake),
+            "raw": None if raw is None else json.dumps(raw),
+        }
+        self._put_telemetry("inputs", trial_id, [row])
+
     def finish_trial(
         self,
         trial_id: int,
