@@ -10,7 +10,8 @@ a same-origin ``playbackPath``, and log lines without tokens.
   link's token never leaves in a Referer) on every answer. ``/viser-client/`` (viser's one-file
   client build, which unpacks itself with inline scripts) gets a policy that allows its inline
   code but still connects and loads from this server only; its ``?playbackPath=`` must be a path
-  on this server (400 otherwise).
+  on this server or a ``blob:`` URL of this server's origin (the dashboard's replays), 400
+  otherwise.
 - ``redact_tokens``: a logging filter that replaces every ``token=...`` in a log line (uvicorn's
   access log and websocket lines) by ``token=<redacted>``.
 """
@@ -55,8 +56,12 @@ def _policy(viser_port: int | None, *, inline: bool) -> str:
     )
 
 
-def same_origin_path(value: str) -> bool:
-    """Whether ``value`` is a path on this server ('/...'), not another origin ('//host', 'http:...')."""
+def same_origin_path(value: str, host: str | None = None) -> bool:
+    """Whether ``value`` is a path on this server ('/...') or a ``blob:`` URL this server's pages
+    made (``blob:http://HOST/...`` with HOST the request's Host), not another origin."""
+    if value.startswith("blob:") and host:
+        inner = urlsplit(value[5:])
+        return inner.scheme in ("http", "https") and inner.netloc == host
     parts = urlsplit(value)
     return (
         not parts.scheme
@@ -108,9 +113,15 @@ class Guard:
         ]
         if viser_client:
             query = parse_qs(scope.get("query_string", b"").decode("latin-1"))
+            host = dict(scope.get("headers", [])).get(b"host", b"").decode("latin-1") or None
             for value in query.get("playbackPath", []):
-                if not same_origin_path(value):
-                    await _answer(send, 400, "playbackPath must be a path on this server (/...)", headers)
+                if not same_origin_path(value, host):
+                    await _answer(
+                        send,
+                        400,
+                        "playbackPath must be a path on this server (/...) or its blob: URL",
+                        headers,
+                    )
                     return
         declared = dict(scope.get("headers", [])).get(b"content-length")
         if declared is not None and (not declared.isdigit() or int(declared) > self.max_body_bytes):

@@ -395,10 +395,11 @@ def test_security_headers_and_a_same_origin_playback_path(served):
         assert answer.headers["x-frame-options"] == "SAMEORIGIN"
         assert answer.headers["x-content-type-options"] == "nosniff"
         assert answer.headers["referrer-policy"] == "no-referrer"
-    for bad in ("https://evil.example/x.viser", "//evil.example/x.viser", "javascript:alert(1)"):
+    evil_blob = "blob:http://evil.example/0b9e"
+    for bad in ("https://evil.example/x.viser", "//evil.example/x.viser", "javascript:alert(1)", evil_blob):
         assert httpx.get(f"{served.http}/viser-client/", params={"playbackPath": bad}).status_code == 400
-    good = httpx.get(f"{served.http}/viser-client/", params={"playbackPath": "/api/trials/1/replay.viser"})
-    assert good.status_code == 200
+    for good in ("/api/trials/1/replay.viser", f"blob:{served.http}/0b9e"):  # the dashboard's blob URL
+        assert httpx.get(f"{served.http}/viser-client/", params={"playbackPath": good}).status_code == 200
 
 
 def test_concurrent_creation_keeps_numbers_seeds_and_the_balance(served):
