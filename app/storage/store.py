@@ -243,6 +243,9 @@ def _close_open_stores() -> None:
 
 
 def _log_failure(future: Future) -> None:
+    if future.cancelled():  # an API write given up while the database was locked (503)
+        log.warning("store write %s not run: the database was busy", getattr(future, "job_name", "?"))
+        return
     error = future.exception()
     if error is not None:
         log.error(
