@@ -25,7 +25,7 @@ def consent_refusal(participant: dict[str, Any]) -> str | None:
     """
     status = participant.get("status")
     if status == "declined" or consent_given(participant) is False:
-        return "the participant declined to take part"
+        return "the participant declined consent: nothing is recorded"
     if status == "withdrawn":
         return WITHDRAWN_REASON
     if consent_given(participant) is not True:
