@@ -12,7 +12,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def test_bench_server_races_paired_sessions_and_reads_lateness_back():
     done = subprocess.run(
-        [sys.executable, "-m", "app.cli", "bench-server", "--sessions", "2", "--seconds", "6", "--json"],
+        [sys.executable, "-m", "app.cli", "bench-server", "--sessions", "2", "--seconds", "10", "--json"],
         cwd=ROOT,
         capture_output=True,
         text=True,
@@ -21,12 +21,15 @@ def test_bench_server_races_paired_sessions_and_reads_lateness_back():
     assert done.returncode == 0, done.stderr
     report = json.loads(done.stdout)
     assert report["sessions"] == 2 and report["viser"] is True
-    # 6 s minus the 3 s countdown at 5 Hz: about 15 running ticks per session, read from SQLite
-    assert 10 <= report["ticks"] <= 2 * 20
+    # the first starts at once (7 s of racing after its 3 s countdown at 5 Hz: about 35 ticks),
+    # the second 5 s later (about 10), read from SQLite
+    assert 20 <= report["ticks"] <= 2 * 50
+    burst = report["simultaneous_start"]
+    assert burst["sessions"] == 1 and burst["racing_lateness_ms"]["n"] > 0
     assert report["lateness_ms"]["n"] == report["ticks"]
     assert 0 <= report["lateness_ms"]["p50"] <= report["lateness_ms"]["p99"] <= report["lateness_ms"]["max"]
     assert report["viser_messages"] >= report["ticks"] // 2  # the paired viewers got the scene
-    assert report["errors"] == 0 and report["inputs_sent"] > 2 * 5 * 60 * 0.8
+    assert report["errors"] == 0 and report["inputs_sent"] > (10 + 5) * 60 * 0.7
 
 
 def test_bench_server_rejects_a_bad_option_in_one_line():
