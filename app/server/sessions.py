@@ -144,6 +144,8 @@ class Session:
     """Why the server-host wheel is unusable (told to the page), or None."""
     countdown_inputs: list[dict] = field(default_factory=list)
     """Input-stream rows of the countdown, stored once the trial has its id."""
+    on_motion: Callable[[Session], None] | None = None
+    """Called when the arcs change between two states (each sub-step)."""
 
     def __post_init__(self) -> None:
         self._workshop: Workshop | None = None  # built off the loop (prepare, or the first trial)
@@ -405,6 +407,8 @@ class Session:
         return trial.end_step()
 
     async def _send_motion(self) -> None:
+        if self.on_motion is not None:
+            self.on_motion(self)
         if not self.sockets or self.motion is None:
             return
         text = MotionMessage(motion=_motion_view(self.motion)).model_dump_json()
@@ -550,6 +554,8 @@ class SessionManager:
         """Builds trials one at a time (bounded): starts never crowd the steps' pool."""
         self.listeners: list[Callable[[Session, StateMessage], None]] = []
         """Called with the session and its new state at every change (the live view draws it)."""
+        self.motion_listeners: list[Callable[[Session], None]] = []
+        """Called with the session when its arcs change between two states (each sub-step)."""
 
     def session(self, participant: dict) -> Session:
         """The live session of ``participant``, created at its plan position on first use."""
@@ -569,6 +575,7 @@ class SessionManager:
                 code_version=self.code_version,
                 input_source=source,
                 on_change=self._changed,
+                on_motion=self._moved,
                 view_layers=frozenset(participant["plan"].get("view", self.view_layers)),
             )
             session = self.sessions[pid]
@@ -601,6 +608,10 @@ class SessionManager:
             await session.close_sockets(reason)
         if forget:
             self.forget(participant_id)
+
+    def _moved(self, session: Session) -> None:
+        for listener in list(self.motion_listeners):
+            listener(session)
 
     def _changed(self, session: Session, state: StateMessage) -> None:
         for listener in list(self.listeners):
