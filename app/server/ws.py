@@ -3,10 +3,13 @@
 Only a participant who consented may connect (``access.consent_refusal``), with at most
 ``sessions.MAX_SOCKETS`` sockets at once: a further one is refused (the newest), with close code
 4403 and a reason. The participant's sockets share one message budget (``MessageBudget``):
-messages beyond it are dropped before they are parsed, with one error message per second, and the
-socket is then read no faster than the budget refills (so a flood costs the event loop little
-and other sessions' ticks are not held up: a backlog already received would otherwise be drained
-without yielding). A ping is answered by a small pong. Socket closes the server decides carry code 4403 and a reason.
+messages beyond it are dropped before they are parsed, with one error message per second; a
+socket that sends another ``FLOOD_CLOSE`` beyond the budget within that second is a flood, not a
+page's backlog, and is closed (code 1008, with a reason), which also discards what it queued: the
+protocol layer parses every frame a read brings before the app sees them, so a flood kept open
+would hold up other sessions' ticks. The loop yields every ``YIELD_EVERY`` messages, since a
+backlog that already arrived is otherwise handed over without a pause. A ping is answered by a
+small pong. Socket closes the server decides carry code 4403 and a reason.
 """
 
 from __future__ import annotations
@@ -36,6 +39,11 @@ ERROR_INTERVAL_S = 1.0
 """At most one 'too many messages' error per socket in this time [s]."""
 YIELD_EVERY = 8
 """Messages handled between two yields to the event loop [-]."""
+FLOOD_CLOSE = MAX_MESSAGES_PER_S
+"""Messages beyond the budget within one error interval after which the socket is closed [-]."""
+CLOSE_FLOOD = 1008
+"""Close code of a flooding socket (policy violation; the page shows the reason)."""
+FLOOD_REASON = f"too many messages (more than {MAX_MESSAGES_PER_S} per second): connection closed"
 
 
 @router.websocket("/ws")
@@ -77,7 +85,7 @@ async def participant_socket(websocket: WebSocket, token: str = "") -> None:
 
 async def _serve(websocket: WebSocket, state, session) -> None:
     """Receive until the socket closes: budget, parse, act."""
-    last_error, handled = -1e9, 0
+    last_error, handled, dropped = -1e9, 0, 0
     while True:
         handled += 1
         if handled % YIELD_EVERY == 0:  # a backlog is handed over without a pause: let others run
@@ -89,12 +97,15 @@ async def _serve(websocket: WebSocket, state, session) -> None:
         if not session.budget.take():
             now = time.monotonic()
             if now - last_error >= ERROR_INTERVAL_S:
-                last_error = now
+                last_error, dropped = now, 0
                 await _error(
                     websocket,
                     f"more than {MAX_MESSAGES_PER_S} messages per second from this participant; dropping",
                 )
-            await asyncio.sleep(1.0 / MAX_MESSAGES_PER_S)  # read a flooding socket at the budget's pace
+            dropped += 1
+            if dropped > FLOOD_CLOSE:  # a flood, not a backlog: its socket goes, and what it queued
+                await websocket.close(code=CLOSE_FLOOD, reason=FLOOD_REASON)
+                return
             continue
         text = message.get("text")
         if text is None:

@@ -232,13 +232,17 @@ FLOODER = textwrap.dedent(
             sockets.append(ws)
         except ConnectionClosed as closed:
             refused.append([closed.rcvd.code, closed.rcvd.reason])
-    pongs, errors, stop = [0], [0], time.monotonic() + float(sys.argv[2])
+    pongs, errors, closes = [0], [0], []
+    stop = time.monotonic() + float(sys.argv[2])
 
     def flood(ws):
-        while time.monotonic() < stop:
-            for _ in range(50):
-                ws.send('{"type": "ping"}')
-            time.sleep(0.001)
+        try:
+            while time.monotonic() < stop:
+                for _ in range(50):
+                    ws.send('{"type": "ping"}')
+                time.sleep(0.001)
+        except ConnectionClosed:
+            pass
 
     def drain(ws):
         quiet = 0
@@ -248,6 +252,9 @@ FLOODER = textwrap.dedent(
             except TimeoutError:
                 quiet += 1
                 continue
+            except ConnectionClosed as closed:
+                closes.append([closed.rcvd.code, closed.rcvd.reason] if closed.rcvd else None)
+                return
             quiet = 0
             pongs[0] += message == {"type": "pong"}
             errors[0] += message["type"] == "error"
@@ -259,6 +266,7 @@ FLOODER = textwrap.dedent(
     for thread in threads:
         thread.join()
     result = {"accepted": len(sockets), "refused": refused, "pongs": pongs[0], "errors": errors[0]}
+    result["closes"] = closes
     result["seconds"] = time.monotonic() - started
     for ws in sockets:
         ws.close()
@@ -282,6 +290,8 @@ def test_a_socket_flood_is_limited_per_participant_and_spares_the_others(served)
     # one budget for the four sockets: the burst plus 120 per second (not 4 x that), each a pong
     assert 0 < flood["pongs"] <= 480 + 120 * flood["seconds"], flood
     assert flood["errors"] >= 1
+    flood_close = [1008, "too many messages (more than 120 per second): connection closed"]
+    assert flood["closes"] == [flood_close] * 4  # the flooding sockets are closed
     check_nothing_lost(served, "bystander", log)
     (trial_id,) = served.rows("SELECT max(id) FROM trials WHERE participant_id = 'bystander'")[0]
     lateness = sorted(
