@@ -1,5 +1,6 @@
 """Closed-loop trials of every opponent kind, determinism, outcomes and the world's rules."""
 
+import dataclasses
 import json
 import math
 
@@ -13,6 +14,7 @@ from app.race.world import footprints_overlap
 from controllers.config import Settings
 from controllers.human import InputScript
 from controllers.kinematics import RobotState
+from tests.support.mutation import under_mutation
 
 SETTINGS = Settings()
 
@@ -66,7 +68,7 @@ def test_same_seed_same_trace(workshop):
 @pytest.mark.parametrize("controller", ["conventional", "mixed"])
 @pytest.mark.parametrize("level", [0, 1, 2])
 def test_belief_identifies_every_constant_level(workshop, level, controller):
-    for seed in range(4):
+    for seed in range(4 if not under_mutation() else 2):
         _, lines = traced_run(workshop, f"level{level}", controller, seed=seed)
         decisions = [line for line in lines if line["type"] == "decision"]
         assert len(decisions) >= 30, seed  # every one of these trials lasts at least 30 s
@@ -176,3 +178,121 @@ def test_a_step_that_overlaps_and_gets_ahead_is_a_collision():
     assert trial.opponent.x > trial.ego.x and footprints_overlap(trial.ego, trial.opponent, 0.3)
     assert record.outcome == "collision" and trial.result().outcome == "collision"
     assert trial.result().time_s == pytest.approx(0.2) and trial.result().steps == 1
+
+
+class _FixedHuman(_Fixed):
+    """A constant command from a human-style driver: it moves by sub-steps."""
+
+    human_style = True
+
+    def act(self, observation, dt=None):
+        return super().act(observation)
+
+
+def _substep_settings(gap: float, y0: float, *extra: str):
+    # dt = 0.25 s and 4 sub-steps of 0.0625 s: every position below is exact in binary
+    return _exact_start(gap, y0).with_overrides(["trial.dt=0.25", "trial.human_substeps=4", *extra])
+
+
+def test_with_sub_steps_the_overtake_is_judged_at_its_sub_step():
+    # ego 0.5 m/s, opponent 1.0 m/s from 1 m behind: level at t = 2.0 s (the end of step 8), not
+    # yet an overtake; ahead after the next sub-step, at t = 2.0625 s
+    s = _substep_settings(1.0, 2.2)
+    trial = Trial(s, ego=_Fixed(0.5), opponent=_FixedHuman(1.0), seed=0)
+    assert trial.substeps == 4
+    records = [trial.step() for _ in range(8)]
+    assert trial.ego.x == trial.opponent.x == 1.0 and records[-1].outcome is None
+    assert len(records[-1].opponent_substeps) == 4
+    # the step's acceleration, as one whole step reports it: 0.5 -> 1.0 m/s in 0.25 s, then none
+    assert (records[0].opponent.a, records[1].opponent.a) == (2.0, 0.0)
+    record = trial.step()
+    assert record.outcome == "overtaken" and record.step == 8 and record.time_s == 2.0625
+    assert len(record.opponent_substeps) == 1  # the step ended at the sub-step that decided it
+    assert trial.result().time_s == 2.0625 and trial.result().steps == 9
+    # the ego part-way along its arc, with the command of its step and its acceleration before it
+    assert record.ego == RobotState(1.03125, 1.5, 0.0, 0.5, 0.0, 0.0)
+    assert record.opponent.x == 1.0625
+
+
+def test_with_sub_steps_a_collision_inside_a_step_wins_at_its_sub_step():
+    # 0.25 m apart laterally, 0.35 m behind; the opponent gains 0.5 m per step, 0.125 m per
+    # sub-step: the footprints overlap once the x gap is below 0.3 m, after the first sub-step
+    s = _substep_settings(0.35, 1.75)
+    trial = Trial(s, ego=_Fixed(0.5), opponent=_FixedHuman(2.5), seed=0)
+    record = trial.step()
+    assert record.outcome == "collision" and record.time_s == 0.0625
+    assert trial.ego.x - trial.opponent.x == 0.35 - 0.125
+
+
+def test_with_sub_steps_blocked_only_at_the_end_of_the_last_step():
+    s = _substep_settings(1.0, 2.2, "trial.duration_s=1.0")
+    trial = Trial(s, ego=_Fixed(0.5), opponent=_FixedHuman(0.5), seed=0)
+    result = trial.run()
+    assert result.outcome == "blocked" and result.steps == 4 and result.time_s == 1.0
+
+
+def test_result_summary():
+    s = _exact_start(1.0, 2.2)
+    trial = Trial(s, ego=_Fixed(0.625), opponent=_Fixed(1.25), seed=7)
+    result = trial.run()
+    summary = result.to_dict()
+    assert set(summary) == {
+        "seed", "outcome", "time_s", "steps", "final_gap", "decision_mean_s", "decision_max_s",
+        "decisions", "mpc", "wall_s",
+    }  # fmt: skip
+    assert (summary["seed"], summary["outcome"], summary["steps"]) == (7, "overtaken", 9)
+    assert summary["time_s"] == 1.8 and summary["final_gap"] == 1.125 - 1.25
+    assert (summary["decisions"], summary["decision_mean_s"], summary["decision_max_s"]) == (0, 0.0, 0.0)
+    assert summary["mpc"] == {} and summary["wall_s"] == result.wall_s > 0
+    timed = dataclasses.replace(result, decision_s=[0.001, 0.003])
+    assert timed.to_dict()["decision_mean_s"] == pytest.approx(0.002)
+    assert timed.to_dict()["decision_max_s"] == 0.003 and timed.to_dict()["decisions"] == 2
+    assert dataclasses.replace(result, time_s=1.2345678912).to_dict()["time_s"] == 1.234568
+
+
+def test_the_ego_part_way_along_its_arc():
+    from app.race.trial import ego_between
+    from controllers.kinematics import arc_step, wrap_angle
+    from controllers.players import Action
+
+    before = RobotState(1.0, 2.34, 0.4, 0.5, 0.2, 0.3)
+    action = Action(0.55, 0.5)
+    x, y, theta = arc_step(1.0, 2.34, 0.4, 0.55, 0.5, 0.1)
+    track = SETTINGS.track
+    # part-way: the step's command (v, w), the acceleration it started with, y held by the wall
+    assert ego_between(before, action, 0.1, track) == RobotState(
+        x, min(y, track.y_max), wrap_angle(theta), 0.55, 0.5, 0.3
+    )
+    assert y > track.y_max  # the wall did hold it
+
+
+def test_footprint_corners_and_the_walls():
+    from app.race.world import footprint, keep_on_track
+
+    corners = footprint(RobotState(2.0, 1.0, math.pi / 2), 0.3)
+    # turned a quarter: local (+-0.15, +-0.15) land at (2 -+ 0.15, 1 +- 0.15), one per corner
+    expected = {(1.85, 1.15), (1.85, 0.85), (2.15, 0.85), (2.15, 1.15)}
+    assert {(round(x, 12), round(y, 12)) for x, y in corners} == expected
+    track = SETTINGS.track
+    inside = RobotState(0.0, 1.5, 0.1, 0.5)
+    assert keep_on_track(inside, track) == (inside, False)
+    held, hit = keep_on_track(RobotState(0.0, 2.5, 0.1, 0.5, 0.2, 0.3), track)
+    assert hit and held == RobotState(0.0, track.y_max, 0.1, 0.5, 0.2, 0.3)  # only y changes
+    held, hit = keep_on_track(RobotState(0.0, 0.1, 0.1, 0.5), track)
+    assert hit and held.y == track.y_min
+
+
+def test_touching_squares_do_not_overlap_and_every_separating_axis_counts():
+    # side 0.5, binary-exact: edge to edge, either way round, is touching, not overlapping
+    a, b = RobotState(0.0, 0.0, 0.0), RobotState(0.5, 0.0, 0.0)
+    assert not footprints_overlap(a, b, 0.5) and not footprints_overlap(b, a, 0.5)
+    assert footprints_overlap(a, RobotState(0.499, 0.0, 0.0), 0.5)
+    # Only the first square's second edge normal (-sin, cos) separates these two: the second is
+    # turned 45 degrees against it, 0.37 m away along that normal (0.15 + 0.212 = 0.362 < 0.37).
+    theta = 0.3
+    normal = (-math.sin(theta), math.cos(theta))
+    first = RobotState(1.0, 1.5, theta)
+    second = RobotState(1.0 + 0.37 * normal[0], 1.5 + 0.37 * normal[1], theta + math.pi / 4)
+    assert not footprints_overlap(first, second, 0.3) and not footprints_overlap(second, first, 0.3)
+    closer = RobotState(1.0 + 0.35 * normal[0], 1.5 + 0.35 * normal[1], theta + math.pi / 4)
+    assert footprints_overlap(first, closer, 0.3)
