@@ -24,7 +24,7 @@ from app.storage.study_sink import StudySink
 from controllers.config import Settings
 from tests.support.browser import artifact
 from tests.support.driver import SHORT_TRIALS
-from tests.support.live import LiveServer, server_config
+from tests.support.live import LiveServer, give_consent, server_config
 
 TIMEOUT_MS = 60_000
 ZONE = "Europe/Berlin"
@@ -120,7 +120,7 @@ def test_the_live_top_view_keeps_both_robots_in_sight_at_a_10_m_gap(browser, liv
     )
     with server.client() as http:
         made = http.post("/api/participants", json={"id": "p10", "practice": 0, "trials_per_controller": 1})
-        token = made.json()["token"]
+        token = give_consent(server.http, made.json()["token"])  # only a consenting participant races
         page = new_page(browser)
         log_in(page, server)
         # the join link of a participant made here is absolute, from --public-url, and kept on their row

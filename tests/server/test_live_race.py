@@ -263,6 +263,7 @@ def test_replay_against_the_other_controller_races_the_inputs_the_client_sent(li
         token = http.post(
             "/api/participants", json={"id": "p05", "practice": 0, "trials_per_controller": 1}
         ).json()["token"]
+    give_consent(live_server.http, token)
     _, _, sent = asyncio.run(
         drive_one_trial(f"{live_server.ws}?token={token}", clock_of=lambda: live_server.session_clock("p05"))
     )
