@@ -7,8 +7,9 @@ import dataclasses
 from fastapi import APIRouter, HTTPException
 from pydantic import BaseModel, ConfigDict, Field
 
+from app.server.access import consent_given, consent_refusal
 from app.server.calibration import Calibration
-from app.server.deps import Participant, State
+from app.server.deps import WRITE_WAIT_S, Participant, State
 from app.storage.store import utc_now
 
 router = APIRouter(prefix="/api/me", tags=["participant"])
@@ -99,7 +100,7 @@ def consent(answer: ConsentAnswer, participant: Participant, state: State) -> di
             f"the answer is for another consent text (sha256 {answer.text_sha256[:12]}...) than the "
             f"server's ({current.name}, sha256 {current.sha256[:12]}...): reload the page and read it again",
         )
-    given = _consent_given(participant)
+    given = consent_given(participant)
     if given is not None:
         if given == answer.agree:
             return {"consent": participant["consent"], "status": participant["status"]}
@@ -108,7 +109,7 @@ def consent(answer: ConsentAnswer, participant: Participant, state: State) -> di
         raise HTTPException(409, "you declined to take part; the experimenter can reset this")
     record = {"given": answer.agree, "form": current.name, "text_sha256": current.sha256, "at": utc_now()}
     status = "active" if answer.agree else "declined"
-    state.store.update_participant(participant["id"], consent=record, status=status).result()
+    state.store.update_participant(participant["id"], consent=record, status=status, wait_s=WRITE_WAIT_S)
     return {"consent": record, "status": status}
 
 
@@ -117,7 +118,7 @@ def calibration(body: Calibration, participant: Participant, state: State) -> di
     """Store the participant's device calibration (replacing any earlier one)."""
     _require_consent(participant)
     record = {**body.model_dump(), "saved_at": utc_now()}
-    state.store.update_participant(participant["id"], calibration=record).result()
+    state.store.update_participant(participant["id"], calibration=record, wait_s=WRITE_WAIT_S)
     return record
 
 
@@ -136,11 +137,9 @@ def view(participant: Participant, state: State) -> ViewPairing:
     )
 
 
-def _consent_given(participant: dict) -> bool | None:
-    record = participant.get("consent")
-    return bool(record.get("given")) if isinstance(record, dict) else None
-
-
 def _require_consent(participant: dict) -> None:
-    if _consent_given(participant) is not True:
-        raise HTTPException(409, "consent is needed first (POST /api/me/consent)")
+    refusal = consent_refusal(participant)
+    if refusal is not None:
+        raise HTTPException(
+            409, f"{refusal} (POST /api/me/consent)" if consent_given(participant) is None else refusal
+        )

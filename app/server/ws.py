@@ -1,4 +1,16 @@
-"""The participant's WebSocket: state out every tick, validated input in (up to 60 Hz)."""
+"""The participant's WebSocket: state out every tick, validated input in (up to 60 Hz).
+
+Only a participant who consented may connect (``access.consent_refusal``), with at most
+``sessions.MAX_SOCKETS`` sockets at once: a further one is refused (the newest), with close code
+4403 and a reason. The participant's sockets share one message budget (``MessageBudget``):
+messages beyond it are dropped before they are parsed, with one error message per second; a
+socket that sends another ``FLOOD_CLOSE`` beyond the budget within that second is a flood, not a
+page's backlog, and is closed (code 1008, with a reason), which also discards what it queued: the
+protocol layer parses every frame a read brings before the app sees them, so a flood kept open
+would hold up other sessions' ticks. The loop yields every ``YIELD_EVERY`` messages, since a
+backlog that already arrived is otherwise handed over without a pause. A ping is answered by a
+small pong. Socket closes the server decides carry code 4403 and a reason.
+"""
 
 from __future__ import annotations
 
@@ -8,8 +20,10 @@ import time
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
+from app.server.access import consent_refusal
 from app.server.messages import (
     MAX_MESSAGES_PER_S,
+    PONG,
     ErrorMessage,
     HealthMessage,
     InputMessage,
@@ -17,56 +31,48 @@ from app.server.messages import (
     StartMessage,
     parse_client_message,
 )
+from app.server.sessions import CLOSE_REFUSED, MAX_SOCKETS
 
 router = APIRouter()
+
+ERROR_INTERVAL_S = 1.0
+"""At most one 'too many messages' error per socket in this time [s]."""
+YIELD_EVERY = 8
+"""Messages handled between two yields to the event loop [-]."""
+FLOOD_CLOSE = MAX_MESSAGES_PER_S
+"""Messages beyond the budget within one error interval after which the socket is closed [-]."""
+CLOSE_FLOOD = 1008
+"""Close code of a flooding socket (policy violation; the page shows the reason)."""
+FLOOD_REASON = f"too many messages (more than {MAX_MESSAGES_PER_S} per second): connection closed"
 
 
 @router.websocket("/ws")
 async def participant_socket(websocket: WebSocket, token: str = "") -> None:
     """One participant connection; ``?token=`` is the participant's token."""
     state = websocket.app.state.racelab
-    participant = state.store.participant_for_token(token) if token else None
+    participant = await asyncio.to_thread(state.store.participant_for_token, token) if token else None
     if participant is None:
-        await websocket.close(code=4403, reason="unknown participant token")
+        await websocket.close(code=CLOSE_REFUSED, reason="unknown participant token")
         return
-    if participant.get("status") == "declined":
-        await websocket.close(code=4403, reason="the participant declined to take part")
+    refusal = consent_refusal(participant)
+    if refusal is not None:
+        await websocket.close(code=CLOSE_REFUSED, reason=refusal)
         return
-    await websocket.accept()
     session = state.sessions.session(participant)
+    if len(session.sockets) >= MAX_SOCKETS:
+        await websocket.accept()  # accepted, so the page is told why
+        await websocket.close(
+            code=CLOSE_REFUSED,
+            reason=f"this link is already open {MAX_SOCKETS} times; close another tab or window",
+        )
+        return
     session.sockets.add(websocket)
-    await websocket.send_text(session.state().model_dump_json())
-    window_start, count = time.monotonic(), 0
     try:
-        while True:
-            message = await websocket.receive()
-            if message["type"] == "websocket.disconnect":
-                break
-            text = message.get("text")
-            if text is None:
-                text = (message.get("bytes") or b"").decode("utf-8", "replace")
-            now = time.monotonic()
-            if now - window_start >= 1.0:
-                window_start, count = now, 0
-            count += 1
-            if count > MAX_MESSAGES_PER_S:
-                if count == MAX_MESSAGES_PER_S + 1:
-                    await _error(websocket, f"more than {MAX_MESSAGES_PER_S} messages per second; dropping")
-                continue
-            try:
-                parsed = parse_client_message(text)
-            except MessageError as error:
-                await _error(websocket, str(error))
-                continue
-            if isinstance(parsed, InputMessage):
-                session.set_input(parsed)
-            elif isinstance(parsed, HealthMessage):
-                session.set_health(parsed)
-            elif isinstance(parsed, StartMessage):
-                if not session.request_start():
-                    await _error(websocket, f"cannot start now: the session is {session.phase}")
-            else:
-                await websocket.send_text(session.state().model_dump_json())
+        await websocket.accept()
+        await websocket.send_text(session.state().model_dump_json())
+        if session.wheel_error is not None:
+            await _error(websocket, session.wheel_error)
+        await _serve(websocket, state, session)
     except (WebSocketDisconnect, RuntimeError):
         pass
     finally:
@@ -75,6 +81,51 @@ async def participant_socket(websocket: WebSocket, token: str = "") -> None:
             session.abort("participant disconnected")
         with contextlib.suppress(Exception):
             await asyncio.sleep(0)
+
+
+async def _serve(websocket: WebSocket, state, session) -> None:
+    """Receive until the socket closes: budget, parse, act."""
+    last_error, handled, dropped = -1e9, 0, 0
+    while True:
+        handled += 1
+        if handled % YIELD_EVERY == 0:  # a backlog is handed over without a pause: let others run
+            await asyncio.sleep(0)
+        message = await websocket.receive()
+        if message["type"] == "websocket.disconnect":
+            return
+        received_unix_s = time.time()
+        if not session.budget.take():
+            now = time.monotonic()
+            if now - last_error >= ERROR_INTERVAL_S:
+                last_error, dropped = now, 0
+                await _error(
+                    websocket,
+                    f"more than {MAX_MESSAGES_PER_S} messages per second from this participant; dropping",
+                )
+            dropped += 1
+            if dropped > FLOOD_CLOSE:  # a flood, not a backlog: its socket goes, and what it queued
+                await websocket.close(code=CLOSE_FLOOD, reason=FLOOD_REASON)
+                return
+            continue
+        text = message.get("text")
+        if text is None:
+            text = (message.get("bytes") or b"").decode("utf-8", "replace")
+        try:
+            parsed = parse_client_message(text)
+        except MessageError as error:
+            await _error(websocket, str(error))
+            continue
+        if isinstance(parsed, InputMessage):
+            session.set_input(parsed, received_unix_s)
+        elif isinstance(parsed, HealthMessage):
+            session.set_health(parsed)
+        elif isinstance(parsed, StartMessage):
+            if not state.sessions.connect_wheel(session):
+                await _error(websocket, f"cannot start: {session.wheel_error}")
+            elif not session.request_start():
+                await _error(websocket, f"cannot start now: the session is {session.phase}")
+        else:
+            await websocket.send_text(PONG)
 
 
 async def _error(websocket: WebSocket, text: str) -> None:

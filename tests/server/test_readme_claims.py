@@ -9,43 +9,47 @@ import sqlite3
 import websockets
 
 from tests.support.driver import SHORT_TRIALS, drive
+from tests.support.live import give_consent
 
 
 def new_participant(server, pid: str) -> str:
     with server.client() as http:
         created = http.post("/api/participants", json={"id": pid, "practice": 0, "trials_per_controller": 1})
         assert created.status_code == 201, created.text
-        return created.json()["token"]
+        return give_consent(server.http, created.json()["token"])
 
 
-def test_past_120_messages_in_a_second_the_rest_are_dropped_with_one_error(live_server):
+def test_a_backlog_within_the_budget_is_taken_and_a_flood_past_it_closes_the_socket(live_server):
     token = new_participant(live_server, "flood")
 
-    async def flood() -> list[dict]:
+    async def send_at_once(ws, first: int, count: int) -> None:
+        for seq in range(first, first + count):  # valid inputs, sent within a few ms
+            message = {"type": "input", "seq": seq, "t_client": seq, "steering": 0.0, "throttle": 0.5}
+            await ws.send(json.dumps(message | {"brake": 0.0}))
+
+    async def flood() -> tuple[list[dict], int, str]:
         async with websockets.connect(f"{live_server.ws}?token={token}") as ws:
             assert json.loads(await ws.recv())["phase"] == "ready"
-            await asyncio.sleep(1.1)  # the next message opens a fresh one-second window
-            for seq in range(1, 201):  # 200 valid inputs, sent within a few ms
-                message = {"type": "input", "seq": seq, "t_client": seq, "steering": 0.0, "throttle": 0.5}
-                await ws.send(json.dumps(message | {"brake": 0.0}))
-            answers = []
-            with_timeout = asyncio.wait_for
+            await asyncio.sleep(1.0)  # a quiet second: the budget is full (480)
+            await send_at_once(ws, 1, 200)  # a stalled page's backlog: all taken, no error
+            await ws.send(json.dumps({"type": "ping"}))
+            answers = [json.loads(await asyncio.wait_for(ws.recv(), timeout=5))]
+            await send_at_once(ws, 201, 700)  # 280 left in the budget: the rest is dropped
             try:
                 while True:
-                    answers.append(json.loads(await with_timeout(ws.recv(), timeout=0.5)))
+                    answers.append(json.loads(await asyncio.wait_for(ws.recv(), timeout=2)))
             except TimeoutError:
-                pass
-            await asyncio.sleep(1.0)  # a new window: the socket takes messages again
-            await ws.send(json.dumps({"type": "ping"}))
-            answers.append(json.loads(await with_timeout(ws.recv(), timeout=5)))
-            return answers
+                return answers, 0, ""
+            except websockets.ConnectionClosed as closed:
+                return answers, closed.rcvd.code, closed.rcvd.reason
 
-    answers = asyncio.run(flood())
-    errors = [a for a in answers if a["type"] == "error"]
-    assert [e["message"] for e in errors] == ["more than 120 messages per second; dropping"]
-    assert answers[-1]["type"] == "state"  # the ping after the window is answered
-    # inputs 1..120 were taken, 121..200 dropped: the latest input the session holds is number 120
-    assert answers[-1]["last_seq"] == 120
+    answers, code, reason = asyncio.run(flood())
+    assert answers[0] == {"type": "pong"}  # the 200 went in without an error
+    errors = [a["message"] for a in answers if a["type"] == "error"]
+    assert errors == ["more than 120 messages per second from this participant; dropping"]
+    # a socket that goes on past the budget is closed (tests/server/test_faults.py floods one)
+    assert code in (0, 1008)
+    assert live_server.state.sessions.sessions["flood"].budget.dropped >= 120
 
 
 def test_a_socket_closed_during_the_countdown_stores_nothing_and_the_plan_stays(live_server_factory):

@@ -112,3 +112,20 @@ def server_config(tmp_path: Path, **overrides) -> ServerSettings:
     if values["viser"] and "viser_port" not in overrides:
         values["viser_port"] = free_port()
     return ServerSettings(**values)
+
+
+def give_consent(base_url: str, token: str) -> str:
+    """Answer the consent form 'I agree' for the participant with ``token``, as the page does.
+
+    The server lets only a consenting participant race; returns the token.
+    """
+    headers = {"Authorization": f"Bearer {token}"}
+    form = httpx.get(f"{base_url}/api/me/consent", headers=headers, timeout=30).json()
+    answer = httpx.post(
+        f"{base_url}/api/me/consent",
+        json={"agree": True, "text_sha256": form["text_sha256"]},
+        headers=headers,
+        timeout=30,
+    )
+    answer.raise_for_status()
+    return token
