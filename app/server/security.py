@@ -43,9 +43,7 @@ def _policy(viser_port: int | None, *, inline: bool) -> str:
             f"style-src {style}",
             "img-src 'self' data: blob:",
             "font-src 'self' data:",
-            f"connect-src 'self' data: blob: ws: wss:{viser_ws}"
-            if inline
-            else f"connect-src 'self'{viser_ws}",
+            f"connect-src 'self' data: blob: ws: wss:{viser_ws}" if inline else "connect-src 'self' ws: wss:",
             "worker-src 'self' blob:",
             f"frame-src 'self'{viser}",
             "frame-ancestors 'self'",
