@@ -172,13 +172,32 @@ def parse_view_layers(text: str) -> list[str]:
     return layers
 
 
+def recorded_script(ticks: list[dict], dt: float):
+    """The human's inputs of stored ticks as a script: the input used at step k from time k * dt
+    [s], or, for a sub-stepped trial, sub-step i's input from k * dt + i * dt / N."""
+    from controllers.human import InputScript
+
+    times, values = [], []
+    for tick in ticks:
+        substeps = tick.get("substep_inputs")
+        if substeps:
+            n = len(substeps)
+            for i, inputs in enumerate(substeps):
+                times.append(tick["step"] * dt + i * dt / n)
+                values.append(inputs)
+        else:
+            times.append(tick["step"] * dt)
+            values.append([tick["steering"], tick["throttle"], tick["brake"]])
+    columns = list(zip(*values, strict=True))
+    return InputScript(t=times, steering=columns[0], throttle=columns[1], brake=columns[2])
+
+
 def cmd_replay(args: argparse.Namespace) -> int:
     """Re-run a stored trial's recorded inputs (same seed and settings) against ``--controller``."""
     from app.race.players import Workshop, parse_controller, parse_opponent
     from app.race.trial import Trial
     from app.storage.store import Store
     from controllers.config import Settings
-    from controllers.human import InputScript
 
     controller = parse_controller(args.controller)
     path = Path(args.db)
@@ -194,13 +213,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
         raise ValueError(f"trial {args.trial_id} has no recorded human inputs")
     settings = Settings.from_dict(_json(trial_row["settings"]))
     dt = settings.trial.dt
-    # The input used at step k was applied from time k * dt: replay it from there.
-    script = InputScript(
-        t=[t["step"] * dt for t in ticks],
-        steering=[t["steering"] for t in ticks],
-        throttle=[t["throttle"] for t in ticks],
-        brake=[t["brake"] for t in ticks],
-    )
+    script = recorded_script(ticks, dt)
     workshop = Workshop(settings)
     trial = Trial(
         settings,

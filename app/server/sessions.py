@@ -430,6 +430,7 @@ class Session:
                     "input_stale": stale,
                     "lateness_s": late,
                     "wall_unix_s": read_unix_s,
+                    "substep_inputs": _substep_inputs(record),
                 }
             ],
         )
@@ -502,6 +503,13 @@ class Session:
                 await asyncio.wait_for(socket.send_text(text), timeout=0.5)
             except Exception:  # a dead or slow socket is dropped; the race goes on
                 self.sockets.discard(socket)
+
+
+def _substep_inputs(record: StepRecord) -> list[list[float]] | None:
+    """[steering, throttle, brake] of each sub-step of ``record``, None when it had one."""
+    if not record.opponent_substeps:
+        return None
+    return [[a.inputs.steering, a.inputs.throttle, a.inputs.brake] for a in record.opponent_substeps]
 
 
 def _motion(

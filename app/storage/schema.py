@@ -195,6 +195,11 @@ def _m0003_input_stream(db: Database) -> None:
     )
 
 
+@MIGRATIONS(name="0004_substep_inputs")
+def _m0004_substep_inputs(db: Database) -> None:
+    db["ticks"].add_column("substep_inputs", str)
+
+
 JSON_COLUMNS: dict[str, frozenset[str]] = {
     "participants": frozenset({"consent", "calibration"}),
     "plans": frozenset({"trials"}),
@@ -202,6 +207,7 @@ JSON_COLUMNS: dict[str, frozenset[str]] = {
     "trials": frozenset({"settings", "input_health", "mpc"}),
     "decisions": frozenset({"belief", "best", "fail_safe", "mixed", "predicted"}),
     "inputs": frozenset({"raw"}),
+    "ticks": frozenset({"substep_inputs"}),
 }
 """Columns that hold JSON text; the Store encodes and decodes them (dicts and lists)."""
 
@@ -310,6 +316,9 @@ COLUMNS: dict[str, dict[str, str]] = {
         "lateness_s": "how late the step started against the 5 Hz clock [s]",
         "wall_unix_s": "wall-clock time the server read the step's input, UTC seconds since the Unix "
         "epoch [s]; NULL for simulated trials and trials stored before this column existed",
+        "substep_inputs": "with trial.human_substeps N > 1: JSON list of the N [steering, throttle, brake] "
+        "the human's robot used in the step's sub-steps, in order [-]; NULL at 1 sub-step (the step's "
+        "own steering, throttle, brake)",
     },
     "inputs": {
         "trial_id": "trial the input message arrived in (its countdown or its race) [-]",

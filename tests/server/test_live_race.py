@@ -219,7 +219,8 @@ def test_replay_of_a_stored_human_trial_reproduces_it(live_server):
     assert done.returncode == 0, done.stderr
     replayed = json.loads(done.stdout)
     # the same inputs, seed and settings against the same controller give the same race
-    assert (replayed["outcome"], replayed["time_s"]) == (outcome, time_s)
+    assert replayed["outcome"] == outcome
+    assert math.isclose(replayed["time_s"], time_s, abs_tol=1e-6)  # the summary rounds to 1 us
     final_x = db.execute(
         "select ego_x - opponent_x from ticks where trial_id = ? order by step desc limit 1", (trial_id,)
     ).fetchone()[0]

@@ -4,7 +4,11 @@ the robot's plan reaches a participant only when the experimenter allows it."""
 from __future__ import annotations
 
 import asyncio
+import json
 import math
+import sqlite3
+import subprocess
+import sys
 
 import pytest
 
@@ -64,8 +68,6 @@ def test_the_experimenter_can_show_the_plan_to_participants(tmp_path):
 def test_sub_steps_stream_the_human_robots_arcs_between_states(tmp_path):
     """With 5 sub-steps the page gets, between two states, a motion message per sub-step: 0.04 s
     arcs that chain (each starts where the previous one ends) and end at the next state."""
-    import json
-
     import websockets
 
     server = LiveServer(
@@ -82,9 +84,11 @@ def test_sub_steps_stream_the_human_robots_arcs_between_states(tmp_path):
                 out.append(message)
                 if message["type"] == "state" and message["phase"] == "finished":
                     return out
-                if message["type"] == "state" and message["phase"] == "running":
-                    seq += 1
-                    steering = 0.8 if (seq // 10) % 2 else -0.8
+                if message["type"] == "motion" or (
+                    message["type"] == "state" and message["phase"] == "running"
+                ):
+                    seq += 1  # an answer to every state and sub-step: the input changes inside steps
+                    steering = 0.8 if (seq // 7) % 2 else -0.8
                     await ws.send(
                         json.dumps(
                             {
@@ -105,6 +109,38 @@ def test_sub_steps_stream_the_human_robots_arcs_between_states(tmp_path):
             )
         messages = asyncio.run(drive(f"{server.ws}?token={give_consent(server.http, made.json()['token'])}"))
         track = server.state.sessions.settings.track
+        server.state.store.flush()
+        db = sqlite3.connect(server.config.db)
+        db.row_factory = sqlite3.Row
+        trial = db.execute("select * from trials where participant_id = 's01'").fetchone()
+        ticks = db.execute("select * from ticks where trial_id = ? order by step", (trial["id"],)).fetchall()
+        # every step stored the five inputs its sub-steps used, and the steering changed inside steps
+        substeps = [json.loads(t["substep_inputs"]) for t in ticks]
+        assert all(len(s) == 5 for s in substeps)
+        assert any(len({tuple(i) for i in s}) > 1 for s in substeps)
+        # so racelab replay races the sub-stepped trial again exactly
+        done = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "app.cli",
+                "replay",
+                str(trial["id"]),
+                "--controller",
+                trial["controller"],
+                "--db",
+                str(server.config.db),
+                "--json",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        assert done.returncode == 0, done.stderr
+        replayed = json.loads(done.stdout)
+        assert replayed["outcome"] == trial["outcome"]
+        assert math.isclose(replayed["time_s"], trial["time_s"], abs_tol=1e-6)
+        assert math.isclose(replayed["final_gap"], trial["final_gap"], abs_tol=1e-9)
     motions = [m for m in messages if m["type"] == "motion"]
     assert len(motions) > 40
     chained = 0
