@@ -72,6 +72,9 @@ def add_commands(sub) -> None:
     load.add_argument("--seconds", type=float, default=30.0, help="real time to race [s] (default 30)")
     load.add_argument("--input-hz", type=float, default=60.0, help="input messages per participant [Hz]")
     load.add_argument("--no-viser", action="store_true", help="run the server without the Viser view")
+    load.add_argument(
+        "--observers", type=int, default=0, help="experimenter Viser observers per session (default 0)"
+    )
     load.add_argument("--json", action="store_true", help="print the report as JSON")
     load.set_defaults(func=cmd_bench_server)
 
@@ -243,6 +246,8 @@ def cmd_bench_server(args: argparse.Namespace) -> int:
     """Run the load benchmark and print its report."""
     from app.server.loadbench import format_load_bench, run_load_bench
 
+    if not 0 <= args.observers <= 4:
+        raise ValueError(f"--observers must be 0..4, got {args.observers}")
     if not 1 <= args.sessions <= 100:
         raise ValueError(f"--sessions must be 1..100, got {args.sessions}")
     if not 1 <= args.seconds <= 3600:
@@ -256,6 +261,7 @@ def cmd_bench_server(args: argparse.Namespace) -> int:
         seconds=args.seconds,
         input_hz=args.input_hz,
         viser=not args.no_viser,
+        observers=args.observers,
         progress=None if args.json else lambda text: print(f"bench-server: {text}", flush=True),
     )
     print(json.dumps(report, indent=1) if args.json else format_load_bench(report))

@@ -136,7 +136,7 @@ async def _viewer(url: str, stop_at: float, log: ClientLog) -> None:
 
 async def _participant(
     url: str,
-    viewer_url: str | None,
+    viewer_urls: list[str],
     stop_at: float,
     input_hz: float,
     index: int,
@@ -145,8 +145,8 @@ async def _participant(
 ) -> None:
     """Start trials back to back and steer a slow weave at ``input_hz`` until ``stop_at`` (monotonic).
 
-    The first start waits for ``start_at`` (monotonic). With ``viewer_url`` a paired Viser client
-    takes the participant's scene, as the page's iframe does.
+    The first start waits for ``start_at`` (monotonic). Each of ``viewer_urls`` is a paired Viser
+    client that takes the participant's scene, as the page's iframe (and an observer) does.
     """
     import websockets
 
@@ -188,7 +188,7 @@ async def _participant(
                     await asyncio.sleep(max(0.0, start_at - time.monotonic()))
                     await ws.send(json.dumps({"type": "start"}))
 
-        viewing = [_viewer(viewer_url, stop_at, log)] if viewer_url else []
+        viewing = [_viewer(viewer, stop_at, log) for viewer in viewer_urls]
         await asyncio.gather(send_inputs(), receive(), *viewing)
 
 
@@ -209,6 +209,7 @@ def run_load_bench(
     seconds: float = 30.0,
     input_hz: float = 60.0,
     viser: bool = True,
+    observers: int = 0,
     progress: Callable[[str], None] | None = None,
 ) -> dict:
     """Race ``sessions`` scripted participants for ``seconds`` [s] of wall time; the lateness report."""
@@ -238,13 +239,19 @@ def run_load_bench(
                     form = http.get("/api/me/consent", headers=participant).json()  # only a consenting
                     answer = {"agree": True, "text_sha256": form["text_sha256"]}  # participant may race
                     http.post("/api/me/consent", json=answer, headers=participant).raise_for_status()
-                    if viser:  # pair a Viser client as the page does
+                    viewers = []
+                    if viser:  # pair a Viser client as the page does, and the experimenter's observers
                         pairing = http.post("/api/me/view", headers=participant)
                         pairing.raise_for_status()
                         view = pairing.json()
-                        viewer_urls.append(f"ws://127.0.0.1:{view['viser_port']}{view['path']}")
-                    else:
-                        viewer_urls.append(None)
+                        viewers.append(f"ws://127.0.0.1:{view['viser_port']}{view['path']}")
+                        for _ in range(observers):
+                            watch = http.post(f"/api/sessions/load{i:02d}/observe")
+                            watch.raise_for_status()
+                            viewers.append(
+                                f"ws://127.0.0.1:{watch.json()['viser_port']}{watch.json()['path']}"
+                            )
+                    viewer_urls.append(viewers)
             logs = [ClientLog() for _ in urls]
             first_half = (sessions + 1) // 2
             say(
@@ -322,6 +329,7 @@ def run_load_bench(
         "seconds": seconds,
         "input_hz": input_hz,
         "viser": viser,
+        "observers": observers if viser else 0,
         "cpus": os.cpu_count(),
         "ticks": int(len(lateness)),
         "trials": int(trials),
@@ -358,7 +366,9 @@ def format_load_bench(report: dict) -> str:
     return "\n".join(
         [
             f"{report['sessions']} live sessions, {report['seconds']:.0f} s real time, input at "
-            f"{report['input_hz']:.0f} Hz, Viser {'on' if report['viser'] else 'off'}, {report['cpus']} CPUs",
+            f"{report['input_hz']:.0f} Hz, Viser {'on' if report['viser'] else 'off'}"
+            f"{', ' + str(report['observers']) + ' observer(s) per session' if report.get('observers') else ''}, "
+            f"{report['cpus']} CPUs",
             f"ticks stored: {report['ticks']} in {report['trials']} trials; "
             f"inputs sent {report['inputs_sent']}, states received {report['states_received']}, "
             f"errors {report['errors']}, Viser messages to the paired viewers {report['viser_messages']}",
