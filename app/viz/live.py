@@ -35,6 +35,10 @@ UNPAIRED_NOTICE = "This view is not paired with a participant: reload the partic
 
 FRAME_HZ = 60.0
 """Default rate at which the animator moves the robots of every watching client [1/s]."""
+ANIMATOR_BUDGET = 0.15
+"""Share of one core the animator may take [-]: with many clients it lowers its frame rate (a
+pass over all clients that costs 3 ms runs at most every 20 ms) so that the sessions' ticks,
+which share the process, stay on time."""
 
 
 class LiveView:
@@ -56,6 +60,8 @@ class LiveView:
         self._views: dict[int, ClientView] = {}
         self._latest: dict[str, RaceSnapshot] = {}
         self._sessions: dict[str, object] = {}
+        self.period_s = 1.0 / frame_hz
+        """The animator's current time between passes [s] (longer than 1 / frame_hz under load)."""
         self.frame_s: list[float] = []
         """Wall time of recent animator passes over all clients [s] (the last 600)."""
         self.server = viser.ViserServer(host=host, port=port, verbose=False)
@@ -132,12 +138,17 @@ class LiveView:
 
     # --- animation ----------------------------------------------------------------------------
     def _animate(self) -> None:
-        period = 1.0 / self.frame_hz
+        nominal = 1.0 / self.frame_hz
         deadline = time.monotonic()
+        cost = 0.0  # smoothed wall time of a pass over all clients [s]
         while not self._stop.is_set():
             started = time.monotonic()
             self.animate_once()
-            self.frame_s = [*self.frame_s[-599:], time.monotonic() - started]
+            spent = time.monotonic() - started
+            self.frame_s = [*self.frame_s[-599:], spent]
+            cost = 0.9 * cost + 0.1 * spent
+            period = max(nominal, cost / ANIMATOR_BUDGET)
+            self.period_s = period
             deadline += period
             delay = deadline - time.monotonic()
             if delay < -period:  # far behind (a stall): start a new schedule, do not burst
