@@ -9,6 +9,7 @@ import httpx
 import pytest
 
 from app.cli import main
+from app.storage.store import Store
 from controllers.config import Settings
 from tests.support.live import LiveServer, server_config
 
@@ -69,6 +70,12 @@ def test_a_bad_settings_file_is_one_line(tmp_path, capsys, content, message):
 
 def test_token_makes_a_new_experimenter_token_and_retires_the_old(tmp_path, capsys):
     db = tmp_path / "racelab.db"
+    with pytest.raises(SystemExit) as refused:  # no database yet: refused, none created
+        main(["token", "--db", str(db)])
+    assert refused.value.code == 2
+    assert not db.exists()
+    capsys.readouterr()
+    Store(db).close()  # as racelab serve makes it
     assert main(["token", "--db", str(db)]) == 0
     first = capsys.readouterr().out.strip()
     assert main(["token", "--db", str(db)]) == 0
