@@ -100,6 +100,18 @@ def start_server_process(db: Path, port: int, *options: str) -> subprocess.Popen
     raise RuntimeError("racelab serve did not answer /health within 60 s")
 
 
+def stop_server_process(server: subprocess.Popen, timeout_s: float = 30.0) -> None:
+    """End a ``start_server_process`` server cleanly (SIGINT), killing it after ``timeout_s`` [s]."""
+    server.send_signal(signal.SIGINT)
+    try:
+        server.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        server.kill()
+        server.wait()
+    if server.stderr is not None:
+        server.stderr.close()
+
+
 async def _viewer(url: str, stop_at: float, log: ClientLog) -> None:
     """A Viser client paired with the participant: takes its scene updates until ``stop_at``.
 
@@ -282,13 +294,7 @@ def run_load_bench(
             asyncio.run(everyone())
             time.sleep(1.0)  # let the server store the aborted trials' last telemetry
         finally:
-            server.send_signal(signal.SIGINT)
-            try:
-                server.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                server.kill()
-                server.wait()
-            server.stderr.close()
+            stop_server_process(server)
         connection = sqlite3.connect(db)
         try:
             rows = connection.execute(

@@ -26,7 +26,6 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-import signal
 import subprocess
 import tempfile
 import time
@@ -35,7 +34,7 @@ from pathlib import Path
 import httpx
 import numpy as np
 
-from app.server.loadbench import _free_port, _racelab, start_server_process
+from app.server.loadbench import _free_port, _racelab, start_server_process, stop_server_process
 
 TURN_THRESHOLD_RAD = 1e-3
 """A drawn heading change above this counts as the robot turning [rad]."""
@@ -282,11 +281,7 @@ def run_view_bench(*, seconds: float = 40.0, substeps: int = 10, progress=None) 
                         per_device[device] = _summarise(raw)
                     report["settings"][name] = per_device
                 finally:
-                    server.send_signal(signal.SIGINT)
-                    try:
-                        server.wait(timeout=15)
-                    except subprocess.TimeoutExpired:
-                        server.kill()
+                    stop_server_process(server)
         finally:
             browser.close()
     report["load_average"] = list(os.getloadavg())

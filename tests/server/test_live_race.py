@@ -184,10 +184,33 @@ def test_token_rules(live_server):
     assert asyncio.run(refused()) == 403
 
 
-def test_replay_of_a_stored_human_trial_reproduces_it(live_server):
+def replay(db, trial_id: int, controller: str) -> dict:
+    """``racelab replay TRIAL --controller C --db DB --json`` in its own process: its summary."""
     import subprocess
     import sys
 
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "app.cli",
+            "replay",
+            str(trial_id),
+            "--controller",
+            controller,
+            "--db",
+            str(db),
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout)
+
+
+def test_replay_of_a_stored_human_trial_reproduces_it(live_server):
     with live_server.client() as http:
         token = http.post(
             "/api/participants", json={"id": "p04", "practice": 0, "trials_per_controller": 1}
@@ -199,25 +222,7 @@ def test_replay_of_a_stored_human_trial_reproduces_it(live_server):
     trial_id, controller, outcome, time_s = db.execute(
         "select id, controller, outcome, time_s from trials where participant_id = 'p04'"
     ).fetchone()
-    done = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "app.cli",
-            "replay",
-            str(trial_id),
-            "--controller",
-            controller,
-            "--db",
-            str(live_server.config.db),
-            "--json",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert done.returncode == 0, done.stderr
-    replayed = json.loads(done.stdout)
+    replayed = replay(live_server.config.db, trial_id, controller)
     # the same inputs, seed and settings against the same controller give the same race
     assert replayed["outcome"] == outcome
     assert math.isclose(replayed["time_s"], time_s, abs_tol=1e-6)  # the summary rounds to 1 us
@@ -248,8 +253,6 @@ def test_a_new_join_link_replaces_the_old_one(live_server):
 
 
 def test_replay_against_the_other_controller_races_the_inputs_the_client_sent(live_server_factory):
-    import subprocess
-    import sys
 
     from app.race.players import Workshop
     from app.race.trial import Trial
@@ -275,15 +278,7 @@ def test_replay_against_the_other_controller_races_the_inputs_the_client_sent(li
         " join ticks k on k.trial_id = t.id where t.participant_id = 'p05' group by t.id"
     ).fetchone()
     other = "mixed" if controller == "conventional" else "conventional"
-    done = subprocess.run(
-        [sys.executable, "-m", "app.cli", "replay", str(trial_id), "--controller", other]
-        + ["--db", str(live_server.config.db), "--json"],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert done.returncode == 0, done.stderr
-    replayed = json.loads(done.stdout)
+    replayed = replay(live_server.config.db, trial_id, other)
     assert (replayed["controller"], replayed["original_controller"]) == (other, controller)
     # Independently of the stored ticks: in step with the clock, tick k used the client's k+1-th
     # input, from time k * dt; those inputs against the other controller, same seed and settings.

@@ -7,12 +7,10 @@ import asyncio
 import json
 import math
 import sqlite3
-import subprocess
-import sys
 
 import pytest
 
-from tests.server.test_live_race import drive_one_trial
+from tests.server.test_live_race import drive_one_trial, replay
 from tests.support.live import LiveServer, give_consent, server_config
 
 
@@ -119,25 +117,7 @@ def test_sub_steps_stream_the_human_robots_arcs_between_states(tmp_path):
         assert all(len(s) == 5 for s in substeps)
         assert any(len({tuple(i) for i in s}) > 1 for s in substeps)
         # so racelab replay races the sub-stepped trial again exactly
-        done = subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "app.cli",
-                "replay",
-                str(trial["id"]),
-                "--controller",
-                trial["controller"],
-                "--db",
-                str(server.config.db),
-                "--json",
-            ],
-            capture_output=True,
-            text=True,
-            timeout=120,
-        )
-        assert done.returncode == 0, done.stderr
-        replayed = json.loads(done.stdout)
+        replayed = replay(server.config.db, trial["id"], trial["controller"])
         assert replayed["outcome"] == trial["outcome"]
         assert math.isclose(replayed["time_s"], trial["time_s"], abs_tol=1e-6)
         assert math.isclose(replayed["final_gap"], trial["final_gap"], abs_tol=1e-9)
