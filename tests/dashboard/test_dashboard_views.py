@@ -388,11 +388,13 @@ def test_trial_filters(browser, study_server):
     today = datetime.now(ZoneInfo(ZONE)).date()
     page.fill("#trials-filters [name=date_from]", today.replace(year=today.year + 1).isoformat())
     page.dispatch_event("#trials-filters [name=date_from]", "change")
-    page.wait_for_function("document.querySelector('#trials-more').dataset.total === '0'")
+    page.wait_for_function("() => document.querySelector('#trials-more').dataset.total === '0'")
     page.fill("#trials-filters [name=date_from]", today.isoformat())
     page.fill("#trials-filters [name=date_to]", today.isoformat())
     page.dispatch_event("#trials-filters [name=date_to]", "change")
-    page.wait_for_function("document.querySelector('#trials-more').dataset.total === '1'")  # sim, overtaken
+    page.wait_for_function(
+        "() => document.querySelector('#trials-more').dataset.total === '1'"
+    )  # sim, overtaken
     page.click("#trials-filters button[type=reset]")
     page.wait_for_function(
         "n => document.querySelector('#trials-more').dataset.total === String(n)", arg=everything
