@@ -24,7 +24,7 @@ import numpy as np
 
 from controllers.config import SafetyConfig, TrackConfig
 from controllers.kinematics import RobotState
-from controllers.trajectories import CandidateLibrary, Trajectory
+from controllers.trajectories import CandidateLibrary, Trajectory, quintic_conditions
 
 
 def constant_velocity_path(state: RobotState, points: int, dt: float) -> np.ndarray:
@@ -93,17 +93,7 @@ def lateral_quintic(y0: float, vy0: float, ay0: float, target: float, duration_s
     """Position, velocity, acceleration (3, len(t)) of a quintic from (y0, vy0, ay0) to (target, 0, 0)
     in ``duration_s`` [s], held at the target after it; ``t`` [s]."""
     T = duration_s
-    conditions = np.array(
-        [
-            [1, 0, 0, 0, 0, 0],
-            [0, 1, 0, 0, 0, 0],
-            [0, 0, 2, 0, 0, 0],
-            [1, T, T**2, T**3, T**4, T**5],
-            [0, 1, 2 * T, 3 * T**2, 4 * T**3, 5 * T**4],
-            [0, 0, 2, 6 * T, 12 * T**2, 20 * T**3],
-        ]
-    )
-    a = np.linalg.solve(conditions, np.array([y0, vy0, ay0, target, 0.0, 0.0]))
+    a = np.linalg.solve(quintic_conditions(T), np.array([y0, vy0, ay0, target, 0.0, 0.0]))
     tc = np.minimum(t, T)[:, None]
     powers = np.arange(6)
     p = (tc**powers) @ a

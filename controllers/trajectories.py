@@ -151,10 +151,9 @@ def longitudinal_target(
     return distances, ends
 
 
-def _sample_map(horizon_s: float, points: int, dt: float) -> np.ndarray:
-    T = horizon_s
-    powers = np.arange(6)
-    conditions = np.array(
+def quintic_conditions(T: float) -> np.ndarray:
+    """(6, 6) map from quintic coefficients a_0..a_5 to (p, v, a) at t = 0 and at t = T [s]."""
+    return np.array(
         [
             [1, 0, 0, 0, 0, 0],
             [0, 1, 0, 0, 0, 0],
@@ -165,6 +164,12 @@ def _sample_map(horizon_s: float, points: int, dt: float) -> np.ndarray:
         ],
         dtype=float,
     )
+
+
+def _sample_map(horizon_s: float, points: int, dt: float) -> np.ndarray:
+    T = horizon_s
+    powers = np.arange(6)
+    conditions = quintic_conditions(T)
     coefficients = np.linalg.inv(conditions)  # boundary values -> a0..a5
     t = np.arange(points)[:, None] * dt
     position = t**powers
