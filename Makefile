@@ -49,7 +49,7 @@ MUTANTS ?= controllers.ego.* controllers.belief.* controllers.mixing.* controlle
 mutation: $(STAMP)
 	$(BIN)/pip install -q -e ".[test,mutation]"
 	rm -rf mutants
-	SDL_VIDEODRIVER=dummy SDL_AUDIODRIVER=dummy nice -n 10 $(BIN)/mutmut run $(foreach m,$(MUTANTS),"$(m)")
+	SDL_VIDEODRIVER=dummy SDL_AUDIODRIVER=dummy nice -n 19 $(BIN)/mutmut run $(foreach m,$(MUTANTS),"$(m)")
 
 mutation-results: $(STAMP)
 	$(BIN)/mutmut results

@@ -27,6 +27,8 @@ OPPONENT_LEVELS = 3
 """Opponent levels modelled: 0, 1, 2."""
 EGO_LEVELS = 4
 """Ego levels computed: 0, 1, 2, 3 (0 only to reach opponent level 1)."""
+ROBOTS = {"ego": 0, "opponent": 1}
+"""A robot's name -> its index in the game's per-robot tables (any other name is a KeyError)."""
 
 
 class GameModel:
@@ -151,7 +153,7 @@ class GameModel:
         relative = opp_x.sum(axis=0)[:, None] - ego_x.sum(axis=0)[None, :]
         longitudinal = w.position * position + w.relative * relative
         gaps = opp_y[:, :, None] - ego_y[:, None, :]
-        return np.concatenate((longitudinal.ravel(), gaps.reshape(lib.points, -1).ravel()))
+        return np.concatenate((longitudinal.ravel(), gaps.ravel()))
 
     def reward_matrix(self, f: np.ndarray) -> np.ndarray:
         """The opponent's reward R^o (C+1, C+1) [m] for features f; last row/column stationary."""
@@ -193,13 +195,13 @@ class Game:
     def trajectories(self, robot: str, candidates: list[int]) -> list[Trajectory]:
         """The candidates of 'ego' or 'opponent' as trajectories, sampled in one product."""
         n = len(candidates)
-        samples = self.model.library.sample(self._columns(0 if robot == "ego" else 1, candidates))
+        samples = self.model.library.sample(self._columns(ROBOTS[robot], candidates))
         return [Trajectory(samples[:, :, [i, n + i]]) for i in range(n)]
 
     def candidate_positions(self, robot: str) -> np.ndarray:
         """(C, N_t, 2) positions [m] of every candidate of 'ego' or 'opponent'."""
         c = self.model.library.count
-        positions = self.model.library.position_map @ self._columns(0 if robot == "ego" else 1, range(c))
+        positions = self.model.library.position_map @ self._columns(ROBOTS[robot], range(c))
         return positions.reshape(len(positions), 2, c).transpose(2, 0, 1)
 
     def opponent_trajectory(self, level: int) -> Trajectory:
@@ -287,7 +289,6 @@ class _NativeGame:
                 self.choices,
             )
         )
-        self._lib = lib  # keeps the library loaded
         self._lock = threading.Lock()
 
     def levels(self, out: np.ndarray) -> tuple[np.ndarray, tuple[int, ...], tuple[int, ...]]:

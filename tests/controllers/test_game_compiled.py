@@ -102,6 +102,7 @@ def test_compiled_levels_keep_the_tie_rule(native, seed, grid):
 
 
 def test_compiled_levels_with_nan_match_numpy(native):
+    native = model("yes")  # a model of its own: this test sees its buffers built (mutmut's selection)
     out = np.ones(native.reward_map.shape[0])
     out[[3, 7]] = math.nan
     reward, opponent, ego = native._native.levels(out)
