@@ -6,6 +6,7 @@ only adds a clock and inputs around ``Trial.step``.
 
 from __future__ import annotations
 
+import hashlib
 import time
 from dataclasses import dataclass, field, replace
 
@@ -84,7 +85,8 @@ class TrialResult:
 
     time_s: when the outcome was judged [s]; final_gap: ego x minus opponent x at the end [m];
     decision_s: wall times of the ego's decisions [s]; mpc: each robot's tracker counters;
-    wall_s: wall time of the whole trial [s].
+    wall_s: wall time of the whole trial [s]; digest: ``Trial.digest()`` of the race (equal
+    digests: the same race, bit for bit).
     """
 
     seed: int
@@ -95,6 +97,7 @@ class TrialResult:
     decision_s: list[float] = field(default_factory=list)
     mpc: dict[str, dict[str, int]] = field(default_factory=dict)
     wall_s: float = 0.0
+    digest: str = ""
 
     def to_dict(self) -> dict:
         """JSON-ready summary (decision times as mean and max [s])."""
@@ -110,6 +113,7 @@ class TrialResult:
             "decisions": len(self.decision_s),
             "mpc": self.mpc,
             "wall_s": self.wall_s,
+            "digest": self.digest,
         }
 
 
@@ -276,6 +280,15 @@ class Trial:
                 on_step(record)
         return self.result()
 
+    def digest(self) -> str:
+        """SHA-256 (first 16 hex digits) of both robots' positions at every step so far and their
+        current states, bit for bit: two runs with equal digests raced the same race."""
+        k = self.step_index
+        hashed = hashlib.sha256(self._ego_path[: k + 1].tobytes())
+        hashed.update(self._opponent_path[: k + 1].tobytes())
+        hashed.update(np.array(self.ego.as_list() + self.opponent.as_list()).tobytes())
+        return hashed.hexdigest()[:16]
+
     def _tracker_counters(self) -> dict[str, dict[str, int]]:
         drivers = (("ego", self.ego_driver), ("opponent", self.opponent_driver))
         return {role: d.tracker.counters for role, d in drivers if getattr(d, "tracker", None) is not None}
@@ -297,4 +310,5 @@ class Trial:
             decision_s=list(self.decision_s),
             mpc=counters,
             wall_s=time.perf_counter() - self._started,
+            digest=self.digest(),
         )

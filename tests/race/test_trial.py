@@ -1,6 +1,7 @@
 """Closed-loop trials of every opponent kind, determinism, outcomes and the world's rules."""
 
 import dataclasses
+import hashlib
 import json
 import math
 
@@ -238,7 +239,7 @@ def test_result_summary():
     summary = result.to_dict()
     assert set(summary) == {
         "seed", "outcome", "time_s", "steps", "final_gap", "decision_mean_s", "decision_max_s",
-        "decisions", "mpc", "wall_s",
+        "decisions", "mpc", "wall_s", "digest",
     }  # fmt: skip
     assert (summary["seed"], summary["outcome"], summary["steps"]) == (7, "overtaken", 9)
     assert summary["time_s"] == 1.8 and summary["final_gap"] == 1.125 - 1.25
@@ -248,6 +249,33 @@ def test_result_summary():
     assert timed.to_dict()["decision_mean_s"] == pytest.approx(0.002)
     assert timed.to_dict()["decision_max_s"] == 0.003 and timed.to_dict()["decisions"] == 2
     assert dataclasses.replace(result, time_s=1.2345678912).to_dict()["time_s"] == 1.234568
+
+
+def _independent_digest(start, records):
+    """SHA-256 of the step-end positions of both robots, then both final states, from the records."""
+    ego = [(start[0].x, start[0].y)] + [(r.ego.x, r.ego.y) for r in records]
+    opponent = [(start[1].x, start[1].y)] + [(r.opponent.x, r.opponent.y) for r in records]
+    last = records[-1]
+    hashed = hashlib.sha256(np.array(ego, dtype="<f8").tobytes())
+    hashed.update(np.array(opponent, dtype="<f8").tobytes())
+    hashed.update(np.array(last.ego.as_list() + last.opponent.as_list(), dtype="<f8").tobytes())
+    return hashed.hexdigest()[:16]
+
+
+def test_digest_is_the_race_bit_for_bit(workshop):
+    digests = []
+    for seed in (3, 3, 4):
+        trial = Trial(
+            SETTINGS,
+            ego=workshop.ego("mixed"),
+            opponent=workshop.opponent(parse_opponent("level1")),
+            seed=seed,
+        )
+        start, records = (trial.ego, trial.opponent), []
+        result = trial.run(on_step=records.append)
+        assert result.digest == result.to_dict()["digest"] == _independent_digest(start, records)
+        digests.append(result.digest)
+    assert digests[0] == digests[1] != digests[2]
 
 
 def test_the_ego_part_way_along_its_arc():
