@@ -54,6 +54,8 @@ QP_MAX_ITER = 50
 """Active-set iteration cap of one QP subproblem [-] (2N + N constraints; bounds a bad solve's time)."""
 
 _METRICS = 3  # primal, stationarity, complementarity
+NOT_FINITE = "not finite"
+"""What ``_solve`` returns instead of a solution when the compiled path found a reference not finite."""
 
 
 @fast_init
@@ -262,6 +264,7 @@ class _TrackerBase:
     """Fallback handling, counters and the shared ``track`` logic; subclasses provide ``_solve``."""
 
     compiled: bool = False
+    _references_checked_in_c: bool = False
 
     def __init__(self, *, limits: RobotLimits, track: TrackConfig, config: MpcConfig, dt: float):
         self.limits, self.track_config, self.config, self.dt = limits, track, config, dt
@@ -303,16 +306,17 @@ class _TrackerBase:
         counters = self.counters
         counters["solves"] += 1
         start = time.perf_counter()
-        if not (np.isfinite(x_ref).all() and np.isfinite(u_ref).all()):
-            # Generated code can report a NaN problem as solved; neither path may try.
-            log.debug("MPC reference is not finite: falling back")
-            counters["failures"] += 1
-            return self._fallback(state[:3], 0, time.perf_counter() - start)
+        # Generated code can report a NaN problem as solved; neither path may try. The compiled
+        # path checks the references in C, in the same call as the solve (``_solve`` says so).
+        if not self._references_checked_in_c and not (np.isfinite(x_ref).all() and np.isfinite(u_ref).all()):
+            return self._not_finite(state, start)
         try:
             solved = self._solve(state, x_ref, u_ref)
         except Exception:  # a failed solve must never stop the race
             log.debug("MPC solve raised", exc_info=True)
             solved = None
+        if solved is NOT_FINITE:
+            return self._not_finite(state, start)
         solve_s = time.perf_counter() - start
         if solved is not None and solved[0]:
             _, inputs, predicted, iterations = solved
@@ -323,6 +327,11 @@ class _TrackerBase:
         counters["failures"] += 1
         iterations = solved[3] if solved is not None else 0
         return self._fallback(state[:3], iterations, solve_s)
+
+    def _not_finite(self, state: np.ndarray, start: float) -> MpcResult:
+        log.debug("MPC reference is not finite: falling back")
+        self.counters["failures"] += 1
+        return self._fallback(state[:3], 0, time.perf_counter() - start)
 
     def _fallback(self, state: np.ndarray, iterations: int, solve_s: float) -> MpcResult:
         n = self.horizon
@@ -348,7 +357,7 @@ class _TrackerBase:
     def _solve(
         self, state: np.ndarray, x_ref: np.ndarray, u_ref: np.ndarray
     ) -> tuple[bool, np.ndarray, np.ndarray, int]:
-        """(converged, inputs (N, 2), predicted (N+1, 3), iterations)."""
+        """(converged, inputs (N, 2), predicted (N+1, 3), iterations), or ``NOT_FINITE``."""
         raise NotImplementedError
 
     def _reset_guess(self) -> None:
@@ -406,7 +415,10 @@ class MpcTracker(_TrackerBase):
         self._kept = 5 * n + 3 * (n + 1)  # z, lam_x, lam_g, states: what a result keeps
         self._tolerance = float(config.tolerance)
         if self._native is not None:
-            self._native.configure_check(tolerance=self._tolerance, guess_offset=form.n_p, n_guess=5 * n)
+            self._native.configure_check(
+                tolerance=self._tolerance, guess_offset=form.n_p, n_guess=5 * n, n_check=form.n_p
+            )
+            self._references_checked_in_c = True
 
     def _cache_key(self) -> dict[str, Any]:
         form, c = self._form, self.config
@@ -453,6 +465,8 @@ class MpcTracker(_TrackerBase):
         if native is not None:  # the same checks and warm-start copy, in C
             out = native.out
             ok, iterations = native.checked_call()
+            if ok is None:
+                return NOT_FINITE
         else:
             out = self._last_out = np.asarray(self._function(inp)).ravel()
             stats = self._function.stats()

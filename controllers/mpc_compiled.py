@@ -40,21 +40,26 @@ BUILD_TIMEOUT_S = 600.0
 
 _ITER_GETTER = "racelab_mpc_iterations"
 _CHECKED = "racelab_mpc_checked"
-# One call for a solve and its acceptance test: the step function, then the checks that
-# MpcTracker._solve makes on the interpreted path (every output finite, the three convergence
-# metrics at the end of the output <= tol: controllers.mpc.kkt_converged), then, when they pass,
-# the solution, multipliers and all (the first n_guess outputs), copied into the input's
-# warm-start slot. info: [n_out, n_guess, guess offset in the input, iterations (written)].
-# Returns -1 when the step function fails, 0 when the checks fail, 1 when the solve is accepted.
+# One call for a solve and its acceptance test: the input check that MpcTracker.track makes on
+# the interpreted path (the first n_check inputs, the parameters, all finite; else no solve), the
+# step function, then the checks that MpcTracker._solve makes on the interpreted path (every
+# output finite, the three convergence metrics at the end of the output <= tol:
+# controllers.mpc.kkt_converged), then, when they pass, the solution, multipliers and all (the
+# first n_guess outputs), copied into the input's warm-start slot.
+# info: [n_out, n_guess, guess offset in the input, iterations (written), n_check].
+# Returns -2 when an input is not finite (iterations 0), -1 when the step function fails, 0 when
+# the checks fail, 1 when the solve is accepted.
 _CHECKED_SOURCE = f"""
 #include <math.h>
 CASADI_SYMBOL_EXPORT int {_CHECKED}(const casadi_real** arg, casadi_real** res, casadi_int* iw,
                                   casadi_real* w, int mem, casadi_real tol, casadi_int* info) {{
+  const casadi_real* in = arg[0];
+  casadi_int n_out = info[0], i;
+  for (i = 0; i < info[4]; ++i) if (!isfinite(in[i])) {{ info[3] = 0; return -2; }}
   int flag = {FUNCTION}(arg, res, iw, w, mem);
   info[3] = {_ITER_GETTER}();
   if (flag) return -1;
   const casadi_real* out = res[0];
-  casadi_int n_out = info[0], i;
   for (i = 0; i < n_out; ++i) if (!isfinite(out[i])) return 0;
   if (!(out[n_out - 3] <= tol && out[n_out - 2] <= tol && out[n_out - 1] <= tol)) return 0;
   casadi_real* guess = (casadi_real*)arg[0] + info[2];
@@ -190,25 +195,33 @@ class NativeFunction:
         self._iterations.restype = ctypes.c_longlong
         self._checked = getattr(lib, _CHECKED)
         self._checked.restype = ctypes.c_int
-        self._info = np.array([n_out, 0, 0, -1], dtype=np.int64)
+        self._info = np.array([n_out, 0, 0, -1, 0], dtype=np.int64)
         self._checked_args = self._args + (ctypes.c_double(0.0), ctypes.c_void_p(self._info.ctypes.data))
         self.path = path
 
-    def configure_check(self, *, tolerance: float, guess_offset: int, n_guess: int) -> None:
-        """Set what ``checked_call`` accepts (metrics <= tolerance) and where it copies the first
-        ``n_guess`` outputs of an accepted solve (``inp[guess_offset:]``)."""
+    def configure_check(
+        self, *, tolerance: float, guess_offset: int, n_guess: int, n_check: int = 0
+    ) -> None:
+        """Set what ``checked_call`` accepts (metrics <= tolerance), where it copies the first
+        ``n_guess`` outputs of an accepted solve (``inp[guess_offset:]``) and how many leading
+        inputs must be finite for it to solve at all (``n_check``)."""
         if not 0 <= guess_offset <= len(self.inp) - n_guess or n_guess > len(self.out) - _METRICS:
             raise ValueError("warm-start slot out of range")
-        self._info[1], self._info[2] = n_guess, guess_offset
+        if not 0 <= n_check <= len(self.inp):
+            raise ValueError("checked inputs out of range")
+        self._info[1], self._info[2], self._info[4] = n_guess, guess_offset, n_check
         self._checked_args = self._args + (
             ctypes.c_double(tolerance),
             ctypes.c_void_p(self._info.ctypes.data),
         )
 
-    def checked_call(self) -> tuple[bool, int]:
-        """``call()`` plus the acceptance test and the warm-start copy, in C: (accepted, SQP
-        iterations); raises RuntimeError on a nonzero return code of the step function."""
+    def checked_call(self) -> tuple[bool | None, int]:
+        """The input check, ``call()``, the acceptance test and the warm-start copy, in C:
+        (accepted, SQP iterations), accepted None when an input was not finite (nothing solved);
+        raises RuntimeError on a nonzero return code of the step function."""
         code = self._checked(*self._checked_args)
+        if code == -2:
+            return None, 0
         if code < 0:
             raise RuntimeError(f"{FUNCTION} returned an error")
         return code == 1, int(self._info[3])
