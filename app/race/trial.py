@@ -298,7 +298,7 @@ class Trial:
         if not self.finished:
             raise RuntimeError("the trial is not finished")
         counters = {
-            role: {name: count - self._counters_at_start[role].get(name, 0) for name, count in now.items()}
+            role: {name: count - self._counters_at_start[role][name] for name, count in now.items()}
             for role, now in self._tracker_counters().items()
         }
         return TrialResult(
