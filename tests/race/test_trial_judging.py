@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
 import pytest
 
 from app.race.players import Workshop, parse_opponent
@@ -64,3 +65,90 @@ def test_the_mpc_counters_are_each_trials_own():
         # the wall times: the whole trial's, and the one decision's (at step 0) inside it
         assert 0 < result.wall_s <= elapsed
         assert len(result.decision_s) == 1 and 0 < result.decision_s[0] < result.wall_s
+
+
+class Recording(Constant):
+    """A constant driver that keeps the seeds it was reset with and every observation it got."""
+
+    def __init__(self, v: float):
+        super().__init__(v)
+        self.seeds: list[int] = []
+        self.seen: list[tuple] = []
+
+    def reset(self, seed: int) -> None:
+        self.seeds.append(seed)
+
+    def act(self, observation, dt=None) -> Action:
+        self.seen.append((observation, dt))
+        return Action(self.v, 0.0)
+
+
+class RecordingHuman(Recording):
+    human_style = True
+
+
+def path(x0: float, dx: float, y: float, steps: int) -> list[list[float]]:
+    return [[x0 + dx * j, y] for j in range(steps + 1)]
+
+
+def test_each_driver_sees_its_seed_its_step_time_both_states_and_the_others_path():
+    # the ego 0.125 m per step from x = 0 on y = 1.5, the opponent 0.25 m per step from x = -1 on y = 2.2
+    s = _exact_start(1.0, 2.2)
+    ego, opponent = Recording(0.625), Recording(1.25)
+    trial = Trial(s, ego=ego, opponent=opponent, seed=5)
+    assert (ego.seeds, opponent.seeds) == ([5], [5]) and trial.time_s == 0.0
+    for k in range(3):
+        trial.step()
+        assert trial.time_s == pytest.approx((k + 1) * 0.2, abs=1e-12)
+    for k, ((mine, dt_ego), (theirs, dt_opponent)) in enumerate(zip(ego.seen, opponent.seen, strict=True)):
+        assert dt_ego is None and dt_opponent is None  # one move per step: no sub-step length
+        for seen in (mine, theirs):
+            assert seen.step == k and seen.time_s == pytest.approx(k * 0.2, abs=1e-12)
+        assert (mine.own.x, mine.own.y, mine.other.x, mine.other.y) == pytest.approx(
+            (0.125 * k, 1.5, -1 + 0.25 * k, 2.2), abs=1e-12
+        )
+        assert (theirs.own.x, theirs.other.x) == pytest.approx((-1 + 0.25 * k, 0.125 * k), abs=1e-12)
+        assert np.allclose(mine.other_path, path(-1.0, 0.25, 2.2, k), rtol=0, atol=1e-12)
+        assert np.allclose(theirs.other_path, path(0.0, 0.125, 1.5, k), rtol=0, atol=1e-12)
+        assert mine.other_path.shape == theirs.other_path.shape == (k + 1, 2)
+    assert len(ego.seen) == 3
+
+
+def test_a_sub_stepping_driver_sees_each_sub_steps_time_the_ego_part_way_and_its_path():
+    # dt = 0.25 s in 4 sub-steps of 0.0625 s (binary-exact): the human 0.0625 m per sub-step from
+    # x = -1, the ego 0.03125 m per sub-step from x = 0
+    s = _exact_start(1.0, 2.2).with_overrides(["trial.dt=0.25", "trial.human_substeps=4"])
+    ego, human = Recording(0.5), RecordingHuman(1.0)
+    trial = Trial(s, ego=ego, opponent=human, seed=2)
+    assert trial.substeps == 4 and human.seeds == [2]
+    for _ in range(2):
+        trial.step()
+    assert len(ego.seen) == 2 and len(human.seen) == 8
+    for n, (seen, dt) in enumerate(human.seen):
+        k, i = divmod(n, 4)
+        assert dt == 0.0625 and seen.step == k and seen.time_s == 0.25 * k + 0.0625 * i
+        assert (seen.own.x, seen.own.y) == (-1 + 0.0625 * n, 2.2)
+        assert (seen.other.x, seen.other.y) == (0.03125 * n, 1.5)  # the ego part-way along its step
+        assert seen.other_path.tolist() == path(0.0, 0.125, 1.5, k)
+
+
+def test_the_parts_of_a_step_name_what_is_wrong():
+    # one step of 4 sub-steps, the human far behind: blocked at the end of that step
+    s = _exact_start(1.0, 2.2).with_overrides(
+        ["trial.dt=0.25", "trial.human_substeps=4", "trial.duration_s=0.25"]
+    )
+    trial = Trial(s, ego=Constant(0.5), opponent=RecordingHuman(1.0), seed=0)
+    with pytest.raises(RuntimeError, match=r"^no step is open: call begin_step first$"):
+        trial.substep()
+    with pytest.raises(RuntimeError, match=r"^the step is not complete$"):
+        trial.end_step()
+    trial.begin_step()
+    with pytest.raises(RuntimeError, match=r"^the step is already open$"):
+        trial.begin_step()
+    assert trial.substep() is False
+    with pytest.raises(RuntimeError, match=r"^the step is not complete$"):
+        trial.end_step()
+    assert [trial.substep() for _ in range(3)] == [False, False, True]
+    assert trial.end_step().outcome == "blocked"
+    with pytest.raises(RuntimeError, match=r"^the trial is finished$"):
+        trial.begin_step()
