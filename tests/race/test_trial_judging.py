@@ -152,3 +152,16 @@ def test_the_parts_of_a_step_name_what_is_wrong():
     assert trial.end_step().outcome == "blocked"
     with pytest.raises(RuntimeError, match=r"^the trial is finished$"):
         trial.begin_step()
+
+
+class Noting(Constant):
+    """A driver whose decisions are records with no wall time (as the opponents' are)."""
+
+    def act(self, observation) -> Action:
+        return Action(self.v, 0.0, decision=("noted", observation.step))
+
+
+def test_only_decisions_that_time_themselves_are_timed():
+    s = _exact_start(1.0, 2.2).with_overrides(["trial.duration_s=0.4"])
+    result = Trial(s, ego=Noting(0.625), opponent=Constant(0.625), seed=0).run()
+    assert result.outcome == "blocked" and result.steps == 2 and result.decision_s == []
