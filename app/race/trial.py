@@ -223,9 +223,8 @@ class Trial:
         else:
             i, sub_dt = o.done, dt / n
             own = self.opponent
-            ego_now = o.ego_before if i == 0 else self.ego
-            action = self.opponent_driver.act(
-                Observation(k, k * dt + i * sub_dt, own, ego_now, self._ego_path[: k + 1]), sub_dt
+            action = self.opponent_driver.act(  # the ego where the last sub-step left it
+                Observation(k, k * dt + i * sub_dt, own, self.ego, self._ego_path[: k + 1]), sub_dt
             )
             opponent, wall = keep_on_track(step(own, action.v, action.w, sub_dt), track)
             last = i + 1 == n
