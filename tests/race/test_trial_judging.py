@@ -116,20 +116,34 @@ def test_each_driver_sees_its_seed_its_step_time_both_states_and_the_others_path
 
 def test_a_sub_stepping_driver_sees_each_sub_steps_time_the_ego_part_way_and_its_path():
     # dt = 0.25 s in 4 sub-steps of 0.0625 s (binary-exact): the human 0.0625 m per sub-step from
-    # x = -1, the ego 0.03125 m per sub-step from x = 0
+    # x = -1, the ego 0.046875 m per sub-step from x = 0 (0.75 m/s, up from the start's 0.5)
     s = _exact_start(1.0, 2.2).with_overrides(["trial.dt=0.25", "trial.human_substeps=4"])
-    ego, human = Recording(0.5), RecordingHuman(1.0)
+    ego, human = Recording(0.75), RecordingHuman(1.0)
     trial = Trial(s, ego=ego, opponent=human, seed=2)
     assert trial.substeps == 4 and human.seeds == [2]
-    for _ in range(2):
-        trial.step()
+    records = [trial.step() for _ in range(2)]
     assert len(ego.seen) == 2 and len(human.seen) == 8
     for n, (seen, dt) in enumerate(human.seen):
         k, i = divmod(n, 4)
         assert dt == 0.0625 and seen.step == k and seen.time_s == 0.25 * k + 0.0625 * i
         assert (seen.own.x, seen.own.y) == (-1 + 0.0625 * n, 2.2)
-        assert (seen.other.x, seen.other.y) == (0.03125 * n, 1.5)  # the ego part-way along its step
-        assert seen.other_path.tolist() == path(0.0, 0.125, 1.5, k)
+        assert (seen.other.x, seen.other.y) == (0.046875 * n, 1.5)  # the ego part-way along its step
+        assert seen.other_path.tolist() == path(0.0, 0.1875, 1.5, k)
+    for k, record in enumerate(records):
+        # the step's record: the human's four actions, the last one as the step's, and the ego as
+        # one whole step leaves it (its acceleration over the step: 0.5 -> 0.75 m/s in 0.25 s, then none)
+        assert [a.v for a in record.opponent_substeps] == [1.0] * 4
+        assert record.opponent_action is record.opponent_substeps[-1]
+        assert (record.ego.x, record.ego.v, record.ego.a) == (0.1875 * (k + 1), 0.75, (1.0, 0.0)[k])
+
+
+def test_with_sub_steps_the_steps_end_at_the_same_times_as_without():
+    # dt = 0.2 s in 10 sub-steps: a step ends at (k + 1) * dt, as a trial without sub-steps says,
+    # not at the sum of its sub-steps (0.2 * 5 + 10 * 0.02 is not 0.2 * 6 in floating point)
+    s = _exact_start(1.0, 2.2).with_overrides(["trial.human_substeps=10"])
+    trial = Trial(s, ego=Constant(0.5), opponent=RecordingHuman(0.5), seed=0)
+    for k in range(7):
+        assert trial.step().time_s == (k + 1) * 0.2 == trial.time_s
 
 
 def test_the_parts_of_a_step_name_what_is_wrong():
