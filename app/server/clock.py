@@ -1,9 +1,19 @@
-"""The session loop's clocks: real time, or simulated time that runs as fast as it can."""
+"""The session loop's clocks: real time, or simulated time that runs as fast as it can.
+
+Both say what time it is, wait for a deadline, and run a race's steps on a dt schedule
+(``ticks``): real time on the step timer's thread (``app.server.step_timer``), so that a busy
+event loop never delays a tick; simulated time in the loop's executor after each jump.
+"""
 
 from __future__ import annotations
 
 import asyncio
 import time
+from collections.abc import AsyncIterator, Callable
+from concurrent.futures import Executor
+from typing import Any
+
+from app.server.step_timer import shared_timer
 
 
 class RealClock:
@@ -20,6 +30,36 @@ class RealClock:
         delay = deadline - time.monotonic()
         if delay > 0:
             await asyncio.sleep(delay)
+
+    async def ticks(
+        self,
+        deadline: float,
+        dt: float,
+        fn: Callable[[], Any],
+        more: Callable[[Any], bool],
+        executor: Executor,
+    ) -> AsyncIterator[tuple[float, Any]]:
+        """``(how late it began [s], fn())`` of a step at ``deadline`` and every ``dt`` [s] after
+        while ``more(result)``, run on the step timer's thread (``executor`` is not used): each
+        step is scheduled there the moment the last one ends, not when this loop gets to it."""
+        del executor
+        loop = asyncio.get_running_loop()
+        results: asyncio.Queue = asyncio.Queue()
+
+        def deliver(late: float, result: Any) -> None:
+            loop.call_soon_threadsafe(results.put_nowait, (late, result))
+
+        stop = shared_timer().chain(deadline, dt, fn, deliver, more)
+        try:
+            while True:
+                late, result = await results.get()
+                if isinstance(result, Exception):
+                    raise result
+                yield late, result
+                if not more(result):
+                    return
+        finally:
+            stop.set()
 
 
 class SimulatedClock:
@@ -39,3 +79,23 @@ class SimulatedClock:
         """Yield ``pause_s`` real seconds, then jump to ``deadline`` [s]."""
         await asyncio.sleep(self.pause_s)
         self._now = max(self._now, deadline)
+
+    async def ticks(
+        self,
+        deadline: float,
+        dt: float,
+        fn: Callable[[], Any],
+        more: Callable[[Any], bool],
+        executor: Executor,
+    ) -> AsyncIterator[tuple[float, Any]]:
+        """``(lateness [s], fn())`` of a step at ``deadline`` and every ``dt`` [s] after while
+        ``more(result)``: jump to each deadline, then run ``fn`` in ``executor``."""
+        loop = asyncio.get_running_loop()
+        while True:
+            await self.sleep_until(deadline)
+            began = self.now()
+            result = await loop.run_in_executor(executor, fn)
+            yield began - deadline, result
+            if not more(result):
+                return
+            deadline = (began if began - deadline > dt else deadline) + dt

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import logging
 import sqlite3
 from contextlib import asynccontextmanager
@@ -40,6 +41,25 @@ class AppState:
     viz: Any = None
     new_experimenter_token: str | None = None
     consent: ConsentText | None = None
+
+
+FULL_COLLECTION_EVERY = 1000
+"""Young-generation collections between two full ones (Python's default: 10)."""
+
+
+def tune_garbage_collector() -> None:
+    """Keep the cyclic garbage collector from stopping the server for long.
+
+    A full collection scans every tracked object while holding the GIL: at 40 sessions it stopped
+    every thread, the step timer's too, for 25-180 ms, 8 times in 20 s, and that many ticks came
+    late. Everything alive once the server is up (modules, the app, Viser, the store) is frozen out
+    of the scans (``gc.freeze``), and full collections come 100 times less often; the young
+    generations, where almost every cycle dies, are collected as usual.
+    """
+    gc.collect()
+    gc.freeze()
+    young, middle, _ = gc.get_threshold()
+    gc.set_threshold(young, middle, FULL_COLLECTION_EVERY)
 
 
 def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI:
@@ -81,6 +101,7 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
             sessions.motion_listeners.append(state.viz.wake)
         if token:
             log.info("experimenter token (shown once, stored hashed): %s", token)
+        tune_garbage_collector()
         yield
         await sessions.close()
         if state.viz is not None:

@@ -3,9 +3,10 @@
 A session follows its participant's plan: ready -> countdown -> running -> finished -> next
 ready, until done. One trial at a time: ``request_start`` decides it at once (and the Store
 refuses a second running trial of a participant in the same transaction as the insert). A
-participant has at most ``MAX_SOCKETS`` sockets and one message budget shared by them. ``Trial.step`` runs in a worker thread so one session's decisions and MPC
-never hold up another's ticks; the loop only sleeps to deadlines, applies the latest input and
-sends the state. A participant's last connection closing during a countdown or a race aborts
+participant has at most ``MAX_SOCKETS`` sockets and one message budget shared by them. Each
+tick (read the latest input, ``Trial.step``) runs at its deadline on the clock's step thread
+(``app.server.step_timer``), so neither a busy event loop nor another session's decisions and
+MPC delay it; the loop stores the step and sends the state. A participant's last connection closing during a countdown or a race aborts
 that trial (stored as 'aborted'); the plan stays at that item, so a reconnect repeats it.
 """
 
@@ -15,7 +16,7 @@ import asyncio
 import contextlib
 import logging
 import time
-from collections.abc import Callable
+from collections.abc import AsyncIterator, Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
@@ -100,6 +101,20 @@ class SessionOptions:
     countdown_s: float = 3.0
     result_s: float = 2.0
     input_timeout_s: float = INPUT_TIMEOUT_S
+
+
+@dataclass
+class _Tick:
+    """One tick: the input it read (with its staleness and age [s]), when (wall clock, UTC
+    seconds; and on the session's clock [s]), the robots before it, and its step record."""
+
+    inputs: HumanInput
+    stale: bool
+    age: float
+    read_unix_s: float
+    started: float
+    before: tuple[RobotState, RobotState]
+    record: StepRecord | None = None
 
 
 @dataclass
@@ -308,7 +323,6 @@ class Session:
             await self._broadcast()
 
     async def _race(self, item: dict, dt: float) -> None:
-        loop = asyncio.get_running_loop()
         trial = await self._built_trial(item)  # built off the loop during the countdown
         self.trial, self.last_decision, self.lateness = trial, None, []
         self.trial_id = await asyncio.to_thread(
@@ -327,38 +341,36 @@ class Session:
         self.phase = "running"
         await self._broadcast()
         stale_ticks = 0
-        deadline = self.clock.now()
+        deadline = self.clock.now() + dt
         while not trial.finished:
-            deadline += dt
-            await self.clock.sleep_until(deadline)
-            if self.paused and not self._abort.is_set():
-                self.motion = None  # the robots stand where the last step ended
-                await self._broadcast()  # the page shows "Paused by the experimenter"
-                while self.paused and not self._abort.is_set():
-                    await asyncio.sleep(0.05)
-                deadline = self.clock.now()
+            tick = None
+            async for late, tick in self._ticks(deadline, dt, trial):  # ends after a None tick
+                if tick is None:
+                    continue
+                self.lateness.append(late)
+                stale_ticks += tick.stale
+                if tick.record is None:  # a sub-stepped trial: its sub-steps run on the loop
+                    tick.record = await self._substeps(trial, dt)
+                else:
+                    self.motion = _motion(
+                        tick.started, dt, tick.before, (tick.record.ego, tick.record.opponent)
+                    )
+                self._store_step(tick.record, tick.inputs, tick.stale, tick.age, late, tick.read_unix_s)
+                await self._broadcast()
+            if tick is not None:
+                continue  # the steps ran to the outcome
+            # paused or aborted when a tick was due: nothing moved
             if self._abort.is_set():
                 self.store.abort_trial(self.trial_id, self.abort_reason)
                 self.phase, self.trial, self.motion = "ready", None, None
                 self.last_abort = self.abort_reason
                 await self._broadcast()
                 return
-            late = self.clock.now() - deadline
-            self.lateness.append(late)
-            if late > dt:  # far behind: start a new schedule rather than bursting to catch up
-                deadline = self.clock.now()
-            inputs, stale, age = self._current_input()
-            read_unix_s = time.time()
-            stale_ticks += stale
-            self.human.set_input(inputs)
-            if trial.substeps == 1:
-                started, before = self.clock.now(), (trial.ego, trial.opponent)
-                record = await loop.run_in_executor(self.executor, trial.step)
-                self.motion = _motion(started, dt, before, (record.ego, record.opponent))
-            else:
-                record = await self._substeps(trial, dt)
-            self._store_step(record, inputs, stale, age, late, read_unix_s)
-            await self._broadcast()
+            self.motion = None  # the robots stand where the last step ended
+            await self._broadcast()  # the page shows "Paused by the experimenter"
+            while self.paused and not self._abort.is_set():
+                await asyncio.sleep(0.05)
+            deadline = self.clock.now()  # the next tick at once, then on a new dt schedule
         result = trial.result()
         lateness = np.asarray(self.lateness) if self.lateness else np.zeros(1)
         self.store.finish_trial(
@@ -384,6 +396,30 @@ class Session:
         if self.phase == "done":
             self.store.update_participant(self.participant_id, status="done")
         await self._broadcast()
+
+    def _ticks(self, deadline: float, dt: float, trial: Trial) -> AsyncIterator[tuple[float, _Tick | None]]:
+        """``(how late it began [s], tick)`` of the ticks at ``deadline`` and every ``dt`` [s] after,
+        until the outcome or a tick that found the session paused or aborted (None). A whole step
+        runs at its deadline on the clock's step thread (off the loop, see ``app.server.clock``);
+        for a sub-stepped trial the tick only reads the input and ``_substeps`` moves the robots."""
+        step = trial.substeps == 1
+
+        def more(tick: _Tick | None) -> bool:
+            return tick is not None and not trial.finished
+
+        return self.clock.ticks(deadline, dt, lambda: self._tick(trial, step=step), more, self.executor)
+
+    def _tick(self, trial: Trial, *, step: bool) -> _Tick | None:
+        """Read the latest input and (``step``) move the robots by one step; None when paused or
+        aborted. Runs on the step thread or the loop: it only reads what the loop writes."""
+        if self.paused or self._abort.is_set():
+            return None
+        inputs, stale, age = self._current_input()
+        tick = _Tick(inputs, stale, age, time.time(), self.clock.now(), (trial.ego, trial.opponent))
+        self.human.set_input(inputs)
+        if step:
+            tick.record = trial.step()
+        return tick
 
     async def _substeps(self, trial: Trial, dt: float) -> StepRecord:
         """One step whose human robot moves by dt / N at each sub-step's own time, with the input
@@ -456,13 +492,15 @@ class Session:
         items = self.plan["trials"]
         item = self.item
         motion = self.motion if self.phase == "running" and self.motion is not None else None
-        return StateMessage(
+        # Our own values, of the declared types: built without validation (model_construct),
+        # 40 sessions' ticks made validating them a share of the event loop's time.
+        return StateMessage.model_construct(
             phase=self.phase,
             t=t,
             time_left=max(0.0, s.trial.duration_s - t),
             gap=finite_or_zero(ego.x - opp.x),
-            ego=RobotView(x=ego.x, y=ego.y, theta=ego.theta, v=ego.v),
-            opponent=RobotView(x=opp.x, y=opp.y, theta=opp.theta, v=opp.v),
+            ego=RobotView.model_construct(x=ego.x, y=ego.y, theta=ego.theta, v=ego.v),
+            opponent=RobotView.model_construct(x=opp.x, y=opp.y, theta=opp.theta, v=opp.v),
             best=d.best.points().tolist() if d else empty,
             fail_safe=d.fail_safe.points().tolist() if d else empty,
             mixed=d.mixed.points().tolist() if d else empty,

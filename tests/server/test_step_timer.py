@@ -1,0 +1,132 @@
+"""The step timer runs race steps at their deadlines on its own thread, whatever the event loop does."""
+
+import asyncio
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import pytest
+
+from app.server.clock import RealClock, SimulatedClock
+from app.server.step_timer import StepTimer
+
+
+@pytest.fixture
+def timer():
+    t = StepTimer(name="test-clock")
+    yield t
+    t.close()
+
+
+def test_steps_run_in_deadline_order_and_report_how_late_they_began(timer):
+    now = time.monotonic()
+    order = []
+    futures = [
+        timer.submit(now + delay, lambda d=delay: order.append(d) or d) for delay in (0.09, 0.03, 0.06)
+    ]
+    results = [f.result(timeout=5) for f in futures]
+    assert order == [0.03, 0.06, 0.09]
+    for (late, value), delay in zip(results, (0.09, 0.03, 0.06), strict=True):
+        assert value == delay and late >= 0.0
+    begun = time.monotonic()
+    late, _ = timer.submit(begun - 1.0, lambda: None).result(timeout=5)  # past due: at once
+    assert late >= 1.0
+
+
+def test_a_chain_steps_every_dt_until_its_predicate_says_stop(timer):
+    began, delivered, done = [], [], threading.Event()
+    dt = 0.02
+
+    def step():
+        began.append(time.monotonic())
+        return len(began)
+
+    def deliver(late, result):
+        delivered.append((late, result))
+        if result == 5:
+            done.set()
+
+    start = time.monotonic() + dt
+    timer.chain(start, dt, step, deliver, more=lambda n: n < 5)
+    assert done.wait(5)
+    time.sleep(3 * dt)  # no sixth step
+    assert [r for _, r in delivered] == [1, 2, 3, 4, 5]
+    for i, t in enumerate(began):  # on the schedule start + i dt (a late step starts a new one)
+        assert t >= start + i * dt - 1e-3
+
+
+def test_a_chain_ends_with_the_exception_of_a_failing_step(timer):
+    delivered, done = [], threading.Event()
+
+    def deliver(late, result):
+        delivered.append(result)
+        done.set()
+
+    timer.chain(time.monotonic(), 0.01, lambda: 1 / 0, deliver, more=lambda _: True)
+    assert done.wait(5)
+    time.sleep(0.05)
+    assert len(delivered) == 1 and isinstance(delivered[0], ZeroDivisionError)
+
+
+def test_a_stopped_chain_runs_no_further_step(timer):
+    calls = []
+    stop = timer.chain(
+        time.monotonic() + 0.2, 0.01, lambda: calls.append(1), lambda *_: None, more=lambda _: True
+    )
+    stop.set()
+    time.sleep(0.3)
+    assert calls == []
+
+
+def test_real_clock_ticks_keep_their_schedule_while_the_event_loop_is_blocked():
+    """The loop is blocked for 0.5 s; ticks every 50 ms keep running on the step thread meanwhile
+    (a loop-driven schedule would run none of them until the loop is free)."""
+    dt, blocked_s = 0.05, 0.5
+    began = []
+
+    async def main():
+        clock = RealClock()
+        start = clock.now() + dt
+        ticks = clock.ticks(
+            start, dt, lambda: began.append(time.monotonic()) or len(began), lambda n: n < 12, None
+        )
+        first = await anext(ticks)  # the first tick, then the loop is busy with something else
+        block_from = time.monotonic()
+        time.sleep(blocked_s)  # a handler that holds the loop
+        block_to = time.monotonic()
+        rest = [item async for item in ticks]
+        return first, rest, block_from, block_to
+
+    first, rest, block_from, block_to = asyncio.run(main())
+    assert [n for _, n in [first, *rest]] == list(range(1, 13))  # every tick delivered, in order
+    during = [t for t in began if block_from < t < block_to]
+    assert len(during) >= 5  # about 10 were due while the loop was blocked
+
+
+def test_simulated_clock_ticks_jump_to_each_deadline():
+    async def main():
+        clock = SimulatedClock(pause_s=0.0)
+        seen = []
+        with ThreadPoolExecutor(1) as pool:
+            async for late, _n in clock.ticks(
+                1.0, 0.2, lambda: (seen.append(clock.now()), len(seen))[1], lambda n: n < 4, pool
+            ):
+                assert late == 0.0
+        return seen
+
+    assert asyncio.run(main()) == pytest.approx([1.0, 1.2, 1.4, 1.6])
+
+
+def test_the_server_freezes_its_start_up_heap_and_makes_full_collections_rare():
+    import gc
+
+    from app.server.main import FULL_COLLECTION_EVERY, tune_garbage_collector
+
+    before = gc.get_threshold()
+    try:
+        tune_garbage_collector()
+        assert gc.get_freeze_count() > 1000  # the modules and objects alive at start-up
+        assert gc.get_threshold() == (before[0], before[1], FULL_COLLECTION_EVERY)
+    finally:
+        gc.unfreeze()
+        gc.set_threshold(*before)
