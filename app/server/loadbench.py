@@ -318,6 +318,10 @@ def run_load_bench(
             starters = [r[1] * 1e3 for r in rows if first_trials.get(r[0]) == r[4] and r[3] < 5]
             per_session = [float(np.percentile(lateness[owners == who], 99)) for who in np.unique(owners)]
             trials = connection.execute("SELECT COUNT(*) FROM trials").fetchone()[0]
+            input_age = np.array(
+                [r[0] for r in connection.execute("SELECT input_age_s FROM ticks WHERE input_stale = 0")],
+                dtype=float,
+            )
             solve_us = np.array(
                 [
                     r[0]
@@ -342,6 +346,7 @@ def run_load_bench(
         "lateness_ms": _percentiles(lateness),
         "worst_session_p99_ms": max(per_session) if per_session else math.nan,
         "state_interval_ms": _percentiles(intervals * 1e3),
+        "input_age_ms": _percentiles(input_age * 1e3),
         "inputs_sent": sum(log.sent for log in logs),
         "states_received": sum(log.states for log in logs),
         "errors": sum(log.errors for log in logs),
@@ -365,7 +370,7 @@ def run_load_bench(
 
 def format_load_bench(report: dict) -> str:
     """The report as a few readable lines."""
-    late, interval = report["lateness_ms"], report["state_interval_ms"]
+    late, interval, age = report["lateness_ms"], report["state_interval_ms"], report["input_age_ms"]
     burst = report["simultaneous_start"]
     racing, starters = burst["racing_lateness_ms"], burst["first_ticks_lateness_ms"]
     verdict = "met" if report["met"] else "MISSED"
@@ -386,5 +391,7 @@ def format_load_bench(report: dict) -> str:
             f"ticks p99 {starters['p99']:.2f} max {starters['max']:.2f}",
             f"state interval at the clients [ms]: p50 {interval['p50']:.1f}  p99 {interval['p99']:.1f}  "
             f"max {interval['max']:.1f} (nominal 200)",
+            f"age of the input a tick used [ms]: p50 {age['p50']:.1f}  p99 {age['p99']:.1f}  "
+            f"max {age['max']:.1f} (sent every {1000 / report['input_hz']:.1f}; more is the event loop's lag)",
         ]
     )

@@ -28,6 +28,8 @@ def test_bench_server_races_paired_sessions_and_reads_lateness_back():
     assert burst["sessions"] == 1 and burst["racing_lateness_ms"]["n"] > 0
     assert report["lateness_ms"]["n"] == report["ticks"]
     assert 0 <= report["lateness_ms"]["p50"] <= report["lateness_ms"]["p99"] <= report["lateness_ms"]["max"]
+    age = report["input_age_ms"]  # of the fresh inputs the ticks used: at most the stale limit
+    assert 0 < age["n"] <= report["ticks"] and 0 <= age["p50"] <= age["max"] <= 500
     assert report["viser_messages"] >= report["ticks"] // 2  # the paired viewers got the scene
     assert report["errors"] == 0 and report["inputs_sent"] > (10 + 5) * 60 * 0.7
 
