@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import atexit
 import contextlib
+import functools
 import json
 import logging
 import re
@@ -121,19 +122,45 @@ def _plain(value: Any, *, keep_bool: bool = False) -> Any:
     raise TypeError(f"cannot store a value of type {type(value).__name__}")
 
 
-def _encode(table: str, row: Mapping[str, Any]) -> dict[str, Any]:
-    """A row ready for SQLite: JSON columns as JSON text, every other value a plain scalar."""
+def _encode(table: str, row: Mapping[str, Any], *, json_now: bool = True) -> dict[str, Any]:
+    """A row ready for SQLite: JSON columns as JSON text, every other value a plain scalar.
+
+    ``json_now=False`` leaves the JSON columns' values as they are, for ``_encode_json`` later
+    (on the writer thread: the trajectories of a decision are the costly part of encoding)."""
     json_columns = JSON_COLUMNS.get(table, frozenset())
     out: dict[str, Any] = {}
     for column, value in row.items():
-        plain = _plain(value, keep_bool=column in json_columns)
         if column in json_columns:
-            out[column] = None if plain is None else json.dumps(plain)
-        elif isinstance(plain, (list, dict)):
+            out[column] = _json_text(value) if json_now else value
+            continue
+        plain = _plain(value, keep_bool=False)
+        if isinstance(plain, (list, dict)):
             raise ValueError(f"{table}.{column} holds a single value, got {type(value).__name__}")
-        else:
-            out[column] = plain
+        out[column] = plain
     return out
+
+
+def _json_text(value: Any) -> str | None:
+    plain = _plain(value, keep_bool=True)
+    return None if plain is None else json.dumps(plain)
+
+
+@functools.cache
+def _json_encoder(table: str) -> Callable[[dict[str, Any]], None] | None:
+    """What the writer thread does to a row of ``table`` queued with its JSON values unencoded."""
+    columns = tuple(sorted(JSON_COLUMNS.get(table, ())))
+    if not columns:
+        return None
+
+    def encode(row: dict[str, Any]) -> None:
+        for column in columns:
+            try:
+                row[column] = _json_text(row[column])
+            except (TypeError, ValueError):  # a bug: keep the row, say what could not be stored
+                log.error("%s.%s: cannot store %r; stored NULL", table, column, type(row[column]).__name__)
+                row[column] = None
+
+    return encode
 
 
 def _decode(table: str, row: sqlite3.Row) -> dict[str, Any]:
@@ -155,7 +182,8 @@ def _telemetry_rows(
     columns: tuple[str, ...],
     required: str | None = "step",
 ) -> list[dict[str, Any]]:
-    """Rows with every column of ``table`` (missing ones NULL), checked and encoded."""
+    """Rows with every column of ``table`` (missing ones NULL), checked and encoded but for the
+    JSON columns, which the writer thread encodes (``_json_encoder``)."""
     allowed = frozenset(columns)
     out = []
     for row in rows:
@@ -166,7 +194,7 @@ def _telemetry_rows(
             raise ValueError(f"every {table} row needs a {required!r}")
         full = {"trial_id": trial_id}
         full.update({c: row.get(c) for c in columns})
-        out.append(_encode(table, full))
+        out.append(_encode(table, full, json_now=False))
     return out
 
 
@@ -350,11 +378,16 @@ class Store:
                 ) from None
             return future.result()  # running: it ends by its own deadline
 
-    def _put_telemetry(self, table: str, trial_id: int, rows: list[dict[str, Any]]) -> None:
+    def _put_telemetry(
+        self, table: str, trial_id: int, rows: list[dict[str, Any]], *, json_unencoded: bool = True
+    ) -> None:
+        """Queue rows for the writer; ``json_unencoded``: their JSON columns still hold values,
+        which the writer thread encodes (``_json_encoder``)."""
         with self._lock:
             if self._closed:
                 raise RuntimeError(f"store {self.path} is closed")
-            self._writer.put_telemetry(Telemetry(table, trial_id, rows))
+            finish = _json_encoder(table) if json_unencoded else None
+            self._writer.put_telemetry(Telemetry(table, trial_id, rows, finish))
 
     def writer_stats(self) -> dict[str, Any]:
         """What the writer holds and did: ``writer.WriterStats`` as a dict (rows [-], seconds [s])."""
@@ -738,7 +771,7 @@ class Store:
             "steering": float(steering),
             "throttle": float(throttle),
             "brake": float(brake),
-            "raw": None if raw is None else json.dumps(raw),
+            "raw": raw,  # encoded on the writer thread
         }
         self._put_telemetry("inputs", trial_id, [row])
 

@@ -132,11 +132,13 @@ class Job:
 
 @dataclass
 class Telemetry:
-    """Encoded rows of one table and trial, to buffer."""
+    """Rows of one table and trial, to buffer; ``finish(row)``, if given, completes a row's
+    encoding on the writer thread (the JSON columns) before it is buffered."""
 
     table: str
     trial_id: int
     rows: list[dict[str, Any]]
+    finish: Callable[[dict[str, Any]], None] | None = None
 
 
 @dataclass
@@ -333,6 +335,9 @@ class Writer:
         buffer = self.buffers.get(key)
         if buffer is None:
             buffer = self.buffers[key] = _Buffer(deadline=time.monotonic() + self.batch_s)
+        if item.finish is not None:
+            for row in item.rows:
+                item.finish(row)
         buffer.rows.extend(item.rows)
         limit = self.batch_rows * (INPUT_BATCH_FACTOR if item.table == "inputs" else 1)
         if len(buffer.rows) >= limit:

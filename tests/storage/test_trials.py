@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import sqlite3
 import time
 
@@ -242,3 +243,20 @@ def test_writes_after_close_are_refused(db_path):
     store.close()
     with pytest.raises(RuntimeError, match="closed"):
         store.add_ticks(1, [{"step": 0}])
+
+
+def test_a_json_value_that_cannot_be_stored_leaves_its_row_with_null_there(
+    store, participant, trial_args, decision, caplog
+):
+    """JSON columns are encoded on the writer thread: a value no JSON can hold is logged and
+    stored as NULL; the rest of the row, and the rows around it, are stored."""
+    trial_id = store.start_trial(participant_id=participant, **trial_args)
+    bad = {**decision(5), "best": [[object(), 1.0]]}
+    with caplog.at_level(logging.ERROR, logger="app.storage.store"):
+        store.add_decisions(trial_id, [decision(0), bad, decision(10)])
+        store.flush()
+    stored = store.decisions(trial_id)
+    assert [d["step"] for d in stored] == [0, 5, 10]
+    assert stored[1]["best"] is None and stored[1]["mixed"] == decision(5)["mixed"]
+    assert stored[0]["best"] == decision(0)["best"]
+    assert any("decisions.best" in r.getMessage() for r in caplog.records)
