@@ -16,7 +16,9 @@ numpy path's own, not merely close to it:
 
 Tests compare both paths bit for bit on random states. The library is cached like the MPC's
 (``controllers.mpc_compiled.cache_dir``), keyed by a hash of the source and the flags; without
-gcc and without a cached library, ``load`` raises and the model keeps the numpy path.
+gcc and without a cached library, ``load`` raises and the model keeps the numpy path. Loaded as
+a ``ctypes.PyDLL`` (calls keep the GIL), as the MPC's library and for the same reason
+(``controllers.mpc_compiled``).
 """
 
 from __future__ import annotations
@@ -196,7 +198,7 @@ def load() -> ctypes.CDLL:
             if not path.exists():
                 log.info("building the level-K game in C: %s", path)
                 build(path)
-    lib = ctypes.CDLL(str(path))
+    lib = ctypes.PyDLL(str(path))  # keeps the GIL: see the module docstring
     lib.racelab_game_abi.restype = ctypes.c_longlong
     if lib.racelab_game_abi() != ABI_VERSION:
         raise RuntimeError(f"cached game library {path} has another ABI")

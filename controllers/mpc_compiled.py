@@ -7,6 +7,11 @@ built in a temporary directory next to its final place and moved there with ``os
 processes that build at the same time never load a half-written file; a cached library is
 reused by every later process. A lock file next to it lets concurrent processes wait for one
 build instead of each building.
+
+The library is loaded as a ``ctypes.PyDLL``: a call keeps the GIL. A solve takes about 20 us;
+releasing the GIL around it would let a busy thread take it and make the caller wait up to a
+switch interval (5 ms) to get it back, twice a step, which is how a live server's race steps
+used to take milliseconds instead of microseconds.
 """
 
 from __future__ import annotations
@@ -153,7 +158,7 @@ class NativeFunction:
     """
 
     def __init__(self, path: Path, *, n_in: int, n_out: int):
-        lib = ctypes.CDLL(str(path))
+        lib = ctypes.PyDLL(str(path))  # keeps the GIL: see the module docstring
         if lib.racelab_mpc_casadi_int_size() != ctypes.sizeof(ctypes.c_longlong):
             raise RuntimeError("generated code uses an unexpected casadi_int size")
         int_p = ctypes.POINTER(ctypes.c_longlong)
