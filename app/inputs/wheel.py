@@ -22,7 +22,7 @@ import math
 import os
 import threading
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -332,6 +332,11 @@ class PygameWheel:
         return self._raw_axes
 
     @property
+    def buttons(self) -> tuple[int, ...]:
+        """Every button at the last poll (1 pressed, 0 not) [-]."""
+        return self._buttons
+
+    @property
     def inputs(self) -> HumanInput:
         """The normalised inputs of the last poll."""
         return self._inputs
@@ -444,6 +449,9 @@ class WheelReader:
         self.rate_hz = rate_hz
         self.polls = 0
         """How many polls the thread has made [-]."""
+        self.on_poll: Callable[[WheelSample, PolledWheel, int], None] | None = None
+        """Called on the polling thread after each poll with the sample, the wheel and the poll's
+        number (e.g. to store the input stream); an exception in it is logged, polling goes on."""
         self._lock = threading.Lock()
         self._sample = _NO_SAMPLE
         self._stop = threading.Event()
@@ -501,6 +509,11 @@ class WheelReader:
             with self._lock:
                 self._sample = sample
             self.polls += 1
+            if self.on_poll is not None:
+                try:
+                    self.on_poll(sample, self.wheel, self.polls)
+                except Exception:
+                    logger.exception("wheel: on_poll failed")
             deadline += period
             delay = deadline - time.monotonic()
             if delay < 0:

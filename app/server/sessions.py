@@ -15,6 +15,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import threading
 import time
 from collections.abc import AsyncIterator, Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -163,6 +164,8 @@ class Session:
     """Called when the arcs change between two states (each sub-step)."""
 
     def __post_init__(self) -> None:
+        self._inputs_lock = threading.Lock()  # the input stream's rows and the phase they go by
+        self._last_wheel_reading: tuple | None = None
         self._workshop: Workshop | None = None  # built off the loop (prepare, or the first trial)
         self.human = HumanOpponent(self.settings)
         self._task: asyncio.Task | None = None
@@ -189,28 +192,55 @@ class Session:
 
     def _record_input(self, message: InputMessage, received_unix_s: float) -> None:
         """Store every input of a countdown or race (the countdown's once its trial has an id)."""
+        self._record(
+            seq=message.seq,
+            t_client=message.t_client,
+            received_unix_s=received_unix_s,
+            steering=message.steering,
+            throttle=message.throttle,
+            brake=message.brake,
+            raw=message.raw_values(),
+        )
+
+    def record_wheel_poll(self, sample: Any, wheel: Any, polls: int) -> None:
+        """Store a server-host wheel's poll in the input stream when it changed something (called on
+        the wheel's thread after each poll): seq the poll's number, t_client the server's monotonic
+        clock at the poll [ms], raw the device's axes and buttons before the profile. The first
+        poll of each countdown is stored, then every poll that differs from the last stored one."""
         if self.phase not in ("countdown", "running"):
             return
-        row = {
-            "participant_id": self.participant_id,
-            "phase": self.phase,
-            "seq": message.seq,
-            "t_client": message.t_client,
-            "received_unix_s": received_unix_s,
-            "steering": message.steering,
-            "throttle": message.throttle,
-            "brake": message.brake,
-            "raw": message.raw_values(),
-        }
-        if self.phase == "running" and self.trial_id is not None:
-            self.store.add_input(self.trial_id, **row)
-        else:
-            self.countdown_inputs.append(row)
+        raw = {"axes": list(wheel.raw_axes), "buttons": [float(b) for b in getattr(wheel, "buttons", ())]}
+        reading = (sample.inputs, raw["axes"], raw["buttons"], sample.connected)
+        if reading == self._last_wheel_reading:
+            return
+        self._last_wheel_reading = reading
+        self._record(
+            seq=polls,
+            t_client=sample.polled_s * 1000.0,
+            received_unix_s=time.time(),
+            steering=sample.inputs.steering,
+            throttle=sample.inputs.throttle,
+            brake=sample.inputs.brake,
+            raw=raw,
+        )
 
-    def _store_countdown_inputs(self) -> None:
-        rows, self.countdown_inputs = self.countdown_inputs, []
-        if rows:
-            self.store.add_inputs(self.trial_id, rows)
+    def _record(self, **row: Any) -> None:
+        with self._inputs_lock:  # the socket's and the wheel's threads, and the start of a race
+            if self.phase not in ("countdown", "running"):
+                return
+            row.update(participant_id=self.participant_id, phase=self.phase)
+            if self.phase == "running" and self.trial_id is not None:
+                self.store.add_input(self.trial_id, **row)
+            else:
+                self.countdown_inputs.append(row)
+
+    def _store_countdown_inputs_and_run(self) -> None:
+        """Hand the countdown's inputs to the store and enter the race, with no input in between lost."""
+        with self._inputs_lock:
+            rows, self.countdown_inputs = self.countdown_inputs, []
+            if rows:
+                self.store.add_inputs(self.trial_id, rows)
+            self.phase = "running"
 
     def _current_input(self) -> tuple[HumanInput, bool, float]:
         if self.wheel is not None:  # a wheel held still sends no events: judge it by its polling
@@ -246,7 +276,8 @@ class Session:
         if self._task is not None and not self._task.done():
             return False
         self._abort.clear()
-        self.phase, self.countdown_inputs = "countdown", []
+        with self._inputs_lock:
+            self.phase, self.countdown_inputs, self._last_wheel_reading = "countdown", [], None
         loop = asyncio.get_running_loop()
         self._building = loop.run_in_executor(
             self.build_executor or self.executor, self._make_trial, self.item
@@ -337,8 +368,7 @@ class Session:
             code_version=self.code_version,
             input_source=self.input_source,
         )
-        self._store_countdown_inputs()
-        self.phase = "running"
+        self._store_countdown_inputs_and_run()
         await self._broadcast()
         stale_ticks = 0
         deadline = self.clock.now() + dt
@@ -639,6 +669,7 @@ class SessionManager:
             return True
         try:
             session.wheel = self.wheel_factory(session.input_source)
+            session.wheel.on_poll = session.record_wheel_poll  # its readings join the input stream
         except Exception as error:  # no wheel, a bad profile: told to the page, the server goes on
             session.wheel_error = f"the wheel on the experimenter's computer cannot be used: {error}"[:280]
             log.warning("session %s: %s", session.participant_id, session.wheel_error)

@@ -325,14 +325,16 @@ COLUMNS: dict[str, dict[str, str]] = {
         "n": "index of the message in the trial's input stream, in order of arrival at the server [-]",
         "participant_id": "participant who sent it [-]",
         "phase": "'countdown' or 'running' when the message arrived [-]",
-        "seq": "the page's sequence number of the message [-]",
-        "t_client": "the page's clock when it sent the message, as sent (performance.now()) [ms]",
+        "seq": "the page's sequence number of the message; for a server-host wheel the poll's number [-]",
+        "t_client": "the page's clock when it sent the message, as sent (performance.now()); for a "
+        "server-host wheel the server's monotonic clock at the poll [ms]",
         "received_unix_s": "server wall-clock receive time, UTC seconds since the Unix epoch [s]",
         "steering": "mapped steering the page sent, +1 full left [-1, 1]",
         "throttle": "mapped throttle the page sent [0, 1]",
         "brake": "mapped brake the page sent [0, 1]",
         "raw": "raw device values the page sent (JSON {axes: [-1..1], buttons: [0..1], keys: [left|right|"
-        "throttle|brake]}, each key optional) [-]; NULL when the page sent none",
+        "throttle|brake]}, each key optional) [-]; NULL when the page sent none; a server-host wheel's "
+        "rows (the first poll of each countdown, then every poll that changed) have its axes and buttons",
     },
     "decisions": {
         "trial_id": "trial the decision belongs to [-]",

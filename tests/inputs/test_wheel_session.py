@@ -77,3 +77,15 @@ def test_a_wheel_on_the_server_host_drives_the_opponent(virtual_g29, tmp_path):
             assert steering == pytest.approx(STEERING, abs=1e-9)
             assert throttle == pytest.approx(THROTTLE_VALUE, abs=1e-9)
             assert brake == 0.0 and not stale
+        # the wheel's polls are the trial's input stream: the first poll of the countdown, then
+        # each poll that changed something (none here: the wheel is held still)
+        stream = db.execute(
+            "SELECT n, phase, seq, steering, throttle, brake, raw FROM inputs WHERE trial_id = ? ORDER BY n",
+            (trial_id,),
+        ).fetchall()
+        assert stream and stream[0][1] == "countdown" and [r[0] for r in stream] == list(range(len(stream)))
+        for _, _, seq, steering, throttle, brake, raw in stream:
+            assert seq > 0 and steering == pytest.approx(STEERING, abs=1e-9)
+            assert throttle == pytest.approx(THROTTLE_VALUE, abs=1e-9) and brake == 0.0
+            axes = json.loads(raw)["axes"]
+            assert axes[STEER] == -0.5 and axes[THROTTLE] == 0.0 and axes[BRAKE] == pytest.approx(1.0)
