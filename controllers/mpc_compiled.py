@@ -204,9 +204,7 @@ class NativeFunction:
         self._checked_args = self._args + (ctypes.c_double(0.0), ctypes.c_void_p(self._info.ctypes.data))
         self.path = path
 
-    def configure_check(
-        self, *, tolerance: float, guess_offset: int, n_guess: int, n_check: int = 0
-    ) -> None:
+    def configure_check(self, *, tolerance: float, guess_offset: int, n_guess: int, n_check: int = 0) -> None:
         """Set what ``checked_call`` accepts (metrics <= tolerance), where it copies the first
         ``n_guess`` outputs of an accepted solve (``inp[guess_offset:]``) and how many leading
         inputs must be finite for it to solve at all (``n_check``)."""
