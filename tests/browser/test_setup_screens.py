@@ -187,7 +187,8 @@ def test_a_wheel_check_and_calibration_with_details_and_a_wake_message_that_clea
     assert page.is_hidden("#calibrate-lost") and "wake" not in visible_text(page)
 
     page.check("#details-toggle")
-    assert page.is_visible("#calibrate-dead-zone") and page.is_visible("#calibrate-raw")
+    assert page.is_visible("#calibrate-dead-zone")
+    page.wait_for_selector("#calibrate-raw", state="visible")  # its bars come with the next input poll
     found = page.inner_text("#calibrate-found")
     assert "Steering is axis 0." in found and "The brake is axis 3." in found
     shoot(page, "8_calibrate_details", show="#calibrate-raw")
