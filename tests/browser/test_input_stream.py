@@ -47,7 +47,10 @@ def test_the_stored_input_stream_equals_what_the_page_sent(browser, live_server_
         .execute("select * from inputs where trial_id = ? order by n", (trial["id"],))
         .fetchall()
     )
-    assert len(rows) >= 0.9 * 55 * 3  # about 60 a second through countdown and race
+    # about 60 a second through countdown and race (3.5 s) on an idle machine; a loaded one's
+    # chromium sends fewer, so only a stream that is clearly there is asked for: what matters is
+    # that every message sent is stored, in order (below)
+    assert len(rows) >= 60
     by_seq = {m["seq"]: m for m in sent}
     seqs = [r["seq"] for r in rows]
     assert seqs == sorted(seqs) and seqs == list(range(seqs[0], seqs[-1] + 1))  # in order, none lost
