@@ -22,14 +22,14 @@ class Constant:
 
     kind = "constant"
 
-    def __init__(self, v: float):
-        self.v = v
+    def __init__(self, v: float, w: float = 0.0):
+        self.v, self.w = v, w
 
     def reset(self, seed: int) -> None:
         pass
 
     def act(self, observation) -> Action:
-        return Action(self.v, 0.0)
+        return Action(self.v, self.w)
 
 
 def test_the_digest_of_a_trial_that_ends_early_covers_only_its_steps():
@@ -70,8 +70,8 @@ def test_the_mpc_counters_are_each_trials_own():
 class Recording(Constant):
     """A constant driver that keeps the seeds it was reset with and every observation it got."""
 
-    def __init__(self, v: float):
-        super().__init__(v)
+    def __init__(self, v: float, w: float = 0.0):
+        super().__init__(v, w)
         self.seeds: list[int] = []
         self.seen: list[tuple] = []
 
@@ -80,7 +80,7 @@ class Recording(Constant):
 
     def act(self, observation, dt=None) -> Action:
         self.seen.append((observation, dt))
-        return Action(self.v, 0.0)
+        return Action(self.v, self.w)
 
 
 class RecordingHuman(Recording):
@@ -179,3 +179,34 @@ def test_only_decisions_that_time_themselves_are_timed():
     s = _exact_start(1.0, 2.2).with_overrides(["trial.duration_s=0.4"])
     result = Trial(s, ego=Noting(0.625), opponent=Constant(0.625), seed=0).run()
     assert result.outcome == "blocked" and result.steps == 2 and result.decision_s == []
+
+
+class Pedalling(RecordingHuman):
+    """A human-style driver with one speed per step [m/s]."""
+
+    def __init__(self, speeds: list[float]):
+        super().__init__(speeds[0])
+        self.speeds = speeds
+
+    def act(self, observation, dt=None) -> Action:
+        return Action(self.speeds[observation.step], 0.0)
+
+
+def test_with_two_sub_steps_a_step_reports_its_whole_acceleration():
+    # dt = 0.25 s in 2 sub-steps: 0.5 -> 1.0 m/s over step 0, 1.0 -> 0.5 m/s over step 1
+    s = _exact_start(1.0, 2.2).with_overrides(["trial.dt=0.25", "trial.human_substeps=2"])
+    trial = Trial(s, ego=Constant(0.5), opponent=Pedalling([1.0, 0.5]), seed=0)
+    assert [trial.step().opponent.a for _ in range(2)] == [2.0, -2.0]
+
+
+def test_a_wall_hit_is_recorded_for_the_robot_that_hit_it():
+    # the ego 5 mm below the top wall (2.35 m) turning left: it reaches the wall in its first step
+    s = _exact_start(1.0, 1.0).with_overrides(["start.ego_y=2.345"])
+    trial = Trial(s, ego=Constant(0.5, 1.0), opponent=Constant(0.5), seed=0)
+    record = trial.step()
+    assert record.wall_hits == (True, False) and record.ego.y == s.track.y_max
+    # a sub-stepping human 5 mm above the bottom wall (0.65 m) turning right: it hits it inside a step
+    s = _exact_start(1.0, 0.655).with_overrides(["trial.dt=0.25", "trial.human_substeps=4"])
+    trial = Trial(s, ego=Constant(0.5), opponent=RecordingHuman(0.5, -1.0), seed=0)
+    record = trial.step()
+    assert record.wall_hits == (False, True) and record.opponent.y == s.track.y_min
