@@ -128,7 +128,8 @@ class EgoController:
         distances = matched = None
         if self._predictions is not None:
             step = observation.step
-            n = min(settings.belief.window_steps, step - self._decision_step, self._predictions.shape[1])
+            # the settings keep decision.period within the predictions (period + N_p <= N_t points)
+            n = min(settings.belief.window_steps, step - self._decision_step)
             real = observation.other_path[step - n : step]
             first = step - n - self._decision_step  # offset of real[0] in the previous predictions
             distances = match_distances(real, self._predictions[:, first : first + n, :])
