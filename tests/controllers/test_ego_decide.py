@@ -45,6 +45,9 @@ def test_the_belief_compares_the_last_window_steps_since_the_previous_decision(o
     decisions, path = decisions_and_path(settings, 3 * period)
     assert [d.step for d in decisions] == [0, period, 2 * period]
     assert decisions[0].distances is None
+    for decision in decisions:  # the step's time; no safety filter in the mixed controller
+        assert decision.time_s == pytest.approx(decision.step * settings.trial.dt, abs=1e-12)
+        assert (decision.clearance, decision.filtered, decision.giving_way) == (None, False, False)
     for previous, decision in zip(decisions, decisions[1:], strict=False):
         k = decision.step
         real = path[k - compared : k]  # the opponent at steps k - compared .. k - 1
