@@ -43,6 +43,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from controllers import mpc_compiled  # now: it fixes the hash of the sources this process runs
 from controllers.config import MpcConfig, RobotLimits, TrackConfig
 from controllers.records import fast_init
 
@@ -384,8 +385,6 @@ class MpcTracker(_TrackerBase):
         self._function = form.step_function(self._solver)
         self._native = None
         if config.compiled == "yes" or (config.compiled == "auto" and shutil.which("gcc")):
-            from controllers import mpc_compiled
-
             try:
                 self._native = mpc_compiled.load(
                     self._function, self._cache_key(), n_in=form.n_in, n_out=form.n_out

@@ -82,15 +82,27 @@ def cache_dir() -> Path:
     return Path(env) if env else Path.home() / ".cache" / "racelab" / "mpc"
 
 
+def _source_digest() -> bytes:
+    """Hash of this package's MPC sources as imported: a process keeps using the library of the
+    code it runs even when the files change under it (e.g. a checkout during a long sweep)."""
+    here = Path(__file__).resolve().parent
+    digest = hashlib.sha256()
+    for name in _SOURCES:  # a change of the formulation must never reuse an old library
+        digest.update((here / name).read_bytes())
+    return digest.digest()
+
+
+_SOURCE_DIGEST = _source_digest()
+
+
 def library_path(key: dict[str, Any], directory: Path | None = None) -> Path:
-    """Cached library for the settings ``key`` (a JSON-ready dict)."""
+    """Cached library for the settings ``key`` (a JSON-ready dict) and the sources this process
+    imported."""
     digest = hashlib.sha256()
     digest.update(
         json.dumps({"key": key, "casadi": ca.__version__, "cflags": CFLAGS}, sort_keys=True).encode()
     )
-    here = Path(__file__).resolve().parent
-    for name in _SOURCES:  # a change of the formulation must never reuse an old library
-        digest.update((here / name).read_bytes())
+    digest.update(_SOURCE_DIGEST)
     return (directory or cache_dir()) / f"mpc_{digest.hexdigest()[:20]}.so"
 
 

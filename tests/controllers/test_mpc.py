@@ -6,6 +6,7 @@ import logging
 import math
 import os
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -339,3 +340,16 @@ def test_compiled_modes_without_gcc(monkeypatch, tmp_path, caplog):
     assert not tracker.compiled and "interpreted" in caplog.text
     with pytest.raises(ValueError):
         make("maybe")
+
+
+def test_the_library_name_is_fixed_by_the_sources_imported_not_by_the_files_now(monkeypatch):
+    """A process keeps the library of the code it runs when the files change under it (a
+    checkout during a long sweep once made running workers load a library built from new code)."""
+    key = {"horizon": 5}
+    before = mpc_compiled.library_path(key)
+
+    def changed(self):
+        raise AssertionError(f"{self} read again")
+
+    monkeypatch.setattr(type(Path()), "read_bytes", changed)
+    assert mpc_compiled.library_path(key) == before
