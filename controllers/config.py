@@ -110,18 +110,19 @@ class SafetyConfig:
     horizon_s: float = 4.8
     """How far ahead each ego candidate is checked against the opponent's predictions [s]
     (4.8: every sample of a 5 s candidate)."""
-    margin: float = 0.05
-    """Clearance kept beyond touching: the footprints' gap along x or y [m]."""
-    yield_s: float = 4.0
-    """Give way when the opponent, closing at the top-speed difference, could reach the ego's back
-    within this [s]."""
+    margin: float = 0.02
+    """Clearance kept beyond touching: the footprints' separating-axis gap [m]."""
+    yield_s: float = 2.0
+    """The escape must keep clear by the margin plus what the opponent closes at the top-speed
+    difference in this [s] (a faster opponent leaves less room for prediction error)."""
+    backup_s: float = 3.0
+    """How far ahead the escape from the ego's next state is checked at every step [s]."""
     watch_s: float = 1.0
-    """Every step, the tracked reference is checked this far ahead against the opponent's
-    constant-velocity path; closer than the margin: give way [s]."""
+    """The give-way side is the ego's side of where the opponent's lateral velocity takes it in this [s]."""
     escape_s: float = 3.0
     """Duration of the lateral move to the track edge when giving way [s]."""
     release_gap: float = 0.3
-    """Resume blocking once the bumper gap exceeds the give-way gap by this much [m]."""
+    """Resume blocking once the bumper gap exceeds the required escape clearance by this much [m]."""
 
 
 @dataclass(frozen=True)
@@ -288,7 +289,8 @@ class Settings:
             (self.safety.margin >= 0, "safety.margin must be >= 0"),
             (self.safety.yield_s >= 0, "safety.yield_s must be >= 0"),
             (self.safety.escape_s >= self.trial.dt, "safety.escape_s must be >= trial.dt"),
-            (self.safety.watch_s >= self.trial.dt, "safety.watch_s must be >= trial.dt"),
+            (self.safety.watch_s >= 0, "safety.watch_s must be >= 0"),
+            (self.safety.backup_s >= self.trial.dt, "safety.backup_s must be >= trial.dt"),
             (self.safety.release_gap >= 0, "safety.release_gap must be >= 0"),
             (self.decision.period_s >= self.trial.dt, "decision.period_s must be >= trial.dt"),
             (self.start.gap_max >= self.start.gap_min > 0, "start gaps must satisfy 0 < gap_min <= gap_max"),

@@ -26,6 +26,7 @@ from controllers.belief import (
     update_belief,
 )
 from controllers.config import Settings
+from controllers.kinematics import RobotState
 from controllers.levelk import Game, GameModel
 from controllers.mixing import mix, update_potential
 from controllers.players import Action, Observation
@@ -34,10 +35,12 @@ from controllers.safety import (
     bumper_gap,
     clearances,
     constant_velocity_path,
+    escape_samples,
     escape_trajectory,
     give_way_gap,
     give_way_side,
     safe_reply,
+    state_on,
 )
 from controllers.trajectories import CandidateLibrary, Trajectory, tracking_reference
 
@@ -184,36 +187,64 @@ class EgoController:
             giving_way=self._edge is not None,
         )
 
-    def _escape(self, observation: Observation, edge: float | None = None) -> Trajectory:
+    def _escape(
+        self, observation: Observation, edge: float | None = None, state: RobotState | None = None
+    ) -> Trajectory:
         s = self.settings
         target = self._edge if edge is None else edge
         return escape_trajectory(
-            self.model.library, observation.own, v_max=s.ego.v_max, target_y=target, config=s.safety
+            self.model.library,
+            observation.own if state is None else state,
+            v_max=s.ego.v_max,
+            target_y=target,
+            config=s.safety,
         )
 
-    def _watch_gap(self, observation: Observation) -> None:
-        """Start giving way when the opponent is about to reach the ego's back; stop when it fell back."""
+    def _guard(self, observation: Observation) -> None:
+        """Keep a verified escape: give way now when the escape from the state that the tracked
+        reference reaches at the next step would no longer keep clear of the opponent."""
         s = self.settings
         own, other = observation.own, observation.other
-        gap = bumper_gap(own, other, s.track.robot_size)
-        trigger = give_way_gap((s.ego.v_max, s.opponent.v_max), s.safety)
-        if self._edge is None and (gap < trigger or self._crossing(observation)):
-            self._edge, self._reference = self._best_escape(observation)
-            self._reference_step = observation.step
-        elif self._edge is not None and gap > trigger + s.safety.release_gap:
-            self._edge = None  # the next decision blocks again
+        required = give_way_gap((s.ego.v_max, s.opponent.v_max), s.safety)
+        if self._edge is not None:
+            if bumper_gap(own, other, s.track.robot_size) > required + s.safety.release_gap:
+                self._edge = None  # the next decision blocks again
+            return
+        if self._out_of_reach(observation, required):
+            return
+        ahead = state_on(self._reference, observation.step - self._reference_step + 1)
+        if self._escape_clearance(observation, ahead, 1).max() >= required:
+            return
+        self._edge, self._reference = self._best_escape(observation)
+        self._reference_step = observation.step
 
-    def _crossing(self, observation: Observation) -> bool:
-        """Whether the tracked reference comes closer than the margin to the opponent's
-        constant-velocity path within ``watch_s``."""
+    def _out_of_reach(self, observation: Observation, required: float) -> bool:
+        """Whether no escape check is needed: the opponent, at its top speed, cannot come within
+        ``required`` [m] of the ego's back within ``backup_s`` + 1 step while the ego keeps at least
+        its current forward speed (every escape accelerates); the footprints counted turned by 45 deg."""
         s = self.settings
-        n = max(2, round(s.safety.watch_s / s.trial.dt) + 1)
-        offset = observation.step - self._reference_step
-        ahead = self._reference.points()[offset : offset + n]
-        if len(ahead) < 2:
-            return False
-        opponent = constant_velocity_path(observation.other, len(ahead), s.trial.dt)
-        return bool(clearances(ahead[None], opponent[None], s.track.robot_size)[0] < s.safety.margin)
+        own, other = observation.own, observation.other
+        horizon = s.safety.backup_s + 2 * s.trial.dt
+        closing = max(s.opponent.v_max * 1.05 - own.velocity()[0], 0.0)
+        reach = s.track.robot_size * np.sqrt(2.0)
+        return own.x - other.x - reach - closing * horizon > required + 0.05
+
+    def _escape_clearance(self, observation: Observation, start: RobotState, lead: int) -> np.ndarray:
+        """(2,) smallest clearance [m] of the escapes to the low and the high track edge from
+        ``start`` (the ego ``lead`` steps from now) against the opponent's predictions."""
+        s = self.settings
+        n = max(2, round(s.safety.backup_s / s.trial.dt) + 1)
+        edges = (s.track.y_min, s.track.y_max)
+        samples = escape_samples(self.model.library, start, v_max=s.ego.v_max, targets=edges, config=s.safety)
+        paths = samples[:, 0, :n]
+        n = paths.shape[1]
+        cv = constant_velocity_path(observation.other, lead + n, s.trial.dt)[lead:]
+        cv[:, 1] = np.clip(cv[:, 1], s.track.y_min, s.track.y_max)
+        first = observation.step - self._decision_step + lead
+        index = np.minimum(first + np.arange(n), self._predictions.shape[1] - 1)
+        levels = self._predictions[:, index]
+        opponent = np.concatenate((levels[[estimated_level(self.belief)]], cv[None]))
+        return clearances(paths, opponent, s.track.robot_size)
 
     def _best_escape(self, observation: Observation) -> tuple[float, Trajectory]:
         """The escape to the track edge on the ego's side of where the opponent's current velocity
@@ -249,7 +280,7 @@ class EgoController:
         if observation.step % self._decision_steps == 0 or self._reference is None:
             decision = self.decide(observation)
         if self.safety:
-            self._watch_gap(observation)
+            self._guard(observation)
         own = observation.own
         x_ref, u_ref = tracking_reference(
             self._reference, offset=observation.step - self._reference_step, horizon=self._horizon

@@ -20,6 +20,8 @@ controllers/README.md for why this design).
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from controllers.config import SafetyConfig, TrackConfig
@@ -51,16 +53,27 @@ def clearances(ego: np.ndarray, opponent: np.ndarray, size: float) -> np.ndarray
     """Smallest clearance [m] of each ego path against every opponent path.
 
     ego: (K, n, 2) candidate positions [m]; opponent: (P, n, 2) predicted positions [m] at the same
-    instants; size: footprint side [m]. The clearance at one instant is the gap between the
-    axis-aligned boxes around the two turned footprints (headings along each path):
-    max(|dx|, |dy|) - (h_ego + h_opponent), negative when the boxes overlap. Returns (K,) minima
-    over instants and predictions.
+    instants; size: footprint side [m]. The clearance at one instant is the separating-axis gap of
+    the two turned square footprints (headings along each path): the largest gap between their
+    projections on the track's axes and on each footprint's own axes, positive exactly when they
+    do not overlap (the test ``app.race.world.footprints_overlap`` judges collisions by). Returns
+    (K,) minima over instants and predictions.
     """
-    reach = (
-        half_extent(path_headings(ego), size)[:, None, :] + half_extent(path_headings(opponent), size)[None]
-    )
-    gaps = np.abs(ego[:, None, :, :] - opponent[None, :, :, :]).max(axis=3) - reach
-    return gaps.min(axis=(1, 2))
+    half = 0.5 * size
+    theta_ego = path_headings(ego)[:, None, :]  # (K, 1, n)
+    theta_opp = path_headings(opponent)[None]  # (1, P, n)
+    d = opponent[None, :, :, :] - ego[:, None, :, :]  # (K, P, n, 2)
+    dx, dy = d[..., 0], d[..., 1]
+    best = np.abs(dx) - half_extent(theta_ego, size) - half_extent(theta_opp, size)
+    best = np.maximum(best, np.abs(dy) - half_extent(theta_ego, size) - half_extent(theta_opp, size))
+    for own, other in ((theta_ego, theta_opp), (theta_opp, theta_ego)):
+        turn = other - own  # the other footprint's heading in this one's frame
+        spread = half * (np.abs(np.cos(turn)) + np.abs(np.sin(turn)))
+        c, s = np.cos(own), np.sin(own)
+        along = np.abs(dx * c + dy * s) - half - spread
+        across = np.abs(dy * c - dx * s) - half - spread
+        best = np.maximum(best, np.maximum(along, across))
+    return best.min(axis=(1, 2))
 
 
 def safe_reply(reward_row: np.ndarray, safe: np.ndarray, clearance: np.ndarray) -> int:
@@ -89,34 +102,55 @@ def bumper_gap(ego: RobotState, opponent: RobotState, size: float) -> float:
     return ego.x - opponent.x - half_extent(ego.theta, size) - half_extent(opponent.theta, size)
 
 
-def lateral_quintic(y0: float, vy0: float, ay0: float, target: float, duration_s: float, t: np.ndarray):
-    """Position, velocity, acceleration (3, len(t)) of a quintic from (y0, vy0, ay0) to (target, 0, 0)
-    in ``duration_s`` [s], held at the target after it; ``t`` [s]."""
+@functools.lru_cache(maxsize=16)
+def lateral_map(duration_s: float, points: int, dt: float) -> np.ndarray:
+    """(3, points, 6) map from (y0, vy0, ay0, target, 0, 0) to the position, velocity and
+    acceleration of a quintic reaching (target, 0, 0) in ``duration_s`` [s] and held there,
+    sampled every ``dt`` [s]."""
     T = duration_s
-    a = np.linalg.solve(quintic_conditions(T), np.array([y0, vy0, ay0, target, 0.0, 0.0]))
-    tc = np.minimum(t, T)[:, None]
+    inverse = np.linalg.inv(quintic_conditions(T))
+    t = np.minimum(np.arange(points) * dt, T)[:, None]
     powers = np.arange(6)
-    p = (tc**powers) @ a
-    v = (powers[1:] * tc ** (powers[1:] - 1)) @ a[1:]
-    acc = (powers[2:] * (powers[2:] - 1) * tc ** (powers[2:] - 2)) @ a[2:]
-    held = t >= T
-    p[held], v[held], acc[held] = target, 0.0, 0.0
-    return np.stack((p, v, acc))
+    position = t**powers
+    velocity = powers * np.where(powers >= 1, t ** np.maximum(powers - 1, 0), 0.0)
+    acceleration = powers * (powers - 1) * np.where(powers >= 2, t ** np.maximum(powers - 2, 0), 0.0)
+    mapping = np.stack((position, velocity, acceleration)) @ inverse
+    held = np.arange(points) * dt >= T
+    mapping[:, held] = 0.0
+    mapping[0, held, 3] = 1.0  # exactly the target, at rest
+    mapping.setflags(write=False)
+    return mapping
+
+
+def escape_samples(
+    library: CandidateLibrary,
+    state: RobotState,
+    *,
+    v_max: float,
+    targets: tuple[float, ...],
+    config: SafetyConfig,
+) -> np.ndarray:
+    """(len(targets), 3, N_t, 2) samples of the give-way references to each lateral target [m]: the
+    library's fastest longitudinal profile (largest a_set) and a quintic to the target in
+    ``escape_s``, held there."""
+    base = library.single(
+        state, v_max=v_max, acceleration=float(library.accelerations.max()), target=targets[0]
+    ).samples
+    samples = np.repeat(base[None], len(targets), axis=0)
+    vy, ay = state.velocity()[1], state.acceleration()[1]
+    boundary = np.zeros((6, len(targets)))
+    boundary[:3] = np.array([[state.y], [vy], [ay]])
+    boundary[3] = targets
+    mapping = lateral_map(config.escape_s, library.points, library.dt)
+    samples[:, :, :, 1] = np.moveaxis(mapping @ boundary, -1, 0)
+    return samples
 
 
 def escape_trajectory(
     library: CandidateLibrary, state: RobotState, *, v_max: float, target_y: float, config: SafetyConfig
 ) -> Trajectory:
-    """The give-way reference: the library's fastest longitudinal profile (largest a_set), and a
-    quintic to ``target_y`` [m] in ``escape_s``, held there."""
-    base = library.single(
-        state, v_max=v_max, acceleration=float(library.accelerations.max()), target=target_y
-    )
-    samples = base.samples.copy()
-    vy, ay = state.velocity()[1], state.acceleration()[1]
-    t = np.arange(library.points) * library.dt
-    samples[:, :, 1] = lateral_quintic(state.y, vy, ay, target_y, config.escape_s, t)
-    return Trajectory(samples)
+    """The give-way reference to ``target_y`` [m] (``escape_samples`` for one target)."""
+    return Trajectory(escape_samples(library, state, v_max=v_max, targets=(target_y,), config=config)[0])
 
 
 def give_way_side(ego_y: float, opponent_y: float, track: TrackConfig) -> float:
@@ -125,3 +159,22 @@ def give_way_side(ego_y: float, opponent_y: float, track: TrackConfig) -> float:
     if ego_y > opponent_y or (ego_y == opponent_y and track.y_max - ego_y >= ego_y - track.y_min):
         return track.y_max
     return track.y_min
+
+
+def state_on(trajectory: Trajectory, index: int) -> RobotState:
+    """The robot state on ``trajectory`` at sample ``index`` (the last one past its end): position
+    [m], heading and speed from the velocity, turn rate and tangential acceleration from both."""
+    j = min(index, trajectory.samples.shape[1] - 1)
+    (x, y), (vx, vy), (ax, ay) = trajectory.samples[:, j]
+    speed_sq = vx * vx + vy * vy
+    if speed_sq < 1e-12:
+        return RobotState(float(x), float(y), 0.0)
+    speed = float(np.sqrt(speed_sq))
+    return RobotState(
+        float(x),
+        float(y),
+        float(np.arctan2(vy, vx)),
+        speed,
+        float((vx * ay - vy * ax) / speed_sq),
+        float((vx * ax + vy * ay) / speed),
+    )

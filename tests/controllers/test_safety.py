@@ -7,6 +7,7 @@ import pytest
 
 from app.race.players import Workshop, parse_opponent
 from app.race.trial import Trial
+from app.race.world import footprints_overlap
 from controllers.config import SafetyConfig, Settings
 from controllers.kinematics import RobotState
 from controllers.safety import (
@@ -16,11 +17,12 @@ from controllers.safety import (
     escape_trajectory,
     give_way_gap,
     safe_reply,
+    state_on,
 )
-from controllers.trajectories import CandidateLibrary
+from controllers.trajectories import CandidateLibrary, Trajectory
 
 
-def test_clearance_is_the_box_gap_along_the_better_axis_by_hand():
+def test_clearance_is_the_separating_axis_gap_by_hand():
     # one ego path of two instants (heading 0) against two predictions (heading 0); size 0.3
     ego = np.array([[[0.0, 0.0], [1.0, 0.0]]])
     opponent = np.array(
@@ -30,13 +32,28 @@ def test_clearance_is_the_box_gap_along_the_better_axis_by_hand():
         ]
     )
     assert clearances(ego, opponent, 0.3) == pytest.approx([0.1])
-    # an opponent moving at 45 degrees: its box's half side is 0.15 (cos 45 + sin 45) = 0.2121
+    # an opponent moving at 45 degrees, 0.6 m behind and below: along its own heading the centres
+    # are 0.6 sqrt(2) apart, its half side is 0.15 and the ego's square spans 0.15 sqrt(2) there
+    # (better than the track's axes: 0.6 - 0.15 - 0.15 sqrt(2)); the second instant is farther
     diagonal = np.array([[[-0.6, -0.6], [-0.5, -0.5]]])
-    half = 0.15 * 2 * np.sqrt(0.5)
-    # first instant: max(0.6, 0.6) - (0.15 + half); second: max(1.5, 0.5) - (0.15 + half)
-    assert clearances(ego, diagonal, 0.3)[0] == pytest.approx(0.6 - 0.15 - half)
+    assert clearances(ego, diagonal, 0.3)[0] == pytest.approx(0.6 * np.sqrt(2) - 0.15 - 0.15 * np.sqrt(2))
     overlapping = np.array([[[0.1, 0.1], [1.1, 0.1]]])
     assert clearances(ego, overlapping, 0.3)[0] == pytest.approx(-0.2)  # max(0.1, 0.1) - 0.3
+
+
+def test_clearance_is_positive_exactly_when_the_world_sees_no_overlap():
+    # the race judges collisions with its own corner-projection test (app.race.world)
+    rng = np.random.default_rng(7)
+
+    def path(x, y, theta):  # two instants 1 um apart along the heading: the heading is theta
+        return np.array([[[x, y], [x + 1e-6 * np.cos(theta), y + 1e-6 * np.sin(theta)]]])
+
+    for _ in range(300):
+        (ax, ay, bx, by), (ta, tb) = rng.uniform(-0.4, 0.4, 4), rng.uniform(-1.2, 1.2, 2)
+        gap = clearances(path(ax, ay, ta), path(bx, by, tb), 0.3)[0]
+        overlap = footprints_overlap(RobotState(ax, ay, ta), RobotState(bx, by, tb), 0.3)
+        if abs(gap) > 1e-5:
+            assert (gap < 0) == overlap
 
 
 def test_safe_reply_takes_the_best_safe_candidate_with_lowest_index_ties():
@@ -52,9 +69,9 @@ def test_constant_velocity_path_and_gaps_by_hand():
     state = RobotState(1.0, 1.5, 0.0, 0.5)
     path = constant_velocity_path(state, 3, 0.2)
     assert path == pytest.approx(np.array([[1.0, 1.5], [1.1, 1.5], [1.2, 1.5]]))
-    # (0.70 - 0.60) m/s * 4 s + 0.05 m; no advantage: the margin alone
-    assert give_way_gap((0.60, 0.70), SafetyConfig()) == pytest.approx(0.45)
-    assert give_way_gap((0.60, 0.55), SafetyConfig()) == pytest.approx(0.05)
+    # (0.70 - 0.60) m/s * 2 s + 0.02 m; no advantage: the margin alone
+    assert give_way_gap((0.60, 0.70), SafetyConfig()) == pytest.approx(0.22)
+    assert give_way_gap((0.60, 0.55), SafetyConfig()) == pytest.approx(0.02)
     assert bumper_gap(RobotState(2.0, 1.5, 0.0), RobotState(1.0, 1.0, 0.0), 0.3) == pytest.approx(0.7)
     turned = 0.15 * (np.cos(0.5) + np.sin(0.5))  # a footprint turned by 0.5 rad reaches further
     assert bumper_gap(RobotState(2.0, 1.5, 0.5), RobotState(1.0, 1.0, 0.0), 0.3) == pytest.approx(
@@ -110,3 +127,15 @@ def test_safe_equals_mixed_while_the_opponent_stays_far():
         result = trial.run()
         runs[controller] = (result.outcome, result.steps, result.final_gap)
     assert runs["safe"] == runs["mixed"]
+
+
+def test_state_on_a_trajectory_by_hand():
+    # velocity (0.6, 0.8): speed 1, heading atan2(0.8, 0.6); acceleration (0, 0.5):
+    # tangential (0.6 * 0 + 0.8 * 0.5) / 1 = 0.4, turn rate (0.6 * 0.5 - 0.8 * 0) / 1 = 0.3
+    samples = np.zeros((3, 2, 2))
+    samples[:, 1] = [[2.0, 1.5], [0.6, 0.8], [0.0, 0.5]]
+    state = state_on(Trajectory(samples), 5)  # past the end: the last sample
+    assert (state.x, state.y, state.v, state.w, state.a) == pytest.approx((2.0, 1.5, 1.0, 0.3, 0.4))
+    assert state.theta == pytest.approx(np.arctan2(0.8, 0.6))
+    assert state.velocity() == pytest.approx((0.6, 0.8)) and state.acceleration() == pytest.approx((0.0, 0.5))
+    assert state_on(Trajectory(samples), 0).v == 0.0  # standing still
