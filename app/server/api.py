@@ -10,6 +10,7 @@ from anyio import from_thread
 from fastapi import APIRouter, HTTPException, Query
 from pydantic import BaseModel, ConfigDict, Field
 
+from app.race.players import CONTROLLERS, EGO_CONTROLLERS
 from app.server.access import WITHDRAWN_REASON
 from app.server.deps import WRITE_WAIT_S, Experimenter, Participant, RowId, State
 from app.server.page_health import page_health
@@ -33,8 +34,11 @@ class NewParticipant(_Body):
     seed: int | None = Field(None, ge=0, le=2**31 - 1)
     notes: str = Field("", max_length=2000)
     input_source: str = Field("browser", pattern=r"^(browser|pygame(:[A-Za-z0-9_.-]{1,64})?)$")
-    controllers: list[Literal["conventional", "mixed", "safe"]] = Field(
-        ["conventional", "mixed"], min_length=1, max_length=3, description="ego controllers of the plan"
+    controllers: list[Literal[EGO_CONTROLLERS]] = Field(
+        list(CONTROLLERS),
+        min_length=1,
+        max_length=len(EGO_CONTROLLERS),
+        description="ego controllers the plan alternates (default: the paper's two)",
     )
 
 

@@ -172,10 +172,12 @@ def public_url(config: Any) -> str:
 
 @router.get("/api/dashboard/server")
 def server_info(state: State, _: Experimenter) -> dict:
-    """public_url (base of join links), the controllers, the tick lateness targets [ms], the cores."""
+    """public_url (base of join links), every ego controller and the ones a participant's plan
+    alternates by default (the paper's two), the tick lateness targets [ms], the cores."""
     return {
         "public_url": public_url(state.config),
-        "controllers": list(CONTROLLERS),
+        "controllers": list(EGO_CONTROLLERS),
+        "default_controllers": list(CONTROLLERS),
         "lateness_target_ms": LATENESS_TARGET_MS,
         "cpu_count": os.cpu_count() or 1,
     }

@@ -62,12 +62,12 @@ function logout(message = "") {
   $("#login-error").textContent = message;
 }
 
-function setControllerChoices(controllers) {
-  const fieldset = $("#study-controllers");
+/** The controller checkboxes of a form: every controller the server has, its defaults checked. */
+function setControllerChoices(fieldset, legend, controllers, defaults) {
   fieldset.replaceChildren(
-    h("legend", {}, "Controllers"),
+    h("legend", {}, legend),
     ...controllers.map((name) =>
-      h("label", {}, h("input", { type: "checkbox", name: "controllers", value: name, checked: name !== "safe" || undefined }), ` ${name}`),
+      h("label", {}, h("input", { type: "checkbox", name: "controllers", value: name, checked: defaults.includes(name) }), ` ${name}`),
     ),
   );
 }
@@ -81,7 +81,9 @@ async function enter() {
     return;
   }
   setPublicUrl(server.public_url);
-  setControllerChoices(server.controllers);
+  const defaults = server.default_controllers || ["conventional", "mixed"];
+  setControllerChoices($("#study-controllers"), "Controllers", server.controllers, defaults);
+  setControllerChoices($("#participant-controllers"), "Controllers the plan alternates", server.controllers, defaults);
   document.body.dataset.auth = "in";
   $("#login").hidden = true;
   $("#tabs").hidden = false;

@@ -54,6 +54,15 @@ function planText(p) {
   return `${p.plan_position} / ${trials} (${practice} practice, ${p.plan ? p.plan.trials_per_controller : 0} per controller)`;
 }
 
+/** The controllers a plan alternates, in the order of its first round of measured trials. */
+export function planControllers(plan) {
+  const names = [];
+  for (const trial of (plan && plan.trials) || []) {
+    if (!trial.practice && !names.includes(trial.controller)) names.push(trial.controller);
+  }
+  return names;
+}
+
 function row(p) {
   const status = h("select", { "aria-label": `status of ${p.id}` });
   const choices = STATUSES.includes(p.status) ? STATUSES : [p.status, ...STATUSES];
@@ -89,6 +98,7 @@ function row(p) {
     h("td", {}, p.id),
     h("td", {}, status),
     h("td", {}, planText(p)),
+    h("td", { "data-role": "controllers" }, planControllers(p.plan).join(", ")),
     h("td", {}, p.plan && p.plan.first ? p.plan.first : ""),
     h("td", {}, p.input_source),
     h("td", {}, when(p.created_at)),
@@ -140,6 +150,7 @@ export function setUpParticipants() {
       trials_per_controller: Number(data.get("trials_per_controller")),
       notes: data.get("notes") || "",
       input_source: data.get("input_source"),
+      controllers: data.getAll("controllers"),
     };
     if (data.get("seed") !== "") body.seed = Number(data.get("seed"));
     $("#participant-error").textContent = "";

@@ -208,6 +208,39 @@ def test_experimenter_watches_a_live_trial_then_sees_replays_and_exports_it(page
     assert page.errors == []
 
 
+def test_the_experimenter_chooses_the_controllers_of_a_plan(page, live_server_factory):
+    server = live_server_factory(settings_overrides=SHORT_TRIALS)
+    log_in(page, server)
+    boxes = page.locator("#participant-controllers input[name=controllers]")
+    assert [boxes.nth(i).get_attribute("value") for i in range(boxes.count())] == [
+        "conventional",
+        "mixed",
+        "safe",
+    ]
+    assert [boxes.nth(i).is_checked() for i in range(3)] == [True, True, False]  # the paper's two
+    page.fill("#new-participant [name=id]", "p02")
+    page.fill("#new-participant [name=trials_per_controller]", "2")
+    page.check("#participant-controllers input[value=safe]")
+    page.click("#new-participant button[type=submit]")
+    row = page.locator("#participants-table tr[data-participant=p02]")
+    row.wait_for()
+    assert row.locator("[data-role=controllers]").text_content() == "conventional, mixed, safe"
+    assert "0 / 8" in row.text_content()  # 2 practice + 2 x 3 measured
+    page.screenshot(path=artifact("dashboard-plan-controllers.png"), full_page=True)
+    assert [boxes.nth(i).is_checked() for i in range(3)] == [True, True, False]  # the form resets
+    plan = httpx.get(
+        f"{server.http}/api/participants/p02", headers={"Authorization": f"Bearer {server.token}"}
+    ).json()["plan"]
+    assert {t["controller"] for t in plan["trials"]} == {"conventional", "mixed", "safe"}
+    for name in ("conventional", "mixed"):  # none chosen: the server's one-line error
+        page.uncheck(f"#participant-controllers input[value={name}]")
+    page.fill("#new-participant [name=id]", "p03")
+    page.click("#new-participant button[type=submit]")
+    page.wait_for_selector("#participant-error:has-text('controllers')")
+    assert page.locator("#participants-table tr[data-participant=p03]").count() == 0
+    assert page.errors == []
+
+
 def test_a_simulated_study_from_the_page_lands_in_the_chart(page, live_server_factory):
     server = live_server_factory(settings_overrides=SHORT_TRIALS)
     log_in(page, server)
