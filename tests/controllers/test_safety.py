@@ -9,6 +9,7 @@ from app.race.players import Workshop, parse_opponent
 from app.race.trial import Trial
 from app.race.world import footprints_overlap
 from controllers.config import SafetyConfig, Settings
+from controllers.ego import EgoController
 from controllers.kinematics import RobotState
 from controllers.safety import (
     bumper_gap,
@@ -139,3 +140,23 @@ def test_state_on_a_trajectory_by_hand():
     assert state.theta == pytest.approx(np.arctan2(0.8, 0.6))
     assert state.velocity() == pytest.approx((0.6, 0.8)) and state.acceleration() == pytest.approx((0.0, 0.5))
     assert state_on(Trajectory(samples), 0).v == 0.0  # standing still
+
+
+class _AlwaysChecking(EgoController):
+    """The safe controller without its out-of-reach shortcut: the escape check at every step."""
+
+    def _out_of_reach(self, observation, required):
+        return False
+
+
+def test_the_out_of_reach_shortcut_changes_no_trial():
+    w = Workshop(Settings().with_overrides(["opponent.v_max=0.63", "trial.duration_s=30"]))
+    for opponent, seed in (("level0", 2), ("greedy", 1)):  # the opponent close at most steps
+        runs = []
+        for cls in (EgoController, _AlwaysChecking):
+            ego = cls(w.settings, mixing=True, safety=True, tracker=w.tracker("ego"), model=w.model)
+            trial = Trial(w.settings, ego=ego, opponent=w.opponent(parse_opponent(opponent)), seed=seed)
+            records = []
+            trial.run(on_step=lambda r, records=records: records.append((r.ego.x, r.ego.y, r.outcome)))
+            runs.append(records)
+        assert runs[0] == runs[1]
