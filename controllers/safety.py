@@ -1,20 +1,22 @@
-"""Collision avoidance of the 'safe' controller: a clearance filter on the ego's candidates.
+"""Collision avoidance of the 'safe' controller: a clearance filter on the candidates and a kept escape.
 
 Every ego candidate is checked against every prediction of the opponent over the safety horizon:
 the three level-k opponents of the game and a constant-velocity extrapolation of the opponent's
 current motion (which covers the random, greedy and human opponents that no level predicts).
-The clearance of two square footprints at one instant is the gap between the axis-aligned boxes
-around the turned squares along the axis that separates them best (negative: they may overlap). A candidate is safe when its smallest clearance
-over the horizon and the predictions is at least the margin. The ego's best and fail-safe
-responses are then taken among the safe candidates only, with the game's own tie rule.
+The clearance of two turned square footprints at one instant is their separating-axis gap (the
+largest gap between their projections on the track's and the footprints' own axes: positive
+exactly when they do not overlap). A candidate is safe when its smallest clearance over the
+horizon and the predictions is at least the margin; the ego's best and fail-safe responses are
+taken among the safe candidates only, with the game's own tie rule.
 
 No candidate keeps clear of an opponent that is faster and right behind: blocking it ends in a
-rear-end collision sooner or later. So the ego gives way once the opponent, closing at its top
-speed, could reach the ego's back within ``yield_s``: it drives at full speed to the track edge on
-its side of where the opponent's current velocity takes it (a faster lateral quintic than the candidates') and stays there, and
-it does the same at any step when the reference it tracks would come closer than the margin to
-the opponent's constant-velocity path within ``watch_s`` (crossing traffic between decisions); it
-resumes blocking only when the opponent has fallen back by ``release_gap`` (see
+rear-end collision sooner or later. So at every step the ego keeps an escape: the fastest
+longitudinal profile and a quintic to a track edge in ``escape_s``. It keeps tracking the mixed
+reference as long as, from the state that reference reaches at the next step, an escape to one of
+the two edges still keeps clear (by the margin plus what the opponent closes at the top-speed
+difference in ``yield_s``) of the opponent's estimated-level prediction and its constant-velocity
+path over ``backup_s``; otherwise it gives way now, to the edge on its side of where the opponent
+is heading, and resumes blocking when the opponent has fallen back by ``release_gap`` (see
 controllers/README.md for why this design).
 """
 
