@@ -6,7 +6,8 @@ previous decision, and mixes the best response to the estimated level with the f
 response to the least likely one. Between decisions it tracks that reference with the MPC.
 ``mixing=False`` is the paper's conventional level-K baseline (P_c held at 0); ``safety=True``
 is the 'safe' controller: the mixed one with its best and fail-safe responses taken among the
-candidates that keep clear of every predicted opponent (``controllers.safety``).
+candidates that keep clear of every predicted opponent, and an escape to a track edge kept
+available at every step, taken when the next step would lose it (``controllers.safety``).
 """
 
 from __future__ import annotations
@@ -190,6 +191,7 @@ class EgoController:
     def _escape(
         self, observation: Observation, edge: float | None = None, state: RobotState | None = None
     ) -> Trajectory:
+        """The escape to ``edge`` (default: the one being given way to) from ``state`` (default: now)."""
         s = self.settings
         target = self._edge if edge is None else edge
         return escape_trajectory(
@@ -219,9 +221,10 @@ class EgoController:
         self._reference_step = observation.step
 
     def _out_of_reach(self, observation: Observation, required: float) -> bool:
-        """Whether no escape check is needed: the opponent, at its top speed, cannot come within
-        ``required`` [m] of the ego's back within ``backup_s`` + 1 step while the ego keeps at least
-        its current forward speed (every escape accelerates); the footprints counted turned by 45 deg."""
+        """Whether no escape check is needed: the opponent, at 1.05 times its top speed (the
+        predictions' quintics may overshoot it a little), cannot come within ``required`` [m] of
+        the ego's back within ``backup_s`` + 2 steps while the ego keeps its current forward speed
+        (every escape accelerates); the footprints counted turned by 45 deg."""
         s = self.settings
         own, other = observation.own, observation.other
         horizon = s.safety.backup_s + 2 * s.trial.dt
