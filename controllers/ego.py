@@ -33,6 +33,7 @@ from controllers.mixing import mix, update_potential
 from controllers.players import Action, Observation
 from controllers.records import fast_init
 from controllers.safety import (
+    CONFIDENT_BELIEF,
     bumper_gap,
     clearances,
     constant_velocity_path,
@@ -121,6 +122,7 @@ class EgoController:
         self._reference: Trajectory | None = None
         self._reference_step = 0
         self._edge: float | None = None  # the safe controller's give-way target [m], when giving way
+        self._kept: np.ndarray | None = None  # which edges' escapes the last check found clear
         self.tracker.reset()
 
     def decide(self, observation: Observation) -> EgoDecision:
@@ -213,11 +215,21 @@ class EgoController:
                 self._edge = None  # the next decision blocks again
             return
         if self._out_of_reach(observation, required):
+            self._kept = None
             return
         ahead = state_on(self._reference, observation.step - self._reference_step + 1)
-        if self._escape_clearance(observation, ahead, 1).max() >= required:
+        clear = self._escape_clearance(observation, ahead, 1) >= required
+        if clear.any():
+            self._kept = clear
             return
-        self._edge, self._reference = self._best_escape(observation)
+        edge, escape = self._best_escape(observation)
+        edges = (s.track.y_min, s.track.y_max)
+        kept = self._kept  # the escapes checked clear from here at the previous step
+        trusted = self.belief.max() >= CONFIDENT_BELIEF  # the level prediction is trusted
+        if trusted and kept is not None and not kept[edges.index(edge)]:
+            edge = edges[int(np.argmax(kept))]  # give way along the escape the check found clear
+            escape = self._escape(observation, edge)
+        self._edge, self._reference = edge, escape
         self._reference_step = observation.step
 
     def _out_of_reach(self, observation: Observation, required: float) -> bool:

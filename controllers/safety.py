@@ -30,6 +30,10 @@ from controllers.config import SafetyConfig, TrackConfig
 from controllers.kinematics import RobotState
 from controllers.trajectories import CandidateLibrary, Trajectory, quintic_conditions
 
+CONFIDENT_BELIEF = 0.8
+"""When the belief in the estimated level is at least this [-], the ego gives way along the escape
+its check found clear one step before, rather than to the side the opponent's motion points to."""
+
 
 def constant_velocity_path(state: RobotState, points: int, dt: float) -> np.ndarray:
     """(points, 2) positions [m] of a robot that keeps its speed [m/s] and heading, every ``dt`` [s]."""
