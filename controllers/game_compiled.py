@@ -17,8 +17,8 @@ numpy path's own, not merely close to it:
 Tests compare both paths bit for bit on random states. The library is cached like the MPC's
 (``controllers.mpc_compiled.cache_dir``), keyed by a hash of the source and the flags; without
 gcc and without a cached library, ``load`` raises and the model keeps the numpy path. Loaded as
-a ``ctypes.PyDLL`` (calls keep the GIL), as the MPC's library and for the same reason
-(``controllers.mpc_compiled``).
+the MPC's library is: keeping the GIL during a call in the live server, releasing it elsewhere
+(``controllers.mpc_compiled.keep_gil``).
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ import logging
 import shutil
 from pathlib import Path
 
-from controllers.mpc_compiled import build_lock, cache_dir, compile_library
+from controllers.mpc_compiled import build_lock, cache_dir, compile_library, load_shared
 
 log = logging.getLogger(__name__)
 
@@ -198,7 +198,7 @@ def load() -> ctypes.CDLL:
             if not path.exists():
                 log.info("building the level-K game in C: %s", path)
                 build(path)
-    lib = ctypes.PyDLL(str(path))  # keeps the GIL: see the module docstring
+    lib = load_shared(path)
     lib.racelab_game_abi.restype = ctypes.c_longlong
     if lib.racelab_game_abi() != ABI_VERSION:
         raise RuntimeError(f"cached game library {path} has another ABI")

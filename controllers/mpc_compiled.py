@@ -8,10 +8,12 @@ processes that build at the same time never load a half-written file; a cached l
 reused by every later process. A lock file next to it lets concurrent processes wait for one
 build instead of each building.
 
-The library is loaded as a ``ctypes.PyDLL``: a call keeps the GIL. A solve takes about 20 us;
-releasing the GIL around it would let a busy thread take it and make the caller wait up to a
-switch interval (5 ms) to get it back, twice a step, which is how a live server's race steps
-used to take milliseconds instead of microseconds.
+How a call treats the GIL is the process's choice (``keep_gil``): released during the call
+(``ctypes.CDLL``, the default), or kept (``ctypes.PyDLL``). A solve takes about 20 us. The live
+server keeps it: releasing it would let a busy thread take it and make the race step wait up to
+a switch interval (5 ms) to get it back, twice a step. A Dask worker releases it: its
+communication thread must run beside the trials (keeping it made the Dask study 17-27 % slower
+than local processes instead of 5-8 %).
 """
 
 from __future__ import annotations
@@ -73,6 +75,20 @@ CASADI_SYMBOL_EXPORT int {_CHECKED}(const casadi_real** arg, casadi_real** res, 
 }}
 """
 _SOURCES = ("mpc.py", "mpc_compiled.py")
+_KEEP_GIL = False
+
+
+def keep_gil(keep: bool = True) -> None:
+    """Whether the compiled libraries loaded from now on keep the GIL during a call (see above)."""
+    global _KEEP_GIL
+    _KEEP_GIL = keep
+
+
+def load_shared(path: Path) -> ctypes.CDLL:
+    """A compiled library, loaded to keep or release the GIL during its calls (``keep_gil``)."""
+    return (ctypes.PyDLL if _KEEP_GIL else ctypes.CDLL)(str(path))
+
+
 _METRICS = 3  # the output ends with (primal, stationarity, complementarity)
 
 
@@ -170,7 +186,7 @@ class NativeFunction:
     """
 
     def __init__(self, path: Path, *, n_in: int, n_out: int):
-        lib = ctypes.PyDLL(str(path))  # keeps the GIL: see the module docstring
+        lib = load_shared(path)
         if lib.racelab_mpc_casadi_int_size() != ctypes.sizeof(ctypes.c_longlong):
             raise RuntimeError("generated code uses an unexpected casadi_int size")
         int_p = ctypes.POINTER(ctypes.c_longlong)

@@ -24,6 +24,7 @@ from app.server.sessions import SessionManager, SessionOptions
 from app.storage.store import Store
 from app.storage.study_sink import current_code_version
 from app.storage.writer import StoreBusy, is_lock_error
+from controllers import mpc_compiled
 from controllers.config import Settings
 
 log = logging.getLogger(__name__)
@@ -62,6 +63,13 @@ def tune_garbage_collector() -> None:
     gc.set_threshold(young, middle, FULL_COLLECTION_EVERY)
 
 
+def keep_gil_in_compiled_calls() -> None:
+    """The compiled MPC and game keep the GIL during their 20 us calls in this server, so that a
+    race step never waits a switch interval to get it back (``controllers.mpc_compiled.keep_gil``;
+    at 40 sessions, side by side: tick lateness p99 26-28 ms kept, 76-89 ms released)."""
+    mpc_compiled.keep_gil(True)
+
+
 def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI:
     """The server: opens the store at start-up (creating the experimenter token the first time)."""
     settings = Settings().with_overrides(list(config.settings_overrides))
@@ -79,6 +87,7 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
                 return SimulatedClock(pause)
         else:
             clock_factory = RealClock
+        keep_gil_in_compiled_calls()  # before any session builds its controllers
         sessions = SessionManager(
             store=own_store,
             settings=settings,

@@ -353,3 +353,20 @@ def test_the_library_name_is_fixed_by_the_sources_imported_not_by_the_files_now(
 
     monkeypatch.setattr(type(Path()), "read_bytes", changed)
     assert mpc_compiled.library_path(key) == before
+
+
+def test_compiled_libraries_release_the_gil_unless_the_process_keeps_it():
+    """Released by default (a Dask worker's threads run beside a solve); kept where asked (the
+    live server's race steps)."""
+    import ctypes
+
+    path = next(mpc_compiled.cache_dir().glob("game_*.so"), None) or next(
+        mpc_compiled.cache_dir().glob("*.so")
+    )
+    try:
+        assert type(mpc_compiled.load_shared(path)) is ctypes.CDLL
+        mpc_compiled.keep_gil(True)
+        assert type(mpc_compiled.load_shared(path)) is ctypes.PyDLL
+    finally:
+        mpc_compiled.keep_gil(False)
+    assert type(mpc_compiled.load_shared(path)) is ctypes.CDLL
