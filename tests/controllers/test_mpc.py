@@ -360,9 +360,12 @@ def test_compiled_libraries_release_the_gil_unless_the_process_keeps_it():
     live server's race steps)."""
     import ctypes
 
-    path = next(mpc_compiled.cache_dir().glob("game_*.so"), None) or next(
-        mpc_compiled.cache_dir().glob("*.so")
-    )
+    from controllers import game_compiled
+
+    if shutil.which("gcc") is None and not game_compiled.library_path().exists():
+        pytest.skip("no gcc and no cached library to load")
+    game_compiled.load()  # built now if not cached
+    path = game_compiled.library_path()
     try:
         assert type(mpc_compiled.load_shared(path)) is ctypes.CDLL
         mpc_compiled.keep_gil(True)
