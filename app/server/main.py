@@ -5,6 +5,7 @@ from __future__ import annotations
 import gc
 import logging
 import sqlite3
+import sys
 from contextlib import asynccontextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -63,6 +64,18 @@ def tune_garbage_collector() -> None:
     gc.set_threshold(young, middle, FULL_COLLECTION_EVERY)
 
 
+SWITCH_INTERVAL_S = 0.001
+"""How long a thread may hold the GIL while another waits for it [s] (Python's default: 0.005)."""
+
+
+def shorten_switch_interval() -> None:
+    """Let a waiting thread, the step timer's above all, get the GIL within 1 ms instead of 5.
+
+    At 40 sessions, alternating two runs each: tick lateness p99 18.0 / 19.0 ms with 1 ms,
+    24.9 / 20.1 ms with Python's 5 ms."""
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
+
+
 def keep_gil_in_compiled_calls() -> None:
     """The compiled MPC and game keep the GIL during their 20 us calls in this server, so that a
     race step never waits a switch interval to get it back (``controllers.mpc_compiled.keep_gil``;
@@ -88,6 +101,7 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
         else:
             clock_factory = RealClock
         keep_gil_in_compiled_calls()  # before any session builds its controllers
+        shorten_switch_interval()
         sessions = SessionManager(
             store=own_store,
             settings=settings,

@@ -130,3 +130,16 @@ def test_the_server_freezes_its_start_up_heap_and_makes_full_collections_rare():
     finally:
         gc.unfreeze()
         gc.set_threshold(*before)
+
+
+def test_the_server_shortens_the_switch_interval_for_its_step_thread():
+    import sys
+
+    from app.server.main import SWITCH_INTERVAL_S, shorten_switch_interval
+
+    before = sys.getswitchinterval()
+    try:
+        shorten_switch_interval()
+        assert sys.getswitchinterval() == SWITCH_INTERVAL_S < before
+    finally:
+        sys.setswitchinterval(before)
