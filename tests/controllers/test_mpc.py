@@ -366,10 +366,11 @@ def test_compiled_libraries_release_the_gil_unless_the_process_keeps_it():
         pytest.skip("no gcc and no cached library to load")
     game_compiled.load()  # built now if not cached
     path = game_compiled.library_path()
+    before = mpc_compiled._KEEP_GIL  # an in-process test server may have set it
     try:
+        mpc_compiled.keep_gil(False)
         assert type(mpc_compiled.load_shared(path)) is ctypes.CDLL
         mpc_compiled.keep_gil(True)
         assert type(mpc_compiled.load_shared(path)) is ctypes.PyDLL
     finally:
-        mpc_compiled.keep_gil(False)
-    assert type(mpc_compiled.load_shared(path)) is ctypes.CDLL
+        mpc_compiled.keep_gil(before)

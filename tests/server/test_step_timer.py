@@ -137,9 +137,10 @@ def test_the_server_shortens_the_switch_interval_for_its_step_thread():
 
     from app.server.main import SWITCH_INTERVAL_S, shorten_switch_interval
 
-    before = sys.getswitchinterval()
+    before = sys.getswitchinterval()  # an in-process test server may have shortened it
     try:
+        sys.setswitchinterval(0.005)  # Python's default
         shorten_switch_interval()
-        assert sys.getswitchinterval() == SWITCH_INTERVAL_S < before
+        assert sys.getswitchinterval() == SWITCH_INTERVAL_S < 0.005
     finally:
         sys.setswitchinterval(before)
