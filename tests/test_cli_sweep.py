@@ -7,16 +7,7 @@ import sys
 
 import pytest
 
-from app.cli import main
-
-
-def racelab(capsys, *args: str) -> tuple[int, str, str]:
-    try:
-        code = main(list(args))
-    except SystemExit as exit_:  # argparse's own errors
-        code = exit_.code
-    out = capsys.readouterr()
-    return code, out.out, out.err
+from tests.support.cli import racelab
 
 
 def test_sweep_prints_the_table_writes_json_and_resumes(tmp_path, capsys):

@@ -7,20 +7,10 @@ from pathlib import Path
 
 import pytest
 
-from app.cli import main
 from app.race.executors import InlineExecutor
 from app.race.study import StudyPlan, run_study
 from app.race.sweep import SweepPlan, run_sweep
-
-
-def racelab(capsys, *args: str) -> tuple[int, str, str]:
-    """The real command line, in this process (each new process costs seconds of imports)."""
-    try:
-        code = main(list(args))
-    except SystemExit as exit_:  # argparse's own errors
-        code = exit_.code
-    out = capsys.readouterr()
-    return code, out.out, out.err
+from tests.support.cli import racelab
 
 
 def assert_images(paths: list[Path]) -> None:

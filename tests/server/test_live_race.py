@@ -67,6 +67,16 @@ async def drive_one_trial(
                 return states, errors, sent
 
 
+def consenting_participant(live_server, participant_id: str) -> str:
+    """Create a participant with one trial per controller, consent for it, return its token."""
+    with live_server.client() as http:
+        created = http.post(
+            "/api/participants", json={"id": participant_id, "practice": 0, "trials_per_controller": 1}
+        )
+        assert created.status_code == 201, created.text
+    return give_consent(live_server.http, created.json()["token"])
+
+
 def test_a_whole_trial_over_the_socket_is_stored(live_server):
     live_server.use_lockstep_clocks()
     with live_server.client() as http:
@@ -134,11 +144,7 @@ def test_a_whole_trial_over_the_socket_is_stored(live_server):
 
 
 def test_bad_messages_get_errors_and_the_race_goes_on(live_server):
-    with live_server.client() as http:
-        token = http.post(
-            "/api/participants", json={"id": "p02", "practice": 0, "trials_per_controller": 1}
-        ).json()["token"]
-    give_consent(live_server.http, token)
+    token = consenting_participant(live_server, "p02")
     states, errors, _ = asyncio.run(drive_one_trial(f"{live_server.ws}?token={token}", bad_messages=True))
     assert len(errors) == 7
     text = " ".join(e["message"] for e in errors)
@@ -211,11 +217,7 @@ def replay(db, trial_id: int, controller: str) -> dict:
 
 
 def test_replay_of_a_stored_human_trial_reproduces_it(live_server):
-    with live_server.client() as http:
-        token = http.post(
-            "/api/participants", json={"id": "p04", "practice": 0, "trials_per_controller": 1}
-        ).json()["token"]
-    give_consent(live_server.http, token)
+    token = consenting_participant(live_server, "p04")
     asyncio.run(drive_one_trial(f"{live_server.ws}?token={token}"))
     live_server.state.store.flush()
     db = sqlite3.connect(live_server.config.db)
@@ -263,11 +265,7 @@ def test_replay_against_the_other_controller_races_the_inputs_the_client_sent(li
 
     live_server = live_server_factory(settings_overrides=SHORT_TRIALS)
     live_server.use_lockstep_clocks()
-    with live_server.client() as http:
-        token = http.post(
-            "/api/participants", json={"id": "p05", "practice": 0, "trials_per_controller": 1}
-        ).json()["token"]
-    give_consent(live_server.http, token)
+    token = consenting_participant(live_server, "p05")
     _, _, sent = asyncio.run(
         drive_one_trial(f"{live_server.ws}?token={token}", clock_of=lambda: live_server.session_clock("p05"))
     )
