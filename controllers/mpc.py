@@ -36,6 +36,7 @@ from __future__ import annotations
 import logging
 import math
 import shutil
+import threading
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -261,6 +262,21 @@ class _Formulation:
         return ca.Function("racelab_mpc_step", [inp], [out])
 
 
+_BUILDS: dict[tuple, Any] = {}
+_BUILDS_LOCK = threading.Lock()
+
+
+def _shared(kind: str, key: tuple, build: Any) -> Any:
+    """The process's one ``build()`` of ``kind`` for ``key``: the symbolic problem and its solver
+    are immutable once built, so every tracker of the same settings shares them (a server starting
+    20 sessions at once built 20 copies, ~90 % of a session's set-up time). Built under a lock, so
+    simultaneous first uses build it once."""
+    with _BUILDS_LOCK:
+        if (kind, key) not in _BUILDS:
+            _BUILDS[kind, key] = build()
+        return _BUILDS[kind, key]
+
+
 class _TrackerBase:
     """Fallback handling, counters and the shared ``track`` logic; subclasses provide ``_solve``."""
 
@@ -269,7 +285,8 @@ class _TrackerBase:
 
     def __init__(self, *, limits: RobotLimits, track: TrackConfig, config: MpcConfig, dt: float):
         self.limits, self.track_config, self.config, self.dt = limits, track, config, dt
-        self._form = _Formulation(limits, track, config, dt)
+        self._build_key = (limits, track, config, float(dt))
+        self._form = _shared("formulation", self._build_key, lambda: _Formulation(limits, track, config, dt))
         self.horizon = self._form.n
         self.counters: dict[str, int] = {"solves": 0, "failures": 0, "fallback_shift": 0, "fallback_stop": 0}
         self._plan: np.ndarray | None = None  # last successful plan (N, 2)
@@ -368,6 +385,11 @@ class _TrackerBase:
         """Next solve starts from ``inputs`` shifted by one step (no multipliers)."""
 
 
+def _solver_and_step(form: _Formulation, config: MpcConfig) -> tuple[ca.Function, ca.Function]:
+    solver = form.solver(config)
+    return solver, form.step_function(solver)
+
+
 class MpcTracker(_TrackerBase):
     """The tracking MPC: CasADi SQP (Gauss-Newton Hessian, qrqp), interpreted or generated C.
 
@@ -381,8 +403,9 @@ class MpcTracker(_TrackerBase):
         form = self._form
         if config.compiled not in ("auto", "yes", "no"):
             raise ValueError(f"MpcConfig.compiled must be 'auto', 'yes' or 'no', got {config.compiled!r}")
-        self._solver = form.solver(config)
-        self._function = form.step_function(self._solver)
+        self._solver, self._function = _shared(
+            "solver", self._build_key, lambda: _solver_and_step(form, config)
+        )
         self._native = None
         if config.compiled == "yes" or (config.compiled == "auto" and shutil.which("gcc")):
             try:

@@ -113,7 +113,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
     import uvicorn
 
     from app.server.config import ServerSettings
-    from app.server.main import create_app
+    from app.server.main import UVICORN_OPTIONS, create_app
     from controllers.config import Settings
 
     Settings().with_overrides(args.set or [])  # fail fast on a bad override
@@ -143,7 +143,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
         print(f"racelab: creating a new database {config.db}", flush=True)
     app = create_app(config)  # reads the consent file: ValueError (exit 2) when it is unusable
     print(f"racelab: serving on http://{config.host}:{config.port} (database {config.db})", flush=True)
-    uvicorn.run(app, host=config.host, port=config.port, log_level="info")
+    uvicorn.run(app, host=config.host, port=config.port, log_level="info", **UVICORN_OPTIONS)
     return 0
 
 

@@ -49,6 +49,11 @@ FULL_COLLECTION_EVERY = 1000
 """Young-generation collections between two full ones (Python's default: 10)."""
 
 
+UVICORN_OPTIONS = {"ws_per_message_deflate": False}
+"""How uvicorn serves the app: no per-message compression on the sockets (a 60 Hz input message
+is ~150 bytes; inflating each cost ~3 % of the server's GIL time at 40 sessions, for nothing)."""
+
+
 def tune_garbage_collector() -> None:
     """Keep the cyclic garbage collector from stopping the server for long.
 

@@ -44,7 +44,7 @@ from app.storage.schema import (
     migrate,
 )
 from app.storage.tokens import hash_token, hashes_match, new_token
-from app.storage.writer import MAX_PENDING_ROWS, STOP, Job, StoreBusy, Telemetry, Writer
+from app.storage.writer import MAX_PENDING_ROWS, STOP, Job, StoreBusy, Telemetry, Writer, insert_rows
 
 log = logging.getLogger(__name__)
 
@@ -804,6 +804,11 @@ class Store:
             raise ValueError(f"lateness needs keys p50, p99 and max [s]; missing {sorted(missing)}")
         tick_rows = _telemetry_rows("ticks", trial_id, ticks, TICK_COLUMNS)
         decision_rows = _telemetry_rows("decisions", trial_id, decisions, DECISION_COLUMNS)
+        for table, rows in (("ticks", tick_rows), ("decisions", decision_rows)):
+            encode = _json_encoder(table)
+            if encode is not None:
+                for row in rows:
+                    encode(row)
         values = _encode(
             "trials",
             {
@@ -834,11 +839,11 @@ class Store:
                     if row[0] != "running":
                         raise ValueError(f"trial {trial_id} is {row[0]}, not running")
                     if buffered_ticks or tick_rows:
-                        db["ticks"].insert_all(buffered_ticks + tick_rows)
+                        insert_rows(db, "ticks", buffered_ticks + tick_rows)
                     if buffered_decisions or decision_rows:
-                        db["decisions"].insert_all(buffered_decisions + decision_rows)
+                        insert_rows(db, "decisions", buffered_decisions + decision_rows)
                     if buffered_inputs:
-                        db["inputs"].insert_all(buffered_inputs)
+                        insert_rows(db, "inputs", buffered_inputs)
                     db["trials"].update(
                         trial_id,
                         {

@@ -374,3 +374,18 @@ def test_compiled_libraries_release_the_gil_unless_the_process_keeps_it():
         assert type(mpc_compiled.load_shared(path)) is ctypes.PyDLL
     finally:
         mpc_compiled.keep_gil(before)
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_trackers_of_the_same_settings_share_one_build_and_keep_their_own_warm_starts(variant):
+    a, b = make(variant), make(variant)
+    assert a._form is b._form and a._solver is b._solver and a._function is b._function
+    assert make(variant, q_x=11.0)._form is not a._form  # other settings, another build
+    ours, theirs = list(random_problems(5, 6)), list(random_problems(6, 6))
+    interleaved = []
+    for (state, x_ref, u_ref), (other, x_other, u_other) in zip(ours, theirs, strict=True):
+        interleaved.append(a.track(state, x_ref=x_ref, u_ref=u_ref).u)
+        b.track(other, x_ref=x_other, u_ref=u_other)
+    a.reset()
+    alone = [a.track(state, x_ref=x_ref, u_ref=u_ref).u for state, x_ref, u_ref in ours]
+    np.testing.assert_array_equal(np.array(interleaved), np.array(alone))

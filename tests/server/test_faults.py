@@ -448,3 +448,12 @@ def test_an_unknown_profile_is_refused_and_a_missing_wheel_is_told_to_the_page(s
         ws.send(json.dumps({"type": "ping"}))
         assert json.loads(ws.recv(timeout=10)) == {"type": "pong"}  # the socket lives on
     assert served.rows("SELECT count(*) FROM trials WHERE participant_id = 'nowheel'") == [(0,)]
+
+
+def test_sockets_are_not_compressed_even_when_the_client_offers_it(served):
+    """A 60 Hz input message is ~150 bytes: inflating each one only costs the server time."""
+    token = served.participant("plain", trials_per_controller=1)
+    with connect(f"{served.ws}?token={token}", compression="deflate") as ws:
+        assert "permessage-deflate" in ws.request.headers["Sec-WebSocket-Extensions"]
+        assert ws.response.headers.get("Sec-WebSocket-Extensions") is None
+        assert json.loads(ws.recv(timeout=10))["type"] == "state"

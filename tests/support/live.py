@@ -13,7 +13,7 @@ import uvicorn
 
 from app.server.clock import SimulatedClock
 from app.server.config import ServerSettings
-from app.server.main import create_app
+from app.server.main import UVICORN_OPTIONS, create_app
 
 
 def free_port() -> int:
@@ -56,7 +56,14 @@ class LiveServer:
         self.config = config
         self.app = create_app(config)
         self.server = uvicorn.Server(
-            uvicorn.Config(self.app, host="127.0.0.1", port=config.port, log_level="warning", ws="websockets")
+            uvicorn.Config(
+                self.app,
+                host="127.0.0.1",
+                port=config.port,
+                log_level="warning",
+                ws="websockets",
+                **UVICORN_OPTIONS,
+            )
         )
         self.thread = threading.Thread(target=self.server.run, daemon=True)
 
