@@ -1,0 +1,174 @@
+"""The safe controller's kept escape, piece by piece: which edge, from where, checked how far ahead.
+
+Each test builds the one situation where the answer is known by hand (an opponent prediction put
+exactly on an escape path at one instant, a constant-velocity opponent driving into a wall, an
+opponent heading to one side of the ego) and asks the controller's own method.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from app.race.players import Workshop
+from controllers.config import Settings, TrackConfig
+from controllers.kinematics import RobotState
+from controllers.players import Observation
+from controllers.safety import escape_samples, give_way_side
+
+FAR = -100.0
+"""x of a prediction that is nowhere near the ego [m]."""
+POINTS = 26
+"""Samples of a 5 s candidate at dt 0.2 s [-]."""
+
+
+def _ego(*overrides: str):
+    settings = Settings().with_overrides(list(overrides))
+    return Workshop(settings).ego("safe"), settings
+
+
+def _observation(own: RobotState, other: RobotState, step: int = 0) -> Observation:
+    return Observation(step, step * 0.2, own, other, np.zeros((step + 1, 2)))
+
+
+def _predictions(level: int, escape: np.ndarray | None = None, *, offset: int = 1, first: int = 0):
+    """(3, POINTS, 2) predictions far behind, but level ``level``'s on ``escape`` from escape
+    sample ``first`` on, sample i of the prediction at escape sample i - ``offset``."""
+    predictions = np.full((3, POINTS, 2), FAR)
+    predictions[:, :, 1] = 1.5
+    if escape is not None:
+        for i in range(POINTS):
+            if first <= i - offset < len(escape):
+                predictions[level, i] = escape[i - offset]
+    return predictions
+
+
+COINCIDENT = -0.3
+"""Clearance of two footprints of side 0.3 m in one place with one heading: -side [m]."""
+
+
+def _escapes(ego, settings, start: RobotState) -> np.ndarray:
+    """(2, POINTS, 2) positions of the escapes to the low and the high edge from ``start``."""
+    track = settings.track
+    samples = escape_samples(
+        ego.model.library,
+        start,
+        v_max=settings.ego.v_max,
+        targets=(track.y_min, track.y_max),
+        config=settings.safety,
+    )
+    return samples[:, 0]
+
+
+STANDING_FAR_BEHIND = RobotState(FAR, 1.5, 0.0, 0.0)
+START = RobotState(10.0, 1.5, 0.0, 0.5)
+
+
+@pytest.mark.parametrize(("backup_s", "checked"), [(3.0, 16), (0.2, 2)])
+def test_the_escape_is_checked_over_backup_s_and_not_one_sample_more(backup_s, checked):
+    """backup_s / dt + 1 samples (at least 2): a prediction that joins the low escape at its last
+    checked sample makes it collide, one that joins it a sample later leaves it clear."""
+    ego, settings = _ego(f"safety.backup_s={backup_s}")
+    observation = _observation(START, STANDING_FAR_BEHIND)
+    ego.belief = np.array([0.2, 0.7, 0.1])  # the estimated level is 1
+    ego._decision_step = 0
+    low = _escapes(ego, settings, START)[0]
+    # the escape starts one step ahead (lead 1): escape sample k meets prediction sample k + 1
+    ego._predictions = _predictions(1, low, first=checked - 1)
+    assert ego._escape_clearance(observation, START, 1)[0] == pytest.approx(COINCIDENT, abs=0.01)
+    ego._predictions = _predictions(1, low, first=checked)
+    assert ego._escape_clearance(observation, START, 1)[0] > 1.0
+    # the same path as another level's prediction is not checked: only the estimated level is
+    ego._predictions = _predictions(2, low)
+    assert ego._escape_clearance(observation, START, 1)[0] > 1.0
+
+
+def test_the_predictions_are_read_from_the_step_the_escape_starts():
+    """Three steps after the decision, an escape one step ahead starts at prediction sample 4:
+    on a prediction that runs along it from there the two coincide at every sample."""
+    ego, settings = _ego()
+    observation = _observation(START, STANDING_FAR_BEHIND, step=8)
+    ego.belief = np.array([0.6, 0.3, 0.1])
+    ego._decision_step = 5
+    low = _escapes(ego, settings, START)[0]
+    ego._predictions = _predictions(0, low, offset=4)
+    assert ego._escape_clearance(observation, START, 1)[0] == pytest.approx(COINCIDENT, abs=0.01)
+    for wrong in (2, 3, 5, 6):  # read a sample or two off, the paths are 0.1-0.2 m apart
+        ego._predictions = _predictions(0, low, offset=wrong)
+        assert ego._escape_clearance(observation, START, 1)[0] > COINCIDENT + 0.05, wrong
+
+
+def test_predictions_shorter_than_the_check_hold_their_last_sample():
+    """backup 4.8 s from 5 steps after the decision reads past the 26 samples: the last one holds."""
+    ego, settings = _ego("safety.backup_s=4.8")
+    observation = _observation(START, STANDING_FAR_BEHIND, step=5)
+    ego.belief = np.array([0.6, 0.3, 0.1])
+    ego._decision_step = 0
+    low = _escapes(ego, settings, START)[0]
+    # escape sample k reads prediction sample min(6 + k, 25): samples 0..19 run along the escape
+    ego._predictions = _predictions(0, low, offset=6)
+    assert ego._escape_clearance(observation, START, 1)[0] == pytest.approx(COINCIDENT, abs=0.01)
+    ego._predictions = _predictions(0, low, offset=6, first=20)  # nothing left on it
+    assert ego._escape_clearance(observation, START, 1)[0] > 1.0
+
+
+@pytest.mark.parametrize("edge", ["low", "high"])
+def test_the_constant_velocity_opponent_stops_at_the_wall(edge):
+    """An opponent driving straight at a wall is checked where the wall holds it, not beyond."""
+    ego, settings = _ego()
+    track = settings.track
+    ego.belief = np.array([0.6, 0.3, 0.1])
+    ego._decision_step = 0
+    ego._predictions = _predictions(0)
+    side = 0 if edge == "low" else 1
+    end = _escapes(ego, settings, START)[side][15]  # at the wall after escape_s = 3 s
+    wall_y = track.y_min if edge == "low" else track.y_max
+    assert end[1] == pytest.approx(wall_y)
+    # 0.5 m/s straight across the track towards the wall, starting 0.4 m from it at the escape's
+    # x at 3 s: without the wall it would be 1.2 m beyond it at escape sample 15 (t = 3.2 s)
+    heading = -np.pi / 2 if edge == "low" else np.pi / 2
+    start_y = wall_y + (0.4 if edge == "low" else -0.4)
+    other = RobotState(float(end[0]), start_y, heading, 0.5)
+    clearance = ego._escape_clearance(_observation(START, other), START, 1)
+    assert clearance[side] < 0
+
+
+def test_an_escape_from_a_given_state_starts_there():
+    ego, settings = _ego()
+    ahead = RobotState(12.0, 1.2, 0.1, 0.55)
+    observation = _observation(START, STANDING_FAR_BEHIND)
+    ego._edge = settings.track.y_max
+    escape = ego._escape(observation, settings.track.y_min, ahead)
+    assert escape.x[0, 0] == pytest.approx(12.0) and escape.y[0, 0] == pytest.approx(1.2)
+    assert escape.y[0, -1] == pytest.approx(settings.track.y_min)  # the edge asked for
+    now = ego._escape(observation)  # defaults: from now, to the edge given way to
+    assert now.x[0, 0] == pytest.approx(START.x) and now.y[0, -1] == pytest.approx(settings.track.y_max)
+
+
+@pytest.mark.parametrize(
+    ("opponent_y", "vy", "edge"),
+    [
+        (1.40, 0.10, "low"),  # below now, but heading to 1.40 + 0.10 * 2 = 1.60 above the ego
+        (1.40, 0.02, "high"),  # heading to 1.44: stays below the ego
+        (1.70, -0.10, "high"),  # above now, heading to 1.50 below it
+    ],
+)
+def test_the_ego_gives_way_on_its_side_of_where_the_opponent_heads_in_watch_s(opponent_y, vy, edge):
+    ego, settings = _ego("safety.watch_s=2.0")
+    own = RobotState(10.0, 1.55, 0.0, 0.5)
+    speed = 0.6
+    other = RobotState(9.0, opponent_y, float(np.arcsin(vy / speed)), speed)
+    chosen, escape = ego._best_escape(_observation(own, other))
+    expected = settings.track.y_min if edge == "low" else settings.track.y_max
+    assert chosen == expected and escape.y[0, -1] == pytest.approx(expected)
+
+
+def test_give_way_side_by_hand():
+    track = TrackConfig(y_min=1.0, y_max=2.0)
+    assert give_way_side(1.6, 1.4, track) == 2.0  # ego above: up
+    assert give_way_side(1.4, 1.6, track) == 1.0  # ego below: down
+    assert give_way_side(1.8, 1.8, track) == 1.0  # level, more room below
+    assert give_way_side(1.2, 1.2, track) == 2.0  # level, more room above
+    assert give_way_side(1.5, 1.5, track) == 2.0  # level in the middle: up (the tie rule)
+    wide = TrackConfig()  # 0.65 .. 2.35
+    assert give_way_side(1.0, 1.0, wide) == wide.y_max and give_way_side(2.2, 2.2, wide) == wide.y_min
