@@ -172,3 +172,163 @@ def test_give_way_side_by_hand():
     assert give_way_side(1.5, 1.5, track) == 2.0  # level in the middle: up (the tie rule)
     wide = TrackConfig()  # 0.65 .. 2.35
     assert give_way_side(1.0, 1.0, wide) == wide.y_max and give_way_side(2.2, 2.2, wide) == wide.y_min
+
+
+def test_predictions_are_capped_at_their_last_sample_not_earlier():
+    ego, settings = _ego("safety.backup_s=4.8")
+    observation = _observation(START, STANDING_FAR_BEHIND, step=5)
+    ego.belief = np.array([0.6, 0.3, 0.1])
+    ego._decision_step = 0
+    low = _escapes(ego, settings, START)[0]
+    ego._predictions = _predictions(0, low, offset=6, first=19)  # only the last sample, 25, is on it
+    assert ego._escape_clearance(observation, START, 1)[0] == pytest.approx(COINCIDENT, abs=0.01)
+
+
+# --- the guard: when to give way, which way, when to block again ----------------------------------
+# Exact binary numbers: ego 0.5 m/s, opponent 0.75 m/s, robots 0.5 m: the give-way gap is
+# (0.75 - 0.5) * yield_s 2 + margin 0.25 = 0.75 m, blocking resumes beyond 0.75 + 0.25 = 1.0 m.
+EXACT = [
+    "ego.v_max=0.5",
+    "opponent.v_max=0.75",
+    "track.robot_size=0.5",
+    "safety.margin=0.25",
+    "safety.yield_s=2.0",
+    "safety.release_gap=0.25",
+]
+
+
+class _Spy:
+    """Stands in for the escape check: records what it was asked, answers ``answer`` [m]."""
+
+    def __init__(self, answer):
+        self.answer, self.calls = np.asarray(answer, dtype=float), []
+
+    def __call__(self, observation, start, lead):
+        self.calls.append((start, lead))
+        return self.answer
+
+
+def _guarded(answer, *, belief=(0.5, 0.3, 0.2), kept=None, step=7, reference_step=5):
+    ego, settings = _ego(*EXACT)
+    own = RobotState(10.0, 1.2, 0.0, 0.5)
+    other = RobotState(9.0, 1.0, 0.0, 0.75)  # 1 m behind: not out of reach
+    ego._reference = ego.model.library.single(own, v_max=0.5, acceleration=0.05, target=2.0)
+    ego._reference_step, ego._decision_step = reference_step, reference_step
+    ego._predictions = _predictions(0)
+    ego.belief, ego._kept = np.array(belief), kept
+    spy = ego._escape_clearance = _Spy(answer)
+    return ego, settings, _observation(own, other, step), spy
+
+
+def test_the_escape_is_checked_from_where_the_reference_is_one_step_ahead():
+    ego, _, observation, spy = _guarded([1.0, 1.0])
+    ego._guard(observation)
+    ((start, lead),) = spy.calls
+    reference = ego._reference  # kept: both escapes clear
+    assert lead == 1 and ego._edge is None
+    # two steps after the reference was set, the next step's state is its sample 3
+    assert (start.x, start.y) == pytest.approx((reference.x[0, 3], reference.y[0, 3]))
+    assert start.v == pytest.approx(np.hypot(reference.x[1, 3], reference.y[1, 3]))
+
+
+@pytest.mark.parametrize(
+    ("answer", "kept"),
+    [([0.75, -1.0], [True, False]), ([-1.0, 0.75], [False, True]), ([0.8, 0.9], [True, True])],
+)
+def test_an_escape_clear_by_the_give_way_gap_is_kept(answer, kept):
+    """Clear means at least the give-way gap (0.75 m here, equal counts); any clear edge will do."""
+    ego, _, observation, _ = _guarded(answer)
+    reference = ego._reference
+    ego._guard(observation)
+    assert ego._edge is None and ego._reference is reference
+    assert ego._kept.tolist() == kept
+
+
+@pytest.mark.parametrize(
+    ("belief", "kept", "edge"),
+    [
+        ((0.5, 0.3, 0.2), None, "high"),  # the side of where the opponent heads: it is below the ego
+        ((0.5, 0.3, 0.2), [True, False], "high"),  # not confident: the kept escape is not used
+        ((0.8, 0.1, 0.1), [True, False], "low"),  # confident (0.8 counts): the one clear a step ago
+        ((0.8, 0.1, 0.1), [False, True], "high"),  # confident, and the kept one is that side anyway
+        ((0.8, 0.1, 0.1), None, "high"),  # confident, but no escape was kept
+    ],
+)
+def test_with_no_escape_clear_the_ego_gives_way_now(belief, kept, edge):
+    ego, settings, observation, _ = _guarded(
+        [0.7, 0.7], belief=belief, kept=None if kept is None else np.array(kept)
+    )
+    ego._guard(observation)
+    expected = settings.track.y_min if edge == "low" else settings.track.y_max
+    assert ego._edge == expected and ego._reference_step == observation.step
+    escape = ego._reference  # the escape to that edge, from the state now
+    assert (escape.x[0, 0], escape.y[0, 0]) == pytest.approx((10.0, 1.2))
+    assert escape.y[0, -1] == pytest.approx(expected)
+
+
+def test_giving_way_ends_once_the_gap_exceeds_the_give_way_gap_by_release_gap():
+    for gap, still in ((0.99, True), (1.0, True), (1.01, False)):
+        ego, settings, observation, spy = _guarded([1.0, 1.0])
+        ego._edge = settings.track.y_max
+        # bumper gap = dx - 0.25 - 0.25 with both heading along the track
+        other = RobotState(10.0 - gap - 0.5, 1.0, 0.0, 0.75)
+        ego._guard(_observation(observation.own, other, observation.step))
+        assert (ego._edge == settings.track.y_max) == still and (ego._edge is None) == (not still), gap
+        assert spy.calls == []  # while giving way nothing else is checked
+
+
+def test_out_of_reach_no_check_and_nothing_kept():
+    ego, _, observation, spy = _guarded([-1.0, -1.0], kept=np.array([True, False]))
+    far = RobotState(-5.0, 1.0, 0.0, 0.75)
+    ego._guard(_observation(observation.own, far, observation.step))
+    assert spy.calls == [] and ego._kept is None and ego._edge is None
+
+
+@pytest.mark.parametrize("ego_speed", [0.5, 0.2])
+def test_out_of_reach_by_hand(ego_speed):
+    """Out of reach when the gap of the centres exceeds what the opponent at 1.05 v_max closes
+    on the ego's forward speed in backup_s + 2 dt, plus both footprints turned 45 deg (0.3 sqrt 2
+    m) and the required gap plus 0.05 m."""
+    ego, settings = _ego()
+    own = RobotState(10.0, 1.5, 0.3, ego_speed)
+    closing = max(settings.opponent.v_max * 1.05 - ego_speed * np.cos(0.3), 0.0)
+    horizon = settings.safety.backup_s + 2 * settings.trial.dt
+    required = 0.1
+    edge = required + 0.05 + 0.3 * np.sqrt(2.0) + closing * horizon
+    for distance, out in ((edge + 1e-6, True), (edge - 1e-6, False)):
+        other = RobotState(own.x - distance, 1.5, 0.0, 0.61)
+        assert ego._out_of_reach(_observation(own, other), required) == out, distance
+
+
+def test_out_of_reach_of_an_opponent_no_faster_than_the_ego():
+    ego, _ = _ego()
+    own = RobotState(10.0, 1.5, 0.0, 0.7)  # 0.7 > 1.05 * 0.61: nothing closes
+    edge = 0.1 + 0.05 + 0.3 * np.sqrt(2.0)
+    for distance, out in ((edge + 1e-6, True), (edge - 1e-6, False)):
+        other = RobotState(own.x - distance, 1.5, 0.0, 0.61)
+        assert ego._out_of_reach(_observation(own, other), 0.1) == out
+
+
+def test_state_on_a_slow_turning_trajectory_by_hand():
+    from controllers.safety import state_on
+    from controllers.trajectories import Trajectory
+
+    # velocity (0.3, 0.4): speed 0.5; acceleration (0.2, 0.1): turn rate (0.3 * 0.1 - 0.4 * 0.2)
+    # / 0.25 = -0.2, tangential (0.3 * 0.2 + 0.4 * 0.1) / 0.5 = 0.2
+    samples = np.zeros((3, 3, 2))
+    samples[:, 2] = [[4.0, 1.1], [0.3, 0.4], [0.2, 0.1]]
+    state = state_on(Trajectory(samples), 2)
+    assert (state.x, state.y, state.v, state.w, state.a) == pytest.approx((4.0, 1.1, 0.5, -0.2, 0.2))
+    # standing (speed^2 below 1e-12): where it is, heading along the track, nothing applied
+    samples[:, 1] = [[3.0, 1.7], [1e-7, 0.0], [0.0, 0.3]]
+    standing = state_on(Trajectory(samples), 1)
+    assert (standing.x, standing.y, standing.theta, standing.v, standing.w, standing.a) == (
+        3.0,
+        1.7,
+        0,
+        0,
+        0,
+        0,
+    )
+    samples[:, 1] = [[3.0, 1.7], [1e-6, 0.0], [0.0, 0.0]]  # speed^2 exactly 1e-12: moving
+    assert state_on(Trajectory(samples), 1).v == pytest.approx(1e-6)
