@@ -108,6 +108,8 @@ def test_predictions_shorter_than_the_check_hold_their_last_sample():
     # escape sample k reads prediction sample min(6 + k, 25): samples 0..19 run along the escape
     ego._predictions = _predictions(0, low, offset=6)
     assert ego._escape_clearance(observation, START, 1)[0] == pytest.approx(COINCIDENT, abs=0.01)
+    ego._predictions = _predictions(0, low, offset=6, first=19)  # only the last sample, 25, is on it
+    assert ego._escape_clearance(observation, START, 1)[0] == pytest.approx(COINCIDENT, abs=0.01)
     ego._predictions = _predictions(0, low, offset=6, first=20)  # nothing left on it
     assert ego._escape_clearance(observation, START, 1)[0] > 1.0
 
@@ -172,16 +174,6 @@ def test_give_way_side_by_hand():
     assert give_way_side(1.5, 1.5, track) == 2.0  # level in the middle: up (the tie rule)
     wide = TrackConfig()  # 0.65 .. 2.35
     assert give_way_side(1.0, 1.0, wide) == wide.y_max and give_way_side(2.2, 2.2, wide) == wide.y_min
-
-
-def test_predictions_are_capped_at_their_last_sample_not_earlier():
-    ego, settings = _ego("safety.backup_s=4.8")
-    observation = _observation(START, STANDING_FAR_BEHIND, step=5)
-    ego.belief = np.array([0.6, 0.3, 0.1])
-    ego._decision_step = 0
-    low = _escapes(ego, settings, START)[0]
-    ego._predictions = _predictions(0, low, offset=6, first=19)  # only the last sample, 25, is on it
-    assert ego._escape_clearance(observation, START, 1)[0] == pytest.approx(COINCIDENT, abs=0.01)
 
 
 # --- the guard: when to give way, which way, when to block again ----------------------------------
