@@ -64,15 +64,20 @@ STANDING_FAR_BEHIND = RobotState(FAR, 1.5, 0.0, 0.0)
 START = RobotState(10.0, 1.5, 0.0, 0.5)
 
 
+def _checking(belief, *, step: int = 0, decided_at: int = 0, overrides: tuple[str, ...] = ()):
+    """A safe ego that decided at ``decided_at`` with ``belief``, at ``step`` (the opponent far
+    behind), and its escape to the low edge from START [m]."""
+    ego, settings = _ego(*overrides)
+    ego.belief, ego._decision_step = np.array(belief), decided_at
+    return ego, _observation(START, STANDING_FAR_BEHIND, step), _escapes(ego, settings, START)[0]
+
+
 @pytest.mark.parametrize(("backup_s", "checked"), [(3.0, 16), (0.2, 2)])
 def test_the_escape_is_checked_over_backup_s_and_not_one_sample_more(backup_s, checked):
     """backup_s / dt + 1 samples (at least 2): a prediction that joins the low escape at its last
     checked sample makes it collide, one that joins it a sample later leaves it clear."""
-    ego, settings = _ego(f"safety.backup_s={backup_s}")
-    observation = _observation(START, STANDING_FAR_BEHIND)
-    ego.belief = np.array([0.2, 0.7, 0.1])  # the estimated level is 1
-    ego._decision_step = 0
-    low = _escapes(ego, settings, START)[0]
+    # the estimated level is 1
+    ego, observation, low = _checking((0.2, 0.7, 0.1), overrides=(f"safety.backup_s={backup_s}",))
     # the escape starts one step ahead (lead 1): escape sample k meets prediction sample k + 1
     ego._predictions = _predictions(1, low, first=checked - 1)
     assert ego._escape_clearance(observation, START, 1)[0] == pytest.approx(COINCIDENT, abs=0.01)
@@ -86,11 +91,7 @@ def test_the_escape_is_checked_over_backup_s_and_not_one_sample_more(backup_s, c
 def test_the_predictions_are_read_from_the_step_the_escape_starts():
     """Three steps after the decision, an escape one step ahead starts at prediction sample 4:
     on a prediction that runs along it from there the two coincide at every sample."""
-    ego, settings = _ego()
-    observation = _observation(START, STANDING_FAR_BEHIND, step=8)
-    ego.belief = np.array([0.6, 0.3, 0.1])
-    ego._decision_step = 5
-    low = _escapes(ego, settings, START)[0]
+    ego, observation, low = _checking((0.6, 0.3, 0.1), step=8, decided_at=5)
     ego._predictions = _predictions(0, low, offset=4)
     assert ego._escape_clearance(observation, START, 1)[0] == pytest.approx(COINCIDENT, abs=0.01)
     for wrong in (2, 3, 5, 6):  # read a sample or two off, the paths are 0.1-0.2 m apart
@@ -100,11 +101,7 @@ def test_the_predictions_are_read_from_the_step_the_escape_starts():
 
 def test_predictions_shorter_than_the_check_hold_their_last_sample():
     """backup 4.8 s from 5 steps after the decision reads past the 26 samples: the last one holds."""
-    ego, settings = _ego("safety.backup_s=4.8")
-    observation = _observation(START, STANDING_FAR_BEHIND, step=5)
-    ego.belief = np.array([0.6, 0.3, 0.1])
-    ego._decision_step = 0
-    low = _escapes(ego, settings, START)[0]
+    ego, observation, low = _checking((0.6, 0.3, 0.1), step=5, overrides=("safety.backup_s=4.8",))
     # escape sample k reads prediction sample min(6 + k, 25): samples 0..19 run along the escape
     ego._predictions = _predictions(0, low, offset=6)
     assert ego._escape_clearance(observation, START, 1)[0] == pytest.approx(COINCIDENT, abs=0.01)
