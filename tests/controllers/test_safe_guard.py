@@ -12,6 +12,7 @@ import pytest
 
 from app.race.players import Workshop
 from controllers.config import Settings, TrackConfig
+from controllers.ego import EgoController
 from controllers.kinematics import RobotState
 from controllers.players import Observation
 from controllers.safety import escape_samples, give_way_side
@@ -204,7 +205,9 @@ def _guarded(answer, *, belief=(0.5, 0.3, 0.2), kept=None, step=7, reference_ste
     ego._reference = ego.model.library.single(own, v_max=0.5, acceleration=0.05, target=2.0)
     ego._reference_step, ego._decision_step = reference_step, reference_step
     ego._predictions = _predictions(0)
-    ego.belief, ego._kept = np.array(belief), kept
+    ego.belief = np.array(belief)
+    if kept is not None:  # else what reset() left: nothing kept
+        ego._kept = kept
     spy = ego._escape_clearance = _Spy(answer)
     return ego, settings, _observation(own, other, step), spy
 
@@ -240,7 +243,7 @@ def test_an_escape_clear_by_the_give_way_gap_is_kept(answer, kept):
         ((0.5, 0.3, 0.2), [True, False], "high"),  # not confident: the kept escape is not used
         ((0.8, 0.1, 0.1), [True, False], "low"),  # confident (0.8 counts): the one clear a step ago
         ((0.8, 0.1, 0.1), [False, True], "high"),  # confident, and the kept one is that side anyway
-        ((0.8, 0.1, 0.1), None, "high"),  # confident, but no escape was kept
+        ((0.8, 0.1, 0.1), None, "high"),  # confident, but no escape kept since the reset
     ],
 )
 def test_with_no_escape_clear_the_ego_gives_way_now(belief, kept, edge):
@@ -321,3 +324,188 @@ def test_state_on_a_slow_turning_trajectory_by_hand():
     )
     samples[:, 1] = [[3.0, 1.7], [1e-6, 0.0], [0.0, 0.0]]  # speed^2 exactly 1e-12: moving
     assert state_on(Trajectory(samples), 1).v == pytest.approx(1e-6)
+
+
+def test_confident_give_way_switches_to_the_escape_kept_clear_on_either_side():
+    # the opponent is above the ego: by its heading the ego would give way down, but only the
+    # escape up was clear a step ago and the belief is confident: up
+    ego, settings, observation, _ = _guarded(
+        [0.7, 0.7], belief=(0.1, 0.85, 0.05), kept=np.array([False, True])
+    )
+    above = RobotState(9.0, 1.4, 0.0, 0.75)
+    ego._guard(_observation(observation.own, above, observation.step))
+    assert ego._edge == settings.track.y_max
+
+
+# --- the decision of the safe controller: the filter, the blend, the record ------------------------
+class _Scripted(EgoController):
+    """The safe controller with its two clearance checks answered by the test: ``pair`` (or None:
+    the game's own choices) as the safe best / fail-safe candidates, ``of`` as every candidate's
+    clearance [m], ``blend`` as the mixed reference's clearance [m]."""
+
+    pair: list[int] | None = None
+    of: np.ndarray = np.zeros(9)
+    blend: float = 1.0
+
+    def _safe_choices(self, game, predictions, observation, levels):
+        own = [game.ego_choice[levels[0] + 1], game.ego_choice[levels[1] + 1]]
+        return (list(self.pair) if self.pair is not None else own), self.of
+
+    def _clearance(self, paths, predictions, observation):
+        self.blends = getattr(self, "blends", 0) + 1
+        return np.array([self.blend])
+
+
+def _decided(pair=None, *, blend=1.0, potential_before=0.0, of=None, edge=None):
+    """One first decision (P_c goes from ``potential_before`` up by 0.05, at most to 0.2)."""
+    settings = Settings()
+    w = Workshop(settings)
+    ego = _Scripted(settings, mixing=True, safety=True, tracker=w.tracker("ego"), model=w.model)
+    ego.pair, ego.blend = pair, blend
+    ego.of = np.arange(9) / 10.0 + 0.5 if of is None else np.asarray(of, dtype=float)
+    ego.potential, ego._edge = potential_before, edge
+    own, other = RobotState(10.0, 1.5, 0.0, 0.5), RobotState(9.0, 1.2, 0.0, 0.6)
+    return ego, ego.decide(_observation(own, other)), settings
+
+
+def _same(a, b) -> bool:
+    """The same reference (to rounding: a blend of a candidate with itself is that candidate)."""
+    return np.allclose(a.points(), b.points(), rtol=0.0, atol=1e-12)
+
+
+def test_a_decision_the_filter_leaves_alone():
+    ego, decision, _ = _decided(potential_before=-0.05)  # P_c 0: no blend to check
+    game = decision.game
+    best = game.ego_choice[decision.best_level]
+    assert decision.filtered is False and decision.giving_way is False
+    assert decision.clearance == pytest.approx(ego.of[best]) and getattr(ego, "blends", 0) == 0
+    assert _same(decision.mixed, decision.best) and decision.potential == 0.0
+
+
+def test_a_decision_the_filter_changes():
+    ego, decision, _ = _decided([2, 6], potential_before=-0.05)
+    game = decision.game
+    own = [game.ego_choice[decision.best_level], game.ego_choice[decision.fail_safe_level]]
+    assert decision.filtered == (own != [2, 6])
+    best, fail_safe = game.trajectories("ego", [2, 6])
+    assert _same(decision.best, best) and _same(decision.fail_safe, fail_safe)
+    assert decision.clearance == pytest.approx(ego.of[2])  # the best's, not the fail-safe's
+    assert getattr(ego, "blends", 0) == 0  # P_c 0: the mixed reference is the best
+
+
+@pytest.mark.parametrize(
+    ("blend", "of_best", "tracks_best", "clearance"),
+    [
+        (0.0, 0.5, True, 0.5),  # the blend cuts a corner the best keeps clear of: the best
+        (0.019, 0.02, True, 0.02),  # the best exactly at the margin still counts as clear
+        (0.02, 0.5, False, 0.02),  # a blend exactly at the margin is clear: the blend
+        (0.3, 0.5, False, 0.3),  # a clear blend: its clearance is the decision's
+        (0.0, 0.01, False, 0.0),  # nothing clear either way: the blend, and its clearance
+    ],
+)
+def test_the_blend_of_different_candidates_is_checked(blend, of_best, tracks_best, clearance):
+    of = np.full(9, 0.7)
+    of[2] = of_best
+    ego, decision, _ = _decided([2, 6], blend=blend, of=of)
+    assert decision.potential == pytest.approx(0.05) and ego.blends == 1
+    best, fail_safe = decision.game.trajectories("ego", [2, 6])
+    assert _same(decision.mixed, best) == tracks_best
+    if not tracks_best:
+        assert _same(decision.mixed, best.blend(fail_safe, 0.05))
+    assert decision.clearance == pytest.approx(clearance)
+    own = [decision.game.ego_choice[decision.best_level], decision.game.ego_choice[decision.fail_safe_level]]
+    assert decision.filtered == (tracks_best or own != [2, 6])
+
+
+@pytest.mark.parametrize(("pair", "before"), [([4, 4], 0.0), ([2, 6], -0.05)])
+def test_no_blend_to_check_when_it_is_the_best(pair, before):
+    """Equal candidates, or P_c 0: the mixed reference is the best, checked with the candidates."""
+    ego, decision, _ = _decided(pair, blend=-1.0, potential_before=before)
+    assert getattr(ego, "blends", 0) == 0 and _same(decision.mixed, decision.best)
+    assert decision.clearance == pytest.approx(ego.of[pair[0]])
+
+
+def test_while_giving_way_the_decision_tracks_the_escape():
+    _, decision, settings = _decided(edge=None)
+    ego, giving, _ = _decided(edge=settings.track.y_max)
+    assert giving.giving_way is True and decision.giving_way is False
+    assert giving.mixed.y[0, -1] == pytest.approx(settings.track.y_max)
+    assert ego._reference is giving.mixed and _same(giving.best, decision.best)
+
+
+# --- the candidates' check ----------------------------------------------------------------------
+def _line(points: int = POINTS) -> np.ndarray:
+    """(1, points, 2): an ego path along y = 1.5 from x = 10 m at 0.5 m/s, every 0.2 s."""
+    return np.stack((10.0 + 0.1 * np.arange(points), np.full(points, 1.5)), axis=1)[None]
+
+
+@pytest.mark.parametrize(("horizon_s", "checked"), [(4.8, 25), (0.2, 2), (9.0, POINTS)])
+def test_candidates_are_checked_over_horizon_s(horizon_s, checked):
+    """horizon_s / dt + 1 samples (at most the candidate's)."""
+    ego, _ = _ego(f"safety.horizon_s={horizon_s}")
+    path = _line()
+    observation = _observation(START, STANDING_FAR_BEHIND)
+    last = _predictions(2, path[0], offset=0, first=checked - 1)
+    assert ego._clearance(path, last, observation)[0] == pytest.approx(COINCIDENT, abs=1e-9)
+    if checked < POINTS:
+        later = _predictions(2, path[0], offset=0, first=checked)
+        assert ego._clearance(path, later, observation)[0] > 1.0
+
+
+def test_candidates_are_checked_against_the_opponent_keeping_its_velocity():
+    ego, _ = _ego()
+    path = _line()
+    # the opponent 0.2 m behind the path's start at the path's speed: always 0.2 m apart
+    behind = RobotState(9.8, 1.5, 0.0, 0.5)
+    clearance = ego._clearance(path, _predictions(0), _observation(START, behind))[0]
+    assert clearance == pytest.approx(0.2 - 0.3)
+
+
+class _Cleared(EgoController):
+    """The safe controller whose candidate check answers ``answer`` [m] for every candidate."""
+
+    answer: np.ndarray
+
+    def _clearance(self, paths, predictions, observation):
+        return self.answer
+
+
+def test_a_candidate_exactly_at_the_margin_is_safe():
+    settings = Settings()
+    w = Workshop(settings)
+    ego = _Cleared(settings, mixing=True, safety=True, tracker=w.tracker("ego"), model=w.model)
+    own, other = RobotState(10.0, 1.5, 0.0, 0.5), RobotState(9.0, 1.2, 0.0, 0.6)
+    game = ego.model.play(own, other)
+    levels = (1, 2)
+    wanted = [game.ego_choice[2], game.ego_choice[3]]  # the game's replies to levels 1 and 2
+    assert wanted != [0, 0]
+    ego.answer = np.full(game.reward.shape[1], settings.safety.margin)  # all exactly at the margin
+    choices, clearance = ego._safe_choices(
+        game, game.opponent_predictions(), _observation(own, other), levels
+    )
+    assert choices == wanted and clearance is ego.answer
+    ego.answer = np.full(game.reward.shape[1], settings.safety.margin - 1e-3)  # none: most clear
+    ego.answer[5] = settings.safety.margin - 1e-4
+    choices, _ = ego._safe_choices(game, game.opponent_predictions(), _observation(own, other), levels)
+    assert choices == [5, 5]
+
+
+def test_path_headings_by_hand():
+    from controllers.safety import path_headings
+
+    paths = np.array([[[0.0, 0.0], [1.0, 1.0], [1.0, 2.0]]])
+    assert path_headings(paths) == pytest.approx(np.array([[np.pi / 4, np.pi / 2, np.pi / 2]]))
+    single = np.array([[[3.0, 1.0]], [[4.0, 2.0]]])  # (2, 1, 2): one point each, no heading: 0
+    headings = path_headings(single)
+    assert headings.shape == (2, 1) and np.all(headings == 0.0)
+
+
+def test_safe_reply_ties_on_the_nanometre_grid():
+    from controllers.safety import safe_reply
+
+    # rewards 0.4 nm apart tie (the game's 1e-9 m grid): the lower index
+    row = np.array([0.5 + 4e-10, 0.5])
+    assert safe_reply(row, np.array([True, True]), np.zeros(2)) == 0
+    # with none safe, clearances 0.4 nm apart tie too
+    assert safe_reply(np.zeros(2), np.array([False, False]), np.array([-0.1, -0.1 + 4e-10])) == 0
+    assert safe_reply(np.zeros(2), np.array([False, False]), np.array([-0.1, -0.1 + 4e-9])) == 1
