@@ -38,6 +38,7 @@ import math
 import shutil
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -266,7 +267,7 @@ _BUILDS: dict[tuple, Any] = {}
 _BUILDS_LOCK = threading.Lock()
 
 
-def _shared(kind: str, key: tuple, build: Any) -> Any:
+def _shared(kind: str, key: tuple, build: Callable[[], Any]) -> Any:
     """The process's one ``build()`` of ``kind`` for ``key``: the symbolic problem and its solver
     are immutable once built, so every tracker of the same settings shares them (a server starting
     20 sessions at once built 20 copies, ~90 % of a session's set-up time). Built under a lock, so

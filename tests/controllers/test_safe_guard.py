@@ -15,7 +15,8 @@ from controllers.config import Settings, TrackConfig
 from controllers.ego import EgoController
 from controllers.kinematics import RobotState
 from controllers.players import Observation
-from controllers.safety import escape_samples, give_way_side
+from controllers.safety import escape_samples, give_way_side, path_headings, safe_reply, state_on
+from controllers.trajectories import Trajectory
 
 FAR = -100.0
 """x of a prediction that is nowhere near the ego [m]."""
@@ -276,14 +277,15 @@ def test_out_of_reach_no_check_and_nothing_kept():
     assert spy.calls == [] and ego._kept is None and ego._edge is None
 
 
-@pytest.mark.parametrize("ego_speed", [0.5, 0.2])
+@pytest.mark.parametrize("ego_speed", [0.5, 0.2, 0.7])
 def test_out_of_reach_by_hand(ego_speed):
     """Out of reach when the gap of the centres exceeds what the opponent at 1.05 v_max closes
-    on the ego's forward speed in backup_s + 2 dt, plus both footprints turned 45 deg (0.3 sqrt 2
-    m) and the required gap plus 0.05 m."""
+    on the ego's forward speed in backup_s + 2 dt (nothing when the ego is faster: 0.7 m/s), plus
+    both footprints turned 45 deg (0.3 sqrt 2 m) and the required gap plus 0.05 m."""
     ego, settings = _ego()
     own = RobotState(10.0, 1.5, 0.3, ego_speed)
     closing = max(settings.opponent.v_max * 1.05 - ego_speed * np.cos(0.3), 0.0)
+    assert (closing == 0.0) == (ego_speed == 0.7)
     horizon = settings.safety.backup_s + 2 * settings.trial.dt
     required = 0.1
     edge = required + 0.05 + 0.3 * np.sqrt(2.0) + closing * horizon
@@ -292,19 +294,7 @@ def test_out_of_reach_by_hand(ego_speed):
         assert ego._out_of_reach(_observation(own, other), required) == out, distance
 
 
-def test_out_of_reach_of_an_opponent_no_faster_than_the_ego():
-    ego, _ = _ego()
-    own = RobotState(10.0, 1.5, 0.0, 0.7)  # 0.7 > 1.05 * 0.61: nothing closes
-    edge = 0.1 + 0.05 + 0.3 * np.sqrt(2.0)
-    for distance, out in ((edge + 1e-6, True), (edge - 1e-6, False)):
-        other = RobotState(own.x - distance, 1.5, 0.0, 0.61)
-        assert ego._out_of_reach(_observation(own, other), 0.1) == out
-
-
 def test_state_on_a_slow_turning_trajectory_by_hand():
-    from controllers.safety import state_on
-    from controllers.trajectories import Trajectory
-
     # velocity (0.3, 0.4): speed 0.5; acceleration (0.2, 0.1): turn rate (0.3 * 0.1 - 0.4 * 0.2)
     # / 0.25 = -0.2, tangential (0.3 * 0.2 + 0.4 * 0.1) / 0.5 = 0.2
     samples = np.zeros((3, 3, 2))
@@ -491,8 +481,6 @@ def test_a_candidate_exactly_at_the_margin_is_safe():
 
 
 def test_path_headings_by_hand():
-    from controllers.safety import path_headings
-
     paths = np.array([[[0.0, 0.0], [1.0, 1.0], [1.0, 2.0]]])
     assert path_headings(paths) == pytest.approx(np.array([[np.pi / 4, np.pi / 2, np.pi / 2]]))
     single = np.array([[[3.0, 1.0]], [[4.0, 2.0]]])  # (2, 1, 2): one point each, no heading: 0
@@ -501,8 +489,6 @@ def test_path_headings_by_hand():
 
 
 def test_safe_reply_ties_on_the_nanometre_grid():
-    from controllers.safety import safe_reply
-
     # rewards 0.4 nm apart tie (the game's 1e-9 m grid): the lower index
     row = np.array([0.5 + 4e-10, 0.5])
     assert safe_reply(row, np.array([True, True]), np.zeros(2)) == 0
