@@ -32,7 +32,7 @@ def _session(server, pid: str) -> dict:
 
 def test_an_observer_sees_the_plan_change_at_each_decision_and_the_page_health(browser, live_server_factory):
     server = live_server_factory(
-        viser=True, clock="real", countdown_s=0.4, settings_overrides=["trial.duration_s=20"]
+        viser=True, clock="real", countdown_s=0.4, settings_overrides=["trial.duration_s=90"]
     )
     page, participant_view, _ = ready_with_view(browser, server, "obs01")
     with server.client() as http:
@@ -104,6 +104,9 @@ def test_an_observer_sees_the_plan_change_at_each_decision_and_the_page_health(b
     cdp.send("Emulation.setCPUThrottlingRate", {"rate": 25})
     wait_for(
         lambda: _session(server, "obs01")["page"]["input_hz"] < 50, timeout=20, what="a slower input rate"
+    )
+    assert _session(server, "obs01")["phase"] == "running", (
+        "the race ended before the throttled page was seen"
     )
     wait_for(lambda: "input sampled at" in dashboard.inner_text(card), timeout=20, what="the card's warning")
     cdp.send("Emulation.setCPUThrottlingRate", {"rate": 1})
