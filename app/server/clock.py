@@ -38,10 +38,14 @@ class RealClock:
         fn: Callable[[], Any],
         more: Callable[[Any], bool],
         executor: Executor,
+        *,
+        spread: bool = False,
     ) -> AsyncIterator[tuple[float, Any]]:
         """``(how late it began [s], fn())`` of a step at ``deadline`` and every ``dt`` [s] after
         while ``more(result)``, run on the step timer's thread (``executor`` is not used): each
-        step is scheduled there the moment the last one ends, not when this loop gets to it."""
+        step is scheduled there the moment the last one ends, not when this loop gets to it.
+        ``spread``: the first step may come up to ``dt`` earlier, at the phase farthest from the
+        other sessions' steps (``StepTimer.chain``)."""
         del executor
         loop = asyncio.get_running_loop()
         results: asyncio.Queue = asyncio.Queue()
@@ -49,7 +53,7 @@ class RealClock:
         def deliver(late: float, result: Any) -> None:
             loop.call_soon_threadsafe(results.put_nowait, (late, result))
 
-        stop = shared_timer().chain(deadline, dt, fn, deliver, more)
+        stop = shared_timer().chain(deadline, dt, fn, deliver, more, spread=spread)
         try:
             while True:
                 late, result = await results.get()
@@ -87,9 +91,13 @@ class SimulatedClock:
         fn: Callable[[], Any],
         more: Callable[[Any], bool],
         executor: Executor,
+        *,
+        spread: bool = False,
     ) -> AsyncIterator[tuple[float, Any]]:
         """``(lateness [s], fn())`` of a step at ``deadline`` and every ``dt`` [s] after while
-        ``more(result)``: jump to each deadline, then run ``fn`` in ``executor``."""
+        ``more(result)``: jump to each deadline, then run ``fn`` in ``executor`` (``spread`` is
+        not used: simulated steps never wait for each other)."""
+        del spread
         loop = asyncio.get_running_loop()
         while True:
             await self.sleep_until(deadline)

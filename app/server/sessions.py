@@ -371,10 +371,10 @@ class Session:
         self._store_countdown_inputs_and_run()
         await self._broadcast()
         stale_ticks = 0
-        deadline = self.clock.now() + dt
+        deadline, spread = self.clock.now() + dt, True  # the first step at a free phase (step_timer)
         while not trial.finished:
             tick = None
-            async for late, tick in self._ticks(deadline, dt, trial):  # ends after a None tick
+            async for late, tick in self._ticks(deadline, dt, trial, spread=spread):  # ends after a None tick
                 if tick is None:
                     continue
                 self.lateness.append(late)
@@ -400,7 +400,7 @@ class Session:
             await self._broadcast()  # the page shows "Paused by the experimenter"
             while self.paused and not self._abort.is_set():
                 await asyncio.sleep(0.05)
-            deadline = self.clock.now()  # the next tick at once, then on a new dt schedule
+            deadline, spread = self.clock.now(), False  # the next tick at once, then every dt
         result = trial.result()
         lateness = np.asarray(self.lateness) if self.lateness else np.zeros(1)
         self.store.finish_trial(
@@ -427,7 +427,9 @@ class Session:
             self.store.update_participant(self.participant_id, status="done")
         await self._broadcast()
 
-    def _ticks(self, deadline: float, dt: float, trial: Trial) -> AsyncIterator[tuple[float, _Tick | None]]:
+    def _ticks(
+        self, deadline: float, dt: float, trial: Trial, *, spread: bool = False
+    ) -> AsyncIterator[tuple[float, _Tick | None]]:
         """``(how late it began [s], tick)`` of the ticks at ``deadline`` and every ``dt`` [s] after,
         until the outcome or a tick that found the session paused or aborted (None). A whole step
         runs at its deadline on the clock's step thread (off the loop, see ``app.server.clock``);
@@ -437,7 +439,9 @@ class Session:
         def more(tick: _Tick | None) -> bool:
             return tick is not None and not trial.finished
 
-        return self.clock.ticks(deadline, dt, lambda: self._tick(trial, step=step), more, self.executor)
+        return self.clock.ticks(
+            deadline, dt, lambda: self._tick(trial, step=step), more, self.executor, spread=spread
+        )
 
     def _tick(self, trial: Trial, *, step: bool) -> _Tick | None:
         """Read the latest input and (``step``) move the robots by one step; None when paused or

@@ -8,7 +8,10 @@ session's coroutine, which stores and broadcasts it on the loop. How late each s
 measured on this thread, when it begins.
 
 Steps due at the same moment run one after the other, in deadline order (a step of the paper's
-race takes about 0.1-0.3 ms of CPU).
+race takes about 0.1-0.3 ms of CPU, 0.5-1.5 ms on a slow VM while other threads want the GIL).
+So that sessions started together do not queue behind each other at every tick, a chain may
+``spread``: its first step moves earlier, by less than one period, to the phase of the period
+farthest from every other chain's next step (``free_phase``).
 """
 
 from __future__ import annotations
@@ -34,6 +37,9 @@ class StepTimer:
         self._order = itertools.count()  # ties: first submitted first
         self._wake = threading.Condition()
         self._closed = False
+        self._next_steps: dict[int, float] = {}
+        """Each running chain's next deadline [s, monotonic], by chain number."""
+        self._chains = itertools.count()
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
         self._thread.start()
 
@@ -54,18 +60,23 @@ class StepTimer:
         fn: Callable[[], Any],
         deliver: Callable[[float, Any], None],
         more: Callable[[Any], bool],
+        *,
+        spread: bool = False,
     ) -> threading.Event:
         """Run ``fn`` at ``deadline``, then again every ``dt`` [s] while ``more(result)``, each time
         calling ``deliver(lateness [s], result)`` on this thread (``result`` is the exception when
         ``fn`` raised; the chain ends there). A step that began more than ``dt`` late starts a new
         schedule from then (no burst to catch up). The next step is scheduled here, the moment one
-        ends, so a busy event loop never delays it. Set the returned event to end the chain
-        before its next step."""
+        ends, so a busy event loop never delays it. With ``spread`` the first step comes at the
+        free phase (``free_phase``) in the period before ``deadline``, not before now. Set the
+        returned event to end the chain before its next step."""
         stop = threading.Event()
+        chain = next(self._chains)
 
         def run_at(when: float) -> None:
             def link() -> None:
                 if stop.is_set():
+                    self._forget(chain)
                     return
                 began = time.monotonic()
                 try:
@@ -76,11 +87,24 @@ class StepTimer:
                 deliver(began - when, result)
                 if again and not stop.is_set():
                     run_at((began if began - when > dt else when) + dt)
+                else:
+                    self._forget(chain)
 
+            with self._wake:
+                self._next_steps[chain] = when
             self.submit(when, link)
 
+        if spread:
+            with self._wake:
+                others = list(self._next_steps.values())
+            earliest = max(deadline - dt, time.monotonic())
+            deadline = earliest + (free_phase(others, dt) - earliest) % dt
         run_at(deadline)
         return stop
+
+    def _forget(self, chain: int) -> None:
+        with self._wake:
+            self._next_steps.pop(chain, None)
 
     def close(self) -> None:
         """Stop the thread; steps not yet begun are cancelled."""
@@ -112,6 +136,17 @@ class StepTimer:
                 future.set_result((late, fn()))
             except BaseException as exc:  # the session's coroutine re-raises it
                 future.set_exception(exc)
+
+
+def free_phase(deadlines: list[float], dt: float) -> float:
+    """The phase in [0, dt) [s] farthest from every deadline's phase (``deadline % dt``): the
+    middle of the widest gap between them around the period; 0 when there is none."""
+    phases = sorted(d % dt for d in deadlines)
+    if not phases:
+        return 0.0
+    gaps = [(b - a, a) for a, b in zip(phases, [*phases[1:], phases[0] + dt], strict=True)]
+    width, start = max(gaps)
+    return (start + width / 2) % dt
 
 
 _shared: StepTimer | None = None

@@ -8,7 +8,7 @@ from concurrent.futures import ThreadPoolExecutor
 import pytest
 
 from app.server.clock import RealClock, SimulatedClock
-from app.server.step_timer import StepTimer
+from app.server.step_timer import StepTimer, free_phase
 
 
 @pytest.fixture
@@ -144,3 +144,60 @@ def test_the_server_shortens_the_switch_interval_for_its_step_thread():
         assert sys.getswitchinterval() == SWITCH_INTERVAL_S < 0.005
     finally:
         sys.setswitchinterval(before)
+
+
+def test_the_free_phase_is_the_middle_of_the_widest_gap_around_the_period():
+    assert free_phase([], 0.25) == 0.0
+    # phases 0 and 0.0625 of a 0.25 s period: the gaps are 0.0625 and 0.1875, the second's middle
+    assert free_phase([0.5, 0.5625], 0.25) == 0.0625 + 0.1875 / 2
+    # one chain at phase 0.125: the free phase is across the period from it
+    assert free_phase([10.125], 0.25) == 0.0
+    # the widest gap wraps around the end of the period: phases 0.0625 and 0.1875 leave 0.125
+    # from 0.1875 to 0.0625 + 0.25, whose middle is 0.25, i.e. phase 0
+    assert free_phase([3.0625, 3.1875], 0.25) == 0.0
+
+
+def test_chains_started_together_with_spread_step_at_distinct_phases(timer):
+    """Twenty sessions starting at once: without spreading, all twenty steps are due at the same
+    instant every period and the last one waits for the other nineteen."""
+    dt, n = 0.25, 20
+    first: dict[int, float] = {}
+    done, ended = threading.Event(), []
+
+    def deliver_for(i):
+        def deliver(late, result):  # on the timer's thread
+            first.setdefault(i, time.monotonic() - late)  # the deadline the step was due at
+            if result == 2:
+                ended.append(i)
+                if len(ended) == n:
+                    done.set()
+
+        return deliver
+
+    counts = [0] * n
+
+    def step_for(i):
+        def step():
+            counts[i] += 1
+            return counts[i]
+
+        return step
+
+    asked = time.monotonic() + dt
+    called = time.monotonic()
+    for i in range(n):
+        timer.chain(asked, dt, step_for(i), deliver_for(i), more=lambda c: c < 2, spread=True)
+    assert done.wait(10)
+    due = sorted(first.values())
+    assert len(due) == n
+    assert due[0] >= called - 1e-4 and due[-1] <= asked + 1e-4  # within the period before the deadline
+    phases = sorted(d % dt for d in due)
+    gaps = [b - a for a, b in zip(phases, [*phases[1:], phases[0] + dt], strict=False)]
+    # greedy halving of the widest gap: 20 phases are at least dt / 32 apart
+    assert min(gaps) >= dt / 32 - 1e-4  # (a deadline read back as began - late: microseconds off)
+    unspread = []
+    timer.chain(
+        asked + 10 * dt, dt, lambda: None, lambda late, r: unspread.append(late), more=lambda _: False
+    )
+    time.sleep(0.05)
+    assert not unspread  # a chain without spread keeps its deadline, 2.5 s away
