@@ -12,7 +12,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from app.race.players import CONTROLLERS, EGO_CONTROLLERS
 from app.server.access import WITHDRAWN_REASON
-from app.server.deps import WRITE_WAIT_S, Experimenter, Participant, RowId, State
+from app.server.deps import WRITE_WAIT_S, Experimenter, Participant, RowId, State, pair_view
 from app.server.page_health import page_health
 from app.server.plans import make_plan
 
@@ -228,7 +228,7 @@ def observe_session(participant_id: str, state: State, _: Experimenter) -> Obser
     if state.viz is None:
         raise HTTPException(409, "this server runs without the live 3D view (--no-viser)")
     _participant_or_404(state, participant_id)
-    path = f"/pair/{state.viz.pair(participant_id, role='observer')}"
+    path = f"/pair/{pair_view(state, participant_id, role='observer')}"
     return ObserverPairing(viser_port=state.viz.port, path=path, url_path=f"/?websocket={{ws}}{path}")
 
 

@@ -52,6 +52,13 @@ def add_commands(sub) -> None:
     serve.add_argument(
         "--view-hz", type=float, default=60.0, help="rate of the 3D views' motion frames [1/s] (default 60)"
     )
+    serve.add_argument(
+        "--view-nice",
+        type=int_at_least(0, 19),
+        default=0,
+        help="run the 3D view's process this many nice steps below the server, 0..19 (default 0; "
+        "10 on a server of many sessions with no browser of its own: the race's steps get the cores first)",
+    )
     serve.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE", help="override a setting")
     serve.add_argument(
         "--consent", metavar="FILE", help="consent text, Markdown or HTML (default: the shipped template)"
@@ -74,6 +81,13 @@ def add_commands(sub) -> None:
     load.add_argument("--no-viser", action="store_true", help="run the server without the Viser view")
     load.add_argument(
         "--observers", type=int, default=0, help="experimenter Viser observers per session (default 0)"
+    )
+    load.add_argument(
+        "--client-nice",
+        type=int_at_least(0, 19),
+        default=0,
+        help="run the benchmark's own clients (the pages and Viser clients of other machines in a lab) "
+        "this many nice steps below the server, 0..19 (default 0)",
     )
     load.add_argument("--json", action="store_true", help="print the report as JSON")
     load.set_defaults(func=cmd_bench_server)
@@ -130,6 +144,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
         settings_overrides=args.set or [],
         participant_view=parse_view_layers(args.participant_view),
         view_hz=args.view_hz,
+        view_nice=args.view_nice,
         view_host=args.view_host,
         consent=Path(args.consent) if args.consent else None,
     )
@@ -257,6 +272,7 @@ def cmd_bench_server(args: argparse.Namespace) -> int:
             f"--input-hz must be 1..60 (the socket's limit is 120 messages/s), got {args.input_hz}"
         )
     report = run_load_bench(
+        client_nice=args.client_nice,
         sessions=args.sessions,
         seconds=args.seconds,
         input_hz=args.input_hz,

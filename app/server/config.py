@@ -45,5 +45,7 @@ class ServerSettings(BaseModel):
     127.0.0.1, else uses its own host."""
     view_hz: float = Field(60.0, ge=5, le=120)
     """Rate at which the 3D views' robots and cameras are moved [1/s]."""
+    view_nice: int = Field(0, ge=0, le=19)
+    """Nice steps the Viser view's process runs below the server (``app.viz.view_process``)."""
     consent: Path | None = None
     """Consent text participants read (Markdown or HTML file); None: the shipped template."""

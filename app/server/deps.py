@@ -55,3 +55,12 @@ SQLITE_MAX_INT = 2**63 - 1
 """Largest integer SQLite stores; a larger id can name no row."""
 RowId = Annotated[int, Path(ge=1, le=SQLITE_MAX_INT, description="a row id (1 .. 2^63 - 1)")]
 """A trial, study or job id in a path."""
+
+
+def pair_view(state: Any, participant_id: str, role: str = "participant") -> str:
+    """A pairing id from the live view (``app.viz.view_process``); 503 with Retry-After when the
+    view's process does not run or answer."""
+    try:
+        return state.viz.pair(participant_id, role)
+    except RuntimeError as exc:  # ViewUnavailable
+        raise HTTPException(503, str(exc), headers={"Retry-After": "5"}) from None

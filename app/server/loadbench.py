@@ -26,6 +26,7 @@ import sqlite3
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -112,15 +113,10 @@ def stop_server_process(server: subprocess.Popen, timeout_s: float = 30.0) -> No
         server.stderr.close()
 
 
-async def _viewer(url: str, stop_at: float, log: ClientLog) -> None:
-    """A Viser client paired with the participant: takes its scene updates until ``stop_at``.
-
-    Viser counts a client as connected once it reports its camera, so it sends one first, as
-    viser's own web client does.
-    """
+def camera_report() -> bytes:
+    """A Viser client's first message, its camera: Viser counts a client as connected only once
+    it has reported one, as viser's own web client does."""
     import msgspec
-    import viser
-    import websockets
     from viser import _messages
 
     camera = _messages.ViewerCameraMessage(
@@ -134,10 +130,19 @@ async def _viewer(url: str, stop_at: float, log: ClientLog) -> None:
         look_at=(0.0, 0.0, 0.0),
         up_direction=(0.0, 0.0, 1.0),
     )
+    return msgspec.msgpack.encode(camera.as_serializable_dict())
+
+
+async def _viewer(url: str, stop_at: float, log: ClientLog) -> None:
+    """A Viser client paired with the participant: takes its scene updates until ``stop_at``
+    (after reporting its camera, ``camera_report``)."""
+    import viser
+    import websockets
+
     async with websockets.connect(
         url, subprotocols=[f"viser-v{viser.__version__}"], max_size=None, max_queue=None
     ) as ws:
-        await ws.send(msgspec.msgpack.encode(camera.as_serializable_dict()))
+        await ws.send(camera_report())
         while time.monotonic() < stop_at:
             try:
                 await asyncio.wait_for(ws.recv(), timeout=max(0.01, stop_at - time.monotonic()))
@@ -222,9 +227,15 @@ def run_load_bench(
     input_hz: float = 60.0,
     viser: bool = True,
     observers: int = 0,
+    client_nice: int = 0,
     progress: Callable[[str], None] | None = None,
 ) -> dict:
-    """Race ``sessions`` scripted participants for ``seconds`` [s] of wall time; the lateness report."""
+    """Race ``sessions`` scripted participants for ``seconds`` [s] of wall time; the lateness report.
+
+    ``client_nice``: the benchmark's own clients (the participants' pages and Viser clients, which
+    in a lab run on other machines) run that many nice steps below the server, so that on a small
+    machine they do not take the cores the server's steps need; the report says whether they
+    still sent every input."""
     import httpx
 
     say = progress or (lambda _text: None)
@@ -266,6 +277,7 @@ def run_load_bench(
                     viewer_urls.append(viewers)
             logs = [ClientLog() for _ in urls]
             first_half = (sessions + 1) // 2
+            starts = [0.0 if i < first_half else BURST_AFTER_S for i in range(sessions)]  # [s] from begin
             say(
                 f"{sessions} sessions racing for {seconds:.0f} s of real time; {first_half} start at once, "
                 f"the other {sessions - first_half} all at once {BURST_AFTER_S:.0f} s later"
@@ -291,7 +303,14 @@ def run_load_bench(
                     )
                 )
 
-            asyncio.run(everyone())
+            def clients() -> None:  # a thread of their own: nice applies to the calling thread
+                if client_nice:
+                    os.nice(client_nice)
+                asyncio.run(everyone())
+
+            racing = threading.Thread(target=clients, name="bench-clients")
+            racing.start()
+            racing.join()
             time.sleep(1.0)  # let the server store the aborted trials' last telemetry
         finally:
             stop_server_process(server)
@@ -340,14 +359,17 @@ def run_load_bench(
         "input_hz": input_hz,
         "viser": viser,
         "observers": observers if viser else 0,
+        "client_nice": client_nice,
         "cpus": os.cpu_count(),
         "ticks": int(len(lateness)),
         "trials": int(trials),
         "lateness_ms": _percentiles(lateness),
         "worst_session_p99_ms": max(per_session) if per_session else math.nan,
+        "sessions_raced": len(per_session),
         "state_interval_ms": _percentiles(intervals * 1e3),
         "input_age_ms": _percentiles(input_age * 1e3),
         "inputs_sent": sum(log.sent for log in logs),
+        "inputs_due": round(input_hz * sum(seconds - max(0.0, start - 2.0) for start in starts)),
         "states_received": sum(log.states for log in logs),
         "errors": sum(log.errors for log in logs),
         "viser_messages": sum(log.viser_messages for log in logs),
@@ -380,8 +402,10 @@ def format_load_bench(report: dict) -> str:
             f"{report['input_hz']:.0f} Hz, Viser {'on' if report['viser'] else 'off'}"
             f"{', ' + str(report['observers']) + ' observer(s) per session' if report.get('observers') else ''}, "
             f"{report['cpus']} CPUs",
-            f"ticks stored: {report['ticks']} in {report['trials']} trials; "
-            f"inputs sent {report['inputs_sent']}, states received {report['states_received']}, "
+            f"ticks stored: {report['ticks']} in {report['trials']} trials of {report['sessions_raced']} "
+            f"sessions; inputs sent {report['inputs_sent']} of {report['inputs_due']} due"
+            f"{' (clients at nice ' + str(report['client_nice']) + ')' if report.get('client_nice') else ''}, "
+            f"states received {report['states_received']}, "
             f"errors {report['errors']}, Viser messages to the paired viewers {report['viser_messages']}",
             f"tick lateness [ms]: p50 {late['p50']:.2f}  p99 {late['p99']:.2f}  max {late['max']:.2f}  "
             f"(target p99 <= {TARGET_P99_MS:.0f}, max <= {report['targets']['max_ms']:.0f}: {verdict}); "

@@ -119,10 +119,14 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
         state = AppState(config, own_store, sessions, new_experimenter_token=token, consent=consent)
         app.state.racelab = state
         if config.viser:
-            from app.viz.live import LiveView
+            from app.viz.view_process import ViewProcess  # Viser in its own process
 
-            state.viz = LiveView(
-                host=config.host, port=config.viser_port, settings=settings, frame_hz=config.view_hz
+            state.viz = ViewProcess(
+                host=config.host,
+                port=config.viser_port,
+                settings=settings,
+                frame_hz=config.view_hz,
+                nice=config.view_nice,
             )
             state.viser_port = state.viz.port
             sessions.listeners.append(state.viz.update)

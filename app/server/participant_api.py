@@ -9,7 +9,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from app.server.access import consent_given, consent_refusal
 from app.server.calibration import Calibration
-from app.server.deps import WRITE_WAIT_S, Participant, State
+from app.server.deps import WRITE_WAIT_S, Participant, State, pair_view
 from app.storage.store import utc_now
 
 router = APIRouter(prefix="/api/me", tags=["participant"])
@@ -128,11 +128,11 @@ def view(participant: Participant, state: State) -> ViewPairing:
     _require_consent(participant)
     if state.viz is None:
         raise HTTPException(409, "this server runs without the live 3D view (--no-viser)")
-    pairing = state.viz.pair(participant["id"])
+    pairing = pair_view(state, participant["id"])
     return ViewPairing(
         viser_port=state.viz.port,
         path=f"/pair/{pairing}",
-        expires_s=state.viz.pairings.ttl_s,
+        expires_s=state.viz.pairing_ttl_s,
         view_host=state.config.view_host,
     )
 

@@ -77,6 +77,11 @@ class LiveView:
         """The port Viser really got (it moves on to the next free one if asked for a taken one)."""
         return self.server.get_port()
 
+    @property
+    def pairing_ttl_s(self) -> float:
+        """How long an unused pairing id stays valid [s]."""
+        return self.pairings.ttl_s
+
     def pair(self, participant_id: str, role: str = "participant") -> str:
         """A pairing id for a Viser client that should show ``participant_id``'s race as ``role``."""
         return self.pairings.issue(participant_id, role)
@@ -94,15 +99,27 @@ class LiveView:
         except Exception:  # drawing never stops a race
             log.exception("live view: cannot read the state of %s", session.participant_id)
             return
+        self.show(session.participant_id, snapshot, session)
+
+    def show(self, participant_id: str, snapshot: RaceSnapshot, source) -> None:
+        """Draw ``snapshot`` for the participant's clients; ``source`` is what the animator reads
+        the robots' arcs from (``.motion``, ``.clock.now()``): the session, or its copy in the
+        view's own process (``app.viz.view_process``)."""
         with self._lock:
-            self._latest[session.participant_id] = snapshot
-            self._sessions[session.participant_id] = session
+            self._latest[participant_id] = snapshot
+            self._sessions[participant_id] = source
         self.wake()
-        for view in self.views(session.participant_id):
+        for view in self.views(participant_id):
             try:
                 view.draw(snapshot)
             except Exception:  # a client that left mid-draw; the next tick draws the others
                 log.exception("live view: drawing for client %s failed", view.client.client_id)
+
+    def status(self) -> dict[str, tuple[str, int, int]]:
+        """Per participant with a client: (``view_state``, observers, clients)."""
+        with self._lock:
+            followed = {v.participant_id for v in self._views.values()}
+        return {pid: (self.view_state(pid), self.observers(pid), len(self.views(pid))) for pid in followed}
 
     def view_state(self, participant_id: str) -> str:
         """The participant's own 3D view: 'none' (no client), 'paired', 'drawing' or 'frozen'

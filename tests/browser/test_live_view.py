@@ -29,7 +29,7 @@ def pairing_path(server, made: dict) -> str:
         response = http.post("/api/me/view", headers=auth)
     assert response.status_code == 200, response.text
     body = response.json()
-    assert body["viser_port"] == server.state.viz.port == server.state.viz.server.get_port()
+    assert body["viser_port"] == server.state.viz.port
     return body["path"]
 
 
@@ -42,7 +42,7 @@ def test_each_viser_client_draws_only_its_own_participants_race(browser, live_se
     pages = {pid: open_viser(browser, server, pairing_path(server, made[pid])) for pid in made}
     stranger = open_viser(browser, server, "/pair/not-a-pairing-id-at-all")
     for pid in made:
-        wait_for(lambda pid=pid: server.state.viz.views(pid), timeout=60, what=f"the client of {pid}")
+        wait_for(lambda pid=pid: server.state.viz.clients(pid), timeout=60, what=f"the client of {pid}")
     sessions = {pid: server.state.sessions.session(server.state.store.get_participant(pid)) for pid in made}
     expected = {pid: (s.state().opponent.x, s.state().opponent.y) for pid, s in sessions.items()}
     assert expected["viewA"] != expected["viewB"]  # different plan seeds, different starts
@@ -63,7 +63,7 @@ def test_each_viser_client_draws_only_its_own_participants_race(browser, live_se
     assert not any(name.startswith("/race") for name in names)
     for page in (*pages.values(), stranger):
         page.close()
-    wait_for(lambda: not server.state.viz.views("viewA"), what="the client to leave")
+    wait_for(lambda: not server.state.viz.clients("viewA"), what="the client to leave")
 
 
 def _near(position, expected) -> bool:

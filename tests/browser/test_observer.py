@@ -69,6 +69,7 @@ def test_an_observer_sees_the_plan_change_at_each_decision_and_the_page_health(b
     # the next decision (1 s later) changes the plan the observers show: compared with the database
     wait_for(lambda: plans(observers[0]) != first[0], timeout=10, what="a new plan at the next decision")
     drawn = plans(observers[0])
+    page.keyboard.up("ArrowUp")  # the opponent stops: no collision or overtake ends the race early
     decisions = (
         database(server).execute("select best, fail_safe, mixed from decisions order by step").fetchall()
     )
@@ -90,13 +91,21 @@ def test_an_observer_sees_the_plan_change_at_each_decision_and_the_page_health(b
         )
         for d in decisions
     )
-    # the experimenter's Live card shows the page's health, and a way to watch in 3D
+    # the experimenter's Live card shows the page's health, and a way to watch in 3D; the two
+    # observers close first (four software-rendered pages on two cores starve the page's input timer)
+    for observer in observers:
+        observer.close()
+    wait_for(lambda: server.state.viz.observers("obs01") == 0, timeout=30, what="the observers gone")
     dashboard = browser.new_page(viewport={"width": 1280, "height": 800})
     log_in(dashboard, server)
     dashboard.click("#tabs [data-tab=live]")
     card = '[data-session="obs01"] [data-role="page-health"]'
     dashboard.wait_for_selector(card)
-    wait_for(lambda: dashboard.get_attribute(card, "data-ok") == "1", what="a healthy page on the Live card")
+    wait_for(
+        lambda: dashboard.get_attribute(card, "data-ok") == "1",
+        what="a healthy page on the Live card",
+        message=lambda: dashboard.inner_text(card),
+    )
     assert "3D view drawing" in dashboard.inner_text(card)
     assert dashboard.is_visible('[data-session="obs01"] [data-action="watch"]')
     # the participant's page is throttled: its input rate falls, the card warns
@@ -105,9 +114,8 @@ def test_an_observer_sees_the_plan_change_at_each_decision_and_the_page_health(b
     wait_for(
         lambda: _session(server, "obs01")["page"]["input_hz"] < 50, timeout=20, what="a slower input rate"
     )
-    assert _session(server, "obs01")["phase"] == "running", (
-        "the race ended before the throttled page was seen"
-    )
+    ended = [tuple(r) for r in database(server).execute("select status, abort_reason from trials")]
+    assert _session(server, "obs01")["phase"] == "running", f"the race ended first: {ended}"
     wait_for(lambda: "input sampled at" in dashboard.inner_text(card), timeout=20, what="the card's warning")
     cdp.send("Emulation.setCPUThrottlingRate", {"rate": 1})
     # the participant loses the keyboard, then closes the 3D view: the Live card's fields change
@@ -129,6 +137,5 @@ def test_an_observer_sees_the_plan_change_at_each_decision_and_the_page_health(b
         ),
         what="the lost view on the card",
     )
-    for observer in (*observers, dashboard):
-        observer.close()
+    dashboard.close()
     assert page.errors == []

@@ -8,8 +8,11 @@ from pathlib import Path
 
 import httpx
 import pytest
+import viser
+from websockets.sync.client import connect
 
-from tests.support.join_page import consent_answer, create_participant, participant_row
+from app.server.loadbench import camera_report
+from tests.support.join_page import consent_answer, create_participant, participant_row, wait_for
 
 TEMPLATE = Path(__file__).resolve().parents[2] / "data" / "consent_template.md"
 
@@ -170,7 +173,13 @@ def test_a_view_pairing_names_the_viser_port_and_a_fresh_path(live_server_factor
         first, second = http.post("/api/me/view").json(), http.post("/api/me/view").json()
         assert http.get("/api/me/setup").json()["live_view"] is True
         health = http.get("/health").json()
-    assert first["viser_port"] == server.state.viz.server.get_port() == health["viser_port"]
+    assert first["viser_port"] == server.state.viz.port == health["viser_port"]
     assert first["path"].startswith("/pair/") and first["path"] != second["path"]
     assert made["token"] not in first["path"]
-    assert server.state.viz.pairings.claim(first["path"].removeprefix("/pair/"), 99) == "v01"
+    # a Viser client that opens the path at once follows v01 (the view's process issued the id)
+    url = f"ws://127.0.0.1:{first['viser_port']}{first['path']}"
+    with connect(url, subprotocols=[f"viser-v{viser.__version__}"], max_size=None) as viewer:
+        viewer.send(camera_report())
+        wait_for(lambda: server.state.viz.clients("v01") == 1, timeout=10, what="v01's client")
+        assert server.state.viz.view_state("v01") in ("paired", "drawing", "frozen")
+    wait_for(lambda: server.state.viz.clients("v01") == 0, timeout=10, what="the client to leave")

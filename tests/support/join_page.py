@@ -42,12 +42,19 @@ def open_page(browser, url: str, *, fake_gamepad: bool = True, size: tuple[int, 
 
 
 def wait_for(
-    predicate: Callable[[], Any], *, timeout: float = 20.0, interval: float = 0.02, what: str = "", page=None
+    predicate: Callable[[], Any],
+    *,
+    timeout: float = 20.0,
+    interval: float = 0.02,
+    what: str = "",
+    page=None,
+    message: Callable[[], Any] | None = None,
 ) -> Any:
     """Poll ``predicate`` until it returns something truthy; that value, or AssertionError after ``timeout`` [s].
 
     Pass ``page`` when the predicate reads what Playwright's events update (frames, routed
     sockets): the sync API delivers events only while it waits itself, not during ``time.sleep``.
+    ``message``: what to add to the error (called once, on timeout), such as what the page shows.
     """
     deadline = time.monotonic() + timeout
     while True:
@@ -55,7 +62,8 @@ def wait_for(
         if value:
             return value
         if time.monotonic() > deadline:
-            raise AssertionError(f"timed out waiting for {what or predicate}")
+            seen = f": {message()!r}" if message is not None else ""
+            raise AssertionError(f"timed out waiting for {what or predicate}{seen}")
         if page is not None:
             page.wait_for_timeout(interval * 1000)
         else:
