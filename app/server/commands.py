@@ -89,6 +89,12 @@ def add_commands(sub) -> None:
         help="run the benchmark's own clients (the pages and Viser clients of other machines in a lab) "
         "this many nice steps below the server, 0..19 (default 0)",
     )
+    load.add_argument(
+        "--view-nice",
+        type=int_at_least(0, 19),
+        default=0,
+        help="racelab serve --view-nice of the server under test (default 0)",
+    )
     load.add_argument("--json", action="store_true", help="print the report as JSON")
     load.set_defaults(func=cmd_bench_server)
 
@@ -273,6 +279,7 @@ def cmd_bench_server(args: argparse.Namespace) -> int:
         )
     report = run_load_bench(
         client_nice=args.client_nice,
+        view_nice=args.view_nice,
         sessions=args.sessions,
         seconds=args.seconds,
         input_hz=args.input_hz,

@@ -228,6 +228,7 @@ def run_load_bench(
     viser: bool = True,
     observers: int = 0,
     client_nice: int = 0,
+    view_nice: int = 0,
     progress: Callable[[str], None] | None = None,
 ) -> dict:
     """Race ``sessions`` scripted participants for ``seconds`` [s] of wall time; the lateness report.
@@ -235,7 +236,7 @@ def run_load_bench(
     ``client_nice``: the benchmark's own clients (the participants' pages and Viser clients, which
     in a lab run on other machines) run that many nice steps below the server, so that on a small
     machine they do not take the cores the server's steps need; the report says whether they
-    still sent every input."""
+    still sent every input. ``view_nice``: the server's ``--view-nice``."""
     import httpx
 
     say = progress or (lambda _text: None)
@@ -244,7 +245,13 @@ def run_load_bench(
         token = new_database(db)
         say(f"starting racelab serve on port {port} ({'with' if viser else 'without'} Viser)")
         server = start_server_process(
-            db, port, *(["--viser-port", str(_free_port())] if viser else ["--no-viser"])
+            db,
+            port,
+            *(
+                ["--viser-port", str(_free_port()), "--view-nice", str(view_nice)]
+                if viser
+                else ["--no-viser"]
+            ),
         )
         try:
             urls, viewer_urls = [], []
@@ -360,6 +367,7 @@ def run_load_bench(
         "viser": viser,
         "observers": observers if viser else 0,
         "client_nice": client_nice,
+        "view_nice": view_nice if viser else 0,
         "cpus": os.cpu_count(),
         "ticks": int(len(lateness)),
         "trials": int(trials),
@@ -404,7 +412,8 @@ def format_load_bench(report: dict) -> str:
             f"{report['cpus']} CPUs",
             f"ticks stored: {report['ticks']} in {report['trials']} trials of {report['sessions_raced']} "
             f"sessions; inputs sent {report['inputs_sent']} of {report['inputs_due']} due"
-            f"{' (clients at nice ' + str(report['client_nice']) + ')' if report.get('client_nice') else ''}, "
+            f"{' (clients at nice ' + str(report['client_nice']) + ')' if report.get('client_nice') else ''}"
+            f"{', the view at nice ' + str(report['view_nice']) if report.get('view_nice') else ''}, "
             f"states received {report['states_received']}, "
             f"errors {report['errors']}, Viser messages to the paired viewers {report['viser_messages']}",
             f"tick lateness [ms]: p50 {late['p50']:.2f}  p99 {late['p99']:.2f}  max {late['max']:.2f}  "
