@@ -15,6 +15,7 @@ def add_commands(sub) -> None:
     from app.cli import existing_db, float_in, int_at_least
 
     port = int_at_least(0, 65535)
+    nice_steps = int_at_least(0, 19)  # below the server's own priority
     serve = sub.add_parser("serve", help="run the live race server (FastAPI + uvicorn, Viser)")
     serve.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     serve.add_argument("--port", type=port, default=8000, help="HTTP port (default 8000)")
@@ -54,7 +55,7 @@ def add_commands(sub) -> None:
     )
     serve.add_argument(
         "--view-nice",
-        type=int_at_least(0, 19),
+        type=nice_steps,
         default=0,
         help="run the 3D view's process this many nice steps below the server, 0..19 (default 0; "
         "10 on a server of many sessions with no browser of its own: the race's steps get the cores first)",
@@ -84,14 +85,14 @@ def add_commands(sub) -> None:
     )
     load.add_argument(
         "--client-nice",
-        type=int_at_least(0, 19),
+        type=nice_steps,
         default=0,
         help="run the benchmark's own clients (the pages and Viser clients of other machines in a lab) "
         "this many nice steps below the server, 0..19 (default 0)",
     )
     load.add_argument(
         "--view-nice",
-        type=int_at_least(0, 19),
+        type=nice_steps,
         default=0,
         help="racelab serve --view-nice of the server under test (default 0)",
     )
