@@ -194,6 +194,8 @@ class ViewProcess:
                     self._wake.wait()
                 controls, self._controls = self._controls, []
                 pending, self._pending = self._pending, {}
+            if not pending and not controls:  # the child is gone and nothing is left to send
+                return
             try:
                 if pending:
                     self._conn.send(("draw", [(pid, *update) for pid, update in pending.items()]))

@@ -121,6 +121,8 @@ def test_a_dead_view_answers_503_and_the_race_goes_on(live_server_factory):
         process = server.state.viz._process
         os.kill(process.pid, signal.SIGKILL)
         wait_for(lambda: not server.state.viz.alive, timeout=10, what="the view to be seen dead")
+        # its sender thread ends too (it must not spin with nothing to send to)
+        wait_for(lambda: not server.state.viz._sender.is_alive(), timeout=10, what="the sender to end")
         refused = http.post("/api/me/view", headers=auth)
         assert refused.status_code == 503 and refused.headers["Retry-After"] == "5"
         assert "3D view" in refused.json()["detail"]
