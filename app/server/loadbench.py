@@ -42,6 +42,8 @@ TARGET_MAX_MANY_MS = 100.0
 """Issue 10's target for the worst tick lateness with more than 10 (up to 40) sessions [ms]."""
 BURST_AFTER_S = 5.0
 """When the second half of the participants all start at once, after the first half [s]."""
+CONNECT_BEFORE_S = 2.0
+"""How long before its first start a scripted participant connects and begins sending input [s]."""
 BURST_WINDOW_S = 6.0
 """How long after that instant the racing half's lateness is reported (countdown and first ticks) [s]."""
 
@@ -167,7 +169,7 @@ async def _participant(
     """
     import websockets
 
-    await asyncio.sleep(max(0.0, start_at - time.monotonic() - 2.0))  # connect shortly before
+    await asyncio.sleep(max(0.0, start_at - time.monotonic() - CONNECT_BEFORE_S))
     async with websockets.connect(url, max_queue=None) as ws:
 
         async def send_inputs() -> None:
@@ -377,7 +379,7 @@ def run_load_bench(
         "state_interval_ms": _percentiles(intervals * 1e3),
         "input_age_ms": _percentiles(input_age * 1e3),
         "inputs_sent": sum(log.sent for log in logs),
-        "inputs_due": round(input_hz * sum(seconds - max(0.0, start - 2.0) for start in starts)),
+        "inputs_due": round(input_hz * sum(seconds - max(0.0, start - CONNECT_BEFORE_S) for start in starts)),
         "states_received": sum(log.states for log in logs),
         "errors": sum(log.errors for log in logs),
         "viser_messages": sum(log.viser_messages for log in logs),

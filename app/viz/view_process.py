@@ -51,6 +51,10 @@ CALL_TIMEOUT_S = 10.0
 """How long a pairing may take to be answered [s]."""
 
 
+_NO_CLIENT = ("none", 0, 0)
+"""The status of a participant no Viser client follows: (view state, observers, clients)."""
+
+
 class ViewUnavailable(RuntimeError):
     """The view's process is not running (it failed or was stopped)."""
 
@@ -118,10 +122,9 @@ class ViewProcess:
             return
         self._file(session, snapshot)
 
-    def wake(self, session=None) -> None:
+    def wake(self, session) -> None:
         """The session's arcs changed between two states (a sub-step): send the new motion."""
-        if session is not None:
-            self._file(session, None)
+        self._file(session, None)
 
     def _file(self, session, snapshot: RaceSnapshot | None) -> None:
         offset = session.clock.now() - time.monotonic()
@@ -155,15 +158,15 @@ class ViewProcess:
     def view_state(self, participant_id: str) -> str:
         """The participant's own 3D view: 'none', 'paired', 'drawing' or 'frozen' (as of the
         child's last report, at most ``STATUS_EVERY_S`` old)."""
-        return self._status.get(participant_id, ("none", 0, 0))[0]
+        return self._status.get(participant_id, _NO_CLIENT)[0]
 
     def observers(self, participant_id: str) -> int:
         """Experimenter clients watching the participant's race."""
-        return self._status.get(participant_id, ("none", 0, 0))[1]
+        return self._status.get(participant_id, _NO_CLIENT)[1]
 
     def clients(self, participant_id: str) -> int:
         """Viser clients (participant's and observers') following the participant's race."""
-        return self._status.get(participant_id, ("none", 0, 0))[2]
+        return self._status.get(participant_id, _NO_CLIENT)[2]
 
     def forget(self, participant_id: str) -> None:
         """Drop what the view keeps of a participant's session (it was deleted)."""
