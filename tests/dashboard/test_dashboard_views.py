@@ -106,11 +106,22 @@ def test_nothing_but_the_login_shows_before_login(browser, live_server):
     assert page.errors == []
 
 
-def robot_boxes(card) -> dict[str, dict]:
-    svg = card.locator("svg").first.bounding_box()
-    return svg, {
-        role: card.locator(f"svg rect[data-role={role}]").bounding_box() for role in ("ego", "opponent")
-    }
+def top_view_geometry(card) -> dict:
+    """The card's top view measured in one go: the card is redrawn on every poll, so boxes taken one
+    locator at a time can come from a detached drawing (a None box)."""
+    return card.evaluate(
+        """card => {
+            const svg = card.querySelector("svg");
+            const box = (el) => { const r = el.getBoundingClientRect(); return { x: r.x, y: r.y, width: r.width, height: r.height }; };
+            const scale = svg.querySelector("[data-role=scale]");
+            return {
+                svg: box(svg),
+                robots: { ego: box(svg.querySelector("rect[data-role=ego]")), opponent: box(svg.querySelector("rect[data-role=opponent]")) },
+                bar_px: Number(scale.getAttribute("x2")) - Number(scale.getAttribute("x1")),
+                bar_label: svg.querySelector("[data-role=scale-label]").textContent,
+            };
+        }"""
+    )
 
 
 def test_the_live_top_view_keeps_both_robots_in_sight_at_a_10_m_gap(browser, live_server_factory):
@@ -154,15 +165,16 @@ def test_the_live_top_view_keeps_both_robots_in_sight_at_a_10_m_gap(browser, liv
                 "gap => document.querySelector('[data-session=p10] [data-role=gap]').textContent === gap",
                 arg=f"{paused_gap:.2f} m",
             )
-            svg, robots = robot_boxes(card)
+            view = top_view_geometry(card)
+            svg, robots = view["svg"], view["robots"]
             for box in robots.values():  # both squares inside the view, not at its edge
                 assert svg["x"] < box["x"] and box["x"] + box["width"] < svg["x"] + svg["width"]
                 assert svg["y"] < box["y"] and box["y"] + box["height"] < svg["y"] + svg["height"]
             distance = robots["ego"]["x"] - robots["opponent"]["x"]
-            scale = card.locator("svg [data-role=scale]")
-            bar_m = float(card.locator("svg [data-role=scale-label]").text_content().split()[0])
-            bar_px = float(scale.get_attribute("x2")) - float(scale.get_attribute("x1"))
-            assert distance / (bar_px / bar_m) == pytest.approx(paused_gap, abs=0.3)  # the scale bar is right
+            bar_m = float(view["bar_label"].split()[0])
+            assert distance / (view["bar_px"] / bar_m) == pytest.approx(
+                paused_gap, abs=0.3
+            )  # the scale bar is right
             assert card.locator(".paused-banner").is_visible()
             assert (
                 card.locator("[data-action=pause]").is_disabled()
