@@ -43,6 +43,7 @@ from controllers.safety import (
     give_way_side,
     safe_reply,
     state_on,
+    turning_lateral,
 )
 from controllers.trajectories import CandidateLibrary, Trajectory, tracking_reference
 
@@ -263,11 +264,11 @@ class EgoController:
         return clearances(paths, opponent, s.track.robot_size)
 
     def _best_escape(self, observation: Observation) -> tuple[float, Trajectory]:
-        """The escape to the track edge on the ego's side of where the opponent's current velocity
-        takes it within ``watch_s`` (never across its path)."""
+        """The escape to the track edge on the ego's side of where the opponent's current speed and
+        turn rate take it within ``watch_s`` (a turning opponent is where it is heading, not where
+        its heading points now)."""
         s = self.settings
-        other = observation.other
-        ahead_y = other.y + other.velocity()[1] * s.safety.watch_s
+        ahead_y = turning_lateral(observation.other, s.safety.watch_s)
         edge = give_way_side(observation.own.y, ahead_y, s.track)
         return edge, self._escape(observation, edge)
 

@@ -15,8 +15,8 @@ longitudinal profile and a quintic to a track edge in ``escape_s``. It keeps tra
 reference as long as, from the state that reference reaches at the next step, an escape to one of
 the two edges still keeps clear (by the margin plus what the opponent closes at the top-speed
 difference in ``yield_s``) of the opponent's estimated-level prediction and its constant-velocity
-path over ``backup_s``; otherwise it gives way now, to the edge on its side of where the opponent
-is heading, and resumes blocking when the opponent has fallen back by ``release_gap`` (see
+path over ``backup_s``; otherwise it gives way now, to the edge on its side of where the opponent's
+speed and turn rate take it, and resumes blocking when the opponent has fallen back by ``release_gap`` (see
 controllers/README.md for why this design).
 """
 
@@ -157,6 +157,15 @@ def escape_trajectory(
 ) -> Trajectory:
     """The give-way reference to ``target_y`` [m] (``escape_samples`` for one target)."""
     return Trajectory(escape_samples(library, state, v_max=v_max, targets=(target_y,), config=config)[0])
+
+
+def turning_lateral(state: RobotState, duration_s: float) -> float:
+    """Lateral position [m] of a robot that keeps its speed [m/s] and turn rate [rad/s] for
+    ``duration_s`` [s] (an arc; a straight line when it does not turn)."""
+    if abs(state.w) < 1e-9:
+        return float(state.y + state.v * np.sin(state.theta) * duration_s)
+    turned = state.theta + state.w * duration_s
+    return float(state.y + state.v / state.w * (np.cos(state.theta) - np.cos(turned)))
 
 
 def give_way_side(ego_y: float, opponent_y: float, track: TrackConfig) -> float:
