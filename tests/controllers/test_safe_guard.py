@@ -15,7 +15,14 @@ from controllers.config import Settings, TrackConfig
 from controllers.ego import EgoController
 from controllers.kinematics import RobotState
 from controllers.players import Observation
-from controllers.safety import escape_samples, give_way_side, path_headings, safe_reply, state_on
+from controllers.safety import (
+    escape_samples,
+    give_way_side,
+    path_headings,
+    safe_reply,
+    state_on,
+    turning_lateral,
+)
 from controllers.trajectories import Trajectory
 
 FAR = -100.0
@@ -162,6 +169,42 @@ def test_the_ego_gives_way_on_its_side_of_where_the_opponent_heads_in_watch_s(op
     chosen, escape = ego._best_escape(_observation(own, other))
     expected = settings.track.y_min if edge == "low" else settings.track.y_max
     assert chosen == expected and escape.y[0, -1] == pytest.approx(expected)
+
+
+def _euler_lateral(state: RobotState, duration_s: float, steps: int = 200_000) -> float:
+    """y [m] after ``duration_s`` [s] at constant speed and turn rate, by small Euler steps."""
+    y, theta, h = state.y, state.theta, duration_s / steps
+    for _ in range(steps):
+        y += state.v * np.sin(theta) * h
+        theta += state.w * h
+    return y
+
+
+@pytest.mark.parametrize(
+    "state",
+    [
+        RobotState(0.0, 1.4, 0.2, 0.6, 0.0),  # straight: y + v sin(theta) t
+        RobotState(0.0, 1.4, 0.0333, 0.6, 0.3),  # turning up
+        RobotState(0.0, 1.9, -0.3, 0.62, -0.5),  # turning down, further
+        RobotState(0.0, 1.5, 0.1, 0.6, -0.4),  # heading up, turning down through level
+    ],
+)
+def test_turning_lateral_is_the_arc_integrated(state):
+    assert turning_lateral(state, 1.0) == pytest.approx(_euler_lateral(state, 1.0), abs=1e-5)
+    assert turning_lateral(state, 2.0) == pytest.approx(_euler_lateral(state, 2.0), abs=1e-5)
+
+
+def test_the_ego_gives_way_on_its_side_of_where_a_turning_opponent_heads():
+    # the opponent heads slightly up (straight on it stays below the ego at 1.44 after 2 s) but turns
+    # up at 0.3 rad/s: after 2 s it is at 1.4 + 0.6 / 0.3 (cos 0.0333 - cos 0.6333) = 1.787, above
+    ego, settings = _ego("safety.watch_s=2.0")
+    own = RobotState(10.0, 1.55, 0.0, 0.5)
+    other = RobotState(9.0, 1.40, 0.0333, 0.6, 0.3)
+    assert _euler_lateral(other, 2.0) == pytest.approx(1.787, abs=1e-3)
+    chosen, _ = ego._best_escape(_observation(own, other))
+    assert chosen == settings.track.y_min
+    straight = RobotState(9.0, 1.40, 0.0333, 0.6, 0.0)
+    assert ego._best_escape(_observation(own, straight))[0] == settings.track.y_max
 
 
 def test_give_way_side_by_hand():
