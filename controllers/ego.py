@@ -309,4 +309,4 @@ class EgoController:
         )
         result = self.tracker.track(np.array([own.x, own.y, own.theta]), x_ref=x_ref, u_ref=u_ref)
         v, w = result.u
-        return Action(v, w, mpc=result, decision=decision)
+        return Action(v, w, mpc=result, decision=decision, giving_way=self._edge is not None)

@@ -34,7 +34,8 @@ class Action:
     """A driver's command for one step: v [m/s], w [rad/s], and what produced it.
 
     mpc: the tracker's result (None for drivers that need none); decision: a record of the
-    decision taken at this step, if any; inputs: the raw human-style inputs, if any.
+    decision taken at this step, if any; inputs: the raw human-style inputs, if any;
+    giving_way: whether the safe controller tracks its escape to a track edge at this step.
     """
 
     v: float
@@ -42,6 +43,7 @@ class Action:
     mpc: Any = None
     decision: Any = None
     inputs: Any = None
+    giving_way: bool = False
 
 
 class Driver(Protocol):

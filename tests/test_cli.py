@@ -52,6 +52,36 @@ def test_sim_prints_outcome_and_writes_a_documented_trace(tmp_path):
             assert f"`{key}`" in readme, f"trace field {key} is not documented in app/race/README.md"
 
 
+def test_the_safe_controllers_trace_says_when_it_gives_way(tmp_path):
+    # greedy at 0.63 m/s, seed 30: the safe controller gives way and is overtaken
+    trace = tmp_path / "safe.jsonl"
+    args = ["--opponent", "greedy", "--seed", "30", "--set", "opponent.v_max=0.63", "--trace", str(trace)]
+    done = racelab("sim", "--controller", "safe", *args, "--json")
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout)["outcome"] == "overtaken"
+    lines = [json.loads(line) for line in trace.read_text().splitlines()]
+    steps = [x for x in lines if x["type"] == "step"]
+    decisions = [x for x in lines if x["type"] == "decision"]
+    giving = [x["ego_giving_way"] for x in steps]
+    assert any(giving) and not giving[0]
+    first = giving.index(True)
+    run = next((i for i in range(first, len(giving)) if not giving[i]), len(giving)) - first
+    assert run * 0.2 >= 3.2  # it keeps giving way for longer than its escape takes (escape_s 3 s) ...
+    y_min, y_max = 0.65, 2.35
+    y = steps[first + 16]["ego"][1]  # ... so 3.2 s in, the ego's centre is at a track edge
+    assert min(abs(y - y_min), abs(y - y_max)) < 0.05
+    assert all(isinstance(x["clearance"], float) for x in decisions)
+    later = [
+        x for x in decisions if x["step"] > steps[first]["step"] and x["step"] < steps[first]["step"] + run
+    ]
+    assert later and all(x["giving_way"] for x in later)  # decisions while it gives way say so
+    # the other controllers never give way and have no clearance
+    racelab("sim", "--controller", "mixed", *args)
+    lines = [json.loads(line) for line in trace.read_text().splitlines()]
+    assert not any(x["ego_giving_way"] for x in lines if x["type"] == "step")
+    assert all(x["clearance"] is None and not x["giving_way"] for x in lines if x["type"] == "decision")
+
+
 def test_study_writes_the_promised_json(tmp_path):
     out = tmp_path / "r.json"
     done = racelab(

@@ -53,6 +53,9 @@ def decision_line(decision: EgoDecision, *, ego: RobotState, opponent: RobotStat
         "mixed": _points(decision.mixed.points()),
         "predicted": _points(game.opponent_predictions()),
         "decision_us": decision.decision_s * 1e6,
+        "clearance": decision.clearance,
+        "filtered": decision.filtered,
+        "giving_way": decision.giving_way,
     }
 
 
@@ -71,6 +74,7 @@ def step_line(record: StepRecord) -> dict[str, Any]:
         "ego_mpc": _mpc(record.ego_action.mpc),
         "opponent_mpc": _mpc(record.opponent_action.mpc),
         "wall_hits": list(record.wall_hits),
+        "ego_giving_way": record.ego_action.giving_way,
         "outcome": record.outcome,
     }
 

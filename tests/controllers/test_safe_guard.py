@@ -207,6 +207,20 @@ def test_the_ego_gives_way_on_its_side_of_where_a_turning_opponent_heads():
     assert ego._best_escape(_observation(own, straight))[0] == settings.track.y_max
 
 
+@pytest.mark.parametrize(("gap", "edge"), [(0.5, "high"), (0.43, "high"), (0.42, "low"), (0.3, "low")])
+def test_the_ego_never_gives_way_across_a_close_opponents_nose(gap, edge):
+    # the opponent, above the ego, turns down onto its lane: after watch_s 1 s it is at
+    # 1.83 + 0.62 / -0.25 (cos 0.42 - cos 0.67) = 1.5095, below the ego at 1.55, so the ego would go
+    # up, across the opponent's nose; that is allowed only with the centres at least 0.3 sqrt 2 =
+    # 0.4243 m apart along the track, else the ego keeps to its side of the opponent: down
+    ego, settings = _ego()
+    own = RobotState(10.0, 1.55, 0.0, 0.6)
+    other = RobotState(10.0 - gap, 1.83, -0.42, 0.62, -0.25)
+    assert _euler_lateral(other, 1.0) == pytest.approx(1.5095, abs=1e-3)
+    expected = settings.track.y_min if edge == "low" else settings.track.y_max
+    assert ego._best_escape(_observation(own, other))[0] == expected
+
+
 def test_give_way_side_by_hand():
     track = TrackConfig(y_min=1.0, y_max=2.0)
     assert give_way_side(1.6, 1.4, track) == 2.0  # ego above: up
