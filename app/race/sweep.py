@@ -283,6 +283,21 @@ def rates(summaries: list[dict]) -> dict:
     return row
 
 
+def mpc_fallbacks(summaries: list[dict]) -> dict:
+    """Per robot, the cell's MPC solves, failed solves (the shifted previous solution or, after
+    it, the slow-down took over), slow-downs among them, and the trials with any failure."""
+    out = {}
+    for role in ("ego", "opponent"):
+        counters = [s["mpc"][role] for s in summaries if s.get("mpc") and role in s["mpc"]]
+        out[role] = {
+            "solves": sum(c["solves"] for c in counters),
+            "failures": sum(c["failures"] for c in counters),
+            "fallback_stop": sum(c["fallback_stop"] for c in counters),
+            "trials": sum(1 for c in counters if c["failures"]),
+        }
+    return out
+
+
 def paired_test(first: list[dict], second: list[dict], outcomes: tuple[str, ...]) -> dict:
     """Exact McNemar test of two cells on their common seeds, for 'success' = outcome in ``outcomes``.
 
@@ -315,6 +330,7 @@ def summarise(plan: SweepPlan, cells: list[Cell], trials: dict[str, dict[int, di
             sum(s["decision_mean_s"] * s["decisions"] for s in summaries) / max(decisions, 1) * 1e3
         )
         row["seeds"] = [cell.seed, cell.seed + cell.trials - 1]
+        row["mpc"] = mpc_fallbacks(summaries)
         reference = index.get((cell.point, cell.opponent, plan.reference))
         if reference is not None and cell.controller != plan.reference:
             row["baseline"] = plan.reference
@@ -347,7 +363,30 @@ def format_table(rows: list[dict]) -> str:
             f"{rate('blocking'):>20} {rate('clean'):>20} {rate('collision'):>20} {rate('overtake'):>20} "
             f"{p_clean:>8} {p_block:>8}"
         )
+    lines.extend(fallback_lines(rows))
     return "\n".join(lines)
+
+
+def fallback_lines(rows: list[dict]) -> list[str]:
+    """A line per robot whose MPC failed in any cell (a failed solve is tracked by the shifted
+    previous solution, so a trial goes on, but its result is then not the controller's alone)."""
+    lines = []
+    for role in ("ego", "opponent"):
+        counts = [(r, r["mpc"][role]) for r in rows if r.get("mpc")]
+        failed = [(r, c) for r, c in counts if c["failures"]]
+        if not failed:
+            continue
+        solves = sum(c["solves"] for _, c in counts)
+        failures = sum(c["failures"] for _, c in failed)
+        worst_row, worst = max(failed, key=lambda rc: rc[1]["failures"])
+        point = ", ".join(f"{k}={v}" for k, v in worst_row["point"].items()) or "-"
+        lines.append(
+            f"MPC fallbacks ({role}): {failures} of {solves} solves failed "
+            f"({sum(c['fallback_stop'] for _, c in failed)} slow-downs) in "
+            f"{sum(c['trials'] for _, c in failed)} trials of {len(failed)} cells; most in "
+            f"{point} {worst_row['opponent']} {worst_row['controller']} ({worst['failures']})"
+        )
+    return lines
 
 
 def journal_path(out: Path) -> Path:

@@ -10,7 +10,17 @@ import pytest
 from app.race.executors import InlineExecutor, ProcessExecutor
 from app.race.players import Workshop
 from app.race.runner import run_one
-from app.race.sweep import SweepError, SweepPlan, journal_path, paired_test, parse_axis, rates, run_sweep
+from app.race.sweep import (
+    SweepError,
+    SweepPlan,
+    format_table,
+    journal_path,
+    mpc_fallbacks,
+    paired_test,
+    parse_axis,
+    rates,
+    run_sweep,
+)
 from controllers.config import Settings
 
 
@@ -44,6 +54,38 @@ def test_rates_and_paired_test_by_hand():
     test = paired_test(cell, other, ("blocked",))
     # seeds 1 and 2 blocked only by the second: 2 discordant pairs one way, p = 2 * (1/2)^2
     assert test == {"pairs": 4, "only_first": 0, "only_second": 2, "p_value": pytest.approx(0.5)}
+
+
+def _summary(seed: int, ego_failures: int, stops: int = 0) -> dict:
+    counters = {
+        "solves": 300,
+        "failures": ego_failures,
+        "fallback_shift": ego_failures - stops,
+        "fallback_stop": stops,
+    }
+    quiet = {"solves": 300, "failures": 0, "fallback_shift": 0, "fallback_stop": 0}
+    return {"seed": seed, "outcome": "blocked", "mpc": {"ego": counters, "opponent": quiet}}
+
+
+def test_mpc_fallbacks_are_counted_per_cell_and_flagged_under_the_table():
+    cell = [_summary(0, 0), _summary(1, 4, 1), _summary(2, 2)]
+    assert mpc_fallbacks(cell) == {
+        "ego": {"solves": 900, "failures": 6, "fallback_stop": 1, "trials": 2},
+        "opponent": {"solves": 900, "failures": 0, "fallback_stop": 0, "trials": 0},
+    }
+    base = {"opponent": "greedy", "controller": "safe", "trials": 3, **rates(cell)}
+    rows = [
+        {**base, "point": {"opponent.v_max": "0.61"}, "mpc": mpc_fallbacks(cell)},
+        {**base, "point": {"opponent.v_max": "0.62"}, "mpc": mpc_fallbacks([_summary(0, 9), _summary(1, 0)])},
+        {**base, "point": {"opponent.v_max": "0.63"}, "mpc": mpc_fallbacks([_summary(0, 0)])},
+    ]
+    footer = format_table(rows).splitlines()[-1]
+    assert footer == (
+        "MPC fallbacks (ego): 15 of 1800 solves failed (1 slow-downs) in 3 trials of 2 cells; "
+        "most in opponent.v_max=0.62 greedy safe (9)"
+    )
+    clean = [{**base, "point": {}, "mpc": mpc_fallbacks([_summary(0, 0)])}]
+    assert "MPC fallbacks" not in format_table(clean)  # nothing said when every solve converged
 
 
 PLAN = SweepPlan(
