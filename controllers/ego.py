@@ -268,13 +268,12 @@ class EgoController:
         turn rate take it within ``watch_s`` (a turning opponent is where it is heading, not where
         its heading points now); but never across the opponent's nose while their centres are
         closer along the track than the footprints can reach (side * sqrt 2, any headings): then
-        the edge on the ego's side of where the opponent is now."""
+        the edge on the ego's side of where the opponent is now (the same edge whenever going to
+        the other one would not cross it)."""
         s = self.settings
         own, other = observation.own, observation.other
-        edge = give_way_side(own.y, turning_lateral(other, s.safety.watch_s), s.track)
-        crosses = (edge - own.y) * (other.y - own.y) > 0  # the opponent is between the ego and the edge
-        if crosses and own.x - other.x < s.track.robot_size * np.sqrt(2.0):
-            edge = give_way_side(own.y, other.y, s.track)
+        close = own.x - other.x < s.track.robot_size * np.sqrt(2.0)
+        edge = give_way_side(own.y, other.y if close else turning_lateral(other, s.safety.watch_s), s.track)
         return edge, self._escape(observation, edge)
 
     def _clearance(self, paths: np.ndarray, predictions: np.ndarray, observation: Observation) -> np.ndarray:

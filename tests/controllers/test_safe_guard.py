@@ -207,18 +207,32 @@ def test_the_ego_gives_way_on_its_side_of_where_a_turning_opponent_heads():
     assert ego._best_escape(_observation(own, straight))[0] == settings.track.y_max
 
 
-@pytest.mark.parametrize(("gap", "edge"), [(0.5, "high"), (0.43, "high"), (0.42, "low"), (0.3, "low")])
+@pytest.mark.parametrize(
+    ("gap", "edge"),
+    [(0.5, "high"), (0.3 * np.sqrt(2.0), "high"), (0.42, "low"), (0.3, "low")],  # at 0.3 sqrt 2: not closer
+)
 def test_the_ego_never_gives_way_across_a_close_opponents_nose(gap, edge):
     # the opponent, above the ego, turns down onto its lane: after watch_s 1 s it is at
     # 1.83 + 0.62 / -0.25 (cos 0.42 - cos 0.67) = 1.5095, below the ego at 1.55, so the ego would go
     # up, across the opponent's nose; that is allowed only with the centres at least 0.3 sqrt 2 =
     # 0.4243 m apart along the track, else the ego keeps to its side of the opponent: down
     ego, settings = _ego()
-    own = RobotState(10.0, 1.55, 0.0, 0.6)
-    other = RobotState(10.0 - gap, 1.83, -0.42, 0.62, -0.25)
+    own = RobotState(gap, 1.55, 0.0, 0.6)  # x - 0.0 is the gap to the last bit
+    other = RobotState(0.0, 1.83, -0.42, 0.62, -0.25)
     assert _euler_lateral(other, 1.0) == pytest.approx(1.5095, abs=1e-3)
     expected = settings.track.y_min if edge == "low" else settings.track.y_max
     assert ego._best_escape(_observation(own, other))[0] == expected
+
+
+def test_a_close_opponent_level_with_the_ego_leaves_it_the_side_with_more_room():
+    # level with the ego (1.45 m, more room above on the 0.65 .. 2.35 m track) and 0.2 m behind,
+    # heading and turning up: the side of where it is now, not of where it turns to (below it)
+    ego, settings = _ego()
+    own = RobotState(10.0, 1.45, 0.0, 0.6)
+    other = RobotState(9.8, 1.45, 0.3, 0.6, 0.2)
+    assert ego._best_escape(_observation(own, other))[0] == settings.track.y_max
+    far = RobotState(9.0, 1.45, 0.3, 0.6, 0.2)  # 1 m behind: where it turns to, above: down
+    assert ego._best_escape(_observation(own, far))[0] == settings.track.y_min
 
 
 def test_give_way_side_by_hand():
