@@ -10,7 +10,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.race.players import Workshop
+from app.race.players import Workshop, parse_opponent
+from app.race.trial import Trial
 from controllers.config import Settings, TrackConfig
 from controllers.ego import EgoController
 from controllers.kinematics import RobotState
@@ -566,3 +567,27 @@ def test_safe_reply_ties_on_the_nanometre_grid():
     # with none safe, clearances 0.4 nm apart tie too
     assert safe_reply(np.zeros(2), np.array([False, False]), np.array([-0.1, -0.1 + 4e-10])) == 0
     assert safe_reply(np.zeros(2), np.array([False, False]), np.array([-0.1, -0.1 + 4e-9])) == 1
+
+
+def test_a_trials_actions_say_when_the_safe_controller_gives_way():
+    # greedy at 0.63 m/s, seed 30: the safe controller gives way once and is overtaken
+    settings = Settings().with_overrides(["opponent.v_max=0.63"])
+    workshop = Workshop(settings)
+    flags, ys = {}, {}
+    for controller in ("safe", "mixed"):
+        trial = Trial(
+            settings,
+            ego=workshop.ego(controller),
+            opponent=workshop.opponent(parse_opponent("greedy")),
+            seed=30,
+        )
+        records = []
+        trial.run(records.append)
+        flags[controller] = [r.ego_action.giving_way for r in records]
+        ys[controller] = [r.ego.y for r in records]
+    assert not any(flags["mixed"])
+    giving = flags["safe"]
+    first = giving.index(True)
+    assert not any(giving[:first]) and all(giving[first : first + 16])  # held for the whole escape
+    y = ys["safe"][first + 15]  # 3.2 s into a 3 s escape: at a track edge
+    assert min(abs(y - settings.track.y_min), abs(y - settings.track.y_max)) < 0.05
