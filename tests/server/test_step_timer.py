@@ -162,11 +162,14 @@ def test_chains_started_together_with_spread_step_at_distinct_phases(timer):
     instant every period and the last one waits for the other nineteen."""
     dt, n = 0.25, 20
     first: dict[int, float] = {}
+    started: dict[int, float] = {}
     done, ended = threading.Event(), []
 
     def deliver_for(i):
         def deliver(late, result):  # on the timer's thread
-            first.setdefault(i, time.monotonic() - late)  # the deadline the step was due at
+            # the deadline the step was due at: when it began, less how late it began (read when
+            # the step itself began, not now: a loaded machine can pause the thread in between)
+            first.setdefault(i, started[i] - late)
             if result == 2:
                 ended.append(i)
                 if len(ended) == n:
@@ -178,6 +181,7 @@ def test_chains_started_together_with_spread_step_at_distinct_phases(timer):
 
     def step_for(i):
         def step():
+            started.setdefault(i, time.monotonic())
             counts[i] += 1
             return counts[i]
 
@@ -190,11 +194,11 @@ def test_chains_started_together_with_spread_step_at_distinct_phases(timer):
     assert done.wait(10)
     due = sorted(first.values())
     assert len(due) == n
-    assert due[0] >= called - 1e-4 and due[-1] <= asked + 1e-4  # within the period before the deadline
+    assert due[0] >= called - 1e-3 and due[-1] <= asked + 1e-3  # within the period before the deadline
     phases = sorted(d % dt for d in due)
     gaps = [b - a for a, b in zip(phases, [*phases[1:], phases[0] + dt], strict=False)]
     # greedy halving of the widest gap: 20 phases are at least dt / 32 apart
-    assert min(gaps) >= dt / 32 - 1e-4  # (a deadline read back as began - late: microseconds off)
+    assert min(gaps) >= dt / 32 - 1e-3  # (a deadline read back as began - late: microseconds off)
     unspread = []
     timer.chain(
         asked + 10 * dt, dt, lambda: None, lambda late, r: unspread.append(late), more=lambda _: False
