@@ -198,7 +198,8 @@ def test_chains_started_together_with_spread_step_at_distinct_phases(timer):
     phases = sorted(d % dt for d in due)
     gaps = [b - a for a, b in zip(phases, [*phases[1:], phases[0] + dt], strict=False)]
     # greedy halving of the widest gap: 20 phases are at least dt / 32 apart
-    assert min(gaps) >= dt / 32 - 1e-3  # (a deadline read back as began - late: microseconds off)
+    # (a deadline read back from the step's own clock, not the timer's: off by at most a GIL hand-over)
+    assert min(gaps) >= dt / 32 - 1e-3
     unspread = []
     timer.chain(
         asked + 10 * dt, dt, lambda: None, lambda late, r: unspread.append(late), more=lambda _: False
