@@ -288,7 +288,7 @@ def mpc_fallbacks(summaries: list[dict]) -> dict:
     it, the slow-down took over), slow-downs among them, and the trials with any failure."""
     out = {}
     for role in ("ego", "opponent"):
-        counters = [s["mpc"][role] for s in summaries if s.get("mpc") and role in s["mpc"]]
+        counters = [s["mpc"][role] for s in summaries if role in s["mpc"]]  # a human has no MPC
         out[role] = {
             "solves": sum(c["solves"] for c in counters),
             "failures": sum(c["failures"] for c in counters),

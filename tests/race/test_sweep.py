@@ -88,6 +88,27 @@ def test_mpc_fallbacks_are_counted_per_cell_and_flagged_under_the_table():
     assert "MPC fallbacks" not in format_table(clean)  # nothing said when every solve converged
 
 
+def test_mpc_fallbacks_of_the_opponent_alone_and_of_a_driver_without_mpc():
+    scripted = {"seed": 0, "outcome": "blocked", "mpc": {"ego": _summary(0, 0)["mpc"]["ego"]}}
+    assert mpc_fallbacks([scripted])["opponent"] == {
+        "solves": 0,
+        "failures": 0,
+        "fallback_stop": 0,
+        "trials": 0,
+    }
+    failing = _summary(1, 0)
+    failing["mpc"]["opponent"] = {"solves": 300, "failures": 3, "fallback_shift": 3, "fallback_stop": 0}
+    base = {"opponent": "level1", "controller": "mixed", "trials": 1, **rates([failing])}
+    two_axes = {"opponent.v_max": "0.62", "mixing.pc_lim": "0.1"}
+    rows = [{**base, "point": two_axes, "mpc": mpc_fallbacks([failing])}]
+    assert format_table(rows).splitlines()[-1] == (
+        "MPC fallbacks (opponent): 3 of 300 solves failed (0 slow-downs) in 1 trials of 1 cells; "
+        "most in opponent.v_max=0.62, mixing.pc_lim=0.1 level1 mixed (3)"
+    )
+    no_axes = [{**base, "point": {}, "mpc": mpc_fallbacks([failing])}]
+    assert format_table(no_axes).splitlines()[-1].endswith("most in - level1 mixed (3)")
+
+
 PLAN = SweepPlan(
     axes=(("opponent.v_max", ("0.61", "0.66")),),
     opponents=("level1",),
