@@ -67,8 +67,12 @@ def test_an_observer_sees_the_plan_change_at_each_decision_and_the_page_health(b
     wait_for(lambda: _session(server, "obs01")["page"]["view"] == "drawing", what="the 3D view drawing")
     observers[0].screenshot(path=str(artifact("observer.png")))
     # the next decision (1 s later) changes the plan the observers show: compared with the database
-    wait_for(lambda: plans(observers[0]) != first[0], timeout=10, what="a new plan at the next decision")
-    drawn = plans(observers[0])
+    # (plans() is None while an update is half applied: wait for a whole plan that differs)
+    drawn = wait_for(
+        lambda: (p := plans(observers[0])) is not None and p != first[0] and p,
+        timeout=10,
+        what="a new plan at the next decision",
+    )
     page.keyboard.up("ArrowUp")  # the opponent stops: no collision or overtake ends the race early
     decisions = (
         database(server).execute("select best, fail_safe, mixed from decisions order by step").fetchall()

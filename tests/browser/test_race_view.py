@@ -114,16 +114,17 @@ def off_arcs(drawn: list[list[float]], ticks: list[sqlite3.Row], start: tuple[fl
 
 def test_the_race_moves_every_frame_along_the_simulated_arcs(browser, live_server_factory):
     server = live_server_factory(
-        viser=True, clock="real", countdown_s=0.4, settings_overrides=["trial.duration_s=4"]
+        viser=True, clock="real", countdown_s=0.4, settings_overrides=["trial.duration_s=8"]
     )
     page, frame, _ = ready_with_view(browser, server, "arcs01")
     assert frame.evaluate(VIEW_PROBE) and page.evaluate(PAGE_PROBE)
     page.keyboard.down("ArrowUp")
     page.keyboard.press("Enter")
     wait_phase(page, "running", trial=1)
-    page.wait_for_timeout(1200)
+    # 8 s, so that a software renderer slowed by a moment of load still draws enough frames
+    wait_race_time(server, "arcs01", 3.0)
     page.keyboard.down("ArrowLeft")  # a curve, so that the arcs are arcs
-    page.wait_for_timeout(700)
+    wait_race_time(server, "arcs01", 3.8)
     page.keyboard.up("ArrowLeft")
     wait_phase(page, "finished", timeout=30)
     trial = trials_of(server, "arcs01")[0]
@@ -138,7 +139,7 @@ def test_the_race_moves_every_frame_along_the_simulated_arcs(browser, live_serve
     running_from, running_to = hud[0][0], hud[-1][0]
     view = [f for f in view if running_from + 250 <= f[0] <= running_to - 250]
     hud = [f for f in hud if running_from + 250 <= f[0] <= running_to - 250]
-    assert len(view) >= 10 and len(hud) >= 10
+    assert len(view) >= 20 and len(hud) >= 20, f"{len(view)} 3D frames and {len(hud)} top-view frames"
     for name, frames in (("3D view", view), ("top view", hud)):
         poses = np.asarray(frames)[:, 1:]
         changed = np.any(np.abs(np.diff(poses, axis=0)) > 1e-9, axis=1)
