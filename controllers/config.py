@@ -108,8 +108,11 @@ class SafetyConfig:
     """Collision avoidance of the 'safe' controller against the predicted opponent (its README)."""
 
     horizon_s: float = 4.8
-    """How far ahead each ego candidate is checked against the opponent's predictions [s]
-    (4.8: every sample of a 5 s candidate)."""
+    """How far ahead each ego candidate is checked against the estimated level's prediction and
+    the opponent's constant-velocity path [s] (4.8: every sample of a 5 s candidate)."""
+    other_levels_s: float = 2.4
+    """How far ahead each ego candidate is checked against the predictions of the two levels
+    other than the estimated one [s] (at most horizon_s)."""
     margin: float = 0.02
     """Clearance kept beyond touching: the footprints' separating-axis gap [m]."""
     yield_s: float = 2.0
@@ -118,11 +121,15 @@ class SafetyConfig:
     backup_s: float = 3.0
     """How far ahead the escape from the ego's next state is checked at every step [s]."""
     watch_s: float = 1.0
-    """The give-way side is the ego's side of where the opponent's lateral velocity takes it in this [s]."""
+    """The give-way side is the ego's side of where the opponent's speed and turn rate (an arc) take
+    it in this [s]."""
     escape_s: float = 3.0
     """Duration of the lateral move to the track edge when giving way [s]."""
     release_gap: float = 0.3
     """Resume blocking once the bumper gap exceeds the required escape clearance by this much [m]."""
+    confident_belief: float = 0.8
+    """Belief in the estimated level [-] from which its prediction is trusted to choose the give-way
+    side (the edge whose escape the previous step's check found clear)."""
 
 
 @dataclass(frozen=True)
@@ -286,6 +293,8 @@ class Settings:
             (self.belief.window_steps >= 1, "belief.window_steps must be >= 1"),
             (0 <= self.mixing.pc_lim <= 1, "mixing.pc_lim must be in [0, 1]"),
             (self.safety.horizon_s >= self.trial.dt, "safety.horizon_s must be >= trial.dt"),
+            (self.safety.other_levels_s >= self.trial.dt, "safety.other_levels_s must be >= trial.dt"),
+            (0 <= self.safety.confident_belief <= 1, "safety.confident_belief must be in [0, 1]"),
             (self.safety.margin >= 0, "safety.margin must be >= 0"),
             (self.safety.yield_s >= 0, "safety.yield_s must be >= 0"),
             (self.safety.escape_s >= self.trial.dt, "safety.escape_s must be >= trial.dt"),

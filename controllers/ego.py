@@ -33,7 +33,6 @@ from controllers.mixing import mix, update_potential
 from controllers.players import Action, Observation
 from controllers.records import fast_init
 from controllers.safety import (
-    CONFIDENT_BELIEF,
     bumper_gap,
     clearances,
     constant_velocity_path,
@@ -227,7 +226,7 @@ class EgoController:
         edge, escape = self._best_escape(observation)
         edges = (s.track.y_min, s.track.y_max)
         kept = self._kept  # the escapes checked clear from here at the previous step
-        trusted = self.belief.max() >= CONFIDENT_BELIEF  # the level prediction is trusted
+        trusted = self.belief.max() >= s.safety.confident_belief  # the level prediction is trusted
         if trusted and kept is not None and not kept[edges.index(edge)]:
             edge = edges[int(np.argmax(kept))]  # give way along the escape the check found clear
             escape = self._escape(observation, edge)
@@ -277,13 +276,18 @@ class EgoController:
         return edge, self._escape(observation, edge)
 
     def _clearance(self, paths: np.ndarray, predictions: np.ndarray, observation: Observation) -> np.ndarray:
-        """Smallest clearance [m] of (K, N_t, 2) ego paths against the opponent's predictions (the
-        three levels and its current velocity) over the safety horizon."""
-        settings = self.settings
-        n = min(paths.shape[1], max(1, round(settings.safety.horizon_s / settings.trial.dt)) + 1)
-        constant = constant_velocity_path(observation.other, n, settings.trial.dt)
-        opponent = np.concatenate((predictions[:, :n], constant[None]))
-        return clearances(paths[:, :n], opponent, settings.track.robot_size)
+        """Smallest clearance [m] of (K, N_t, 2) ego paths against the opponent's predictions: the
+        estimated level's and its constant-velocity path over ``horizon_s``, the two other levels'
+        over ``other_levels_s`` (a less likely level's plan far ahead is speculation)."""
+        safety, dt, size = self.settings.safety, self.settings.trial.dt, self.settings.track.robot_size
+        n = min(paths.shape[1], max(1, round(safety.horizon_s / dt)) + 1)
+        m = min(n, max(1, round(safety.other_levels_s / dt)) + 1)
+        k = estimated_level(self.belief)
+        likely = np.concatenate(
+            (predictions[[k], :n], constant_velocity_path(observation.other, n, dt)[None])
+        )
+        others = np.delete(predictions, k, axis=0)[:, :m]
+        return np.minimum(clearances(paths[:, :n], likely, size), clearances(paths[:, :m], others, size))
 
     def _safe_choices(
         self, game: Game, predictions: np.ndarray, observation: Observation, levels: tuple[int, int]

@@ -1,8 +1,9 @@
 """Collision avoidance of the 'safe' controller: a clearance filter on the candidates and a kept escape.
 
-Every ego candidate is checked against every prediction of the opponent over the safety horizon:
-the three level-k opponents of the game and a constant-velocity extrapolation of the opponent's
-current motion (which covers the random, greedy and human opponents that no level predicts).
+Every ego candidate is checked against the opponent's predictions: the estimated level's and a
+constant-velocity extrapolation of the opponent's current motion (which covers the random, greedy
+and human opponents that no level predicts) over the safety horizon, the two other levels' over
+the first ``other_levels_s`` of it.
 The clearance of two turned square footprints at one instant is their separating-axis gap (the
 largest gap between their projections on the track's and the footprints' own axes: positive
 exactly when they do not overlap). A candidate is safe when its smallest clearance over the
@@ -29,10 +30,6 @@ import numpy as np
 from controllers.config import SafetyConfig, TrackConfig
 from controllers.kinematics import RobotState
 from controllers.trajectories import CandidateLibrary, Trajectory, quintic_conditions
-
-CONFIDENT_BELIEF = 0.8
-"""When the belief in the estimated level is at least this [-], the ego gives way along the escape
-its check found clear one step before, rather than to the side the opponent's motion points to."""
 
 
 def constant_velocity_path(state: RobotState, points: int, dt: float) -> np.ndarray:

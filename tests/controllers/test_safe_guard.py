@@ -271,8 +271,8 @@ class _Spy:
         return self.answer
 
 
-def _guarded(answer, *, belief=(0.5, 0.3, 0.2), kept=None, step=7, reference_step=5):
-    ego, settings = _ego(*EXACT)
+def _guarded(answer, *, belief=(0.5, 0.3, 0.2), kept=None, step=7, reference_step=5, overrides=()):
+    ego, settings = _ego(*EXACT, *overrides)
     own = RobotState(10.0, 1.2, 0.0, 0.5)
     other = RobotState(9.0, 1.0, 0.0, 0.75)  # 1 m behind: not out of reach
     ego._reference = ego.model.library.single(own, v_max=0.5, acceleration=0.05, target=2.0)
@@ -329,6 +329,19 @@ def test_with_no_escape_clear_the_ego_gives_way_now(belief, kept, edge):
     escape = ego._reference  # the escape to that edge, from the state now
     assert (escape.x[0, 0], escape.y[0, 0]) == pytest.approx((10.0, 1.2))
     assert escape.y[0, -1] == pytest.approx(expected)
+
+
+@pytest.mark.parametrize(("confident_belief", "edge"), [(0.9, "high"), (0.6, "low"), (0.5, "low")])
+def test_how_confident_the_belief_must_be_is_a_setting(confident_belief, edge):
+    """The belief (0.6, 0.3, 0.1), the low escape kept: trusted from a confident_belief of 0.6 down."""
+    ego, settings, observation, _ = _guarded(
+        [0.7, 0.7],
+        belief=(0.6, 0.3, 0.1),
+        kept=np.array([True, False]),
+        overrides=(f"safety.confident_belief={confident_belief}",),
+    )
+    ego._guard(observation)
+    assert ego._edge == (settings.track.y_min if edge == "low" else settings.track.y_max)
 
 
 def test_giving_way_ends_once_the_gap_exceeds_the_give_way_gap_by_release_gap():
@@ -501,16 +514,27 @@ def _line(points: int = POINTS) -> np.ndarray:
     return np.stack((10.0 + 0.1 * np.arange(points), np.full(points, 1.5)), axis=1)[None]
 
 
-@pytest.mark.parametrize(("horizon_s", "checked"), [(4.8, 25), (0.2, 2), (9.0, POINTS)])
-def test_candidates_are_checked_over_horizon_s(horizon_s, checked):
-    """horizon_s / dt + 1 samples (at most the candidate's)."""
-    ego, _ = _ego(f"safety.horizon_s={horizon_s}")
+@pytest.mark.parametrize(
+    ("overrides", "level", "checked"),
+    [
+        ((), 1, 25),  # the estimated level: horizon_s / dt + 1 samples
+        ((), 2, 13),  # another level: other_levels_s / dt + 1
+        ((), 0, 13),
+        (("safety.horizon_s=0.2",), 1, 2),
+        (("safety.horizon_s=0.2",), 2, 2),  # never beyond horizon_s
+        (("safety.horizon_s=9.0", "safety.other_levels_s=9.0"), 2, POINTS),  # at most the candidate's
+        (("safety.other_levels_s=0.2",), 0, 2),
+    ],
+)
+def test_candidates_are_checked_over_horizon_s_other_levels_over_their_own(overrides, level, checked):
+    ego, _ = _ego(*overrides)
+    ego.belief = np.array([0.3, 0.5, 0.2])  # level 1 is the estimated one
     path = _line()
     observation = _observation(START, STANDING_FAR_BEHIND)
-    last = _predictions(2, path[0], offset=0, first=checked - 1)
+    last = _predictions(level, path[0], offset=0, first=checked - 1)
     assert ego._clearance(path, last, observation)[0] == pytest.approx(COINCIDENT, abs=1e-9)
     if checked < POINTS:
-        later = _predictions(2, path[0], offset=0, first=checked)
+        later = _predictions(level, path[0], offset=0, first=checked)
         assert ego._clearance(path, later, observation)[0] > 1.0
 
 
@@ -521,6 +545,16 @@ def test_candidates_are_checked_against_the_opponent_keeping_its_velocity():
     behind = RobotState(9.8, 1.5, 0.0, 0.5)
     clearance = ego._clearance(path, _predictions(0), _observation(START, behind))[0]
     assert clearance == pytest.approx(0.2 - 0.3)
+
+
+@pytest.mark.parametrize(("horizon_s", "last"), [(4.8, 24), (2.4, 12)])
+def test_the_constant_velocity_opponent_is_checked_over_horizon_s(horizon_s, last):
+    """1 m behind at 0.6 m/s against the path's 0.5: the bumper gap 0.7 - 0.02 i m at sample i,
+    smallest at the last sample checked (whatever other_levels_s)."""
+    ego, _ = _ego(f"safety.horizon_s={horizon_s}", "safety.other_levels_s=0.2")
+    behind = RobotState(9.0, 1.5, 0.0, 0.6)
+    clearance = ego._clearance(_line(), _predictions(0), _observation(START, behind))[0]
+    assert clearance == pytest.approx(0.7 - 0.02 * last)
 
 
 class _Cleared(EgoController):

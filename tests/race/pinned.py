@@ -24,7 +24,7 @@ from controllers.human import InputScript
 
 TABLE = Path(__file__).with_name("pinned_outcomes.json")
 OPPONENTS = ("level0", "level1", "level2", "random", "greedy", "scripted")
-CONTROLLERS = ("conventional", "mixed")
+CONTROLLERS = ("conventional", "mixed", "safe")
 SEEDS = tuple(range(5))
 GAP_TOLERANCE_M = 1e-6
 """Final gaps may differ by this much [m] (another BLAS or the interpreted MPC round differently)."""
