@@ -38,6 +38,7 @@ from controllers.safety import (
     constant_velocity_path,
     escape_samples,
     escape_trajectory,
+    footprint_reach,
     give_way_gap,
     give_way_side,
     safe_reply,
@@ -242,7 +243,7 @@ class EgoController:
         own, other = observation.own, observation.other
         horizon = s.safety.backup_s + 2 * s.trial.dt
         closing = max(s.opponent.v_max * 1.05 - own.velocity()[0], 0.0)
-        reach = s.track.robot_size * np.sqrt(2.0)
+        reach = footprint_reach(s.track.robot_size)
         return own.x - other.x - reach - closing * horizon > required + 0.05
 
     def _escape_clearance(self, observation: Observation, start: RobotState, lead: int) -> np.ndarray:
@@ -271,7 +272,7 @@ class EgoController:
         the other one would not cross it)."""
         s = self.settings
         own, other = observation.own, observation.other
-        close = own.x - other.x < s.track.robot_size * np.sqrt(2.0)
+        close = own.x - other.x < footprint_reach(s.track.robot_size)
         edge = give_way_side(own.y, other.y if close else turning_lateral(other, s.safety.watch_s), s.track)
         return edge, self._escape(observation, edge)
 

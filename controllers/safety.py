@@ -99,6 +99,12 @@ def give_way_gap(limits: tuple[float, float], config: SafetyConfig) -> float:
     return max(limits[1] - limits[0], 0.0) * config.yield_s + config.margin
 
 
+def footprint_reach(size: float) -> float:
+    """Largest distance [m] between the centres of two square footprints of side ``size`` [m] that
+    touch, whatever their headings: two half-diagonals, size * sqrt 2."""
+    return size * np.sqrt(2.0)
+
+
 def bumper_gap(ego: RobotState, opponent: RobotState, size: float) -> float:
     """Longitudinal gap [m] between the boxes around the two turned footprints of side ``size`` [m]:
     the ego's back to the opponent's front."""

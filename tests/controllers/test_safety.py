@@ -16,6 +16,7 @@ from controllers.safety import (
     clearances,
     constant_velocity_path,
     escape_trajectory,
+    footprint_reach,
     give_way_gap,
     safe_reply,
     state_on,
@@ -160,3 +161,17 @@ def test_the_out_of_reach_shortcut_changes_no_trial():
             trial.run(on_step=lambda r, records=records: records.append((r.ego.x, r.ego.y, r.outcome)))
             runs.append(records)
         assert runs[0] == runs[1]
+
+
+@pytest.mark.parametrize("size", [0.3, 0.5])
+def test_footprints_reach_touches_only_corner_to_corner(size):
+    """Two squares turned by 45 deg, corners pointing at each other along the track, touch at a
+    centre distance of two half-diagonals; any other headings need less."""
+    reach = footprint_reach(size)
+    assert reach == pytest.approx(2 * size / np.sqrt(2))
+    turned = np.pi / 4
+    assert footprints_overlap(RobotState(0.0, 1.5, turned), RobotState(reach - 1e-6, 1.5, turned), size)
+    assert not footprints_overlap(RobotState(0.0, 1.5, turned), RobotState(reach + 1e-6, 1.5, turned), size)
+    rng = np.random.default_rng(5)
+    for theta_a, theta_b in rng.uniform(-np.pi, np.pi, (200, 2)):
+        assert not footprints_overlap(RobotState(0.0, 1.5, theta_a), RobotState(reach, 1.5, theta_b), size)
