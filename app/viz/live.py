@@ -116,24 +116,24 @@ class LiveView:
                 log.exception("live view: drawing for client %s failed", view.client.client_id)
 
     def status(self) -> dict[str, tuple[str, int, int]]:
-        """Per participant with a client: (``view_state``, observers, clients)."""
+        """Per participant with a client: (``view_state``, observers, clients), from one look at
+        the clients."""
         with self._lock:
-            followed = {v.participant_id for v in self._views.values()}
-        return {pid: (self.view_state(pid), self.observers(pid), len(self.views(pid))) for pid in followed}
+            views = list(self._views.values())
+        followed: dict[str, list[ClientView]] = {}
+        for view in views:
+            followed.setdefault(view.participant_id, []).append(view)
+        now = time.monotonic()
+        return {pid: (_view_state(vs, now), _observers(vs), len(vs)) for pid, vs in followed.items()}
 
     def view_state(self, participant_id: str) -> str:
         """The participant's own 3D view: 'none' (no client), 'paired', 'drawing' or 'frozen'
         (see ``ClientView.health``); the best of its clients."""
-        now = time.monotonic()
-        states = {v.health(now) for v in self.views(participant_id) if v.role == "participant"}
-        for state in ("drawing", "frozen", "paired"):
-            if state in states:
-                return state
-        return "none"
+        return _view_state(self.views(participant_id), time.monotonic())
 
     def observers(self, participant_id: str) -> int:
         """Experimenter clients watching the participant's race."""
-        return sum(v.role == "observer" for v in self.views(participant_id))
+        return _observers(self.views(participant_id))
 
     def wake(self, *_args) -> None:
         """A session's arcs changed: draw a frame now rather than at the next frame time, so that
@@ -247,3 +247,17 @@ def snapshot_of(session, state=None) -> RaceSnapshot:
         potential=float(state.potential),
         layers=frozenset(getattr(session, "view_layers", ())),
     )
+
+
+def _view_state(views: list[ClientView], now_s: float) -> str:
+    """The best health of the participant clients among ``views`` (``LiveView.view_state``)."""
+    states = {v.health(now_s) for v in views if v.role == "participant"}
+    for state in ("drawing", "frozen", "paired"):
+        if state in states:
+            return state
+    return "none"
+
+
+def _observers(views: list[ClientView]) -> int:
+    """How many of ``views`` are experimenter clients."""
+    return sum(v.role == "observer" for v in views)
