@@ -122,3 +122,18 @@ def run_cells(
     for task, summaries in executor.map_unordered(run_task, tasks):
         for summary in summaries:
             yield task.cell, summary
+
+
+def mpc_fallbacks(summaries: list[dict]) -> dict:
+    """Per robot, the cell's MPC solves, failed solves (the shifted previous solution or, after
+    it, the slow-down took over), slow-downs among them, and the trials with any failure."""
+    out = {}
+    for role in ("ego", "opponent"):
+        counters = [s["mpc"][role] for s in summaries if role in s["mpc"]]  # a human has no MPC
+        out[role] = {
+            "solves": sum(c["solves"] for c in counters),
+            "failures": sum(c["failures"] for c in counters),
+            "fallback_stop": sum(c["fallback_stop"] for c in counters),
+            "trials": sum(1 for c in counters if c["failures"]),
+        }
+    return out

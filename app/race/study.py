@@ -12,7 +12,7 @@ from tqdm import tqdm
 
 from app.race.executors import Executor, make_executor
 from app.race.players import Workshop, parse_controller, parse_opponent
-from app.race.runner import SIMULATED, Cell, run_cells, run_one
+from app.race.runner import SIMULATED, Cell, mpc_fallbacks, run_cells, run_one
 from app.race.stats import wilson_interval
 from controllers.config import Settings
 
@@ -113,8 +113,8 @@ def summarise(plan: StudyPlan, trials: list[dict]) -> list[dict]:
             low, high = wilson_interval(blocking, n)
             decisions = sum(t["decisions"] for t in cell)
             decision_mean = sum(t["decision_mean_s"] * t["decisions"] for t in cell) / max(decisions, 1)
-            failures = sum(sum(m.get("failures", 0) for m in t["mpc"].values()) for t in cell)
-            solves = sum(sum(m.get("solves", 0) for m in t["mpc"].values()) for t in cell)
+            mpc = mpc_fallbacks(cell).values()
+            failures, solves = sum(m["failures"] for m in mpc), sum(m["solves"] for m in mpc)
             rows.append(
                 {
                     "opponent": opponent,

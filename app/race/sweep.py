@@ -23,7 +23,7 @@ from pathlib import Path
 from types import SimpleNamespace
 
 from app.race.executors import Executor
-from app.race.runner import Cell, run_cells
+from app.race.runner import Cell, mpc_fallbacks, run_cells
 from app.race.stats import mcnemar_exact, wilson_interval
 from controllers.config import Settings, SettingsError, known_settings
 
@@ -281,21 +281,6 @@ def rates(summaries: list[dict]) -> dict:
         row[f"{name}_rate"] = hits / n if n else 0.0
         row[f"{name}_low"], row[f"{name}_high"] = low, high
     return row
-
-
-def mpc_fallbacks(summaries: list[dict]) -> dict:
-    """Per robot, the cell's MPC solves, failed solves (the shifted previous solution or, after
-    it, the slow-down took over), slow-downs among them, and the trials with any failure."""
-    out = {}
-    for role in ("ego", "opponent"):
-        counters = [s["mpc"][role] for s in summaries if role in s["mpc"]]  # a human has no MPC
-        out[role] = {
-            "solves": sum(c["solves"] for c in counters),
-            "failures": sum(c["failures"] for c in counters),
-            "fallback_stop": sum(c["fallback_stop"] for c in counters),
-            "trials": sum(1 for c in counters if c["failures"]),
-        }
-    return out
 
 
 def paired_test(first: list[dict], second: list[dict], outcomes: tuple[str, ...]) -> dict:

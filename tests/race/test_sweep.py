@@ -10,6 +10,7 @@ import pytest
 from app.race.executors import InlineExecutor, ProcessExecutor
 from app.race.players import Workshop
 from app.race.runner import run_one
+from app.race.study import StudyPlan, summarise
 from app.race.sweep import (
     SweepError,
     SweepPlan,
@@ -194,3 +195,13 @@ def test_an_interrupted_sweep_resumes_from_its_journal(tmp_path, expected):
     other = SweepPlan(axes=PLAN.axes, opponents=("level0",), controllers=PLAN.controllers, trials=3, seed=5)
     with pytest.raises(SweepError, match="another sweep"):
         run_sweep(other, InlineExecutor(), out=out)
+
+
+def test_a_study_table_counts_mpc_solves_and_failures_of_both_robots():
+    """The study's row sums what the sweep's fallback lines count, over both robots."""
+    plan = StudyPlan(opponents=("level0",), controllers=("safe",), trials=2)
+    timing = {"opponent": "level0", "controller": "safe", "decisions": 60, "decision_mean_s": 1e-3}
+    trials = [{**_summary(0, 4, stops=1), **timing}, {**_summary(1, 0), **timing}]
+    trials[1]["mpc"]["opponent"] = {"solves": 250, "failures": 3, "fallback_shift": 3, "fallback_stop": 0}
+    (row,) = summarise(plan, trials)
+    assert (row["mpc_solves"], row["mpc_failures"]) == (300 + 300 + 300 + 250, 4 + 3)
