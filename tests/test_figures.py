@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 
+from app.figures import plots
 from app.race.executors import InlineExecutor
 from app.race.study import StudyPlan, run_study
 from app.race.sweep import SweepPlan, run_sweep
@@ -65,3 +66,29 @@ def test_bad_figure_sources_are_one_line_errors(sources, tmp_path, capsys):
     ):
         code, _, err = racelab(capsys, "figures", *args)
         assert code == 2 and len(err.strip().splitlines()) == 1, (args, err)
+
+
+def _decision(step: int, x: float) -> dict:
+    line = [[x + 0.5 * i, 1.5] for i in range(6)]  # references 2.5 m long from the ego at x
+    return {"step": step, "t": step * 0.2, "best": line, "fail_safe": line, "mixed": line, "predicted": []}
+
+
+def test_the_case_figure_has_a_to_scale_panel_around_each_chosen_decision():
+    ticks = [
+        {"step": s, "ego_x": 0.12 * s, "ego_y": 1.5, "opponent_x": 0.12 * s - 0.8, "opponent_y": 1.2}
+        for s in range(120)
+    ]
+    decisions = [_decision(s, 0.12 * s) for s in range(0, 120, 5)]
+    figure = plots.case_figure(ticks, decisions, at=[2, 20, 99], track=(0.65, 2.35))
+    shown = [ax for ax in figure.axes if ax.get_visible()]
+    assert len(shown) == 2  # index 99 is not a decision; the grid's spare panel is hidden
+    for ax, decision in zip(shown, (decisions[2], decisions[20]), strict=True):
+        opponent_x = ticks[decision["step"] - 1]["opponent_x"]  # where it was when the ego decided
+        low, high = ax.get_xlim()
+        assert low == pytest.approx(opponent_x - 1.0) and high == pytest.approx(
+            decision["mixed"][0][0] + 2.5 + 0.3
+        )
+        assert ax.get_ylim() == pytest.approx((0.5, 2.5))
+        assert ax.get_aspect() == 1.0  # metres are metres both ways
+        squares = [c for p in ax.patches for c in (p.get_x(), p.get_y())]  # ego, then opponent
+        assert squares == pytest.approx([decision["mixed"][0][0] - 0.15, 1.35, opponent_x - 0.15, 1.05])

@@ -211,46 +211,73 @@ def case_figure(
     track=(0.65, 2.35),
     title: str = "",
 ) -> Figure:
-    """The paper's case figure: both robots' paths, and at the chosen decisions (indices into
-    ``decisions``) the robots' squares and the best, fail-safe and mixed references."""
-    chosen = [decisions[i] for i in at if 0 <= i < len(decisions)]
-    figure, ax = plt.subplots(figsize=(11, 3.2))
-    ax.plot([t["ego_x"] for t in ticks], [t["ego_y"] for t in ticks], color="#1e5ae6", lw=1, label="ego path")
-    ax.plot(
-        [t["opponent_x"] for t in ticks],
-        [t["opponent_y"] for t in ticks],
-        color="#d62020",
-        lw=1,
-        label="opponent path",
-    )
+    """The paper's case figure: at each chosen decision (indices into ``decisions``) a panel of
+    the track around the robots, drawn to scale: both robots' squares, their paths, and the best,
+    fail-safe and mixed references of that decision."""
+    chosen = [decisions[i] for i in at if 0 <= i < len(decisions)] or decisions[:1]
     by_step = {t["step"]: t for t in ticks}
-    for n, decision in enumerate(chosen):
-        before = by_step.get(decision["step"] - 1)
+    windows = [_case_window(d, _opponent_at(d, by_step.get(d["step"] - 1)), size) for d in chosen]
+    cols = min(2, len(chosen))
+    rows = -(-len(chosen) // cols)
+    y_low, y_high = track[0] - 0.15, track[1] + 0.15
+    panel_w = 11.0 / cols
+    panel_h = max(panel_w * (y_high - y_low) / max(hi - lo for lo, hi in windows), 1.2)
+    figure, axes = plt.subplots(rows, cols, figsize=(11, rows * (panel_h + 0.7) + 0.5), squeeze=False)
+    ego_x, ego_y = [t["ego_x"] for t in ticks], [t["ego_y"] for t in ticks]
+    opponent_x, opponent_y = [t["opponent_x"] for t in ticks], [t["opponent_y"] for t in ticks]
+    for n, (decision, (x_low, x_high)) in enumerate(zip(chosen, windows, strict=True)):
+        ax = axes[n // cols][n % cols]
+        ax.plot(ego_x, ego_y, color="#1e5ae6", lw=0.8, alpha=0.6, label="ego path")
+        ax.plot(opponent_x, opponent_y, color="#d62020", lw=0.8, alpha=0.6, label="opponent path")
         for name in ("best", "fail_safe", "mixed"):
             points = decision[name]
             ax.plot(
                 [p[0] for p in points],
                 [p[1] for p in points],
                 color=REFERENCE_COLORS[name],
-                lw=1.6 if name == "mixed" else 1.0,
+                lw=1.8 if name == "mixed" else 1.1,
                 ls="-" if name == "mixed" else "--",
-                label=name.replace("_", "-") if n == 0 else None,
+                label=name.replace("_", "-"),
             )
         start = decision["mixed"][0]
         ax.add_patch(
             Rectangle((start[0] - size / 2, start[1] - size / 2), size, size, color="#1e5ae6", alpha=0.5)
         )
-        if before is not None:
-            ox, oy = before["opponent_x"], before["opponent_y"]
+        opponent = _opponent_at(decision, by_step.get(decision["step"] - 1))
+        if opponent is not None:
+            ox, oy = opponent
             ax.add_patch(Rectangle((ox - size / 2, oy - size / 2), size, size, color="#d62020", alpha=0.5))
-        ax.annotate(f"{decision['t']:.0f} s", (start[0], start[1] + size * 0.7), fontsize=7, ha="center")
-    for wall in track:
-        ax.axhline(wall, color="black", lw=0.8)
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.legend(fontsize=7, ncol=5, loc="upper center", bbox_to_anchor=(0.5, -0.25))
+        for wall in track:
+            ax.axhline(wall, color="black", lw=0.8)
+        ax.set_xlim(x_low, x_high)
+        ax.set_ylim(y_low, y_high)
+        ax.set_aspect("equal", adjustable="box")
+        ax.set_title(f"decision at {decision['t']:.0f} s", fontsize=9)
+        ax.set_xlabel("x [m]", fontsize=8)
+        ax.set_ylabel("y [m]", fontsize=8)
+        ax.tick_params(labelsize=7)
+    for n in range(len(chosen), rows * cols):
+        axes[n // cols][n % cols].set_visible(False)
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    figure.legend(handles, labels, fontsize=8, ncol=5, loc="lower center")
     if title:
-        ax.set_title(title)
-    figure.tight_layout()
+        figure.suptitle(title)
+    figure.tight_layout(rect=(0, 0.06, 1, 1))
     return figure
+
+
+def _opponent_at(decision: dict, before: dict | None) -> tuple[float, float] | None:
+    """The opponent's position [m] when ``decision`` was made: the step before's tick, or at the
+    first step the start of its predictions."""
+    if before is not None:
+        return before["opponent_x"], before["opponent_y"]
+    predicted = decision.get("predicted")
+    return (predicted[0][0][0], predicted[0][0][1]) if predicted else None
+
+
+def _case_window(decision: dict, opponent: tuple[float, float] | None, size: float) -> tuple[float, float]:
+    """x range [m] of a case panel: from 1 m behind the rearmost robot to past the references' end."""
+    xs = [p[0] for name in ("best", "fail_safe", "mixed") for p in decision[name]]
+    if opponent is not None:
+        xs.append(opponent[0])
+    return min(xs) - 1.0, max(xs) + size
