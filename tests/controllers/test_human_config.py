@@ -60,6 +60,8 @@ def test_overrides_are_typed_and_validated():
         ("belief.window_steps=2.5", "not a valid int"),
         ("opponent.v_max=nan", "not a valid float"),
         ("mixing.pc_lim=3", "pc_lim"),
+        ("safety.other_levels_s=0.1", r"safety.other_levels_s must be >= trial.dt"),
+        ("safety.confident_belief=1.5", r"safety.confident_belief must be in \[0, 1\]"),
         ("novalue", "section.field=value"),
     ]:
         with pytest.raises(SettingsError, match=message):
