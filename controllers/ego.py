@@ -34,6 +34,7 @@ from controllers.players import Action, Observation
 from controllers.records import fast_init
 from controllers.safety import (
     bumper_gap,
+    clearance_field,
     clearances,
     constant_velocity_path,
     escape_samples,
@@ -283,12 +284,13 @@ class EgoController:
         safety, dt, size = self.settings.safety, self.settings.trial.dt, self.settings.track.robot_size
         n = min(paths.shape[1], max(1, round(safety.horizon_s / dt)) + 1)
         m = min(n, max(1, round(safety.other_levels_s / dt)) + 1)
-        k = estimated_level(self.belief)
-        likely = np.concatenate(
-            (predictions[[k], :n], constant_velocity_path(observation.other, n, dt)[None])
+        opponent = np.concatenate(
+            (predictions[:, :n], constant_velocity_path(observation.other, n, dt)[None])
         )
-        others = np.delete(predictions, k, axis=0)[:, :m]
-        return np.minimum(clearances(paths[:, :n], likely, size), clearances(paths[:, :m], others, size))
+        field = clearance_field(paths[:, :n], opponent, size)  # (K, levels + 1, n)
+        others = [level for level in range(len(predictions)) if level != estimated_level(self.belief)]
+        field[:, others, m:] = np.inf  # a less likely level counts over its first m samples only
+        return field.min(axis=(1, 2))
 
     def _safe_choices(
         self, game: Game, predictions: np.ndarray, observation: Observation, levels: tuple[int, int]

@@ -62,6 +62,12 @@ def clearances(ego: np.ndarray, opponent: np.ndarray, size: float) -> np.ndarray
     do not overlap (the test ``app.race.world.footprints_overlap`` judges collisions by). Returns
     (K,) minima over instants and predictions.
     """
+    return clearance_field(ego, opponent, size).min(axis=(1, 2))
+
+
+def clearance_field(ego: np.ndarray, opponent: np.ndarray, size: float) -> np.ndarray:
+    """(K, P, n) clearance [m] of each ego path against each opponent path at each instant (see
+    ``clearances``)."""
     half = 0.5 * size
     theta_ego = path_headings(ego)[:, None, :]  # (K, 1, n)
     theta_opp = path_headings(opponent)[None]  # (1, P, n)
@@ -76,7 +82,7 @@ def clearances(ego: np.ndarray, opponent: np.ndarray, size: float) -> np.ndarray
         along = np.abs(dx * c + dy * s) - half - spread
         across = np.abs(dy * c - dx * s) - half - spread
         best = np.maximum(best, np.maximum(along, across))
-    return best.min(axis=(1, 2))
+    return best
 
 
 def safe_reply(reward_row: np.ndarray, safe: np.ndarray, clearance: np.ndarray) -> int:
