@@ -13,6 +13,7 @@ from controllers.ego import EgoController
 from controllers.kinematics import RobotState
 from controllers.safety import (
     bumper_gap,
+    clearance_field,
     clearances,
     constant_velocity_path,
     escape_trajectory,
@@ -34,6 +35,8 @@ def test_clearance_is_the_separating_axis_gap_by_hand():
         ]
     )
     assert clearances(ego, opponent, 0.3) == pytest.approx([0.1])
+    # every instant against every prediction: (K, P, n)
+    assert clearance_field(ego, opponent, 0.3) == pytest.approx(np.array([[[0.2, 0.1], [0.15, 0.15]]]))
     # an opponent moving at 45 degrees, 0.6 m behind and below: along its own heading the centres
     # are 0.6 sqrt(2) apart, its half side is 0.15 and the ego's square spans 0.15 sqrt(2) there
     # (better than the track's axes: 0.6 - 0.15 - 0.15 sqrt(2)); the second instant is farther
