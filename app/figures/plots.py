@@ -216,7 +216,8 @@ def case_figure(
     fail-safe and mixed references of that decision."""
     chosen = [decisions[i] for i in at if 0 <= i < len(decisions)] or decisions[:1]
     by_step = {t["step"]: t for t in ticks}
-    windows = [_case_window(d, _opponent_at(d, by_step.get(d["step"] - 1)), size) for d in chosen]
+    opponents = [_opponent_at(d, by_step.get(d["step"] - 1)) for d in chosen]
+    windows = [_case_window(d, o, size) for d, o in zip(chosen, opponents, strict=True)]
     cols = min(2, len(chosen))
     rows = -(-len(chosen) // cols)
     y_low, y_high = track[0] - 0.15, track[1] + 0.15
@@ -225,7 +226,7 @@ def case_figure(
     figure, axes = plt.subplots(rows, cols, figsize=(11, rows * (panel_h + 0.7) + 0.5), squeeze=False)
     ego_x, ego_y = [t["ego_x"] for t in ticks], [t["ego_y"] for t in ticks]
     opponent_x, opponent_y = [t["opponent_x"] for t in ticks], [t["opponent_y"] for t in ticks]
-    for n, (decision, (x_low, x_high)) in enumerate(zip(chosen, windows, strict=True)):
+    for n, (decision, opponent, (x_low, x_high)) in enumerate(zip(chosen, opponents, windows, strict=True)):
         ax = axes[n // cols][n % cols]
         ax.plot(ego_x, ego_y, color="#1e5ae6", lw=0.8, alpha=0.6, label="ego path")
         ax.plot(opponent_x, opponent_y, color="#d62020", lw=0.8, alpha=0.6, label="opponent path")
@@ -243,7 +244,6 @@ def case_figure(
         ax.add_patch(
             Rectangle((start[0] - size / 2, start[1] - size / 2), size, size, color="#1e5ae6", alpha=0.5)
         )
-        opponent = _opponent_at(decision, by_step.get(decision["step"] - 1))
         if opponent is not None:
             ox, oy = opponent
             ax.add_patch(Rectangle((ox - size / 2, oy - size / 2), size, size, color="#d62020", alpha=0.5))
