@@ -209,6 +209,17 @@ def test_every_command_and_option_is_documented_in_the_readme():
                     assert option in readme, f"racelab {name} {option} is not in the README"
 
 
+def test_the_parser_loads_no_plotting_or_statistics_library():
+    # `racelab --help` took 3 s when building the parser imported matplotlib and scipy
+    probe = (
+        "import sys; from app.cli import build_parser; build_parser(); "
+        "print(sorted(m for m in ('matplotlib', 'scipy', 'statsmodels') if m in sys.modules))"
+    )
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, cwd=ROOT, timeout=60)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "[]"
+
+
 def test_bench_quick_reports_every_promised_key():
     done = racelab("bench", "--quick", "--json")
     assert done.returncode == 0, done.stderr

@@ -7,8 +7,6 @@ import json
 from collections import defaultdict
 from pathlib import Path
 
-from app.figures import plots
-
 
 class FigureError(ValueError):
     """A source that cannot be drawn (one line for the command line)."""
@@ -119,6 +117,7 @@ def _trial_rows(args: argparse.Namespace) -> tuple[list[dict], list[dict], str, 
 
 def render_figures(args: argparse.Namespace) -> list[Path]:
     """Draw what the arguments ask for; returns the written files."""
+    from app.figures import plots  # matplotlib: loaded by this command only
     from app.race.study import PAPER_BLOCKING_RATE
 
     out = Path(args.out)
