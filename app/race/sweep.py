@@ -330,9 +330,10 @@ def format_table(rows: list[dict]) -> str:
     """The sweep as text: a line per cell, rates with 95 % Wilson intervals, the paired p-values."""
     names = list(rows[0]["point"]) if rows else []
     point_width = max([len(", ".join(f"{k}={v}" for k, v in r["point"].items())) for r in rows] + [5])
+    w = len("100.0% [100.0%,100.0%]")  # the widest rate with its interval
     header = (
         f"{'point':<{point_width}} {'opponent':<8} {'controller':<12} {'n':>4} "
-        f"{'blocking':>20} {'clean':>20} {'collision':>20} {'overtake':>20} {'p clean':>8} {'p block':>8}"
+        f"{'blocking':>{w}} {'clean':>{w}} {'collision':>{w}} {'overtake':>{w}} {'p clean':>8} {'p block':>8}"
     )
     lines = [header, "-" * len(header)]
     for r in rows:
@@ -345,7 +346,7 @@ def format_table(rows: list[dict]) -> str:
         p_block = f"{r['blocking_paired']['p_value']:.3g}" if "blocking_paired" in r else ""
         lines.append(
             f"{point:<{point_width}} {r['opponent']:<8} {r['controller']:<12} {r['trials']:>4} "
-            f"{rate('blocking'):>20} {rate('clean'):>20} {rate('collision'):>20} {rate('overtake'):>20} "
+            f"{rate('blocking'):>{w}} {rate('clean'):>{w}} {rate('collision'):>{w}} {rate('overtake'):>{w}} "
             f"{p_clean:>8} {p_block:>8}"
         )
     lines.extend(fallback_lines(rows))

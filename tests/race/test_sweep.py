@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import sqlite3
 
 import pytest
@@ -55,6 +56,49 @@ def test_rates_and_paired_test_by_hand():
     test = paired_test(cell, other, ("blocked",))
     # seeds 1 and 2 blocked only by the second: 2 discordant pairs one way, p = 2 * (1/2)^2
     assert test == {"pairs": 4, "only_first": 0, "only_second": 2, "p_value": pytest.approx(0.5)}
+
+
+def _table_row(point: dict, controller: str, values: dict, paired: dict | None = None) -> dict:
+    row = {"point": point, "opponent": "greedy", "controller": controller, "trials": 200}
+    for name, (rate, low, high) in values.items():
+        row |= {f"{name}_rate": rate, f"{name}_low": low, f"{name}_high": high}
+    return row | (paired or {})
+
+
+def test_the_sweep_table_reads_back_and_its_columns_line_up():
+    values = {
+        "blocking": (1.0, 0.981, 1.0),
+        "clean": (0.955, 0.918, 0.976),
+        "collision": (0.0, 0.0, 0.019),
+        "overtake": (0.045, 0.024, 0.082),
+    }
+    paired = {"clean_paired": {"p_value": 0.0078125}, "blocking_paired": {"p_value": 1.0}}
+    rows = [
+        _table_row({"opponent.v_max": "0.6"}, "mixed", values),
+        _table_row({"opponent.v_max": "0.61", "mixing.pc_lim": "0.2"}, "safe", values, paired),
+    ]
+    header, rule, *lines = format_table(rows).splitlines()
+    assert rule == "-" * len(header) and len(lines) == 2
+    assert lines[1].split() == [
+        "opponent.v_max=0.61,", "mixing.pc_lim=0.2", "greedy", "safe", "200",
+        "100.0%", "[98.1%,100.0%]", "95.5%", "[91.8%,", "97.6%]", "0.0%", "[", "0.0%,", "1.9%]",
+        "4.5%", "[", "2.4%,", "8.2%]", "0.00781", "1",
+    ]  # fmt: skip
+    assert lines[0].split()[:2] == ["opponent.v_max=0.6", "greedy"] and lines[0].split()[-1] == "8.2%]"
+    # every column of a line starts (left-aligned names) or ends (right-aligned numbers) under its name
+    starts = {"opponent": "greedy", "controller": "safe"}
+    ends = {"n": "200", "blocking": "100.0%]", "clean": "97.6%]", "collision": "1.9%]", "overtake": "8.2%]"}
+    ends |= {"p clean": "0.00781", "p block": "1"}
+    for line in lines:
+        assert len(line) == len(header)
+    line = lines[1]
+    for name, value in starts.items():
+        assert line.index(f" {value} ") + 1 == header.index(f" {name} ") + 1, name
+    position = 0
+    for name, value in ends.items():
+        end = re.compile(rf"(?<!\S){re.escape(name)}(?!\S)").search(header, position).end()
+        assert line[:end].endswith(value) and line[end : end + 1] in ("", " "), name
+        position = end
 
 
 def _summary(seed: int, ego_failures: int, stops: int = 0) -> dict:
