@@ -153,6 +153,7 @@ def test_a_study_trial_reruns_identically_with_sim(tmp_path):
         (["sim", "--set", "opponent.v_max=0"], "opponent.v_max must be > 0"),
         (["serve", "--countdown", "-1"], "argument --countdown: must be a number in [0, 60], got -1"),
         (["serve", "--port", "70000"], "argument --port: must be an integer in [0, 65535]"),
+        (["bench-view", "--view-nice", "20"], "argument --view-nice: must be an integer in [0, 19], got 20"),
         (["token", "--db", "/no/such.db"], "argument --db: no database /no/such.db"),
         (["study", "--trials", "1", "--db", "/no/such.db"], "argument --db: no database /no/such.db"),
         (["replay", "1", "--db", "/no/such.db"], "argument --db: no database /no/such.db"),

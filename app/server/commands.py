@@ -105,6 +105,13 @@ def add_commands(sub) -> None:
     )
     view.add_argument("--seconds", type=float, default=40.0, help="race time per run [s] (default 40)")
     view.add_argument("--substeps", type=int, default=10, help="sub-steps of the second setting (default 10)")
+    view.add_argument(
+        "--view-nice",
+        type=nice_steps,
+        default=0,
+        help="racelab serve --view-nice of the servers under test, 0..19 (default 0; the browser runs on "
+        "the same host, as a participant's does when the server is their own machine)",
+    )
     view.add_argument("--json", action="store_true", help="print the report as JSON")
     view.set_defaults(func=cmd_bench_view)
 
@@ -303,7 +310,10 @@ def cmd_bench_view(args: argparse.Namespace) -> int:
     if not 2 <= args.substeps <= 50:
         raise ValueError("--substeps must be in 2..50")
     report = run_view_bench(
-        seconds=args.seconds, substeps=args.substeps, progress=lambda text: print(text, file=sys.stderr)
+        seconds=args.seconds,
+        substeps=args.substeps,
+        view_nice=args.view_nice,
+        progress=lambda text: print(text, file=sys.stderr),
     )
     print(json.dumps(report, indent=2) if args.json else format_view_bench(report))
     return 0

@@ -248,8 +248,11 @@ def _summarise(raw: dict, t0_ms: float | None = None) -> dict:
     }
 
 
-def run_view_bench(*, seconds: float = 40.0, substeps: int = 10, progress=None) -> dict:
-    """Drive both settings with both devices; the report of ``racelab bench-view --json``."""
+def run_view_bench(*, seconds: float = 40.0, substeps: int = 10, view_nice: int = 0, progress=None) -> dict:
+    """Drive both settings with both devices; the report of ``racelab bench-view --json``.
+
+    view_nice: the servers' ``--view-nice`` (their 3D view's process that many nice steps below them).
+    """
     from playwright.sync_api import sync_playwright
 
     say = progress or (lambda _text: None)
@@ -259,7 +262,7 @@ def run_view_bench(*, seconds: float = 40.0, substeps: int = 10, progress=None) 
         "default": slower,
         f"substeps{substeps}": [*slower, "--set", f"trial.human_substeps={substeps}"],
     }
-    report: dict = {"cpu_count": os.cpu_count(), "seconds": seconds, "settings": {}}
+    report: dict = {"cpu_count": os.cpu_count(), "seconds": seconds, "view_nice": view_nice, "settings": {}}
     with tempfile.TemporaryDirectory(prefix="racelab-bench-view-") as tmp, sync_playwright() as playwright:
         browser = playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
         try:
@@ -267,7 +270,15 @@ def run_view_bench(*, seconds: float = 40.0, substeps: int = 10, progress=None) 
                 db = Path(tmp) / f"{name}.db"
                 port, viser_port = _free_port(), _free_port()
                 server = start_server_process(
-                    db, port, "--viser-port", str(viser_port), "--countdown", "1", *options
+                    db,
+                    port,
+                    "--viser-port",
+                    str(viser_port),
+                    "--countdown",
+                    "1",
+                    "--view-nice",
+                    str(view_nice),
+                    *options,
                 )
                 try:
                     token = _experimenter_token(db)
@@ -292,6 +303,7 @@ def format_view_bench(report: dict) -> str:
     """The report as the table ``racelab bench-view`` prints."""
     lines = [
         f"bench-view: {report['seconds']:.0f} s race per run, {report['cpu_count']} CPUs, "
+        f"view process nice +{report.get('view_nice', 0)}, "
         f"load average {' '.join(f'{v:.2f}' for v in report['load_average'])}",
         f"{'setting':<12} {'device':<9} {'view':<7} {'fps':>6} {'poses/s':>8} {'input Hz':>9} "
         f"{'n':>3} {'min':>6} {'median':>7} {'p90':>6} {'max':>6}  latency [ms]",
