@@ -21,6 +21,9 @@ from matplotlib.patches import Rectangle  # noqa: E402
 from app.race.stats import wilson_interval  # noqa: E402
 
 CONTROLLER_COLORS = {"conventional": "#8c8c8c", "mixed": "#1f5fd6", "safe": "#2a9d4a"}
+CONTROLLER_MARKS = {"conventional": ("s", 3.4, 5.0), "mixed": ("o", 2.0, 3.6), "safe": ("^", 0.9, 2.6)}
+"""Sweep curves: (marker, line width [pt], marker size [pt]) per controller, widest first, so
+controllers with equal rates show as nested lines instead of one hiding the others."""
 """Bar and line colour of each ego controller."""
 REFERENCE_COLORS = {"best": "#d62020", "fail_safe": "#141414", "mixed": "#1e5ae6"}
 """The paper's colours of the three references."""
@@ -147,7 +150,18 @@ def sweep_figures(rows: list[dict], *, rates: Sequence[str] = tuple(RATES)) -> d
                 ax = panels[row_index][col]
                 triples = [_rate(r, name) for r in members]
                 color = CONTROLLER_COLORS.get(controller)
-                ax.plot(xs, [t[0] * 100 for t in triples], style, marker="o", ms=3, color=color, label=label)
+                marker, width, size = CONTROLLER_MARKS.get(controller, ("o", 1.4, 3.0))
+                ax.plot(
+                    xs,
+                    [t[0] * 100 for t in triples],
+                    style,
+                    marker=marker,
+                    lw=width,
+                    ms=size,
+                    color=color,
+                    label=label,
+                    zorder=3 - width / 4,  # thinner lines on top
+                )
                 ax.fill_between(
                     xs,
                     [t[1] * 100 for t in triples],
