@@ -92,3 +92,27 @@ def test_the_case_figure_has_a_to_scale_panel_around_each_chosen_decision():
         assert ax.get_aspect() == 1.0  # metres are metres both ways
         squares = [c for p in ax.patches for c in (p.get_x(), p.get_y())]  # ego, then opponent
         assert squares == pytest.approx([decision["mixed"][0][0] - 0.15, 1.35, opponent_x - 0.15, 1.05])
+
+
+def test_sweep_curves_of_controllers_with_equal_rates_stay_visible():
+    from app.race.sweep import rates
+
+    cell = rates([{"seed": 0, "outcome": "blocked"}, {"seed": 1, "outcome": "overtaken"}])
+    rows = [
+        {"point": {"opponent.v_max": v}, "opponent": "level0", "controller": c, "trials": 2, **cell}
+        for v in ("0.61", "0.62")
+        for c in ("safe", "conventional", "mixed")  # the thin one drawn first
+    ]
+    figure = plots.sweep_figures(rows)["opponent.v_max"]
+    lines = [
+        line for line in figure.axes[0].get_lines() if line.get_label() in ("conventional", "mixed", "safe")
+    ]
+    assert sorted(line.get_label() for line in lines) == ["conventional", "mixed", "safe"]
+    assert all(list(line.get_ydata()) == [50.0, 50.0] for line in lines)  # one curve, three times
+    assert len({line.get_marker() for line in lines}) == 3
+    by_width = sorted(lines, key=lambda line: line.get_linewidth(), reverse=True)
+    widths = [line.get_linewidth() for line in by_width]
+    assert widths[0] > widths[1] > widths[2]
+    # each narrower line is drawn above the wider ones, whatever the order of the rows
+    assert [line.get_zorder() for line in by_width] == sorted(line.get_zorder() for line in by_width)
+    assert by_width[0].get_zorder() < by_width[-1].get_zorder()
