@@ -79,6 +79,9 @@ def test_the_sweep_table_reads_back_and_its_columns_line_up():
     ]
     header, rule, *lines = format_table(rows).splitlines()
     assert rule == "-" * len(header) and len(lines) == 2
+    assert header.split() == [
+        "point", "opponent", "controller", "n", "blocking", "clean", "collision", "overtake", "p", "clean", "p", "block",
+    ]  # fmt: skip
     assert lines[1].split() == [
         "opponent.v_max=0.61,", "mixing.pc_lim=0.2", "greedy", "safe", "200",
         "100.0%", "[98.1%,100.0%]", "95.5%", "[91.8%,", "97.6%]", "0.0%", "[", "0.0%,", "1.9%]",
@@ -99,6 +102,16 @@ def test_the_sweep_table_reads_back_and_its_columns_line_up():
         end = re.compile(rf"(?<!\S){re.escape(name)}(?!\S)").search(header, position).end()
         assert line[:end].endswith(value) and line[end : end + 1] in ("", " "), name
         position = end
+
+
+def test_a_table_without_swept_settings_or_rows():
+    values = {name: (0.5, 0.1, 0.9) for name in ("blocking", "clean", "collision", "overtake")}
+    header, _, line = format_table([_table_row({}, "mixed", values)]).splitlines()
+    # the point column is "-", 5 wide (the width of its name)
+    assert header.startswith("point opponent controller ") and line.startswith("-     greedy   mixed ")
+    assert format_table([]).splitlines() == [
+        format_table([_table_row({}, "mixed", values)]).splitlines()[0]
+    ] + ["-" * len(header)]
 
 
 def _summary(seed: int, ego_failures: int, stops: int = 0) -> dict:

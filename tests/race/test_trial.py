@@ -324,3 +324,58 @@ def test_touching_squares_do_not_overlap_and_every_separating_axis_counts():
     assert not footprints_overlap(first, second, 0.3) and not footprints_overlap(second, first, 0.3)
     closer = RobotState(1.0 + 0.35 * normal[0], 1.5 + 0.35 * normal[1], theta + math.pi / 4)
     assert footprints_overlap(first, closer, 0.3)
+
+
+def test_trace_lines_hold_the_records_in_the_documented_units(workshop):
+    trial = Trial(
+        SETTINGS, ego=workshop.ego("safe"), opponent=workshop.opponent(parse_opponent("level1")), seed=2
+    )
+    seen = []
+
+    def record(step):
+        seen.append((step, step_line(step)))
+        if step.ego_action.decision is not None:
+            seen.append(
+                (
+                    step.ego_action.decision,
+                    decision_line(step.ego_action.decision, ego=step.ego, opponent=step.opponent),
+                )
+            )
+
+    trial.run(on_step=record)
+    steps = [(r, line) for r, line in seen if line["type"] == "step"]
+    decisions = [(d, line) for d, line in seen if line["type"] == "decision"]
+    for r, line in steps[:20]:
+        for role, action in (("ego", r.ego_action), ("opponent", r.opponent_action)):
+            mpc = line[f"{role}_mpc"]
+            assert mpc["status"] == action.mpc.status and mpc["iterations"] == action.mpc.iterations
+            assert mpc["solve_us"] == pytest.approx(action.mpc.solve_s * 1_000_000)  # microseconds
+            assert 1.0 < mpc["solve_us"] < 1e6  # a solve takes more than 1 us and less than 1 s
+    for d, line in decisions[:5]:
+        assert line["t"] == d.time_s and line["estimated_level"] == line["k_star"] == d.estimated_level
+        assert (
+            line["decision_us"] == pytest.approx(d.decision_s * 1_000_000) and 1.0 < line["decision_us"] < 1e6
+        )
+        assert line["clearance"] == d.clearance and isinstance(line["clearance"], float)
+        assert (line["filtered"], line["giving_way"]) == (d.filtered, d.giving_way)
+
+
+def test_without_timings_drops_every_wall_time_and_keeps_the_rest():
+    line = {
+        "type": "step",
+        "wall_s": 0.01,  # a timing field before the others must not end the copy
+        "t": 0.2,
+        "ego_mpc": {"status": "ok", "iterations": 3, "solve_us": 21.5},
+        "opponent_mpc": None,
+        "decision_us": 80.0,
+        "outcome": None,
+        "ego": [1.0, 2.0, 0.0],
+    }
+    assert without_timings(line) == {
+        "type": "step",
+        "t": 0.2,
+        "ego_mpc": {"status": "ok", "iterations": 3},
+        "opponent_mpc": None,
+        "outcome": None,
+        "ego": [1.0, 2.0, 0.0],
+    }
