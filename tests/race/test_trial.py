@@ -345,16 +345,23 @@ def test_trace_lines_hold_the_records_in_the_documented_units(workshop):
     trial.run(on_step=record)
     steps = [(r, line) for r, line in seen if line["type"] == "step"]
     decisions = [(d, line) for d, line in seen if line["type"] == "decision"]
+    step_keys = {"type", "step", "t", "ego", "opponent", "ego_u", "opponent_u", "opponent_inputs"}
+    step_keys |= {"ego_mpc", "opponent_mpc", "wall_hits", "ego_giving_way", "outcome"}
+    assert all(set(line) == step_keys for _, line in steps)  # the fields app/race/README.md documents
+    for r, line in steps:
+        assert (line["step"], line["t"], line["outcome"]) == (r.step, r.time_s, r.outcome)
+        assert line["wall_hits"] == list(r.wall_hits) and line["ego_giving_way"] == r.ego_action.giving_way
     for r, line in steps[:20]:
         for role, action in (("ego", r.ego_action), ("opponent", r.opponent_action)):
             mpc = line[f"{role}_mpc"]
             assert mpc["status"] == action.mpc.status and mpc["iterations"] == action.mpc.iterations
-            assert mpc["solve_us"] == pytest.approx(action.mpc.solve_s * 1_000_000)  # microseconds
+            assert mpc["solve_us"] == pytest.approx(action.mpc.solve_s * 1_000_000, rel=1e-12)  # microseconds
             assert 1.0 < mpc["solve_us"] < 1e6  # a solve takes more than 1 us and less than 1 s
     for d, line in decisions[:5]:
         assert line["t"] == d.time_s and line["estimated_level"] == line["k_star"] == d.estimated_level
         assert (
-            line["decision_us"] == pytest.approx(d.decision_s * 1_000_000) and 1.0 < line["decision_us"] < 1e6
+            line["decision_us"] == pytest.approx(d.decision_s * 1_000_000, rel=1e-12)
+            and 1.0 < line["decision_us"] < 1e6
         )
         assert line["clearance"] == d.clearance and isinstance(line["clearance"], float)
         assert (line["filtered"], line["giving_way"]) == (d.filtered, d.giving_way)
