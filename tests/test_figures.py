@@ -116,3 +116,23 @@ def test_sweep_curves_of_controllers_with_equal_rates_stay_visible():
     # each narrower line is drawn above the wider ones, whatever the order of the rows
     assert [line.get_zorder() for line in by_width] == sorted(line.get_zorder() for line in by_width)
     assert by_width[0].get_zorder() < by_width[-1].get_zorder()
+
+
+def test_the_result_figures_legend_sits_below_the_panels():
+    cells = [
+        {
+            "opponent": "greedy",
+            "controller": c,
+            "trials": 10,
+            "blocked": b,
+            "collision": 10 - b,
+            "overtaken": 0,
+        }
+        for c, b in (("conventional", 8), ("mixed", 10))
+    ]
+    figure = plots.result_figure(cells, paper={("greedy", "mixed"): 1.0})
+    figure.canvas.draw()
+    assert all(ax.get_legend() is None for ax in figure.axes) and len(figure.legends) == 1
+    legend = figure.legends[0].get_window_extent()
+    assert all(legend.y1 <= ax.get_window_extent().y0 for ax in figure.axes)  # under every panel
+    assert [t.get_text() for t in figure.legends[0].get_texts()] == ["conventional", "mixed", "paper"]

@@ -99,10 +99,11 @@ def result_figure(rows: list[dict], *, paper: dict | None = None, title: str = "
     if paper:
         handles.append(plt.Line2D([], [], marker="D", color="black", ls="none"))
         labels.append("paper")
-    axes[1].legend(handles, labels, loc="lower right", fontsize=8)
+    # below the panels, where no bar can be under it
+    figure.legend(handles, labels, loc="lower center", ncol=len(handles), fontsize=8, frameon=False)
     if title:
         figure.suptitle(title)
-    figure.tight_layout()
+    figure.tight_layout(rect=(0, 0.06, 1, 1))
     return figure
 
 
