@@ -66,6 +66,9 @@ def test_bad_figure_sources_are_one_line_errors(sources, tmp_path, capsys):
     ):
         code, _, err = racelab(capsys, "figures", *args)
         assert code == 2 and len(err.strip().splitlines()) == 1, (args, err)
+    journal = sources / "sweep.json.journal.jsonl"
+    code, _, err = racelab(capsys, "figures", "--sweep", str(journal), "--out", str(tmp_path))
+    assert code == 2 and f"give its JSON, {sources / 'sweep.json'}" in err
 
 
 def _decision(step: int, x: float) -> dict:

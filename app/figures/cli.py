@@ -39,6 +39,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _read_json(path: str) -> dict:
+    if path.endswith(".journal.jsonl"):
+        sweep = path[: -len(".journal.jsonl")]
+        raise FigureError(
+            f"{path} is a sweep's journal (a trial a line): give its JSON, {sweep} "
+            f"('racelab sweep --report --out {sweep}' with the sweep's options writes it again)"
+        )
     try:
         data = json.loads(Path(path).read_text())
     except OSError as error:
