@@ -139,3 +139,23 @@ def test_the_result_figures_legend_sits_below_the_panels():
     legend = figure.legends[0].get_window_extent()
     assert all(legend.y1 <= ax.get_window_extent().y0 for ax in figure.axes)  # under every panel
     assert [t.get_text() for t in figure.legends[0].get_texts()] == ["conventional", "mixed", "paper"]
+
+
+def test_a_sweep_of_one_value_shows_its_interval_as_whiskers():
+    from app.race.sweep import rates
+
+    cell = rates([{"seed": s, "outcome": "blocked" if s else "overtaken"} for s in range(4)])
+    rows = [
+        {
+            "point": {"opponent.v_max": "0.61"},
+            "opponent": "level0",
+            "controller": "mixed",
+            "trials": 4,
+            **cell,
+        }
+    ]
+    panel = plots.sweep_figures(rows)["opponent.v_max"].axes[0]  # blocking: 3 of 4
+    (whiskers,) = panel.containers
+    (segment,) = whiskers.lines[2][0].get_segments()
+    assert segment[:, 1].tolist() == pytest.approx([cell["blocking_low"] * 100, cell["blocking_high"] * 100])
+    assert cell["blocking_low"] < 0.75 < cell["blocking_high"]

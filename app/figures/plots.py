@@ -163,14 +163,20 @@ def sweep_figures(rows: list[dict], *, rates: Sequence[str] = tuple(RATES)) -> d
                     label=label,
                     zorder=3 - width / 4,  # thinner lines on top
                 )
-                ax.fill_between(
-                    xs,
-                    [t[1] * 100 for t in triples],
-                    [t[2] * 100 for t in triples],
-                    color=color,
-                    alpha=0.15,
-                    lw=0,
-                )
+                if len(xs) == 1:  # a band needs two points: whiskers instead
+                    value, low, high = (v * 100 for v in triples[0])
+                    ax.errorbar(
+                        xs, [value], yerr=[[value - low], [high - value]], fmt="none", ecolor=color, capsize=3
+                    )
+                else:
+                    ax.fill_between(
+                        xs,
+                        [t[1] * 100 for t in triples],
+                        [t[2] * 100 for t in triples],
+                        color=color,
+                        alpha=0.15,
+                        lw=0,
+                    )
         for row_index, name in enumerate(rates):
             panels[row_index][0].set_ylabel(f"{name} [%]")
             for col, opponent in enumerate(opponents):
