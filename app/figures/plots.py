@@ -21,10 +21,10 @@ from matplotlib.patches import Rectangle  # noqa: E402
 from app.race.stats import wilson_interval  # noqa: E402
 
 CONTROLLER_COLORS = {"conventional": "#8c8c8c", "mixed": "#1f5fd6", "safe": "#2a9d4a"}
+"""Bar and line colour of each ego controller."""
 CONTROLLER_MARKS = {"conventional": ("s", 3.4, 5.0), "mixed": ("o", 2.0, 3.6), "safe": ("^", 0.9, 2.6)}
 """Sweep curves: (marker, line width [pt], marker size [pt]) per controller, widest first, so
 controllers with equal rates show as nested lines instead of one hiding the others."""
-"""Bar and line colour of each ego controller."""
 REFERENCE_COLORS = {"best": "#d62020", "fail_safe": "#141414", "mixed": "#1e5ae6"}
 """The paper's colours of the three references."""
 RATES = {
