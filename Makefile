@@ -45,7 +45,7 @@ pinned: $(STAMP)
 #   make mutation MUTANTS='controllers.belief.* controllers.mixing.*'
 # and an empty MUTANTS runs every module of the configured scope. `make mutation-results` lists
 # the survivors; `.venv/bin/mutmut show NAME` shows one.
-MUTANTS ?= controllers.ego.* controllers.safety.* controllers.belief.* controllers.mixing.* controllers.levelk.* app.race.trial.* app.race.world.* app.server.plans.*
+MUTANTS ?= controllers.ego.* controllers.safety.* controllers.belief.* controllers.mixing.* controllers.levelk.* app.race.trial.* app.race.world.* app.server.plans.* app.race.trace.* app.race.sweep.x_format_table* app.race.sweep.x_fallback_lines*
 mutation: $(STAMP)
 	$(BIN)/pip install -q -e ".[test,mutation]"
 	rm -rf mutants
