@@ -24,6 +24,7 @@ controllers/README.md for why this design).
 from __future__ import annotations
 
 import functools
+import math
 
 import numpy as np
 
@@ -73,8 +74,8 @@ def clearance_field(ego: np.ndarray, opponent: np.ndarray, size: float) -> np.nd
     theta_opp = path_headings(opponent)[None]  # (1, P, n)
     d = opponent[None, :, :, :] - ego[:, None, :, :]  # (K, P, n, 2)
     dx, dy = d[..., 0], d[..., 1]
-    best = np.abs(dx) - half_extent(theta_ego, size) - half_extent(theta_opp, size)
-    best = np.maximum(best, np.abs(dy) - half_extent(theta_ego, size) - half_extent(theta_opp, size))
+    box_ego, box_opp = half_extent(theta_ego, size), half_extent(theta_opp, size)
+    best = np.maximum(np.abs(dx) - box_ego - box_opp, np.abs(dy) - box_ego - box_opp)
     for own, other in ((theta_ego, theta_opp), (theta_opp, theta_ego)):
         turn = other - own  # the other footprint's heading in this one's frame
         spread = half * (np.abs(np.cos(turn)) + np.abs(np.sin(turn)))
@@ -108,7 +109,7 @@ def give_way_gap(limits: tuple[float, float], config: SafetyConfig) -> float:
 def footprint_reach(size: float) -> float:
     """Largest distance [m] between the centres of two square footprints of side ``size`` [m] that
     touch, whatever their headings: two half-diagonals, size * sqrt 2."""
-    return size * np.sqrt(2.0)
+    return size * math.sqrt(2.0)
 
 
 def bumper_gap(ego: RobotState, opponent: RobotState, size: float) -> float:

@@ -147,11 +147,11 @@ def sweep_figures(rows: list[dict], *, rates: Sequence[str] = tuple(RATES)) -> d
             label = controller + (" " + ", ".join(f"{k}={v}" for k, v in others) if others else "")
             style = styles[other_keys.index(others) % len(styles)]
             xs = [position[str(r["point"][axis])] for r in members]
+            color = CONTROLLER_COLORS.get(controller)
+            marker, width, size = CONTROLLER_MARKS.get(controller, ("o", 1.4, 3.0))
             for row_index, name in enumerate(rates):
                 ax = panels[row_index][col]
                 triples = [_rate(r, name) for r in members]
-                color = CONTROLLER_COLORS.get(controller)
-                marker, width, size = CONTROLLER_MARKS.get(controller, ("o", 1.4, 3.0))
                 ax.plot(
                     xs,
                     [t[0] * 100 for t in triples],

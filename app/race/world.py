@@ -8,6 +8,7 @@ import numpy as np
 
 from controllers.config import TrackConfig
 from controllers.kinematics import RobotState
+from controllers.safety import footprint_reach
 
 
 def footprint(state: RobotState, size: float) -> np.ndarray:
@@ -20,7 +21,7 @@ def footprint(state: RobotState, size: float) -> np.ndarray:
 
 def footprints_overlap(a: RobotState, b: RobotState, size: float) -> bool:
     """Whether two square footprints of side ``size`` [m] overlap (separating-axis test)."""
-    if math.hypot(a.x - b.x, a.y - b.y) > size * math.sqrt(2.0):
+    if math.hypot(a.x - b.x, a.y - b.y) > footprint_reach(size):  # too far apart to touch
         return False
     corners_a, corners_b = footprint(a, size), footprint(b, size)
     for theta in (a.theta, b.theta):
