@@ -109,9 +109,7 @@ def test_a_table_without_swept_settings_or_rows():
     header, _, line = format_table([_table_row({}, "mixed", values)]).splitlines()
     # the point column is "-", 5 wide (the width of its name)
     assert header.startswith("point opponent controller ") and line.startswith("-     greedy   mixed ")
-    assert format_table([]).splitlines() == [
-        format_table([_table_row({}, "mixed", values)]).splitlines()[0]
-    ] + ["-" * len(header)]
+    assert format_table([]).splitlines() == [header, "-" * len(header)]
 
 
 def _summary(seed: int, ego_failures: int, stops: int = 0) -> dict:
