@@ -2,7 +2,8 @@
 
 Works on trial rows as the Store returns them (``participant_id``, ``study_id``, ``controller``,
 ``opponent_kind``, ``seed``, ``status``, ``practice``, ``outcome``). Only finished, measured
-(non-practice) trials count. Four rates per cell, each a fraction with its 95 % Wilson interval:
+(non-practice) trials of participants who have not withdrawn count (``exclusions`` counts the
+rest, by reason). Four rates per cell, each a fraction with its 95 % Wilson interval:
 blocking (``blocked`` + ``collision``, as the paper counts it), clean (``blocked`` alone: blocked
 without a collision), collision and overtake.
 
@@ -11,6 +12,9 @@ differ in controller (a participant's plan gives both controllers the same seeds
 study gives trial i of every cell the seed ``seed + i``). With at least one pair two controllers
 are compared by the exact McNemar test on the pairs; with none, by Fisher's exact test on all
 their trials. Both the blocking and the clean rate are tested, for every pair of controllers.
+These pooled tests treat every trial as independent: right for simulated studies, not for a
+human group (a person's trials are correlated), whose headline is ``participant_analysis``
+(``app.race.human_analysis``: participant-level paired tests and a GEE model).
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ from collections.abc import Callable, Iterable, Mapping
 from itertools import combinations
 from typing import Any
 
+from app.race.human_analysis import analyse
 from app.race.players import CONTROLLERS, SIMULATED_OPPONENTS
 from app.race.stats import fisher_exact, mcnemar_exact, wilson_interval
 from app.race.study import PAPER_BLOCKING_RATE
@@ -53,6 +58,52 @@ def measured(trials: Iterable[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
         for t in trials
         if t.get("status") == "finished" and not t.get("practice") and t.get("outcome") in OUTCOMES
     ]
+
+
+WITHDRAWN = "withdrawn"
+"""Participant status whose trials never count."""
+
+POOLED_NOTES = {
+    "simulated": "simulated trials: independent, so pooled trials are the right unit",
+    "human": "treats every trial as independent (pooled over participants): for a human group the "
+    "participant-level analysis is the headline",
+    "participant": "one participant's trials, treated as independent",
+}
+"""What each group's pooled test assumes, by kind of group."""
+
+
+def exclusions(
+    trials: Iterable[Mapping[str, Any]], withdrawn: Iterable[str] = ()
+) -> tuple[list[Mapping[str, Any]], dict[str, Any]]:
+    """The trials that count, and why the others do not.
+
+    Each left-out trial is counted under the first reason that applies, in this order: its
+    participant withdrew (any status); not finished (by status: aborted, invalid, running, ...);
+    practice; no known outcome. Returns (kept, {total, withdrawn: {participants, trials},
+    not_finished: {status: trials}, practice, no_outcome}).
+    """
+    gone = set(withdrawn)
+    kept, out_by = [], {"withdrawn": 0, "practice": 0, "no_outcome": 0}
+    not_finished: dict[str, int] = defaultdict(int)
+    for t in trials:
+        if t["participant_id"] in gone:
+            out_by["withdrawn"] += 1
+        elif t.get("status") != "finished":
+            not_finished[str(t.get("status"))] += 1
+        elif t.get("practice"):
+            out_by["practice"] += 1
+        elif t.get("outcome") not in OUTCOMES:
+            out_by["no_outcome"] += 1
+        else:
+            kept.append(t)
+    total = sum(out_by.values()) + sum(not_finished.values())
+    return kept, {
+        "total": total,
+        "withdrawn": {"participants": sorted(gone), "trials": out_by["withdrawn"]},
+        "not_finished": dict(sorted(not_finished.items())),
+        "practice": out_by["practice"],
+        "no_outcome": out_by["no_outcome"],
+    }
 
 
 def paper_rates(opponent: str, controller: str) -> dict[str, float | None]:
@@ -198,13 +249,20 @@ def _groups(trials: list[Mapping[str, Any]]) -> list[tuple[str, str, str | None,
     return out
 
 
+def _group_kind(opponent: str, person: str | None) -> str:
+    if opponent != "human":
+        return "simulated"
+    return "human" if person is None else "participant"
+
+
 def group_results(trials: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
     """Per group (each opponent kind, humans pooled, each human): every controller's cell, and tests.
 
     Each group: group (its name), opponent, participant_id (None for a pooled group), cells (one
     per controller of ``controllers_of``: controller, ``cell`` and ``paper`` rates), and tests:
     for every pair of controllers with trials in the group and each tested metric, the
-    ``paired_test`` result with metric, first, second, pairs and unpaired.
+    ``paired_test`` result with metric, first, second, pairs, unpaired and a note on what it
+    assumes (``POOLED_NOTES``).
     """
     trials = measured(trials)
     names = controllers_of(trials)
@@ -224,6 +282,7 @@ def group_results(trials: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
                 )
                 tests.append(
                     {
+                        "note": POOLED_NOTES[_group_kind(kind, person)],
                         "metric": metric,
                         "first": first,
                         "second": second,
@@ -238,19 +297,44 @@ def group_results(trials: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
-def results(trials: Iterable[Mapping[str, Any]], *, study_id: int | None = None) -> dict[str, Any]:
+def participant_analysis(
+    trials: list[Mapping[str, Any]], groups: list[dict[str, Any]]
+) -> list[dict[str, Any]]:
+    """``human_analysis.analyse`` of the measured human trials, each comparison with the pooled
+    McNemar / Fisher test of the same rate and controllers (``pooled``, labelled as such), or None."""
+    pooled = next((g for g in groups if g["opponent"] == "human" and g["participant_id"] is None), None)
+    tests = {(t["metric"], t["first"], t["second"]): t for t in (pooled or {"tests": []})["tests"]}
+    comparisons = analyse(trials, controllers_of(trials), {m: METRIC_OUTCOMES[m] for m in TESTED_METRICS})
+    for comparison in comparisons:
+        comparison["pooled"] = tests.get((comparison["metric"], comparison["first"], comparison["second"]))
+    return comparisons
+
+
+def results(
+    trials: Iterable[Mapping[str, Any]],
+    *,
+    study_id: int | None = None,
+    participants: Iterable[Mapping[str, Any]] = (),
+) -> dict[str, Any]:
     """Everything the dashboard's results view shows, from the stored trials.
 
     study_id: count only that study's simulated trials (human trials always count).
+    participants: the participant rows (id, status); trials of those whose status is
+    'withdrawn' never count. ``excluded`` says how many trials were left out and why
+    (``exclusions``; trials of other studies are not counted there).
     """
     rows = [
         t for t in trials if study_id is None or t["participant_id"] != "sim" or t.get("study_id") == study_id
     ]
-    kept = measured(rows)
+    withdrawn = [p["id"] for p in participants if p.get("status") == WITHDRAWN]
+    kept, excluded = exclusions(rows, withdrawn)
+    groups = group_results(kept)
     return {
         "study_id": study_id,
         "trials": len(kept),
+        "excluded": excluded,
         "controllers": controllers_of(kept),
-        "groups": group_results(kept),
+        "groups": groups,
         "per_participant": per_participant(kept),
+        "participant_analysis": participant_analysis(kept, groups),
     }
