@@ -214,13 +214,16 @@ def get_results(
     _: Experimenter,
     study_id: Annotated[int | None, Query(ge=1, le=SQLITE_MAX_INT)] = None,
 ) -> dict:
-    """Blocking rates per participant and controller, the study chart and the paired comparisons.
+    """Blocking rates per participant and controller, the study chart, the paired comparisons and
+    the participant-level analysis of the human trials.
 
-    study_id: count only that study's simulated trials (human trials always count).
+    study_id: count only that study's simulated trials (human trials always count). Trials of
+    withdrawn participants, practice and unfinished trials never count: ``excluded`` counts them.
     """
     if study_id is not None and state.store.get_study(study_id) is None:
         raise HTTPException(404, f"no study {study_id}")
-    return results(state.store.list_trials(status="finished"), study_id=study_id)
+    store = state.store
+    return results(store.list_trials(), study_id=study_id, participants=store.list_participants())
 
 
 # ---------------------------------------------------------------------------------- trials
