@@ -131,13 +131,36 @@ def median_interval(values: Sequence[float], level: float = LEVEL) -> dict[str, 
     }
 
 
-def wilcoxon_test(differences: Sequence[float], metric: str, first: str, second: str) -> dict[str, Any]:
-    """Two-sided Wilcoxon signed-rank test of the participants' differences (scipy.stats.wilcoxon).
+def _tied_exact_p(nonzero: Sequence[float]) -> float:
+    """Two-sided p of W+ over all 2^n sign patterns of the mid-ranks of |d| (scipy.stats.permutation_test).
 
-    Zeros are dropped (Wilcoxon's own rule), n counts the rest. Without tied |differences| the
-    exact null distribution (``method="exact"``); with ties the exact conditional one, every
-    2^n sign pattern of the mid-ranks enumerated (``PermutationMethod``) up to n = 16, beyond
-    that the normal approximation with tie and continuity corrections. ``variant`` says which.
+    The exact conditional null distribution given the ties (what scipy.stats.wilcoxon's
+    PermutationMethod computes, here with a vectorised statistic: 2^16 patterns in 0.3 s).
+    """
+    ranks = stats.rankdata(np.abs(nonzero))
+
+    def positive_rank_sum(d: np.ndarray, axis: int) -> np.ndarray:
+        return np.sum(np.where(d > 0, ranks, 0.0), axis=axis)
+
+    result = stats.permutation_test(
+        (np.asarray(nonzero, dtype=float),),
+        positive_rank_sum,
+        permutation_type="samples",
+        vectorized=True,
+        n_resamples=np.inf,
+        batch=2**14,
+    )
+    return float(result.pvalue)
+
+
+def wilcoxon_test(differences: Sequence[float], metric: str, first: str, second: str) -> dict[str, Any]:
+    """Two-sided Wilcoxon signed-rank test of the participants' differences.
+
+    Zeros are dropped (Wilcoxon's own rule), n counts the rest; statistic min(W+, W-). Without
+    tied |differences| the exact null distribution (scipy.stats.wilcoxon, ``method="exact"``);
+    with ties the exact conditional one, every sign pattern of the mid-ranks enumerated, up to
+    n = ENUMERATION_MAX; beyond, the normal approximation with tie and continuity corrections
+    (scipy.stats.wilcoxon, ``method="asymptotic"``). ``variant`` says which.
     """
     nonzero = [d for d in differences if d != 0]
     zeros = len(differences) - len(nonzero)
@@ -147,23 +170,17 @@ def wilcoxon_test(differences: Sequence[float], metric: str, first: str, second:
             **_not_estimable(test, "no participant's rate differs between the controllers"),
             "variant": None,
         }
-    tied = len({abs(d) for d in nonzero}) < len(nonzero)
-    if not tied:
-        variant, method = "exact", "exact"
+    ranks = stats.rankdata(np.abs(nonzero))
+    plus = float(sum(r for r, d in zip(ranks, nonzero, strict=True) if d > 0))
+    statistic = min(plus, float(ranks.sum()) - plus)
+    if len(set(ranks)) == len(ranks):
+        variant, p = "exact", stats.wilcoxon(nonzero, method="exact").pvalue
     elif len(nonzero) <= ENUMERATION_MAX:
-        variant, method = (
-            "exact conditional (tied ranks, all sign patterns)",
-            stats.PermutationMethod(n_resamples=np.inf),
-        )
+        variant, p = "exact conditional (tied ranks, all sign patterns)", _tied_exact_p(nonzero)
     else:
-        variant, method = "normal approximation (tie and continuity corrected)", "asymptotic"
-    result = stats.wilcoxon(nonzero, zero_method="wilcox", method=method)
-    return {
-        **test,
-        "variant": variant,
-        "statistic": float(result.statistic),
-        "p_value": min(1.0, float(result.pvalue)),
-    }
+        variant = "normal approximation (tie and continuity corrected)"
+        p = stats.wilcoxon(nonzero, method="asymptotic").pvalue
+    return {**test, "variant": variant, "statistic": statistic, "p_value": min(1.0, float(p))}
 
 
 def sign_test(differences: Sequence[float], metric: str, first: str, second: str) -> dict[str, Any]:
@@ -361,3 +378,82 @@ def analyse(
         for first, second in combinations(present, 2)
         for metric, outcomes in metrics.items()
     ]
+
+
+def _pct(value: float | None, sign: bool = False) -> str:
+    return "-" if value is None else f"{100 * value:{'+' if sign else ''}.1f} %"
+
+
+def _interval(low: float | None, high: float | None, sign: bool = False) -> str:
+    return "" if low is None or high is None else f" [{_pct(low, sign)}, {_pct(high, sign)}]"
+
+
+def _p(test: Mapping[str, Any]) -> str:
+    if not test["estimable"]:
+        return test["reason"]
+    p = test["p_value"]
+    return f"p {p:.2e}" if p < 0.001 else f"p {p:.4f}"
+
+
+def _test_lines(comparison: Mapping[str, Any]) -> list[str]:
+    wilcoxon, sign, gee = comparison["tests"]
+    model = f"GEE logistic on {' + '.join(gee['covariates'])}, by participant (exchangeable, bias-reduced"
+    model += f", t {gee['df']} df)" if gee["df"] else ")"
+    odds = ""
+    if gee["estimable"]:
+        odds = f"odds ratio {gee['odds_ratio']:.3g} [{gee['ci_low']:.3g}, {gee['ci_high']:.3g}], "
+    lines = [
+        f"  Wilcoxon signed-rank ({wilcoxon['variant'] or '-'}): n {wilcoxon['n']} ({wilcoxon['zeros']} zero), "
+        f"{_p(wilcoxon)}",
+        f"  sign test (exact): {sign['positive']} up, {sign['negative']} down ({sign['zeros']} zero), {_p(sign)}",
+        f"  {model}: {odds}{_p(gee)}" + (f" ({gee['note']})" if gee["note"] else ""),
+    ]
+    pooled = comparison.get("pooled")
+    if pooled and pooled["method"]:
+        name = "McNemar exact" if pooled["method"] == "mcnemar" else "Fisher exact"
+        lines.append(
+            f"  pooled {name}, {pooled['pairs']} trial pairs, TREATS TRIALS AS INDEPENDENT: {_p(pooled)}"
+        )
+    return lines
+
+
+def format_comparison(comparison: Mapping[str, Any]) -> str:
+    """One comparison as text: a row per participant, the means and median, then every test."""
+    first, second = comparison["first"], comparison["second"]
+    summary = comparison["summary"]
+    lines = [
+        f"{comparison['metric']} rate, {first} vs {second}: {summary['n']} participant(s), "
+        f"difference = {second} - {first}",
+        f"  {'participant':<16}{first:>22}{second:>22}{'difference':>14}",
+    ]
+    for row in comparison["participants"]:
+        cells = [f"{_pct(row[s]['rate'])} ({row[s]['count']}/{row[s]['n']})" for s in ("first", "second")]
+        lines.append(
+            f"  {row['participant_id']:<16}{cells[0]:>22}{cells[1]:>22}{_pct(row['difference'], True):>14}"
+        )
+    means = [summary[k] for k in ("first_mean", "second_mean", "difference_mean")]
+    lines.append(
+        f"  {'mean [95 % CI]':<16}{_pct(means[0]['mean']):>22}{_pct(means[1]['mean']):>22}{_pct(means[2]['mean'], True):>14}"
+        f"{_interval(means[2]['ci_low'], means[2]['ci_high'], True)}"
+    )
+    median = summary["difference_median"]
+    if median["coverage"]:
+        said = f" (order statistics, coverage {100 * median['coverage']:.1f} %)"
+    else:
+        said = f" ({median['reason']})" if median["reason"] else ""
+    interval = _interval(median["ci_low"], median["ci_high"], True)
+    lines.append(f"  median difference {_pct(median['median'], True)}{interval}{said}")
+    if comparison["incomplete"]:
+        lines.append(f"  left out (one controller only): {', '.join(comparison['incomplete'])}")
+    return "\n".join(lines + _test_lines(comparison))
+
+
+def format_exclusions(excluded: Mapping[str, Any]) -> str:
+    """The left-out trials by reason, on one line."""
+    parts = []
+    gone = excluded["withdrawn"]
+    if gone["participants"]:
+        parts.append(f"{gone['trials']} of withdrawn participant(s) {', '.join(gone['participants'])}")
+    parts += [f"{n} {status}" for status, n in excluded["not_finished"].items()]
+    parts += [f"{excluded[k]} {k.replace('_', ' ')}" for k in ("practice", "no_outcome") if excluded[k]]
+    return f"excluded {excluded['total']} trial(s)" + (f": {'; '.join(parts)}" if parts else "")
