@@ -1,4 +1,4 @@
-"""The ``racelab`` command line: sim, study, sweep, figures, bench, serve, replay, export."""
+"""The ``racelab`` command line: sim, study, sweep, figures, bench, analyse, serve, replay, export."""
 
 from __future__ import annotations
 
@@ -310,6 +310,56 @@ def cmd_settings(args: argparse.Namespace) -> int:
     return 0
 
 
+ANALYSED_COLUMNS = (
+    "id, participant_id, study_id, plan_index, practice, controller, opponent_kind, seed, status, outcome"
+)
+"""The trial columns ``racelab analyse`` reads."""
+
+
+def _stored_study(db: Path) -> tuple[list[dict], list[dict]]:
+    """Every trial (ANALYSED_COLUMNS) and participant (id, status) of a database, read-only."""
+    import sqlite3
+
+    from app.storage.export import open_readonly
+
+    conn = open_readonly(db)
+    conn.row_factory = sqlite3.Row
+    try:
+        trials = [dict(r) for r in conn.execute(f"SELECT {ANALYSED_COLUMNS} FROM trials ORDER BY id")]
+        people = [dict(r) for r in conn.execute("SELECT id, status FROM participants ORDER BY id")]
+    except sqlite3.DatabaseError as error:
+        raise CliError(f"{db} cannot be read: {error}") from None
+    finally:
+        conn.close()
+    return trials, people
+
+
+def cmd_analyse(args: argparse.Namespace) -> int:
+    """The human trials analysed by participant (app.race.human_analysis); text or JSON."""
+    from app.race.human_analysis import format_comparison, format_exclusions
+    from app.race.results import results
+
+    trials, people = _stored_study(args.db)
+    data = results(trials, participants=people)
+    humans = sorted({r["participant_id"] for r in data["per_participant"] if r["opponent"] == "human"})
+    report = {
+        "database": str(args.db),
+        "participants": humans,
+        "excluded": data["excluded"],
+        "comparisons": data["participant_analysis"],
+    }
+    if args.json:
+        print(json.dumps(report, indent=1))
+        return 0
+    print(f"{args.db}: {len(humans)} human participant(s); {format_exclusions(data['excluded'])}")
+    if not report["comparisons"]:
+        print("no two controllers with measured human trials: nothing to compare")
+    for comparison in report["comparisons"]:
+        print()
+        print(format_comparison(comparison))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every subcommand (each documented in the README)."""
     parser = _Parser(prog="racelab", description="Level-K overtake-blocking races: simulate, study, serve.")
@@ -393,6 +443,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_settings_options(bench)
     bench.set_defaults(func=cmd_bench)
+
+    analyse = sub.add_parser("analyse", help="compare the controllers by participant on the human trials")
+    analyse.add_argument("--db", metavar="PATH", type=existing_db, required=True, help="SQLite file to read")
+    analyse.add_argument("--json", action="store_true", help="print the analysis as JSON")
+    analyse.set_defaults(func=cmd_analyse)
 
     settings = sub.add_parser("settings", help="list every setting and its default")
     settings.set_defaults(func=cmd_settings)

@@ -389,9 +389,11 @@ def _interval(low: float | None, high: float | None, sign: bool = False) -> str:
 
 
 def _p(test: Mapping[str, Any]) -> str:
-    if not test["estimable"]:
+    if not test.get("estimable", True):
         return test["reason"]
     p = test["p_value"]
+    if p is None:
+        return "p -"
     return f"p {p:.2e}" if p < 0.001 else f"p {p:.4f}"
 
 
