@@ -90,7 +90,7 @@ export function rateChart(groups, metric, { width = 1200, title = metric, yTitle
   if (groups.some((g) => g.cells.some((c) => c.paper && c.paper[metric] !== null && c.paper[metric] !== undefined))) {
     entries.push([120, (x, y) => [diamond(x + 6, y - 4), text(x + 16, y, "the paper's rate")]]);
   }
-  if (tested) entries.push([190, (x, y) => [text(x, y, "p: McNemar (pairs) or Fisher", { fill: COLORS.muted })]]);
+  if (tested) entries.push([300, (x, y) => [text(x, y, "p: McNemar (pairs) or Fisher, trials as independent", { fill: COLORS.muted })]]);
   const legendNodes = [];
   let lx = left;
   let ly = 40;
@@ -166,10 +166,97 @@ export function rateChart(groups, metric, { width = 1200, title = metric, yTitle
           "text-anchor": "middle", fill: t.p_value !== null && t.p_value < 0.05 ? "#b42318" : COLORS.muted,
           "data-group": group.group, "data-test": `${t.first}-${t.second}`, "data-p": t.p_value,
         });
-        line.append(s("title", { text: `${t.first} vs ${t.second}, ${t.method === "mcnemar" ? `exact McNemar on ${t.pairs} pairs` : "Fisher's exact test (no pairs)"}` }));
+        const how = t.method === "mcnemar" ? `exact McNemar on ${t.pairs} pairs` : "Fisher's exact test (no pairs)";
+        line.append(s("title", { text: `${t.first} vs ${t.second}, ${how}${t.note ? `; ${t.note}` : ""}` }));
         svg.append(line);
       });
   });
+  return svg;
+}
+
+const UP = "#1e5ae6";
+const DOWN = "#c2410c";
+const FLAT = "#8a8a8a";
+
+function clamp01(v) {
+  return Math.max(0, Math.min(1, v));
+}
+
+/**
+ * The paired plot of one participant-level comparison: one line per participant from the first controller's rate
+ * to the second's (blue up, orange down, grey level; overlapping lines darken), each controller's mean rate with
+ * its 95 % t interval on top (black), the mean and median difference and the tests' p under the title.
+ */
+export function pairedChart(comparison, { width = 420, title = "" } = {}) {
+  const { first, second, participants, summary } = comparison;
+  const left = 62;
+  const right = 24;
+  const top = 88;
+  const plotH = 230;
+  const height = top + plotH + 64;
+  const svg = frame(width, height, `${title}: ${first} vs ${second} by participant`);
+  svg.dataset.metric = comparison.metric;
+  svg.dataset.pair = `${first}-${second}`;
+  const sy = scale(0, 1, top + plotH, top);
+  const xs = [left + (width - left - right) * 0.25, left + (width - left - right) * 0.75];
+  svg.append(text(left, 18, title, { "font-weight": 700, "font-size": "13px" }));
+  const tests = Object.fromEntries(comparison.tests.map((t) => [t.method, t]));
+  const mean = summary.difference_mean;
+  const median = summary.difference_median;
+  const signed = (v) => (v === null || v === undefined ? "–" : `${v >= 0 ? "+" : "−"}${Math.abs(100 * v).toFixed(1)}`);
+  const range = (lo, hi) => (lo === null || lo === undefined ? "" : ` [${signed(lo)}, ${signed(hi)}]`);
+  svg.append(text(left, 36, `n ${summary.n} · ${second} − ${first}: mean ${signed(mean.mean)}${range(mean.ci_low, mean.ci_high)} %`, { fill: COLORS.muted }));
+  svg.append(text(left, 51, `median ${signed(median.median)}${range(median.ci_low, median.ci_high)} % (order statistics)`, { fill: COLORS.muted }));
+  const p = (t) => (t.estimable ? `p ${pText(t.p_value)}` : "not estimable");
+  const gee = tests.gee_logistic;
+  const odds = gee.estimable ? `OR ${gee.odds_ratio.toFixed(2)} [${gee.ci_low.toFixed(2)}, ${gee.ci_high.toFixed(2)}] ` : "";
+  const line = text(left, 66, `Wilcoxon ${p(tests.wilcoxon_signed_rank)} · sign ${p(tests.sign_test)} · GEE ${odds}${p(gee)}`, { fill: COLORS.muted, "data-role": "tests" });
+  line.append(s("title", { text: comparison.tests.map((t) => `${t.method}: ${t.estimable ? `p = ${t.p_value}` : t.reason}`).join("\n") }));
+  svg.append(line);
+  yAxis(svg, sy, [0, 0.25, 0.5, 0.75, 1], left, width - right, (v) => `${Math.round(v * 100)} %`);
+  yTitle(svg, 14, top + plotH / 2, `${comparison.metric} rate [%]`);
+  svg.append(s("line", { stroke: COLORS.axis, x1: left, x2: width - right, y1: sy(0), y2: sy(0) }));
+  for (const row of participants) {
+    const [a, b] = [row.first.rate, row.second.rate];
+    const color = b > a ? UP : b < a ? DOWN : FLAT;
+    const g = s("g", { "data-participant": row.participant_id, "data-first": a, "data-second": b, "data-role": "participant" });
+    g.append(
+      s("line", { x1: xs[0], x2: xs[1], y1: sy(a), y2: sy(b), stroke: color, "stroke-width": 1.6, "stroke-opacity": 0.5 }),
+      s("circle", { cx: xs[0], cy: sy(a), r: 3, fill: color, "fill-opacity": 0.6 }),
+      s("circle", { cx: xs[1], cy: sy(b), r: 3, fill: color, "fill-opacity": 0.6 }),
+      s("title", { text: `${row.participant_id}: ${first} ${row.first.count}/${row.first.n}, ${second} ${row.second.count}/${row.second.n} (${signed(row.difference)} %)` }),
+    );
+    svg.append(g);
+  }
+  const means = [summary.first_mean, summary.second_mean];
+  if (means.every((m) => m.mean !== null)) {
+    svg.append(s("line", { x1: xs[0], x2: xs[1], y1: sy(means[0].mean), y2: sy(means[1].mean), stroke: "#111", "stroke-width": 3, "data-role": "mean" }));
+  }
+  means.forEach((m, i) => {
+    if (m.mean === null) return;
+    const x = xs[i] + (i ? 14 : -14); // beside the participants' dots
+    if (m.ci_low !== null) {
+      svg.append(s("line", { x1: x, x2: x, y1: sy(clamp01(m.ci_low)), y2: sy(clamp01(m.ci_high)), stroke: "#111", "stroke-width": 1.6, "data-role": "mean-ci" }));
+      for (const v of [m.ci_low, m.ci_high]) svg.append(s("line", { x1: x - 5, x2: x + 5, y1: sy(clamp01(v)), y2: sy(clamp01(v)), stroke: "#111", "stroke-width": 1.6 }));
+    }
+    svg.append(s("rect", { x: x - 5, y: sy(m.mean) - 5, width: 10, height: 10, fill: "#111", "data-role": "mean-point", "data-mean": m.mean }));
+    svg.append(text(x + (i ? 9 : -9), sy(m.mean) + 4, `${Math.round(100 * m.mean)} %`, { "text-anchor": i ? "start" : "end", "font-weight": 600 }));
+  });
+  [first, second].forEach((name, i) => {
+    svg.append(s("rect", { x: xs[i] - 40, y: sy(0) + 10, width: 10, height: 10, fill: controllerColor(name) }));
+    svg.append(text(xs[i] - 26, sy(0) + 19, name, { "font-weight": 600 }));
+  });
+  const legend = sy(0) + 44;
+  let lx = left - 40;
+  for (const [color, label] of [[UP, "up"], [DOWN, "down"], [FLAT, "level"]]) {
+    svg.append(s("line", { x1: lx, x2: lx + 16, y1: legend - 4, y2: legend - 4, stroke: color, "stroke-width": 1.6 }), text(lx + 20, legend, label));
+    lx += 30 + 6.5 * label.length;
+  }
+  svg.append(
+    text(lx, legend, "(a participant)", { fill: COLORS.muted }),
+    s("rect", { x: lx + 96, y: legend - 9, width: 10, height: 10, fill: "#111" }),
+    text(lx + 110, legend, "mean, 95 % t interval"),
+  );
   return svg;
 }
 

@@ -1,8 +1,9 @@
-// Results: per group the blocking, clean, collision and overtake rates of every controller (95 % Wilson
-// intervals, the paper's rates), the paired tests of the blocking and the clean rate, the per-participant table.
+// Results: the human trials by participant (paired plots, participant-level tests, the GEE model; what was left
+// out), per group the blocking, clean, collision and overtake rates of every controller (95 % Wilson intervals,
+// the paper's rates), the pooled paired tests of the blocking and the clean rate, the per-participant table.
 
 import { api } from "./api.js";
-import { pText, pngBlob, rateChart, svgText } from "./charts.js";
+import { pairedChart, pText, pngBlob, rateChart, svgText } from "./charts.js";
 import { $, fillTable, h, percent, when } from "./dom.js";
 
 export const METRICS = [
@@ -50,6 +51,91 @@ function drawCharts() {
   container.replaceChildren(...METRICS.map((metric) => chartBlock(lastData, metric, twoColumns ? half : full)));
 }
 
+const RATE_NAMES = { blocking: "blocking rate", clean: "clean rate" };
+
+function signedPercent(v) {
+  return v === null || v === undefined ? "–" : `${v >= 0 ? "+" : "−"}${Math.abs(100 * v).toFixed(1)} %`;
+}
+
+function withInterval(value, low, high) {
+  return low === null || low === undefined ? signedPercent(value) : `${signedPercent(value)} [${signedPercent(low)}, ${signedPercent(high)}]`;
+}
+
+function pCell(test) {
+  if (!test) return h("td", { class: "muted" }, "–");
+  if (!test.estimable) return h("td", { class: "muted", title: test.reason, "data-method": test.method }, "not estimable");
+  const significant = test.p_value < 0.05 ? " significant" : "";
+  return h("td", { class: `num${significant}`, "data-method": test.method, title: test.variant || "" }, pText(test.p_value));
+}
+
+function exclusionText(excluded) {
+  const parts = [];
+  const gone = excluded.withdrawn;
+  if (gone.participants.length) parts.push(`${gone.trials} of withdrawn ${gone.participants.join(", ")}`);
+  for (const [status, n] of Object.entries(excluded.not_finished)) parts.push(`${n} ${status}`);
+  if (excluded.practice) parts.push(`${excluded.practice} practice`);
+  if (excluded.no_outcome) parts.push(`${excluded.no_outcome} without an outcome`);
+  return `Left out of every result: ${excluded.total} trial(s)${parts.length ? ` (${parts.join("; ")})` : ""}.`;
+}
+
+function analysisRow(c) {
+  const t = Object.fromEntries(c.tests.map((x) => [x.method, x]));
+  const gee = t.gee_logistic;
+  const mean = c.summary.difference_mean;
+  const median = c.summary.difference_median;
+  const odds = gee.estimable ? `${gee.odds_ratio.toFixed(2)} [${gee.ci_low.toFixed(2)}, ${gee.ci_high.toFixed(2)}]` : "–";
+  return h(
+    "tr",
+    { "data-metric": c.metric, "data-pair": `${c.first}-${c.second}` },
+    h("td", {}, RATE_NAMES[c.metric] || c.metric),
+    h("td", {}, `${c.second} − ${c.first}`),
+    h("td", { class: "num" }, c.summary.n),
+    h("td", { class: "num" }, withInterval(mean.mean, mean.ci_low, mean.ci_high)),
+    h("td", { class: "num", title: median.reason || "" }, withInterval(median.median, median.ci_low, median.ci_high)),
+    pCell(t.wilcoxon_signed_rank),
+    pCell(t.sign_test),
+    h("td", { class: "num", title: gee.estimable ? `${gee.covariates.join(" + ")}, t ${gee.df} df` : gee.reason }, odds),
+    pCell(gee),
+    h("td", { class: "muted", "data-role": "pooled", title: c.pooled ? c.pooled.note : "" }, c.pooled ? pText(c.pooled.p_value) : "–"),
+  );
+}
+
+function analysisHead() {
+  const names = [
+    ["Rate"], ["Difference"], ["n", "participants with both controllers"], ["Mean [95 %]", "mean difference, t interval"],
+    ["Median [95 %]", "median difference, order-statistic interval"], ["Wilcoxon p", "exact signed-rank, zeros dropped"],
+    ["Sign p", "exact sign test"], ["GEE odds ratio [95 %]", "second / first, clustered on participant"], ["GEE p"],
+    ["Pooled p", "exact McNemar over all pairs: treats trials as independent"],
+  ];
+  return h("thead", {}, h("tr", {}, ...names.map(([n, title]) => h("th", { title }, n))));
+}
+
+function participantAnalysis(data) {
+  let section = $("#participant-analysis");
+  if (!section) {
+    section = h("section", { id: "participant-analysis" });
+    $("#results-charts").before(section);
+  }
+  const comparisons = data.participant_analysis;
+  const intro = h("p", { class: "muted" }, "Humans by participant (the headline for a human group: a person's trials are correlated). ",
+    "Per participant each controller's rate; exact Wilcoxon signed-rank and sign tests on the differences (zeros dropped); ",
+    "GEE logistic model clustered on participant (exchangeable, bias-reduced, plan position as covariate). ", exclusionText(data.excluded));
+  if (!comparisons.length) {
+    section.replaceChildren(h("h3", {}, "By participant"), intro, h("p", { class: "muted" }, "No human participant has raced two controllers yet."));
+    return;
+  }
+  const figures = comparisons.map((c) =>
+    h("figure", { class: "chart", "data-paired": `${c.metric}-${c.first}-${c.second}` },
+      pairedChart(c, { width: 440, title: `${RATE_NAMES[c.metric] || c.metric}: ${c.first} vs ${c.second}` })));
+  const table = h("table", { class: "data", id: "participant-analysis-table" }, analysisHead(), h("tbody", {}, ...comparisons.map(analysisRow)));
+  section.replaceChildren(
+    h("h3", {}, "By participant"),
+    intro,
+    h("div", { class: "paired-charts", style: "display: flex; flex-wrap: wrap; gap: 0 16px" }, ...figures),
+    h("div", { class: "scroll-x" }, table),
+  );
+}
+
 function rate(cell, metric) {
   const r = cell.rates[metric];
   return cell.n ? `${percent(r.rate)} (${r.count}/${cell.n})` : "–";
@@ -77,7 +163,8 @@ function testRows(data) {
           h("td", { class: "num" }, t.pairs),
           h("td", { class: "num" }, t.pairs ? `${t.only_first} / ${t.only_second}` : "–"),
           h("td", { class: "num" }, t.unpaired),
-          h("td", {}, t.method === "mcnemar" ? "McNemar (exact)" : t.method === "fisher" ? "Fisher exact" : "–"),
+          h("td", { title: t.note || "" }, t.method === "mcnemar" ? "McNemar (exact)" : t.method === "fisher" ? "Fisher exact" : "–",
+            group.opponent === "human" && !group.participant_id ? " · trials as independent" : ""),
           h("td", { class: `num${t.p_value !== null && t.p_value < 0.05 ? " significant" : ""}`, "data-role": "p" }, pText(t.p_value)),
         ),
       );
@@ -91,6 +178,7 @@ export async function loadResults() {
   const data = await api(`/api/results${study ? `?study_id=${study}` : ""}`);
   lastData = data;
   $("#results-summary").textContent = `${data.trials} finished measured trial(s); controllers: ${data.controllers.join(", ")}.`;
+  participantAnalysis(data);
   drawCharts();
   const tests = testRows(data);
   fillTable(
