@@ -229,12 +229,13 @@ export function pairedChart(comparison, { width = 420, title = "" } = {}) {
     svg.append(g);
   }
   const means = [summary.first_mean, summary.second_mean];
+  const mx = [xs[0] - 14, xs[1] + 14]; // beside the participants' dots
   if (means.every((m) => m.mean !== null)) {
-    svg.append(s("line", { x1: xs[0], x2: xs[1], y1: sy(means[0].mean), y2: sy(means[1].mean), stroke: "#111", "stroke-width": 3, "data-role": "mean" }));
+    svg.append(s("line", { x1: mx[0], x2: mx[1], y1: sy(means[0].mean), y2: sy(means[1].mean), stroke: "#111", "stroke-width": 3, "data-role": "mean" }));
   }
   means.forEach((m, i) => {
     if (m.mean === null) return;
-    const x = xs[i] + (i ? 14 : -14); // beside the participants' dots
+    const x = mx[i];
     if (m.ci_low !== null) {
       svg.append(s("line", { x1: x, x2: x, y1: sy(clamp01(m.ci_low)), y2: sy(clamp01(m.ci_high)), stroke: "#111", "stroke-width": 1.6, "data-role": "mean-ci" }));
       for (const v of [m.ci_low, m.ci_high]) svg.append(s("line", { x1: x - 5, x2: x + 5, y1: sy(clamp01(v)), y2: sy(clamp01(v)), stroke: "#111", "stroke-width": 1.6 }));
@@ -242,6 +243,19 @@ export function pairedChart(comparison, { width = 420, title = "" } = {}) {
     svg.append(s("rect", { x: x - 5, y: sy(m.mean) - 5, width: 10, height: 10, fill: "#111", "data-role": "mean-point", "data-mean": m.mean }));
     svg.append(text(x + (i ? 9 : -9), sy(m.mean) + 4, `${Math.round(100 * m.mean)} %`, { "text-anchor": i ? "start" : "end", "font-weight": 600 }));
   });
+  // participants on the same line: how many, over the middle of it (and over the mean line)
+  const shared = new Map();
+  for (const row of participants) {
+    const key = `${row.first.rate},${row.second.rate}`;
+    shared.set(key, (shared.get(key) || 0) + 1);
+  }
+  for (const [key, count] of shared) {
+    if (count < 2) continue;
+    const [a, b] = key.split(",").map(Number);
+    svg.append(text((xs[0] + xs[1]) / 2, (sy(a) + sy(b)) / 2 - 4, `×${count}`, {
+      "text-anchor": "middle", fill: COLORS.muted, stroke: "#fff", "stroke-width": 3, "paint-order": "stroke", "data-role": "shared",
+    }));
+  }
   [first, second].forEach((name, i) => {
     svg.append(s("rect", { x: xs[i] - 40, y: sy(0) + 10, width: 10, height: 10, fill: controllerColor(name) }));
     svg.append(text(xs[i] - 26, sy(0) + 19, name, { "font-weight": 600 }));

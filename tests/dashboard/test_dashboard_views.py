@@ -361,6 +361,37 @@ def test_result_charts_show_controllers_that_differ_only_in_collisions(browser, 
     assert page.errors == []
 
 
+def test_the_paired_plot_draws_each_participant_and_the_means(browser, study_server):
+    # clean rate: the 7 odd participants collide with conventional (0 -> 1), the 7 even ones block with both (1 -> 1)
+    page = new_page(browser)
+    log_in(page, study_server)
+    page.click("#tabs [data-tab=results]")
+    chart = page.locator("#participant-analysis [data-paired=clean-conventional-mixed] svg")
+    chart.wait_for()
+    lines = chart.locator("[data-role=participant]")
+    assert lines.count() == PEOPLE
+    moves = sorted(
+        (float(g.get_attribute("data-first")), float(g.get_attribute("data-second"))) for g in lines.all()
+    )
+    assert moves == [(0.0, 1.0)] * (PEOPLE // 2) + [(1.0, 1.0)] * (PEOPLE // 2)
+    assert chart.locator("[data-role=shared]").all_text_contents() == [
+        "×7",
+        "×7",
+    ]  # lines drawn over each other
+    means = [float(m.get_attribute("data-mean")) for m in chart.locator("[data-role=mean-point]").all()]
+    assert means == [0.5, 1.0]
+    assert chart.locator("[data-role=mean-ci]").count() == 2
+    row = page.locator("#participant-analysis-table tr[data-metric=clean][data-pair=conventional-mixed]")
+    # 7 non-zero differences, all +1: 2 / 2^7 for both tests; every mixed trial blocks cleanly: no finite odds ratio
+    assert row.locator("[data-method=wilcoxon_signed_rank]").text_content() == "0.016"
+    assert row.locator("[data-method=sign_test]").text_content() == "0.016"
+    assert row.locator("[data-method=gee_logistic]").text_content() == "not estimable"
+    assert "infinite" in row.locator("[data-method=gee_logistic]").get_attribute("title")
+    assert "Left out of every result: " in page.text_content("#participant-analysis")
+    page.locator("#participant-analysis").screenshot(path=artifact("dashboard-results-by-participant.png"))
+    assert page.errors == []
+
+
 def test_trial_filters(browser, study_server):
     page = new_page(browser, "large")
     log_in(page, study_server)
