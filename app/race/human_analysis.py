@@ -37,6 +37,9 @@ LEVEL = 0.95
 ENUMERATION_MAX = 16
 """Non-zero differences up to which a Wilcoxon test with tied ranks enumerates all 2^n signs [-]."""
 
+MAX_LOG_ODDS = 20.0
+"""A log odds ratio or its standard error above this is a diverging (separated) fit, not an estimate."""
+
 TINY_SE = 1e-8
 """A clustered standard error below this (log-odds) means identical participants, not certainty."""
 
@@ -311,6 +314,10 @@ def gee_model(
         return _not_estimable(test, "the GEE fit did not converge")
     if not (math.isfinite(b) and math.isfinite(se)):
         return _not_estimable(test, "the GEE fit gave a non-finite coefficient or standard error")
+    if abs(b) > MAX_LOG_ODDS or se > MAX_LOG_ODDS:
+        return _not_estimable(
+            test, f"the fit diverges (log odds ratio {b:.3g}, standard error {se:.3g}): separation"
+        )
     if se < TINY_SE:
         return _not_estimable(test, "the participants' data are identical: the clustered variance is 0")
     quantile = float(stats.t.ppf(0.5 + LEVEL / 2, df))

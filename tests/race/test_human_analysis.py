@@ -252,6 +252,14 @@ def test_degenerate_data_is_not_estimable_with_the_reason():
         for c in ("conventional", "mixed")
     ]
     assert reason(same) == "not estimable: the participants' data are identical: the clustered variance is 0"
+    # people who block from their sixth trial on, whatever the controller: separated by plan position
+    learners = [
+        trial(p, c, "blocked" if i >= 5 else "overtaken", i, i)
+        for p in "abcdef"
+        for i in range(10)
+        for c in ("conventional", "mixed")
+    ]
+    assert reason(learners).startswith("not estimable: separation: Perfect separation")
     three = [t for t in simulated_people(np.random.default_rng(1), people=3)]
     assert reason(three) == "not estimable: 3 participants for 3 coefficients (t needs K - p >= 1)"
 
