@@ -235,6 +235,31 @@ def _separation(y: np.ndarray, x: np.ndarray, first: str, second: str) -> str | 
     return None
 
 
+def _fit(model: Any) -> Any:
+    """The GEE fit (bias-reduced covariance), or why it is no estimate (str)."""
+    from statsmodels.tools.sm_exceptions import PerfectSeparationError
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            fit = model.fit(cov_type="bias_reduced")
+        except (np.linalg.LinAlgError, PerfectSeparationError, ValueError, FloatingPointError) as error:
+            return f"the GEE fit failed ({type(error).__name__}: {error})"
+    trouble = [str(w.message) for w in caught if "separation" in str(w.message).lower()]
+    if trouble:
+        return f"separation: {trouble[0]}"
+    b, se = float(fit.params[1]), float(fit.bse[1])
+    if not fit.converged:
+        return "the GEE fit did not converge"
+    if not (math.isfinite(b) and math.isfinite(se)):
+        return "the GEE fit gave a non-finite coefficient or standard error"
+    if abs(b) > MAX_LOG_ODDS or se > MAX_LOG_ODDS:
+        return f"the fit diverges (log odds ratio {b:.3g}, standard error {se:.3g}): separation"
+    if se < TINY_SE:
+        return "the participants' data are identical: the clustered variance is 0"
+    return fit
+
+
 def gee_model(
     trials: Iterable[Mapping[str, Any]],
     success: Callable[[Mapping], bool],
@@ -251,7 +276,6 @@ def gee_model(
     correlation [-].
     """
     import statsmodels.api as sm
-    from statsmodels.tools.sm_exceptions import PerfectSeparationError
 
     rows = [t for t in trials if t["controller"] in (first, second)]
     people = {t["participant_id"] for t in rows}
@@ -296,30 +320,10 @@ def gee_model(
         family=sm.families.Binomial(),
         cov_struct=sm.cov_struct.Exchangeable(),
     )
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        try:
-            fit = model.fit(cov_type="bias_reduced")
-        except (np.linalg.LinAlgError, PerfectSeparationError, ValueError, FloatingPointError) as error:
-            return _not_estimable(test, f"the GEE fit failed ({type(error).__name__}: {error})")
-    trouble = [
-        str(w.message)
-        for w in caught
-        if issubclass(w.category, Warning) and "separation" in str(w.message).lower()
-    ]
-    if trouble:
-        return _not_estimable(test, f"separation: {trouble[0]}")
+    fit = _fit(model)
+    if isinstance(fit, str):
+        return _not_estimable(test, fit)
     b, se = float(fit.params[1]), float(fit.bse[1])
-    if not fit.converged:
-        return _not_estimable(test, "the GEE fit did not converge")
-    if not (math.isfinite(b) and math.isfinite(se)):
-        return _not_estimable(test, "the GEE fit gave a non-finite coefficient or standard error")
-    if abs(b) > MAX_LOG_ODDS or se > MAX_LOG_ODDS:
-        return _not_estimable(
-            test, f"the fit diverges (log odds ratio {b:.3g}, standard error {se:.3g}): separation"
-        )
-    if se < TINY_SE:
-        return _not_estimable(test, "the participants' data are identical: the clustered variance is 0")
     quantile = float(stats.t.ppf(0.5 + LEVEL / 2, df))
     return {
         **test,
