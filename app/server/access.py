@@ -12,9 +12,29 @@ WITHDRAWN_REASON = "you withdrew from the study; nothing more is recorded"
 
 
 def consent_given(participant: dict[str, Any]) -> bool | None:
-    """True or False once the participant answered the consent form, None before."""
+    """True or False once the participant answered the consent form, None before (and after the
+    experimenter reset it: the record then holds only the ``history`` of earlier answers)."""
     record = participant.get("consent")
-    return bool(record.get("given")) if isinstance(record, dict) else None
+    return bool(record["given"]) if isinstance(record, dict) and "given" in record else None
+
+
+def status_change_refusal(participant: dict[str, Any], status: str | None) -> str | None:
+    """Why the experimenter may not set ``status`` now, or None when they may.
+
+    Withdrawal and a refusal of consent are final: no status brings the participant back, only
+    their new consent after ``POST /api/participants/{id}/consent/reset``. 'active' needs consent.
+    """
+    current = participant.get("status")
+    if status is None or status == current:
+        return None
+    if current in ("withdrawn", "declined") or consent_given(participant) is False:
+        return (
+            f"participant {participant['id']!r} is {current}: that is final unless they consent again "
+            f"(POST /api/participants/{participant['id']}/consent/reset shows them the consent form)"
+        )
+    if status == "active" and consent_given(participant) is not True:
+        return f"participant {participant['id']!r} has not consented: they become active by consenting"
+    return None
 
 
 def consent_refusal(participant: dict[str, Any]) -> str | None:

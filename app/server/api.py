@@ -11,10 +11,11 @@ from fastapi import APIRouter, HTTPException, Query
 from pydantic import BaseModel, ConfigDict, Field
 
 from app.race.players import CONTROLLERS, EGO_CONTROLLERS
-from app.server.access import WITHDRAWN_REASON
+from app.server.access import WITHDRAWN_REASON, consent_given, status_change_refusal
 from app.server.deps import WRITE_WAIT_S, Experimenter, Participant, RowId, State, pair_view
 from app.server.page_health import page_health
 from app.server.plans import make_plan
+from app.storage.store import utc_now
 
 router = APIRouter()
 
@@ -135,13 +136,37 @@ def get_participant(participant_id: str, state: State, _: Experimenter) -> dict:
 
 @router.patch("/api/participants/{participant_id}")
 def update_participant(participant_id: str, body: ParticipantUpdate, state: State, _: Experimenter) -> dict:
-    """Change notes or status."""
-    _participant_or_404(state, participant_id)
+    """Change notes or status. A withdrawal (and a refusal of consent) is final: 409 for any other
+    status then; only the participant's new consent (after ``/consent/reset``) brings them back."""
+    participant = _participant_or_404(state, participant_id)
     fields = body.model_dump(exclude_none=True)
+    refusal = status_change_refusal(participant, fields.get("status"))
+    if refusal is not None:
+        raise HTTPException(409, refusal)
     if fields:
         state.store.update_participant(participant_id, wait_s=WRITE_WAIT_S, **fields)
     if fields.get("status") == "withdrawn":  # nothing more is recorded: close their sockets
         from_thread.run(state.sessions.disconnect, participant_id, WITHDRAWN_REASON)
+    return _public(state.store.get_participant(participant_id))
+
+
+@router.post("/api/participants/{participant_id}/consent/reset")
+def reset_consent(participant_id: str, state: State, _: Experimenter) -> dict:
+    """Show a withdrawn or declined participant the consent form again (status 'invited'): they
+    race again only once they consent anew (a new consent record with its text's hash); the old
+    records stay in the consent's ``history``."""
+    participant = _participant_or_404(state, participant_id)
+    status = participant.get("status")
+    if status not in ("withdrawn", "declined") and consent_given(participant) is not False:
+        raise HTTPException(
+            409, f"only a withdrawn or declined participant's consent is reset (this one is {status})"
+        )
+    record = participant.get("consent") if isinstance(participant.get("consent"), dict) else {}
+    ended = {k: v for k, v in record.items() if k != "history"}
+    history = [*record.get("history", []), {**ended, "ended": status, "reset_at": utc_now()}]
+    state.store.update_participant(
+        participant_id, consent={"history": history}, status="invited", wait_s=WRITE_WAIT_S
+    )
     return _public(state.store.get_participant(participant_id))
 
 
@@ -185,7 +210,7 @@ def list_trials(
     state: State,
     _: Experimenter,
     participant_id: Annotated[str | None, Query(pattern=ID_PATTERN)] = None,
-    status: Annotated[str | None, Query(pattern="^(running|finished|aborted)$")] = None,
+    status: Annotated[str | None, Query(pattern="^(running|finished|aborted|invalid)$")] = None,
 ) -> list[dict]:
     """Stored trials, optionally of one participant or one status."""
     return state.store.list_trials(participant_id=participant_id, status=status)

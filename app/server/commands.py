@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import json
 import logging
 from pathlib import Path
@@ -34,6 +35,19 @@ def add_commands(sub) -> None:
     )
     serve.add_argument(
         "--countdown", type=float_in(0, 60), default=3.0, help="countdown before each trial [s] (0-60)"
+    )
+    serve.add_argument(
+        "--max-stale-share",
+        type=float_in(0, 1),
+        default=0.05,
+        help="share of a trial's steps whose input may be stale before the trial is invalid and "
+        "repeated (default 0.05)",
+    )
+    serve.add_argument(
+        "--min-free-mib",
+        type=float_in(0, 1e9),
+        default=64.0,
+        help="free disk space the database needs for a race to start [MiB] (default 64)",
     )
     serve.add_argument("--no-viser", action="store_true", help="do not start the Viser view")
     serve.add_argument(
@@ -144,6 +158,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
     from app.server.main import UVICORN_OPTIONS, create_app
     from controllers.config import Settings
 
+    faulthandler.enable()  # a fatal signal (SIGBUS from a truncated -shm file) leaves its traceback in the log
     Settings().with_overrides(args.set or [])  # fail fast on a bad override
     values = dict(
         host=args.host,
@@ -154,6 +169,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
         clock=args.clock,
         tick_pause_ms=args.tick_pause_ms,
         countdown_s=args.countdown,
+        max_stale_share=args.max_stale_share,
+        min_free_mib=args.min_free_mib,
         viser=not args.no_viser,
         settings_overrides=args.set or [],
         participant_view=parse_view_layers(args.participant_view),

@@ -30,6 +30,11 @@ class ServerSettings(BaseModel):
     """Countdown before each trial [s]."""
     result_s: float = Field(2.0, ge=0, le=60)
     """How long the outcome is shown before the next trial [s]."""
+    max_stale_share: float = Field(0.05, ge=0, le=1)
+    """Share of a trial's ticks that may find the input stale before the trial is invalid (not a
+    result, repeated in the plan) [-]; stored with each trial's input health."""
+    min_free_mib: float = Field(64.0, ge=0)
+    """Free space the database's disk must have for a race to start [MiB]."""
     viser: bool = True
     """Start the Viser view."""
     devices: Path = DEVICES_DIR

@@ -29,7 +29,7 @@ from app.race.results import results
 from app.race.study import StudyPlan
 from app.race.telemetry import Recomputer, can_recompute
 from app.server.api import ID_PATTERN
-from app.server.dashboard_live import LATENESS_TARGET_MS, racing_sessions, session_card
+from app.server.dashboard_live import LATENESS_TARGET_MS, racing_sessions, session_card, store_status
 from app.server.dashboard_trials import TrialFilter, search_trials
 from app.server.deps import SQLITE_MAX_INT, Experimenter, RowId, State
 from app.server.study_jobs import JobBusy, StudyJobs
@@ -198,6 +198,7 @@ def live(state: State, services: Services, _: Experimenter) -> dict:
         "racing": racing_sessions(sessions),
         "study": _running_job(services),
         "lateness_target_ms": LATENESS_TARGET_MS,
+        "store": store_status(state.store, state.sessions.options.min_free_bytes),
     }
 
 
@@ -235,7 +236,7 @@ def find_trials(
     study_id: Annotated[int | None, Query(ge=1, le=SQLITE_MAX_INT)] = None,
     controller: Annotated[str | None, Query(pattern=NAME_PATTERN)] = None,
     opponent: Annotated[str | None, Query(pattern=NAME_PATTERN)] = None,
-    outcome: Annotated[str | None, Query(pattern="^(blocked|collision|overtaken|aborted|running)$")] = None,
+    outcome: Annotated[str | None, Query(pattern="^(blocked|collision|overtaken|aborted|invalid|running)$")] = None,
     started_from: Annotated[datetime | None, Query(description="ISO-8601 with zone")] = None,
     started_before: Annotated[datetime | None, Query(description="ISO-8601 with zone")] = None,
 ) -> dict:

@@ -58,9 +58,57 @@ def _last_trial(store: Any, participant_id: str) -> dict[str, Any] | None:
         "status": t["status"],
         "outcome": t.get("outcome"),
         "abort_reason": t.get("abort_reason"),
+        "input_health": t.get("input_health"),
         "time_s": t.get("time_s"),
         "final_gap": t.get("final_gap"),
         "finished_at": t.get("finished_at"),
+    }
+
+
+DISAGREE_HZ = 10.0
+"""Input rate under which the server counts a page that says it samples as not reaching it [1/s]."""
+
+
+def input_health_now(session: Any, page: dict[str, Any]) -> dict[str, Any]:
+    """The input as the server gets it during a countdown or race: stale now, stale ticks of this
+    trial so far and their share against the limit, messages received in the last second, and
+    ``disagree``: the page reports sampling its device while the server gets (next to) nothing."""
+    live = session.phase in RACING_PHASES
+    ticks = len(session.lateness) if session.phase == "running" else 0
+    stale_now = bool(session._current_input()[1]) if live else None
+    received = session.received_hz()
+    sampling = bool(page.get("reporting")) and float(page.get("input_hz") or 0.0) >= DISAGREE_HZ
+    limit = session.options.max_stale_share
+    share = session.stale_ticks / ticks if ticks else 0.0
+    return {
+        "stale_now": stale_now,
+        "stale_ticks": session.stale_ticks if ticks else 0,
+        "ticks": ticks,
+        "stale_share": share,
+        "max_stale_share": limit,
+        "over": share > limit,
+        "received_hz": received,
+        "disagree": bool(
+            live and sampling and session.wheel is None and (stale_now or received < DISAGREE_HZ)
+        ),
+        "connection": session.active_connection,
+    }
+
+
+def store_status(store: Any, min_free_bytes: int) -> dict[str, Any]:
+    """The database as a start needs it: its fault (None when it takes writes), free space
+    [bytes] against the minimum a start needs [bytes], and telemetry rows dropped so far [-]."""
+    stats = store.writer_stats()
+    free = store.free_bytes()
+    return {
+        "fault": stats.get("fault"),
+        "fault_kind": stats.get("fault_kind"),
+        "recovered_to": stats.get("recovered_to"),
+        "free_bytes": free,
+        "min_free_bytes": min_free_bytes,
+        "low_space": free is not None and free < min_free_bytes,
+        "dropped_rows": stats.get("dropped_rows", 0),
+        "pending_rows": stats.get("pending_rows", 0),
     }
 
 
@@ -80,6 +128,7 @@ def session_card(session: Any, store: Any, viz: Any = None) -> dict[str, Any]:
         "page": page_health(session, viz),
         "watchable": viz is not None,
     }
+    card["input"] = input_health_now(session, card["page"])
     if racing:
         state = session.state()
         item = session.item

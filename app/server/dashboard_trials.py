@@ -29,12 +29,13 @@ LIST_COLUMNS = (
     "time_s",
     "final_gap",
     "abort_reason",
+    "input_health",
     "started_at",
     "finished_at",
 )
 """Columns of a listed trial (the full row, with settings, is the telemetry endpoint's)."""
 
-STATUS_OUTCOMES = ("aborted", "running")
+STATUS_OUTCOMES = ("aborted", "invalid", "running")
 """Statuses the outcome filter accepts besides the outcomes themselves."""
 
 

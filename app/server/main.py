@@ -20,11 +20,12 @@ from app.server import api, dashboard_api, dashboard_pages, errors, pages, parti
 from app.server.clock import RealClock, SimulatedClock
 from app.server.config import ServerSettings
 from app.server.consent import ConsentText, load_consent
+from app.server.messages import MAX_FRAME_BYTES
 from app.server.security import Guard, redact_tokens
 from app.server.sessions import SessionManager, SessionOptions
 from app.storage.store import Store
 from app.storage.study_sink import current_code_version
-from app.storage.writer import StoreBusy, is_lock_error
+from app.storage.writer import StoreBusy, StoreFault, fault_kind, is_lock_error
 from controllers import mpc_compiled
 from controllers.config import Settings
 
@@ -49,9 +50,11 @@ FULL_COLLECTION_EVERY = 1000
 """Young-generation collections between two full ones (Python's default: 10)."""
 
 
-UVICORN_OPTIONS = {"ws_per_message_deflate": False}
+UVICORN_OPTIONS = {"ws": "websockets", "ws_per_message_deflate": False, "ws_max_size": MAX_FRAME_BYTES}
 """How uvicorn serves the app: no per-message compression on the sockets (a 60 Hz input message
-is ~150 bytes; inflating each cost ~3 % of the server's GIL time at 40 sessions, for nothing)."""
+is ~150 bytes; inflating each cost ~3 % of the server's GIL time at 40 sessions, for nothing), and
+no frame above ``MAX_FRAME_BYTES`` (the websockets protocol refuses it from its header with close
+1009, before reading its payload; uvicorn's default is 16 MiB)."""
 
 
 def tune_garbage_collector() -> None:
@@ -111,7 +114,12 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
             store=own_store,
             settings=settings,
             clock_factory=clock_factory,
-            options=SessionOptions(countdown_s=config.countdown_s, result_s=config.result_s),
+            options=SessionOptions(
+                countdown_s=config.countdown_s,
+                result_s=config.result_s,
+                max_stale_share=config.max_stale_share,
+                min_free_bytes=int(config.min_free_mib * 2**20),
+            ),
             code_version=current_code_version(),
             wheel_factory=_wheel_factory(config),
             view_layers=frozenset(config.participant_view),
@@ -144,7 +152,8 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
     app = FastAPI(title="RaceLab", version="0.1.0", lifespan=lifespan)
     app.add_exception_handler(RequestValidationError, errors.validation_error)
     app.add_exception_handler(StoreBusy, _busy)
-    app.add_exception_handler(sqlite3.OperationalError, _busy)
+    app.add_exception_handler(StoreFault, _fault)
+    app.add_exception_handler(sqlite3.DatabaseError, _busy)
     app.add_middleware(
         Guard, viser_port=lambda: getattr(getattr(app.state, "racelab", None), "viser_port", None)
     )
@@ -158,10 +167,24 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
     return app
 
 
+async def _fault(request: Request, error: Exception) -> JSONResponse:
+    """507 (disk full) or 503 with the reason when the database cannot be written or read."""
+    status = getattr(error, "http_status", 503)
+    log.warning("%s %s: %s", request.method, request.url.path, error)
+    return JSONResponse(
+        status_code=status,
+        content={"detail": f"the data cannot be stored: {error}"},
+        headers={"Retry-After": "10"},
+    )
+
+
 async def _busy(request: Request, error: Exception) -> JSONResponse:
     """503 with Retry-After when another process holds the database's write lock (never a 500)."""
-    if isinstance(error, sqlite3.OperationalError) and not is_lock_error(error):
-        raise error
+    if isinstance(error, sqlite3.DatabaseError) and not is_lock_error(error):
+        kind = fault_kind(error)
+        if kind is None:
+            raise error
+        return await _fault(request, StoreFault(kind, str(error)))
     retry = getattr(error, "retry_after_s", 2.0)
     log.warning("%s %s: database busy (%s)", request.method, request.url.path, error)
     return JSONResponse(

@@ -22,6 +22,13 @@ MAX_MESSAGES_PER_S = 120
 BURST_MESSAGES = 480
 """Messages a participant may send at once after a quiet spell (a stalled page's backlog: 8 s at
 60 Hz); the budget refills at ``MAX_MESSAGES_PER_S`` [-]."""
+MAX_FRAME_BYTES = 4096
+"""Largest WebSocket message the server reads at all [bytes]: a larger frame is refused by the
+protocol layer from its header (close 1009), before its payload is read or decoded."""
+MAX_BYTES_PER_S = 32 * 1024
+"""Bytes per second a participant may send, over all their messages (60 Hz input is ~12 KiB/s) [B/s]."""
+BURST_BYTES = BURST_MESSAGES * 256
+"""Bytes a participant may send at once after a quiet spell (a stalled page's backlog) [bytes]."""
 RAW_KEY_NAMES = ("left", "right", "throttle", "brake")
 """Keyboard controls a raw input may report as held."""
 

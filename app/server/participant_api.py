@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
+from typing import Annotated
 
-from fastapi import APIRouter, HTTPException
+from fastapi import APIRouter, HTTPException, Query
 from pydantic import BaseModel, ConfigDict, Field
 
 from app.server.access import consent_given, consent_refusal
@@ -61,6 +62,19 @@ class ViewPairing(BaseModel):
     expires_s: float = Field(description="the pairing id stays valid this long unless used [s]")
 
 
+class PageSession(BaseModel):
+    """A credential for this page (``sessionStorage``), so the join link's token can leave the
+    address bar and the browser's history; it authenticates as the token does."""
+
+    credential: str
+
+
+@router.post("/session")
+def page_session(participant: Participant, state: State) -> PageSession:
+    """Trade the join link's token (or an earlier credential) for a new page session credential."""
+    return PageSession(credential=state.store.open_page_session(participant["id"], wait_s=WRITE_WAIT_S))
+
+
 @router.get("/setup")
 def setup(participant: Participant, state: State) -> Setup:
     """The participant's consent, calibration and progress, so the page can resume where they were."""
@@ -108,15 +122,37 @@ def consent(answer: ConsentAnswer, participant: Participant, state: State) -> di
             raise HTTPException(409, "consent was already given; to withdraw, tell the experimenter")
         raise HTTPException(409, "you declined to take part; the experimenter can reset this")
     record = {"given": answer.agree, "form": current.name, "text_sha256": current.sha256, "at": utc_now()}
+    earlier = participant.get("consent")
+    if isinstance(earlier, dict) and earlier.get("history"):  # consenting again after a reset
+        record["history"] = earlier["history"]
     status = "active" if answer.agree else "declined"
     state.store.update_participant(participant["id"], consent=record, status=status, wait_s=WRITE_WAIT_S)
     return {"consent": record, "status": status}
 
 
 @router.put("/calibration")
-def calibration(body: Calibration, participant: Participant, state: State) -> dict:
-    """Store the participant's device calibration (replacing any earlier one)."""
+def calibration(
+    body: Calibration,
+    participant: Participant,
+    state: State,
+    replaces: Annotated[str | None, Query(max_length=64)] = None,
+) -> dict:
+    """Store the participant's device calibration. A saved one is replaced only when ``replaces``
+    names it (its ``saved_at``, which the page saw): a device chosen in another tab or window
+    never silently replaces a calibration (409, the page reloads it). The same calibration again
+    changes nothing."""
     _require_consent(participant)
+    saved = participant.get("calibration")
+    if isinstance(saved, dict):
+        if {k: v for k, v in saved.items() if k != "saved_at"} == body.model_dump():
+            return saved
+        if replaces != saved.get("saved_at"):
+            device = saved.get("gamepad_id") or saved.get("device")
+            raise HTTPException(
+                409,
+                f"a calibration ({device}, saved {saved.get('saved_at')}) is stored that this page did not "
+                "show: reload the page to see it before replacing it",
+            )
     record = {**body.model_dump(), "saved_at": utc_now()}
     state.store.update_participant(participant["id"], calibration=record, wait_s=WRITE_WAIT_S)
     return record

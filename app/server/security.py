@@ -12,8 +12,10 @@ a same-origin ``playbackPath``, and log lines without tokens.
   code but still connects and loads from this server only; its ``?playbackPath=`` must be a path
   on this server or a ``blob:`` URL of this server's origin (the dashboard's replays), 400
   otherwise.
-- ``redact_tokens``: a logging filter that replaces every ``token=...`` in a log line (uvicorn's
-  access log and websocket lines) by ``token=<redacted>``.
+- ``redact_tokens``: a logging filter that replaces the value of every query parameter that
+  authenticates (``AUTH_PARAMS``) in a log line (uvicorn's access log and websocket lines) by
+  ``<redacted>``, judging the parameter's name as the server does, after URL decoding: ``?%74oken=``
+  authenticates as ``?token=`` does and is redacted too.
 """
 
 from __future__ import annotations
@@ -21,12 +23,15 @@ from __future__ import annotations
 import logging
 import re
 from typing import Any
-from urllib.parse import parse_qs, urlsplit
+from urllib.parse import parse_qs, unquote_plus, urlsplit
 
 MAX_BODY_BYTES = 256 * 1024
 """Largest request body the server reads [bytes]; the largest real one (a calibration) is < 4 KiB."""
 
-_TOKEN = re.compile(r"(token=)[^&\s\"']+", re.IGNORECASE)
+AUTH_PARAMS = frozenset({"token"})
+"""Query parameters that carry a credential (a join token or a page session's credential)."""
+
+_PARAM = re.compile(r"(?P<key>[^=&?\s\"']+)=(?P<value>[^&\s\"']+)")
 
 Scope = dict[str, Any]
 
@@ -159,16 +164,27 @@ class Guard:
                 raise
 
 
+def _redact_param(match: re.Match) -> str:
+    key = match["key"]
+    if unquote_plus(key).strip().lower() in AUTH_PARAMS:
+        return f"{key}=<redacted>"
+    return match[0]
+
+
+def redact(text: str) -> str:
+    """``text`` with the value of every authenticating query parameter (``AUTH_PARAMS``, its name
+    URL-decoded) replaced by ``<redacted>``."""
+    return _PARAM.sub(_redact_param, text) if "=" in text else text
+
+
 class RedactTokens(logging.Filter):
-    """Replaces ``token=...`` in a record's message and arguments by ``token=<redacted>``."""
+    """Redacts credentials (``redact``) in a record's message and arguments."""
 
     def filter(self, record: logging.LogRecord) -> bool:
         if record.args:
-            record.args = tuple(
-                _TOKEN.sub(r"\1<redacted>", a) if isinstance(a, str) else a for a in record.args
-            )
-        if isinstance(record.msg, str) and "token=" in record.msg.lower():
-            record.msg = _TOKEN.sub(r"\1<redacted>", record.msg)
+            record.args = tuple(redact(a) if isinstance(a, str) else a for a in record.args)
+        if isinstance(record.msg, str):
+            record.msg = redact(record.msg)
         return True
 
 

@@ -2,8 +2,11 @@
 
 A session follows its participant's plan: ready -> countdown -> running -> finished -> next
 ready, until done. One trial at a time: ``request_start`` decides it at once (and the Store
-refuses a second running trial of a participant in the same transaction as the insert). A
-participant has at most ``MAX_SOCKETS`` sockets and one message budget shared by them. Each
+refuses a second running trial of a participant in the same transaction as the insert). One
+page drives (``open_connection``: the newest socket takes over) and the participant has one
+budget of messages and bytes. A race starts only once live input arrives and the database takes
+writes; a storage fault stops it (``_check_store``); a trial whose input was stale for more than
+``max_stale_share`` of its ticks is stored 'invalid' and repeated. Each
 tick (read the latest input, ``Trial.step``) runs at its deadline on the clock's step thread
 (``app.server.step_timer``), so neither a busy event loop nor another session's decisions and
 MPC delay it; the loop stores the step and sends the state. A participant's last connection closing during a countdown or a race aborts
@@ -28,7 +31,9 @@ from app.race.players import Workshop
 from app.race.telemetry import decision_row, tick_row
 from app.race.trial import StepRecord, Trial
 from app.server.messages import (
+    BURST_BYTES,
     BURST_MESSAGES,
+    MAX_BYTES_PER_S,
     MAX_MESSAGES_PER_S,
     InputMessage,
     MotionMessage,
@@ -38,6 +43,8 @@ from app.server.messages import (
     StateMessage,
     finite_or_zero,
 )
+from app.storage.store import TrialRunning
+from app.storage.writer import StoreBusy, StoreFault
 from app.viz.motion import RaceMotion, Segment
 from controllers.config import Settings
 from controllers.human import RELEASED, HumanInput
@@ -46,15 +53,31 @@ from controllers.opponents import HumanOpponent
 
 log = logging.getLogger(__name__)
 
+NO_INPUT_REASON = "no input from your controls reached the server, so the race did not start"
+
+TRIAL_ROW_WAIT_S = 5.0
+"""How long the start of a race waits for its trial row to be written before it is called off [s]."""
+
 INPUT_TIMEOUT_S = 0.5
 """Input older than this counts as pedals released and wheel centred [s]."""
 
 
-MAX_SOCKETS = 4
-"""Sockets one participant may hold open at once; a further one is refused (the newest) [-]."""
-
 CLOSE_REFUSED = 4403
 """Close code for a socket the server ends for good (its reason says why; the page shows it)."""
+
+CLOSE_TAKEN_OVER = 4409
+"""Close code for the socket of a page that another tab or window of the participant took over."""
+
+TAKEN_OVER_REASON = "this link was opened in another tab or window, which drives now"
+
+START_INPUT_WAIT_S = 10.0
+"""How long a countdown that ended waits for live input before it is called off [s]."""
+
+MAX_STALE_SHARE = 0.05
+"""Default share of a trial's ticks that may find the input stale before the trial is invalid [-]."""
+
+MIN_FREE_BYTES = 64 * 2**20
+"""Default free space the database's disk must have for a race to start [bytes]."""
 
 
 @dataclass
@@ -69,19 +92,29 @@ class MessageBudget:
     rate: float = MAX_MESSAGES_PER_S
     burst: float = BURST_MESSAGES
     tokens: float = BURST_MESSAGES
+    byte_rate: float = MAX_BYTES_PER_S
+    byte_burst: float = BURST_BYTES
+    byte_tokens: float = BURST_BYTES
     at: float = field(default_factory=time.monotonic)
     dropped: int = 0
     """Messages refused so far [-]."""
+    dropped_bytes: int = 0
+    """Bytes of the messages refused so far [bytes]."""
 
-    def take(self, now: float | None = None) -> bool:
-        """Spend one message; False when the budget is empty (the message is dropped)."""
+    def take(self, now: float | None = None, size: int = 0) -> bool:
+        """Spend one message of ``size`` bytes; False when either budget, messages or bytes, is
+        empty (the message is dropped)."""
         now = time.monotonic() if now is None else now
-        self.tokens = min(self.burst, self.tokens + (now - self.at) * self.rate)
+        elapsed = now - self.at
+        self.tokens = min(self.burst, self.tokens + elapsed * self.rate)
+        self.byte_tokens = min(self.byte_burst, self.byte_tokens + elapsed * self.byte_rate)
         self.at = now
-        if self.tokens >= 1.0:
+        if self.tokens >= 1.0 and self.byte_tokens >= size:
             self.tokens -= 1.0
+            self.byte_tokens -= size
             return True
         self.dropped += 1
+        self.dropped_bytes += size
         return False
 
 
@@ -93,15 +126,22 @@ class InputState:
     seq: int = -1
     t_client: float = 0.0
     received: float = -1e9
+    connection: int | None = None
+    """The page connection (socket) it came from, numbered from 1 per session [-]."""
 
 
 @dataclass
 class SessionOptions:
-    """How sessions run: countdown and result pauses [s], the opponent's input source."""
+    """How sessions run: countdown and result pauses [s], how old input may be [s], the share of
+    a trial's ticks that may find it stale before the trial is invalid [-], the free space a start
+    needs [bytes], and how long an ended countdown waits for live input [s]."""
 
     countdown_s: float = 3.0
     result_s: float = 2.0
     input_timeout_s: float = INPUT_TIMEOUT_S
+    max_stale_share: float = MAX_STALE_SHARE
+    min_free_bytes: int = MIN_FREE_BYTES
+    start_input_wait_s: float = START_INPUT_WAIT_S
 
 
 @dataclass
@@ -116,6 +156,9 @@ class _Tick:
     started: float
     before: tuple[RobotState, RobotState]
     record: StepRecord | None = None
+    seq: int | None = None
+    connection: int | None = None
+    """The input message's seq and page connection (None for a server-host wheel)."""
 
 
 @dataclass
@@ -162,6 +205,14 @@ class Session:
     """Input-stream rows of the countdown, stored once the trial has its id."""
     on_motion: Callable[[Session], None] | None = None
     """Called when the arcs change between two states (each sub-step)."""
+    connections: int = 0
+    """Page connections (sockets) opened in this server session so far; the newest drives [-]."""
+    active_connection: int | None = None
+    """The connection whose input counts (the newest socket), None before one."""
+    stale_ticks: int = 0
+    """Ticks of the current (or last) trial that found the input stale [-]."""
+    received_times: list[float] = field(default_factory=list)
+    """Monotonic receive times of the last second's input messages [s] (the Live card's rate)."""
 
     def __post_init__(self) -> None:
         self._inputs_lock = threading.Lock()  # the input stream's rows and the phase they go by
@@ -175,24 +226,54 @@ class Session:
             self.phase = "done"
 
     # --- inputs -------------------------------------------------------------------------
-    def set_input(self, message: InputMessage, received_unix_s: float | None = None) -> None:
+    def open_connection(self, socket: Any) -> tuple[int, list]:
+        """Make ``socket`` the participant's connection: its number (from 1) and the sockets it
+        takes over (the caller closes them; their input no longer counts)."""
+        self.connections += 1
+        others = [s for s in self.sockets if s is not socket]
+        self.sockets.add(socket)
+        self.active_connection = self.connections
+        return self.connections, others
+
+    def set_input(
+        self, message: InputMessage, received_unix_s: float | None = None, connection: int | None = None
+    ) -> None:
         """Keep the latest input (each tick uses whatever came last); store it in the input stream.
 
         received_unix_s: the server's wall-clock receive time, UTC seconds since the epoch [s].
+        connection: the socket's number (``open_connection``); None: the active one. Each connection
+        numbers its messages from its own start (a reloaded page counts from 1 again), so only a
+        message older than the last one of the same connection is ignored; a connection that was
+        taken over is ignored altogether.
         """
-        self._record_input(message, time.time() if received_unix_s is None else received_unix_s)
-        if message.seq <= self.input.seq and self.input.seq >= 0 and message.seq != 0:
+        connection = self.active_connection if connection is None else connection
+        if connection != self.active_connection:
+            return
+        now = time.monotonic()
+        self.received_times.append(now)
+        if len(self.received_times) > 240 or self.received_times[0] < now - 1.0:
+            self.received_times = [t for t in self.received_times if t >= now - 1.0]
+        self._record_input(message, time.time() if received_unix_s is None else received_unix_s, connection)
+        same = connection == self.input.connection
+        if same and message.seq <= self.input.seq and self.input.seq >= 0 and message.seq != 0:
             return  # out of order: an older message must not overwrite a newer one
         self.input = InputState(
             HumanInput(message.steering, message.throttle, message.brake),
             message.seq,
             message.t_client,
             self.clock.now(),
+            connection,
         )
 
-    def _record_input(self, message: InputMessage, received_unix_s: float) -> None:
+    def received_hz(self) -> float:
+        """Input messages received in the last second [1/s]."""
+        now = time.monotonic()
+        return float(sum(1 for t in self.received_times if t >= now - 1.0))
+
+    def _record_input(self, message: InputMessage, received_unix_s: float, connection: int | None) -> None:
         """Store every input of a countdown or race (the countdown's once its trial has an id)."""
         self._record(
+            connection=connection,
             seq=message.seq,
             t_client=message.t_client,
             received_unix_s=received_unix_s,
@@ -215,6 +296,7 @@ class Session:
             return
         self._last_wheel_reading = reading
         self._record(
+            connection=None,
             seq=polls,
             t_client=sample.polled_s * 1000.0,
             received_unix_s=time.time(),
@@ -265,6 +347,20 @@ class Session:
         items = self.plan["trials"]
         return items[self.position] if self.position < len(items) else None
 
+    def start_refusal(self) -> str | None:
+        """Why a start cannot be stored now (the database takes no writes, or its disk is nearly
+        full), or None."""
+        fault = self.store.fault()
+        if fault is not None:
+            return f"the data cannot be stored: {fault}"
+        free = self.store.free_bytes()
+        if free is not None and free < self.options.min_free_bytes:
+            return (
+                f"the database's disk has {free / 2**20:.1f} MiB free, less than the "
+                f"{self.options.min_free_bytes / 2**20:.0f} MiB a race needs"
+            )
+        return None
+
     def request_start(self) -> bool:
         """Start the next trial's countdown, if the session is ready; True if it started.
 
@@ -272,6 +368,8 @@ class Session:
         session in its countdown and changes nothing.
         """
         if self.phase != "ready" or self.item is None or self.wheel_error is not None:
+            return False
+        if self.start_refusal() is not None:
             return False
         if self._task is not None and not self._task.done():
             return False
@@ -336,7 +434,13 @@ class Session:
             self.phase, self.outcome, self.last_abort, self.motion = "countdown", None, None, None
             deadline = self.clock.now()
             self.countdown_left = self.options.countdown_s
-            while self.countdown_left > 1e-9:
+            waited = 0.0  # after the countdown, for live input [s]
+            while self.countdown_left > 1e-9 or self._current_input()[1]:
+                self._check_store()
+                if self.countdown_left <= 1e-9:  # the race starts once input arrives
+                    waited += dt
+                    if waited > self.options.start_input_wait_s:
+                        self.abort(NO_INPUT_REASON)
                 await self._broadcast()
                 deadline += dt
                 await self.clock.sleep_until(deadline)
@@ -346,16 +450,28 @@ class Session:
                     await self._broadcast()
                     return
             await self._race(item, dt)
+        except (StoreFault, StoreBusy, TrialRunning) as error:  # the trial's row could not be written
+            log.error("session %s: the trial could not be stored: %s", self.participant_id, error)
+            self.phase, self.trial, self.motion = "ready", None, None
+            self.last_abort = f"the race could not be stored ({error})"[:280]
+            await self._broadcast()
         except Exception:  # a bug must not kill the server: store what we have, log it
             log.exception("session %s: trial failed", self.participant_id)
             if self.trial_id is not None:
                 self.store.abort_trial(self.trial_id, "server error")
-            self.phase = "ready"
+            self.phase, self.trial, self.motion = "ready", None, None
+            self.last_abort = "a server error stopped the race"
             await self._broadcast()
+
+    def _check_store(self) -> None:
+        """Stop the countdown or race at once when the database takes no more writes."""
+        fault = self.store.fault()
+        if fault is not None:
+            self.abort(f"the data cannot be stored: {fault}"[:280])
 
     async def _race(self, item: dict, dt: float) -> None:
         trial = await self._built_trial(item)  # built off the loop during the countdown
-        self.trial, self.last_decision, self.lateness = trial, None, []
+        self.trial_id = None
         self.trial_id = await asyncio.to_thread(
             self.store.start_trial,
             participant_id=self.participant_id,
@@ -367,10 +483,13 @@ class Session:
             settings=self.settings.to_dict(),
             code_version=self.code_version,
             input_source=self.input_source,
+            wait_s=TRIAL_ROW_WAIT_S,
         )
+        self.trial, self.last_decision, self.lateness = trial, None, []
         self._store_countdown_inputs_and_run()
         await self._broadcast()
-        stale_ticks = 0
+        self.stale_ticks = 0
+        connections: set[int] = set()
         deadline, spread = self.clock.now() + dt, True  # the first step at a free phase (step_timer)
         while not trial.finished:
             tick = None
@@ -378,14 +497,17 @@ class Session:
                 if tick is None:
                     continue
                 self.lateness.append(late)
-                stale_ticks += tick.stale
+                self.stale_ticks += tick.stale
+                if tick.connection is not None:
+                    connections.add(tick.connection)
                 if tick.record is None:  # a sub-stepped trial: its sub-steps run on the loop
                     tick.record = await self._substeps(trial, dt)
                 else:
                     self.motion = _motion(
                         tick.started, dt, tick.before, (tick.record.ego, tick.record.opponent)
                     )
-                self._store_step(tick.record, tick.inputs, tick.stale, tick.age, late, tick.read_unix_s)
+                self._store_step(tick, late)
+                self._check_store()
                 await self._broadcast()
             if tick is not None:
                 continue  # the steps ran to the outcome
@@ -403,6 +525,9 @@ class Session:
             deadline, spread = self.clock.now(), False  # the next tick at once, then every dt
         result = trial.result()
         lateness = np.asarray(self.lateness) if self.lateness else np.zeros(1)
+        health = input_health(self.stale_ticks, result.steps, self.options.max_stale_share)
+        health["connections"] = sorted(connections)
+        invalid = None if health["valid"] else invalid_reason(health)
         self.store.finish_trial(
             self.trial_id,
             outcome=result.outcome,
@@ -413,9 +538,15 @@ class Session:
                 "p99": float(np.percentile(lateness, 99)),
                 "max": float(lateness.max()),
             },
-            input_health={"stale_ticks": stale_ticks, "ticks": result.steps},
+            input_health=health,
             mpc=result.mpc,
+            invalid_reason=invalid,
         )
+        if invalid is not None:  # raced, but not a result: repeated like an aborted trial
+            log.warning("session %s: trial %s invalid: %s", self.participant_id, self.trial_id, invalid)
+            self.phase, self.trial, self.motion, self.last_abort = "ready", None, None, invalid
+            await self._broadcast()
+            return
         self.phase, self.outcome, self.motion = "finished", result.outcome, None
         await self._broadcast()
         await self.clock.sleep_until(self.clock.now() + self.options.result_s)
@@ -449,7 +580,10 @@ class Session:
         if self.paused or self._abort.is_set():
             return None
         inputs, stale, age = self._current_input()
+        latched = self.input
         tick = _Tick(inputs, stale, age, time.time(), self.clock.now(), (trial.ego, trial.opponent))
+        if self.wheel is None:
+            tick.seq, tick.connection = latched.seq, latched.connection
         self.human.set_input(inputs)
         if step:
             tick.record = trial.step()
@@ -484,22 +618,22 @@ class Session:
         text = MotionMessage(motion=_motion_view(self.motion)).model_dump_json()
         await self._send_all(text)
 
-    def _store_step(
-        self, record: StepRecord, inputs: HumanInput, stale: bool, age: float, late: float, read_unix_s: float
-    ) -> None:
+    def _store_step(self, tick: _Tick, late: float) -> None:
+        record = tick.record
         self.store.add_ticks(
             self.trial_id,
             [
                 {
                     **tick_row(record),
-                    "steering": inputs.steering,
-                    "throttle": inputs.throttle,
-                    "brake": inputs.brake,
-                    "input_seq": self.input.seq,
-                    "input_age_s": min(age, 1e6),
-                    "input_stale": stale,
+                    "steering": tick.inputs.steering,
+                    "throttle": tick.inputs.throttle,
+                    "brake": tick.inputs.brake,
+                    "input_seq": tick.seq if self.wheel is None else self.input.seq,
+                    "input_connection": tick.connection,
+                    "input_age_s": min(tick.age, 1e6),
+                    "input_stale": tick.stale,
                     "lateness_s": late,
-                    "wall_unix_s": read_unix_s,
+                    "wall_unix_s": tick.read_unix_s,
                     "substep_inputs": _substep_inputs(record),
                 }
             ],
@@ -575,6 +709,28 @@ class Session:
                 await asyncio.wait_for(socket.send_text(text), timeout=0.5)
             except Exception:  # a dead or slow socket is dropped; the race goes on
                 self.sockets.discard(socket)
+
+
+def input_health(stale_ticks: int, ticks: int, max_stale_share: float) -> dict[str, Any]:
+    """A trial's input health: stale ticks of all [-], their share [-], the limit it was judged by
+    [-], and whether the trial counts (its share is at most the limit)."""
+    share = stale_ticks / ticks if ticks else 1.0
+    return {
+        "stale_ticks": int(stale_ticks),
+        "ticks": int(ticks),
+        "stale_share": share,
+        "max_stale_share": float(max_stale_share),
+        "valid": share <= max_stale_share,
+    }
+
+
+def invalid_reason(health: dict[str, Any]) -> str:
+    """Why a trial with this ``input_health`` does not count, in the participant's words."""
+    return (
+        f"your input did not reach the server for {health['stale_share']:.0%} of the race "
+        f"({health['stale_ticks']} of {health['ticks']} steps; more than {health['max_stale_share']:.0%}), "
+        "so it does not count"
+    )
 
 
 def _substep_inputs(record: StepRecord) -> list[list[float]] | None:

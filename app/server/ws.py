@@ -1,8 +1,11 @@
 """The participant's WebSocket: state out every tick, validated input in (up to 60 Hz).
 
-Only a participant who consented may connect (``access.consent_refusal``), with at most
-``sessions.MAX_SOCKETS`` sockets at once: a further one is refused (the newest), with close code
-4403 and a reason. The participant's sockets share one message budget (``MessageBudget``):
+Only a participant who consented may connect (``access.consent_refusal``). One page drives: a
+new socket of the participant (a reload, another tab or window, another browser) takes over, and
+the older ones are closed with code 4409 and a reason (the page stops sending and says so). Each
+socket is a new connection with its own message numbering (``Session.open_connection``). Frames
+larger than ``MAX_FRAME_BYTES`` are refused by the protocol layer (``UVICORN_OPTIONS``). The
+participant's sockets share one budget of messages and bytes (``MessageBudget``):
 messages beyond it are dropped before they are parsed, with one error message per second; a
 socket that sends another ``FLOOD_CLOSE`` beyond the budget within that second is a flood, not a
 page's backlog, and is closed (code 1008, with a reason), which also discards what it queued: the
@@ -31,7 +34,7 @@ from app.server.messages import (
     StartMessage,
     parse_client_message,
 )
-from app.server.sessions import CLOSE_REFUSED, MAX_SOCKETS
+from app.server.sessions import CLOSE_REFUSED, CLOSE_TAKEN_OVER, TAKEN_OVER_REASON
 
 router = APIRouter()
 
@@ -59,20 +62,17 @@ async def participant_socket(websocket: WebSocket, token: str = "") -> None:
         await websocket.close(code=CLOSE_REFUSED, reason=refusal)
         return
     session = state.sessions.session(participant)
-    if len(session.sockets) >= MAX_SOCKETS:
-        await websocket.accept()  # accepted, so the page is told why
-        await websocket.close(
-            code=CLOSE_REFUSED,
-            reason=f"this link is already open {MAX_SOCKETS} times; close another tab or window",
-        )
-        return
-    session.sockets.add(websocket)
+    connection, taken_over = session.open_connection(websocket)
     try:
         await websocket.accept()
+        for old in taken_over:  # the newest page drives; the others are told and stop
+            session.sockets.discard(old)
+            with contextlib.suppress(Exception):
+                await asyncio.wait_for(old.close(code=CLOSE_TAKEN_OVER, reason=TAKEN_OVER_REASON), 1.0)
         await websocket.send_text(session.state().model_dump_json())
         if session.wheel_error is not None:
             await _error(websocket, session.wheel_error)
-        await _serve(websocket, state, session)
+        await _serve(websocket, state, session, connection)
     except (WebSocketDisconnect, RuntimeError):
         pass
     finally:
@@ -83,18 +83,20 @@ async def participant_socket(websocket: WebSocket, token: str = "") -> None:
             await asyncio.sleep(0)
 
 
-async def _serve(websocket: WebSocket, state, session) -> None:
-    """Receive until the socket closes: budget, parse, act."""
+async def _serve(websocket: WebSocket, state, session, connection: int) -> None:
+    """Receive until the socket closes (or another page takes over): budget, parse, act."""
     last_error, handled, dropped = -1e9, 0, 0
     while True:
         handled += 1
         if handled % YIELD_EVERY == 0:  # a backlog is handed over without a pause: let others run
             await asyncio.sleep(0)
         message = await websocket.receive()
-        if message["type"] == "websocket.disconnect":
+        if message["type"] == "websocket.disconnect" or connection != session.active_connection:
             return
         received_unix_s = time.time()
-        if not session.budget.take():
+        text, data = message.get("text"), message.get("bytes")
+        size = len(text.encode()) if text is not None else len(data or b"")
+        if not session.budget.take(size=size):
             now = time.monotonic()
             if now - last_error >= ERROR_INTERVAL_S:
                 last_error, dropped = now, 0
@@ -107,21 +109,23 @@ async def _serve(websocket: WebSocket, state, session) -> None:
                 await websocket.close(code=CLOSE_FLOOD, reason=FLOOD_REASON)
                 return
             continue
-        text = message.get("text")
         if text is None:
-            text = (message.get("bytes") or b"").decode("utf-8", "replace")
+            text = (data or b"").decode("utf-8", "replace")
         try:
             parsed = parse_client_message(text)
         except MessageError as error:
             await _error(websocket, str(error))
             continue
         if isinstance(parsed, InputMessage):
-            session.set_input(parsed, received_unix_s)
+            session.set_input(parsed, received_unix_s, connection)
         elif isinstance(parsed, HealthMessage):
             session.set_health(parsed)
         elif isinstance(parsed, StartMessage):
+            refusal = session.start_refusal() if session.phase == "ready" else None
             if not state.sessions.connect_wheel(session):
                 await _error(websocket, f"cannot start: {session.wheel_error}")
+            elif refusal is not None:
+                await _error(websocket, f"cannot start: {refusal}")
             elif not session.request_start():
                 await _error(websocket, f"cannot start now: the session is {session.phase}")
         else:

@@ -200,6 +200,23 @@ def _m0004_substep_inputs(db: Database) -> None:
     db["ticks"].add_column("substep_inputs", str)
 
 
+@MIGRATIONS(name="0005_connections_and_counters")
+def _m0005_connections_and_counters(db: Database) -> None:
+    db["inputs"].add_column("connection", int)
+    db["ticks"].add_column("input_connection", int)
+    db["counters"].create({"name": str, "value": int}, pk="name", not_null=["value"])
+    # the participant number behind counterbalancing: the participants made so far, never less
+    made = db.execute("SELECT count(*) FROM participants WHERE id != 'sim'").fetchone()[0]
+    db["counters"].insert({"name": "participant_number", "value": made})
+    db["page_sessions"].create(
+        {"token_hash": str, "participant_id": str, "created_at": str},
+        pk="token_hash",
+        foreign_keys=[("participant_id", "participants", "id")],
+        not_null=["participant_id", "created_at"],
+    )
+    db["page_sessions"].create_index(["participant_id"])
+
+
 JSON_COLUMNS: dict[str, frozenset[str]] = {
     "participants": frozenset({"consent", "calibration"}),
     "plans": frozenset({"trials"}),
@@ -214,6 +231,7 @@ JSON_COLUMNS: dict[str, frozenset[str]] = {
 SECRET_COLUMNS: dict[str, frozenset[str]] = {
     "credentials": frozenset({"token_hash"}),
     "participants": frozenset({"token_hash"}),
+    "page_sessions": frozenset({"token_hash"}),
 }
 """Columns that are never returned by reads nor exported."""
 
@@ -271,7 +289,8 @@ COLUMNS: dict[str, dict[str, str]] = {
         "settings": "every algorithm setting used (JSON of Settings.to_dict()) [-]",
         "code_version": "version of the code that ran the trial (package version and git commit) [-]",
         "input_source": "source of the opponent's inputs (browser, wheel, keyboard, script, simulated) [-]",
-        "status": "'running', 'finished' or 'aborted' [-]",
+        "status": "'running', 'finished', 'aborted', or 'invalid' (finished, but its input was stale for "
+        "more than input_health.max_stale_share of its ticks: repeated in the plan, out of the results) [-]",
         "outcome": "'blocked', 'collision' or 'overtaken'; NULL unless finished [-]",
         "time_s": "race time when the outcome was judged [s]",
         "final_gap": "ego x minus opponent x at the end; negative once overtaken [m]",
@@ -279,13 +298,15 @@ COLUMNS: dict[str, dict[str, str]] = {
         "lateness_p50_s": "median lateness of the server's step clock [s]; NULL for simulated trials",
         "lateness_p99_s": "99th percentile lateness of the step clock [s]; NULL for simulated trials",
         "lateness_max_s": "largest lateness of the step clock [s]; NULL for simulated trials",
-        "input_health": "input summary from the server (JSON: e.g. stale steps, sequence gaps) [-]",
+        "input_health": "input summary from the server (JSON: stale_ticks and ticks [-], stale_share [-], "
+        "max_stale_share: the setting it was judged by [-], valid: whether it counts, connections: the "
+        "page connections whose input it used [-]) [-]",
         "mpc": "each robot's tracker counters (JSON: {ego|opponent: {solves, failures, fallback_*}}) [-]",
         "decision_mean_s": "mean wall time of an ego decision [s]",
         "decision_max_s": "largest wall time of an ego decision [s]",
         "decision_count": "number of ego decisions [-]",
         "wall_s": "wall time of the whole trial [s]",
-        "abort_reason": "why the trial was aborted [-]; NULL unless aborted",
+        "abort_reason": "why the trial was aborted, or why it is invalid [-]; NULL unless aborted or invalid",
         "started_at": "when the trial started, ISO-8601 UTC [timestamp]",
         "finished_at": "when the trial ended (finished or aborted), ISO-8601 UTC [timestamp]; "
         "NULL if the process ended before the trial did",
@@ -308,6 +329,9 @@ COLUMNS: dict[str, dict[str, str]] = {
         "throttle": "raw throttle pedal reading [-]; NULL when the opponent is simulated",
         "brake": "raw brake pedal reading [-]; NULL when the opponent is simulated",
         "input_seq": "sequence number of the input message used [-]; NULL when simulated",
+        "input_connection": "the page connection (tab) that input came from, numbered from 1 per server "
+        "session and participant (inputs.connection) [-]; NULL when simulated, before migration 0005, or "
+        "no input had arrived",
         "input_age_s": "age of the input used at the step [s]; NULL when simulated",
         "input_stale": "1 if no input arrived for 0.5 s (the step used a safe default) [bool]",
         "ego_mpc_status": "ego tracker status: ok, fallback_shift or fallback_stop [-]",
@@ -335,6 +359,19 @@ COLUMNS: dict[str, dict[str, str]] = {
         "raw": "raw device values the page sent (JSON {axes: [-1..1], buttons: [0..1], keys: [left|right|"
         "throttle|brake]}, each key optional) [-]; NULL when the page sent none; a server-host wheel's "
         "rows (the first poll of each countdown, then every poll that changed) have its axes and buttons",
+        "connection": "which page connection (socket) sent it, numbered from 1 per server session and "
+        "participant: a reload or another tab is a new connection with its own seq [-]; NULL for a "
+        "server-host wheel's polls and rows from before migration 0005",
+    },
+    "counters": {
+        "name": "which counter ('participant_number': participants ever created, deleted ones included) [-]",
+        "value": "the counter's value; it never decreases [-]",
+    },
+    "page_sessions": {
+        "token_hash": "sha256 hex digest of a participant page's session credential, which the page got "
+        "for its join link's token [-] (not exported)",
+        "participant_id": "whose page it is [-]",
+        "created_at": "when the page exchanged the join token, ISO-8601 UTC [timestamp]",
     },
     "decisions": {
         "trial_id": "trial the decision belongs to [-]",

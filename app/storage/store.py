@@ -22,6 +22,7 @@ import functools
 import json
 import logging
 import re
+import shutil
 import sqlite3
 import threading
 import time
@@ -44,7 +45,17 @@ from app.storage.schema import (
     migrate,
 )
 from app.storage.tokens import hash_token, hashes_match, new_token
-from app.storage.writer import MAX_PENDING_ROWS, STOP, Job, StoreBusy, Telemetry, Writer, insert_rows
+from app.storage.writer import (
+    MAX_PENDING_ROWS,
+    STOP,
+    Job,
+    StoreBusy,
+    StoreFault,
+    Telemetry,
+    Writer,
+    fault_kind,
+    insert_rows,
+)
 
 log = logging.getLogger(__name__)
 
@@ -249,6 +260,18 @@ def _insert_participant(
     db["plans"].insert(plan_row)
 
 
+def _next_participant_number(db: Database) -> int:
+    """Take the next participant number (0-based) from its counter, which never decreases."""
+    row = db.execute("SELECT value FROM counters WHERE name = 'participant_number'").fetchone()
+    db.execute("UPDATE counters SET value = value + 1 WHERE name = 'participant_number'")
+    return int(row[0])
+
+
+def _writer_fault(future: Future) -> StoreFault | None:
+    writer = getattr(future, "writer", None)
+    return writer.fault() if writer is not None else None
+
+
 def _public_plan(row: sqlite3.Row) -> dict[str, Any]:
     """A plans row in the shape it was given: without its participant_id."""
     plan = _decode("plans", row)
@@ -347,6 +370,7 @@ class Store:
         """
         future: Future[T] = Future()
         future.job_name = name  # type: ignore[attr-defined]
+        future.writer = self._writer  # type: ignore[attr-defined]
         deadline = time.monotonic() + wait_s if wait_s is not None else None
         with self._lock:
             if self._closed:
@@ -373,6 +397,9 @@ class Store:
             return future.result(timeout=wait_s)
         except FutureTimeout:
             if future.cancel():
+                fault = _writer_fault(future)
+                if fault is not None:  # queued behind a write that waits for the disk
+                    raise fault from None
                 raise StoreBusy(
                     f"the database is busy; {getattr(future, 'job_name', 'the write')} not written"
                 ) from None
@@ -389,6 +416,17 @@ class Store:
             finish = _json_encoder(table) if json_unencoded else None
             self._writer.put_telemetry(Telemetry(table, trial_id, rows, finish))
 
+    def fault(self) -> StoreFault | None:
+        """Why the database takes no writes now (disk full, read-only, I/O error, file gone), or None."""
+        return self._writer.fault()
+
+    def free_bytes(self) -> int | None:
+        """Free space on the database's disk for this process [bytes], None if it cannot be read."""
+        try:
+            return shutil.disk_usage(self.path.parent).free
+        except OSError:
+            return None
+
     def writer_stats(self) -> dict[str, Any]:
         """What the writer holds and did: ``writer.WriterStats`` as a dict (rows [-], seconds [s])."""
         return self._writer.snapshot()
@@ -403,6 +441,7 @@ class Store:
             if self._closed:
                 return
             self._closed = True
+            self._writer.stopping.set()
             self._writer.queue.put(STOP)
         self._writer.thread.join()
 
@@ -415,7 +454,11 @@ class Store:
     # ------------------------------------------------------------------ reads
     @contextlib.contextmanager
     def _reader(self) -> Iterator[sqlite3.Connection]:
-        conn = sqlite3.connect(self.path, timeout=10.0)
+        # mode=rw: a deleted file is an error here, never a new empty database at the path
+        try:
+            conn = sqlite3.connect(f"{self.path.resolve().as_uri()}?mode=rw", uri=True, timeout=10.0)
+        except sqlite3.OperationalError as error:
+            raise StoreFault(fault_kind(error) or "gone", f"cannot read {self.path}: {error}") from None
         try:
             conn.row_factory = sqlite3.Row
             conn.execute("PRAGMA query_only = ON")
@@ -479,9 +522,10 @@ class Store:
     ) -> str:
         """Create a participant (status 'new') with its plan (keys ``PLAN_KEYS``); returns its new token.
 
-        plan: the plan, or a function of the participant's number (participants stored before it,
-        'sim' not counted) that makes it, called in the same transaction as the insert, so
-        participants created at the same time get distinct numbers. wait_s: StoreBusy if the
+        plan: the plan, or a function of the participant's number (participants ever created before
+        it, deleted ones included, 'sim' not counted: ``counters.participant_number``) that makes
+        it, called in the same transaction as the insert, so participants created at the same time
+        get distinct numbers and a deletion never hands a plan out twice. wait_s: StoreBusy if the
         write lock is not free within this [s]. ValueError for an invalid, reserved or existing id
         or a malformed plan.
         """
@@ -492,10 +536,8 @@ class Store:
         def job(db: Database) -> None:
             with db.atomic():
                 plan_row = fixed_row
+                number = _next_participant_number(db)
                 if plan_row is None:
-                    number = db.execute(
-                        "SELECT count(*) FROM participants WHERE id != ?", [SIM_PARTICIPANT]
-                    ).fetchone()[0]
                     plan_row = _plan_row(participant_id, plan(number))
                 _insert_participant(
                     db,
@@ -524,6 +566,8 @@ class Store:
                 )
                 if cursor.rowcount != 1:
                     raise KeyError(f"no participant {participant_id!r}")
+                # the old link's pages lose their credentials with it
+                db.execute("DELETE FROM page_sessions WHERE participant_id = ?", [participant_id])
 
         self._call(job, "reset_participant_token", wait_s)
         log.info("new token for participant %s", participant_id)
@@ -561,7 +605,8 @@ class Store:
         return people
 
     def participant_for_token(self, token: str) -> dict[str, Any] | None:
-        """The participant (as ``get_participant``) whose session token this is, or None.
+        """The participant (as ``get_participant``) whose join token or page session credential
+        (``open_page_session``) this is, or None.
 
         Looked up by the token's hash and compared in constant time.
         """
@@ -572,9 +617,29 @@ class Store:
             row = conn.execute(
                 "SELECT id, token_hash FROM participants WHERE token_hash = ?", [presented]
             ).fetchone()
+            if row is None:
+                row = conn.execute(
+                    "SELECT participant_id AS id, token_hash FROM page_sessions WHERE token_hash = ?",
+                    [presented],
+                ).fetchone()
         if row is None or not hashes_match(row["token_hash"], token):
             return None
         return self.get_participant(row["id"])
+
+    def open_page_session(self, participant_id: str, *, wait_s: float | None = None) -> str:
+        """A new page session credential for the participant (the page trades its join link's token
+        for it, so the token leaves the address bar); it authenticates as the join token does until
+        the participant is deleted or their token is reset. StoreBusy / StoreFault past ``wait_s``."""
+        credential = new_token()
+
+        def job(db: Database) -> None:
+            db.execute(
+                "INSERT INTO page_sessions (token_hash, participant_id, created_at) VALUES (?, ?, ?)",
+                [hash_token(credential), participant_id, utc_now()],
+            )
+
+        self._call(job, "open_page_session", wait_s)
+        return credential
 
     def get_participant(self, participant_id: str) -> dict[str, Any] | None:
         """The participant's row (JSON parsed, no token hash) with its ``plan`` (as get_plan), or None."""
@@ -638,6 +703,7 @@ class Store:
                 db.execute(f"DELETE FROM ticks WHERE {owned}", [participant_id])
                 db.execute(f"DELETE FROM decisions WHERE {owned}", [participant_id])
                 db.execute(f"DELETE FROM inputs WHERE {owned}", [participant_id])
+                db.execute("DELETE FROM page_sessions WHERE participant_id = ?", [participant_id])
                 db.execute("DELETE FROM trials WHERE participant_id = ?", [participant_id])
                 db.execute("DELETE FROM plans WHERE participant_id = ?", [participant_id])
                 db.execute("DELETE FROM participants WHERE id = ?", [participant_id])
@@ -668,11 +734,13 @@ class Store:
         settings: Mapping[str, Any],
         code_version: str,
         input_source: str,
+        wait_s: float | None = None,
     ) -> int:
         """Store a new trial with status 'running' and return its id (waits for the writer).
 
         KeyError for an unknown participant; TrialRunning if the participant has a running trial
-        (one trial at a time per participant, decided in the same transaction).
+        (one trial at a time per participant, decided in the same transaction). wait_s: StoreBusy
+        or StoreFault when it cannot be written within this [s].
         """
         row = _encode(
             "trials",
@@ -702,7 +770,7 @@ class Store:
                     raise TrialRunning(f"participant {participant_id!r} already races trial {running[0]}")
                 return int(db["trials"].insert(row).last_pk)
 
-        trial_id = self._call(job, "start_trial")
+        trial_id = self._call(job, "start_trial", wait_s)
         log.info(
             "started trial %d (participant %s, %s vs %s)", trial_id, participant_id, controller, opponent_kind
         )
@@ -751,11 +819,13 @@ class Store:
         throttle: float,
         brake: float,
         raw: Mapping[str, Any] | None,
+        connection: int | None = None,
     ) -> None:
         """Queue one input-stream row (a message the socket validated), numbered ``n`` in order.
 
         The fast path of ``add_inputs`` for the 60 Hz stream: t_client [ms], received_unix_s [s
-        since the epoch, UTC], steering, throttle, brake [-]; raw: the device values or None.
+        since the epoch, UTC], steering, throttle, brake [-]; raw: the device values or None;
+        connection: the page connection that sent it [-], None for a server-host wheel.
         """
         with self._lock:
             n = self._input_counts.get(trial_id, 0)
@@ -772,6 +842,7 @@ class Store:
             "throttle": float(throttle),
             "brake": float(brake),
             "raw": raw,  # encoded on the writer thread
+            "connection": connection,
         }
         self._put_telemetry("inputs", trial_id, [row])
 
@@ -791,8 +862,10 @@ class Store:
         decision_mean_s: float | None = None,
         decision_max_s: float | None = None,
         wall_s: float | None = None,
+        invalid_reason: str | None = None,
     ) -> Future[None]:
-        """Write the trial's remaining telemetry and its result in ONE transaction (status 'finished').
+        """Write the trial's remaining telemetry and its result in ONE transaction (status 'finished',
+        or 'invalid' with ``invalid_reason`` in ``abort_reason``: raced to its end but not to count).
 
         time_s: race time of the outcome [s]; final_gap [m]; lateness: {p50, p99, max} of the step
         clock [s]; steps defaults to the number of stored ticks. The Future fails (and nothing is
@@ -812,7 +885,8 @@ class Store:
         values = _encode(
             "trials",
             {
-                "status": "finished",
+                "status": "finished" if invalid_reason is None else "invalid",
+                "abort_reason": invalid_reason,
                 "outcome": outcome,
                 "time_s": time_s,
                 "final_gap": final_gap,

@@ -50,8 +50,65 @@ of a lost write lock.
 """
 
 
+CLOSE_FAULT_WAIT_S = 5.0
+"""At close, how long the writer keeps trying to write buffered rows through a storage fault [s]."""
+
 INPUT_BATCH_FACTOR = 4
 """The input stream (up to 60 Hz) is inserted in batches this many times ``batch_rows`` long [-]."""
+
+
+WATCH_S = 1.0
+"""How often the writer checks that its database file is still the one it opened [s]."""
+
+FAULT_KINDS = {
+    "full": "the disk is full",
+    "read-only": "the database file or its disk is read-only",
+    "io": "the disk reports an I/O error",
+    "gone": "the database file was deleted or replaced",
+}
+"""The ways a database can stop taking writes, with what the experimenter is told."""
+
+
+class StoreFault(RuntimeError):
+    """The database cannot be written now (``kind``: one of ``FAULT_KINDS``); nothing was written.
+
+    ``http_status``: 507 for a full disk, 503 otherwise (the API's answer).
+    """
+
+    def __init__(self, kind: str, message: str):
+        super().__init__(message)
+        self.kind = kind
+        self.http_status = 507 if kind == "full" else 503
+
+
+def fault_kind(error: BaseException) -> str | None:
+    """Which ``FAULT_KINDS`` entry ``error`` is (SQLite's full / read-only / I/O / cannot-open
+    errors, or the OS's), or None for any other error (a bug or a constraint)."""
+    if isinstance(error, StoreFault):
+        return error.kind
+    if isinstance(error, OSError):
+        return "full" if error.errno == 28 else "io"
+    if not isinstance(error, sqlite3.DatabaseError):
+        return None
+    text = str(error).lower()
+    if "full" in text:
+        return "full"
+    if "readonly" in text or "read-only" in text:
+        return "read-only"
+    if "i/o" in text or "disk image is malformed" in text:
+        return "io"
+    if "unable to open" in text:
+        return "gone"
+    return None
+
+
+def file_identity(path: Path) -> tuple[int, int] | None:
+    """(device, inode) of the file at ``path``, None when there is none."""
+    try:
+        info = path.stat()
+    except OSError:
+        return None
+    return info.st_dev, info.st_ino
 
 
 class StoreBusy(RuntimeError):
@@ -122,7 +179,8 @@ class WriterStats:
     most ever held [-]; written_rows [-]; dropped_rows: rows refused because ``max_pending_rows``
     were held, or rejected by SQLite [-]; lock_retries: attempts that found the lock taken [-];
     longest_wait_s: longest time a write waited for the lock [s]; busy_failures: jobs that gave up
-    at their caller's deadline [-]; queued_jobs: jobs waiting [-].
+    at their caller's deadline [-]; queued_jobs: jobs waiting [-]; fault_kind / fault /
+    fault_since_unix_s: a storage fault (``FAULT_KINDS``), what it is, since when (UTC seconds).
     """
 
     pending_rows: int = 0
@@ -134,6 +192,12 @@ class WriterStats:
     busy_failures: int = 0
     queued_jobs: int = 0
     max_pending_rows: int = MAX_PENDING_ROWS
+    fault: str | None = None
+    """Why the database takes no writes now (``FAULT_KINDS`` text and SQLite's error), None when it does."""
+    fault_kind: str | None = None
+    fault_since_unix_s: float | None = None
+    recovered_to: str | None = None
+    """Where the data of a deleted or replaced database file was copied to, if it was."""
 
 
 @dataclass
@@ -192,6 +256,12 @@ class Writer:
         self._backoff = RETRY_FIRST_S
         self._locked_since: float | None = None
         self._dropping = False
+        self._identity: tuple[int, int] | None = None  # (device, inode) of the file opened
+        self._next_watch = 0.0
+        self.gone = False
+        """The database file was deleted or replaced: nothing more is written (``_file_gone``)."""
+        self.stopping = threading.Event()
+        """Set by the Store's close: a write that meets a storage fault gives up instead of retrying."""
         self.thread = threading.Thread(
             target=self._run, name=f"racelab-store-writer[{path.name}]", daemon=True
         )
@@ -223,6 +293,12 @@ class Writer:
             stats.peak_pending_rows = max(stats.peak_pending_rows, stats.pending_rows)
         self.queue.put(item)
         return True
+
+    def fault(self) -> StoreFault | None:
+        """The storage fault the writer is in now, or None when the database takes writes."""
+        with self._stats_lock:
+            kind, text = self.stats.fault_kind, self.stats.fault
+        return StoreFault(kind, text) if kind is not None and text is not None else None
 
     def snapshot(self) -> dict[str, Any]:
         """The current ``WriterStats`` as a dict."""
@@ -267,6 +343,11 @@ class Writer:
             self.stats.pending_rows -= count
             self.stats.written_rows += count
 
+    def _lost(self, count: int) -> None:
+        self._released(count)
+        with self._stats_lock:
+            self.stats.dropped_rows += count
+
     def _released(self, count: int) -> None:
         with self._stats_lock:
             self.stats.pending_rows -= count
@@ -285,6 +366,25 @@ class Writer:
         wait, self._backoff = self._backoff, min(RETRY_MAX_S, self._backoff * 2)
         return wait
 
+    def _faulted(self, kind: str, error: BaseException | str) -> None:
+        """Enter (or stay in) a storage fault; logged once when it begins."""
+        text = f"{FAULT_KINDS[kind]} ({error}): nothing more is written to {self.path} until it is fixed"
+        with self._stats_lock:
+            new = self.stats.fault_kind is None
+            if new or kind == "gone":
+                self.stats.fault_kind, self.stats.fault = kind, text
+                self.stats.fault_since_unix_s = self.stats.fault_since_unix_s or time.time()
+        if new:
+            log.error("database %s cannot be written: %s", self.path, text)
+
+    def _fault_cleared(self) -> None:
+        with self._stats_lock:
+            kind, since = self.stats.fault_kind, self.stats.fault_since_unix_s
+            if kind is None or self.gone:
+                return
+            self.stats.fault_kind = self.stats.fault = self.stats.fault_since_unix_s = None
+        log.warning("database %s takes writes again after %.1f s (%s)", self.path, time.time() - since, kind)
+
     def _lock_got(self) -> None:
         if self._locked_since is not None:
             waited = time.monotonic() - self._locked_since
@@ -301,8 +401,8 @@ class Writer:
             with immediate(db):
                 insert_rows(db, table, rows)
         except sqlite3.DatabaseError as error:
-            if is_lock_error(error):
-                raise
+            if is_lock_error(error) or fault_kind(error):
+                raise  # the rows stay buffered, in order, for the next attempt
             log.warning(
                 "batch of %d %s of trial %d failed (%s); inserting one by one",
                 len(rows),
@@ -312,12 +412,16 @@ class Writer:
             )
             del self.buffers[key]
             lost = 0
-            for row in rows:
+            for i, row in enumerate(rows):
                 try:
                     with immediate(db):
                         db[table].insert(row)
                 except sqlite3.DatabaseError as row_error:
-                    if is_lock_error(row_error):
+                    if is_lock_error(row_error) or fault_kind(row_error):
+                        self._written(i - lost)  # what went in so far; the rest waits, in order
+                        if lost:
+                            self._lost(lost)
+                        self.put_back(table, trial_id, rows[i:])
                         raise
                     lost += 1
                     log.error(
@@ -325,9 +429,7 @@ class Writer:
                     )
             self._written(len(rows) - lost)
             if lost:
-                self._released(lost)
-                with self._stats_lock:
-                    self.stats.dropped_rows += lost
+                self._lost(lost)
                 log.error("lost %d of %d %s rows of trial %d", lost, len(rows), table, trial_id)
             return True
         del self.buffers[key]
@@ -343,12 +445,16 @@ class Writer:
                 continue
             try:
                 self._flush(db, key)
-            except sqlite3.DatabaseError as error:
-                if not is_lock_error(error):
+            except (sqlite3.DatabaseError, OSError) as error:
+                kind = None if is_lock_error(error) else fault_kind(error)
+                if kind is None and not is_lock_error(error):
                     raise
+                if kind is not None:
+                    self._faulted(kind, error)
                 self._retry_at = time.monotonic() + self._lock_failed(error, "telemetry")
                 return
             self._lock_got()
+            self._fault_cleared()
 
     def _buffer(self, db: Database, item: Telemetry) -> None:
         key = (item.table, item.trial_id)
@@ -367,19 +473,72 @@ class Writer:
         now = time.monotonic()
         self._try_flush(db, [k for k, b in self.buffers.items() if b.deadline <= now])
 
-    def _timeout(self) -> float | None:
+    def _timeout(self) -> float:
         if not self.buffers:
-            return None
+            return WATCH_S
         due = min(b.deadline for b in self.buffers.values())
-        return max(0.0, max(due, self._retry_at) - time.monotonic())
+        return min(WATCH_S, max(0.0, max(due, self._retry_at) - time.monotonic()))
+
+    def _watch(self, db: Database) -> None:
+        """Every ``WATCH_S``: is the file at the path still the one opened (same device and inode)?"""
+        now = time.monotonic()
+        if self.gone or now < self._next_watch:
+            return
+        self._next_watch = now + WATCH_S
+        if file_identity(self.path) != self._identity:
+            self._file_gone(db)
+
+    def _file_gone(self, db: Database) -> None:
+        """The file was deleted or replaced: write what is buffered into the open (unlinked) file,
+        copy all of it beside the path, and take no more writes (one log line says where it went)."""
+        self.gone = True
+        now = file_identity(self.path)
+        recovered: Path | None = self.path.with_name(
+            f"{self.path.stem}.recovered-{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}{self.path.suffix}"
+        )
+        try:
+            for key in list(self.buffers):
+                with contextlib.suppress(KeyError):
+                    self._flush(db, key)
+            target = sqlite3.connect(recovered)
+            try:
+                db.conn.backup(target)
+            finally:
+                target.close()
+        except (sqlite3.Error, OSError) as error:
+            log.error("could not copy the open database to %s: %s", recovered, error)
+            recovered = None
+        where = f"its data is copied to {recovered}" if recovered else "its data could not be copied"
+        with self._stats_lock:
+            self.stats.recovered_to = str(recovered) if recovered else None
+        self._faulted(
+            "gone",
+            f"the file now at {self.path} is {'another file' if now else 'missing'}; racing stops; {where}",
+        )
 
     def _run_job(self, db: Database, job: Job) -> None:
-        """Run the job in one IMMEDIATE transaction, retrying while the lock is taken."""
+        """Run the job in one IMMEDIATE transaction, retrying while the lock is taken.
+
+        On a storage fault a job with a deadline (an API write) fails at once with StoreFault; one
+        without (a session's trial row or result) is retried until the fault passes, unless the
+        file is gone or the store is closing.
+        """
         while True:
+            if self.gone:
+                job.future.set_exception(self.fault() or StoreFault("gone", FAULT_KINDS["gone"]))
+                return
             try:
                 with immediate(db):
                     result = job.fn(db)
             except BaseException as error:
+                kind = None if is_lock_error(error) else fault_kind(error)
+                if kind is not None:
+                    self._faulted(kind, error)
+                    if job.deadline is not None or self.stopping.is_set():
+                        job.future.set_exception(self.fault() or StoreFault(kind, str(error)))
+                        return
+                    time.sleep(self._lock_failed(error, job.name))
+                    continue
                 if not is_lock_error(error):
                     job.future.set_exception(error)
                     return
@@ -394,6 +553,7 @@ class Writer:
                 time.sleep(wait)
                 continue
             self._lock_got()
+            self._fault_cleared()
             job.future.set_result(result)
             return
 
@@ -405,6 +565,7 @@ class Writer:
                 db.conn.execute(f"PRAGMA busy_timeout = {BUSY_TIMEOUT_MS}")
                 db.conn.execute("PRAGMA foreign_keys = ON")
                 db.enable_wal()
+                self._identity = file_identity(self.path)
                 return db
             except sqlite3.OperationalError as error:
                 db.close()
@@ -435,7 +596,11 @@ class Writer:
                 elif isinstance(item, Telemetry):
                     self._released(len(item.rows))
                 continue
+            self._watch(db)
             if isinstance(item, Telemetry):
+                if self.gone:  # nowhere to write it: counted and dropped
+                    self._lost(len(item.rows))
+                    continue
                 self._buffer(db, item)
             elif isinstance(item, Job) and item.future.set_running_or_notify_cancel():
                 self._run_job(db, item)
@@ -447,9 +612,20 @@ class Writer:
                 db.close()
 
     def _close_flush(self, db: Database) -> None:
-        """At the end, write every buffered row, waiting for the lock as long as it takes."""
-        while self.buffers:
+        """At the end, write every buffered row, waiting for the lock as long as it takes; on a
+        storage fault for at most ``CLOSE_FAULT_WAIT_S``, then the rows left are counted lost."""
+        give_up = time.monotonic() + CLOSE_FAULT_WAIT_S
+        while self.buffers and not self.gone:
             self._retry_at = 0.0
             self._try_flush(db, list(self.buffers))
             if self.buffers:
+                if self.stats.fault_kind is not None and time.monotonic() > give_up:
+                    break
                 time.sleep(max(0.0, self._retry_at - time.monotonic()))
+        left = sum(len(b.rows) for b in self.buffers.values())
+        if left:
+            self._lost(left)
+            log.error(
+                "closing %s: %d telemetry rows could not be written (%s)", self.path, left, self.stats.fault
+            )
+            self.buffers.clear()

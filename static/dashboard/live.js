@@ -50,7 +50,22 @@ function lastText(last) {
   const kind = last.practice ? "practice" : "measured";
   const which = last.plan_index === null || last.plan_index === undefined ? `trial ${last.id}` : `trial ${last.plan_index + 1}`;
   if (last.status === "aborted") return `${which} (${kind}, ${last.controller}): aborted${last.abort_reason ? ` — ${last.abort_reason}` : ""}`;
+  if (last.status === "invalid") return `${which} (${kind}, ${last.controller}): INVALID, repeated — ${last.abort_reason || "stale input"}`;
   return `${which} (${kind}, ${last.controller}): ${OUTCOME_TEXT[last.outcome] || last.outcome} at ${fixed(last.time_s, 1)} s, final gap ${fixed(last.final_gap, 2)} m`;
+}
+
+/** The input as the server gets it: live or stale, stale steps so far against the limit, the
+ * rate received, and a warning the moment the page says it samples but the server gets nothing. */
+export function inputRow(input) {
+  const bad = input.stale_now || input.over || input.disagree;
+  const limit = `${Math.round(input.max_stale_share * 100)} %`;
+  return h(
+    "span",
+    { "data-role": "input", "data-bad": bad ? "1" : "0", "data-disagree": input.disagree ? "1" : "0" },
+    h("span", { class: `badge ${bad ? "stale" : "ok"}` }, input.stale_now ? "stale (released)" : "live"),
+    ` ${input.received_hz.toFixed(0)} messages/s; stale ${input.stale_ticks} of ${input.ticks} steps (${(input.stale_share * 100).toFixed(1)} %, invalid above ${limit})`,
+    input.disagree ? h("strong", { class: "warn" }, " — the page says it sends input, but the server gets none") : "",
+  );
 }
 
 function latenessRow(lateness, target) {
@@ -93,10 +108,9 @@ function details(session, settings, target) {
       h("dt", {}, "Gap (ego − participant)"), h("dd", { "data-role": "gap" }, `${fixed(now.gap, 2)} m`),
     );
     if (session.phase === "finished") kv.append(h("dt", {}, "Outcome"), h("dd", { "data-role": "outcome" }, OUTCOME_TEXT[now.outcome] || now.outcome));
-    else {
-      const stale = session.input_stale;
-      kv.append(h("dt", {}, "Input"), h("dd", {}, h("span", { class: `badge ${stale ? "stale" : "ok"}` }, stale ? "stale (released)" : "ok")));
-    }
+    else kv.append(h("dt", {}, "Input"), h("dd", {}, inputRow(session.input)));
+  } else if (session.phase === "countdown" && session.input) {
+    kv.append(h("dt", {}, "Input"), h("dd", {}, inputRow(session.input)));
   } else {
     if (next) out.push(...view(next, settings));
     const nextText = next
@@ -239,6 +253,21 @@ export function lastLive() {
   return latest;
 }
 
+/** The database under the Live header: free space, or why nothing can be stored (races stop). */
+function storeNotice(store) {
+  const line = $("#live-store");
+  if (!line || !store) return;
+  const free = store.free_bytes === null ? "free space unknown" : `${(store.free_bytes / 2 ** 30).toFixed(2)} GiB free`;
+  let text = `Database: takes writes, ${free}`;
+  if (store.fault) text = `Database cannot be written: ${store.fault}. Races are stopped and none can start.`;
+  else if (store.low_space) text = `Database disk nearly full: ${free}, a race needs ${(store.min_free_bytes / 2 ** 20).toFixed(0)} MiB. No race can start.`;
+  if (store.recovered_to) text += ` Its data was copied to ${store.recovered_to}.`;
+  if (store.dropped_rows) text += ` ${store.dropped_rows} telemetry rows were lost.`;
+  line.textContent = text;
+  line.dataset.bad = store.fault || store.low_space || store.dropped_rows ? "1" : "0";
+  line.className = line.dataset.bad === "1" ? "store-line bad" : "store-line muted";
+}
+
 export function startLive(settings) {
   async function poll() {
     try {
@@ -247,6 +276,7 @@ export function startLive(settings) {
       const sessions = data.sessions;
       $("#live-empty").hidden = sessions.length > 0;
       studyNotice(data.study);
+      storeNotice(data.store);
       const live = new Set(sessions.map((session) => session.participant_id));
       for (const id of [...cards.keys()]) if (!live.has(id)) cards.delete(id);
       const roots = sessions.map((session) => update(session, settings, data.lateness_target_ms));

@@ -63,14 +63,44 @@ export function planControllers(plan) {
   return names;
 }
 
-function row(p) {
+/** Withdrawn and declined are final: no status brings the participant back, only new consent. */
+const FINAL_STATUSES = ["withdrawn", "declined"];
+
+function statusCell(p) {
+  if (FINAL_STATUSES.includes(p.status)) {
+    const reset = h("button", { class: "secondary", text: "Ask for consent again", "data-reset-consent": p.id });
+    reset.addEventListener("click", async () => {
+      if (!confirm(`Show ${p.id} the consent form again? They race again only if they consent anew.`)) return;
+      try {
+        await api(`/api/participants/${encodeURIComponent(p.id)}/consent/reset`, { method: "POST" });
+      } catch (error) {
+        return alert(`Not reset: ${error.message}`);
+      }
+      await loadParticipants();
+    });
+    return [h("span", { class: "badge stale", "data-role": "status" }, p.status), " ", reset];
+  }
   const status = h("select", { "aria-label": `status of ${p.id}` });
   const choices = STATUSES.includes(p.status) ? STATUSES : [p.status, ...STATUSES];
   for (const name of choices) status.append(h("option", { value: name, selected: name === p.status }, name));
   status.addEventListener("change", async () => {
     if (status.value === "new") return;
-    await api(`/api/participants/${p.id}`, { method: "PATCH", body: { status: status.value } });
+    if (status.value === "withdrawn" && !confirm(`Withdraw ${p.id}? Nothing more is recorded; only their new consent brings them back.`)) {
+      status.value = p.status;
+      return;
+    }
+    try {
+      await api(`/api/participants/${p.id}`, { method: "PATCH", body: { status: status.value } });
+    } catch (error) {
+      status.value = p.status;
+      return alert(`Status not changed: ${error.message}`);
+    }
+    await loadParticipants();
   });
+  return [status];
+}
+
+function row(p) {
   const notes = h("input", { value: p.notes || "", maxlength: 2000, size: 16, "aria-label": `notes of ${p.id}` });
   const save = h("button", { class: "secondary", text: "Save" });
   save.addEventListener("click", async () => {
@@ -96,7 +126,7 @@ function row(p) {
     "tr",
     { "data-participant": p.id },
     h("td", {}, p.id),
-    h("td", {}, status),
+    h("td", {}, ...statusCell(p)),
     h("td", {}, planText(p)),
     h("td", { "data-role": "controllers" }, planControllers(p.plan).join(", ")),
     h("td", {}, p.plan && p.plan.first ? p.plan.first : ""),

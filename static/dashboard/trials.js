@@ -38,7 +38,16 @@ function setChoices(name, values, label = (v) => String(v)) {
 function outcomeText(t) {
   if (t.status === "finished") return t.outcome || "";
   if (t.status === "aborted") return `aborted${t.abort_reason ? ` (${t.abort_reason})` : ""}`;
+  if (t.status === "invalid") return `invalid: not a result, repeated (${t.outcome || "no outcome"})`;
   return t.status;
+}
+
+/** A human trial's input health: stale steps of all, and whether the trial counts. */
+export function inputHealthText(health) {
+  if (!health || health.ticks === undefined) return "";
+  const share = health.stale_share ?? (health.ticks ? health.stale_ticks / health.ticks : 0);
+  const limit = health.max_stale_share === undefined ? "" : `, limit ${Math.round(health.max_stale_share * 100)} %`;
+  return `stale ${health.stale_ticks}/${health.ticks} (${(share * 100).toFixed(1)} %${limit})`;
 }
 
 export async function loadTrials() {
@@ -63,6 +72,7 @@ export async function loadTrials() {
         h("td", { class: "num" }, t.seed),
         h("td", {}, t.practice ? "practice" : ""),
         h("td", { "data-role": "outcome" }, outcomeText(t)),
+        h("td", { "data-role": "input", class: t.status === "invalid" ? "bad" : undefined }, inputHealthText(t.input_health)),
         h("td", { class: "num" }, fixed(t.time_s, 1)),
         h("td", { class: "num" }, fixed(t.final_gap, 2)),
       );
@@ -105,6 +115,7 @@ export async function showTrial(id) {
     `${trial.status}${trial.outcome ? `, ${trial.outcome} at ${fixed(trial.time_s, 1)} s, final gap ${fixed(trial.final_gap, 2)} m` : ""}`;
   $("#trial-source").textContent =
     `Started ${when(trial.started_at)}${trial.finished_at ? `, ended ${when(trial.finished_at)}` : ""}. ` +
+    (trial.input_health ? `Input: ${inputHealthText(trial.input_health)}${trial.status === "invalid" ? ` — INVALID, not a result: ${trial.abort_reason}` : ""}. ` : "") +
     (data.source === "stored"
       ? `${data.ticks.length} stored ticks, ${data.decisions.length} decisions.`
       : `Simulated trial: telemetry re-run from its stored settings and seed (${data.ticks.length} ticks) — ` +

@@ -8,11 +8,12 @@ export class ApiError extends Error {
   }
 }
 
-export function participantApi(token) {
+/** `credential()`: the page's current credential (its join token, then its session credential). */
+export function participantApi(credential) {
   async function call(method, path, body) {
     const response = await fetch(path, {
       method,
-      headers: { Authorization: `Bearer ${token}`, ...(body ? { "Content-Type": "application/json" } : {}) },
+      headers: { Authorization: `Bearer ${credential()}`, ...(body ? { "Content-Type": "application/json" } : {}) },
       body: body ? JSON.stringify(body) : undefined,
       cache: "no-store",
     });
@@ -27,7 +28,10 @@ export function participantApi(token) {
     setup: () => call("GET", "/api/me/setup"),
     consentForm: () => call("GET", "/api/me/consent"),
     consent: (agree, textSha256) => call("POST", "/api/me/consent", { agree, text_sha256: textSha256 }),
-    calibrate: (calibration) => call("PUT", "/api/me/calibration", calibration),
+    session: () => call("POST", "/api/me/session"),
+    /** `replaces`: the saved_at of the calibration the page showed (null: it showed none). */
+    calibrate: (calibration, replaces = null) =>
+      call("PUT", `/api/me/calibration${replaces ? `?replaces=${encodeURIComponent(replaces)}` : ""}`, calibration),
     view: () => call("POST", "/api/me/view"),
   };
 }

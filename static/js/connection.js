@@ -7,8 +7,9 @@ import { parseServerMessage } from "./protocol.js";
 export const MAX_RETRY_MS = 5000;
 
 /** Close codes after which reconnecting cannot help. A refused handshake shows as 1006 instead:
- * the page asks the HTTP API why (see join.js). */
-const FATAL_CODES = new Set([4403, 1008]);
+ * the page asks the HTTP API why (see join.js). 4409: another tab or window of the participant took
+ * over (this page stops sending); 1009: a message too big for the server. */
+const FATAL_CODES = new Set([4403, 4409, 1008, 1009]);
 
 export class Connection {
   /**
@@ -62,7 +63,7 @@ export class Connection {
       if (this.socket !== socket || this.closed) return;
       this.socket = null;
       if (FATAL_CODES.has(event.code)) {
-        this.handlers.onFatal?.(event.reason || "the server refused this connection");
+        this.handlers.onFatal?.(event.reason || "the server refused this connection", event.code);
         return;
       }
       this.attempt += 1;

@@ -23,8 +23,10 @@ const OUTCOMES = {
   collision: "Collision: the robots touched.",
 };
 
-const token = new URLSearchParams(location.search).get("token") || "";
-const api = participantApi(token);
+/** Where the page keeps its session credential (per tab; it survives a reload and a reopened tab). */
+const CREDENTIAL_KEY = "racelab-page-credential";
+let credential = "";
+const api = participantApi(() => credential);
 const devices = new Devices(window);
 const env = { browser: detectBrowser(navigator.userAgent), os: detectOs(navigator.userAgent) };
 
@@ -84,13 +86,44 @@ function keepRecent(list, now) {
 }
 
 // ------------------------------------------------------------------------------ start and consent
+/**
+ * The join link's token is traded for a session credential at once, and removed from the address
+ * bar and the history (it would otherwise sit in both); a reload then uses the credential.
+ * False (and the error screen) when neither works.
+ */
+async function signIn() {
+  const params = new URLSearchParams(location.search);
+  const joinToken = params.get("token");
+  if (joinToken) {
+    credential = joinToken;
+    try {
+      credential = (await api.session()).credential;
+    } catch (error) {
+      fail(`This join link does not work (${error.message}). Ask the experimenter for a new one.`);
+      return false;
+    }
+    sessionStorage.setItem(CREDENTIAL_KEY, credential);
+    params.delete("token");
+    const query = params.toString();
+    history.replaceState(null, "", `${location.pathname}${query ? `?${query}` : ""}${location.hash}`);
+    return true;
+  }
+  credential = sessionStorage.getItem(CREDENTIAL_KEY) || "";
+  if (!credential) {
+    fail("This link has no participant token. Open the full link the experimenter gave you.");
+    return false;
+  }
+  return true;
+}
+
 async function main() {
   requestAnimationFrame(frame);
-  if (!token) return fail("This link has no participant token. Open the full link the experimenter gave you.");
+  if (!(await signIn())) return;
   try {
     page.setup = await api.setup();
   } catch (error) {
-    return fail(`This join link does not work (${error.message}). Ask the experimenter for a new one.`);
+    sessionStorage.removeItem(CREDENTIAL_KEY);
+    return fail(`This page's sign-in no longer works (${error.message}). Open your join link again, or ask the experimenter for a new one.`);
   }
   const { consent, position, trials } = page.setup;
   $("thanks-trials").textContent = String(trials);
@@ -140,7 +173,7 @@ function enterRace() {
       : "Throttle and brake pedals, wheel to steer; any wheel button (or Enter) starts a race.";
   openView();
   const scheme = location.protocol === "https:" ? "wss" : "ws";
-  page.connection = new Connection(`${scheme}://${location.host}/ws?token=${encodeURIComponent(token)}`, {
+  page.connection = new Connection(`${scheme}://${location.host}/ws?token=${encodeURIComponent(credential)}`, {
     onOpen: () => {
       banner(page.dropped ? "Reconnected." : null, "info");
       if (page.dropped) {
@@ -151,7 +184,12 @@ function enterRace() {
     },
     onMessage: onServerMessage,
     onDrop: onDrop,
-    onFatal: (reason) => fail(`The race server closed the connection: ${reason}.`),
+    onFatal: (reason, code) =>
+      fail(
+        code === 4409
+          ? "This tab stopped: your join link was opened in another tab or window, which drives now. Close this tab, or reload it to drive from here."
+          : `The race server closed the connection: ${reason}.`,
+      ),
   });
   devices.onKey = (event) => {
     if ((event.code === "Enter" || event.code === "Space") && page.screen === "race") requestStart();
@@ -244,6 +282,10 @@ async function onDrop(attempt) {
 function onServerMessage(message) {
   if (message.type === "error") {
     console.warn("server:", message.message);
+    if (message.message.startsWith("cannot start")) {
+      page.startPending = false;
+      banner(`The race cannot start: ${message.message.replace(/^cannot start( now)?: /, "")}`);
+    }
     return;
   }
   if (message.type === "pong") return;
@@ -255,6 +297,7 @@ function onServerMessage(message) {
   page.state = message;
   page.motion = message.motion ? { motion: message.motion, arrived: performance.now() } : null;
   if (message.phase !== "ready") page.startPending = false;
+  if (previous && previous.phase !== message.phase && $("banner").dataset.kind === "error") banner(null);
   if (message.phase === "finished" && message.outcome) {
     page.lastResult = { outcome: message.outcome, trial: message.trial, practice: message.practice };
   }
@@ -293,7 +336,7 @@ function renderHud(state) {
     : state.gap >= 0
       ? `blue ahead by ${state.gap.toFixed(2)} m`
       : `you lead by ${(-state.gap).toFixed(2)} m`;
-  $("hud-stale").hidden = !(state.phase === "running" && state.input_stale);
+  $("hud-stale").hidden = !(["countdown", "running"].includes(state.phase) && state.input_stale);
   const result = page.lastResult;
   const outcome = $("hud-outcome");
   outcome.hidden = !result;
@@ -320,7 +363,7 @@ function renderHud(state) {
       : `Trial ${state.trial} of ${state.trials}${state.practice ? " (practice)" : ""}`;
     const notes = [];
     if (measured) notes.push(`The next ${state.trials - state.trial + 1} races count. Drive as well as you can.`);
-    if (state.aborted) notes.push(`The last race was stopped (${state.aborted}), so it will be repeated.`);
+    if (state.aborted) notes.push(`The last race did not count (${state.aborted}), so it will be repeated.`);
     else if (page.interrupted) notes.push("The connection dropped during the last race, so it will be repeated.");
     else if (result) notes.push(`Last race: ${OUTCOMES[result.outcome] || result.outcome}`);
     notes.push(
@@ -329,6 +372,11 @@ function renderHud(state) {
         : "You start behind the blue robot, as shown. Press Start, Enter or any button on the wheel when you are ready.",
     );
     text.textContent = notes.join(" ");
+  } else if (state.phase === "countdown" && state.countdown <= 1e-9) {
+    // the countdown is over but no input reached the server: the race waits for it
+    title.textContent = "Waiting for your controls";
+    text.textContent =
+      "The race starts as soon as the server gets your input. Keep this window in front and press a pedal or a key.";
   } else if (state.phase === "countdown") {
     title.textContent = String(Math.max(1, Math.ceil(state.countdown - 1e-9)));
     text.textContent = "Get ready\u2026";

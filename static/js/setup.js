@@ -242,8 +242,19 @@ export class SetupScreens {
       this.enterCalibration(pad);
     });
     $("check-keyboard-continue").addEventListener("click", async () => {
+      const saved = this.page.setup.calibration;
+      const replacing = saved && saved.device !== "keyboard";
+      if (replacing && !this.keyboardConfirmed) {
+        // a saved wheel calibration is replaced only on purpose: the first press asks
+        this.keyboardConfirmed = true;
+        $("check-keyboard-continue").textContent = "Replace it: drive with the keyboard";
+        return banner(
+          `A calibration of ${saved.gamepad_id || "a wheel"} is saved. Press the button again to drive with the keyboard instead.`,
+          "info",
+        );
+      }
       try {
-        await this.api.calibrate({ device: "keyboard" });
+        this.page.setup.calibration = await this.api.calibrate({ device: "keyboard" }, saved ? saved.saved_at : null);
       } catch (error) {
         return banner(`The keyboard choice was not stored: ${error.message}`);
       }
@@ -386,7 +397,8 @@ export class SetupScreens {
 
   async saveCalibration(calibration) {
     try {
-      this.page.setup.calibration = await this.api.calibrate(calibration);
+      const saved = this.page.setup.calibration;
+      this.page.setup.calibration = await this.api.calibrate(calibration, saved ? saved.saved_at : null);
     } catch (error) {
       return this.showMessage(`The calibration was not stored: ${error.message}`, false);
     }

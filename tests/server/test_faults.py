@@ -28,7 +28,7 @@ from websockets.sync.client import connect
 
 from app.server.loadbench import new_database
 from tests.support.live import free_port, give_consent
-from tests.support.racer import Racer
+from tests.support.racer import Racer, input_message
 
 ROOT = Path(__file__).resolve().parents[2]
 DT = 0.2
@@ -130,8 +130,10 @@ def test_two_quick_starts_start_one_trial(served):
         assert json.loads(ws.recv(timeout=10))["phase"] == "ready"
         ws.send(json.dumps({"type": "start"}))
         ws.send(json.dumps({"type": "start"}))
-        errors, running = [], 0
+        errors, running, seq = [], 0, 0
         while running < 5:
+            seq += 1  # live input, or the race waits for it
+            ws.send(json.dumps(input_message(seq, seq * 100.0)))
             message = json.loads(ws.recv(timeout=10))
             if message["type"] == "error":
                 errors.append(message["message"])
@@ -283,15 +285,14 @@ def test_a_socket_flood_is_limited_per_participant_and_spares_the_others(served)
     flood = json.loads(subprocess.run(attack, capture_output=True, text=True, timeout=120, check=True).stdout)
     time.sleep(0.5)
     log = racer.stop()
-    assert flood["accepted"] == 4 and len(flood["refused"]) == 46
-    assert {tuple(r) for r in flood["refused"]} == {
-        (4403, "this link is already open 4 times; close another tab or window")
-    }
-    # one budget for the four sockets: the burst plus 120 per second (not 4 x that), each a pong
+    # one page drives: each of the 50 sockets is accepted, and taken over by the next one
+    assert flood["accepted"] == 50 and flood["refused"] == []
+    taken_over = [4409, "this link was opened in another tab or window, which drives now"]
+    flood_close = [1008, "too many messages (more than 120 per second): connection closed"]
+    assert sorted(flood["closes"], key=str) == sorted([taken_over] * 49 + [flood_close], key=str)
+    # one budget for the participant: the burst plus 120 per second, each a pong
     assert 0 < flood["pongs"] <= 480 + 120 * flood["seconds"], flood
     assert flood["errors"] >= 1
-    flood_close = [1008, "too many messages (more than 120 per second): connection closed"]
-    assert flood["closes"] == [flood_close] * 4  # the flooding sockets are closed
     check_nothing_lost(served, "bystander", log)
     (trial_id,) = served.rows("SELECT max(id) FROM trials WHERE participant_id = 'bystander'")[0]
     lateness = sorted(

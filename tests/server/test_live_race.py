@@ -47,7 +47,7 @@ async def drive_one_trial(
                 ),
                 json.dumps({"type": "input", "seq": 1, "t_client": 0, "steering": 0, "throttle": 0}),
                 json.dumps([1, 2, 3]),
-                "x" * 5000,
+                "x" * 2000,  # over the 1 KiB message limit, under the 4 KiB frame limit
             ]:
                 await ws.send(bad)
         while True:
@@ -56,10 +56,10 @@ async def drive_one_trial(
                 errors.append(message)
                 continue
             states.append(message)
-            if message["phase"] == "running":
+            if message["phase"] in ("countdown", "running"):  # the race starts once input arrives
                 seq += 1
                 values = script_input(message["t"])
-                sent[seq] = values
+                sent[seq] = {**values, "phase": message["phase"]}
                 await ws.send(json.dumps({"type": "input", "seq": seq, "t_client": seq * 16.7, **values}))
             if clock is not None:
                 clock.answered()
@@ -114,7 +114,9 @@ def test_a_whole_trial_over_the_socket_is_stored(live_server):
     # tick k uses the answer to the k-th running state and no input ever goes stale
     used = [t for t in ticks if t["input_seq"] > 0 and not t["input_stale"]]
     assert used == ticks
-    assert [t["input_seq"] for t in ticks] == list(range(1, len(ticks) + 1))
+    answers = [n for n, values in sent.items() if values["phase"] == "running"]
+    assert [t["input_seq"] for t in ticks] == answers[: len(ticks)]
+    assert {t["input_connection"] for t in ticks} == {1}  # the one socket of this server session
     for t in used:
         values = sent[t["input_seq"]]
         assert (t["steering"], t["throttle"], t["brake"]) == (
@@ -278,10 +280,12 @@ def test_replay_against_the_other_controller_races_the_inputs_the_client_sent(li
     other = "mixed" if controller == "conventional" else "conventional"
     replayed = replay(live_server.config.db, trial_id, other)
     assert (replayed["controller"], replayed["original_controller"]) == (other, controller)
-    # Independently of the stored ticks: in step with the clock, tick k used the client's k+1-th
-    # input, from time k * dt; those inputs against the other controller, same seed and settings.
+    # Independently of the stored ticks: in step with the clock, tick k used the client's answer
+    # to the k+1-th running state, from time k * dt; those inputs against the other controller,
+    # same seed and settings.
     settings = Settings.from_dict(json.loads(settings_json))
-    inputs = [sent[k + 1] for k in range(steps)]
+    answers = [values for values in sent.values() if values["phase"] == "running"]
+    inputs = answers[:steps]
     script = InputScript(
         [k * settings.trial.dt for k in range(steps)],
         [i["steering"] for i in inputs],

@@ -99,7 +99,18 @@ def test_a_calibration_is_validated_and_stored(live_server):
         assert {
             k: v for k, v in participant_row(live_server, "cal01")["calibration"].items() if k != "saved_at"
         } == GAMEPAD
-        keyboard = http.put("/api/me/calibration", json={"device": "keyboard"})
+        # a device chosen where the saved calibration was not shown (another tab) never replaces it
+        blind = http.put("/api/me/calibration", json={"device": "keyboard"})
+        assert blind.status_code == 409 and GAMEPAD["gamepad_id"] in blind.json()["detail"]
+        stale = http.put("/api/me/calibration?replaces=2020-01-01T00:00:00.000%2B00:00", json={"device": "keyboard"})
+        assert stale.status_code == 409
+        assert participant_row(live_server, "cal01")["calibration"]["device"] == "gamepad"
+        # the same calibration again changes nothing; naming the saved one replaces it
+        again = http.put("/api/me/calibration", json=GAMEPAD)
+        assert again.status_code == 200 and again.json()["saved_at"] == saved.json()["saved_at"]
+        keyboard = http.put(
+            "/api/me/calibration", params={"replaces": saved.json()["saved_at"]}, json={"device": "keyboard"}
+        )
         assert keyboard.status_code == 200 and keyboard.json()["steering"] is None
         assert participant_row(live_server, "cal01")["calibration"]["device"] == "keyboard"
 

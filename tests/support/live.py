@@ -61,7 +61,6 @@ class LiveServer:
                 host="127.0.0.1",
                 port=config.port,
                 log_level="warning",
-                ws="websockets",
                 **UVICORN_OPTIONS,
             )
         )
