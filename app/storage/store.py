@@ -53,6 +53,7 @@ from app.storage.writer import (
     StoreFault,
     Telemetry,
     Writer,
+    check_writable,
     fault_kind,
     insert_rows,
 )
@@ -454,7 +455,9 @@ class Store:
     # ------------------------------------------------------------------ reads
     @contextlib.contextmanager
     def _reader(self) -> Iterator[sqlite3.Connection]:
-        # mode=rw: a deleted file is an error here, never a new empty database at the path
+        # mode=rw: a deleted file is an error here, never a new empty database at the path; and no
+        # reader while the file is read-only (a reader writes into the -shm mapping: SIGBUS)
+        check_writable(self.path)
         try:
             conn = sqlite3.connect(f"{self.path.resolve().as_uri()}?mode=rw", uri=True, timeout=10.0)
         except sqlite3.OperationalError as error:

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import os
 import queue
 import sqlite3
 import threading
@@ -100,6 +101,19 @@ def fault_kind(error: BaseException) -> str | None:
     if "unable to open" in text:
         return "gone"
     return None
+
+
+def check_writable(path: Path) -> None:
+    """StoreFault('read-only') when the database file, its WAL or its shared-memory index exists
+    but may not be written (read-only, immutable, or on a read-only mount).
+
+    Checked before every write: SQLite maps the ``-shm`` file into memory, and a write into that
+    mapping once the file is read-only kills the process with SIGBUS instead of raising an error.
+    """
+    for name in (path.name, f"{path.name}-wal", f"{path.name}-shm"):
+        part = path.with_name(name)
+        if not os.access(part, os.W_OK) and part.exists():
+            raise StoreFault("read-only", f"{part} cannot be written")
 
 
 def file_identity(path: Path) -> tuple[int, int] | None:
@@ -397,6 +411,7 @@ class Writer:
         """Insert one buffer; False (rows kept) if the lock was not free."""
         table, trial_id = key
         rows = self.buffers[key].rows
+        check_writable(self.path)
         try:
             with immediate(db):
                 insert_rows(db, table, rows)
@@ -445,7 +460,7 @@ class Writer:
                 continue
             try:
                 self._flush(db, key)
-            except (sqlite3.DatabaseError, OSError) as error:
+            except (sqlite3.DatabaseError, OSError, StoreFault) as error:
                 kind = None if is_lock_error(error) else fault_kind(error)
                 if kind is None and not is_lock_error(error):
                     raise
@@ -505,7 +520,7 @@ class Writer:
                 db.conn.backup(target)
             finally:
                 target.close()
-        except (sqlite3.Error, OSError) as error:
+        except (sqlite3.Error, OSError, StoreFault) as error:
             log.error("could not copy the open database to %s: %s", recovered, error)
             recovered = None
         where = f"its data is copied to {recovered}" if recovered else "its data could not be copied"
@@ -528,6 +543,7 @@ class Writer:
                 job.future.set_exception(self.fault() or StoreFault("gone", FAULT_KINDS["gone"]))
                 return
             try:
+                check_writable(self.path)
                 with immediate(db):
                     result = job.fn(db)
             except BaseException as error:

@@ -207,7 +207,7 @@ def test_a_participant_sees_the_race_only_and_keeps_the_keyboard(browser, live_s
         wait_for(lambda: page.is_hidden("#overlay"), what="the race to go on")
         assert http.post("/api/sessions/view01/abort").status_code == 200
     wait_phase(page, "ready", trial=1)
-    wait_for(lambda: "stopped" in page.inner_text("#overlay-text"), what="the abort message")
+    wait_for(lambda: "did not count" in page.inner_text("#overlay-text"), what="the abort message")
     page.screenshot(path=str(artifact("race_aborted.png")))
     # the practice trial again, to its end; then the practice is over
     page.keyboard.press("Enter")

@@ -52,7 +52,8 @@ def log_in(page, server) -> None:
 
 
 class IdleParticipant:
-    """A participant who starts one trial and never touches the pedals; keeps the socket open until closed."""
+    """A participant who starts one trial and never touches the pedals (their page sends released
+    input, as a real one does); keeps the socket open until closed."""
 
     def __init__(self, url: str):
         self.url = url
@@ -65,9 +66,13 @@ class IdleParticipant:
             async with websockets.connect(self.url) as ws:
                 await ws.recv()
                 await ws.send(json.dumps({"type": "start"}))
+                seq = 0
                 while not self.stop.is_set():
                     with contextlib.suppress(TimeoutError):
-                        await asyncio.wait_for(ws.recv(), timeout=0.2)
+                        await asyncio.wait_for(ws.recv(), timeout=0.05)
+                    seq += 1
+                    released = {"steering": 0.0, "throttle": 0.0, "brake": 0.0}
+                    await ws.send(json.dumps({"type": "input", "seq": seq, "t_client": seq, **released}))
         except BaseException as error:  # reported by close()
             self.error = error
 

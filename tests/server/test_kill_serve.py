@@ -6,6 +6,7 @@ with the telemetry that was flushed, and the participant's plan resumes at that 
 
 from __future__ import annotations
 
+import itertools
 import json
 import signal
 import sqlite3
@@ -42,18 +43,22 @@ def next_state(ws) -> dict:
             return message
 
 
+SEQ = itertools.count(1)
+"""Input message numbers of this test's connections."""
+
+
 def drive(ws, *, until_running_states: int | None = None) -> dict:
     """Start the next trial and steer it (full throttle, a little left); returns the last state.
 
     Drives to the end of the trial, or stops after ``until_running_states`` running states.
     """
     ws.send(json.dumps({"type": "start"}))
-    seq, running = 0, 0
+    running = 0
     while True:
         state = next_state(ws)
-        if state["phase"] == "running":
-            running += 1
-            seq += 1
+        if state["phase"] in ("countdown", "running"):  # the race starts once input arrives
+            running += state["phase"] == "running"
+            seq = next(SEQ)  # one count per connection, over all its trials (as a page's)
             ws.send(
                 json.dumps(
                     {

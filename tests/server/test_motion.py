@@ -83,7 +83,7 @@ def test_sub_steps_stream_the_human_robots_arcs_between_states(tmp_path):
                 if message["type"] == "state" and message["phase"] == "finished":
                     return out
                 if message["type"] == "motion" or (
-                    message["type"] == "state" and message["phase"] == "running"
+                    message["type"] == "state" and message["phase"] in ("countdown", "running")
                 ):
                     seq += 1  # an answer to every state and sub-step: the input changes inside steps
                     steering = 0.8 if (seq // 7) % 2 else -0.8

@@ -39,8 +39,9 @@ def test_the_join_page_needs_a_known_token(live_server):
         page = http.get(made["join_url"])
         assert page.status_code == 200 and page.headers["content-type"].startswith("text/html")
         assert '<script type="module" src="/static/js/join.js">' in page.text
-        missing = http.get("/join")
-        assert missing.status_code == 400 and "no token" in missing.text
+        # without a token (a reload, after the page traded it for a credential): the page signs in itself
+        reloaded = http.get("/join")
+        assert reloaded.status_code == 200 and '<script type="module" src="/static/js/join.js">' in reloaded.text
         wrong = http.get("/join?token=not-a-token")
         assert wrong.status_code == 403 and "not valid" in wrong.text
         assert http.get("/static/js/join.js").status_code == 200

@@ -31,7 +31,8 @@ class DriveLog:
 async def drive(
     url: str, *, trials: int = 1, start: threading.Event | None = None, log: DriveLog | None = None
 ):
-    """Race ``trials`` trials: (wait for ``start``), send start, answer running states with inputs.
+    """Race ``trials`` trials: (wait for ``start``), send start, answer countdown and running states
+    with inputs (a race starts only once the server has live input).
 
     Returns the DriveLog once the last trial has finished and the session is ready or done.
     """
@@ -52,7 +53,7 @@ async def drive(
                     log.errors.append(message)
                     continue
                 log.states.append(message)
-                if message["phase"] == "running":
+                if message["phase"] in ("countdown", "running"):
                     seq += 1
                     values = script_input(message["t"])
                     log.sent[seq] = values

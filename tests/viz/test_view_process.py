@@ -21,6 +21,7 @@ from websockets.sync.client import connect
 from app.server.loadbench import camera_report, new_database, start_server_process, stop_server_process
 from tests.support.join_page import consent_answer, create_participant, wait_for
 from tests.support.live import free_port, give_consent
+from tests.support.racer import Racer
 
 
 def view_children(pid: int) -> list[int]:
@@ -130,12 +131,14 @@ def test_a_dead_view_answers_503_and_the_race_goes_on(live_server_factory):
         assert observe.status_code == 503
         # the race does not need the view: a trial runs to its end and is stored
         url = f"{server.ws}?token={made['token']}"
-        with connect(url) as ws:
-            ws.send('{"type": "start"}')
+        racer = Racer(url).start()  # start, then 60 Hz input
+        try:
             wait_for(
                 lambda: any(t["status"] == "finished" for t in http.get("/api/trials").json()),
                 timeout=60,
                 what="the trial finished without a view",
             )
             session = next(s for s in http.get("/api/sessions").json() if s["participant_id"] == "vp02")
+        finally:
+            racer.stop()
         assert session["page"]["view"] == "none"
