@@ -35,8 +35,12 @@ from app.server.messages import (
     parse_client_message,
 )
 from app.server.sessions import CLOSE_REFUSED, CLOSE_TAKEN_OVER, TAKEN_OVER_REASON
+from app.storage.writer import StoreFault
 
 router = APIRouter()
+
+CLOSE_STORE_FAULT = 4503
+"""Close code while the database cannot be read or written (the page reconnects, as after a drop)."""
 
 ERROR_INTERVAL_S = 1.0
 """At most one 'too many messages' error per socket in this time [s]."""
@@ -53,7 +57,12 @@ FLOOD_REASON = f"too many messages (more than {MAX_MESSAGES_PER_S} per second): 
 async def participant_socket(websocket: WebSocket, token: str = "") -> None:
     """One participant connection; ``?token=`` is the participant's token."""
     state = websocket.app.state.racelab
-    participant = await asyncio.to_thread(state.store.participant_for_token, token) if token else None
+    try:
+        participant = await asyncio.to_thread(state.store.participant_for_token, token) if token else None
+    except StoreFault as fault:  # the database cannot be read: said, and the page retries later
+        await websocket.accept()
+        await websocket.close(code=CLOSE_STORE_FAULT, reason=f"the data cannot be stored: {fault}"[:120])
+        return
     if participant is None:
         await websocket.close(code=CLOSE_REFUSED, reason="unknown participant token")
         return

@@ -46,6 +46,7 @@ from app.storage.schema import (
 )
 from app.storage.tokens import hash_token, hashes_match, new_token
 from app.storage.writer import (
+    FAULT_KINDS,
     MAX_PENDING_ROWS,
     STOP,
     Job,
@@ -461,7 +462,8 @@ class Store:
         try:
             conn = sqlite3.connect(f"{self.path.resolve().as_uri()}?mode=rw", uri=True, timeout=10.0)
         except sqlite3.OperationalError as error:
-            raise StoreFault(fault_kind(error) or "gone", f"cannot read {self.path}: {error}") from None
+            kind = fault_kind(error) or "gone"
+            raise StoreFault(kind, f"{FAULT_KINDS[kind]} (cannot read {self.path}: {error})") from None
         try:
             conn.row_factory = sqlite3.Row
             conn.execute("PRAGMA query_only = ON")

@@ -113,7 +113,7 @@ def check_writable(path: Path) -> None:
     for name in (path.name, f"{path.name}-wal", f"{path.name}-shm"):
         part = path.with_name(name)
         if not os.access(part, os.W_OK) and part.exists():
-            raise StoreFault("read-only", f"{part} cannot be written")
+            raise StoreFault("read-only", f"{FAULT_KINDS['read-only']} ({part} cannot be written)")
 
 
 def file_identity(path: Path) -> tuple[int, int] | None:
@@ -272,6 +272,8 @@ class Writer:
         self._dropping = False
         self._identity: tuple[int, int] | None = None  # (device, inode) of the file opened
         self._next_watch = 0.0
+        self._job_flushed: list[tuple[tuple[str, int], int]] | None = None
+        """In a job: buffers inserted by it, removed only once its transaction commits."""
         self.gone = False
         """The database file was deleted or replaced: nothing more is written (``_file_gone``)."""
         self.stopping = threading.Event()
@@ -410,6 +412,8 @@ class Writer:
     def _flush(self, db: Database, key: tuple[str, int]) -> bool:
         """Insert one buffer; False (rows kept) if the lock was not free."""
         table, trial_id = key
+        if self._job_flushed is not None and any(k == key for k, _ in self._job_flushed):
+            return True  # this job inserted them already
         rows = self.buffers[key].rows
         check_writable(self.path)
         try:
@@ -446,6 +450,9 @@ class Writer:
             if lost:
                 self._lost(lost)
                 log.error("lost %d of %d %s rows of trial %d", lost, len(rows), table, trial_id)
+            return True
+        if self._job_flushed is not None:  # inside a job: its commit may still fail (disk full)
+            self._job_flushed.append((key, len(rows)))
             return True
         del self.buffers[key]
         self._written(len(rows))
@@ -542,11 +549,13 @@ class Writer:
             if self.gone:
                 job.future.set_exception(self.fault() or StoreFault("gone", FAULT_KINDS["gone"]))
                 return
+            self._job_flushed = []
             try:
                 check_writable(self.path)
                 with immediate(db):
                     result = job.fn(db)
             except BaseException as error:
+                self._job_flushed = None  # rolled back: the buffers it inserted stay buffered
                 kind = None if is_lock_error(error) else fault_kind(error)
                 if kind is not None:
                     self._faulted(kind, error)
@@ -568,6 +577,11 @@ class Writer:
                     return
                 time.sleep(wait)
                 continue
+            flushed, self._job_flushed = self._job_flushed, None
+            for key, count in flushed:  # committed: now they are written
+                if key in self.buffers:
+                    del self.buffers[key]
+                    self._written(count)
             self._lock_got()
             self._fault_cleared()
             job.future.set_result(result)

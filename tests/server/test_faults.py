@@ -38,13 +38,13 @@ pytestmark = pytest.mark.skipif(not hasattr(signal, "SIGSTOP"), reason="needs SI
 class Served:
     """A running ``racelab serve``: URLs, experimenter client, database and log file."""
 
-    def __init__(self, folder: Path):
-        self.db, self.log_path, self.port = folder / "racelab.db", folder / "serve.log", free_port()
+    def __init__(self, folder: Path, *, db: Path | None = None, options: tuple[str, ...] = ()):
+        self.db, self.log_path, self.port = db or folder / "racelab.db", folder / "serve.log", free_port()
         self.token = new_database(self.db)
         self.log_file = self.log_path.open("w")
         env = {**os.environ, "SDL_VIDEODRIVER": "dummy", "SDL_AUDIODRIVER": "dummy"}
         command = [sys.executable, "-m", "app.cli", "serve", "--no-viser", "--port", str(self.port)]
-        command += ["--db", str(self.db), "--countdown", "0.4"]
+        command += ["--db", str(self.db), "--countdown", "0.4", *options]
         self.process = subprocess.Popen(
             command, cwd=ROOT, env=env, stdout=self.log_file, stderr=self.log_file
         )

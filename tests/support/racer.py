@@ -33,6 +33,8 @@ class RaceLog:
     """Monotonic arrival time of every running state [s]."""
     errors: list[str] = field(default_factory=list)
     phases: list[str] = field(default_factory=list)
+    aborted: list[str] = field(default_factory=list)
+    """Why the last race did not count, from every ready state that says so."""
     close_code: int | None = None
     close_reason: str = ""
 
@@ -80,6 +82,8 @@ async def race(url: str, seconds: float, log: RaceLog, stop: threading.Event | N
                     log.errors.append(message["message"])
                 elif message["type"] == "state":
                     log.phases.append(message["phase"])
+                    if message.get("aborted"):
+                        log.aborted.append(message["aborted"])
                     if message["phase"] in ("countdown", "running"):
                         started.set()
                     if message["phase"] == "running":
