@@ -7,6 +7,7 @@ UTC). The answer also lists the values each filter can take in the database.
 
 from __future__ import annotations
 
+import json
 import sqlite3
 from dataclasses import dataclass
 from datetime import UTC, datetime
@@ -86,6 +87,14 @@ def _distinct(conn: sqlite3.Connection, column: str) -> list[Any]:
     return [r[0] for r in rows]
 
 
+def _json(text: str | None) -> Any:
+    """A JSON column's value; None for NULL or text that is not JSON."""
+    try:
+        return json.loads(text) if text else None
+    except ValueError:
+        return None
+
+
 def search_trials(db: Path, chosen: TrialFilter, *, limit: int) -> dict[str, Any]:
     """The newest ``limit`` trials that match, how many match, and every filter's choices."""
     where, params = chosen.where()
@@ -105,5 +114,7 @@ def search_trials(db: Path, chosen: TrialFilter, *, limit: int) -> dict[str, Any
         }
     finally:
         conn.close()
-    trials = [{**dict(r), "practice": bool(r["practice"])} for r in rows]
+    trials = [
+        {**dict(r), "practice": bool(r["practice"]), "input_health": _json(r["input_health"])} for r in rows
+    ]
     return {"total": total, "shown": len(trials), "trials": trials, "choices": choices}
