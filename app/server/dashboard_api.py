@@ -236,7 +236,9 @@ def find_trials(
     study_id: Annotated[int | None, Query(ge=1, le=SQLITE_MAX_INT)] = None,
     controller: Annotated[str | None, Query(pattern=NAME_PATTERN)] = None,
     opponent: Annotated[str | None, Query(pattern=NAME_PATTERN)] = None,
-    outcome: Annotated[str | None, Query(pattern="^(blocked|collision|overtaken|aborted|invalid|running)$")] = None,
+    outcome: Annotated[
+        str | None, Query(pattern="^(blocked|collision|overtaken|aborted|invalid|running)$")
+    ] = None,
     started_from: Annotated[datetime | None, Query(description="ISO-8601 with zone")] = None,
     started_before: Annotated[datetime | None, Query(description="ISO-8601 with zone")] = None,
 ) -> dict:

@@ -44,7 +44,7 @@ from app.server.messages import (
     finite_or_zero,
 )
 from app.storage.store import TrialRunning
-from app.storage.writer import StoreBusy, StoreFault
+from app.storage.writer import FAULT_KINDS, StoreBusy, StoreFault
 from app.viz.motion import RaceMotion, Segment
 from controllers.config import Settings
 from controllers.human import RELEASED, HumanInput
@@ -352,7 +352,7 @@ class Session:
         full), or None."""
         fault = self.store.fault()
         if fault is not None:
-            return f"the data cannot be stored: {fault}"
+            return f"the race cannot be recorded: {FAULT_KINDS.get(fault.kind, fault)}; tell the experimenter"
         free = self.store.free_bytes()
         if free is not None and free < self.options.min_free_bytes:
             return (
@@ -466,8 +466,10 @@ class Session:
     def _check_store(self) -> None:
         """Stop the countdown or race at once when the database takes no more writes."""
         fault = self.store.fault()
-        if fault is not None:
-            self.abort(f"the data cannot be stored: {fault}"[:280])
+        if fault is not None:  # the participant gets the kind; the experimenter sees the details
+            self.abort(
+                f"the race cannot be recorded: {FAULT_KINDS.get(fault.kind, fault)}; the experimenter is told"
+            )
 
     async def _race(self, item: dict, dt: float) -> None:
         trial = await self._built_trial(item)  # built off the loop during the countdown
@@ -728,8 +730,7 @@ def invalid_reason(health: dict[str, Any]) -> str:
     """Why a trial with this ``input_health`` does not count, in the participant's words."""
     return (
         f"your input did not reach the server for {health['stale_share']:.0%} of the race "
-        f"({health['stale_ticks']} of {health['ticks']} steps; more than {health['max_stale_share']:.0%}), "
-        "so it does not count"
+        f"({health['stale_ticks']} of {health['ticks']} steps; more than {health['max_stale_share']:.0%})"
     )
 
 

@@ -41,7 +41,9 @@ def test_the_join_page_needs_a_known_token(live_server):
         assert '<script type="module" src="/static/js/join.js">' in page.text
         # without a token (a reload, after the page traded it for a credential): the page signs in itself
         reloaded = http.get("/join")
-        assert reloaded.status_code == 200 and '<script type="module" src="/static/js/join.js">' in reloaded.text
+        assert (
+            reloaded.status_code == 200 and '<script type="module" src="/static/js/join.js">' in reloaded.text
+        )
         wrong = http.get("/join?token=not-a-token")
         assert wrong.status_code == 403 and "not valid" in wrong.text
         assert http.get("/static/js/join.js").status_code == 200
@@ -103,7 +105,9 @@ def test_a_calibration_is_validated_and_stored(live_server):
         # a device chosen where the saved calibration was not shown (another tab) never replaces it
         blind = http.put("/api/me/calibration", json={"device": "keyboard"})
         assert blind.status_code == 409 and GAMEPAD["gamepad_id"] in blind.json()["detail"]
-        stale = http.put("/api/me/calibration?replaces=2020-01-01T00:00:00.000%2B00:00", json={"device": "keyboard"})
+        stale = http.put(
+            "/api/me/calibration?replaces=2020-01-01T00:00:00.000%2B00:00", json={"device": "keyboard"}
+        )
         assert stale.status_code == 409
         assert participant_row(live_server, "cal01")["calibration"]["device"] == "gamepad"
         # the same calibration again changes nothing; naming the saved one replaces it

@@ -88,7 +88,7 @@ def test_a_trial_with_stale_input_is_invalid_repeated_and_out_of_the_results(liv
     assert (
         states[-1]["phase"] == "ready"
         and states[-1]["trial"] == 1
-        and "does not count" in states[-1]["aborted"]
+        and "did not reach the server" in states[-1]["aborted"]
     )
     assert db.execute("SELECT plan_position FROM participants WHERE id = 'quiet'").fetchone() == (0,)
     with server.client() as http:
