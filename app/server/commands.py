@@ -110,6 +110,14 @@ def add_commands(sub) -> None:
         default=0,
         help="racelab serve --view-nice of the server under test (default 0)",
     )
+    load.add_argument(
+        "--oversized",
+        type=int_at_least(0, 64),
+        default=0,
+        metavar="N",
+        help="N sockets of one more participant send 15 MiB frames over the second half; the report "
+        "compares the racing sessions' lateness before and during (default 0: no attack)",
+    )
     load.add_argument("--json", action="store_true", help="print the report as JSON")
     load.set_defaults(func=cmd_bench_server)
 
@@ -305,6 +313,7 @@ def cmd_bench_server(args: argparse.Namespace) -> int:
     report = run_load_bench(
         client_nice=args.client_nice,
         view_nice=args.view_nice,
+        oversized=args.oversized,
         sessions=args.sessions,
         seconds=args.seconds,
         input_hz=args.input_hz,

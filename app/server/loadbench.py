@@ -211,6 +211,40 @@ async def _participant(
         await asyncio.gather(send_inputs(), receive(), *viewing)
 
 
+OVERSIZED_BYTES = 15 * 2**20
+"""Size of the attack's frames [bytes] (the 15 MiB frames uvicorn's default 16 MiB limit let in)."""
+
+
+@dataclass
+class AttackLog:
+    """What the oversized-frame attacker did: frames sent, close codes it got, failed connections."""
+
+    frames: int = 0
+    closes: dict = field(default_factory=dict)
+    failures: int = 0
+
+
+async def _oversized(url: str, start_at: float, stop_at: float, log: AttackLog) -> None:
+    """From ``start_at`` to ``stop_at`` (monotonic): connect, send one ``OVERSIZED_BYTES`` frame,
+    note how the server ends the socket; again and again."""
+    import websockets
+
+    frame = "x" * OVERSIZED_BYTES
+    await asyncio.sleep(max(0.0, start_at - time.monotonic()))
+    while time.monotonic() < stop_at:
+        log.frames += 1
+        try:
+            async with websockets.connect(url, max_size=None, open_timeout=5) as ws:
+                await ws.recv()
+                await ws.send(frame)
+                await asyncio.wait_for(ws.recv(), timeout=5)
+        except websockets.ConnectionClosed as closed:
+            code = closed.rcvd.code if closed.rcvd else None
+            log.closes[code] = log.closes.get(code, 0) + 1
+        except (OSError, TimeoutError):
+            log.failures += 1
+
+
 def _percentiles(values_ms: np.ndarray) -> dict[str, float]:
     if len(values_ms) == 0:
         return {"p50": math.nan, "p99": math.nan, "max": math.nan, "n": 0}
@@ -231,6 +265,7 @@ def run_load_bench(
     observers: int = 0,
     client_nice: int = 0,
     view_nice: int = 0,
+    oversized: int = 0,
     progress: Callable[[str], None] | None = None,
 ) -> dict:
     """Race ``sessions`` scripted participants for ``seconds`` [s] of wall time; the lateness report.
@@ -238,7 +273,9 @@ def run_load_bench(
     ``client_nice``: the benchmark's own clients (the participants' pages and Viser clients, which
     in a lab run on other machines) run that many nice steps below the server, so that on a small
     machine they do not take the cores the server's steps need; the report says whether they
-    still sent every input. ``view_nice``: the server's ``--view-nice``."""
+    still sent every input. ``view_nice``: the server's ``--view-nice``. ``oversized``: sockets of
+    one more participant that, over the second half, keep sending ``OVERSIZED_BYTES`` frames; the
+    report then compares the racing sessions' lateness before and during the attack."""
     import httpx
 
     say = progress or (lambda _text: None)
@@ -284,7 +321,17 @@ def run_load_bench(
                                 f"ws://127.0.0.1:{watch.json()['viser_port']}{watch.json()['path']}"
                             )
                     viewer_urls.append(viewers)
+                attacker_url = None
+                if oversized:
+                    made = http.post("/api/participants", json={"id": "attacker", "practice": 0})
+                    made.raise_for_status()
+                    attacker = {"Authorization": f"Bearer {made.json()['token']}"}
+                    form = http.get("/api/me/consent", headers=attacker).json()
+                    answer = {"agree": True, "text_sha256": form["text_sha256"]}
+                    http.post("/api/me/consent", json=answer, headers=attacker).raise_for_status()
+                    attacker_url = f"ws://127.0.0.1:{port}/ws?token={made.json()['token']}"
             logs = [ClientLog() for _ in urls]
+            attack = AttackLog()
             first_half = (sessions + 1) // 2
             starts = [0.0 if i < first_half else BURST_AFTER_S for i in range(sessions)]  # [s] from begin
             say(
@@ -293,6 +340,8 @@ def run_load_bench(
             )
             begin = time.monotonic()
             stop_at = begin + seconds
+            attack_at = begin + seconds / 2
+            attack_unix_s = time.time() + seconds / 2
             burst_at = begin + BURST_AFTER_S
             burst_unix_s = time.time() + BURST_AFTER_S
 
@@ -309,7 +358,8 @@ def run_load_bench(
                             start_at=begin if i < first_half else burst_at,
                         )
                         for i, (url, viewer, log) in enumerate(zip(urls, viewer_urls, logs, strict=True))
-                    )
+                    ),
+                    *(_oversized(attacker_url, attack_at, stop_at, attack) for _ in range(oversized)),
                 )
 
             def clients() -> None:  # a thread of their own: nice applies to the calling thread
@@ -346,6 +396,10 @@ def run_load_bench(
             starters = [r[1] * 1e3 for r in rows if first_trials.get(r[0]) == r[4] and r[3] < 5]
             per_session = [float(np.percentile(lateness[owners == who], 99)) for who in np.unique(owners)]
             trials = connection.execute("SELECT COUNT(*) FROM trials").fetchone()[0]
+            # before and during the attack, after the simultaneous starts settled [ms]
+            settled_unix_s = burst_unix_s + BURST_WINDOW_S
+            before = [r[1] * 1e3 for r in rows if r[2] is not None and settled_unix_s <= r[2] < attack_unix_s]
+            during = [r[1] * 1e3 for r in rows if r[2] is not None and r[2] >= attack_unix_s + 1.0]
             input_age = np.array(
                 [r[0] for r in connection.execute("SELECT input_age_s FROM ticks WHERE input_stale = 0")],
                 dtype=float,
@@ -392,6 +446,16 @@ def run_load_bench(
         },
         "targets": {"p99_ms": TARGET_P99_MS, "max_ms": max_target},
     }
+    if oversized:
+        report["oversized"] = {
+            "sockets": oversized,
+            "frame_bytes": OVERSIZED_BYTES,
+            "frames": attack.frames,
+            "closes": {str(code): n for code, n in attack.closes.items()},
+            "failures": attack.failures,
+            "lateness_before_ms": _percentiles(np.asarray(before, dtype=float)),
+            "lateness_during_ms": _percentiles(np.asarray(during, dtype=float)),
+        }
     report["met"] = bool(
         report["ticks"] > 0
         and report["lateness_ms"]["p99"] <= TARGET_P99_MS
@@ -428,5 +492,20 @@ def format_load_bench(report: dict) -> str:
             f"max {interval['max']:.1f} (nominal 200)",
             f"age of the input a tick used [ms]: p50 {age['p50']:.1f}  p99 {age['p99']:.1f}  "
             f"max {age['max']:.1f} (sent every {1000 / report['input_hz']:.1f}; more is the event loop's lag)",
+            *_attack_lines(report.get("oversized")),
         ]
     )
+
+
+def _attack_lines(attack: dict | None) -> list[str]:
+    if not attack:
+        return []
+    before, during = attack["lateness_before_ms"], attack["lateness_during_ms"]
+    return [
+        f"oversized frames: {attack['sockets']} socket(s) of one participant sent {attack['frames']} frames of "
+        f"{attack['frame_bytes'] / 2**20:.0f} MiB over the second half; closes {attack['closes']}, "
+        f"failed connections {attack['failures']}",
+        f"racing sessions' lateness [ms] before: p50 {before['p50']:.2f} p99 {before['p99']:.2f} "
+        f"(n {before['n']}); during: p50 {during['p50']:.2f} p99 {during['p99']:.2f} (n {during['n']}); "
+        f"p99 change {during['p99'] - before['p99']:+.2f}",
+    ]
