@@ -247,12 +247,12 @@ FLOODER = textwrap.dedent(
             pass
 
     def drain(ws):
-        quiet = 0
-        while quiet < 2 or time.monotonic() < stop:
+        # until the server ends the socket: a flooding one can only be closed once the sender,
+        # blocked on a full send buffer, lets the close handshake through (up to the close timeout)
+        while time.monotonic() < stop + 20:
             try:
                 message = json.loads(ws.recv(timeout=0.25))
             except TimeoutError:
-                quiet += 1
                 continue
             except ConnectionClosed as closed:
                 closes.append([closed.rcvd.code, closed.rcvd.reason] if closed.rcvd else None)
