@@ -16,13 +16,13 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
 
+from app.live.clock import RealClock, SimulatedClock
+from app.live.protocol import MAX_FRAME_BYTES
+from app.live.sessions import SessionManager, SessionOptions
 from app.server import api, dashboard_api, dashboard_pages, errors, pages, participant_api, ws
-from app.server.clock import RealClock, SimulatedClock
 from app.server.config import ServerSettings
 from app.server.consent import ConsentText, load_consent
-from app.server.messages import MAX_FRAME_BYTES
 from app.server.security import Guard, redact_tokens
-from app.server.sessions import SessionManager, SessionOptions
 from app.storage.store import Store
 from app.storage.study_sink import current_code_version
 from app.storage.writer import StoreBusy, StoreFault, fault_kind, is_lock_error

@@ -23,8 +23,7 @@ import time
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
-from app.server.access import consent_refusal
-from app.server.messages import (
+from app.live.protocol import (
     MAX_MESSAGES_PER_S,
     PONG,
     ErrorMessage,
@@ -34,7 +33,8 @@ from app.server.messages import (
     StartMessage,
     parse_client_message,
 )
-from app.server.sessions import CLOSE_REFUSED, CLOSE_TAKEN_OVER, TAKEN_OVER_REASON
+from app.live.sessions import CLOSE_REFUSED, CLOSE_TAKEN_OVER, TAKEN_OVER_REASON
+from app.server.access import consent_refusal
 from app.storage.writer import StoreFault
 
 router = APIRouter()

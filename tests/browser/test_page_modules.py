@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
+from app.live.protocol import CLIENT_KEYS, CLIENT_OPTIONAL_KEYS, STATE_KEYS, parse_client_message
 from app.server.calibration import Calibration
-from app.server.messages import CLIENT_KEYS, CLIENT_OPTIONAL_KEYS, STATE_KEYS, parse_client_message
 from tests.support.live import LiveServer, server_config
 
 DEVICES = Path(__file__).resolve().parents[2] / "app" / "inputs" / "devices"

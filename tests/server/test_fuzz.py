@@ -31,7 +31,7 @@ def is_number(value) -> bool:
 
 
 def expected_valid(text: str) -> bool:
-    """The protocol's rule, written independently of app.server.messages."""
+    """The protocol's rule, written independently of app.live.protocol."""
     if len(text.encode()) > 1024:
         return False
     try:

@@ -7,8 +7,8 @@ from concurrent.futures import ThreadPoolExecutor
 
 import pytest
 
-from app.server.clock import RealClock, SimulatedClock
-from app.server.step_timer import StepTimer, free_phase
+from app.live.clock import RealClock, SimulatedClock
+from app.live.step_timer import StepTimer, free_phase
 
 
 @pytest.fixture

@@ -13,8 +13,9 @@ import httpx
 import pytest
 import websockets
 
+from app.live.budget import MessageBudget
+from app.live.sessions import NO_INPUT_REASON
 from app.server.security import RedactTokens, redact
-from app.server.sessions import NO_INPUT_REASON, MessageBudget
 from app.storage.store import Store
 from tests.support.driver import SHORT_TRIALS, script_input
 from tests.support.live import give_consent

@@ -11,7 +11,7 @@ from pathlib import Path
 import httpx
 import uvicorn
 
-from app.server.clock import SimulatedClock
+from app.live.clock import SimulatedClock
 from app.server.config import ServerSettings
 from app.server.main import UVICORN_OPTIONS, create_app
 

@@ -1,7 +1,7 @@
 """The session loop's clocks: real time, or simulated time that runs as fast as it can.
 
 Both say what time it is, wait for a deadline, and run a race's steps on a dt schedule
-(``ticks``): real time on the step timer's thread (``app.server.step_timer``), so that a busy
+(``ticks``): real time on the step timer's thread (``app.live.step_timer``), so that a busy
 event loop never delays a tick; simulated time in the loop's executor after each jump.
 """
 
@@ -13,7 +13,7 @@ from collections.abc import AsyncIterator, Callable
 from concurrent.futures import Executor
 from typing import Any
 
-from app.server.step_timer import shared_timer
+from app.live.step_timer import shared_timer
 
 
 class RealClock:

@@ -8,7 +8,7 @@ budget of messages and bytes. A race starts only once live input arrives and the
 writes; a storage fault stops it (``_check_store``); a trial whose input was stale for more than
 ``max_stale_share`` of its ticks is stored 'invalid' and repeated. Each
 tick (read the latest input, ``Trial.step``) runs at its deadline on the clock's step thread
-(``app.server.step_timer``), so neither a busy event loop nor another session's decisions and
+(``app.live.step_timer``), so neither a busy event loop nor another session's decisions and
 MPC delay it; the loop stores the step and sends the state. A participant's last connection closing during a countdown or a race aborts
 that trial (stored as 'aborted'); the plan stays at that item, so a reconnect repeats it.
 """
@@ -27,14 +27,9 @@ from typing import Any
 
 import numpy as np
 
-from app.race.players import Workshop
-from app.race.telemetry import decision_row, tick_row
-from app.race.trial import StepRecord, Trial
-from app.server.messages import (
-    BURST_BYTES,
-    BURST_MESSAGES,
-    MAX_BYTES_PER_S,
-    MAX_MESSAGES_PER_S,
+from app.live.budget import MessageBudget
+from app.live.input_health import MAX_STALE_SHARE, input_health, invalid_reason
+from app.live.protocol import (
     InputMessage,
     MotionMessage,
     MotionView,
@@ -43,6 +38,9 @@ from app.server.messages import (
     StateMessage,
     finite_or_zero,
 )
+from app.race.players import Workshop
+from app.race.telemetry import decision_row, tick_row
+from app.race.trial import StepRecord, Trial
 from app.storage.store import TrialRunning
 from app.storage.writer import FAULT_KINDS, StoreBusy, StoreFault
 from app.viz.motion import RaceMotion, Segment
@@ -73,49 +71,9 @@ TAKEN_OVER_REASON = "this link was opened in another tab or window, which drives
 START_INPUT_WAIT_S = 10.0
 """How long a countdown that ended waits for live input before it is called off [s]."""
 
-MAX_STALE_SHARE = 0.05
-"""Default share of a trial's ticks that may find the input stale before the trial is invalid [-]."""
 
 MIN_FREE_BYTES = 64 * 2**20
 """Default free space the database's disk must have for a race to start [bytes]."""
-
-
-@dataclass
-class MessageBudget:
-    """A token bucket: ``rate`` messages per second on average, up to ``burst`` at once.
-
-    Shared by a participant's sockets. Counted on arrival at the server, so the backlog a stalled
-    page sends at once after the stall passes (its budget filled meanwhile), while a flood is cut
-    to ``rate``. rate [1/s], burst [-].
-    """
-
-    rate: float = MAX_MESSAGES_PER_S
-    burst: float = BURST_MESSAGES
-    tokens: float = BURST_MESSAGES
-    byte_rate: float = MAX_BYTES_PER_S
-    byte_burst: float = BURST_BYTES
-    byte_tokens: float = BURST_BYTES
-    at: float = field(default_factory=time.monotonic)
-    dropped: int = 0
-    """Messages refused so far [-]."""
-    dropped_bytes: int = 0
-    """Bytes of the messages refused so far [bytes]."""
-
-    def take(self, now: float | None = None, size: int = 0) -> bool:
-        """Spend one message of ``size`` bytes; False when either budget, messages or bytes, is
-        empty (the message is dropped)."""
-        now = time.monotonic() if now is None else now
-        elapsed = now - self.at
-        self.tokens = min(self.burst, self.tokens + elapsed * self.rate)
-        self.byte_tokens = min(self.byte_burst, self.byte_tokens + elapsed * self.byte_rate)
-        self.at = now
-        if self.tokens >= 1.0 and self.byte_tokens >= size:
-            self.tokens -= 1.0
-            self.byte_tokens -= size
-            return True
-        self.dropped += 1
-        self.dropped_bytes += size
-        return False
 
 
 @dataclass
@@ -565,7 +523,7 @@ class Session:
     ) -> AsyncIterator[tuple[float, _Tick | None]]:
         """``(how late it began [s], tick)`` of the ticks at ``deadline`` and every ``dt`` [s] after,
         until the outcome or a tick that found the session paused or aborted (None). A whole step
-        runs at its deadline on the clock's step thread (off the loop, see ``app.server.clock``);
+        runs at its deadline on the clock's step thread (off the loop, see ``app.live.clock``);
         for a sub-stepped trial the tick only reads the input and ``_substeps`` moves the robots."""
         step = trial.substeps == 1
 
@@ -711,27 +669,6 @@ class Session:
                 await asyncio.wait_for(socket.send_text(text), timeout=0.5)
             except Exception:  # a dead or slow socket is dropped; the race goes on
                 self.sockets.discard(socket)
-
-
-def input_health(stale_ticks: int, ticks: int, max_stale_share: float) -> dict[str, Any]:
-    """A trial's input health: stale ticks of all [-], their share [-], the limit it was judged by
-    [-], and whether the trial counts (its share is at most the limit)."""
-    share = stale_ticks / ticks if ticks else 1.0
-    return {
-        "stale_ticks": int(stale_ticks),
-        "ticks": int(ticks),
-        "stale_share": share,
-        "max_stale_share": float(max_stale_share),
-        "valid": share <= max_stale_share,
-    }
-
-
-def invalid_reason(health: dict[str, Any]) -> str:
-    """Why a trial with this ``input_health`` does not count, in the participant's words."""
-    return (
-        f"your input did not reach the server for {health['stale_share']:.0%} of the race "
-        f"({health['stale_ticks']} of {health['ticks']} steps; more than {health['max_stale_share']:.0%})"
-    )
 
 
 def _substep_inputs(record: StepRecord) -> list[list[float]] | None:
