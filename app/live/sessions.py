@@ -25,10 +25,9 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-
 from app.live.budget import MessageBudget
 from app.live.input_health import MAX_STALE_SHARE, input_health, invalid_reason
+from app.live.lateness import lateness_percentiles
 from app.live.protocol import (
     InputMessage,
     MotionMessage,
@@ -484,7 +483,6 @@ class Session:
                 await asyncio.sleep(0.05)
             deadline, spread = self.clock.now(), False  # the next tick at once, then every dt
         result = trial.result()
-        lateness = np.asarray(self.lateness) if self.lateness else np.zeros(1)
         health = input_health(self.stale_ticks, result.steps, self.options.max_stale_share)
         health["connections"] = sorted(connections)
         invalid = None if health["valid"] else invalid_reason(health)
@@ -493,11 +491,7 @@ class Session:
             outcome=result.outcome,
             time_s=result.time_s,
             final_gap=result.final_gap,
-            lateness={
-                "p50": float(np.percentile(lateness, 50)),
-                "p99": float(np.percentile(lateness, 99)),
-                "max": float(lateness.max()),
-            },
+            lateness=lateness_percentiles(self.lateness),
             input_health=health,
             mpc=result.mpc,
             invalid_reason=invalid,

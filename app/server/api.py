@@ -10,6 +10,7 @@ from anyio import from_thread
 from fastapi import APIRouter, HTTPException, Query
 from pydantic import BaseModel, ConfigDict, Field
 
+from app.live.lateness import lateness_percentiles
 from app.race.players import CONTROLLERS, EGO_CONTROLLERS
 from app.server.access import WITHDRAWN_REASON, consent_given, status_change_refusal
 from app.server.deps import WRITE_WAIT_S, Experimenter, Participant, RowId, State, pair_view
@@ -303,7 +304,7 @@ def _public(participant: dict) -> dict:
 
 def _session_summary(session, viz=None) -> dict:
     state = session.state()
-    lateness = sorted(session.lateness) or [0.0]
+    lateness = lateness_percentiles(session.lateness)
     return {
         "participant_id": session.participant_id,
         "phase": session.phase,
@@ -315,8 +316,8 @@ def _session_summary(session, viz=None) -> dict:
         "trial": state.trial,
         "trials": state.trials,
         "input_stale": state.input_stale,
-        "lateness_p99_ms": lateness[int(0.99 * (len(lateness) - 1))] * 1e3,
-        "lateness_max_ms": lateness[-1] * 1e3,
+        "lateness_p99_ms": lateness["p99"] * 1e3,
+        "lateness_max_ms": lateness["max"] * 1e3,
         "ego": state.ego.model_dump(),
         "opponent": state.opponent.model_dump(),
         "page": page_health(session, viz),

@@ -11,10 +11,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
-import numpy as np
-
+from app.live.lateness import TARGET_MAX_MS, TARGET_P99_MS, lateness_percentiles
 from app.race.trial import initial_states
-from app.server.loadbench import TARGET_MAX_MS, TARGET_P99_MS
 from app.server.page_health import page_health
 
 RACING_PHASES = frozenset({"countdown", "running"})
@@ -28,11 +26,11 @@ def lateness_summary(lateness_s: list[float], *, current: bool) -> dict[str, Any
     """p99 and max [ms] of the ticks' lateness [s], whether they miss the targets, and of which trial."""
     if not lateness_s:
         return {"ticks": 0, "p99_ms": None, "max_ms": None, "over": [], "of": None}
-    values = np.asarray(lateness_s) * 1e3
-    p99, worst = float(np.percentile(values, 99)), float(values.max())
+    percentiles = lateness_percentiles(lateness_s)
+    p99, worst = percentiles["p99"] * 1e3, percentiles["max"] * 1e3
     over = [name for name, value in (("p99", p99), ("max", worst)) if value > LATENESS_TARGET_MS[name]]
     return {
-        "ticks": len(values),
+        "ticks": len(lateness_s),
         "p99_ms": p99,
         "max_ms": worst,
         "over": over,

@@ -15,8 +15,8 @@ import httpx
 import numpy as np
 import pytest
 
-from app.server.loadbench import _free_port, start_server_process
-from app.viz.viewbench import PAGE_PROBE, VIEW_PROBE
+from app.bench.server_load import _free_port, start_server_process
+from app.bench.view import PAGE_PROBE, VIEW_PROBE
 from tests.support.browser import artifact
 from tests.support.join_page import (
     agree,

@@ -26,7 +26,7 @@ import pytest
 from websockets.exceptions import InvalidStatus
 from websockets.sync.client import connect
 
-from app.server.loadbench import new_database
+from app.bench.server_load import new_database
 from tests.support.live import free_port, give_consent
 from tests.support.racer import Racer, input_message
 

@@ -19,7 +19,7 @@ import httpx
 import pytest
 from websockets.sync.client import connect
 
-from app.server.loadbench import new_database, start_server_process
+from app.bench.server_load import new_database, start_server_process
 from tests.support.live import free_port, give_consent
 
 ROOT = Path(__file__).resolve().parents[2]

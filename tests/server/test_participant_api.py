@@ -11,7 +11,7 @@ import pytest
 import viser
 from websockets.sync.client import connect
 
-from app.server.loadbench import camera_report
+from app.bench.server_load import camera_report
 from tests.support.join_page import consent_answer, create_participant, participant_row, wait_for
 
 TEMPLATE = Path(__file__).resolve().parents[2] / "data" / "consent_template.md"

@@ -13,7 +13,7 @@ log = logging.getLogger(__name__)
 
 def add_commands(sub) -> None:
     """Register serve, replay, bench-server, export and token on the CLI's subparsers."""
-    from app.cli import existing_db, float_in, int_at_least
+    from app.cli.types import existing_db, float_in, int_at_least
 
     port = int_at_least(0, 65535)
     nice_steps = int_at_least(0, 19)  # below the server's own priority
@@ -298,7 +298,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 def cmd_bench_server(args: argparse.Namespace) -> int:
     """Run the load benchmark and print its report."""
-    from app.server.loadbench import format_load_bench, run_load_bench
+    from app.bench.server_load import format_load_bench, run_load_bench
 
     if not 0 <= args.observers <= 4:
         raise ValueError(f"--observers must be 0..4, got {args.observers}")
@@ -329,7 +329,7 @@ def cmd_bench_view(args: argparse.Namespace) -> int:
     """Drive the participant page in chromium against real servers; print what it showed."""
     import sys
 
-    from app.viz.viewbench import format_view_bench, run_view_bench
+    from app.bench.view import format_view_bench, run_view_bench
 
     if args.seconds < 10:
         raise ValueError("--seconds must be at least 10 (a run needs 20 steering inputs)")

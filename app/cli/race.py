@@ -1,4 +1,4 @@
-"""The ``racelab`` command line: sim, study, sweep, figures, bench, analyse, serve, replay, export."""
+"""The race commands: sim, study, sweep, figures, bench, settings and analyse."""
 
 from __future__ import annotations
 
@@ -6,70 +6,13 @@ import argparse
 import json
 import logging
 import signal
-import sys
-from collections.abc import Callable
 from pathlib import Path
 
-from controllers.config import Settings, SettingsError, known_settings
+from app.cli.types import CliError, int_at_least, names, output_path
+from controllers.config import Settings, known_settings
 
 
-class CliError(Exception):
-    """A problem with the command's input, reported as one line."""
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, no usage dump
-        sys.stderr.write(f"{self.prog}: error: {message}\n")
-        raise SystemExit(2)
-
-
-def int_at_least(low: int, high: int | None = None) -> Callable[[str], int]:
-    """An argparse type: an integer >= ``low`` (and <= ``high``); argparse names the option."""
-    wanted = f"an integer >= {low}" if high is None else f"an integer in [{low}, {high}]"
-
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"must be {wanted}, got {text!r}") from None
-        if value < low or (high is not None and value > high):
-            raise argparse.ArgumentTypeError(f"must be {wanted}, got {value}")
-        return value
-
-    return parse
-
-
-def float_in(low: float, high: float) -> Callable[[str], float]:
-    """An argparse type: a finite number in [low, high]."""
-
-    def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(
-                f"must be a number in [{low:g}, {high:g}], got {text!r}"
-            ) from None
-        if not low <= value <= high:  # NaN fails too
-            raise argparse.ArgumentTypeError(f"must be a number in [{low:g}, {high:g}], got {text}")
-        return value
-
-    return parse
-
-
-def existing_db(text: str) -> Path:
-    """An argparse type for ``--db`` of a command that needs the database to exist.
-
-    A mistyped path must not silently become a new, empty database; ``racelab serve`` creates one.
-    """
-    path = Path(text)
-    if not path.is_file():
-        raise argparse.ArgumentTypeError(
-            f"no database {path} (racelab serve --db {path} creates one; check the path)"
-        )
-    return path
-
-
-def _settings(args: argparse.Namespace) -> Settings:
+def settings_of(args: argparse.Namespace) -> Settings:
     settings = Settings()
     if args.settings_file:
         path = Path(args.settings_file)
@@ -82,16 +25,7 @@ def _settings(args: argparse.Namespace) -> Settings:
     return settings.with_overrides(args.set or [])
 
 
-def _output_path(text: str | None, what: str) -> Path | None:
-    if text is None:
-        return None
-    path = Path(text)
-    if not path.parent.is_dir():
-        raise CliError(f"{what} folder {path.parent} does not exist")
-    return path
-
-
-def _add_settings_options(parser: argparse.ArgumentParser) -> None:
+def add_settings_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--set",
         action="append",
@@ -101,7 +35,7 @@ def _add_settings_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--settings-file", metavar="FILE", help="start from settings stored as JSON")
 
 
-def _add_backend_options(parser: argparse.ArgumentParser) -> None:
+def add_backend_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--workers", type=int_at_least(1), default=2, help="local worker processes (1: this process)"
     )
@@ -120,13 +54,13 @@ def cmd_sim(args: argparse.Namespace) -> int:
     from app.race.trace import decision_line, step_line
     from app.race.trial import Trial
 
-    settings = _settings(args)
+    settings = settings_of(args)
     spec = parse_opponent(args.opponent)
     if spec.kind == "human":
         raise CliError("a human opponent needs the server: use 'racelab serve'")
     controller = parse_controller(args.controller)
     script = load_script(spec.script) if spec.kind == "scripted" else None
-    trace_path = _output_path(args.trace, "trace")
+    trace_path = output_path(args.trace, "trace")
     workshop = Workshop(settings)
     trial = Trial(
         settings,
@@ -177,19 +111,15 @@ def _interrupt(signum, frame) -> None:
     raise KeyboardInterrupt
 
 
-def _names(text: str) -> tuple[str, ...]:
-    return tuple(name.strip() for name in text.split(",") if name.strip())
-
-
 def cmd_study(args: argparse.Namespace) -> int:
     """Every opponent x controller, in parallel; prints the table and writes JSON."""
     from app.race.study import Progress, StudyPlan, format_table, run_study
 
-    settings = _settings(args)
-    out = _output_path(args.out, "output")
+    settings = settings_of(args)
+    out = output_path(args.out, "output")
     plan = StudyPlan(
-        opponents=_names(args.opponents),
-        controllers=_names(args.controllers),
+        opponents=names(args.opponents),
+        controllers=names(args.controllers),
         trials=args.trials,
         seed=args.seed,
         settings=settings,
@@ -227,16 +157,16 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from app.race.study import Progress
     from app.race.sweep import SweepPlan, format_table, journal_path, parse_axis, run_sweep
 
-    settings = _settings(args)
-    out = _output_path(args.out, "output")
+    settings = settings_of(args)
+    out = output_path(args.out, "output")
     if args.trials < 1:
         raise CliError(f"--trials must be >= 1, got {args.trials}")
     if args.chunk < 1:
         raise CliError(f"--chunk must be >= 1, got {args.chunk}")
     plan = SweepPlan(
         axes=tuple(parse_axis(text) for text in args.grid or []),
-        opponents=_names(args.opponents),
-        controllers=_names(args.controllers),
+        opponents=names(args.opponents),
+        controllers=names(args.controllers),
         trials=args.trials,
         seed=args.seed,
         settings=settings,
@@ -279,7 +209,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 def cmd_figures(args: argparse.Namespace) -> int:
     """The paper's figures from a study, a sweep or a stored trial, as SVG and PNG."""
-    from app.figures.cli import render_figures
+    from app.cli.figures import render_figures
 
     for path in render_figures(args):
         print(f"wrote {path}")
@@ -288,13 +218,13 @@ def cmd_figures(args: argparse.Namespace) -> int:
 
 def cmd_bench(args: argparse.Namespace) -> int:
     """Decision, MPC and whole-trial timings beside the Opti + ipopt baseline."""
-    from app.bench import format_bench, format_libraries, run_bench, time_libraries
+    from app.bench.decisions import format_bench, format_libraries, run_bench, time_libraries
 
     if args.libraries:
         report = time_libraries(samples=min(args.samples, 300))
         print(json.dumps(report, indent=1) if args.json else format_libraries(report))
         return 0
-    report = run_bench(samples=args.samples, trials=args.trials, quick=args.quick, settings=_settings(args))
+    report = run_bench(samples=args.samples, trials=args.trials, quick=args.quick, settings=settings_of(args))
     print(json.dumps(report, indent=1) if args.json else format_bench(report))
     return 0
 
@@ -358,127 +288,3 @@ def cmd_analyse(args: argparse.Namespace) -> int:
         print()
         print(format_comparison(comparison))
     return 0
-
-
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of every subcommand (each documented in the README)."""
-    parser = _Parser(prog="racelab", description="Level-K overtake-blocking races: simulate, study, serve.")
-    parser.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-
-    sim = sub.add_parser("sim", help="run one trial and print its outcome")
-    sim.add_argument("--opponent", default="level1", help="level0|level1|level2|random|greedy|scripted:FILE")
-    sim.add_argument("--controller", default="mixed", help="mixed|conventional|safe")
-    sim.add_argument("--seed", type=int_at_least(0), default=0, help="start and randomness of the trial")
-    sim.add_argument("--trace", metavar="FILE.jsonl", help="write a line per decision and per step")
-    sim.add_argument("--json", action="store_true", help="print the summary as JSON")
-    _add_settings_options(sim)
-    sim.set_defaults(func=cmd_sim)
-
-    study = sub.add_parser("study", help="simulate every opponent x controller and compare with the paper")
-    study.add_argument("--opponents", default="level0,level1,level2,random,greedy")
-    study.add_argument("--controllers", default="conventional,mixed", help="of conventional,mixed,safe")
-    study.add_argument(
-        "--trials", type=int_at_least(1), default=200, help="trials per cell; trial i uses seed + i"
-    )
-    study.add_argument("--seed", type=int_at_least(0), default=0)
-    study.add_argument("--out", metavar="FILE.json", help="write config, rows and every trial as JSON")
-    study.add_argument(
-        "--db",
-        metavar="PATH",
-        type=existing_db,
-        help="also store the trials in this existing SQLite file (participant 'sim')",
-    )
-    study.add_argument("--quiet", action="store_true", help="no progress bar")
-    _add_backend_options(study)
-    _add_settings_options(study)
-    study.set_defaults(func=cmd_study)
-
-    sweep = sub.add_parser("sweep", help="a grid over settings x opponents x controllers, resumable")
-    sweep.add_argument(
-        "--grid",
-        action="append",
-        metavar="SECTION.FIELD=START:STOP:STEP|V1,V2",
-        help="a swept setting, e.g. opponent.v_max=0.60:0.70:0.01 or trajectory.library=3x3,5x5 (repeatable)",
-    )
-    sweep.add_argument("--opponents", default="level0,level1,level2,random,greedy")
-    sweep.add_argument("--controllers", default="conventional,mixed,safe", help="of conventional,mixed,safe")
-    sweep.add_argument("--baseline", help="controller the others are compared with (default: the first)")
-    sweep.add_argument("--trials", type=int, default=200, help="trials per cell; trial i uses seed + i")
-    sweep.add_argument("--seed", type=int, default=0)
-    sweep.add_argument(
-        "--out", metavar="FILE.json", required=True, help="results; FILE.json.journal.jsonl holds the trials"
-    )
-    sweep.add_argument(
-        "--db", metavar="PATH", help="also store each finished cell as a study in this SQLite file"
-    )
-    sweep.add_argument("--chunk", type=int, default=10, help="trials per task sent to a worker")
-    sweep.add_argument("--quiet", action="store_true", help="no progress bar")
-    sweep.add_argument(
-        "--report", action="store_true", help="run nothing: the table and JSON of what the journal holds"
-    )
-    _add_backend_options(sweep)
-    _add_settings_options(sweep)
-    sweep.set_defaults(func=cmd_sweep)
-
-    figures = sub.add_parser("figures", help="the paper's figures from a study, a sweep or a stored trial")
-    from app.figures.cli import add_arguments as add_figure_arguments
-
-    add_figure_arguments(figures)
-    figures.set_defaults(func=cmd_figures)
-
-    bench = sub.add_parser(
-        "bench", help="measure decision, MPC and trial times beside an Opti+ipopt baseline"
-    )
-    bench.add_argument(
-        "--samples", type=int_at_least(1), default=2000, help="random states for decision and MPC timing"
-    )
-    bench.add_argument("--trials", type=int_at_least(1), default=5, help="60 s trials timed per variant")
-    bench.add_argument("--quick", action="store_true", help="fewer samples (for a smoke test)")
-    bench.add_argument("--json", action="store_true", help="print the report as JSON")
-    bench.add_argument(
-        "--libraries",
-        action="store_true",
-        help="only the decision cost of each candidate library, side by side",
-    )
-    _add_settings_options(bench)
-    bench.set_defaults(func=cmd_bench)
-
-    analyse = sub.add_parser("analyse", help="compare the controllers by participant on the human trials")
-    analyse.add_argument("--db", metavar="PATH", type=existing_db, required=True, help="SQLite file to read")
-    analyse.add_argument("--json", action="store_true", help="print the analysis as JSON")
-    analyse.set_defaults(func=cmd_analyse)
-
-    settings = sub.add_parser("settings", help="list every setting and its default")
-    settings.set_defaults(func=cmd_settings)
-
-    _add_server_commands(sub)
-    return parser
-
-
-def _add_server_commands(sub) -> None:
-    from app.server.commands import add_commands
-
-    add_commands(sub)
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``racelab`` script; exit 0 on success, 2 on bad input."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    logging.basicConfig(
-        level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(name)s: %(message)s"
-    )
-    logging.getLogger("httpx").setLevel(logging.WARNING)  # one line per request is noise here
-    try:
-        return args.func(args)
-    except (CliError, SettingsError, ValueError, OSError) as error:  # includes Sweep/Figure/ExecutorError
-        sys.stderr.write(f"racelab {args.command}: error: {error}\n")
-        return 2
-    except KeyboardInterrupt:
-        sys.stderr.write(f"racelab {args.command}: interrupted\n")
-        return 130
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

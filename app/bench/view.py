@@ -34,7 +34,7 @@ from pathlib import Path
 import httpx
 import numpy as np
 
-from app.server.loadbench import _free_port, _racelab, start_server_process, stop_server_process
+from app.bench.server_load import _free_port, _racelab, start_server_process, stop_server_process
 
 TURN_THRESHOLD_RAD = 1e-3
 """A drawn heading change above this counts as the robot turning [rad]."""

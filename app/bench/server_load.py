@@ -34,12 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
-TARGET_P99_MS = 20.0
-"""Issue 3's target for the 99th percentile of tick lateness [ms]."""
-TARGET_MAX_MS = 50.0
-"""Issue 3's target for the worst tick lateness up to 10 sessions [ms]."""
-TARGET_MAX_MANY_MS = 100.0
-"""Issue 10's target for the worst tick lateness with more than 10 (up to 40) sessions [ms]."""
+from app.live.lateness import TARGET_MAX_MANY_MS, TARGET_MAX_MS, TARGET_P99_MS
+
 BURST_AFTER_S = 5.0
 """When the second half of the participants all start at once, after the first half [s]."""
 CONNECT_BEFORE_S = 2.0
