@@ -85,16 +85,3 @@ def _number(value: object, where: str) -> float:
     if not math.isfinite(number):
         raise ScriptError(f"script {where}: NaN or infinite value")
     return number
-
-
-def save_script(path: Path, script: InputScript) -> None:
-    """Write ``script`` as CSV (or JSON when ``path`` ends in .json)."""
-    path = Path(path)
-    if path.suffix.lower() == ".json":
-        path.write_text(json.dumps({c: getattr(script, c).tolist() for c in COLUMNS}))
-        return
-    with path.open("w", newline="") as handle:
-        writer = csv.writer(handle)
-        writer.writerow(COLUMNS)
-        for row in zip(*(getattr(script, c) for c in COLUMNS), strict=True):
-            writer.writerow([repr(float(v)) for v in row])

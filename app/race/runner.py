@@ -12,11 +12,10 @@ from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 
 from app.race.executors import Executor
-from app.race.players import Workshop, parse_controller, parse_opponent
+from app.race.players import SIMULATED_OPPONENTS, Workshop, parse_controller, parse_opponent
 from app.race.trial import Trial
 from controllers.config import Settings
 
-SIMULATED = ("level0", "level1", "level2", "random", "greedy")
 """Opponent kinds a cell can simulate (no person, no file)."""
 
 
@@ -37,7 +36,7 @@ class Cell:
     def __post_init__(self) -> None:
         if self.trials <= 0:
             raise ValueError(f"trials must be > 0, got {self.trials}")
-        if parse_opponent(self.opponent).kind not in SIMULATED:
+        if parse_opponent(self.opponent).kind not in SIMULATED_OPPONENTS:
             raise ValueError(f"opponent {self.opponent!r} cannot be simulated")
         parse_controller(self.controller)
 

@@ -11,8 +11,8 @@ from dataclasses import dataclass, field
 from tqdm import tqdm
 
 from app.race.executors import Executor, make_executor
-from app.race.players import Workshop, parse_controller, parse_opponent
-from app.race.runner import SIMULATED, Cell, mpc_fallbacks, run_cells, run_one
+from app.race.players import SIMULATED_OPPONENTS, Workshop, parse_controller, parse_opponent
+from app.race.runner import Cell, mpc_fallbacks, run_cells, run_one
 from app.race.stats import wilson_interval
 from controllers.config import Settings
 
@@ -45,7 +45,7 @@ class StudyPlan:
         if self.trials <= 0:
             raise ValueError(f"trials must be > 0, got {self.trials}")
         for name in self.opponents:
-            if parse_opponent(name).kind not in SIMULATED:
+            if parse_opponent(name).kind not in SIMULATED_OPPONENTS:
                 raise ValueError(f"opponent {name!r} cannot be simulated in a study")
         for name in self.controllers:
             parse_controller(name)

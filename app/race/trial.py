@@ -176,11 +176,6 @@ class Trial:
             return self.settings.trial.human_substeps
         return 1
 
-    @property
-    def step_open(self) -> bool:
-        """Whether ``begin_step`` was called and ``end_step`` not yet."""
-        return self._open is not None
-
     def begin_step(self) -> None:
         """The ego decides and tracks on the state at this step (the opponent too, unless it sub-steps)."""
         if self.outcome is not None:

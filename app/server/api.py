@@ -8,11 +8,12 @@ from typing import Annotated, Literal
 
 from anyio import from_thread
 from fastapi import APIRouter, HTTPException, Query
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, Field
 
 from app.live.lateness import lateness_percentiles
 from app.race.players import CONTROLLERS, EGO_CONTROLLERS
 from app.server.access import WITHDRAWN_REASON, consent_given, status_change_refusal
+from app.server.bodies import ID_PATTERN, StrictBody
 from app.server.deps import WRITE_WAIT_S, Experimenter, Participant, RowId, State, pair_view
 from app.server.page_health import page_health
 from app.server.plans import make_plan
@@ -20,14 +21,8 @@ from app.storage.store import utc_now
 
 router = APIRouter()
 
-ID_PATTERN = r"^[A-Za-z0-9_-]{1,64}$"
 
-
-class _Body(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
-
-
-class NewParticipant(_Body):
+class NewParticipant(StrictBody):
     """A participant to create: id, plan sizes, notes, and where their input comes from."""
 
     id: str = Field(pattern=ID_PATTERN)
@@ -44,7 +39,7 @@ class NewParticipant(_Body):
     )
 
 
-class ParticipantUpdate(_Body):
+class ParticipantUpdate(StrictBody):
     """Fields the experimenter may change."""
 
     notes: str | None = Field(None, max_length=2000)

@@ -21,14 +21,14 @@ from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Depends, FastAPI, HTTPException, Query, Request, Response
 from fastapi.responses import FileResponse
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import Field, field_validator
 from starlette.background import BackgroundTask
 
-from app.race.players import CONTROLLERS, EGO_CONTROLLERS
+from app.race.players import CONTROLLERS, EGO_CONTROLLERS, SIMULATED_OPPONENTS
 from app.race.results import results
 from app.race.study import StudyPlan
 from app.race.telemetry import Recomputer, can_recompute
-from app.server.api import ID_PATTERN
+from app.server.bodies import ID_PATTERN, StrictBody
 from app.server.dashboard_live import LATENESS_TARGET_MS, racing_sessions, session_card, store_status
 from app.server.dashboard_trials import TrialFilter, search_trials
 from app.server.deps import SQLITE_MAX_INT, Experimenter, RowId, State
@@ -122,18 +122,14 @@ def get_services(request: Request) -> DashboardServices:
 Services = Annotated[DashboardServices, Depends(get_services)]
 
 
-class _Body(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
-
-
-Opponent = Literal["level0", "level1", "level2", "random", "greedy"]
+Opponent = Literal[SIMULATED_OPPONENTS]
 Controller = Literal[EGO_CONTROLLERS]
 NAME_PATTERN = r"^[A-Za-z0-9_:.-]{1,64}$"
 TRIALS_SHOWN = 300
 """Trials the list shows at most (the newest that match) [-]."""
 
 
-class NewStudy(_Body):
+class NewStudy(StrictBody):
     """A simulated study: each opponent x controller, ``trials`` seeds from ``seed``."""
 
     opponents: list[Opponent] = Field(min_length=1, max_length=5)
