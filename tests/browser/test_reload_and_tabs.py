@@ -149,3 +149,20 @@ def test_a_keyboard_choice_never_silently_replaces_a_saved_wheel_calibration(bro
     page.wait_for_selector("#screen-race:not([hidden])")
     assert participant_row(server, "tabs03")["calibration"]["device"] == "keyboard"
     assert page.errors == []
+
+
+def test_a_declined_participant_reset_by_the_experimenter_sees_the_consent_form_again(browser, live_server):
+    made = create_participant(live_server, "tabs04", practice=0, trials_per_controller=1)
+    page = open_page(browser, live_server.http + made["join_url"], fake_gamepad=False)
+    page.click("#consent-decline")
+    page.wait_for_selector("#screen-declined:not([hidden])")
+    with live_server.client() as http:
+        assert http.post("/api/participants/tabs04/consent/reset").status_code == 200
+    page.reload()  # the same tab, signed in by its credential
+    page.wait_for_selector("#screen-consent:not([hidden])")
+    agree(page)
+    page.wait_for_selector("#screen-check:not([hidden])")
+    consent = participant_row(live_server, "tabs04")["consent"]
+    assert consent["given"] is True and consent["history"][0]["given"] is False
+    assert participant_row(live_server, "tabs04")["status"] == "active"
+    assert page.errors == []
