@@ -18,7 +18,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-import threading
 import time
 from collections.abc import AsyncIterator, Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -27,7 +26,7 @@ from typing import Any
 
 from app.live.budget import MessageBudget
 from app.live.input_health import MAX_STALE_SHARE, input_health, invalid_reason
-from app.live.lateness import lateness_percentiles
+from app.live.latch import INPUT_TIMEOUT_S, InputLatch, InputState
 from app.live.protocol import (
     InputMessage,
     MotionMessage,
@@ -37,14 +36,14 @@ from app.live.protocol import (
     StateMessage,
     finite_or_zero,
 )
+from app.live.recorder import TrialRecorder
 from app.race.players import Workshop
-from app.race.telemetry import decision_row, tick_row
 from app.race.trial import StepRecord, Trial
 from app.storage.store import TrialRunning
 from app.storage.writer import FAULT_KINDS, StoreBusy, StoreFault
 from app.viz.motion import RaceMotion, Segment
 from controllers.config import Settings
-from controllers.human import RELEASED, HumanInput
+from controllers.human import HumanInput
 from controllers.kinematics import RobotState
 from controllers.opponents import HumanOpponent
 
@@ -54,9 +53,6 @@ NO_INPUT_REASON = "no input from your controls reached the server, so the race d
 
 TRIAL_ROW_WAIT_S = 5.0
 """How long the start of a race waits for its trial row to be written before it is called off [s]."""
-
-INPUT_TIMEOUT_S = 0.5
-"""Input older than this counts as pedals released and wheel centred [s]."""
 
 
 CLOSE_REFUSED = 4403
@@ -73,18 +69,6 @@ START_INPUT_WAIT_S = 10.0
 
 MIN_FREE_BYTES = 64 * 2**20
 """Default free space the database's disk must have for a race to start [bytes]."""
-
-
-@dataclass
-class InputState:
-    """The latest input of a session and when it arrived (on the session's clock)."""
-
-    inputs: HumanInput = RELEASED
-    seq: int = -1
-    t_client: float = 0.0
-    received: float = -1e9
-    connection: int | None = None
-    """The page connection (socket) it came from, numbered from 1 per session [-]."""
 
 
 @dataclass
@@ -135,14 +119,11 @@ class Session:
     build_executor: ThreadPoolExecutor | None = None
     """Where trials are built (their trackers compiled): not the steps' pool, so simultaneous
     starts never queue ahead of racing sessions' steps; None: the steps' pool."""
-    wheel: Any = None
     phase: str = "ready"
     sockets: set = field(default_factory=set)
-    input: InputState = field(default_factory=InputState)
     countdown_left: float = 0.0
     outcome: str | None = None
     trial: Trial | None = None
-    trial_id: int | None = None
     last_decision: Any = None
     paused: bool = False
     abort_reason: str = "aborted"
@@ -158,22 +139,16 @@ class Session:
     budget: MessageBudget = field(default_factory=MessageBudget)
     wheel_error: str | None = None
     """Why the server-host wheel is unusable (told to the page), or None."""
-    countdown_inputs: list[dict] = field(default_factory=list)
-    """Input-stream rows of the countdown, stored once the trial has its id."""
     on_motion: Callable[[Session], None] | None = None
     """Called when the arcs change between two states (each sub-step)."""
-    connections: int = 0
-    """Page connections (sockets) opened in this server session so far; the newest drives [-]."""
-    active_connection: int | None = None
-    """The connection whose input counts (the newest socket), None before one."""
     stale_ticks: int = 0
     """Ticks of the current (or last) trial that found the input stale [-]."""
-    received_times: list[float] = field(default_factory=list)
-    """Monotonic receive times of the last second's input messages [s] (the Live card's rate)."""
 
     def __post_init__(self) -> None:
-        self._inputs_lock = threading.Lock()  # the input stream's rows and the phase they go by
-        self._last_wheel_reading: tuple | None = None
+        self.latch = InputLatch(self.clock, self.options.input_timeout_s)
+        """The latest input, the page connections and the server-host wheel."""
+        self.recorder = TrialRecorder(self.store, self.participant_id, lambda: self.phase)
+        """Every store call of this participant's trials."""
         self._workshop: Workshop | None = None  # built off the loop (prepare, or the first trial)
         self.human = HumanOpponent(self.settings)
         self._task: asyncio.Task | None = None
@@ -182,15 +157,37 @@ class Session:
         if self.position >= len(self.plan["trials"]):
             self.phase = "done"
 
-    # --- inputs -------------------------------------------------------------------------
+    # --- inputs: socket -> latch -> trial, and every message to the recorder ---------------
+    @property
+    def input(self) -> InputState:
+        """The latest input latched."""
+        return self.latch.latest
+
+    @property
+    def active_connection(self) -> int | None:
+        """The page connection whose input counts (the newest socket), None before one."""
+        return self.latch.active_connection
+
+    @property
+    def wheel(self) -> Any:
+        """The server-host wheel's reader, or None when the participant drives from the browser."""
+        return self.latch.wheel
+
+    @wheel.setter
+    def wheel(self, reader: Any) -> None:
+        self.latch.wheel = reader
+
+    @property
+    def trial_id(self) -> int | None:
+        """The stored id of the trial being raced (or last raced), None before its row exists."""
+        return self.recorder.trial_id
+
     def open_connection(self, socket: Any) -> tuple[int, list]:
         """Make ``socket`` the participant's connection: its number (from 1) and the sockets it
         takes over (the caller closes them; their input no longer counts)."""
-        self.connections += 1
         others = [s for s in self.sockets if s is not socket]
         self.sockets.add(socket)
-        self.active_connection = self.connections
-        return self.connections, others
+        return self.latch.open_connection(), others
 
     def set_input(
         self, message: InputMessage, received_unix_s: float | None = None, connection: int | None = None
@@ -203,95 +200,24 @@ class Session:
         message older than the last one of the same connection is ignored; a connection that was
         taken over is ignored altogether.
         """
-        connection = self.active_connection if connection is None else connection
-        if connection != self.active_connection:
+        connection = self.latch.active_connection if connection is None else connection
+        if not self.latch.receives(connection):
             return
-        now = time.monotonic()
-        self.received_times.append(now)
-        if len(self.received_times) > 240 or self.received_times[0] < now - 1.0:
-            self.received_times = [t for t in self.received_times if t >= now - 1.0]
-        self._record_input(message, time.time() if received_unix_s is None else received_unix_s, connection)
-        same = connection == self.input.connection
-        if same and message.seq <= self.input.seq and self.input.seq >= 0 and message.seq != 0:
-            return  # out of order: an older message must not overwrite a newer one
-        self.input = InputState(
-            HumanInput(message.steering, message.throttle, message.brake),
-            message.seq,
-            message.t_client,
-            self.clock.now(),
-            connection,
+        self.recorder.record_message(
+            message, time.time() if received_unix_s is None else received_unix_s, connection
         )
+        self.latch.latch(message, connection)
 
     def received_hz(self) -> float:
         """Input messages received in the last second [1/s]."""
-        now = time.monotonic()
-        return float(sum(1 for t in self.received_times if t >= now - 1.0))
-
-    def _record_input(self, message: InputMessage, received_unix_s: float, connection: int | None) -> None:
-        """Store every input of a countdown or race (the countdown's once its trial has an id)."""
-        self._record(
-            connection=connection,
-            seq=message.seq,
-            t_client=message.t_client,
-            received_unix_s=received_unix_s,
-            steering=message.steering,
-            throttle=message.throttle,
-            brake=message.brake,
-            raw=message.raw_values(),
-        )
+        return self.latch.received_hz()
 
     def record_wheel_poll(self, sample: Any, wheel: Any, polls: int) -> None:
-        """Store a server-host wheel's poll in the input stream when it changed something (called on
-        the wheel's thread after each poll): seq the poll's number, t_client the server's monotonic
-        clock at the poll [ms], raw the device's axes and buttons before the profile. The first
-        poll of each countdown is stored, then every poll that differs from the last stored one."""
-        if self.phase not in ("countdown", "running"):
-            return
-        raw = {"axes": list(wheel.raw_axes), "buttons": [float(b) for b in getattr(wheel, "buttons", ())]}
-        reading = (sample.inputs, raw["axes"], raw["buttons"], sample.connected)
-        if reading == self._last_wheel_reading:
-            return
-        self._last_wheel_reading = reading
-        self._record(
-            connection=None,
-            seq=polls,
-            t_client=sample.polled_s * 1000.0,
-            received_unix_s=time.time(),
-            steering=sample.inputs.steering,
-            throttle=sample.inputs.throttle,
-            brake=sample.inputs.brake,
-            raw=raw,
-        )
-
-    def _record(self, **row: Any) -> None:
-        with self._inputs_lock:  # the socket's and the wheel's threads, and the start of a race
-            if self.phase not in ("countdown", "running"):
-                return
-            row.update(participant_id=self.participant_id, phase=self.phase)
-            if self.phase == "running" and self.trial_id is not None:
-                self.store.add_input(self.trial_id, **row)
-            else:
-                self.countdown_inputs.append(row)
-
-    def _store_countdown_inputs_and_run(self) -> None:
-        """Hand the countdown's inputs to the store and enter the race, with no input in between lost."""
-        with self._inputs_lock:
-            rows, self.countdown_inputs = self.countdown_inputs, []
-            if rows:
-                self.store.add_inputs(self.trial_id, rows)
-            self.phase = "running"
+        """Store a server-host wheel's poll in the input stream (``TrialRecorder.record_wheel_poll``)."""
+        self.recorder.record_wheel_poll(sample, wheel, polls)
 
     def _current_input(self) -> tuple[HumanInput, bool, float]:
-        if self.wheel is not None:  # a wheel held still sends no events: judge it by its polling
-            sample = self.wheel.latest()
-            age = time.monotonic() - sample.polled_s
-            if not sample.connected or age > self.options.input_timeout_s:
-                return RELEASED, True, age
-            return sample.inputs, False, age
-        age = self.clock.now() - self.input.received
-        if age > self.options.input_timeout_s:
-            return RELEASED, True, age
-        return self.input.inputs, False, age
+        return self.latch.current()
 
     def set_health(self, message) -> None:
         """Keep the page's latest health report, with when it arrived (monotonic)."""
@@ -331,8 +257,7 @@ class Session:
         if self._task is not None and not self._task.done():
             return False
         self._abort.clear()
-        with self._inputs_lock:
-            self.phase, self.countdown_inputs, self._last_wheel_reading = "countdown", [], None
+        self.recorder.begin_countdown(lambda: setattr(self, "phase", "countdown"))
         loop = asyncio.get_running_loop()
         self._building = loop.run_in_executor(
             self.build_executor or self.executor, self._make_trial, self.item
@@ -414,8 +339,7 @@ class Session:
             await self._broadcast()
         except Exception:  # a bug must not kill the server: store what we have, log it
             log.exception("session %s: trial failed", self.participant_id)
-            if self.trial_id is not None:
-                self.store.abort_trial(self.trial_id, "server error")
+            self.recorder.abort("server error")
             self.phase, self.trial, self.motion = "ready", None, None
             self.last_abort = "a server error stopped the race"
             await self._broadcast()
@@ -430,10 +354,8 @@ class Session:
 
     async def _race(self, item: dict, dt: float) -> None:
         trial = await self._built_trial(item)  # built off the loop during the countdown
-        self.trial_id = None
-        self.trial_id = await asyncio.to_thread(
-            self.store.start_trial,
-            participant_id=self.participant_id,
+        await asyncio.to_thread(
+            self.recorder.start,
             plan_index=item["index"],
             practice=item["practice"],
             controller=item["controller"],
@@ -445,7 +367,7 @@ class Session:
             wait_s=TRIAL_ROW_WAIT_S,
         )
         self.trial, self.last_decision, self.lateness = trial, None, []
-        self._store_countdown_inputs_and_run()
+        self.recorder.enter_race(lambda: setattr(self, "phase", "running"))
         await self._broadcast()
         self.stale_ticks = 0
         connections: set[int] = set()
@@ -472,7 +394,7 @@ class Session:
                 continue  # the steps ran to the outcome
             # paused or aborted when a tick was due: nothing moved
             if self._abort.is_set():
-                self.store.abort_trial(self.trial_id, self.abort_reason)
+                self.recorder.abort(self.abort_reason)
                 self.phase, self.trial, self.motion = "ready", None, None
                 self.last_abort = self.abort_reason
                 await self._broadcast()
@@ -486,16 +408,7 @@ class Session:
         health = input_health(self.stale_ticks, result.steps, self.options.max_stale_share)
         health["connections"] = sorted(connections)
         invalid = None if health["valid"] else invalid_reason(health)
-        self.store.finish_trial(
-            self.trial_id,
-            outcome=result.outcome,
-            time_s=result.time_s,
-            final_gap=result.final_gap,
-            lateness=lateness_percentiles(self.lateness),
-            input_health=health,
-            mpc=result.mpc,
-            invalid_reason=invalid,
-        )
+        self.recorder.finish(result, self.lateness, health, invalid)
         if invalid is not None:  # raced, but not a result: repeated like an aborted trial
             log.warning("session %s: trial %s invalid: %s", self.participant_id, self.trial_id, invalid)
             self.phase, self.trial, self.motion, self.last_abort = "ready", None, None, invalid
@@ -573,29 +486,23 @@ class Session:
         await self._send_all(text)
 
     def _store_step(self, tick: _Tick, late: float) -> None:
-        record = tick.record
-        self.store.add_ticks(
-            self.trial_id,
-            [
-                {
-                    **tick_row(record),
-                    "steering": tick.inputs.steering,
-                    "throttle": tick.inputs.throttle,
-                    "brake": tick.inputs.brake,
-                    "input_seq": tick.seq if self.wheel is None else self.input.seq,
-                    "input_connection": tick.connection,
-                    "input_age_s": min(tick.age, 1e6),
-                    "input_stale": tick.stale,
-                    "lateness_s": late,
-                    "wall_unix_s": tick.read_unix_s,
-                    "substep_inputs": _substep_inputs(record),
-                }
-            ],
+        decision = self.recorder.step(
+            tick.record,
+            {
+                "steering": tick.inputs.steering,
+                "throttle": tick.inputs.throttle,
+                "brake": tick.inputs.brake,
+                "input_seq": tick.seq if self.wheel is None else self.input.seq,
+                "input_connection": tick.connection,
+                "input_age_s": min(tick.age, 1e6),
+                "input_stale": tick.stale,
+                "lateness_s": late,
+                "wall_unix_s": tick.read_unix_s,
+                "substep_inputs": _substep_inputs(tick.record),
+            },
         )
-        decision = record.ego_action.decision
         if decision is not None:
             self.last_decision = decision
-            self.store.add_decisions(self.trial_id, [decision_row(decision)])
 
     # --- what the page sees -------------------------------------------------------------
     def state(self) -> StateMessage:
@@ -692,115 +599,3 @@ def _standing_view(ego: RobotState, opponent: RobotState) -> MotionView:
         return SegmentView(x=s.x, y=s.y, theta=s.theta, v=0.0, w=0.0)
 
     return MotionView(duration=0.0, ego=seg(ego), opponent=seg(opponent))
-
-
-class SessionManager:
-    """All live sessions of the server, one per participant."""
-
-    def __init__(
-        self,
-        *,
-        store: Any,
-        settings: Settings,
-        clock_factory: Callable[[], Any],
-        options: SessionOptions,
-        code_version: str,
-        wheel_factory: Callable[[str], Any] | None = None,
-        view_layers: frozenset = frozenset(),
-    ):
-        self.store = store
-        self.settings = settings
-        self.clock_factory = clock_factory
-        self.options = options
-        self.code_version = code_version
-        self.wheel_factory = wheel_factory
-        self.view_layers = view_layers
-        """Server-wide default of what participants see; a participant's plan may set its own ('view')."""
-        self.sessions: dict[str, Session] = {}
-        self.executor = ThreadPoolExecutor(max_workers=4, thread_name_prefix="race")
-        self.build_executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="build")
-        """Builds trials one at a time (bounded): starts never crowd the steps' pool."""
-        self.listeners: list[Callable[[Session, StateMessage], None]] = []
-        """Called with the session and its new state at every change (the live view draws it)."""
-        self.motion_listeners: list[Callable[[Session], None]] = []
-        """Called with the session when its arcs change between two states (each sub-step)."""
-
-    def session(self, participant: dict) -> Session:
-        """The live session of ``participant``, created at its plan position on first use."""
-        pid = participant["id"]
-        if pid not in self.sessions:
-            source = participant.get("input_source") or "browser"
-            self.sessions[pid] = Session(
-                participant_id=pid,
-                plan=participant["plan"],
-                position=int(participant.get("plan_position") or 0),
-                settings=self.settings,
-                clock=self.clock_factory(),
-                options=self.options,
-                store=self.store,
-                executor=self.executor,
-                build_executor=self.build_executor,
-                code_version=self.code_version,
-                input_source=source,
-                on_change=self._changed,
-                on_motion=self._moved,
-                view_layers=frozenset(participant["plan"].get("view", self.view_layers)),
-            )
-            session = self.sessions[pid]
-            self.connect_wheel(session)
-            # build ahead, one session at a time, off the loop: the first start is then instant
-            with contextlib.suppress(RuntimeError):  # no running loop: built at the first start
-                asyncio.get_running_loop().run_in_executor(self.build_executor, session.prepare)
-            self._changed(session, session.state())  # the views show the coming start at once
-        return self.sessions[pid]
-
-    def connect_wheel(self, session: Session) -> bool:
-        """Open the session's server-host wheel if it has none yet; False (and ``wheel_error`` set,
-        for the page) when it cannot be opened, e.g. no wheel is plugged in."""
-        if session.wheel is not None or session.input_source == "browser" or self.wheel_factory is None:
-            return True
-        try:
-            session.wheel = self.wheel_factory(session.input_source)
-            session.wheel.on_poll = session.record_wheel_poll  # its readings join the input stream
-        except Exception as error:  # no wheel, a bad profile: told to the page, the server goes on
-            session.wheel_error = f"the wheel on the experimenter's computer cannot be used: {error}"[:280]
-            log.warning("session %s: %s", session.participant_id, session.wheel_error)
-            return False
-        session.wheel_error = None
-        return True
-
-    async def disconnect(self, participant_id: str, reason: str, *, forget: bool = False) -> None:
-        """Close the participant's sockets with ``reason`` (their trial is aborted); ``forget``: drop
-        the session too (the participant was deleted)."""
-        session = self.sessions.get(participant_id)
-        if session is not None:
-            await session.close_sockets(reason)
-        if forget:
-            self.forget(participant_id)
-
-    def _moved(self, session: Session) -> None:
-        for listener in list(self.motion_listeners):
-            listener(session)
-
-    def _changed(self, session: Session, state: StateMessage) -> None:
-        for listener in list(self.listeners):
-            listener(session, state)
-
-    def forget(self, participant_id: str) -> None:
-        """Drop a session (its participant was deleted)."""
-        session = self.sessions.pop(participant_id, None)
-        if session is not None:
-            session.abort("participant deleted")
-            if session.wheel is not None:
-                session.wheel.stop()
-
-    async def close(self) -> None:
-        """Abort every running trial and stop the worker threads."""
-        for session in self.sessions.values():
-            session.abort("server stopped")
-        for session in list(self.sessions.values()):
-            await session.wait()
-            if session.wheel is not None:
-                session.wheel.stop()
-        self.executor.shutdown(wait=False)
-        self.build_executor.shutdown(wait=False)

@@ -17,8 +17,9 @@ from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
 
 from app.live.clock import RealClock, SimulatedClock
+from app.live.manager import SessionManager
 from app.live.protocol import MAX_FRAME_BYTES
-from app.live.sessions import SessionManager, SessionOptions
+from app.live.sessions import SessionOptions
 from app.server import api, dashboard_api, dashboard_pages, errors, pages, participant_api, ws
 from app.server.config import ServerSettings
 from app.server.consent import ConsentText, load_consent

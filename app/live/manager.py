@@ -1,0 +1,130 @@
+"""All live sessions of the server, one per participant: made on first use at the participant's
+plan position, with the worker pools their trials run and are built on, and the server-host
+wheel of a participant who drives one."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any
+
+from app.live.protocol import StateMessage
+from app.live.sessions import Session, SessionOptions
+from controllers.config import Settings
+
+log = logging.getLogger(__name__)
+
+
+class SessionManager:
+    """All live sessions of the server, one per participant."""
+
+    def __init__(
+        self,
+        *,
+        store: Any,
+        settings: Settings,
+        clock_factory: Callable[[], Any],
+        options: SessionOptions,
+        code_version: str,
+        wheel_factory: Callable[[str], Any] | None = None,
+        view_layers: frozenset = frozenset(),
+    ):
+        self.store = store
+        self.settings = settings
+        self.clock_factory = clock_factory
+        self.options = options
+        self.code_version = code_version
+        self.wheel_factory = wheel_factory
+        self.view_layers = view_layers
+        """Server-wide default of what participants see; a participant's plan may set its own ('view')."""
+        self.sessions: dict[str, Session] = {}
+        self.executor = ThreadPoolExecutor(max_workers=4, thread_name_prefix="race")
+        self.build_executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="build")
+        """Builds trials one at a time (bounded): starts never crowd the steps' pool."""
+        self.listeners: list[Callable[[Session, StateMessage], None]] = []
+        """Called with the session and its new state at every change (the live view draws it)."""
+        self.motion_listeners: list[Callable[[Session], None]] = []
+        """Called with the session when its arcs change between two states (each sub-step)."""
+
+    def session(self, participant: dict) -> Session:
+        """The live session of ``participant``, created at its plan position on first use."""
+        pid = participant["id"]
+        if pid not in self.sessions:
+            source = participant.get("input_source") or "browser"
+            self.sessions[pid] = Session(
+                participant_id=pid,
+                plan=participant["plan"],
+                position=int(participant.get("plan_position") or 0),
+                settings=self.settings,
+                clock=self.clock_factory(),
+                options=self.options,
+                store=self.store,
+                executor=self.executor,
+                build_executor=self.build_executor,
+                code_version=self.code_version,
+                input_source=source,
+                on_change=self._changed,
+                on_motion=self._moved,
+                view_layers=frozenset(participant["plan"].get("view", self.view_layers)),
+            )
+            session = self.sessions[pid]
+            self.connect_wheel(session)
+            # build ahead, one session at a time, off the loop: the first start is then instant
+            with contextlib.suppress(RuntimeError):  # no running loop: built at the first start
+                asyncio.get_running_loop().run_in_executor(self.build_executor, session.prepare)
+            self._changed(session, session.state())  # the views show the coming start at once
+        return self.sessions[pid]
+
+    def connect_wheel(self, session: Session) -> bool:
+        """Open the session's server-host wheel if it has none yet; False (and ``wheel_error`` set,
+        for the page) when it cannot be opened, e.g. no wheel is plugged in."""
+        if session.wheel is not None or session.input_source == "browser" or self.wheel_factory is None:
+            return True
+        try:
+            session.wheel = self.wheel_factory(session.input_source)
+            session.wheel.on_poll = session.record_wheel_poll  # its readings join the input stream
+        except Exception as error:  # no wheel, a bad profile: told to the page, the server goes on
+            session.wheel_error = f"the wheel on the experimenter's computer cannot be used: {error}"[:280]
+            log.warning("session %s: %s", session.participant_id, session.wheel_error)
+            return False
+        session.wheel_error = None
+        return True
+
+    async def disconnect(self, participant_id: str, reason: str, *, forget: bool = False) -> None:
+        """Close the participant's sockets with ``reason`` (their trial is aborted); ``forget``: drop
+        the session too (the participant was deleted)."""
+        session = self.sessions.get(participant_id)
+        if session is not None:
+            await session.close_sockets(reason)
+        if forget:
+            self.forget(participant_id)
+
+    def _moved(self, session: Session) -> None:
+        for listener in list(self.motion_listeners):
+            listener(session)
+
+    def _changed(self, session: Session, state: StateMessage) -> None:
+        for listener in list(self.listeners):
+            listener(session, state)
+
+    def forget(self, participant_id: str) -> None:
+        """Drop a session (its participant was deleted)."""
+        session = self.sessions.pop(participant_id, None)
+        if session is not None:
+            session.abort("participant deleted")
+            if session.wheel is not None:
+                session.wheel.stop()
+
+    async def close(self) -> None:
+        """Abort every running trial and stop the worker threads."""
+        for session in self.sessions.values():
+            session.abort("server stopped")
+        for session in list(self.sessions.values()):
+            await session.wait()
+            if session.wheel is not None:
+                session.wheel.stop()
+        self.executor.shutdown(wait=False)
+        self.build_executor.shutdown(wait=False)
