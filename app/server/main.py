@@ -20,9 +20,10 @@ from app.live.clock import RealClock, SimulatedClock
 from app.live.manager import SessionManager
 from app.live.protocol import MAX_FRAME_BYTES
 from app.live.sessions import SessionOptions
-from app.server import api, dashboard_api, dashboard_pages, errors, pages, participant_api, ws
+from app.server import errors
 from app.server.config import ServerSettings
 from app.server.consent import ConsentText, load_consent
+from app.server.routers import dashboard, dashboard_pages, experimenter, pages, participant, ws
 from app.server.security import Guard, redact_tokens
 from app.storage.store import Store
 from app.storage.study_sink import current_code_version
@@ -158,11 +159,11 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
     app.add_middleware(
         Guard, viser_port=lambda: getattr(getattr(app.state, "racelab", None), "viser_port", None)
     )
-    app.include_router(api.router)
-    app.include_router(participant_api.router)
+    app.include_router(experimenter.router)
+    app.include_router(participant.router)
     app.include_router(pages.router)
     app.include_router(ws.router)
-    app.include_router(dashboard_api.router)
+    app.include_router(dashboard.router)
     app.include_router(dashboard_pages.router)
     app.mount("/static", StaticFiles(directory=STATIC, check_dir=False), name="static")
     return app

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from app.server.config import ServerSettings
-from app.server.dashboard_api import public_url
+from app.server.routers.dashboard import public_url
 from app.viz.scene import EGO_COLOR, OPPONENT_COLOR, TRAJECTORY_COLORS
 from tests.support.viser_file import decode
 

@@ -13,7 +13,7 @@ from fastapi.responses import FileResponse, RedirectResponse
 
 router = APIRouter()
 
-STATIC = Path(__file__).resolve().parents[2] / "static"
+STATIC = Path(__file__).resolve().parents[3] / "static"
 """The project's static pages."""
 
 

@@ -16,7 +16,7 @@ from app.server.deps import State
 
 router = APIRouter()
 
-JOIN_PAGE = Path(__file__).resolve().parents[2] / "static" / "join.html"
+JOIN_PAGE = Path(__file__).resolve().parents[3] / "static" / "join.html"
 """The participant page (plain HTML; its scripts and styles come from /static)."""
 
 
