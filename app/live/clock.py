@@ -11,9 +11,29 @@ import asyncio
 import time
 from collections.abc import AsyncIterator, Callable
 from concurrent.futures import Executor
-from typing import Any
+from typing import Any, Protocol
 
 from app.live.step_timer import shared_timer
+
+
+class Clock(Protocol):
+    """What a session needs of its clock: the time now [s], a sleep until a deadline [s], and its
+    steps at a deadline and every dt after (``RealClock``, ``SimulatedClock``, a test's)."""
+
+    def now(self) -> float: ...
+
+    async def sleep_until(self, deadline: float) -> None: ...
+
+    def ticks(
+        self,
+        deadline: float,
+        dt: float,
+        fn: Callable[[], Any],
+        more: Callable[[Any], bool],
+        executor: Executor,
+        *,
+        spread: bool = False,
+    ) -> AsyncIterator[tuple[float, Any]]: ...
 
 
 class RealClock:

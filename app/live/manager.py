@@ -11,8 +11,10 @@ from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
+from app.live.clock import Clock
 from app.live.protocol import StateMessage
 from app.live.sessions import Session, SessionOptions
+from app.storage.store import Store
 from controllers.config import Settings
 
 log = logging.getLogger(__name__)
@@ -24,9 +26,9 @@ class SessionManager:
     def __init__(
         self,
         *,
-        store: Any,
+        store: Store,
         settings: Settings,
-        clock_factory: Callable[[], Any],
+        clock_factory: Callable[[], Clock],
         options: SessionOptions,
         code_version: str,
         wheel_factory: Callable[[str], Any] | None = None,

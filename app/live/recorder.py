@@ -16,6 +16,7 @@ from typing import Any
 from app.live.lateness import lateness_percentiles
 from app.race.telemetry import decision_row, tick_row
 from app.race.trial import StepRecord, TrialResult
+from app.storage.store import Store
 
 RECORDED_PHASES = ("countdown", "running")
 """Phases whose inputs are stored."""
@@ -25,7 +26,7 @@ class TrialRecorder:
     """The store calls of one participant's trials. store: the ``Store``; phase_of: the session's
     phase now (inputs are stored in a countdown and a race only)."""
 
-    def __init__(self, store: Any, participant_id: str, phase_of: Callable[[], str]):
+    def __init__(self, store: Store, participant_id: str, phase_of: Callable[[], str]):
         self.store = store
         self.participant_id = participant_id
         self.phase_of = phase_of
@@ -91,6 +92,11 @@ class TrialRecorder:
                 self._countdown_rows.append(row)
 
     # --- the trial ----------------------------------------------------------------------
+    def _id(self) -> int:
+        if self.trial_id is None:  # a bug: the race's rows come after its trial row
+            raise RuntimeError("the trial has no stored row yet")
+        return self.trial_id
+
     def start(self, *, wait_s: float, **trial: Any) -> int:
         """Store the trial's row (status 'running'; ``Store.start_trial``'s fields) within
         ``wait_s`` [s]; its id. StoreBusy / StoreFault / TrialRunning when it cannot be stored."""
@@ -103,16 +109,16 @@ class TrialRecorder:
         with self._lock:
             rows, self._countdown_rows = self._countdown_rows, []
             if rows:
-                self.store.add_inputs(self.trial_id, rows)
+                self.store.add_inputs(self._id(), rows)
             enter()
 
     def step(self, record: StepRecord, row: Mapping[str, Any]) -> Any:
         """Store a step (its tick row: ``tick_row`` of ``record`` and the input columns in ``row``)
         and the ego's decision of it, if it decided; that decision, or None."""
-        self.store.add_ticks(self.trial_id, [{**tick_row(record), **row}])
+        self.store.add_ticks(self._id(), [{**tick_row(record), **row}])
         decision = record.ego_action.decision
         if decision is not None:
-            self.store.add_decisions(self.trial_id, [decision_row(decision)])
+            self.store.add_decisions(self._id(), [decision_row(decision)])
         return decision
 
     def finish(
@@ -125,7 +131,7 @@ class TrialRecorder:
         """Store the result with the ticks' lateness [s] and the input health; 'invalid' with its
         reason when the trial does not count."""
         self.store.finish_trial(
-            self.trial_id,
+            self._id(),
             outcome=result.outcome,
             time_s=result.time_s,
             final_gap=result.final_gap,

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from app.live.budget import MessageBudget
+from app.live.clock import Clock
 from app.live.input_health import MAX_STALE_SHARE, input_health, invalid_reason
 from app.live.latch import INPUT_TIMEOUT_S, InputLatch, InputState
 from app.live.protocol import (
@@ -39,7 +40,7 @@ from app.live.protocol import (
 from app.live.recorder import TrialRecorder
 from app.race.players import Workshop
 from app.race.trial import StepRecord, Trial
-from app.storage.store import TrialRunning
+from app.storage.store import Store, TrialRunning
 from app.storage.writer import FAULT_KINDS, StoreBusy, StoreFault
 from app.viz.motion import RaceMotion, Segment
 from controllers.config import Settings
@@ -110,9 +111,9 @@ class Session:
     plan: dict
     position: int
     settings: Settings
-    clock: Any
+    clock: Clock
     options: SessionOptions
-    store: Any
+    store: Store
     executor: ThreadPoolExecutor
     code_version: str
     input_source: str = "browser"
@@ -331,6 +332,7 @@ class Session:
                     self.phase, self.last_abort = "ready", self.abort_reason
                     await self._broadcast()
                     return
+            assert item is not None  # request_start checked it
             await self._race(item, dt)
         except (StoreFault, StoreBusy, TrialRunning) as error:  # the trial's row could not be written
             log.error("session %s: the trial could not be stored: %s", self.participant_id, error)
@@ -486,8 +488,10 @@ class Session:
         await self._send_all(text)
 
     def _store_step(self, tick: _Tick, late: float) -> None:
+        record = tick.record
+        assert record is not None  # a tick is stored once its step ran
         decision = self.recorder.step(
-            tick.record,
+            record,
             {
                 "steering": tick.inputs.steering,
                 "throttle": tick.inputs.throttle,
@@ -498,7 +502,7 @@ class Session:
                 "input_stale": tick.stale,
                 "lateness_s": late,
                 "wall_unix_s": tick.read_unix_s,
-                "substep_inputs": _substep_inputs(tick.record),
+                "substep_inputs": _substep_inputs(record),
             },
         )
         if decision is not None:
