@@ -52,7 +52,7 @@ FULL_COLLECTION_EVERY = 1000
 """Young-generation collections between two full ones (Python's default: 10)."""
 
 
-UVICORN_OPTIONS = {"ws": "websockets-sansio", "ws_per_message_deflate": False, "ws_max_size": MAX_FRAME_BYTES}
+UVICORN_OPTIONS = {"ws": "websockets", "ws_per_message_deflate": False, "ws_max_size": MAX_FRAME_BYTES}
 """How uvicorn serves the app: no per-message compression on the sockets (a 60 Hz input message
 is ~150 bytes; inflating each cost ~3 % of the server's GIL time at 40 sessions, for nothing), and
 no frame above ``MAX_FRAME_BYTES`` (the websockets protocol refuses it from its header with close
