@@ -56,7 +56,11 @@ UVICORN_OPTIONS = {"ws": "websockets", "ws_per_message_deflate": False, "ws_max_
 """How uvicorn serves the app: no per-message compression on the sockets (a 60 Hz input message
 is ~150 bytes; inflating each cost ~3 % of the server's GIL time at 40 sessions, for nothing), and
 no frame above ``MAX_FRAME_BYTES`` (the websockets protocol refuses it from its header with close
-1009, before reading its payload; uvicorn's default is 16 MiB)."""
+1009, before reading its payload; uvicorn's default is 16 MiB). The legacy ``websockets``
+implementation, though uvicorn deprecates it: under 4 sockets sending 15 MiB frames its
+``websockets-sansio`` successor let a bystander's tick lateness p99 rise by 3.5 ms and stored
+half the racing sessions' ticks (``racelab bench-server --sessions 4 --oversized 4``), where this
+one held it within 0.2 ms with every tick stored."""
 
 
 def tune_garbage_collector() -> None:
