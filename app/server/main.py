@@ -58,9 +58,9 @@ is ~150 bytes; inflating each cost ~3 % of the server's GIL time at 40 sessions,
 no frame above ``MAX_FRAME_BYTES`` (the websockets protocol refuses it from its header with close
 1009, before reading its payload; uvicorn's default is 16 MiB). The legacy ``websockets``
 implementation, though uvicorn deprecates it: under 4 sockets sending 15 MiB frames its
-``websockets-sansio`` successor let a bystander's tick lateness p99 rise by 3.5 ms and stored
-half the racing sessions' ticks (``racelab bench-server --sessions 4 --oversized 4``), where this
-one held it within 0.2 ms with every tick stored."""
+``websockets-sansio`` successor let the racing sessions' tick lateness p99 rise by 3.5 ms, and
+they stored 644 ticks in the 60 s (``racelab bench-server --sessions 4 --seconds 60 --no-viser
+--oversized 4``), where this one held it within 0.2 ms and they stored 1088."""
 
 
 def tune_garbage_collector() -> None:
