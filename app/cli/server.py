@@ -37,6 +37,12 @@ def add_commands(sub) -> None:
         "--countdown", type=float_in(0, 60), default=3.0, help="countdown before each trial [s] (0-60)"
     )
     serve.add_argument(
+        "--result",
+        type=float_in(0, 60),
+        default=2.0,
+        help="how long the outcome is shown before the next trial [s] (0-60, default 2)",
+    )
+    serve.add_argument(
         "--max-stale-share",
         type=float_in(0, 1),
         default=0.05,
@@ -177,6 +183,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
         clock=args.clock,
         tick_pause_ms=args.tick_pause_ms,
         countdown_s=args.countdown,
+        result_s=args.result,
         max_stale_share=args.max_stale_share,
         min_free_mib=args.min_free_mib,
         viser=not args.no_viser,

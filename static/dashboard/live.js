@@ -180,7 +180,7 @@ function update(session, settings, target) {
   entry.resume.className = session.paused ? "" : "secondary";
   entry.abort.disabled = !["countdown", "running"].includes(session.phase);
   entry.body.replaceChildren(...details(session, settings, target));
-  entry.health.replaceChildren(...pageHealth(session.page, session.phase));
+  entry.health.replaceChildren(...pageHealth(session.page, session.phase, session.input));
   if (session.watchable && !entry.watch.childElementCount) entry.watch.append(watchButton(session));
   return entry.root;
 }
@@ -202,9 +202,10 @@ export function healthWarnings(page, phase) {
   return out;
 }
 
-function pageHealth(page, phase) {
+function pageHealth(page, phase, input = null) {
   if (!page) return [];
   const warnings = healthWarnings(page, phase);
+  if (input && input.disagree) warnings.push("the page says it sends input, but the server gets none");
   const facts = page.reporting
     ? `${page.fps.toFixed(0)} fps, input ${page.input_hz.toFixed(0)} Hz, ${page.device}${page.focused ? ", focused" : ""}`
     : "no report";

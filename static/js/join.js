@@ -63,7 +63,8 @@ function go(screen, handler = null) {
   showScreen(screen);
 }
 
-function fail(text) {
+function fail(text, title = "Something is wrong") {
+  $("error-title").textContent = title;
   $("error-text").textContent = text;
   go("error");
 }
@@ -187,8 +188,9 @@ function enterRace() {
     onFatal: (reason, code) =>
       fail(
         code === 4409
-          ? "This tab stopped: your join link was opened in another tab or window, which drives now. Close this tab, or reload it to drive from here."
+          ? "Your join link was opened in another tab or window, which drives now. Close this tab, or reload it to drive from here."
           : `The race server closed the connection: ${reason}.`,
+        code === 4409 ? "This tab has stopped" : undefined,
       ),
   });
   devices.onKey = (event) => {

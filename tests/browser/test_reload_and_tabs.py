@@ -122,6 +122,7 @@ def test_a_second_tab_takes_over_and_the_first_stops(browser, live_server_factor
     keyboard_check(second)
     first.wait_for_selector("#screen-error:not([hidden])")
     assert "another tab or window" in first.inner_text("#error-text")
+    assert first.inner_text("#error-title") == "This tab has stopped"
     sent = first.evaluate("() => window.__racelab.sent")
     health = race(second, server, "tabs02", 1)
     assert first.evaluate("() => window.__racelab.sent") == sent  # the first tab sent nothing more
