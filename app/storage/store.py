@@ -269,11 +269,6 @@ def _next_participant_number(db: Database) -> int:
     return int(row[0])
 
 
-def _writer_fault(future: Future) -> StoreFault | None:
-    writer = getattr(future, "writer", None)
-    return writer.fault() if writer is not None else None
-
-
 def _public_plan(row: sqlite3.Row) -> dict[str, Any]:
     """A plans row in the shape it was given: without its participant_id."""
     plan = _decode("plans", row)
@@ -372,7 +367,6 @@ class Store:
         """
         future: Future[T] = Future()
         future.job_name = name  # type: ignore[attr-defined]
-        future.writer = self._writer  # type: ignore[attr-defined]
         deadline = time.monotonic() + wait_s if wait_s is not None else None
         with self._lock:
             if self._closed:
@@ -391,15 +385,15 @@ class Store:
         future = self._submit(fn, name, wait_s)
         return self.wait(future, wait_s) if wait_s is not None else future.result()
 
-    @staticmethod
-    def wait(future: Future[T], wait_s: float) -> T:
+    def wait(self, future: Future[T], wait_s: float) -> T:
         """The job's result within about ``wait_s`` [s]; StoreBusy (and the job cancelled) if it
-        is still queued behind a write waiting for the lock."""
+        is still queued behind a write waiting for the lock, or the writer's StoreFault if it is
+        queued behind one waiting for the disk."""
         try:
             return future.result(timeout=wait_s)
         except FutureTimeout:
             if future.cancel():
-                fault = _writer_fault(future)
+                fault = self._writer.fault()
                 if fault is not None:  # queued behind a write that waits for the disk
                     raise fault from None
                 raise StoreBusy(
