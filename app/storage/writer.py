@@ -18,6 +18,7 @@ exponential backoff (``RETRY_FIRST_S`` doubling to ``RETRY_MAX_S``) instead of f
 from __future__ import annotations
 
 import contextlib
+import errno
 import logging
 import os
 import queue
@@ -88,7 +89,7 @@ def fault_kind(error: BaseException) -> str | None:
     if isinstance(error, StoreFault):
         return error.kind
     if isinstance(error, OSError):
-        return "full" if error.errno == 28 else "io"
+        return "full" if error.errno == errno.ENOSPC else "io"
     if not isinstance(error, sqlite3.DatabaseError):
         return None
     text = str(error).lower()
@@ -468,8 +469,9 @@ class Writer:
             try:
                 self._flush(db, key)
             except (sqlite3.DatabaseError, OSError, StoreFault) as error:
-                kind = None if is_lock_error(error) else fault_kind(error)
-                if kind is None and not is_lock_error(error):
+                locked = is_lock_error(error)
+                kind = None if locked else fault_kind(error)
+                if not locked and kind is None:
                     raise
                 if kind is not None:
                     self._faulted(kind, error)
@@ -520,8 +522,7 @@ class Writer:
         )
         try:
             for key in list(self.buffers):
-                with contextlib.suppress(KeyError):
-                    self._flush(db, key)
+                self._flush(db, key)
             target = sqlite3.connect(recovered)
             try:
                 db.conn.backup(target)
