@@ -71,18 +71,25 @@ class InputLatch:
             connection,
         )
 
-    def current(self) -> tuple[HumanInput, bool, float]:
-        """The input a tick uses now, whether it is stale (then released), and its age [s]."""
+    def read(self) -> tuple[InputState | None, HumanInput, bool, float]:
+        """The latched message the input comes from (None for the wheel), the input a tick uses
+        now, whether it is stale (then released), and its age [s]; read once, so the message and
+        the input are the same one even while the socket latches a newer message."""
         if self.wheel is not None:  # a wheel held still sends no events: judge it by its polling
             sample = self.wheel.latest()
             age = time.monotonic() - sample.polled_s
             if not sample.connected or age > self.timeout_s:
-                return RELEASED, True, age
-            return sample.inputs, False, age
-        age = self.clock.now() - self.latest.received
+                return None, RELEASED, True, age
+            return None, sample.inputs, False, age
+        latest = self.latest
+        age = self.clock.now() - latest.received
         if age > self.timeout_s:
-            return RELEASED, True, age
-        return self.latest.inputs, False, age
+            return latest, RELEASED, True, age
+        return latest, latest.inputs, False, age
+
+    def current(self) -> tuple[HumanInput, bool, float]:
+        """The input a tick uses now, whether it is stale (then released), and its age [s]."""
+        return self.read()[1:]
 
     def received_hz(self) -> float:
         """Input messages received in the last second [1/s]."""

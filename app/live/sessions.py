@@ -448,10 +448,9 @@ class Session:
         aborted. Runs on the step thread or the loop: it only reads what the loop writes."""
         if self.paused or self._abort.is_set():
             return None
-        inputs, stale, age = self._current_input()
-        latched = self.input
+        latched, inputs, stale, age = self.latch.read()
         tick = _Tick(inputs, stale, age, time.time(), self.clock.now(), (trial.ego, trial.opponent))
-        if self.wheel is None:
+        if latched is not None:  # a page's message (a wheel's polls are no messages)
             tick.seq, tick.connection = latched.seq, latched.connection
         self.human.set_input(inputs)
         if step:

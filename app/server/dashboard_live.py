@@ -73,7 +73,7 @@ def input_health_now(session: Any, page: dict[str, Any]) -> dict[str, Any]:
     ``disagree``: the page reports sampling its device while the server gets (next to) nothing."""
     live = session.phase in RACING_PHASES
     ticks = len(session.lateness) if session.phase == "running" else 0
-    stale_now = bool(session._current_input()[1]) if live else None
+    stale_now = bool(session.latch.current()[1]) if live else None
     received = session.received_hz()
     sampling = bool(page.get("reporting")) and float(page.get("input_hz") or 0.0) >= DISAGREE_HZ
     limit = session.options.max_stale_share
