@@ -236,7 +236,7 @@ class Session:
         full), or None."""
         fault = self.store.fault()
         if fault is not None:
-            return f"the race cannot be recorded: {FAULT_KINDS.get(fault.kind, fault)}; tell the experimenter"
+            return f"{_unrecordable(fault)}; tell the experimenter"
         free = self.store.free_bytes()
         if free is not None and free < self.options.min_free_bytes:
             return (
@@ -349,10 +349,8 @@ class Session:
     def _check_store(self) -> None:
         """Stop the countdown or race at once when the database takes no more writes."""
         fault = self.store.fault()
-        if fault is not None:  # the participant gets the kind; the experimenter sees the details
-            self.abort(
-                f"the race cannot be recorded: {FAULT_KINDS.get(fault.kind, fault)}; the experimenter is told"
-            )
+        if fault is not None:
+            self.abort(f"{_unrecordable(fault)}; the experimenter is told")
 
     async def _race(self, item: dict, dt: float) -> None:
         trial = await self._built_trial(item)  # built off the loop during the countdown
@@ -573,6 +571,11 @@ class Session:
                 await asyncio.wait_for(socket.send_text(text), timeout=0.5)
             except Exception:  # a dead or slow socket is dropped; the race goes on
                 self.sockets.discard(socket)
+
+
+def _unrecordable(fault: StoreFault) -> str:
+    """What the participant is told of a storage fault: its kind (the experimenter sees the details)."""
+    return f"the race cannot be recorded: {FAULT_KINDS.get(fault.kind, fault)}"
 
 
 def _substep_inputs(record: StepRecord) -> list[list[float]] | None:
