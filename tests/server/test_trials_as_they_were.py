@@ -18,16 +18,14 @@ from app.live.sessions import NO_INPUT_REASON
 from app.server.security import RedactTokens, redact
 from app.storage.store import Store
 from tests.support.driver import SHORT_TRIALS, script_input
+from tests.support.join_page import create_participant
 from tests.support.live import give_consent
 
 
-def participant(server, pid: str, **fields) -> str:
-    with server.client() as http:
-        made = http.post(
-            "/api/participants", json={"id": pid, "practice": 0, "trials_per_controller": 1, **fields}
-        )
-        assert made.status_code == 201, made.text
-    return give_consent(server.http, made.json()["token"])
+def participant(server, pid: str) -> str:
+    """A consenting participant with one trial per controller; their token."""
+    made = create_participant(server, pid, practice=0, trials_per_controller=1)
+    return give_consent(server.http, made["token"])
 
 
 async def race(url: str, clock_of, *, silent: range = range(0), send: bool = True) -> list[dict]:
