@@ -13,77 +13,13 @@ log = logging.getLogger(__name__)
 
 def add_commands(sub) -> None:
     """Register serve, replay, bench-server, export and token on the CLI's subparsers."""
-    from app.cli.types import existing_db, float_in, int_at_least
+    from app.cli.settings_options import add_settings_options
+    from app.cli.types import existing_db, int_at_least
+    from app.server.config import ServerSettings
 
-    port = int_at_least(0, 65535)
     nice_steps = int_at_least(0, 19)  # below the server's own priority
     serve = sub.add_parser("serve", help="run the live race server (FastAPI + uvicorn, Viser)")
-    serve.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
-    serve.add_argument("--port", type=port, default=8000, help="HTTP port (default 8000)")
-    serve.add_argument(
-        "--public-url", help="base URL of join links, e.g. http://lab-pc:8000 (default http://HOST:PORT)"
-    )
-    serve.add_argument("--viser-port", type=port, default=8080, help="Viser port asked for (default 8080)")
-    serve.add_argument(
-        "--db", default="data/racelab.db", help="SQLite file, created if missing (default data/racelab.db)"
-    )
-    serve.add_argument(
-        "--clock", choices=("real", "simulated"), default="real", help="5 Hz wall clock or simulated"
-    )
-    serve.add_argument(
-        "--tick-pause-ms", type=float_in(0, 1000), default=2.0, help="simulated clock: real ms between ticks"
-    )
-    serve.add_argument(
-        "--countdown", type=float_in(0, 60), default=3.0, help="countdown before each trial [s] (0-60)"
-    )
-    serve.add_argument(
-        "--result",
-        type=float_in(0, 60),
-        default=2.0,
-        help="how long the outcome is shown before the next trial [s] (0-60, default 2)",
-    )
-    serve.add_argument(
-        "--max-stale-share",
-        type=float_in(0, 1),
-        default=0.05,
-        help="share of a trial's steps whose input may be stale before the trial is invalid and "
-        "repeated (default 0.05)",
-    )
-    serve.add_argument(
-        "--min-free-mib",
-        type=float_in(0, 1e9),
-        default=64.0,
-        help="free disk space the database needs for a race to start [MiB] (default 64)",
-    )
-    serve.add_argument("--no-viser", action="store_true", help="do not start the Viser view")
-    serve.add_argument(
-        "--devices", metavar="DIR", help="folder of wheel device profiles (default: those in the package)"
-    )
-    serve.add_argument(
-        "--participant-view",
-        default="",
-        metavar="LAYERS",
-        help="what participants see besides the robots: comma list of plans,predictions,belief (default none)",
-    )
-    serve.add_argument(
-        "--view-host",
-        default=None,
-        help="another name of this server for the participants' 3D view (its own browser process)",
-    )
-    serve.add_argument(
-        "--view-hz", type=float, default=60.0, help="rate of the 3D views' motion frames [1/s] (default 60)"
-    )
-    serve.add_argument(
-        "--view-nice",
-        type=nice_steps,
-        default=0,
-        help="run the 3D view's process this many nice steps below the server, 0..19 (default 0; "
-        "10 on a server of many sessions with no browser of its own: the race's steps get the cores first)",
-    )
-    serve.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE", help="override a setting")
-    serve.add_argument(
-        "--consent", metavar="FILE", help="consent text, Markdown or HTML (default: the shipped template)"
-    )
+    add_settings_options(serve, ServerSettings)  # one option per setting, stated in app.server.config
     serve.set_defaults(func=cmd_serve)
 
     replay = sub.add_parser("replay", help="race a stored human trial's inputs against another controller")
@@ -168,37 +104,14 @@ def cmd_serve(args: argparse.Namespace) -> int:
     """Run uvicorn on the app until interrupted."""
     import uvicorn
 
+    from app.cli.settings_options import settings_from_args
     from app.server.config import ServerSettings
     from app.server.main import UVICORN_OPTIONS, create_app
     from controllers.config import Settings
 
     faulthandler.enable()  # a fatal signal (SIGBUS from a truncated -shm file) leaves its traceback in the log
-    Settings().with_overrides(args.set or [])  # fail fast on a bad override
-    values = dict(
-        host=args.host,
-        port=args.port,
-        public_url=args.public_url,
-        viser_port=args.viser_port,
-        db=Path(args.db),
-        clock=args.clock,
-        tick_pause_ms=args.tick_pause_ms,
-        countdown_s=args.countdown,
-        result_s=args.result,
-        max_stale_share=args.max_stale_share,
-        min_free_mib=args.min_free_mib,
-        viser=not args.no_viser,
-        settings_overrides=args.set or [],
-        participant_view=parse_view_layers(args.participant_view),
-        view_hz=args.view_hz,
-        view_nice=args.view_nice,
-        view_host=args.view_host,
-        consent=Path(args.consent) if args.consent else None,
-    )
-    if args.devices is not None:
-        if not Path(args.devices).is_dir():
-            raise ValueError(f"--devices {args.devices}: no such folder")
-        values["devices"] = Path(args.devices)
-    config = ServerSettings(**values)
+    Settings().with_overrides(getattr(args, "settings_overrides", []))  # fail fast on a bad override
+    config = settings_from_args(args, ServerSettings)
     _check_port_free(config.host, config.port)  # before the database or a token is made
     if not config.db.is_file():
         print(f"racelab: creating a new database {config.db}", flush=True)
@@ -220,20 +133,6 @@ def _check_port_free(host: str, port: int) -> None:
             probe.bind((host, port))
         except OSError as error:
             raise ValueError(f"--port {port}: cannot listen on {host}:{port} ({error.strerror})") from None
-
-
-VIEW_LAYERS = ("plans", "predictions", "belief")
-"""Layers an experimenter may show participants: the ego's planned trajectories, the predicted
-opponent, the belief bars."""
-
-
-def parse_view_layers(text: str) -> list[str]:
-    """``plans,belief`` -> ['plans', 'belief']; ValueError naming --participant-view otherwise."""
-    layers = [part.strip() for part in (text or "").split(",") if part.strip()]
-    unknown = [layer for layer in layers if layer not in VIEW_LAYERS]
-    if unknown:
-        raise ValueError(f"--participant-view: unknown layer {unknown[0]!r}; known: {', '.join(VIEW_LAYERS)}")
-    return layers
 
 
 def recorded_script(ticks: list[dict], dt: float):
