@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal, get_args
 
 from controllers.config import Settings
 from controllers.ego import EgoController
@@ -20,13 +21,18 @@ from controllers.opponents import (
 from controllers.players import Driver
 from controllers.trajectories import CandidateLibrary
 
-CONTROLLERS = ("conventional", "mixed")
+ControllerName = Literal["conventional", "mixed", "safe"]
+"""An ego controller's name (the type of the names below)."""
+OpponentName = Literal["level0", "level1", "level2", "random", "greedy"]
+"""A simulated opponent's name (the type of ``SIMULATED_OPPONENTS``)."""
+
+CONTROLLERS: tuple[ControllerName, ...] = ("conventional", "mixed")
 """The paper's ego controllers: its baseline (P_c held at 0) and its adaptive mixing; the ones a
 participant's plan alternates and every results chart lists."""
-EGO_CONTROLLERS = (*CONTROLLERS, "safe")
+EGO_CONTROLLERS: tuple[ControllerName, ...] = get_args(ControllerName)
 """Every ego controller: the paper's two and 'safe', the mixed controller with collision avoidance
 against the predicted opponent (``controllers.safety``)."""
-SIMULATED_OPPONENTS = ("level0", "level1", "level2", "random", "greedy")
+SIMULATED_OPPONENTS: tuple[OpponentName, ...] = get_args(OpponentName)
 """Opponent kinds that need no person and no file."""
 
 

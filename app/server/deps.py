@@ -2,17 +2,19 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+from typing import Annotated
 
 from fastapi import Depends, Header, HTTPException, Path, Query, Request
 
+from app.server.state import AppState
 
-def get_state(request: Request) -> Any:
+
+def get_state(request: Request) -> AppState:
     """The server's shared state (store, sessions, settings)."""
     return request.app.state.racelab
 
 
-State = Annotated[Any, Depends(get_state)]
+State = Annotated[AppState, Depends(get_state)]
 
 
 def _bearer(authorization: str | None) -> str | None:
@@ -57,9 +59,11 @@ RowId = Annotated[int, Path(ge=1, le=SQLITE_MAX_INT, description="a row id (1 ..
 """A trial, study or job id in a path."""
 
 
-def pair_view(state: Any, participant_id: str, role: str = "participant") -> str:
+def pair_view(state: AppState, participant_id: str, role: str = "participant") -> str:
     """A pairing id from the live view (``app.viz.view_process``); 503 with Retry-After when the
     view's process does not run or answer."""
+    if state.viz is None:
+        raise HTTPException(503, "the 3D view is off on this server (racelab serve --no-viser)")
     try:
         return state.viz.pair(participant_id, role)
     except RuntimeError as exc:  # ViewUnavailable

@@ -22,10 +22,11 @@ def json_safe(value: Any) -> Any:
     return value
 
 
-async def validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
+async def validation_error(request: Request, exc: Exception) -> JSONResponse:
     """FastAPI's 422 answer (``{"detail": [errors]}``), with the echoed input made JSON-safe.
 
     A body such as ``{"dead_zone": NaN}`` parses (Python's JSON reader takes NaN) and is refused
     by validation; FastAPI's own handler then cannot encode the NaN it echoes and answers 500.
     """
+    assert isinstance(exc, RequestValidationError)  # the only exception it is registered for
     return JSONResponse(status_code=422, content={"detail": json_safe(jsonable_encoder(exc.errors()))})

@@ -7,9 +7,7 @@ import logging
 import sqlite3
 import sys
 from contextlib import asynccontextmanager
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
@@ -22,9 +20,10 @@ from app.live.protocol import MAX_FRAME_BYTES
 from app.live.sessions import SessionOptions
 from app.server import errors
 from app.server.config import ServerSettings
-from app.server.consent import ConsentText, load_consent
+from app.server.consent import load_consent
 from app.server.routers import dashboard, dashboard_pages, experimenter, pages, participant, ws
 from app.server.security import Guard, redact_tokens
+from app.server.state import AppState
 from app.storage.store import Store
 from app.storage.study_sink import current_code_version
 from app.storage.writer import StoreBusy, StoreFault, fault_kind, is_lock_error
@@ -33,19 +32,6 @@ from controllers.config import Settings
 
 log = logging.getLogger(__name__)
 STATIC = Path(__file__).resolve().parents[2] / "static"
-
-
-@dataclass
-class AppState:
-    """What every request handler may reach."""
-
-    config: ServerSettings
-    store: Store
-    sessions: SessionManager
-    viser_port: int | None = None
-    viz: Any = None
-    new_experimenter_token: str | None = None
-    consent: ConsentText | None = None
 
 
 FULL_COLLECTION_EVERY = 1000
@@ -130,7 +116,7 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
             wheel_factory=_wheel_factory(config),
             view_layers=frozenset(config.participant_view),
         )
-        state = AppState(config, own_store, sessions, new_experimenter_token=token, consent=consent)
+        state = AppState(config, own_store, sessions, consent, new_experimenter_token=token)
         app.state.racelab = state
         if config.viser:
             from app.viz.view_process import ViewProcess  # Viser in its own process

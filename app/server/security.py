@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import logging
 import re
+from collections.abc import Sequence
 from typing import Any
 from urllib.parse import parse_qs, unquote_plus, urlsplit
 
@@ -75,7 +76,7 @@ def same_origin_path(value: str, host: str | None = None) -> bool:
     )
 
 
-async def _answer(send, status: int, text: str, headers: list[tuple[bytes, bytes]] = ()) -> None:
+async def _answer(send, status: int, text: str, headers: Sequence[tuple[bytes, bytes]] = ()) -> None:
     body = text.encode()
     await send(
         {

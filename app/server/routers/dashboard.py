@@ -17,14 +17,14 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from datetime import datetime
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, FastAPI, HTTPException, Query, Request, Response
 from fastapi.responses import FileResponse
 from pydantic import Field, field_validator
 from starlette.background import BackgroundTask
 
-from app.race.players import CONTROLLERS, EGO_CONTROLLERS, SIMULATED_OPPONENTS
+from app.race.players import CONTROLLERS, EGO_CONTROLLERS, ControllerName, OpponentName
 from app.race.results import results
 from app.race.study import StudyPlan
 from app.race.telemetry import Recomputer, can_recompute
@@ -122,8 +122,8 @@ def get_services(request: Request) -> DashboardServices:
 Services = Annotated[DashboardServices, Depends(get_services)]
 
 
-Opponent = Literal[SIMULATED_OPPONENTS]
-Controller = Literal[EGO_CONTROLLERS]
+Opponent = OpponentName
+Controller = ControllerName
 NAME_PATTERN = r"^[A-Za-z0-9_:.-]{1,64}$"
 TRIALS_SHOWN = 300
 """Trials the list shows at most (the newest that match) [-]."""

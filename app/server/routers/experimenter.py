@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated, Self
 
 from anyio import from_thread
 from fastapi import APIRouter, HTTPException, Query
 from pydantic import BaseModel, Field
 
 from app.live.lateness import lateness_percentiles
-from app.race.players import CONTROLLERS, EGO_CONTROLLERS
+from app.race.players import CONTROLLERS, EGO_CONTROLLERS, ControllerName
 from app.server.access import WITHDRAWN_REASON, consent_given, status_change_refusal
 from app.server.bodies import ID_PATTERN, StrictBody
 from app.server.deps import WRITE_WAIT_S, Experimenter, Participant, RowId, State, pair_view
@@ -31,7 +31,7 @@ class NewParticipant(StrictBody):
     seed: int | None = Field(None, ge=0, le=2**31 - 1)
     notes: str = Field("", max_length=2000)
     input_source: str = Field("browser", pattern=r"^(browser|pygame(:[A-Za-z0-9_.-]{1,64})?)$")
-    controllers: list[Literal[EGO_CONTROLLERS]] = Field(
+    controllers: list[ControllerName] = Field(
         list(CONTROLLERS),
         min_length=1,
         max_length=len(EGO_CONTROLLERS),
@@ -54,7 +54,7 @@ class JoinLink(BaseModel):
     join_url: str
 
     @classmethod
-    def for_token(cls, participant_id: str, token: str, **more) -> JoinLink:
+    def for_token(cls, participant_id: str, token: str, **more) -> Self:
         """The answer for ``token``, with the page's link ``/join?token=...``."""
         return cls(id=participant_id, token=token, join_url=f"/join?token={token}", **more)
 
@@ -143,7 +143,7 @@ def update_participant(participant_id: str, body: ParticipantUpdate, state: Stat
         state.store.update_participant(participant_id, wait_s=WRITE_WAIT_S, **fields)
     if fields.get("status") == "withdrawn":  # nothing more is recorded: close their sockets
         from_thread.run(state.sessions.disconnect, participant_id, WITHDRAWN_REASON)
-    return _public(state.store.get_participant(participant_id))
+    return _public(_participant_or_404(state, participant_id))
 
 
 @router.post("/api/participants/{participant_id}/consent/reset")
@@ -157,13 +157,14 @@ def reset_consent(participant_id: str, state: State, _: Experimenter) -> dict:
         raise HTTPException(
             409, f"only a withdrawn or declined participant's consent is reset (this one is {status})"
         )
-    record = participant.get("consent") if isinstance(participant.get("consent"), dict) else {}
+    consent = participant.get("consent")
+    record = consent if isinstance(consent, dict) else {}
     ended = {k: v for k, v in record.items() if k != "history"}
     history = [*record.get("history", []), {**ended, "ended": status, "reset_at": utc_now()}]
     state.store.update_participant(
         participant_id, consent={"history": history}, status="invited", wait_s=WRITE_WAIT_S
     )
-    return _public(state.store.get_participant(participant_id))
+    return _public(_participant_or_404(state, participant_id))
 
 
 @router.post("/api/participants/{participant_id}/link")

@@ -1,0 +1,30 @@
+"""The server's shared state: what every request handler may reach, typed."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+from app.live.manager import SessionManager
+from app.server.config import ServerSettings
+from app.server.consent import ConsentText
+from app.storage.store import Store
+
+if TYPE_CHECKING:  # the view's process module starts Viser: imported only when the view runs
+    from app.viz.view_process import ViewProcess
+
+
+@dataclass
+class AppState:
+    """The store, the live sessions and the settings of one running server (``app.state.racelab``)."""
+
+    config: ServerSettings
+    store: Store
+    sessions: SessionManager
+    consent: ConsentText
+    """The consent text participants read (``racelab serve --consent``)."""
+    viser_port: int | None = None
+    """The port Viser listens on (it may move to the next free one); None without the view."""
+    viz: ViewProcess | None = None
+    new_experimenter_token: str | None = None
+    """The experimenter token made at this start, shown once; None when one was stored."""
