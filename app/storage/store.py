@@ -999,3 +999,37 @@ class Store:
     def get_study(self, study_id: int) -> dict[str, Any] | None:
         """One simulated study, or None."""
         return self._one("studies", "SELECT * FROM studies WHERE id = ?", [study_id])
+
+    # simulated studies (``app.storage.study_sink``): a studies row, then finished 'sim' trials
+
+    @property
+    def closed(self) -> bool:
+        """Whether ``close`` was called."""
+        return self._closed
+
+    def create_study(self, config: Mapping[str, Any]) -> int:
+        """A new 'running' study with ``config`` (JSON); its id."""
+        row = _encode("studies", {"created_at": utc_now(), "config": config, "status": "running"})
+        return self._call(lambda db: int(db["studies"].insert(row).last_pk), "create_study")
+
+    def queue_study_trial(self, trial: Mapping[str, Any], *, settings_json: str) -> None:
+        """Queue one finished trial of a study (a ``trials`` row; its settings already as JSON, the
+        same text for every trial of a study); written in order by the writer, not waited for."""
+        row = _encode("trials", trial)
+        row["settings"] = settings_json
+
+        def job(db: Database) -> None:
+            with db.atomic():
+                db["trials"].insert(row)
+
+        self._fire(job, "study_trial")
+
+    def end_study(self, study_id: int, status: str) -> None:
+        """Mark a study ``status`` ('finished' or 'incomplete') now, after its queued trials."""
+
+        def job(db: Database) -> None:
+            db.execute(
+                "UPDATE studies SET status = ?, finished_at = ? WHERE id = ?", [status, utc_now(), study_id]
+            )
+
+        self._call(job, "end_study")

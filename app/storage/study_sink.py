@@ -12,9 +12,7 @@ from datetime import UTC, datetime, timedelta
 from pathlib import Path
 from typing import Any
 
-from sqlite_utils import Database
-
-from app.storage.store import SIM_PARTICIPANT, Store, _encode, utc_now
+from app.storage.store import SIM_PARTICIPANT, Store
 
 log = logging.getLogger(__name__)
 
@@ -73,10 +71,7 @@ class StudySink:
         }
         try:
             self._store.ensure_sim_participant()
-            row = _encode("studies", {"created_at": utc_now(), "config": config, "status": "running"})
-            self.study_id: int = self._store._call(
-                lambda db: int(db["studies"].insert(row).last_pk), "create_study"
-            )
+            self.study_id: int = self._store.create_study(config)
         except BaseException:
             self._store.close()
             raise
@@ -95,8 +90,7 @@ class StudySink:
         finished = datetime.now(UTC)
         wall_s = summary.get("wall_s")
         started = finished - timedelta(seconds=float(wall_s or 0.0))
-        row = _encode(
-            "trials",
+        self._store.queue_study_trial(
             {
                 "participant_id": SIM_PARTICIPANT,
                 "study_id": self.study_id,
@@ -122,31 +116,18 @@ class StudySink:
                 "started_at": started.isoformat(timespec="milliseconds"),
                 "finished_at": finished.isoformat(timespec="milliseconds"),
             },
+            settings_json=self._settings_json,
         )
-        row["settings"] = self._settings_json
-
-        def job(db: Database) -> None:
-            with db.atomic():
-                db["trials"].insert(row)
-
-        self._store._fire(job, "study_trial")
         self.added += 1
 
     def close(self) -> None:
         """Write everything queued, mark the study 'finished' (all planned trials) or 'incomplete', close."""
-        if self._store._closed:
+        if self._store.closed:
             return
         complete = self.expected is None or self.added >= self.expected
         status = "finished" if complete else "incomplete"
-
-        def job(db: Database) -> None:
-            db.execute(
-                "UPDATE studies SET status = ?, finished_at = ? WHERE id = ?",
-                [status, utc_now(), self.study_id],
-            )
-
         try:
-            self._store._call(job, "end_study")
+            self._store.end_study(self.study_id, status)
         finally:
             self._store.close()
         log.info("study %d %s: %d trial(s) stored", self.study_id, status, self.added)
