@@ -1,5 +1,5 @@
-// The participant WebSocket's messages, as app/server/messages.py defines them (one source of
-// their shapes there; tests/browser/test_protocol_keys.py checks that these keys match).
+// The participant WebSocket's messages, as app/live/protocol.py defines them (one source of
+// their shapes there; tests/browser/test_page_modules.py checks that these keys match).
 
 /** Keys of every client -> server message, sorted. */
 export const CLIENT_KEYS = Object.freeze({
