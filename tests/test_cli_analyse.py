@@ -1,4 +1,4 @@
-"""racelab analyse on a database the Store wrote: the issue's one-person case by participant, JSON,
+"""racelab analyse on a database the Store wrote: the one-person case by participant, JSON,
 withdrawn participants left out, and one clear line (exit 2) for a missing or broken database."""
 
 from __future__ import annotations

@@ -5,8 +5,8 @@ connect over WebSockets, start their trials, send input at ``input_hz`` and star
 trial ends; with Viser each also pairs a Viser client (as the page's iframe does) that takes its
 scene updates, so the per-client drawing is part of the load. After ``seconds`` they disconnect (aborting the open trials) and the tick lateness the
 server stored for every running tick is read back from the database: how late each 0.2 s tick
-began after its deadline. The target (issue 3): 10 sessions on 2 cores, p99 <= 20 ms, max <= 50 ms;
-(issue 10) up to 40 sessions, p99 <= 20 ms and max <= 100 ms.
+began after its deadline. The targets: 10 sessions on 2 cores, p99 <= 20 ms, max <= 50 ms; up to
+40 sessions, p99 <= 20 ms and max <= 100 ms.
 
 The simultaneous-start phase: the first half of the participants start at once at the beginning;
 the second half all start at the same instant ``BURST_AFTER_S`` later, while the first half races.

@@ -45,7 +45,7 @@ TARGETS = {
     "p90_ms": 250.0,
     "substep_median_ms": 80.0,
 }
-"""Issue 9's targets on a 2-core machine with software rendering."""
+"""The view's targets on a 2-core machine with software rendering."""
 BENCH_OPPONENT_V_MAX = 0.5
 """The participant's speed limit in the benchmark [m/s]: below the ego's, so the race lasts."""
 CHROMIUM = "/usr/bin/chromium"

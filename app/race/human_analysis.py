@@ -1,4 +1,4 @@
-"""Controllers compared by participant: the analysis of a human study (issue 21).
+"""Controllers compared by participant: the analysis of a human study.
 
 A person's trials are correlated and the controller's effect differs between people, so human
 trials are analysed with the participant as the unit. For a rate (blocking or clean) and two

@@ -1,4 +1,4 @@
-"""The experimenter's side of a live race in chromium (issue 12): a Viser observer that shows the
+"""The experimenter's side of a live race in chromium: a Viser observer that shows the
 ego's plan as it changes at each decision, and the participant page's health in /api/sessions."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The participant's race view in chromium (issue 9): motion along the simulated arcs, the keyboard
+"""The participant's race view in chromium: motion along the simulated arcs, the keyboard
 kept wherever the participant clicks, what a participant sees, the messages, and recovery.
 
 Expected poses are worked out here from the stored ticks with the unicycle arc written out in
@@ -272,7 +272,7 @@ def _token(db) -> str:
 def test_the_race_screens_fit_the_window(browser, live_server_factory, size):
     """Every race step at the smallest and largest screens a lab uses, kept as screenshots."""
     # a 6 s race: on a slow VM a 1920 x 1080 page rendering in software can miss a phase of 2.4 s
-    # (it went from the countdown straight to the result once, in a full run on 21 December)
+    # (going from the countdown straight to the result)
     server = live_server_factory(
         viser=True, clock="real", countdown_s=1.0, result_s=1.5, settings_overrides=["trial.duration_s=6.0"]
     )

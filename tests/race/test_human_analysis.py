@@ -1,6 +1,7 @@
 """The participant-level analysis against p-values worked out by hand (binomial formula, enumerated
-sign patterns) and against the cases of issue 21: one participant carrying a pooled effect, a small
-effect every participant shares, and the degenerate inputs that must say "not estimable"."""
+sign patterns) and against the cases a human study must tell apart: one participant carrying a
+pooled effect, a small effect every participant shares, and the degenerate inputs that must say
+"not estimable"."""
 
 from __future__ import annotations
 

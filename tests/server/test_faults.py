@@ -1,6 +1,6 @@
 """FAULT INJECTION against a real ``racelab serve`` process (real 5 Hz clock, its own SQLite file).
 
-Each attack of issue 10 is run as a hostile or clumsy client would, with the project's own
+Each attack is run as a hostile or clumsy client would, with the project's own
 websocket / httpx clients and other processes on the same database; afterwards the SQLite file
 is read to check that nothing was lost and nothing wrong was stored. "Nothing lost" is judged
 against what the client saw: the steps of the running states it received and the input messages
