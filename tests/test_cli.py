@@ -198,16 +198,20 @@ def test_scripted_csv_runs(tmp_path):
     assert json.loads(done.stdout)["opponent"] == f"scripted:{path}"
 
 
-def test_every_command_and_option_is_documented_in_the_readme():
-    readme = (ROOT / "README.md").read_text()
+def test_every_command_and_option_is_documented_in_the_command_reference():
+    reference = (ROOT / "app" / "cli" / "README.md").read_text()
     parser = build_parser()
     sub = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
     for name, command in sub.choices.items():
-        assert re.search(rf"racelab {name}\b", readme), f"'racelab {name}' is not in the README"
+        # the command's own section: from its heading to the next heading
+        found = re.search(rf"^### `racelab {name}`\n(.*?)(?=^#|\Z)", reference, flags=re.M | re.S)
+        assert found, f"'racelab {name}' has no section in app/cli/README.md"
         for action in command._actions:
             for option in action.option_strings:
                 if option.startswith("--") and option != "--help":
-                    assert option in readme, f"racelab {name} {option} is not in the README"
+                    # the whole option (--set is not documented by --settings-file)
+                    documented = re.search(rf"{re.escape(option)}(?![\w-])", found.group(1))
+                    assert documented, f"racelab {name} {option} is not in its section of app/cli/README.md"
 
 
 def test_the_parser_loads_no_plotting_or_statistics_library():

@@ -145,7 +145,7 @@ function card(session) {
       h("h3", {}, session.participant_id, badge),
       banner,
       body,
-      // Filled later by the participant page's health reports (frame rate, input rate, 3D view, focus).
+      // The participant page's health reports (frame rate, input rate, 3D view, focus).
       h("div", { class: "slot", "data-slot": "page-health" }),
       h(
         "div",
@@ -153,7 +153,7 @@ function card(session) {
         pause,
         resume,
         abort,
-        // Later: the "Watch in 3D" action of the live observer.
+        // The "Watch in 3D" action of the live observer.
         h("span", { class: "slot", "data-slot": "watch-3d" }),
       ),
     );
