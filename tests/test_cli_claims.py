@@ -1,4 +1,5 @@
-"""README claims about `racelab settings`, `--settings-file` and `racelab token`, through the CLI."""
+"""Claims of app/cli/README.md about `racelab settings`, `--settings-file` and `racelab token`,
+through the CLI."""
 
 from __future__ import annotations
 

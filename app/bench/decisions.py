@@ -144,7 +144,7 @@ def time_trials(workshop: Workshop, n: int) -> dict[str, float]:
 def run_bench(
     *, samples: int = 2000, trials: int = 5, quick: bool = False, settings: Settings | None = None
 ) -> dict:
-    """Every timing of the README's benchmark table, in one run on this machine.
+    """Every timing of the benchmark table in app/bench/README.md, in one run on this machine.
 
     settings: what to measure (default: the paper's), e.g. a 5 x 5 or 7 x 7 candidate library.
     """

@@ -27,7 +27,7 @@ from controllers.config import SettingsError
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of every subcommand (each documented in the README)."""
+    """The argument parser of every subcommand (each documented in app/cli/README.md)."""
     parser = OneLineParser(
         prog="racelab", description="Level-K overtake-blocking races: simulate, study, serve."
     )

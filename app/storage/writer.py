@@ -188,7 +188,7 @@ def immediate(db: Database) -> Iterator[Database]:
 
 @dataclass
 class WriterStats:
-    """What the writer holds and has done, for the experimenter and the README's figures.
+    """What the writer holds and has done, for the experimenter and the figures of app/storage/README.md.
 
     pending_rows: telemetry rows queued or buffered, not yet written [-]; peak_pending_rows: the
     most ever held [-]; written_rows [-]; dropped_rows: rows refused because ``max_pending_rows``

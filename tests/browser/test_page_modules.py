@@ -285,7 +285,7 @@ def test_the_calibration_wizard_finds_each_control_and_refuses_what_did_not_move
 
 def test_reconnection_waits_half_a_second_then_doubles_up_to_5_s(modules):
     # A socket to a port that refuses: every attempt drops at once. The page's timer is
-    # recorded (and run without the wait) to read the schedule the README promises.
+    # recorded (and run without the wait) to read the schedule static/README.md promises.
     delays = modules(
         """const { Connection } = await import("/static/js/connection.js");
         const realSetTimeout = window.setTimeout;

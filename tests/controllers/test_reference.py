@@ -57,7 +57,7 @@ def compare_trial(lines: list[dict], controller: str) -> int:
     # the opponent's position at the start of every step: the first decision's state, then each step's end
     path = np.array([decisions[0]["opponent"][:2]] + [line["opponent"][:2] for line in steps])
     assert [d["step"] for d in decisions] == list(range(0, len(steps), DECISION_STEPS))
-    # every MPC solve of both robots converged (no fallback), as the README's results say
+    # every MPC solve of both robots converged (no fallback), as the results in app/race/README.md say
     for line in steps:
         assert line["ego_mpc"]["status"] == "ok", line["step"]
         assert line["opponent_mpc"] is None or line["opponent_mpc"]["status"] == "ok", line["step"]

@@ -1,4 +1,5 @@
-"""The load benchmark runs end to end (a smoke test of its plumbing; its figures are in the README)."""
+"""The load benchmark runs end to end (a smoke test of its plumbing; its figures are in
+app/bench/README.md)."""
 
 from __future__ import annotations
 
