@@ -4,14 +4,28 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+CONSTRAINTS := .ci/constraints.txt
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml $(CONSTRAINTS)
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q -e ".[test,cluster]"
+	$(BIN)/pip install -q -c $(CONSTRAINTS) -e ".[test,cluster]"
 	touch $(STAMP)
 
-.PHONY: setup serve test lint chromium study bench pinned mutation mutation-results
+# The tested versions (.ci/constraints.txt), resolved afresh in a scratch venv from pyproject.toml's
+# ranges; run `make test` on the result before committing it.
+LOCK_VENV := $(or $(TMPDIR),/tmp)/racelab-constraints-venv
+constraints:
+	rm -rf $(LOCK_VENV)
+	$(PYTHON) -m venv $(LOCK_VENV)
+	$(LOCK_VENV)/bin/pip install -q --upgrade pip
+	$(LOCK_VENV)/bin/pip install -q ".[test,cluster,mutation]"
+	head -n 3 $(CONSTRAINTS) > $(CONSTRAINTS).new
+	$(LOCK_VENV)/bin/pip freeze --exclude-editable | grep -v -i '^racelab' >> $(CONSTRAINTS).new
+	mv $(CONSTRAINTS).new $(CONSTRAINTS)
+	rm -rf $(LOCK_VENV)
+
+.PHONY: setup serve test lint chromium study bench pinned mutation mutation-results constraints
 setup: $(STAMP)
 
 serve: $(STAMP)
@@ -48,7 +62,7 @@ pinned: $(STAMP)
 # the survivors; `.venv/bin/mutmut show NAME` shows one.
 MUTANTS ?= controllers.ego.* controllers.safety.* controllers.belief.* controllers.mixing.* controllers.levelk.* app.race.trial.* app.race.world.* app.server.plans.* app.race.trace.* app.race.sweep.x_format_table* app.race.sweep.x_fallback_lines*
 mutation: $(STAMP)
-	$(BIN)/pip install -q -e ".[test,mutation]"
+	$(BIN)/pip install -q -c $(CONSTRAINTS) -e ".[test,mutation]"
 	rm -rf mutants
 	SDL_VIDEODRIVER=dummy SDL_AUDIODRIVER=dummy nice -n 19 $(BIN)/mutmut run $(foreach m,$(MUTANTS),"$(m)")
 
