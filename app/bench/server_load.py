@@ -78,17 +78,21 @@ def new_database(db: Path) -> str:
 def start_server_process(db: Path, port: int, *options: str) -> subprocess.Popen:
     """A real ``racelab serve --port PORT --db DB OPTIONS...`` process, returned once /health answers.
 
-    Its stderr is a pipe (read on failure); the caller stops it (SIGINT ends it cleanly).
+    Its log goes to a file beside the database (``DB.log``), never to a pipe nobody reads: a
+    server whose access log filled a pipe's 64 KiB would block in its next log line, its event loop
+    with it. The caller stops it (SIGINT ends it cleanly).
     """
     import httpx
 
     env = {**os.environ, "SDL_VIDEODRIVER": "dummy", "SDL_AUDIODRIVER": "dummy"}
     command = _racelab("serve", "--port", str(port), "--db", str(db), *options)
-    server = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    log_path = Path(db).with_suffix(".log")
+    with log_path.open("w") as log_file:
+        server = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL, stderr=log_file, text=True)
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:
         if server.poll() is not None:
-            raise RuntimeError(f"racelab serve exited: {server.stderr.read()[-500:]}")
+            raise RuntimeError(f"racelab serve exited: {log_path.read_text()[-500:]}")
         try:
             if httpx.get(f"http://127.0.0.1:{port}/health", timeout=1).status_code == 200:
                 return server
@@ -107,8 +111,6 @@ def stop_server_process(server: subprocess.Popen, timeout_s: float = 30.0) -> No
     except subprocess.TimeoutExpired:
         server.kill()
         server.wait()
-    if server.stderr is not None:
-        server.stderr.close()
 
 
 def camera_report() -> bytes:

@@ -1,4 +1,4 @@
-"""A participant's budget of messages and bytes on their sockets (two token buckets)."""
+"""A participant's budgets: messages and bytes on their sockets, and how often a socket opens (token buckets)."""
 
 from __future__ import annotations
 
@@ -43,4 +43,35 @@ class MessageBudget:
             return True
         self.dropped += 1
         self.dropped_bytes += size
+        return False
+
+
+OPENS_BURST = 6
+"""Sockets a participant may open at once (reloads, a second tab, a reconnection) [-]."""
+OPENS_PER_S = 0.5
+"""Sockets a participant may open per second beyond the burst [1/s]: a page reconnects at most
+every 5 s, while a client that opens a socket, sends a frame too big and opens the next would
+otherwise cost the server a handshake, a token lookup and a takeover each time."""
+
+
+@dataclass
+class OpenBudget:
+    """A token bucket of socket opens: ``burst`` at once, then ``rate`` per second [1/s]."""
+
+    rate: float = OPENS_PER_S
+    burst: float = OPENS_BURST
+    tokens: float = OPENS_BURST
+    at: float = field(default_factory=time.monotonic)
+    refused: int = 0
+    """Opens refused so far [-]."""
+
+    def take(self, now: float | None = None) -> bool:
+        """Spend one open; False (and counted) when the bucket is empty."""
+        now = time.monotonic() if now is None else now
+        self.tokens = min(self.burst, self.tokens + (now - self.at) * self.rate)
+        self.at = now
+        if self.tokens >= 1.0:
+            self.tokens -= 1.0
+            return True
+        self.refused += 1
         return False

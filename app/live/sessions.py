@@ -24,7 +24,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
-from app.live.budget import MessageBudget
+from app.live.budget import MessageBudget, OpenBudget
 from app.live.clock import Clock
 from app.live.input_health import MAX_STALE_SHARE, input_health, invalid_reason
 from app.live.latch import INPUT_TIMEOUT_S, InputLatch, InputState
@@ -138,6 +138,7 @@ class Session:
     """The page's last health report (HealthMessage fields and received_s), None before one."""
     on_change: Callable[[Session, StateMessage], None] | None = None
     budget: MessageBudget = field(default_factory=MessageBudget)
+    opens: OpenBudget = field(default_factory=OpenBudget)
     wheel_error: str | None = None
     """Why the server-host wheel is unusable (told to the page), or None."""
     on_motion: Callable[[Session], None] | None = None

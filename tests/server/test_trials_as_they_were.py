@@ -8,12 +8,13 @@ import asyncio
 import json
 import logging
 import sqlite3
+import time
 
 import httpx
 import pytest
 import websockets
 
-from app.live.budget import MessageBudget
+from app.live.budget import MessageBudget, OpenBudget
 from app.live.sessions import NO_INPUT_REASON
 from app.server.security import RedactTokens, redact
 from app.storage.store import Store
@@ -275,3 +276,33 @@ def test_a_page_session_credential_replaces_the_join_token(live_server):
         ).status_code
         == 403
     )
+
+
+def test_a_participant_opening_sockets_too_fast_is_told_to_wait(live_server):
+    token = participant(live_server, "opener")
+
+    async def open_one() -> tuple[str, int | None]:
+        """('state', None) when the socket drives, ('closed', code) when it is turned away."""
+        async with websockets.connect(f"{live_server.ws}?token={token}") as ws:
+            try:
+                first = json.loads(await asyncio.wait_for(ws.recv(), timeout=10))
+                return first["type"], None
+            except websockets.ConnectionClosed as closed:
+                return "closed", closed.rcvd.code if closed.rcvd else None
+
+    async def opens(n: int) -> list[tuple[str, int | None]]:
+        return [await open_one() for _ in range(n)]
+
+    # 6 at once (the burst), then one per 2 s: the seventh within a second is turned away
+    answers = asyncio.run(opens(7))
+    assert answers[:6] == [("state", None)] * 6
+    assert answers[6] == ("closed", 4429)
+    time.sleep(2.2)  # the bucket refills one open in 2 s
+    assert asyncio.run(opens(1)) == [("state", None)]
+
+
+def test_the_open_budget_refills_at_its_rate():
+    budget = OpenBudget(rate=0.5, burst=2, tokens=2, at=0.0)
+    assert [budget.take(0.0) for _ in range(3)] == [True, True, False]
+    assert budget.take(1.0) is False  # half an open refilled
+    assert budget.take(2.0) is True and budget.refused == 2

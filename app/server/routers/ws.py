@@ -12,7 +12,9 @@ page's backlog, and is closed (code 1008, with a reason), which also discards wh
 protocol layer parses every frame a read brings before the app sees them, so a flood kept open
 would hold up other sessions' ticks. The loop yields every ``YIELD_EVERY`` messages, since a
 backlog that already arrived is otherwise handed over without a pause. A ping is answered by a
-small pong. Socket closes the server decides carry code 4403 and a reason.
+small pong. Socket closes the server decides carry code 4403 and a reason. A participant opens at
+most ``OPENS_BURST`` sockets at once and then one per ``1 / OPENS_PER_S`` seconds (``OpenBudget``);
+one more is closed with 4429 before it takes over (the page retries, as after a drop).
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ import time
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
+from app.live.budget import OPENS_BURST, OPENS_PER_S
 from app.live.protocol import (
     MAX_MESSAGES_PER_S,
     PONG,
@@ -41,6 +44,12 @@ router = APIRouter()
 
 CLOSE_STORE_FAULT = 4503
 """Close code while the database cannot be read or written (the page reconnects, as after a drop)."""
+
+CLOSE_TOO_MANY_OPENS = 4429
+"""Close code of a socket opened beyond the participant's ``OpenBudget`` (the page retries later)."""
+TOO_MANY_OPENS_REASON = (
+    f"too many connections (more than {OPENS_BURST} at once, then one per {1 / OPENS_PER_S:g} s): retrying"
+)
 
 ERROR_INTERVAL_S = 1.0
 """At most one 'too many messages' error per socket in this time [s]."""
@@ -71,6 +80,10 @@ async def participant_socket(websocket: WebSocket, token: str = "") -> None:
         await websocket.close(code=CLOSE_REFUSED, reason=refusal)
         return
     session = state.sessions.session(participant)
+    if not session.opens.take():  # before it takes over the driving socket
+        await websocket.accept()
+        await websocket.close(code=CLOSE_TOO_MANY_OPENS, reason=TOO_MANY_OPENS_REASON)
+        return
     connection, taken_over = session.open_connection(websocket)
     try:
         await websocket.accept()
