@@ -215,10 +215,13 @@ OVERSIZED_BYTES = 15 * 2**20
 
 @dataclass
 class AttackLog:
-    """What the oversized-frame attacker did: frames sent, close codes it got, failed connections."""
+    """What the oversized-frame attacker did: connections tried, frames sent, close codes it got,
+    handshakes refused (the participant's open budget), failed connections."""
 
+    attempts: int = 0
     frames: int = 0
     closes: dict = field(default_factory=dict)
+    refused: int = 0
     failures: int = 0
 
 
@@ -230,12 +233,15 @@ async def _oversized(url: str, start_at: float, stop_at: float, log: AttackLog) 
     frame = "x" * OVERSIZED_BYTES
     await asyncio.sleep(max(0.0, start_at - time.monotonic()))
     while time.monotonic() < stop_at:
-        log.frames += 1
+        log.attempts += 1
         try:
             async with websockets.connect(url, max_size=None, open_timeout=5) as ws:
                 await ws.recv()
+                log.frames += 1
                 await ws.send(frame)
                 await asyncio.wait_for(ws.recv(), timeout=5)
+        except websockets.InvalidStatus:
+            log.refused += 1
         except websockets.ConnectionClosed as closed:
             code = closed.rcvd.code if closed.rcvd else None
             log.closes[code] = log.closes.get(code, 0) + 1
@@ -448,8 +454,10 @@ def run_load_bench(
         report["oversized"] = {
             "sockets": oversized,
             "frame_bytes": OVERSIZED_BYTES,
+            "attempts": attack.attempts,
             "frames": attack.frames,
             "closes": {str(code): n for code, n in attack.closes.items()},
+            "refused": attack.refused,
             "failures": attack.failures,
             "lateness_before_ms": _percentiles(np.asarray(before, dtype=float)),
             "lateness_during_ms": _percentiles(np.asarray(during, dtype=float)),
@@ -500,8 +508,9 @@ def _attack_lines(attack: dict | None) -> list[str]:
         return []
     before, during = attack["lateness_before_ms"], attack["lateness_during_ms"]
     return [
-        f"oversized frames: {attack['sockets']} socket(s) of one participant sent {attack['frames']} frames of "
-        f"{attack['frame_bytes'] / 2**20:.0f} MiB over the second half; closes {attack['closes']}, "
+        f"oversized frames: {attack['sockets']} socket(s) of one participant tried {attack['attempts']} "
+        f"connections over the second half, {attack['refused']} refused in the handshake, and sent "
+        f"{attack['frames']} frames of {attack['frame_bytes'] / 2**20:.0f} MiB; closes {attack['closes']}, "
         f"failed connections {attack['failures']}",
         f"racing sessions' lateness [ms] before: p50 {before['p50']:.2f} p99 {before['p99']:.2f} "
         f"(n {before['n']}); during: p50 {during['p50']:.2f} p99 {during['p99']:.2f} (n {during['n']}); "

@@ -38,15 +38,18 @@ FULL_COLLECTION_EVERY = 1000
 """Young-generation collections between two full ones (Python's default: 10)."""
 
 
-UVICORN_OPTIONS = {"ws": "websockets", "ws_per_message_deflate": False, "ws_max_size": MAX_FRAME_BYTES}
+UVICORN_OPTIONS = {
+    "ws": "websockets-sansio",
+    "ws_per_message_deflate": False,
+    "ws_max_size": MAX_FRAME_BYTES,
+}
 """How uvicorn serves the app: no per-message compression on the sockets (a 60 Hz input message
 is ~150 bytes; inflating each cost ~3 % of the server's GIL time at 40 sessions, for nothing), and
 no frame above ``MAX_FRAME_BYTES`` (the websockets protocol refuses it from its header with close
-1009, before reading its payload; uvicorn's default is 16 MiB). The legacy ``websockets``
-implementation, though uvicorn deprecates it: under 4 sockets sending 15 MiB frames its
-``websockets-sansio`` successor let the racing sessions' tick lateness p99 rise by 3.5 ms, and
-they stored 644 ticks in the 60 s (``racelab bench-server --sessions 4 --seconds 60 --no-viser
---oversized 4``), where this one held it within 0.2 ms and they stored 1088."""
+1009, before reading its payload; uvicorn's default is 16 MiB). The ``websockets-sansio``
+implementation, uvicorn's supported one (its legacy ``websockets`` one is deprecated): what it
+changes under a participant's client that reconnects to send 15 MiB frames is measured in
+``app/bench/README.md``."""
 
 
 def tune_garbage_collector() -> None:

@@ -120,7 +120,6 @@ def test_kill_9_of_racelab_serve_mid_trial(tmp_path):
         if server.poll() is None:
             server.kill()
             server.wait()
-        server.stderr.close()
 
     (first_id, first_steps), (open_id,) = (
         rows(db, "SELECT id, steps FROM trials WHERE status = 'finished'")[0],
@@ -147,4 +146,3 @@ def test_kill_9_of_racelab_serve_mid_trial(tmp_path):
     finally:
         server.terminate()
         server.wait(timeout=20)
-        server.stderr.close()

@@ -278,25 +278,24 @@ def test_a_page_session_credential_replaces_the_join_token(live_server):
     )
 
 
-def test_a_participant_opening_sockets_too_fast_is_told_to_wait(live_server):
+def test_a_participant_opening_sockets_too_fast_is_refused_in_the_handshake(live_server):
     token = participant(live_server, "opener")
 
     async def open_one() -> tuple[str, int | None]:
-        """('state', None) when the socket drives, ('closed', code) when it is turned away."""
-        async with websockets.connect(f"{live_server.ws}?token={token}") as ws:
-            try:
-                first = json.loads(await asyncio.wait_for(ws.recv(), timeout=10))
-                return first["type"], None
-            except websockets.ConnectionClosed as closed:
-                return "closed", closed.rcvd.code if closed.rcvd else None
+        """('state', None) when the socket opens and gets its state, ('refused', HTTP status) else."""
+        try:
+            async with websockets.connect(f"{live_server.ws}?token={token}") as ws:
+                return json.loads(await asyncio.wait_for(ws.recv(), timeout=10))["type"], None
+        except websockets.InvalidStatus as refused:
+            return "refused", refused.response.status_code
 
     async def opens(n: int) -> list[tuple[str, int | None]]:
         return [await open_one() for _ in range(n)]
 
-    # 6 at once (the burst), then one per 2 s: the seventh within a second is turned away
+    # 6 at once (the burst), then one per 2 s: the seventh within a second is refused
     answers = asyncio.run(opens(7))
     assert answers[:6] == [("state", None)] * 6
-    assert answers[6] == ("closed", 4429)
+    assert answers[6] == ("refused", 403)
     time.sleep(2.2)  # the bucket refills one open in 2 s
     assert asyncio.run(opens(1)) == [("state", None)]
 

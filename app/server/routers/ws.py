@@ -14,7 +14,8 @@ would hold up other sessions' ticks. The loop yields every ``YIELD_EVERY`` messa
 backlog that already arrived is otherwise handed over without a pause. A ping is answered by a
 small pong. Socket closes the server decides carry code 4403 and a reason. A participant opens at
 most ``OPENS_BURST`` sockets at once and then one per ``1 / OPENS_PER_S`` seconds (``OpenBudget``);
-one more is closed with 4429 before it takes over (the page retries, as after a drop).
+one more is refused in its handshake (HTTP 403: cheaper than a socket opened to be closed), before
+it takes over; the page retries, as after a drop.
 """
 
 from __future__ import annotations
@@ -46,7 +47,7 @@ CLOSE_STORE_FAULT = 4503
 """Close code while the database cannot be read or written (the page reconnects, as after a drop)."""
 
 CLOSE_TOO_MANY_OPENS = 4429
-"""Close code of a socket opened beyond the participant's ``OpenBudget`` (the page retries later)."""
+"""Close code of a handshake beyond the participant's ``OpenBudget``; the client sees HTTP 403."""
 TOO_MANY_OPENS_REASON = (
     f"too many connections (more than {OPENS_BURST} at once, then one per {1 / OPENS_PER_S:g} s): retrying"
 )
@@ -80,8 +81,7 @@ async def participant_socket(websocket: WebSocket, token: str = "") -> None:
         await websocket.close(code=CLOSE_REFUSED, reason=refusal)
         return
     session = state.sessions.session(participant)
-    if not session.opens.take():  # before it takes over the driving socket
-        await websocket.accept()
+    if not session.opens.take():  # refused in the handshake (HTTP 403), before any takeover
         await websocket.close(code=CLOSE_TOO_MANY_OPENS, reason=TOO_MANY_OPENS_REASON)
         return
     connection, taken_over = session.open_connection(websocket)
