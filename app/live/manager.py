@@ -73,6 +73,7 @@ class SessionManager:
                 view_layers=frozenset(participant["plan"].get("view", self.view_layers)),
             )
             session = self.sessions[pid]
+            session.last_abort = restart_note(self.store.last_trial(pid), session.position)
             self.connect_wheel(session)
             # build ahead, one session at a time, off the loop: the first start is then instant
             with contextlib.suppress(RuntimeError):  # no running loop: built at the first start
@@ -123,10 +124,29 @@ class SessionManager:
     async def close(self) -> None:
         """Abort every running trial and stop the worker threads."""
         for session in self.sessions.values():
-            session.abort("server stopped")
+            session.abort(SERVER_STOPPED)
         for session in list(self.sessions.values()):
             await session.wait()
             if session.wheel is not None:
                 session.wheel.stop()
         self.executor.shutdown(wait=False)
         self.build_executor.shutdown(wait=False)
+
+
+SERVER_STOPPED = "server stopped"
+"""Abort reason of a trial the server's stop ended (its sockets closed with 1012)."""
+UNFINISHED_PREFIX = "unfinished when the store was opened"
+"""How ``Store`` marks a trial left running by a process that ended without stopping."""
+
+
+def restart_note(last: dict | None, position: int) -> str | None:
+    """Why the participant's next trial repeats one, when the server stopped or died during it:
+    their newest trial, aborted for that reason, at the plan position they resume at; else None."""
+    if last is None or last.get("status") != "aborted" or last.get("plan_index") != position:
+        return None
+    reason = last.get("abort_reason") or ""
+    if reason == SERVER_STOPPED:
+        return "the race server was stopped during it"
+    if reason.startswith(UNFINISHED_PREFIX):
+        return "the race server ended unexpectedly during it"
+    return None

@@ -980,6 +980,14 @@ class Store:
         clause = f" WHERE {' AND '.join(where)}" if where else ""
         return self._rows("trials", f"SELECT * FROM trials{clause} ORDER BY id", params)
 
+    def last_trial(self, participant_id: str) -> dict[str, Any] | None:
+        """The participant's newest trial (JSON columns parsed), or None."""
+        return self._one(
+            "trials",
+            "SELECT * FROM trials WHERE participant_id = ? ORDER BY id DESC LIMIT 1",
+            [participant_id],
+        )
+
     def ticks(self, trial_id: int) -> list[dict[str, Any]]:
         """The trial's stored tick rows in step order."""
         return self._rows("ticks", "SELECT * FROM ticks WHERE trial_id = ? ORDER BY step", [trial_id])

@@ -143,6 +143,42 @@ def test_kill_9_of_racelab_serve_mid_trial(tmp_path):
         with connect(f"ws://127.0.0.1:{port}/ws?token={participant}") as ws:
             resumed = next_state(ws)
         assert (resumed["phase"], resumed["trial"], resumed["trials"]) == ("ready", 2, 2)
+        assert resumed["aborted"] == "the race server ended unexpectedly during it"  # the page says why
+    finally:
+        server.terminate()
+        server.wait(timeout=20)
+
+
+def test_a_server_stopped_mid_trial_stores_that_and_the_page_says_why_the_trial_repeats(tmp_path):
+    db, port = tmp_path / "racelab.db", free_port()
+    token = new_database(db)
+    server = start_server(db, port)
+    try:
+        created = httpx.post(
+            f"http://127.0.0.1:{port}/api/participants",
+            json={"id": "S01", "practice": 0, "trials_per_controller": 1},
+            headers={"Authorization": f"Bearer {token}"},
+        )
+        participant = give_consent(f"http://127.0.0.1:{port}", created.json()["token"])
+        with connect(f"ws://127.0.0.1:{port}/ws?token={participant}") as ws:
+            assert next_state(ws)["phase"] == "ready"
+            drive(ws, until_running_states=20)
+            server.send_signal(signal.SIGINT)  # Ctrl-C: uvicorn closes the sockets (1012), then stops
+            assert server.wait(timeout=30) == 0
+    finally:
+        if server.poll() is None:
+            server.kill()
+            server.wait()
+    assert rows(db, "SELECT status, abort_reason, plan_index FROM trials") == [
+        ("aborted", "server stopped", 0)
+    ]
+
+    server = start_server(db, port)
+    try:
+        with connect(f"ws://127.0.0.1:{port}/ws?token={participant}") as ws:
+            resumed = next_state(ws)
+        assert (resumed["phase"], resumed["trial"]) == ("ready", 1)
+        assert resumed["aborted"] == "the race server was stopped during it"
     finally:
         server.terminate()
         server.wait(timeout=20)

@@ -27,6 +27,7 @@ import time
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
 from app.live.budget import OPENS_BURST, OPENS_PER_S
+from app.live.manager import SERVER_STOPPED
 from app.live.protocol import (
     MAX_MESSAGES_PER_S,
     PONG,
@@ -46,6 +47,8 @@ router = APIRouter()
 CLOSE_STORE_FAULT = 4503
 """Close code while the database cannot be read or written (the page reconnects, as after a drop)."""
 
+CLOSE_SERVER_STOPPING = 1012
+"""The code uvicorn closes every socket with when the server stops ("service restart")."""
 CLOSE_TOO_MANY_OPENS = 4429
 """Close code of a handshake beyond the participant's ``OpenBudget``; the client sees HTTP 403."""
 TOO_MANY_OPENS_REASON = (
@@ -81,6 +84,7 @@ async def participant_socket(websocket: WebSocket, token: str = "") -> None:
         await websocket.close(code=CLOSE_REFUSED, reason=refusal)
         return
     session = state.sessions.session(participant)
+    closed_with: int | None = None
     if not session.opens.take():  # refused in the handshake (HTTP 403), before any takeover
         await websocket.close(code=CLOSE_TOO_MANY_OPENS, reason=TOO_MANY_OPENS_REASON)
         return
@@ -94,27 +98,32 @@ async def participant_socket(websocket: WebSocket, token: str = "") -> None:
         await websocket.send_text(session.state().model_dump_json())
         if session.wheel_error is not None:
             await _error(websocket, session.wheel_error)
-        await _serve(websocket, state, session, connection)
+        closed_with = await _serve(websocket, state, session, connection)
     except (WebSocketDisconnect, RuntimeError):
         pass
     finally:
         session.sockets.discard(websocket)
-        if not session.sockets:
-            session.abort("participant disconnected")
+        if not session.sockets:  # uvicorn closes every socket with 1012 when the server stops
+            session.abort(
+                SERVER_STOPPED if closed_with == CLOSE_SERVER_STOPPING else "participant disconnected"
+            )
         with contextlib.suppress(Exception):
             await asyncio.sleep(0)
 
 
-async def _serve(websocket: WebSocket, state, session, connection: int) -> None:
-    """Receive until the socket closes (or another page takes over): budget, parse, act."""
+async def _serve(websocket: WebSocket, state, session, connection: int) -> int | None:
+    """Receive until the socket closes (or another page takes over): budget, parse, act. Returns
+    the close code when the socket closed (None when it was taken over or closed by the server)."""
     last_error, handled, dropped = -1e9, 0, 0
     while True:
         handled += 1
         if handled % YIELD_EVERY == 0:  # a backlog is handed over without a pause: let others run
             await asyncio.sleep(0)
         message = await websocket.receive()
-        if message["type"] == "websocket.disconnect" or connection != session.active_connection:
-            return
+        if message["type"] == "websocket.disconnect":
+            return message.get("code")
+        if connection != session.active_connection:
+            return None
         received_unix_s = time.time()
         text, data = message.get("text"), message.get("bytes")
         size = len(text.encode()) if text is not None else len(data or b"")
@@ -129,7 +138,7 @@ async def _serve(websocket: WebSocket, state, session, connection: int) -> None:
             dropped += 1
             if dropped > FLOOD_CLOSE:  # a flood, not a backlog: its socket goes, and what it queued
                 await websocket.close(code=CLOSE_FLOOD, reason=FLOOD_REASON)
-                return
+                return None
             continue
         if text is None:
             text = (data or b"").decode("utf-8", "replace")
