@@ -241,7 +241,8 @@ def cmd_settings(args: argparse.Namespace) -> int:
 
 
 ANALYSED_COLUMNS = (
-    "id, participant_id, study_id, plan_index, practice, controller, opponent_kind, seed, status, outcome"
+    "id, participant_id, study_id, plan_index, practice, controller, opponent_kind, seed, status, outcome, "
+    "input_health"
 )
 """The trial columns ``racelab analyse`` reads."""
 
@@ -256,6 +257,8 @@ def _stored_study(db: Path) -> tuple[list[dict], list[dict]]:
     conn.row_factory = sqlite3.Row
     try:
         trials = [dict(r) for r in conn.execute(f"SELECT {ANALYSED_COLUMNS} FROM trials ORDER BY id")]
+        for trial in trials:  # the quality record the exclusion rules read
+            trial["input_health"] = json.loads(trial["input_health"]) if trial["input_health"] else None
         people = [dict(r) for r in conn.execute("SELECT id, status FROM participants ORDER BY id")]
     except sqlite3.DatabaseError as error:
         raise CliError(f"{db} cannot be read: {error}") from None

@@ -5,8 +5,9 @@ ready, until done. One trial at a time: ``request_start`` decides it at once (an
 refuses a second running trial of a participant in the same transaction as the insert). One
 page drives (``open_connection``: the newest socket takes over) and the participant has one
 budget of messages and bytes. A race starts only once live input arrives and the database takes
-writes; a storage fault stops it (``_check_store``); a trial whose input was stale for more than
-``max_stale_share`` of its ticks is stored 'invalid' and repeated. Each
+writes; a storage fault stops it (``_check_store``); a trial that fails the exclusion rules
+(``app.race.exclusion``: its input stale for more than ``max_stale_share`` of its ticks, ...)
+is stored 'invalid' and repeated. Each
 tick (read the latest input, ``Trial.step``) runs at its deadline on the clock's step thread
 (``app.live.step_timer``), so neither a busy event loop nor another session's decisions and
 MPC delay it; the loop stores the step and sends the state. A participant's last connection closing during a countdown or a race aborts
@@ -26,7 +27,7 @@ from typing import Any
 
 from app.live.budget import MessageBudget
 from app.live.clock import Clock
-from app.live.input_health import MAX_STALE_SHARE, input_health, invalid_reason
+from app.live.input_health import TrialQuality
 from app.live.latch import INPUT_TIMEOUT_S, InputLatch, InputState
 from app.live.protocol import (
     InputMessage,
@@ -38,6 +39,7 @@ from app.live.protocol import (
     finite_or_zero,
 )
 from app.live.recorder import TrialRecorder
+from app.race.exclusion import ExclusionRules, invalid_reason, judge
 from app.race.players import Workshop
 from app.race.trial import StepRecord, Trial
 from app.storage.store import Store, TrialRunning
@@ -74,14 +76,14 @@ MIN_FREE_BYTES = 64 * 2**20
 
 @dataclass
 class SessionOptions:
-    """How sessions run: countdown and result pauses [s], how old input may be [s], the share of
-    a trial's ticks that may find it stale before the trial is invalid [-], the free space a start
-    needs [bytes], and how long an ended countdown waits for live input [s]."""
+    """How sessions run: countdown and result pauses [s], how old input may be [s], the rules
+    by which a trial is invalid (``app.race.exclusion``), the free space a start needs [bytes],
+    and how long an ended countdown waits for live input [s]."""
 
     countdown_s: float = 3.0
     result_s: float = 2.0
     input_timeout_s: float = INPUT_TIMEOUT_S
-    max_stale_share: float = MAX_STALE_SHARE
+    rules: ExclusionRules = field(default_factory=lambda: ExclusionRules())
     min_free_bytes: int = MIN_FREE_BYTES
     start_input_wait_s: float = START_INPUT_WAIT_S
 
@@ -142,8 +144,13 @@ class Session:
     """Why the server-host wheel is unusable (told to the page), or None."""
     on_motion: Callable[[Session], None] | None = None
     """Called when the arcs change between two states (each sub-step)."""
-    stale_ticks: int = 0
-    """Ticks of the current (or last) trial that found the input stale [-]."""
+    quality: TrialQuality | None = None
+    """The current (or last) trial's tick counts: stale input, late, page hidden, ..."""
+
+    @property
+    def stale_ticks(self) -> int:
+        """Ticks of the current (or last) trial that found the input stale [-]."""
+        return self.quality.stale_ticks if self.quality is not None else 0
 
     def __post_init__(self) -> None:
         self.latch = InputLatch(self.clock, self.options.input_timeout_s)
@@ -369,8 +376,8 @@ class Session:
         self.trial, self.last_decision, self.lateness = trial, None, []
         self.recorder.enter_race(lambda: setattr(self, "phase", "running"))
         await self._broadcast()
-        self.stale_ticks = 0
-        connections: set[int] = set()
+        rules = self.options.rules
+        self.quality = quality = TrialQuality(rules.late_tick_ms / 1000.0)
         deadline, spread = self.clock.now() + dt, True  # the first step at a free phase (step_timer)
         while not trial.finished:
             tick = None
@@ -378,9 +385,9 @@ class Session:
                 if tick is None:
                     continue
                 self.lateness.append(late)
-                self.stale_ticks += tick.stale
-                if tick.connection is not None:
-                    connections.add(tick.connection)
+                quality.count(
+                    stale=tick.stale, late_s=late, connection=tick.connection, page=self.page_health
+                )
                 if tick.record is None:  # a sub-stepped trial: its sub-steps run on the loop
                     tick.record = await self._substeps(trial, dt)
                 else:
@@ -405,9 +412,9 @@ class Session:
                 await asyncio.sleep(0.05)
             deadline, spread = self.clock.now(), False  # the next tick at once, then every dt
         result = trial.result()
-        health = input_health(self.stale_ticks, result.steps, self.options.max_stale_share)
-        health["connections"] = sorted(connections)
-        invalid = None if health["valid"] else invalid_reason(health)
+        health = quality.record(result.steps, rules)
+        failures = judge(health, rules)
+        invalid = invalid_reason(failures) if failures else None
         self.recorder.finish(result, self.lateness, health, invalid)
         if invalid is not None:  # raced, but not a result: repeated like an aborted trial
             log.warning("session %s: trial %s invalid: %s", self.participant_id, self.trial_id, invalid)

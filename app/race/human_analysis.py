@@ -468,5 +468,13 @@ def format_exclusions(excluded: Mapping[str, Any]) -> str:
     if gone["participants"]:
         parts.append(f"{gone['trials']} of withdrawn participant(s) {', '.join(gone['participants'])}")
     parts += [f"{n} {status}" for status, n in excluded["not_finished"].items()]
-    parts += [f"{excluded[k]} {k.replace('_', ' ')}" for k in ("practice", "no_outcome") if excluded[k]]
+    if excluded["practice"]:
+        parts.append(f"{excluded['practice']} practice")
+    quality = excluded.get("data_quality", {"trials": 0, "by_rule": {}})
+    if quality["trials"]:
+        parts.append(f"{quality['trials']} by data quality")
+    if quality["by_rule"]:
+        parts.append("rules failed: " + ", ".join(f"{r} {n}" for r, n in quality["by_rule"].items()))
+    if excluded["no_outcome"]:
+        parts.append(f"{excluded['no_outcome']} no outcome")
     return f"excluded {excluded['total']} trial(s)" + (f": {'; '.join(parts)}" if parts else "")

@@ -24,6 +24,7 @@ from collections.abc import Callable, Iterable, Mapping
 from itertools import combinations
 from typing import Any
 
+from app.race.exclusion import ExclusionRules, exclusion_reason, trial_failures
 from app.race.human_analysis import analyse
 from app.race.players import CONTROLLERS, SIMULATED_OPPONENTS
 from app.race.stats import fisher_exact, mcnemar_exact, wilson_interval
@@ -73,36 +74,56 @@ POOLED_NOTES = {
 
 
 def exclusions(
-    trials: Iterable[Mapping[str, Any]], withdrawn: Iterable[str] = ()
+    trials: Iterable[Mapping[str, Any]],
+    withdrawn: Iterable[str] = (),
+    *,
+    rules: ExclusionRules | None = None,
 ) -> tuple[list[Mapping[str, Any]], dict[str, Any]]:
     """The trials that count, and why the others do not.
 
     Each left-out trial is counted under the first reason that applies, in this order: its
     participant withdrew (any status); not finished (by status: aborted, invalid, running, ...);
-    practice; no known outcome. Returns (kept, {total, withdrawn: {participants, trials},
-    not_finished: {status: trials}, practice, no_outcome}).
+    practice; it fails an exclusion rule (``app.race.exclusion.trial_failures``: ``rules``, or
+    those recorded with the trial when None); no known outcome. Returns (kept, {total,
+    withdrawn: {participants, trials}, not_finished: {status: trials}, practice, data_quality:
+    {trials, by_rule: {rule: trials that failed it, invalid ones included}}, no_outcome,
+    by_trial: [{trial_id, participant_id, reason, rules}] of every left-out trial}).
     """
     gone = set(withdrawn)
-    kept, out_by = [], {"withdrawn": 0, "practice": 0, "no_outcome": 0}
+    kept, out_by = [], {"withdrawn": 0, "practice": 0, "data_quality": 0, "no_outcome": 0}
     not_finished: dict[str, int] = defaultdict(int)
+    by_rule: dict[str, int] = defaultdict(int)
+    by_trial = []
     for t in trials:
-        if t["participant_id"] in gone:
-            out_by["withdrawn"] += 1
-        elif t.get("status") != "finished":
-            not_finished[str(t.get("status"))] += 1
-        elif t.get("practice"):
-            out_by["practice"] += 1
-        elif t.get("outcome") not in OUTCOMES:
-            out_by["no_outcome"] += 1
-        else:
+        failures = trial_failures(t, rules)
+        reason = exclusion_reason(t, gone, failures, OUTCOMES)
+        if reason is None:
             kept.append(t)
+            continue
+        if reason in out_by:
+            out_by[reason] += 1
+        else:
+            not_finished[reason] += 1
+        if reason in ("invalid", "data_quality"):
+            for failure in failures:
+                by_rule[failure.rule] += 1
+        by_trial.append(
+            {
+                "trial_id": t.get("id"),
+                "participant_id": t["participant_id"],
+                "reason": reason,
+                "rules": [f.rule for f in failures],
+            }
+        )
     total = sum(out_by.values()) + sum(not_finished.values())
     return kept, {
         "total": total,
         "withdrawn": {"participants": sorted(gone), "trials": out_by["withdrawn"]},
         "not_finished": dict(sorted(not_finished.items())),
         "practice": out_by["practice"],
+        "data_quality": {"trials": out_by["data_quality"], "by_rule": dict(sorted(by_rule.items()))},
         "no_outcome": out_by["no_outcome"],
+        "by_trial": by_trial,
     }
 
 
@@ -310,31 +331,103 @@ def participant_analysis(
     return comparisons
 
 
+def participant_counts(participants: Iterable[Mapping[str, Any]]) -> dict[str, int]:
+    """Human participants (not 'sim') by status, 'deleted' tombstones included [-]."""
+    counts: dict[str, int] = defaultdict(int)
+    for p in participants:
+        if p["id"] != "sim":
+            counts[str(p.get("status"))] += 1
+    return dict(sorted(counts.items()))
+
+
 def results(
     trials: Iterable[Mapping[str, Any]],
     *,
     study_id: int | None = None,
     participants: Iterable[Mapping[str, Any]] = (),
+    rules: ExclusionRules | None = None,
 ) -> dict[str, Any]:
     """Everything the dashboard's results view shows, from the stored trials.
 
     study_id: count only that study's simulated trials (human trials always count).
     participants: the participant rows (id, status); trials of those whose status is
-    'withdrawn' never count. ``excluded`` says how many trials were left out and why
-    (``exclusions``; trials of other studies are not counted there).
+    'withdrawn' never count. rules: the exclusion rules every trial is judged by; None: each by
+    the rules recorded with it (what its live session judged it by). ``excluded`` says how many
+    trials were left out and why (``exclusions``; trials of other studies are not counted there);
+    ``rules`` the rules applied; ``quality`` each human trial's data quality (``quality_rows``).
     """
     rows = [
         t for t in trials if study_id is None or t["participant_id"] != "sim" or t.get("study_id") == study_id
     ]
-    withdrawn = [p["id"] for p in participants if p.get("status") == WITHDRAWN]
-    kept, excluded = exclusions(rows, withdrawn)
+    people = list(participants)
+    withdrawn = [p["id"] for p in people if p.get("status") == WITHDRAWN]
+    kept, excluded = exclusions(rows, withdrawn, rules=rules)
     groups = group_results(kept)
     return {
         "study_id": study_id,
         "trials": len(kept),
+        "participants": participant_counts(people),
         "excluded": excluded,
+        "rules": rules_applied(rows, rules),
+        "quality": quality_rows(rows, withdrawn, rules),
         "controllers": controllers_of(kept),
         "groups": groups,
         "per_participant": per_participant(kept),
         "participant_analysis": participant_analysis(kept, groups),
+    }
+
+
+QUALITY_COUNTS = ("stale", "late", "hidden", "unfocused", "unreported")
+"""The tick counts of a trial's quality record (``app.live.input_health.TrialQuality``)."""
+
+
+def quality_rows(
+    trials: Iterable[Mapping[str, Any]], withdrawn: Iterable[str] = (), rules: ExclusionRules | None = None
+) -> list[dict[str, Any]]:
+    """One row per human trial with a quality record: trial_id, participant_id, plan_index,
+    controller, practice, status, ticks, each count's share of the ticks (``<name>_share`` [-],
+    None when not recorded), connections [-], the rules it fails, and ``excluded_by`` (the
+    ``exclusion_reason``, None when it counts)."""
+    gone = set(withdrawn)
+    out = []
+    for t in trials:
+        quality = t.get("input_health")
+        if t["participant_id"] == "sim" or not isinstance(quality, Mapping):
+            continue
+        failures = trial_failures(t, rules)
+        row: dict[str, Any] = {
+            "trial_id": t.get("id"),
+            "participant_id": t["participant_id"],
+            "plan_index": t.get("plan_index"),
+            "controller": t.get("controller"),
+            "practice": bool(t.get("practice")),
+            "status": t.get("status"),
+            "ticks": quality.get("ticks"),
+        }
+        for name in QUALITY_COUNTS:
+            row[f"{name}_share"] = quality.get(f"{name}_share")
+        connections = quality.get("connections")
+        row["connections"] = len(connections) if isinstance(connections, list) else None
+        row["failed"] = [f.rule for f in failures]
+        row["excluded_by"] = exclusion_reason(t, gone, failures, OUTCOMES)
+        out.append(row)
+    return out
+
+
+def rules_applied(trials: Iterable[Mapping[str, Any]], rules: ExclusionRules | None) -> dict[str, Any]:
+    """The exclusion rules behind the results: ``applied`` ('given': ``in_force`` for every trial;
+    'recorded': each trial's own), ``in_force`` (the given rules, or None), and ``recorded``: each
+    distinct rule set the human trials were judged by live, with its number of trials."""
+    recorded: dict[str, dict[str, Any]] = {}
+    for t in trials:
+        quality = t.get("input_health")
+        if t["participant_id"] == "sim" or not isinstance(quality, Mapping):
+            continue
+        found = ExclusionRules.recorded(quality).model_dump()
+        key = repr(sorted(found.items()))
+        recorded.setdefault(key, {"rules": found, "trials": 0})["trials"] += 1
+    return {
+        "applied": "recorded" if rules is None else "given",
+        "in_force": None if rules is None else rules.model_dump(),
+        "recorded": list(recorded.values()),
     }

@@ -10,6 +10,9 @@ from typing import Any
 WITHDRAWN_REASON = "you withdrew from the study; nothing more is recorded"
 """Why a withdrawn participant's sockets are closed and refused."""
 
+ERASED_REASON = "your data was deleted from the study; nothing more is recorded"
+"""Why the sockets of a participant whose data was erased are closed and refused."""
+
 
 def consent_given(participant: dict[str, Any]) -> bool | None:
     """True or False once the participant answered the consent form, None before (and after the
@@ -25,6 +28,8 @@ def status_change_refusal(participant: dict[str, Any], status: str | None) -> st
     their new consent after ``POST /api/participants/{id}/consent/reset``. 'active' needs consent.
     """
     current = participant.get("status")
+    if current == "deleted":
+        return f"participant {participant['id']!r}'s data was deleted: only the tombstone is left"
     if status is None or status == current:
         return None
     if current in ("withdrawn", "declined") or consent_given(participant) is False:
@@ -44,6 +49,8 @@ def consent_refusal(participant: dict[str, Any]) -> str | None:
     declined or withdrew.
     """
     status = participant.get("status")
+    if status == "deleted":
+        return ERASED_REASON
     if status == "declined" or consent_given(participant) is False:
         return "the participant declined consent: nothing is recorded"
     if status == "withdrawn":

@@ -33,6 +33,22 @@ class ServerSettings(BaseModel):
     max_stale_share: float = Field(0.05, ge=0, le=1)
     """Share of a trial's ticks that may find the input stale before the trial is invalid (not a
     result, repeated in the plan) [-]; stored with each trial's input health."""
+    late_tick_ms: float = Field(50.0, ge=0, le=10000)
+    """A tick that began more than this after its deadline counts as late (``max_late_share``) [ms]."""
+    max_late_share: float | None = Field(None, ge=0, le=1)
+    """Share of a trial's ticks that may come late before the trial is invalid [-]; None: not judged."""
+    max_hidden_share: float | None = Field(None, ge=0, le=1)
+    """Share of a trial's ticks during which the race page may be hidden (another tab or window in
+    front) before the trial is invalid [-]; None: not judged."""
+    max_unfocused_share: float | None = Field(None, ge=0, le=1)
+    """Share of a trial's ticks during which the race page may lack the keyboard (focus) before the
+    trial is invalid [-]; None: not judged."""
+    max_unreported_share: float | None = Field(None, ge=0, le=1)
+    """Share of a trial's ticks with no page health report of the last 3 s before the trial is
+    invalid [-]; None: not judged."""
+    max_connections: int | None = Field(None, ge=1, le=1000)
+    """Most page connections (reloads, tabs) whose input a trial may use before it is invalid [-];
+    None: not judged."""
     min_free_mib: float = Field(64.0, ge=0)
     """Free space the database's disk must have for a race to start [MiB]."""
     viser: bool = True

@@ -76,7 +76,7 @@ def input_health_now(session: Any, page: dict[str, Any]) -> dict[str, Any]:
     stale_now = bool(session.latch.current()[1]) if live else None
     received = session.received_hz()
     sampling = bool(page.get("reporting")) and float(page.get("input_hz") or 0.0) >= DISAGREE_HZ
-    limit = session.options.max_stale_share
+    limit = session.options.rules.max_stale_share
     share = session.stale_ticks / ticks if ticks else 0.0
     return {
         "stale_now": stale_now,

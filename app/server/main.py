@@ -20,6 +20,7 @@ from app.live.clock import RealClock, SimulatedClock
 from app.live.manager import SessionManager
 from app.live.protocol import MAX_FRAME_BYTES
 from app.live.sessions import SessionOptions
+from app.race.exclusion import ExclusionRules
 from app.server import errors
 from app.server.config import ServerSettings
 from app.server.consent import ConsentText, load_consent
@@ -123,7 +124,7 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
             options=SessionOptions(
                 countdown_s=config.countdown_s,
                 result_s=config.result_s,
-                max_stale_share=config.max_stale_share,
+                rules=ExclusionRules.of_settings(config),
                 min_free_bytes=int(config.min_free_mib * 2**20),
             ),
             code_version=current_code_version(),

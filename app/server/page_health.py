@@ -6,8 +6,10 @@ from __future__ import annotations
 
 import time
 
-PAGE_HEALTH_STALE_S = 3.0
-"""A page health report older than this counts as lost [s]."""
+from app.live.input_health import PAGE_REPORT_FRESH_S
+
+PAGE_HEALTH_STALE_S = PAGE_REPORT_FRESH_S
+"""A page health report older than this counts as lost [s] (a trial's ticks count it the same way)."""
 
 
 def page_health(session, viz) -> dict:

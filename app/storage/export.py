@@ -2,8 +2,10 @@
 
 Tables: ``EXPORT_TABLES`` (participants, plans, studies, trials, ticks, decisions, inputs); token hashes
 (``schema.SECRET_COLUMNS``) and the credentials table are never exported. Every export folder
-holds ``<table>.<format>``, ``data_dictionary.<format>`` (table, column, meaning with its unit,
-from ``schema.COLUMNS``) and ``export_info.json`` (when, from which file, rows per table).
+holds ``<table>.<format>``, with the trials ``trial_quality.<format>`` (each human trial's data
+quality and whether it counts, ``QUALITY_COLUMNS``: withdrawn participants' trials are exported
+and marked there, never left out), ``data_dictionary.<format>`` (table, column, meaning with its
+unit, from ``schema.COLUMNS``) and ``export_info.json`` (when, from which file, rows per table).
 
 CSV (RFC 4180: CRLF line ends, a cell holding a line break or a CR is quoted): a header of the
 table's columns in database order, then one line per row in primary-key order; NULL is an empty cell, numbers are written in Python's shortest round-trip form
@@ -58,6 +60,34 @@ ORDER_BY = {
     "inputs": "trial_id, n",
 }
 """Row order of each exported table."""
+
+
+QUALITY_TABLE = "trial_quality"
+"""The derived file of every human trial's data quality and whether it counts (``quality_rows``)."""
+
+QUALITY_COLUMNS: dict[str, str] = {
+    "trial_id": "trial (trials.id) [-]",
+    "participant_id": "participant who raced [-]",
+    "participant_status": "the participant's status at the export (participants.status): the trials of "
+    "a 'withdrawn' participant are exported, marked here, and never count [-]",
+    "plan_index": "index of the trial in the participant's plan [-]",
+    "controller": "ego controller [-]",
+    "practice": "1 for a practice trial [bool]",
+    "status": "trials.status: finished, invalid (failed an exclusion rule live), aborted, running [-]",
+    "ticks": "ticks the quality record counts [-]; empty without a record (stored before it existed)",
+    "stale_share": "share of the ticks whose input was stale (none for 0.5 s) [-]",
+    "late_share": "share of the ticks that began later than the rules' late_tick_ms [-]",
+    "hidden_share": "share of the ticks during which the race page reported itself hidden [-]",
+    "unfocused_share": "share of the ticks during which the race page had no focus [-]",
+    "unreported_share": "share of the ticks with no page health report of the last 3 s [-]",
+    "connections": "page connections whose input the trial used [-]",
+    "rules": "the exclusion rules the trial was judged by, as recorded with it (JSON) [-]",
+    "failed": "the rules it fails (JSON list of rule names, app.race.exclusion) [-]",
+    "excluded_by": "why it does not count: withdrawn, its status, practice, data_quality or no_outcome; "
+    "empty when it counts [-]",
+    "counts": "1 if the trial counts in the results, else 0 [bool]",
+}
+"""The columns of ``trial_quality.<format>``, with their meaning and unit."""
 
 
 class ExportError(ValueError):
@@ -188,14 +218,78 @@ def write_json(conn: sqlite3.Connection, table: str, handle: IO[str]) -> int:
     return count
 
 
+def quality_rows(conn: sqlite3.Connection) -> list[dict[str, Any]]:
+    """A ``QUALITY_COLUMNS`` row per human trial (not 'sim'), in id order: its data quality, the
+    rules recorded with it, and whether it counts, judged as the results judge it
+    (``app.race.exclusion``)."""
+    from app.race.exclusion import ExclusionRules, exclusion_reason, trial_failures
+    from app.race.trial import OUTCOMES
+
+    status = dict(conn.execute("SELECT id, status FROM participants").fetchall())
+    withdrawn = {p for p, s in status.items() if s == "withdrawn"}
+    out = []
+    query = (
+        "SELECT id, participant_id, plan_index, controller, practice, status, outcome, input_health "
+        "FROM trials WHERE participant_id != 'sim' ORDER BY id"
+    )
+    for tid, person, index, controller, practice, state, outcome, health_text in conn.execute(query):
+        health = json.loads(health_text) if health_text else None
+        trial = {"participant_id": person, "status": state, "practice": practice, "outcome": outcome}
+        failures = trial_failures({"input_health": health})
+        reason = exclusion_reason(trial, withdrawn, failures, OUTCOMES)
+        record = health if isinstance(health, dict) else {}
+        connections = record.get("connections")
+        out.append(
+            {
+                "trial_id": tid,
+                "participant_id": person,
+                "participant_status": status.get(person),
+                "plan_index": index,
+                "controller": controller,
+                "practice": practice,
+                "status": state,
+                "ticks": record.get("ticks"),
+                **{
+                    f"{n}_share": record.get(f"{n}_share")
+                    for n in ("stale", "late", "hidden", "unfocused", "unreported")
+                },
+                "connections": len(connections) if isinstance(connections, list) else None,
+                "rules": ExclusionRules.recorded(record).model_dump() if record else None,
+                "failed": [f.rule for f in failures],
+                "excluded_by": reason,
+                "counts": int(reason is None),
+            }
+        )
+    return out
+
+
+def write_quality(conn: sqlite3.Connection, fmt: str, handle: IO[str]) -> int:
+    """Write ``trial_quality`` in ``fmt`` (CSV: JSON columns as JSON text); returns its rows."""
+    rows = quality_rows(conn)
+    if fmt == "csv":
+        writer = csv.writer(handle, lineterminator="\r\n")
+        writer.writerow(list(QUALITY_COLUMNS))
+        for row in rows:
+            cells = [json.dumps(v) if isinstance(v, (dict, list)) else v for v in row.values()]
+            writer.writerow([csv_cell(v) for v in cells])
+    else:
+        json.dump(rows, handle, indent=None, allow_nan=False)
+        handle.write("\n")
+    return len(rows)
+
+
 def data_dictionary() -> list[dict[str, str]]:
     """Every exported column with its meaning and unit: [{table, column, meaning}, ...]."""
-    return [
-        {"table": table, "column": column, "meaning": meaning}
-        for table in EXPORT_TABLES
-        for column, meaning in COLUMNS[table].items()
-        if column not in SECRET_COLUMNS.get(table, frozenset())
-    ] + [{"table": "*", "column": "*", "meaning": CSV_TEXT_RULE}]
+    return (
+        [
+            {"table": table, "column": column, "meaning": meaning}
+            for table in EXPORT_TABLES
+            for column, meaning in COLUMNS[table].items()
+            if column not in SECRET_COLUMNS.get(table, frozenset())
+        ]
+        + [{"table": QUALITY_TABLE, "column": c, "meaning": m} for c, m in QUALITY_COLUMNS.items()]
+        + [{"table": "*", "column": "*", "meaning": CSV_TEXT_RULE}]
+    )
 
 
 def write_dictionary(fmt: str, handle: IO[str]) -> int:
@@ -239,6 +333,11 @@ def export_to_folder(db: Path, out: Path, *, fmt: str, tables: Sequence[str] | N
             with (out / name).open("w", newline="", encoding="utf-8") as handle:
                 summary.rows[table] = write_table(conn, table, fmt, handle)
             summary.files.append(name)
+        if "trials" in chosen:
+            name = f"{QUALITY_TABLE}.{fmt}"
+            with (out / name).open("w", newline="", encoding="utf-8") as handle:
+                summary.rows[QUALITY_TABLE] = write_quality(conn, fmt, handle)
+            summary.files.append(name)
     finally:
         conn.close()
     with (out / f"data_dictionary.{fmt}").open("w", newline="", encoding="utf-8") as handle:
@@ -266,6 +365,14 @@ def export_to_zip(
                     io.TextIOWrapper(raw, encoding="utf-8", newline="") as handle,
                 ):
                     summary.rows[table] = write_table(conn, table, fmt, handle)
+                summary.files.append(name)
+            if "trials" in chosen:
+                name = f"{QUALITY_TABLE}.{fmt}"
+                with (
+                    archive.open(name, "w") as raw,
+                    io.TextIOWrapper(raw, encoding="utf-8", newline="") as handle,
+                ):
+                    summary.rows[QUALITY_TABLE] = write_quality(conn, fmt, handle)
                 summary.files.append(name)
             with (
                 archive.open(f"data_dictionary.{fmt}", "w") as raw,

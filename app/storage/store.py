@@ -360,10 +360,13 @@ class Store:
         return len(ids)
 
     # ------------------------------------------------------------------ writer plumbing
-    def _submit(self, fn: Callable[[Database], T], name: str, wait_s: float | None = None) -> Future[T]:
+    def _submit(
+        self, fn: Callable[[Database], T], name: str, wait_s: float | None = None, *, checkpoint: bool = False
+    ) -> Future[T]:
         """Queue ``fn(db)`` for the writer thread; its Future holds the result.
 
         wait_s: the job gives up (StoreBusy) if the write lock is not free within this [s].
+        checkpoint: after the commit, truncate the WAL into the file (``Writer.checkpoint``).
         """
         future: Future[T] = Future()
         future.job_name = name  # type: ignore[attr-defined]
@@ -371,11 +374,13 @@ class Store:
         with self._lock:
             if self._closed:
                 raise RuntimeError(f"store {self.path} is closed")
-            self._writer.put_job(Job(fn, future, name, deadline))
+            self._writer.put_job(Job(fn, future, name, deadline, checkpoint))
         return future
 
-    def _fire(self, fn: Callable[[Database], T], name: str, wait_s: float | None = None) -> Future[T]:
-        future = self._submit(fn, name, wait_s)
+    def _fire(
+        self, fn: Callable[[Database], T], name: str, wait_s: float | None = None, *, checkpoint: bool = False
+    ) -> Future[T]:
+        future = self._submit(fn, name, wait_s, checkpoint=checkpoint)
         future.add_done_callback(_log_failure)
         if wait_s is not None:
             self.wait(future, wait_s)
@@ -683,7 +688,9 @@ class Store:
         return self._fire(job, "update_participant", wait_s)
 
     def delete_participant(self, participant_id: str, *, wait_s: float | None = None) -> Future[bool]:
-        """Delete a participant with its plan, trials, ticks, decisions and inputs in one transaction.
+        """Delete a participant with its plan, trials, ticks, decisions and inputs in one transaction,
+        overwritten with zeros (``secure_delete``) and the WAL truncated after it (see
+        ``erase_participant_data``, which keeps a tombstone instead).
 
         Deleting 'sim' also deletes every study. The Future holds whether the participant existed.
         wait_s: wait for the write, StoreBusy if the lock is not free within this [s].
@@ -712,7 +719,58 @@ class Store:
             log.info("deleted participant %s and %d trial(s)", participant_id, len(trial_ids))
             return True
 
-        return self._fire(job, "delete_participant", wait_s)
+        return self._fire(job, "delete_participant", wait_s, checkpoint=True)
+
+    def erase_participant_data(
+        self, participant_id: str, *, wait_s: float | None = None
+    ) -> Future[dict[str, int] | None]:
+        """Erase a participant's data and keep a tombstone, in one transaction through the writer.
+
+        Deleted: their trials with every tick, decision and input row, their page sessions; their
+        row keeps only id, status 'deleted', input source, plan position, created_at and a new
+        token hash (the join link stops working): notes, consent and calibration are emptied. The
+        plan stays (seed, order, first controller: the counterbalancing, no personal data). Freed
+        pages are overwritten with zeros (the writer's ``secure_delete``) and the WAL is truncated
+        after the commit, so nothing of it is left in the .db or -wal file. The Future holds the
+        rows deleted per table ({trials, ticks, decisions, inputs, page_sessions} [-]), or None
+        for an unknown participant. ValueError for 'sim' (its studies go with ``delete_participant``).
+        wait_s: wait for the write, StoreBusy if the lock is not free within this [s].
+        """
+        validate_participant_id(participant_id)
+        token_hash = hash_token(new_token())
+
+        def job(db: Database) -> dict[str, int] | None:
+            with db.atomic():
+                if not db.execute("SELECT 1 FROM participants WHERE id = ?", [participant_id]).fetchone():
+                    return None
+                trial_ids = [
+                    r[0]
+                    for r in db.execute("SELECT id FROM trials WHERE participant_id = ?", [participant_id])
+                ]
+                owned = "trial_id IN (SELECT id FROM trials WHERE participant_id = ?)"
+                deleted = {}
+                for table in ("ticks", "decisions", "inputs"):
+                    deleted[table] = db.execute(
+                        f"DELETE FROM {table} WHERE {owned}", [participant_id]
+                    ).rowcount
+                for table in ("page_sessions", "trials"):
+                    deleted[table] = db.execute(
+                        f"DELETE FROM {table} WHERE participant_id = ?", [participant_id]
+                    ).rowcount
+                db.execute(
+                    "UPDATE participants SET status = 'deleted', notes = '', consent = NULL, "
+                    "calibration = NULL, token_hash = ?, updated_at = ? WHERE id = ?",
+                    [token_hash, utc_now(), participant_id],
+                )
+            self._writer.drop(trial_ids)
+            log.info(
+                "erased the data of participant %s (%d trial(s)); kept its tombstone",
+                participant_id,
+                len(trial_ids),
+            )
+            return deleted
+
+        return self._fire(job, "erase_participant_data", wait_s, checkpoint=True)
 
     def get_plan(self, participant_id: str) -> dict[str, Any] | None:
         """The plan: seed, practice_count, trials_per_controller, first, trials, created_at; or None."""

@@ -38,6 +38,9 @@ log = logging.getLogger(__name__)
 BUSY_TIMEOUT_MS = 200
 """How long one attempt waits for another connection's lock before the writer backs off [ms]."""
 
+CHECKPOINT_PATIENCE_S = 5.0
+"""How long the WAL checkpoint after an erasure is retried while readers hold it up [s]."""
+
 RETRY_FIRST_S = 0.05
 """First backoff after a failed attempt to get the write lock [s]; it doubles each time."""
 
@@ -227,6 +230,9 @@ class Job:
     future: Future
     name: str
     deadline: float | None = None
+    checkpoint: bool = False
+    """After the commit, copy the WAL into the database file and truncate it (``checkpoint``):
+    for an erasure, so no old copy of an erased page is left in the -wal file."""
 
 
 @dataclass
@@ -585,8 +591,32 @@ class Writer:
                     self._written(count)
             self._lock_got()
             self._fault_cleared()
+            if job.checkpoint:
+                self.checkpoint(db)
             job.future.set_result(result)
             return
+
+    def checkpoint(self, db: Database, patience_s: float = CHECKPOINT_PATIENCE_S) -> bool:
+        """Write every WAL frame into the database file and truncate the -wal file to 0 bytes
+        (``PRAGMA wal_checkpoint(TRUNCATE)``, outside any transaction); retried while a reader's
+        snapshot or another process holds it up, for at most ``patience_s`` [s]. Whether it
+        completed (logged when not)."""
+        give_up = time.monotonic() + patience_s
+        wait = 0.01
+        while True:
+            try:
+                busy = db.conn.execute("PRAGMA wal_checkpoint(TRUNCATE)").fetchone()[0]
+            except sqlite3.OperationalError as error:
+                if not is_lock_error(error):
+                    raise
+                busy = 1
+            if not busy:
+                return True
+            if time.monotonic() + wait > give_up:
+                log.warning("WAL checkpoint not completed within %.0f s (readers held it up)", patience_s)
+                return False
+            time.sleep(wait)
+            wait = min(2 * wait, 0.2)
 
     def _open(self) -> Database:
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -595,6 +625,8 @@ class Writer:
             try:
                 db.conn.execute(f"PRAGMA busy_timeout = {BUSY_TIMEOUT_MS}")
                 db.conn.execute("PRAGMA foreign_keys = ON")
+                # deleted rows and the old versions of changed ones are overwritten with zeros
+                db.conn.execute("PRAGMA secure_delete = ON")
                 db.enable_wal()
                 self._identity = file_identity(self.path)
                 return db

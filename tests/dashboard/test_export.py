@@ -14,6 +14,26 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
+QUALITY_COLUMNS = [
+    "trial_id",
+    "participant_id",
+    "participant_status",
+    "plan_index",
+    "controller",
+    "practice",
+    "status",
+    "ticks",
+    "stale_share",
+    "late_share",
+    "hidden_share",
+    "unfocused_share",
+    "unreported_share",
+    "connections",
+    "rules",
+    "failed",
+    "excluded_by",
+    "counts",
+]
 TABLES = ("participants", "plans", "studies", "trials", "ticks", "decisions", "inputs")
 SECRET = {"participants": {"token_hash"}}
 JSON_COLUMNS = {
@@ -91,8 +111,10 @@ def test_cli_csv_export_matches_the_database(populated, tmp_path):
         assert len(cells) > 0, f"{table} has no rows to compare"
     assert "token_hash" not in (tmp_path / "participants.csv").read_text()
     info = json.loads((tmp_path / "export_info.json").read_text())
-    assert info["format"] == "csv" and info["rows"] == {t: len(expected[t][1]) for t in TABLES}
-    assert f"wrote {len(TABLES) + 2} files" in done.stdout
+    human_trials = sum(1 for r in expected["trials"][1] if r[1] != "sim")
+    rows = {t: len(expected[t][1]) for t in TABLES} | {"trial_quality": human_trials}
+    assert info["format"] == "csv" and info["rows"] == rows
+    assert f"wrote {len(TABLES) + 3} files" in done.stdout
 
 
 def test_numbers_survive_the_csv_exactly(populated, tmp_path):
@@ -133,7 +155,8 @@ def test_json_export_matches_the_database_with_json_columns_parsed(populated, tm
         assert sorted(items, key=repr) == sorted(want, key=repr), table
     dictionary = json.loads((tmp_path / "data_dictionary.json").read_text())
     described = {(d["table"], d["column"]) for d in dictionary}
-    assert described == {(t, c) for t in TABLES for c in expected[t][0]} | {("*", "*")}
+    quality = {("trial_quality", c) for c in QUALITY_COLUMNS}
+    assert described == {(t, c) for t in TABLES for c in expected[t][0]} | quality | {("*", "*")}
     assert "OWASP" in next(d["meaning"] for d in dictionary if d["table"] == "*")
     assert all(d["meaning"] for d in dictionary)
 
@@ -146,7 +169,11 @@ def test_the_page_download_holds_the_same_files(populated, tmp_path):
     assert 'filename="racelab-export-csv.zip"' in response.headers["content-disposition"]
     archive = zipfile.ZipFile(io.BytesIO(response.content))
     names = set(archive.namelist())
-    assert names == {f"{t}.csv" for t in TABLES} | {"data_dictionary.csv", "export_info.json"}
+    assert names == {f"{t}.csv" for t in TABLES} | {
+        "trial_quality.csv",
+        "data_dictionary.csv",
+        "export_info.json",
+    }
     for name in names - {"export_info.json"}:
         assert archive.read(name) == (tmp_path / name).read_bytes(), name  # CSV lines end in CRLF
     single = populated.http.get("/api/export/trials.csv")

@@ -291,13 +291,17 @@ def test_withdrawn_practice_and_unfinished_trials_never_count_and_are_counted():
     ]
     people = [{"id": "w01", "status": "withdrawn"}, {"id": "p01", "status": "done"}]
     data = results(rows + withdrawn, participants=people)
+    by_trial = data["excluded"].pop("by_trial")
     assert data["excluded"] == {
         "total": 46,
         "withdrawn": {"participants": ["w01"], "trials": 40},
         "not_finished": {"aborted": 1, "invalid": 2},
         "practice": 3,
+        "data_quality": {"trials": 0, "by_rule": {}},
         "no_outcome": 0,
     }
+    reasons = [t["reason"] for t in by_trial]
+    assert reasons.count("withdrawn") == 40 and reasons.count("practice") == 3 and len(by_trial) == 46
     assert data["trials"] == 400
     assert "w01" not in {r["participant_id"] for r in data["per_participant"]}
     assert "human w01" not in {g["group"] for g in data["groups"]}

@@ -215,12 +215,16 @@ def get_results(
     the participant-level analysis of the human trials.
 
     study_id: count only that study's simulated trials (human trials always count). Trials of
-    withdrawn participants, practice and unfinished trials never count: ``excluded`` counts them.
+    withdrawn participants, practice and unfinished trials, and trials that fail the exclusion
+    rules recorded with them never count: ``excluded`` counts them; ``quality`` lists each human
+    trial's data quality, ``rules`` the rules (recorded, and in force for trials from now on).
     """
     if study_id is not None and state.store.get_study(study_id) is None:
         raise HTTPException(404, f"no study {study_id}")
     store = state.store
-    return results(store.list_trials(), study_id=study_id, participants=store.list_participants())
+    data = results(store.list_trials(), study_id=study_id, participants=store.list_participants())
+    data["rules"]["in_force"] = state.sessions.options.rules.model_dump()  # for trials from now on
+    return data
 
 
 # ---------------------------------------------------------------------------------- trials

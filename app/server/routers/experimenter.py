@@ -12,7 +12,7 @@ from pydantic import BaseModel, Field
 
 from app.live.lateness import lateness_percentiles
 from app.race.players import CONTROLLERS, EGO_CONTROLLERS
-from app.server.access import WITHDRAWN_REASON, consent_given, status_change_refusal
+from app.server.access import ERASED_REASON, WITHDRAWN_REASON, consent_given, status_change_refusal
 from app.server.bodies import ID_PATTERN, StrictBody
 from app.server.deps import WRITE_WAIT_S, Experimenter, Participant, RowId, State, pair_view
 from app.server.page_health import page_health
@@ -199,6 +199,29 @@ def delete_participant(
     )
     state.store.delete_participant(participant_id, wait_s=WRITE_WAIT_S)  # deleted before we answer
     return {"deleted": participant_id}
+
+
+@router.delete("/api/participants/{participant_id}/data")
+def erase_participant_data(
+    participant_id: str,
+    state: State,
+    _: Experimenter,
+    confirm: Annotated[str | None, Query(max_length=64)] = None,
+) -> dict:
+    """Erase a participant's data (trials, ticks, decisions, inputs, page sessions, notes, consent,
+    calibration) from the database file, keeping a tombstone: their id, number and plan with
+    status 'deleted', so numbering and counts stay honest. ``?confirm=ID`` must repeat the id.
+    Answers the rows deleted per table once the file holds none of it (WAL truncated)."""
+    participant = _participant_or_404(state, participant_id)
+    if participant_id == "sim":
+        raise HTTPException(422, "the simulated participant 'sim' has no personal data; delete its studies")
+    if confirm != participant_id:
+        raise HTTPException(400, "confirm the deletion with ?confirm=<the participant's id>")
+    if participant.get("status") == "deleted":
+        raise HTTPException(409, f"participant {participant_id!r}'s data was deleted already")
+    from_thread.run(lambda: state.sessions.disconnect(participant_id, ERASED_REASON, forget=True))
+    deleted = state.store.erase_participant_data(participant_id, wait_s=WRITE_WAIT_S).result()
+    return {"erased": participant_id, "status": "deleted", "deleted_rows": deleted}
 
 
 @router.get("/api/trials")
