@@ -83,7 +83,7 @@ class SessionOptions:
     countdown_s: float = 3.0
     result_s: float = 2.0
     input_timeout_s: float = INPUT_TIMEOUT_S
-    rules: ExclusionRules = field(default_factory=lambda: ExclusionRules())
+    rules: ExclusionRules = field(default_factory=lambda: ExclusionRules.from_mapping({}))
     min_free_bytes: int = MIN_FREE_BYTES
     start_input_wait_s: float = START_INPUT_WAIT_S
 
