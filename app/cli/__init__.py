@@ -1,4 +1,4 @@
-"""The ``racelab`` command line: sim, study, sweep, figures, bench, analyse, serve, replay, export.
+"""The ``racelab`` command line: sim, study, sweep, figures, bench, analyse, report, serve, replay, export.
 
 One package at the top: the argument types (``types``), the race commands (``race``), the
 server's (``server``) and the figures' (``figures``); every module here imports the types, none
@@ -17,6 +17,7 @@ from app.cli.race import (
     cmd_analyse,
     cmd_bench,
     cmd_figures,
+    cmd_report,
     cmd_settings,
     cmd_sim,
     cmd_study,
@@ -116,6 +117,15 @@ def build_parser() -> argparse.ArgumentParser:
     analyse.add_argument("--db", metavar="PATH", type=existing_db, required=True, help="SQLite file to read")
     analyse.add_argument("--json", action="store_true", help="print the analysis as JSON")
     analyse.set_defaults(func=cmd_analyse)
+
+    report = sub.add_parser(
+        "report", help="write a human study's methods and results as one offline HTML file"
+    )
+    report.add_argument("--db", metavar="PATH", type=existing_db, required=True, help="SQLite file to read")
+    report.add_argument(
+        "--out", metavar="DIR", required=True, help="folder for report.html and figures/ (created if missing)"
+    )
+    report.set_defaults(func=cmd_report)
 
     settings = sub.add_parser("settings", help="list every setting and its default")
     settings.set_defaults(func=cmd_settings)

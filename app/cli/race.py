@@ -1,4 +1,4 @@
-"""The race commands: sim, study, sweep, figures, bench, settings and analyse."""
+"""The race commands: sim, study, sweep, figures, bench, settings, analyse and report."""
 
 from __future__ import annotations
 
@@ -290,4 +290,13 @@ def cmd_analyse(args: argparse.Namespace) -> int:
     for comparison in report["comparisons"]:
         print()
         print(format_comparison(comparison))
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    """Write the study report (app.race.report) into ``--out`` and say where."""
+    from app.race.report import write_report
+
+    path = write_report(args.db, Path(args.out))
+    print(f"wrote {path} (figures in {path.parent / 'figures'})")
     return 0

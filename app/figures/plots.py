@@ -302,3 +302,58 @@ def _case_window(decision: dict, opponent: tuple[float, float] | None, size: flo
     if opponent is not None:
         xs.append(opponent[0])
     return min(xs) - 1.0, max(xs) + size
+
+
+PAIRED_COLORS = {"up": "#1f5fd6", "down": "#d62020", "flat": "#8c8c8c"}
+"""Paired plot: a participant whose rate rose under the second controller, fell, or stayed."""
+
+
+def paired_figure(comparison: dict, *, title: str = "") -> Figure:
+    """The paired plot of a participant-level comparison (``human_analysis.compare``): each
+    participant's rate under the first and the second controller joined by a line (blue up, red
+    down, grey level), and each controller's mean rate with its 95 % t interval."""
+    first, second = comparison["first"], comparison["second"]
+    summary = comparison["summary"]
+    figure, ax = plt.subplots(figsize=(4.6, 4.2))
+    for row in comparison["participants"]:
+        a, b = row["first"]["rate"] * 100, row["second"]["rate"] * 100
+        kind = "up" if b > a else "down" if b < a else "flat"
+        ax.plot([0, 1], [a, b], color=PAIRED_COLORS[kind], alpha=0.55, marker="o", markersize=4, lw=1.4)
+    for x, key in ((0, "first_mean"), (1, "second_mean")):
+        mean = summary[key]
+        if mean["mean"] is None:
+            continue
+        low = mean["ci_low"] if mean["ci_low"] is not None else mean["mean"]
+        high = mean["ci_high"] if mean["ci_high"] is not None else mean["mean"]
+        ax.errorbar(
+            [x + (0.08 if x else -0.08)],
+            [mean["mean"] * 100],
+            yerr=[[(mean["mean"] - low) * 100], [(high - mean["mean"]) * 100]],
+            fmt="D",
+            color="black",
+            capsize=4,
+            markersize=5,
+        )
+    ax.set_xticks([0, 1], [first, second])
+    ax.set_xlim(-0.35, 1.35)
+    ax.set_ylim(-3, 103)
+    ax.set_ylabel(f"{comparison['metric']} rate [%]")
+    ax.grid(axis="y", alpha=0.3)
+    ax.set_title(title or f"{comparison['metric']} rate by participant (n {summary['n']})", fontsize=10)
+    figure.tight_layout()
+    return figure
+
+
+def exclusion_figure(counts: dict[str, int], *, title: str = "Trials left out, by reason") -> Figure:
+    """Horizontal bars: trials per reason they were left out of the results [-]."""
+    names = list(counts)
+    figure, ax = plt.subplots(figsize=(6, 0.5 + 0.42 * max(len(names), 1)))
+    ax.barh(names, [counts[n] for n in names], color="#8c8c8c")
+    for y, name in enumerate(names):
+        ax.text(counts[name], y, f" {counts[name]}", va="center", fontsize=8)
+    ax.invert_yaxis()
+    ax.set_xlabel("trials [-]")
+    ax.set_title(title, fontsize=10)
+    ax.grid(axis="x", alpha=0.3)
+    figure.tight_layout()
+    return figure

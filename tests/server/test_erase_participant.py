@@ -72,12 +72,16 @@ def test_erasing_leaves_no_byte_of_the_data_in_the_file_and_keeps_a_tombstone(se
         ScriptedParticipant(f"{server.ws}?token={token}", trials=1, wait_for_go=False).start().join()
         enrol(http, server.http, "p02", KEPT)
         server.state.store.flush()
-        before = sqlite3.connect(db).execute(
-            "SELECT (SELECT count(*) FROM trials WHERE participant_id = 'e01'), "
-            "(SELECT count(*) FROM ticks JOIN trials ON trials.id = ticks.trial_id "
-            "WHERE participant_id = 'e01'), "
-            "(SELECT count(*) FROM inputs WHERE participant_id = 'e01')"
-        ).fetchone()
+        before = (
+            sqlite3.connect(db)
+            .execute(
+                "SELECT (SELECT count(*) FROM trials WHERE participant_id = 'e01'), "
+                "(SELECT count(*) FROM ticks JOIN trials ON trials.id = ticks.trial_id "
+                "WHERE participant_id = 'e01'), "
+                "(SELECT count(*) FROM inputs WHERE participant_id = 'e01')"
+            )
+            .fetchone()
+        )
         assert before[0] == 1 and before[1] > 0 and before[2] > 0
         assert secrets_in(file_bytes(db)) == {NOTES, PAD, repr(CENTRE)}  # the test can fail
 
