@@ -1,4 +1,4 @@
-// Participants: create (with plan sizes), join link, status, notes, delete with confirmation.
+// Participants: create (with plan sizes), join link, status, notes, erase their data or delete them (each confirmed).
 
 import { api } from "./api.js";
 import { $, fillTable, h, when } from "./dom.js";
@@ -67,6 +67,7 @@ export function planControllers(plan) {
 const FINAL_STATUSES = ["withdrawn", "declined"];
 
 function statusCell(p) {
+  if (p.status === "deleted") return [h("span", { class: "badge stale", "data-role": "status", title: "data erased: only id, number and plan are kept" }, "deleted")];
   if (FINAL_STATUSES.includes(p.status)) {
     const reset = h("button", { class: "secondary", text: "Ask for consent again", "data-reset-consent": p.id });
     reset.addEventListener("click", async () => {
@@ -116,8 +117,9 @@ function row(p) {
     await loadParticipants();
   });
   const remove = h("button", { class: "secondary", text: "Delete…", "data-delete": p.id });
-  remove.addEventListener("click", () => actions.replaceChildren(confirmDelete(p.id, actions, remove)));
-  actions.append(relink, " ", remove);
+  const original = [relink, " ", erase(p, actions), " ", remove];
+  remove.addEventListener("click", () => actions.replaceChildren(confirmDelete(p.id, actions, original)));
+  actions.append(...original);
   const link = knownLinks()[p.id];
   const linkCell = link
     ? h("td", { class: "link" }, h("code", { "data-link": p.id }, link), " ", copyButton(link))
@@ -151,8 +153,33 @@ function confirmDelete(id, cell, original) {
       error.textContent = e.message;
     }
   });
-  cancel.addEventListener("click", () => cell.replaceChildren(original));
+  cancel.addEventListener("click", () => cell.replaceChildren(...original));
   return h("span", {}, typed, " ", go, " ", cancel, " ", error);
+}
+
+/** "Erase data…": the participant's data leaves the database file; a 'deleted' tombstone stays. */
+function erase(p, cell) {
+  const button = h("button", { class: "secondary", text: "Erase data…", "data-erase": p.id, disabled: p.status === "deleted" });
+  button.addEventListener("click", () => {
+    const shown = [...cell.childNodes];
+    const typed = h("input", { placeholder: `type ${p.id}`, size: 10, "aria-label": `confirm erasing ${p.id}` });
+    const go = h("button", { class: "danger", text: `Erase ${p.id}'s data`, "data-erase-confirm": p.id });
+    const cancel = h("button", { class: "secondary", text: "Cancel" });
+    const error = h("span", { class: "error" });
+    go.addEventListener("click", async () => {
+      try {
+        await api(`/api/participants/${encodeURIComponent(p.id)}/data?confirm=${encodeURIComponent(typed.value)}`, { method: "DELETE" });
+        await loadParticipants();
+      } catch (e) {
+        error.textContent = e.message;
+      }
+    });
+    cancel.addEventListener("click", () => cell.replaceChildren(...shown));
+    const what = h("span", { class: "muted", "data-role": "erase-warning" },
+      `Erase every trial, tick, input, note, consent record and calibration of ${p.id} from the database file? Their id, number and plan stay as a 'deleted' tombstone. `);
+    cell.replaceChildren(what, typed, " ", go, " ", cancel, " ", error);
+  });
+  return button;
 }
 
 function showLink(created) {

@@ -74,6 +74,10 @@ function exclusionText(excluded) {
   if (gone.participants.length) parts.push(`${gone.trials} of withdrawn ${gone.participants.join(", ")}`);
   for (const [status, n] of Object.entries(excluded.not_finished)) parts.push(`${n} ${status}`);
   if (excluded.practice) parts.push(`${excluded.practice} practice`);
+  const quality = excluded.data_quality || { trials: 0, by_rule: {} };
+  if (quality.trials) parts.push(`${quality.trials} by data quality`);
+  const rules = Object.entries(quality.by_rule).map(([rule, n]) => `${rule} ${n}`);
+  if (rules.length) parts.push(`rules failed: ${rules.join(", ")}`);
   if (excluded.no_outcome) parts.push(`${excluded.no_outcome} without an outcome`);
   return `Left out of every result: ${excluded.total} trial(s)${parts.length ? ` (${parts.join("; ")})` : ""}.`;
 }
