@@ -233,3 +233,13 @@ def test_a_bad_database_or_folder_is_one_line(capsys, tmp_path, study_db):
     code, _, err = racelab(capsys, "report", "--db", str(study_db), "--out", str(a_file / "r"))
     assert code == 2 and len(err.splitlines()) == 1
     assert err.startswith(f"racelab report: error: cannot write the report into {a_file / 'r'}: ")
+
+
+def test_no_figure_shows_a_withdrawn_participants_trial(capsys, study_db, tmp_path):
+    conn = sqlite3.connect(study_db)
+    trial = conn.execute("SELECT id FROM trials WHERE participant_id = 'w01' LIMIT 1").fetchone()[0]
+    code, _, err = racelab(
+        capsys, "figures", "--trial", str(trial), "--db", str(study_db), "--out", str(tmp_path)
+    )
+    assert code == 2 and len(err.splitlines()) == 1
+    assert f"trial {trial} is of participant w01, who withdrew" in err

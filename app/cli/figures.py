@@ -92,6 +92,12 @@ def _trial_rows(args: argparse.Namespace) -> tuple[list[dict], list[dict], str, 
             trial = store.get_trial(args.trial)
             if trial is None:
                 raise FigureError(f"no trial {args.trial} in {args.db}")
+            person = store.get_participant(trial["participant_id"]) or {}
+            if person.get("status") == "withdrawn":  # out of every result and figure
+                raise FigureError(
+                    f"trial {args.trial} is of participant {trial['participant_id']}, who withdrew: "
+                    "their trials are in no result or figure"
+                )
             ticks, decisions = store.ticks(args.trial), store.decisions(args.trial)
         finally:
             store.close()
