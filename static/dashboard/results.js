@@ -209,7 +209,33 @@ export async function loadResults() {
       ),
     ),
   );
+  qualityTable(data);
   return data;
+}
+
+const SHARES = ["stale", "late", "hidden", "unfocused", "unreported"];
+
+/** Each human trial's data quality (shares of its ticks), the rules it failed and why it is left out. */
+function qualityTable(data) {
+  const sets = data.rules.recorded.map((r) => `${r.trials} trial(s): ${Object.entries(r.rules).filter(([, v]) => v !== null).map(([k, v]) => `${k} ${v}`).join(", ")}`);
+  $("#quality-rules").textContent = `Each trial is judged by the exclusion rules recorded with it (${sets.join("; ") || "none recorded"}).`;
+  const rows = data.quality.map((q) =>
+    h(
+      "tr",
+      { "data-trial": q.trial_id, "data-excluded-by": q.excluded_by || "" },
+      h("td", { class: "num" }, q.trial_id),
+      h("td", {}, q.participant_id),
+      h("td", { class: "num" }, q.plan_index ?? "–"),
+      h("td", {}, q.controller),
+      h("td", {}, q.practice ? `${q.status} (practice)` : q.status),
+      h("td", { class: "num" }, q.ticks ?? "–"),
+      ...SHARES.map((name) => h("td", { class: "num" }, q[`${name}_share`] === null || q[`${name}_share`] === undefined ? "–" : percent(q[`${name}_share`]))),
+      h("td", { class: "num" }, q.connections ?? "–"),
+      h("td", {}, q.failed.join(", ")),
+      h("td", {}, q.excluded_by || ""),
+    ),
+  );
+  fillTable($("#quality-table"), rows.length ? rows : [h("tr", {}, h("td", { colspan: 14, class: "muted" }, "No human trial with a quality record yet."))]);
 }
 
 let resizeTimer = null;
