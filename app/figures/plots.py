@@ -347,7 +347,7 @@ def paired_figure(comparison: dict, *, title: str = "") -> Figure:
 def exclusion_figure(counts: dict[str, int], *, title: str = "Trials left out, by reason") -> Figure:
     """Horizontal bars: trials per reason they were left out of the results [-]."""
     names = list(counts)
-    figure, ax = plt.subplots(figsize=(6, 0.5 + 0.42 * max(len(names), 1)))
+    figure, ax = plt.subplots(figsize=(6, 1.4 + 0.35 * max(len(names), 1)))
     ax.barh(names, [counts[n] for n in names], color="#8c8c8c")
     for y, name in enumerate(names):
         ax.text(counts[name], y, f" {counts[name]}", va="center", fontsize=8)
