@@ -129,3 +129,32 @@ def test_the_writer_erases_with_zeros_whatever_sqlite_was_built_with(server):
     without the pragma; the writer's connection sets it for builds that are not."""
     store = server.state.store
     assert store._call(lambda db: db.execute("PRAGMA secure_delete").fetchone()[0], "pragma") == 1
+
+
+def test_erasing_mid_race_leaves_nothing_behind(tmp_path):
+    """The race is stopped and its session forgotten first; ticks still on their way are refused
+    (their trial is gone), so no row of the participant comes back after the erasure."""
+    import time
+
+    config = server_config(tmp_path, settings_overrides=["trial.duration_s=60"])
+    with LiveServer(config) as server, server.client() as http:
+        token = enrol(http, server.http, "e02", NOTES)
+        driver = ScriptedParticipant(f"{server.ws}?token={token}", trials=1, wait_for_go=False).start()
+        db = sqlite3.connect(config.db)
+        query = "SELECT count(*) FROM ticks JOIN trials ON trials.id = ticks.trial_id WHERE participant_id = 'e02'"
+        give_up = time.monotonic() + 60
+        while db.execute(query).fetchone()[0] < 30:  # racing, with ticks on disk
+            assert time.monotonic() < give_up, "the race did not start"
+            time.sleep(0.05)
+        assert db.execute("SELECT status FROM trials WHERE participant_id = 'e02'").fetchone() == ("running",)
+        erased = http.delete("/api/participants/e02/data", params={"confirm": "e02"})
+        assert erased.status_code == 200, erased.text
+        with pytest.raises(Exception):  # noqa: B017 - the server closed its socket mid-race
+            driver.join()
+        server.state.store.flush()
+        for table in ("trials", "inputs", "page_sessions"):
+            assert db.execute(f"SELECT count(*) FROM {table} WHERE participant_id = 'e02'").fetchone()[0] == 0
+        assert db.execute("SELECT count(*) FROM ticks").fetchone()[0] == 0
+        assert db.execute("SELECT count(*) FROM decisions").fetchone()[0] == 0
+        db.close()
+        assert secrets_in(file_bytes(Path(config.db))) == set()
