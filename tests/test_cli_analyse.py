@@ -100,6 +100,7 @@ def test_analyse_json_holds_the_same_comparisons(capsys, study_db):
     data = json.loads(out)
     assert data["participants"] == [f"p{n:02d}" for n in range(PEOPLE)]
     assert data["excluded"]["withdrawn"] == {"participants": ["w01"], "trials": 41}
+    assert data["rules"] == {"applied": "recorded", "in_force": None, "recorded": []}  # no quality records
     blocking = data["comparisons"][0]
     assert (blocking["metric"], blocking["first"], blocking["second"]) == (
         "blocking",

@@ -279,6 +279,7 @@ def cmd_analyse(args: argparse.Namespace) -> int:
         "database": str(args.db),
         "participants": humans,
         "excluded": data["excluded"],
+        "rules": data["rules"],
         "comparisons": data["participant_analysis"],
     }
     if args.json:
