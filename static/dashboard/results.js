@@ -74,6 +74,10 @@ function exclusionText(excluded) {
   if (gone.participants.length) parts.push(`${gone.trials} of withdrawn ${gone.participants.join(", ")}`);
   for (const [status, n] of Object.entries(excluded.not_finished)) parts.push(`${n} ${status}`);
   if (excluded.practice) parts.push(`${excluded.practice} practice`);
+  const quality = excluded.data_quality || { trials: 0, by_rule: {} };
+  if (quality.trials) parts.push(`${quality.trials} by data quality`);
+  const rules = Object.entries(quality.by_rule).map(([rule, n]) => `${rule} ${n}`);
+  if (rules.length) parts.push(`rules failed: ${rules.join(", ")}`);
   if (excluded.no_outcome) parts.push(`${excluded.no_outcome} without an outcome`);
   return `Left out of every result: ${excluded.total} trial(s)${parts.length ? ` (${parts.join("; ")})` : ""}.`;
 }
@@ -205,7 +209,33 @@ export async function loadResults() {
       ),
     ),
   );
+  qualityTable(data);
   return data;
+}
+
+const SHARES = ["stale", "late", "hidden", "unfocused", "unreported"];
+
+/** Each human trial's data quality (shares of its ticks), the rules it failed and why it is left out. */
+function qualityTable(data) {
+  const sets = data.rules.recorded.map((r) => `${r.trials} trial(s): ${Object.entries(r.rules).filter(([, v]) => v !== null).map(([k, v]) => `${k} ${v}`).join(", ")}`);
+  $("#quality-rules").textContent = `Each trial is judged by the exclusion rules recorded with it (${sets.join("; ") || "none recorded"}).`;
+  const rows = data.quality.map((q) =>
+    h(
+      "tr",
+      { "data-trial": q.trial_id, "data-excluded-by": q.excluded_by || "" },
+      h("td", { class: "num" }, q.trial_id),
+      h("td", {}, q.participant_id),
+      h("td", { class: "num" }, q.plan_index ?? "–"),
+      h("td", {}, q.controller),
+      h("td", {}, q.practice ? `${q.status} (practice)` : q.status),
+      h("td", { class: "num" }, q.ticks ?? "–"),
+      ...SHARES.map((name) => h("td", { class: "num" }, q[`${name}_share`] === null || q[`${name}_share`] === undefined ? "–" : percent(q[`${name}_share`]))),
+      h("td", { class: "num" }, q.connections ?? "–"),
+      h("td", {}, q.failed.join(", ")),
+      h("td", {}, q.excluded_by || ""),
+    ),
+  );
+  fillTable($("#quality-table"), rows.length ? rows : [h("tr", {}, h("td", { colspan: 14, class: "muted" }, "No human trial with a quality record yet."))]);
 }
 
 let resizeTimer = null;
