@@ -33,6 +33,7 @@ class SessionManager:
         code_version: str,
         wheel_factory: Callable[[str], Any] | None = None,
         view_layers: frozenset = frozenset(),
+        questionnaires: Any = None,
     ):
         self.store = store
         self.settings = settings
@@ -41,6 +42,8 @@ class SessionManager:
         self.code_version = code_version
         self.wheel_factory = wheel_factory
         self.view_layers = view_layers
+        self.questionnaires = questionnaires
+        """The QuestionnaireGate (``app.live.questionnaires``) the sessions ask between races, or None."""
         """Server-wide default of what participants see; a participant's plan may set its own ('view')."""
         self.sessions: dict[str, Session] = {}
         self.executor = ThreadPoolExecutor(max_workers=4, thread_name_prefix="race")
@@ -71,6 +74,7 @@ class SessionManager:
                 on_change=self._changed,
                 on_motion=self._moved,
                 view_layers=frozenset(participant["plan"].get("view", self.view_layers)),
+                questionnaires=self.questionnaires,
             )
             session = self.sessions[pid]
             self.connect_wheel(session)

@@ -32,8 +32,8 @@ BURST_BYTES = BURST_MESSAGES * 256
 RAW_KEY_NAMES = ("left", "right", "throttle", "brake")
 """Keyboard controls a raw input may report as held."""
 
-PHASES = ("ready", "countdown", "running", "finished", "done")
-"""A trial goes ready -> countdown -> running -> finished -> (next) ready ... -> done."""
+PHASES = ("ready", "countdown", "running", "finished", "questionnaire", "done")
+"""A trial goes ready -> countdown -> running -> finished -> (questionnaire ->) next ready ... -> done."""
 
 
 class _Strict(BaseModel):

@@ -144,6 +144,8 @@ class Session:
     """Called when the arcs change between two states (each sub-step)."""
     stale_ticks: int = 0
     """Ticks of the current (or last) trial that found the input stale [-]."""
+    questionnaires: Any = None
+    """The QuestionnaireGate (``app.live.questionnaires``): phase 'questionnaire' while one is due."""
 
     def __post_init__(self) -> None:
         self.latch = InputLatch(self.clock, self.options.input_timeout_s)
@@ -155,8 +157,7 @@ class Session:
         self._task: asyncio.Task | None = None
         self._abort = asyncio.Event()
         self._building: asyncio.Future | None = None  # the started trial, built during its countdown
-        if self.position >= len(self.plan["trials"]):
-            self.phase = "done"
+        self.phase = self._between_trials()
 
     # --- inputs: socket -> latch -> trial, and every message to the recorder ---------------
     @property
@@ -420,10 +421,29 @@ class Session:
         self.position += 1
         self.trial = None  # 'ready' shows the coming trial's start, not the last one's end
         self.store.update_participant(self.participant_id, plan_position=self.position)
-        self.phase = "ready" if self.item is not None else "done"
-        if self.phase == "done":
-            self.store.update_participant(self.participant_id, status="done")
+        self._settle(await asyncio.to_thread(self._between_trials))
         await self._broadcast()
+
+    def _between_trials(self) -> str:
+        """The phase between two races: 'questionnaire' while one is due, then 'ready' or 'done'."""
+        gate = self.questionnaires
+        if gate is not None and gate.due(self.participant_id, self.plan, self.position) is not None:
+            return "questionnaire"
+        return "ready" if self.item is not None else "done"
+
+    def _settle(self, phase: str) -> None:
+        self.phase = phase
+        if phase == "done":
+            self.store.update_participant(self.participant_id, status="done")
+
+    async def questionnaire_answered(self) -> None:
+        """After a stored answer: on to the next race (or the end) once no questionnaire is due."""
+        if self.phase != "questionnaire":
+            return
+        phase = await asyncio.to_thread(self._between_trials)
+        if phase != "questionnaire":
+            self._settle(phase)
+            await self._broadcast()
 
     def _ticks(
         self, deadline: float, dt: float, trial: Trial, *, spread: bool = False

@@ -78,6 +78,9 @@ class ServerSettings(BaseModel):
     """Nice steps the Viser view's process runs below the server (``app.viz.view_process``)."""
     consent: Annotated[Path | None, Flag(metavar="FILE")] = None
     """Consent text participants read (Markdown or HTML file); None: the shipped template."""
+    questionnaires: Annotated[Path | None, Flag(metavar="FILE|NAMES")] = None
+    """Questionnaires asked between the races: a YAML or JSON file, or shipped templates by name
+    (nasa-tlx, robot), several separated by commas; None: none asked (app/questionnaires/README.md)."""
 
     @field_validator("public_url")
     @classmethod

@@ -19,11 +19,13 @@ from fastapi.staticfiles import StaticFiles
 from app.live.clock import RealClock, SimulatedClock
 from app.live.manager import SessionManager
 from app.live.protocol import MAX_FRAME_BYTES
+from app.live.questionnaires import QuestionnaireGate
 from app.live.sessions import SessionOptions
+from app.questionnaires.spec import load_questionnaires
 from app.server import errors
 from app.server.config import ServerSettings
 from app.server.consent import ConsentText, load_consent
-from app.server.routers import dashboard, dashboard_pages, experimenter, pages, participant, ws
+from app.server.routers import dashboard, dashboard_pages, experimenter, pages, participant, questionnaire, ws
 from app.server.security import Guard, redact_tokens
 from app.storage.store import Store
 from app.storage.study_sink import current_code_version
@@ -46,6 +48,7 @@ class AppState:
     viz: Any = None
     new_experimenter_token: str | None = None
     consent: ConsentText | None = None
+    questionnaires: QuestionnaireGate | None = None
 
 
 FULL_COLLECTION_EVERY = 1000
@@ -101,12 +104,23 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
     """The server: opens the store at start-up (creating the experimenter token the first time)."""
     settings = Settings().with_overrides(list(config.settings_overrides))
     consent = load_consent(config.consent)
+    questionnaires = load_questionnaires(config.questionnaires)  # QuestionnaireError: exit 2
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
         redact_tokens()  # after uvicorn configured its loggers
         own_store = store or Store(Path(config.db))
         token = own_store.ensure_experimenter_token()
+        own_store.register_questionnaires(
+            {
+                "sha256": q.sha256,
+                "questionnaire_id": q.questionnaire.id,
+                "definition": q.questionnaire.definition(),
+                "source": q.source,
+            }
+            for q in questionnaires
+        )
+        gate = QuestionnaireGate(questionnaires, own_store)
         if config.clock == "simulated":
             pause = config.tick_pause_ms / 1000.0
 
@@ -129,8 +143,11 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
             code_version=current_code_version(),
             wheel_factory=_wheel_factory(config),
             view_layers=frozenset(config.participant_view),
+            questionnaires=gate,
         )
-        state = AppState(config, own_store, sessions, new_experimenter_token=token, consent=consent)
+        state = AppState(
+            config, own_store, sessions, new_experimenter_token=token, consent=consent, questionnaires=gate
+        )
         app.state.racelab = state
         if config.viser:
             from app.viz.view_process import ViewProcess  # Viser in its own process
@@ -165,6 +182,7 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
     )
     app.include_router(experimenter.router)
     app.include_router(participant.router)
+    app.include_router(questionnaire.router)
     app.include_router(pages.router)
     app.include_router(ws.router)
     app.include_router(dashboard.router)

@@ -52,3 +52,20 @@ def make_plan(
         "first": first,
         "trials": items,
     }
+
+
+def blocks_of(plan_items: list[dict]) -> list[list[dict]]:
+    """The plan's blocks, in order: each a maximal run of consecutive items with the same ``block``
+    (0-based block number); for items without ``block`` (plans from before blocks), a maximal run
+    of consecutive items with the same controller and practice flag."""
+    blocks: list[list[dict]] = []
+
+    def key(item: dict) -> tuple:
+        return ("block", item["block"]) if "block" in item else (item["controller"], bool(item["practice"]))
+
+    for item in plan_items:
+        if blocks and key(blocks[-1][-1]) == key(item):
+            blocks[-1].append(item)
+        else:
+            blocks.append([item])
+    return blocks

@@ -217,6 +217,54 @@ def _m0005_connections_and_counters(db: Database) -> None:
     db["page_sessions"].create_index(["participant_id"])
 
 
+@MIGRATIONS(name="0006_questionnaires")
+def _m0006_questionnaires(db: Database) -> None:
+    db["questionnaires"].create(
+        {"sha256": str, "questionnaire_id": str, "definition": str, "source": str, "first_loaded_at": str},
+        pk="sha256",
+        not_null=["questionnaire_id", "definition", "first_loaded_at"],
+    )
+    db["answers"].create(
+        {
+            "id": int,
+            "participant_id": str,
+            "questionnaire_id": str,
+            "questionnaire_sha256": str,
+            "occasion": str,
+            "after_index": int,
+            "trial_id": int,
+            "block": int,
+            "controller": str,
+            "practice": int,
+            "item_id": str,
+            "kind": str,
+            "value_number": float,
+            "value_text": str,
+            "duration_s": float,
+            "answered_at": str,
+        },
+        pk="id",
+        foreign_keys=[
+            ("participant_id", "participants", "id"),
+            ("questionnaire_sha256", "questionnaires", "sha256"),
+            ("trial_id", "trials", "id"),
+        ],
+        not_null=[
+            "participant_id",
+            "questionnaire_id",
+            "questionnaire_sha256",
+            "occasion",
+            "after_index",
+            "practice",
+            "item_id",
+            "kind",
+            "duration_s",
+            "answered_at",
+        ],
+    )
+    db["answers"].create_index(["participant_id", "questionnaire_id", "after_index", "item_id"], unique=True)
+
+
 JSON_COLUMNS: dict[str, frozenset[str]] = {
     "participants": frozenset({"consent", "calibration"}),
     "plans": frozenset({"trials"}),
@@ -225,6 +273,7 @@ JSON_COLUMNS: dict[str, frozenset[str]] = {
     "decisions": frozenset({"belief", "best", "fail_safe", "mixed", "predicted"}),
     "inputs": frozenset({"raw"}),
     "ticks": frozenset({"substep_inputs"}),
+    "questionnaires": frozenset({"definition"}),
 }
 """Columns that hold JSON text; the Store encodes and decodes them (dicts and lists)."""
 
@@ -372,6 +421,36 @@ COLUMNS: dict[str, dict[str, str]] = {
         "for its join link's token [-] (not exported)",
         "participant_id": "whose page it is [-]",
         "created_at": "when the page exchanged the join token, ISO-8601 UTC [timestamp]",
+    },
+    "questionnaires": {
+        "sha256": "SHA-256 (hex) of the questionnaire's checked definition as canonical JSON: what answers "
+        "name, so a changed file is never confused with the old [-]",
+        "questionnaire_id": "the questionnaire's id in its file [-]",
+        "definition": "the checked definition (JSON: id, title, intro, when, practice, items, scores; "
+        "app/questionnaires/README.md) [-]",
+        "source": "the file (or shipped template) it was read from when first stored [-]",
+        "first_loaded_at": "when a server first ran with this definition, ISO-8601 UTC [timestamp]",
+    },
+    "answers": {
+        "id": "answer id, in order of storing [-]",
+        "participant_id": "participant who answered [-]",
+        "questionnaire_id": "questionnaire the item belongs to [-]",
+        "questionnaire_sha256": "SHA-256 of the questionnaire's definition the page showed (questionnaires.sha256) [-]",
+        "occasion": "when it was asked: 'after_trial', 'after_block' or 'end' [-]",
+        "after_index": "plan index of the trial after which it was asked (the block's last trial; "
+        "at the end the plan's last) [-]",
+        "trial_id": "the finished trial it was asked about (after_trial) [-]; NULL for after_block and end",
+        "block": "0-based number of the block it was asked about (after_block; app.server.plans.blocks_of) "
+        "[-]; NULL for after_trial and end",
+        "controller": "ego controller of that trial or block [-]; NULL at the end",
+        "practice": "1 when asked about a practice trial or block [bool]",
+        "item_id": "the item's id in the questionnaire [-]",
+        "kind": "the item's kind: likert, slider, choice or text [-]",
+        "value_number": "likert point (1..points) or slider value (0-100) [-]; NULL for choice, text or skipped",
+        "value_text": "the choice's option label or the free text [-]; NULL for likert, slider or skipped",
+        "duration_s": "time from the item shown to answered, measured by the page, at most the time the "
+        "server saw pass [s]",
+        "answered_at": "when the server stored the answer, ISO-8601 UTC [timestamp]",
     },
     "decisions": {
         "trial_id": "trial the decision belongs to [-]",

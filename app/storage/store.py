@@ -91,6 +91,10 @@ class TrialRunning(ValueError):
     """The participant already has a running trial; a second one is refused."""
 
 
+class AlreadyAnswered(ValueError):
+    """The participant already answered this questionnaire item on this occasion."""
+
+
 def utc_now() -> str:
     """The current time as ISO-8601 UTC with milliseconds, e.g. 2026-05-09T07:35:25.123+00:00."""
     return datetime.now(UTC).isoformat(timespec="milliseconds")
@@ -683,7 +687,7 @@ class Store:
         return self._fire(job, "update_participant", wait_s)
 
     def delete_participant(self, participant_id: str, *, wait_s: float | None = None) -> Future[bool]:
-        """Delete a participant with its plan, trials, ticks, decisions and inputs in one transaction.
+        """Delete a participant with its plan, trials, ticks, decisions, inputs and answers in one transaction.
 
         Deleting 'sim' also deletes every study. The Future holds whether the participant existed.
         wait_s: wait for the write, StoreBusy if the lock is not free within this [s].
@@ -703,6 +707,7 @@ class Store:
                 db.execute(f"DELETE FROM decisions WHERE {owned}", [participant_id])
                 db.execute(f"DELETE FROM inputs WHERE {owned}", [participant_id])
                 db.execute("DELETE FROM page_sessions WHERE participant_id = ?", [participant_id])
+                db.execute("DELETE FROM answers WHERE participant_id = ?", [participant_id])
                 db.execute("DELETE FROM trials WHERE participant_id = ?", [participant_id])
                 db.execute("DELETE FROM plans WHERE participant_id = ?", [participant_id])
                 db.execute("DELETE FROM participants WHERE id = ?", [participant_id])
@@ -999,3 +1004,79 @@ class Store:
     def get_study(self, study_id: int) -> dict[str, Any] | None:
         """One simulated study, or None."""
         return self._one("studies", "SELECT * FROM studies WHERE id = ?", [study_id])
+
+    # ------------------------------------------------------------------ questionnaires
+    def register_questionnaires(self, definitions: Iterable[Mapping[str, Any]]) -> None:
+        """Store each questionnaire definition ({sha256, questionnaire_id, definition, source}) once;
+        a definition already stored (same SHA-256) keeps its first row. Waits for the writer."""
+        rows = [
+            _encode("questionnaires", {**d, "first_loaded_at": utc_now()}, json_now=True) for d in definitions
+        ]
+
+        def job(db: Database) -> None:
+            with db.atomic():
+                for row in rows:
+                    db["questionnaires"].insert(row, ignore=True)
+
+        if rows:
+            self._call(job, "register_questionnaires")
+
+    def answered_items(self, participant_id: str, after_index: int) -> set[tuple[str, str]]:
+        """(questionnaire_id, item_id) of every answer the participant gave after plan item ``after_index``."""
+        with self._reader() as conn:
+            rows = conn.execute(
+                "SELECT questionnaire_id, item_id FROM answers WHERE participant_id = ? AND after_index = ?",
+                [participant_id, after_index],
+            ).fetchall()
+        return {(r[0], r[1]) for r in rows}
+
+    def questionnaire_opened_at(self, participant_id: str, after_index: int) -> str | None:
+        """When the questionnaires after plan item ``after_index`` could first be shown again: the
+        later of that item's finished trial and the participant's last answer there (ISO-8601 UTC)."""
+        with self._reader() as conn:
+            row = conn.execute(
+                "SELECT max(at) FROM (SELECT max(finished_at) AS at FROM trials WHERE participant_id = ? "
+                "AND plan_index = ? AND status = 'finished' UNION ALL SELECT max(answered_at) FROM answers "
+                "WHERE participant_id = ? AND after_index = ?)",
+                [participant_id, after_index, participant_id, after_index],
+            ).fetchone()
+        return row[0] if row else None
+
+    def add_answer(self, answer: Mapping[str, Any], *, wait_s: float | None = None) -> dict[str, Any]:
+        """Store one answer (``schema.COLUMNS['answers']`` but id, trial_id and answered_at, which
+        the Store sets: trial_id is the finished trial at ``after_index`` for an after_trial answer).
+
+        AlreadyAnswered when the participant answered this item there before; the stored row otherwise.
+        """
+        row = _encode("answers", {**answer, "answered_at": utc_now()})
+
+        def job(db: Database) -> dict[str, Any]:
+            with db.atomic():
+                if row["occasion"] == "after_trial":
+                    found = db.execute(
+                        "SELECT id FROM trials WHERE participant_id = ? AND plan_index = ? AND status = "
+                        "'finished' ORDER BY id DESC LIMIT 1",
+                        [row["participant_id"], row["after_index"]],
+                    ).fetchone()
+                    row["trial_id"] = found[0] if found else None
+                try:
+                    row["id"] = int(db["answers"].insert(row).last_pk)
+                except sqlite3.IntegrityError:
+                    raise AlreadyAnswered(
+                        f"item {row['item_id']!r} of {row['questionnaire_id']!r} is already answered here"
+                    ) from None
+            return row
+
+        return self._call(job, "add_answer", wait_s)
+
+    def list_answers(self, participant_id: str | None = None) -> list[dict[str, Any]]:
+        """Every stored answer (or one participant's) in order of storing."""
+        if participant_id is None:
+            return self._rows("answers", "SELECT * FROM answers ORDER BY id")
+        return self._rows(
+            "answers", "SELECT * FROM answers WHERE participant_id = ? ORDER BY id", [participant_id]
+        )
+
+    def list_questionnaires(self) -> list[dict[str, Any]]:
+        """Every questionnaire definition a server ran with (definition parsed), oldest first."""
+        return self._rows("questionnaires", "SELECT * FROM questionnaires ORDER BY first_loaded_at, sha256")

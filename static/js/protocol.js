@@ -20,7 +20,7 @@ export const STATE_KEYS = Object.freeze([
 export const MOTION_KEYS = Object.freeze(["motion", "type"]);
 
 /** Phases of a trial: ready -> countdown -> running -> finished -> (next) ready ... -> done. */
-export const PHASES = Object.freeze(["ready", "countdown", "running", "finished", "done"]);
+export const PHASES = Object.freeze(["ready", "countdown", "running", "finished", "questionnaire", "done"]);
 
 /** Most input messages per second the page sends [1/s] (the server refuses more than 120). */
 export const MAX_INPUT_RATE_HZ = 60;

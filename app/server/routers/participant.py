@@ -49,6 +49,7 @@ class Setup(BaseModel):
     practice: int = Field(description="practice trials at the start of the plan [-]")
     live_view: bool
     track: dict = Field(description="lateral range y_min, y_max and robot_size of the track [m]")
+    questionnaire_due: bool = Field(False, description="a questionnaire is due (GET /api/me/questionnaire)")
 
 
 class ViewPairing(BaseModel):
@@ -79,6 +80,8 @@ def page_session(participant: Participant, state: State) -> PageSession:
 def setup(participant: Participant, state: State) -> Setup:
     """The participant's consent, calibration and progress, so the page can resume where they were."""
     plan = participant.get("plan") or {}
+    position = int(participant.get("plan_position") or 0)
+    gate = state.questionnaires
     return Setup(
         id=participant["id"],
         status=participant.get("status") or "new",
@@ -89,6 +92,7 @@ def setup(participant: Participant, state: State) -> Setup:
         practice=int(plan.get("practice_count") or 0),
         live_view=state.viz is not None,
         track=dataclasses.asdict(state.sessions.settings.track),
+        questionnaire_due=gate is not None and gate.due(participant["id"], plan, position) is not None,
     )
 
 
