@@ -33,5 +33,7 @@ export function participantApi(credential) {
     calibrate: (calibration, replaces = null) =>
       call("PUT", `/api/me/calibration${replaces ? `?replaces=${encodeURIComponent(replaces)}` : ""}`, calibration),
     view: () => call("POST", "/api/me/view"),
+    questionnaire: () => call("GET", "/api/me/questionnaire"),
+    answer: (body) => call("POST", "/api/me/answers", body),
   };
 }

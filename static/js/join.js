@@ -1,5 +1,5 @@
 // The participant page's flow: join link -> consent -> input check -> calibration -> races
-// (ready -> countdown -> race -> result -> next) -> thanks. During the races the devices are
+// (ready -> countdown -> race -> result -> questions, when due -> next) -> thanks. During the races the devices are
 // sampled on a 60 Hz timer (not on animation frames, which drop to 9-20 fps when the 3D view
 // renders in software) and each sample is sent on the session's WebSocket; animation frames
 // only draw. The top view moves the robots along each step's arcs (motion.js).
@@ -14,6 +14,7 @@ import { posesAt } from "./motion.js";
 import { SOFTWARE_VIEW_DPR, softwareWebgl, viewHost } from "./viewhost.js";
 import { detectBrowser, detectOs } from "./profiles.js";
 import { MAX_INPUT_RATE_HZ, healthMessage, inputMessage, startMessage } from "./protocol.js";
+import { QuestionnaireScreen } from "./questionnaire.js";
 import { SetupScreens } from "./setup.js";
 import { $, banner, renderBars, showScreen } from "./ui.js";
 
@@ -129,6 +130,10 @@ async function main() {
   const { consent, position, trials } = page.setup;
   $("thanks-trials").textContent = String(trials);
   if (consent && consent.given === false) return go("declined");
+  if (consent && consent.given && page.setup.questionnaire_due) {
+    // a reload during a questionnaire: its next unanswered item first, then on as before
+    return questionnaireScreen.open(() => (position >= trials ? go("thanks") : enterCheck()));
+  }
   if (position >= trials) return go("thanks");
   if (consent && consent.given) return enterCheck();
   try {
@@ -159,6 +164,17 @@ const setupScreens = new SetupScreens({
 
 function enterCheck() {
   setupScreens.enterCheck();
+}
+
+// (static/js/questionnaire.js) between races, while the server's phase is "questionnaire"
+const questionnaireScreen = new QuestionnaireScreen({ api, page, go, devices });
+
+function enterQuestionnaire() {
+  if (page.screen === "questionnaire") return;
+  questionnaireScreen.open(() => {
+    go("race", raceFrame);
+    if (page.state) renderHud(page.state);
+  });
 }
 
 // ------------------------------------------------------------------------------ races
@@ -312,6 +328,7 @@ function onServerMessage(message) {
     go("thanks");
     return;
   }
+  if (message.phase === "questionnaire") enterQuestionnaire();
   renderHud(message);
 }
 
@@ -384,6 +401,9 @@ function renderHud(state) {
     text.textContent = "Get ready\u2026";
   } else if (state.phase === "finished") {
     title.textContent = OUTCOMES[state.outcome] || state.outcome || "";
+    text.textContent = "";
+  } else if (state.phase === "questionnaire") {
+    title.textContent = "A few questions";
     text.textContent = "";
   }
 }

@@ -71,7 +71,10 @@ async def answer(body: Answer, participant: Participant, state: State) -> dict:
     except AlreadyAnswered as error:
         raise HTTPException(409, str(error)) from None
     session = state.sessions.sessions.get(pid)
+    due = await asyncio.to_thread(gate.due, pid, plan, _position(participant))
     if session is not None:
         await session.questionnaire_answered()
-    due = await asyncio.to_thread(gate.due, pid, plan, _position(participant))
+    elif due is None and _position(participant) >= len(plan.get("trials") or []):
+        # the end questionnaire answered from a page without a live session (a restarted server)
+        await asyncio.to_thread(state.store.update_participant, pid, status="done", wait_s=WRITE_WAIT_S)
     return {"stored": stored["id"], "due": page_view(due) if due is not None else None}
