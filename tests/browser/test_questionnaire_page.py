@@ -98,7 +98,10 @@ def test_a_participant_answers_with_keys_and_a_gamepad_and_a_reload_resumes(
     spec = tmp_path / "questions.yaml"
     spec.write_text(QUESTIONNAIRES)
     server = live_server_factory(
-        questionnaires=spec, tick_pause_ms=50.0, max_stale_share=1.0, settings_overrides=["trial.duration_s=3"]
+        questionnaires=spec,
+        tick_pause_ms=50.0,
+        max_stale_share=1.0,
+        settings_overrides=["trial.duration_s=3"],
     )
     made = create_participant(server, "ask01", practice=0, trials_per_controller=1)
     page = open_page(browser, server.http + made["join_url"])
