@@ -13,8 +13,20 @@ from pathlib import Path
 
 import pytest
 
+from app.questionnaires.spec import load_questionnaires
+
 ROOT = Path(__file__).resolve().parents[2]
-TABLES = ("participants", "plans", "studies", "trials", "ticks", "decisions", "inputs")
+TABLES = (
+    "participants",
+    "plans",
+    "studies",
+    "trials",
+    "ticks",
+    "decisions",
+    "inputs",
+    "questionnaires",
+    "answers",
+)
 SECRET = {"participants": {"token_hash"}}
 JSON_COLUMNS = {
     "plans": {"trials"},
@@ -23,6 +35,7 @@ JSON_COLUMNS = {
     "decisions": {"belief", "best", "fail_safe", "mixed", "predicted"},
     "participants": {"consent", "calibration"},
     "inputs": {"raw"},
+    "questionnaires": {"definition"},
 }
 
 
@@ -74,7 +87,38 @@ def populated(raced):
 
         while http.get(f"/api/studies/jobs/{job['id']}").json()["status"] == "running":
             time.sleep(0.1)
-    raced.server.state.store.flush()
+    store = raced.server.state.store
+    if not store.list_answers():  # and an answer to the shipped robot questionnaire
+        (robot,) = load_questionnaires("robot")
+        definition = robot.questionnaire.definition()
+        store.register_questionnaires(
+            [
+                {
+                    "sha256": robot.sha256,
+                    "questionnaire_id": "robot_behaviour",
+                    "definition": definition,
+                    "source": "robot",
+                }
+            ]
+        )
+        store.add_answer(
+            {
+                "participant_id": "p01",
+                "questionnaire_id": "robot_behaviour",
+                "questionnaire_sha256": robot.sha256,
+                "occasion": "after_block",
+                "after_index": 0,
+                "block": 0,
+                "controller": raced.plan["trials"][0]["controller"],
+                "practice": False,
+                "item_id": "aggressive",
+                "kind": "likert",
+                "value_number": 3.0,
+                "value_text": None,
+                "duration_s": 1.5,
+            }
+        )
+    store.flush()
     return raced
 
 

@@ -174,6 +174,7 @@ def test_questionnaires_block_the_next_race_store_checked_answers_and_resume(tmp
             assert server.state.store.get_participant("q01")["status"] == "active"
             assert answer(http, end, "again", 7).json()["due"] is None
             next_state(ws, "done")
+        server.state.store.flush()  # the session queued the status before it said 'done'
         assert server.state.store.get_participant("q01")["status"] == "done"
 
         rows = stored(server)
@@ -206,6 +207,12 @@ def test_questionnaires_block_the_next_race_store_checked_answers_and_resume(tmp
         assert got == expected
         assert rows[0]["duration_s"] == 1.25 and rows[0]["occasion"] == "after_trial"
         assert rows[-1]["occasion"] == "end"
+        with server.client() as admin:  # the results view: each item's mean per controller
+            results = admin.get("/api/results").json()["questionnaires"]
+        after = next(q for q in results["questionnaires"] if q["questionnaire_id"] == "after")
+        calm = next(i for i in after["items"] if i["id"] == "calm")
+        means = {c["controller"]: c["mean"] for c in calm["per_controller"]}
+        assert means == {plan[0]["controller"]: 4.0, plan[1]["controller"]: 2.0}
         definitions = {d["questionnaire_id"]: d for d in server.state.store.list_questionnaires()}
         assert {r["questionnaire_sha256"] for r in rows} == {
             definitions["after"]["sha256"],

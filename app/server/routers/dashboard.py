@@ -24,6 +24,7 @@ from fastapi.responses import FileResponse
 from pydantic import Field, field_validator
 from starlette.background import BackgroundTask
 
+from app.questionnaires.results import questionnaire_results
 from app.race.players import CONTROLLERS, EGO_CONTROLLERS, SIMULATED_OPPONENTS
 from app.race.results import results
 from app.race.study import StudyPlan
@@ -211,8 +212,9 @@ def get_results(
     _: Experimenter,
     study_id: Annotated[int | None, Query(ge=1, le=SQLITE_MAX_INT)] = None,
 ) -> dict:
-    """Blocking rates per participant and controller, the study chart, the paired comparisons and
-    the participant-level analysis of the human trials.
+    """Blocking rates per participant and controller, the study chart, the paired comparisons, the
+    participant-level analysis of the human trials, and the questionnaires' items by controller
+    (``questionnaires``: ``app.questionnaires.results``).
 
     study_id: count only that study's simulated trials (human trials always count). Trials of
     withdrawn participants, practice and unfinished trials never count: ``excluded`` counts them.
@@ -220,7 +222,9 @@ def get_results(
     if study_id is not None and state.store.get_study(study_id) is None:
         raise HTTPException(404, f"no study {study_id}")
     store = state.store
-    return results(store.list_trials(), study_id=study_id, participants=store.list_participants())
+    people = store.list_participants()
+    answers = questionnaire_results(store.list_answers(), store.list_questionnaires(), people)
+    return results(store.list_trials(), study_id=study_id, participants=people) | {"questionnaires": answers}
 
 
 # ---------------------------------------------------------------------------------- trials

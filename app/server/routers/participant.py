@@ -11,6 +11,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from app.server.access import consent_given, consent_refusal
 from app.server.calibration import Calibration
 from app.server.deps import WRITE_WAIT_S, Participant, State, pair_view
+from app.server.routers.questionnaire import plan_position
 from app.storage.store import utc_now
 
 router = APIRouter(prefix="/api/me", tags=["participant"])
@@ -80,14 +81,14 @@ def page_session(participant: Participant, state: State) -> PageSession:
 def setup(participant: Participant, state: State) -> Setup:
     """The participant's consent, calibration and progress, so the page can resume where they were."""
     plan = participant.get("plan") or {}
-    position = int(participant.get("plan_position") or 0)
+    position = plan_position(state, participant)
     gate = state.questionnaires
     return Setup(
         id=participant["id"],
         status=participant.get("status") or "new",
         consent=participant.get("consent"),
         calibration=participant.get("calibration"),
-        position=int(participant.get("plan_position") or 0),
+        position=position,
         trials=len(plan.get("trials") or []),
         practice=int(plan.get("practice_count") or 0),
         live_view=state.viz is not None,

@@ -32,8 +32,11 @@ class Answer(StrictBody):
     duration_s: float = Field(ge=0, le=MAX_DURATION_S, description="from the item shown to answered [s]")
 
 
-def _position(participant: dict) -> int:
-    return int(participant.get("plan_position") or 0)
+def plan_position(state, participant: dict) -> int:
+    """Plan items the participant has done: their live session's count (its write to the database
+    may still be queued), else the stored one."""
+    session = state.sessions.sessions.get(participant["id"])
+    return session.position if session is not None else int(participant.get("plan_position") or 0)
 
 
 def _gate(state):
@@ -50,7 +53,7 @@ async def questionnaire(participant: Participant, state: State) -> dict:
     if gate is None:
         return {"due": None}
     due = await asyncio.to_thread(
-        gate.due, participant["id"], participant["plan"] or {}, _position(participant)
+        gate.due, participant["id"], participant["plan"] or {}, plan_position(state, participant)
     )
     return {"due": page_view(due) if due is not None else None}
 
@@ -65,16 +68,18 @@ async def answer(body: Answer, participant: Participant, state: State) -> dict:
     gate = _gate(state)
     pid, plan = participant["id"], participant["plan"] or {}
     try:
-        stored = await asyncio.to_thread(gate.record, pid, plan, _position(participant), body, WRITE_WAIT_S)
+        stored = await asyncio.to_thread(
+            gate.record, pid, plan, plan_position(state, participant), body, WRITE_WAIT_S
+        )
     except AnswerRefused as refused:
         raise HTTPException(refused.status, str(refused)) from None
     except AlreadyAnswered as error:
         raise HTTPException(409, str(error)) from None
     session = state.sessions.sessions.get(pid)
-    due = await asyncio.to_thread(gate.due, pid, plan, _position(participant))
+    due = await asyncio.to_thread(gate.due, pid, plan, plan_position(state, participant))
     if session is not None:
         await session.questionnaire_answered()
-    elif due is None and _position(participant) >= len(plan.get("trials") or []):
+    elif due is None and plan_position(state, participant) >= len(plan.get("trials") or []):
         # the end questionnaire answered from a page without a live session (a restarted server)
         await asyncio.to_thread(state.store.update_participant, pid, status="done", wait_s=WRITE_WAIT_S)
     return {"stored": stored["id"], "due": page_view(due) if due is not None else None}
