@@ -235,7 +235,8 @@ def read_file(path: Path) -> list[Questionnaire]:
     try:
         return list(_File.model_validate(raw).questionnaires)
     except ValidationError as error:
-        first = error.errors()[0]
+        errors = error.errors()  # a misspelt field before the field it then lacks
+        first = next((e for e in errors if e["type"] == "extra_forbidden"), errors[0])
         raise QuestionnaireError(f"{where}: {_place(raw, first['loc'])}{_message(first)}") from None
 
 
