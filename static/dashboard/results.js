@@ -5,6 +5,7 @@
 import { api } from "./api.js";
 import { pairedChart, pText, pngBlob, rateChart, svgText } from "./charts.js";
 import { $, fillTable, h, percent, when } from "./dom.js";
+import { showQuestionnaires } from "./questionnaires.js";
 
 export const METRICS = [
   { key: "blocking", title: "Blocking rate: blocked + collision (as the paper counts it)", axis: "trials blocked [%]" },
@@ -180,6 +181,7 @@ export async function loadResults() {
   $("#results-summary").textContent = `${data.trials} finished measured trial(s); controllers: ${data.controllers.join(", ")}.`;
   participantAnalysis(data);
   drawCharts();
+  showQuestionnaires(data.questionnaires);
   const tests = testRows(data);
   fillTable(
     $("#comparisons-table"),
