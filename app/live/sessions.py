@@ -427,7 +427,13 @@ class Session:
     def _between_trials(self) -> str:
         """The phase between two races: 'questionnaire' while one is due, then 'ready' or 'done'."""
         gate = self.questionnaires
-        if gate is not None and gate.due(self.participant_id, self.plan, self.position) is not None:
+        try:
+            if gate is not None and gate.due(self.participant_id, self.plan, self.position) is not None:
+                return "questionnaire"
+        except StoreFault as fault:  # unknown what is answered: held (no race starts under a fault anyway)
+            log.warning(
+                "session %s: cannot read the answers (%s): questionnaire held", self.participant_id, fault
+            )
             return "questionnaire"
         return "ready" if self.item is not None else "done"
 
@@ -437,7 +443,8 @@ class Session:
             self.store.update_participant(self.participant_id, status="done")
 
     async def questionnaire_answered(self) -> None:
-        """After a stored answer: on to the next race (or the end) once no questionnaire is due."""
+        """After a stored answer (or a page that found none due): on to the next race (or the end)
+        once no questionnaire is due."""
         if self.phase != "questionnaire":
             return
         phase = await asyncio.to_thread(self._between_trials)

@@ -55,6 +55,9 @@ async def questionnaire(participant: Participant, state: State) -> dict:
     due = await asyncio.to_thread(
         gate.due, participant["id"], participant["plan"] or {}, plan_position(state, participant)
     )
+    session = state.sessions.sessions.get(participant["id"])
+    if due is None and session is not None:  # a session held while the answers could not be read
+        await session.questionnaire_answered()
     return {"due": page_view(due) if due is not None else None}
 
 
