@@ -6,6 +6,10 @@ answer is checked in the stored rows, each wait reads the page or the database.
 
 from __future__ import annotations
 
+import httpx
+
+from app.bench.server_load import new_database, start_server_process, stop_server_process
+from app.questionnaires.results import questionnaire_results_of_db
 from tests.support.browser import artifact
 from tests.support.join_page import (
     agree,
@@ -15,9 +19,11 @@ from tests.support.join_page import (
     open_page,
     participant_row,
     press_pad_button,
+    set_pad,
     wait_for,
     wait_phase,
 )
+from tests.support.live import free_port
 
 QUESTIONNAIRES = """
 questionnaires:
@@ -192,3 +198,89 @@ def test_a_participant_answers_with_keys_and_a_gamepad_and_a_reload_resumes(
     assert all(d > 0 for d in durations)
     assert participant_row(server, "ask01")["status"] == "done"
     assert page.errors == []
+
+
+def test_the_shipped_templates_from_a_real_racelab_serve(browser, tmp_path):
+    db = tmp_path / "racelab.db"
+    token = new_database(db)
+    port = free_port()
+    options = ("--no-viser", "--clock", "simulated", "--tick-pause-ms", "50", "--countdown", "0.4")
+    options += ("--max-stale-share", "1", "--set", "trial.duration_s=3", "--questionnaires", "nasa-tlx,robot")
+    server = start_server_process(db, port, *options)
+    try:
+        base = f"http://127.0.0.1:{port}"
+        made = httpx.post(
+            f"{base}/api/participants",
+            json={"id": "tlx01", "practice": 0, "trials_per_controller": 1},
+            headers={"Authorization": f"Bearer {token}"},
+            timeout=30,
+        )
+        assert made.status_code == 201, made.text
+        controller = made.json()["plan"]["trials"][0]["controller"]
+        page = open_page(browser, base + made.json()["join_url"])
+        agree(page)
+        for key in ("ArrowLeft", "ArrowRight", "ArrowUp", "ArrowDown"):
+            page.keyboard.press(key)
+        next_frames(page)
+        page.click("#check-keyboard-continue")
+        race_keyboard_participant_to_questions(page, trial=1)
+
+        # raw NASA-TLX after the block (each trial of an alternating plan is its own block)
+        wait_item(page, "mental")
+        assert page.inner_text("#q-title") == "How demanding was it?"
+        # the first slider with a standard pad's stick: the first push sets the middle, the next moves a step
+        page.evaluate("(id) => window.__fakePad.plug(id, 'standard', [0, 0, 0, 0], 17)", STANDARD_PAD)
+        next_frames(page)
+        for _ in range(2):
+            set_pad(page, axes={0: 1.0})
+            set_pad(page, axes={0: 0.0})
+        assert page.inner_text("#q-slider-value").startswith("55 ")
+        press_pad_button(page, 0)
+        # the other five with the keyboard: from 50, each arrow key a step of 5
+        presses = {"physical": 2, "temporal": -2, "performance": 6, "effort": 0, "frustration": -10}
+        for scale, n in presses.items():
+            wait_item(page, scale)
+            if scale == "performance":
+                assert page.inner_text("#q-control .slider-ends") == "Perfect\nFailure"
+                page.screenshot(path=artifact("questionnaire-nasa-tlx.png"))
+            page.keyboard.press("ArrowLeft" if n <= 0 else "ArrowRight")  # sets 45 or 55
+            page.keyboard.press("ArrowRight" if n <= 0 else "ArrowLeft")  # back to 50
+            for _ in range(abs(n)):
+                page.keyboard.press("ArrowRight" if n > 0 else "ArrowLeft")
+            page.keyboard.press("Enter")
+        # the robot's behaviour: four 7-point items
+        wait_item(page, "aggressive")
+        page.screenshot(path=artifact("questionnaire-robot.png"))
+        for item, points in (("aggressive", 6), ("predictable", 2), ("fair", 5), ("hard_to_pass", 7)):
+            wait_item(page, item)
+            for _ in range(points - 1):
+                page.keyboard.press("ArrowRight")
+            page.keyboard.press("Enter")
+        wait_phase(page, "ready", trial=2)
+        assert page.is_visible("#screen-race")
+        assert page.errors == []
+    finally:
+        stop_server_process(server)
+    results = questionnaire_results_of_db(db)
+    tlx = next(q for q in results["questionnaires"] if q["questionnaire_id"] == "nasa_tlx")
+    means = {
+        i["id"]: {c["controller"]: c["mean"] for c in i["per_controller"]}[controller] for i in tlx["items"]
+    }
+    expected = {
+        "mental": 55,
+        "physical": 60,
+        "temporal": 40,
+        "performance": 80,
+        "effort": 50,
+        "frustration": 0,
+    }
+    assert means == {**expected, "raw_tlx": sum(expected.values()) / 6}  # 285 / 6 = 47.5
+    robot = next(q for q in results["questionnaires"] if q["questionnaire_id"] == "robot_behaviour")
+    assert {
+        i["id"]: {c["controller"]: c["mean"] for c in i["per_controller"]}[controller] for i in robot["items"]
+    } == {
+        "aggressive": 6,
+        "predictable": 2,
+        "fair": 5,
+        "hard_to_pass": 7,
+    }
