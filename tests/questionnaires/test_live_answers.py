@@ -129,6 +129,8 @@ def test_questionnaires_block_the_next_race_store_checked_answers_and_resume(tmp
                 (answer(http, due, "mood", 3), 422, "has no item 'mood'"),
                 (answer(http, due, "calm", 6), 422, "from 1 to 5"),
                 (answer(http, due, "calm", 2.5), 422, "from 1 to 5"),
+                (answer(http, due, "calm", True), 422, "value"),
+                (answer(http, due, "calm", "3"), 422, "from 1 to 5"),
                 (answer(http, due, "effort", 101), 422, "from 0 to 100"),
                 (answer(http, due, "effort", 52), 422, "steps of 5"),
                 (answer(http, due, "side", "Up"), 422, "takes one of"),
@@ -167,7 +169,7 @@ def test_questionnaires_block_the_next_race_store_checked_answers_and_resume(tmp
             race_until_questionnaire(ws, trial=2)
             due = http.get("/api/me/questionnaire").json()["due"]
             assert (due["questionnaire_id"], due["after_index"]) == ("after", 1)
-            for item, value in (("calm", 2), ("effort", 100), ("side", "Did not try"), ("notes", " fast ")):
+            for item, value in (("calm", 2), ("effort", 100), ("side", "Did not try"), ("notes", " 42 ")):
                 assert answer(http, due, item, value).status_code == 200
             end = http.get("/api/me/questionnaire").json()["due"]
             assert (end["questionnaire_id"], end["after_index"], end["remaining"]) == ("final", 1, 1)
@@ -189,7 +191,7 @@ def test_questionnaires_block_the_next_race_store_checked_answers_and_resume(tmp
             ("after", 1, "calm", 2.0, None, plan[1]["controller"], trials[1]["id"]),
             ("after", 1, "effort", 100.0, None, plan[1]["controller"], trials[1]["id"]),
             ("after", 1, "side", None, "Did not try", plan[1]["controller"], trials[1]["id"]),
-            ("after", 1, "notes", None, "fast", plan[1]["controller"], trials[1]["id"]),
+            ("after", 1, "notes", None, "42", plan[1]["controller"], trials[1]["id"]),
             ("final", 1, "again", 7.0, None, None, None),
         ]
         got = [

@@ -5,7 +5,7 @@ from __future__ import annotations
 import asyncio
 
 from fastapi import APIRouter, HTTPException
-from pydantic import Field
+from pydantic import Field, StrictFloat, StrictInt, StrictStr
 
 from app.live.questionnaires import AnswerRefused, page_view
 from app.server.access import consent_refusal
@@ -28,7 +28,7 @@ class Answer(StrictBody):
     questionnaire_sha256: str = Field(pattern=r"^[0-9a-f]{64}$")
     after_index: int = Field(ge=0, le=100_000)
     item_id: str = Field(max_length=40)
-    value: int | float | str | None = Field(union_mode="left_to_right")
+    value: StrictInt | StrictFloat | StrictStr | None = Field(union_mode="left_to_right")
     duration_s: float = Field(ge=0, le=MAX_DURATION_S, description="from the item shown to answered [s]")
 
 
