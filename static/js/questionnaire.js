@@ -75,6 +75,8 @@ export class QuestionnaireScreen {
       : "Choose with the mouse, the arrow keys or the gamepad's d-pad or stick; press Enter or A to go on.";
     this.message("");
     this.render();
+    // a stick (or wheel) still turned from the race moves nothing until it has come back
+    for (const pad of this.devices.pads) this.sticks.set(pad.id, Math.abs(pad.axes[0] ?? 0) >= RELEASE ? 1 : 0);
     this.shownAt = performance.now();
     this.focus();
   }
