@@ -6,6 +6,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from app.live.manager import SessionManager
+from app.live.questionnaires import QuestionnaireGate
 from app.server.config import ServerSettings
 from app.server.consent import ConsentText
 from app.storage.store import Store
@@ -28,3 +29,5 @@ class AppState:
     viz: ViewProcess | None = None
     new_experimenter_token: str | None = None
     """The experimenter token made at this start, shown once; None when one was stored."""
+    questionnaires: QuestionnaireGate | None = None
+    """The questionnaires asked between races (``racelab serve --questionnaires``) against the answers."""

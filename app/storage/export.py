@@ -1,6 +1,7 @@
 """Export the database as CSV or JSON files, one per table, with a data dictionary.
 
-Tables: ``EXPORT_TABLES`` (participants, plans, studies, trials, ticks, decisions, inputs); token hashes
+Tables: ``EXPORT_TABLES`` (participants, plans, studies, trials, ticks, decisions, inputs,
+questionnaires, answers); token hashes
 (``schema.SECRET_COLUMNS``) and the credentials table are never exported. Every export folder
 holds ``<table>.<format>``, with the trials ``trial_quality.<format>`` (each human trial's data
 quality and whether it counts, ``QUALITY_COLUMNS``: withdrawn participants' trials are exported
@@ -41,11 +42,14 @@ EXPORT_TABLES: tuple[str, ...] = (
     "ticks",
     "decisions",
     "inputs",
+    "questionnaires",
+    "answers",
 )
 """Tables an export may hold, in the order they are written."""
 
 REQUIRED_TABLES: tuple[str, ...] = ("participants", "plans", "studies", "trials", "ticks", "decisions")
-"""Tables every RaceLab database has; a newer one (inputs) missing from an older file exports empty."""
+"""Tables every RaceLab database has; a newer one (inputs, questionnaires, answers) missing from an
+older file exports empty."""
 
 FORMATS: tuple[str, ...] = ("csv", "json")
 """Export formats."""
@@ -58,6 +62,8 @@ ORDER_BY = {
     "ticks": "trial_id, step",
     "decisions": "trial_id, step",
     "inputs": "trial_id, n",
+    "questionnaires": "first_loaded_at, sha256",
+    "answers": "id",
 }
 """Row order of each exported table."""
 
