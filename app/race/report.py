@@ -410,10 +410,57 @@ def settings_section(data: StudyData) -> str:
 Section = tuple[str, str, Callable[[StudyData], str]]
 """A report section: its anchor id, its title, and the function that writes its HTML."""
 
+
+def questionnaire_section(data: StudyData) -> str:
+    """Each questionnaire item's (and score's) mean per controller over the participants' own
+    means, with its 95 % t interval, and the exact Wilcoxon test of the participants' differences
+    (``app.questionnaires.results``)."""
+    from app.questionnaires.results import questionnaire_results_of_db
+
+    answers = questionnaire_results_of_db(data.db)
+    if not answers["questionnaires"]:
+        return '<p class="muted">No questionnaire answers in this database.</p>'
+    left_out = answers["excluded"]
+    parts = [
+        f"<p>Answers left out: {left_out['practice']} about practice trials, {left_out['withdrawn']} of "
+        f"withdrawn participants, {left_out['skipped']} skipped optional items. Each participant's "
+        "mean under a controller first, then the mean over participants.</p>"
+    ]
+
+    def number(value: float | None) -> str:
+        return "–" if value is None else f"{value:.2f}"
+
+    for q in answers["questionnaires"]:
+        parts.append(
+            f'<h3>{_e(q["title"])} <span class="muted">({_e(q["questionnaire_id"])}, asked '
+            f"{_e(q['when'].replace('_', ' '))}, {q['participants']} participants, sha256 "
+            f"{_e(q['sha256'][:12])}…)</span></h3>"
+        )
+        numeric = [item for item in q["items"] if "per_controller" in item]
+        if not numeric:
+            continue
+        rows = []
+        for item in numeric:
+            cells = [
+                f"{number(c['mean'])} [{number(c['ci_low'])}, {number(c['ci_high'])}] (n {c['n']})"
+                for c in item["per_controller"]
+            ]
+            tests = "; ".join(
+                f"{_e(t['second'])} − {_e(t['first'])}: p {_p(t)}" for t in item.get("tests", [])
+            )
+            rows.append([_e(item["text"]) + (" (score)" if item["score"] else ""), *cells, tests or "–"])
+        head = ["item", *[str(c["controller"] or "all") for c in numeric[0]["per_controller"]]]
+        parts.append(
+            _table([*head, "Wilcoxon (participants' differences)"], rows, role=q["questionnaire_id"])
+        )
+    return "\n".join(parts)
+
+
 SECTIONS: tuple[Section, ...] = (
     ("design", "Design", design_section),
     ("participants", "Participants", participants_section),
     ("analysis", "Analysis by participant", analysis_section),
+    ("questionnaires", "Questionnaires", questionnaire_section),
     ("quality", "Data quality", quality_section),
     ("settings", "Settings and code version", settings_section),
 )

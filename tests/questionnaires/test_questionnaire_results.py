@@ -138,3 +138,27 @@ def test_the_results_of_a_database_read_what_the_store_wrote(tmp_path):
     result = questionnaire_results_of_db(tmp_path / "r.db")
     test = item(result, "robot_behaviour", "aggressive")["tests"][0]
     assert test["p_value"] == pytest.approx(6 / 64)
+
+
+def test_the_study_report_shows_each_item_by_controller_with_its_paired_test(tmp_path):
+    from app.race.report import write_report
+
+    with Store(tmp_path / "r.db") as store:
+        for pid in AGGRESSIVE:
+            store.create_participant(pid, plan=make_plan(0, practice=0, trials_per_controller=2, seed=1))
+        store.register_questionnaires([{**definition_row(ROBOT), "source": "robot"}])
+        for row in robot_answers():
+            if (
+                row["participant_id"] in AGGRESSIVE
+                and not row["practice"]
+                and row["value_number"] is not None
+            ):
+                store.add_answer(row)
+    html = write_report(tmp_path / "r.db", tmp_path / "report").read_text()
+    section = html[html.index('<section id="questionnaires">') :]
+    section = section[: section.index("</section>")]
+    table = section[section.index('data-role="robot_behaviour"') :]
+    row = next(r for r in table.split("<tr>") if "aggressive" in r.lower())
+    # conventional: the participants' means 3, 3, 1.5, 4, 2.5, 5 -> 19/6; mixed 28.5/6; p = 6/64
+    assert f"{19 / 6:.2f} [" in row and f"{28.5 / 6:.2f} [" in row
+    assert f"p {6 / 64:.4f}" in row
