@@ -174,3 +174,16 @@ def _finite(value: Any) -> Any:
 def racing_sessions(sessions: dict[str, Any]) -> list[str]:
     """Ids of the participants in a countdown or a race now."""
     return [pid for pid, s in sessions.items() if s.phase in RACING_PHASES]
+
+
+def live_answer(state: Any, study: dict[str, Any] | None) -> dict[str, Any]:
+    """What the Live tab shows: every live session's card (the race now, or the next trial and
+    the last outcome), who is racing, the running simulated study (``study``) and the database."""
+    sessions = state.sessions.sessions
+    return {
+        "sessions": [session_card(s, state.store, state.viz) for s in list(sessions.values())],
+        "racing": racing_sessions(sessions),
+        "study": study,
+        "lateness_target_ms": LATENESS_TARGET_MS,
+        "store": store_status(state.store, state.sessions.options.min_free_bytes),
+    }

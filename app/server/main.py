@@ -24,7 +24,16 @@ from app.race.exclusion import ExclusionRules
 from app.server import errors
 from app.server.config import ServerSettings
 from app.server.consent import load_consent
-from app.server.routers import dashboard, dashboard_pages, experimenter, pages, participant, questionnaire, ws
+from app.server.routers import (
+    dashboard,
+    dashboard_pages,
+    dashboard_push,
+    experimenter,
+    pages,
+    participant,
+    questionnaire,
+    ws,
+)
 from app.server.security import Guard, redact_tokens
 from app.server.state import AppState
 from app.storage.store import Store
@@ -175,6 +184,7 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
     app.include_router(pages.router)
     app.include_router(ws.router)
     app.include_router(dashboard.router)
+    app.include_router(dashboard_push.router)
     app.include_router(dashboard_pages.router)
     app.mount("/static", StaticFiles(directory=STATIC, check_dir=False), name="static")
     return app

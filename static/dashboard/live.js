@@ -1,7 +1,7 @@
-// Live sessions, polled from /api/dashboard/live: the race as it is now (top view with both robots, time, gap,
+// Live sessions, pushed over /api/dashboard/live/socket (the answer of /api/dashboard/live): the race as it is now (top view with both robots, time, gap,
 // belief, P_c, input), or between trials the next trial and the last outcome; tick lateness against its target.
 
-import { api } from "./api.js";
+import { api, token } from "./api.js";
 import { LEVEL_COLORS, topView } from "./charts.js";
 import { $, clock, fixed, h } from "./dom.js";
 
@@ -246,7 +246,6 @@ function studyNotice(study) {
     "it shares this machine's cores with the races below; watch their tick lateness.";
 }
 
-let timer = null;
 let latest = null;
 
 /** The last live answer (sessions racing now), for the study launcher's warning. */
@@ -269,33 +268,117 @@ function storeNotice(store) {
   line.className = line.dataset.bad === "1" ? "store-line bad" : "store-line muted";
 }
 
-export function startLive(settings) {
-  async function poll() {
-    try {
-      const data = await api("/api/dashboard/live");
-      latest = data;
-      const sessions = data.sessions;
-      $("#live-empty").hidden = sessions.length > 0;
-      studyNotice(data.study);
-      storeNotice(data.store);
-      const live = new Set(sessions.map((session) => session.participant_id));
-      for (const id of [...cards.keys()]) if (!live.has(id)) cards.delete(id);
-      const roots = sessions.map((session) => update(session, settings, data.lateness_target_ms));
-      const container = $("#live-sessions");
-      if (roots.length !== container.children.length || roots.some((root, i) => container.children[i] !== root)) {
-        container.replaceChildren(...roots);
-      }
-      $("#live-updated").textContent = `updated ${clock()}`;
-    } catch (e) {
-      $("#live-updated").textContent = `not updated: ${e.message}`;
-    }
+/** Draw one Live answer (the socket's message, as GET /api/dashboard/live answers). */
+function render(data, settings) {
+  latest = data;
+  const sessions = data.sessions;
+  $("#live-empty").hidden = sessions.length > 0;
+  studyNotice(data.study);
+  storeNotice(data.store);
+  const live = new Set(sessions.map((session) => session.participant_id));
+  for (const id of [...cards.keys()]) if (!live.has(id)) cards.delete(id);
+  const roots = sessions.map((session) => update(session, settings, data.lateness_target_ms));
+  const container = $("#live-sessions");
+  if (roots.length !== container.children.length || roots.some((root, i) => container.children[i] !== root)) {
+    container.replaceChildren(...roots);
   }
+}
+
+/** Cards as they last were, marked stale, their controls off, while the server cannot be reached. */
+function markStale(since, attempt) {
+  const container = $("#live-sessions");
+  container.dataset.stale = "1";
+  for (const button of container.querySelectorAll("button")) button.disabled = true;
+  const line = $("#live-updated");
+  line.dataset.state = "unreachable";
+  line.textContent = `server unreachable since ${since}: these cards show that moment, their controls are off; reconnecting${attempt > 1 ? ` (attempt ${attempt})` : ""}…`;
+}
+
+function markLive() {
+  const container = $("#live-sessions");
+  if (container.dataset.stale === "1") {
+    container.dataset.stale = "0";
+    for (const button of container.querySelectorAll("button")) button.disabled = false;
+  }
+  const line = $("#live-updated");
+  line.dataset.state = "live";
+  line.textContent = `live, updated ${clock()}`;
+}
+
+/** Longest silence of the live socket before the server is called unreachable [ms] (it sends at
+ * least every 2 s: app/server/routers/dashboard_push.py). */
+const SILENCE_MS = 5000;
+const MAX_RETRY_MS = 5000;
+
+let feed = null;
+
+/** The Live tab's socket: the token first, then every change pushed; reconnects after a drop. */
+class LiveFeed {
+  constructor(settings) {
+    this.settings = settings;
+    this.closed = false;
+    this.attempt = 0;
+    this.since = null;
+    this.silence = null;
+    this._open();
+  }
+
+  close() {
+    this.closed = true;
+    clearTimeout(this.silence);
+    if (this.socket) this.socket.close(1000, "tab closed");
+  }
+
+  _open() {
+    const scheme = location.protocol === "https:" ? "wss" : "ws";
+    const socket = new WebSocket(`${scheme}://${location.host}/api/dashboard/live/socket`);
+    this.socket = socket;
+    socket.addEventListener("open", () => socket.send(JSON.stringify({ token: token() })));
+    socket.addEventListener("message", (event) => {
+      this.attempt = 0;
+      this.since = null;
+      this._listen();
+      markLive(); // first: the cards' own rules then disable what cannot be used now
+      render(JSON.parse(event.data), this.settings);
+    });
+    socket.addEventListener("close", (event) => {
+      if (this.socket !== socket || this.closed) return;
+      this._drop(event.code === 4403 ? "the server refused the token" : null);
+    });
+  }
+
+  /** Call the server unreachable when it stays silent (a cable pulled sends no close). */
+  _listen() {
+    clearTimeout(this.silence);
+    this.silence = setTimeout(() => {
+      if (this.socket) this.socket.close();
+      this._drop(null);
+    }, SILENCE_MS);
+  }
+
+  _drop(refusal) {
+    clearTimeout(this.silence);
+    const socket = this.socket;
+    this.socket = null;
+    if (socket && socket.readyState <= WebSocket.OPEN) socket.close();
+    if (refusal) {
+      $("#live-updated").textContent = `not live: ${refusal}`;
+      return;
+    }
+    this.since = this.since || clock();
+    this.attempt += 1;
+    markStale(this.since, this.attempt);
+    const delay = Math.min(MAX_RETRY_MS, 500 * 2 ** (this.attempt - 1));
+    setTimeout(() => this.closed || this.socket || this._open(), delay);
+  }
+}
+
+export function startLive(settings) {
   stopLive();
-  poll();
-  timer = setInterval(poll, 400);
+  feed = new LiveFeed(settings);
 }
 
 export function stopLive() {
-  if (timer !== null) clearInterval(timer);
-  timer = null;
+  if (feed !== null) feed.close();
+  feed = null;
 }

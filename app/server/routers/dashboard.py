@@ -30,7 +30,7 @@ from app.race.results import results
 from app.race.study import StudyPlan
 from app.race.telemetry import Recomputer, can_recompute
 from app.server.bodies import ID_PATTERN, StrictBody
-from app.server.dashboard_live import LATENESS_TARGET_MS, racing_sessions, session_card, store_status
+from app.server.dashboard_live import LATENESS_TARGET_MS, live_answer, racing_sessions
 from app.server.dashboard_trials import TrialFilter, search_trials
 from app.server.deps import SQLITE_MAX_INT, Experimenter, RowId, State
 from app.server.study_jobs import JobBusy, StudyJobs
@@ -180,7 +180,8 @@ def server_info(state: State, _: Experimenter) -> dict:
     }
 
 
-def _running_job(services: DashboardServices) -> dict | None:
+def running_job(services: DashboardServices) -> dict | None:
+    """The running simulated study's job, if any."""
     running = [job.to_dict() for job in services.jobs.list() if job.status == "running"]
     return running[-1] if running else None
 
@@ -189,14 +190,7 @@ def _running_job(services: DashboardServices) -> dict | None:
 def live(state: State, services: Services, _: Experimenter) -> dict:
     """Every live session's card (the race now, or the next trial and the last outcome), and the
     running simulated study, if any."""
-    sessions = state.sessions.sessions
-    return {
-        "sessions": [session_card(s, state.store, state.viz) for s in list(sessions.values())],
-        "racing": racing_sessions(sessions),
-        "study": _running_job(services),
-        "lateness_target_ms": LATENESS_TARGET_MS,
-        "store": store_status(state.store, state.sessions.options.min_free_bytes),
-    }
+    return live_answer(state, running_job(services))
 
 
 # ---------------------------------------------------------------------------------- results
