@@ -456,10 +456,56 @@ def questionnaire_section(data: StudyData) -> str:
     return "\n".join(parts)
 
 
+def measures_section(data: StudyData) -> str:
+    """How the participants raced (``app.race.human_measures``), by controller with the
+    participants' paired Wilcoxon tests."""
+    from app.race.human_measures import study_measures
+
+    def positions(ids: list[int]) -> dict[int, list[dict[str, Any]]]:
+        conn = open_readonly(data.db)
+        try:
+            out: dict[int, list[dict[str, Any]]] = {}
+            for trial_id in ids:
+                out[trial_id] = [
+                    {"ego_x": r[0], "ego_y": r[1], "opponent_x": r[2], "opponent_y": r[3]}
+                    for r in conn.execute(
+                        "SELECT ego_x, ego_y, opponent_x, opponent_y FROM ticks WHERE trial_id = ? ORDER BY step",
+                        [trial_id],
+                    )
+                ]
+            return {k: v for k, v in out.items() if v}
+        finally:
+            conn.close()
+
+    out_ids = [item["trial_id"] for item in data.results["excluded"]["by_trial"]]
+    summary = study_measures(data.trials, out_ids, positions)
+    if not summary["trials"]:
+        return '<p class="muted">No counted human trial with ticks.</p>'
+
+    def number(value: float | None) -> str:
+        return "–" if value is None else f"{value:.2f}"
+
+    rows = []
+    for name, m in summary["measures"].items():
+        cells = [
+            f"{number(c['mean'])} [{number(c['ci_low'])}, {number(c['ci_high'])}] (n {c['n']})"
+            for c in m["per_controller"]
+        ]
+        tests = "; ".join(f"{_e(t['second'])} − {_e(t['first'])}: p {_p(t)}" for t in m["tests"]) or "–"
+        rows.append([_e(name), *cells, tests])
+    head = ["measure", *[str(c) for c in summary["controllers"]], "Wilcoxon (participants' differences)"]
+    return (
+        f"<p>{summary['trials']} counted human trials; each participant's mean under a controller first "
+        "(closest gap: ego x minus opponent x [m]; alongside: |gap| under one robot length).</p>"
+        + _table(head, rows, role="human-measures")
+    )
+
+
 SECTIONS: tuple[Section, ...] = (
     ("design", "Design", design_section),
     ("participants", "Participants", participants_section),
     ("analysis", "Analysis by participant", analysis_section),
+    ("measures", "How the participants raced", measures_section),
     ("questionnaires", "Questionnaires", questionnaire_section),
     ("quality", "Data quality", quality_section),
     ("settings", "Settings and code version", settings_section),

@@ -274,8 +274,8 @@ export function pairedChart(comparison, { width = 420, title = "" } = {}) {
   return svg;
 }
 
-/** Lines over time: series [{name, color, points: [[t, v], ...], step}], y in [0, yMax]. */
-export function timeChart(series, { yMax = 1, width = 720, height = 220, label = "over time", yTitle: title = "", yFormat = (v) => v.toFixed(1), tMax: tEnd, guides = [] } = {}) {
+/** Lines over time: series [{name, color, points: [[t, v], ...], step}], y in [yMin, yMax]. */
+export function timeChart(series, { yMin = 0, yMax = 1, width = 720, height = 220, label = "over time", yTitle: title = "", yFormat = (v) => v.toFixed(1), tMax: tEnd, guides = [] } = {}) {
   const left = 62;
   const right = 130;
   const top = 12;
@@ -284,12 +284,13 @@ export function timeChart(series, { yMax = 1, width = 720, height = 220, label =
   const tMax = tEnd ?? Math.max(1, ...all);
   const svg = frame(width, height, label);
   const sx = scale(0, tMax, left, width - right);
-  const sy = scale(0, yMax, height - bottom, top);
-  yAxis(svg, sy, ticks(0, yMax, 4), left, width - right, yFormat);
+  const sy = scale(yMin, yMax, height - bottom, top);
+  yAxis(svg, sy, ticks(yMin, yMax, 4), left, width - right, yFormat);
   if (title) yTitle(svg, 16, (top + height - bottom) / 2, title);
-  svg.append(s("line", { stroke: COLORS.axis, x1: left, x2: width - right, y1: sy(0), y2: sy(0) }));
+  svg.append(s("line", { stroke: COLORS.axis, x1: left, x2: width - right, y1: sy(yMin), y2: sy(yMin) }));
+  if (yMin < 0) svg.append(s("line", { stroke: COLORS.axis, "stroke-dasharray": "2 3", x1: left, x2: width - right, y1: sy(0), y2: sy(0) }));
   for (const t of ticks(0, tMax, 8)) {
-    svg.append(s("line", { stroke: COLORS.axis, x1: sx(t), x2: sx(t), y1: sy(0), y2: sy(0) + 4 }));
+    svg.append(s("line", { stroke: COLORS.axis, x1: sx(t), x2: sx(t), y1: sy(yMin), y2: sy(yMin) + 4 }));
     svg.append(text(sx(t), height - bottom + 16, `${t}`, { "text-anchor": "middle" }));
   }
   svg.append(text((left + width - right) / 2, height - 6, "race time t [s]", { "text-anchor": "middle", "font-weight": 600 }));

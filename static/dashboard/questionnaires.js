@@ -66,3 +66,33 @@ export function showQuestionnaires(results) {
     `Left out: ${excluded.practice} answer(s) about practice, ${excluded.withdrawn} of withdrawn participants, ${excluded.skipped} skipped.`);
   container.replaceChildren(note, ...blocks);
 }
+
+const MEASURE_TEXT = {
+  closest_gap_m: ["closest gap [m]", "the smallest ego x minus opponent x of a trial"],
+  closest_distance_m: ["closest distance [m]", "the smallest distance between the robots' centres"],
+  alongside_s: ["time alongside [s]", "time with the gap under one robot length"],
+  passing_attempts: ["passing attempts", "times the participant came alongside from behind"],
+};
+
+/** How the participants raced (`data.human_measures` of /api/results: app/race/human_measures.py),
+ * by controller as the questionnaire items, into #human-measures. */
+export function showHumanMeasures(summary) {
+  const container = $("#human-measures");
+  if (!container) return;
+  if (!summary || !summary.trials) {
+    container.replaceChildren(h("p", { class: "muted" }, "No counted human trial yet."));
+    return;
+  }
+  const controllers = summary.controllers;
+  const pairs = controllers.flatMap((a, i) => controllers.slice(i + 1).map((b) => `${a}-${b}`));
+  const items = Object.entries(summary.measures).map(([id, m]) => ({ ...m, id, text: MEASURE_TEXT[id][0], kind: MEASURE_TEXT[id][1], score: false }));
+  const head = h("tr", {}, h("th", {}, "Measure"), h("th", {}, "What"),
+    ...controllers.map((c) => h("th", { title: "mean of the participants' means [95 % t interval] (participants)" }, c)),
+    ...pairs.map((p) => h("th", { title: "exact Wilcoxon signed-rank on the participants' differences" }, `Wilcoxon p ${p.replace("-", " vs ")}`)));
+  container.replaceChildren(
+    h("p", { class: "muted" }, `${summary.trials} counted human trial(s); each participant's mean under each controller first.`),
+    h("div", { class: "scroll-x" }, h("table", { class: "data", "data-role": "human-measures" }, h("thead", {}, head),
+      h("tbody", {}, ...items.map((item) => itemRow(item, controllers, pairs))))),
+  );
+}
+

@@ -5,7 +5,7 @@
 import { api } from "./api.js";
 import { pairedChart, pText, pngBlob, rateChart, svgText } from "./charts.js";
 import { $, fillTable, h, percent, when } from "./dom.js";
-import { showQuestionnaires } from "./questionnaires.js";
+import { showHumanMeasures, showQuestionnaires } from "./questionnaires.js";
 
 export const METRICS = [
   { key: "blocking", title: "Blocking rate: blocked + collision (as the paper counts it)", axis: "trials blocked [%]" },
@@ -186,6 +186,7 @@ export async function loadResults() {
   participantAnalysis(data);
   drawCharts();
   showQuestionnaires(data.questionnaires);
+  showHumanMeasures(data.human_measures);
   const tests = testRows(data);
   fillTable(
     $("#comparisons-table"),

@@ -101,6 +101,28 @@ function opponentName(trial) {
   return trial.opponent_kind === "human" ? `opponent: participant ${trial.participant_id}` : `opponent: simulated ${trial.opponent_kind}`;
 }
 
+/** The person's steering, throttle and brake as the server used them at each step, and how they
+ * raced (app/race/human_measures.py); nothing for a simulated opponent. */
+function humanInputs(ticks, measures, { width, tMax }) {
+  const driven = ticks.filter((t) => t.steering !== null && t.steering !== undefined);
+  if (!driven.length) return [];
+  const line = (key, name, color) => ({ name, key, color, step: true, points: driven.map((t) => [t.t, t[key]]) });
+  const chart = timeChart(
+    [line("steering", "steering", "#2563eb"), line("throttle", "throttle", "#16a34a"), line("brake", "brake", "#dc2626")],
+    { yMin: -1, yMax: 1, height: 200, width, tMax, label: "the participant's inputs over time", yTitle: "input", yFormat: (v) => v.toFixed(1) },
+  );
+  chart.dataset.role = "inputs-chart";
+  const m = measures || {};
+  const note = h(
+    "p",
+    { class: "muted", "data-role": "human-measures" },
+    `Steering -1 (right) .. +1 (left), throttle and brake 0 .. 1, as the server used them at each step. ` +
+      `Closest gap ${fixed(m.closest_gap_m, 2)} m, closest distance ${fixed(m.closest_distance_m, 2)} m, ` +
+      `${fixed(m.alongside_s, 1)} s alongside, ${m.passing_attempts ?? "–"} passing attempt(s).`,
+  );
+  return [chart, note];
+}
+
 export async function showTrial(id) {
   currentTrial = id;
   closeReplay();
@@ -141,6 +163,7 @@ export async function showTrial(id) {
   $("#belief-chart").replaceChildren(
     beliefChart,
     pcChart,
+    ...humanInputs(data.ticks, data.measures, { width, tMax }),
     conventional
       ? h("p", { class: "note", "data-role": "pc-note" }, "Pc is 0 by design here: the conventional controller holds the level-change potential at 0 and always follows the best trajectory (it never mixes in the fail-safe one).")
       : h("p", { class: "muted" }, `Mixing starts when Pc exceeds Pc,lim = ${pcLim}.`),

@@ -25,6 +25,7 @@ from pydantic import Field, field_validator
 from starlette.background import BackgroundTask
 
 from app.questionnaires.results import questionnaire_results
+from app.race.human_measures import step_and_size, study_measures, trial_measures
 from app.race.players import CONTROLLERS, EGO_CONTROLLERS, ControllerName, OpponentName
 from app.race.results import results
 from app.race.study import StudyPlan
@@ -219,9 +220,12 @@ def get_results(
         raise HTTPException(404, f"no study {study_id}")
     store = state.store
     people = store.list_participants()
-    data = results(store.list_trials(), study_id=study_id, participants=people)
+    trials = store.list_trials()
+    data = results(trials, study_id=study_id, participants=people)
     data["rules"]["in_force"] = state.sessions.options.rules.model_dump()  # for trials from now on
     data["questionnaires"] = questionnaire_results(store.list_answers(), store.list_questionnaires(), people)
+    out = [item["trial_id"] for item in data["excluded"]["by_trial"]]
+    data["human_measures"] = study_measures(trials, out, store.tick_positions)
     return data
 
 
@@ -281,7 +285,9 @@ def trial_telemetry(trial_id: RowId, state: State, services: Services, _: Experi
     reproduced: for a re-run, whether it gave the stored outcome, time and final gap.
     """
     trial = _trial_or_404(state, trial_id)
-    return {"trial": trial, **_telemetry(state, services, trial)}
+    telemetry = _telemetry(state, services, trial)
+    measures = trial_measures(telemetry["ticks"], *step_and_size(trial.get("settings")))
+    return {"trial": trial, **telemetry, "measures": measures}
 
 
 @router.get(
