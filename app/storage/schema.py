@@ -217,9 +217,37 @@ def _m0005_connections_and_counters(db: Database) -> None:
     db["page_sessions"].create_index(["participant_id"])
 
 
+@MIGRATIONS(name="0007_protocols")
+def _m0007_protocols(db: Database) -> None:
+    db["protocols"].create(
+        {
+            "version": int,
+            "name": str,
+            "source": str,
+            "text": str,
+            "sha256": str,
+            "created_at": str,
+            "frozen_at": str,
+        },
+        pk="version",
+        not_null=["name", "source", "text", "sha256", "created_at"],
+    )
+    db["protocols"].create_index(["sha256"])
+    db["plans"].add_column("design", str)
+    db["plans"].add_column("protocol_version", int, fk="protocols", fk_col="version")
+    db["participants"].add_column("pilot", int, not_null_default=0)
+    db["participants"].add_column("registered_via", str)
+    db["instruction_views"].create(
+        {"participant_id": str, "screen": str, "protocol_version": int, "shown_at": str, "continued_at": str},
+        pk=("participant_id", "screen"),
+        foreign_keys=[("participant_id", "participants", "id")],
+        not_null=["shown_at"],
+    )
+
+
 JSON_COLUMNS: dict[str, frozenset[str]] = {
     "participants": frozenset({"consent", "calibration"}),
-    "plans": frozenset({"trials"}),
+    "plans": frozenset({"trials", "design"}),
     "studies": frozenset({"config"}),
     "trials": frozenset({"settings", "input_health", "mpc"}),
     "decisions": frozenset({"belief", "best", "fail_safe", "mixed", "predicted"}),
@@ -260,6 +288,10 @@ COLUMNS: dict[str, dict[str, str]] = {
         "plan_position": "index in the plan's trials of the next trial to run [-]",
         "created_at": "when the participant was created, ISO-8601 UTC [timestamp]",
         "updated_at": "when the participant row last changed, ISO-8601 UTC [timestamp]",
+        "pilot": "1 for a pilot participant: out of the results and `racelab analyse` unless pilots are "
+        "asked for [bool]; 0 before migration 0007",
+        "registered_via": "study code of the self-registration link the participant joined by "
+        "(/join/STUDY_CODE?pid=ID); NULL when the experimenter created them [-]",
     },
     "plans": {
         "participant_id": "participant the plan belongs to [-]",
@@ -267,8 +299,32 @@ COLUMNS: dict[str, dict[str, str]] = {
         "practice_count": "number of practice trials at the start of the plan [-]",
         "trials_per_controller": "measured (non-practice) trials per ego controller [-]",
         "first": "controller of the first measured trial (counterbalancing) [-]; NULL for 'sim'",
-        "trials": "ordered JSON list of {index, controller, seed, practice} [-]",
+        "trials": "ordered JSON list of {index, controller, seed, practice, block}; block: 0-based "
+        "block number (missing before migration 0007: a block is then a run of one controller and "
+        "practice flag) [-]",
         "created_at": "when the plan was stored, ISO-8601 UTC [timestamp]",
+        "design": "the realised order (JSON: order 'alternating' or 'blocked', counterbalancing "
+        "'rotation' or 'williams', blocks_per_controller, row: the participant's controller order, "
+        "blocks: each block's controller in order) [-]; NULL before migration 0007 and for 'sim'",
+        "protocol_version": "protocols.version the plan was made from; NULL without a protocol file [-]",
+    },
+    "protocols": {
+        "version": "protocol version, from 1; a changed protocol is a new version, never an edit [-]",
+        "name": "the protocol's name (its file's `name`, else the file name) [-]",
+        "source": "file the protocol was read from, as given to racelab serve --protocol [-]",
+        "text": "canonical text of the protocol in force: sorted-key JSON of the validated file with "
+        "defaults filled in and the exclusion rules in force [-]",
+        "sha256": "SHA-256 of the canonical text's UTF-8 bytes, 64 hex digits [-]",
+        "created_at": "when this version was first stored, ISO-8601 UTC [timestamp]",
+        "frozen_at": "when the first participant started a trial under it, ISO-8601 UTC [timestamp]; "
+        "NULL while no one has",
+    },
+    "instruction_views": {
+        "participant_id": "participant who was shown the screen [-]",
+        "screen": "which instruction screen: 'start', 'block-N' (before block N, 0-based) or 'end' [-]",
+        "protocol_version": "protocols.version whose text was shown [-]",
+        "shown_at": "when the screen was first shown, ISO-8601 UTC [timestamp]",
+        "continued_at": "when the participant pressed Continue, ISO-8601 UTC [timestamp]; NULL before",
     },
     "studies": {
         "id": "study id [-]",

@@ -19,6 +19,7 @@ from __future__ import annotations
 import atexit
 import contextlib
 import functools
+import hashlib
 import json
 import logging
 import re
@@ -78,13 +79,24 @@ EXPERIMENTER = "experimenter"
 PARTICIPANT_FIELDS = frozenset({"status", "notes", "input_source", "calibration", "consent", "plan_position"})
 """Participant columns ``update_participant`` may change."""
 
-PLAN_KEYS = frozenset({"seed", "practice_count", "trials_per_controller", "first", "trials", "created_at"})
-"""Keys a plan dict may carry (all optional: {} is an empty plan); ``first``: first measured controller."""
+PLAN_KEYS = frozenset(
+    {"seed", "practice_count", "trials_per_controller", "first", "trials", "created_at", "design", "protocol_version"}
+)
+"""Keys a plan dict may carry (all optional: {} is an empty plan); ``first``: first measured
+controller; ``design``: the realised order; ``protocol_version``: the protocol it was made from."""
 
 PLAN_ENTRY_KEYS = frozenset({"index", "controller", "seed", "practice"})
 """Keys every entry of a plan's ``trials`` list must carry."""
 
 _ID_CHARS = re.compile(r"[A-Za-z0-9_-]+")
+
+
+class RegistrationRefused(ValueError):
+    """A self-registration link's id belongs to a participant it did not register."""
+
+
+class RegistrationFull(RegistrationRefused):
+    """A self-registration link's study has as many participants as its cap."""
 
 
 class TrialRunning(ValueError):
@@ -234,12 +246,22 @@ def _plan_row(participant_id: str, plan: Mapping[str, Any]) -> dict[str, Any]:
             "first": plan.get("first"),
             "trials": list(trials),
             "created_at": plan.get("created_at") or utc_now(),
+            "design": plan.get("design"),
+            "protocol_version": plan.get("protocol_version"),
         },
     )
 
 
 def _insert_participant(
-    db: Database, participant_id: str, plan_row: dict, *, notes: str, input_source: str, token_hash: str
+    db: Database,
+    participant_id: str,
+    plan_row: dict,
+    *,
+    notes: str,
+    input_source: str,
+    token_hash: str,
+    pilot: bool = False,
+    registered_via: str | None = None,
 ) -> None:
     """Insert a participant and its plan (inside a writer transaction); ValueError if it exists."""
     if db.execute("SELECT 1 FROM participants WHERE id = ?", [participant_id]).fetchone():
@@ -257,6 +279,8 @@ def _insert_participant(
             "plan_position": 0,
             "created_at": now,
             "updated_at": now,
+            "pilot": int(bool(pilot)),
+            "registered_via": registered_via,
         }
     )
     db["plans"].insert(plan_row)
@@ -273,6 +297,9 @@ def _public_plan(row: sqlite3.Row) -> dict[str, Any]:
     """A plans row in the shape it was given: without its participant_id."""
     plan = _decode("plans", row)
     del plan["participant_id"]
+    for key in ("design", "protocol_version"):  # the plans of migration 0007 name them
+        if plan.get(key, 0) is None:
+            del plan[key]
     return plan
 
 
@@ -517,6 +544,7 @@ class Store:
         plan: Mapping[str, Any] | Callable[[int], Mapping[str, Any]],
         notes: str = "",
         input_source: str = "browser",
+        pilot: bool = False,
         wait_s: float | None = None,
     ) -> str:
         """Create a participant (status 'new') with its plan (keys ``PLAN_KEYS``); returns its new token.
@@ -545,11 +573,142 @@ class Store:
                     notes=str(notes),
                     input_source=str(input_source),
                     token_hash=hash_token(token),
+                    pilot=pilot,
                 )
 
         self._call(job, "create_participant", wait_s)
         log.info("created participant %s", participant_id)
         return token
+
+    def register_participant(
+        self,
+        participant_id: str,
+        *,
+        study_code: str,
+        cap: int,
+        plan: Callable[[int], Mapping[str, Any]],
+        wait_s: float | None = None,
+    ) -> tuple[str, bool]:
+        """A page session credential for the participant of a self-registration link
+        (``/join/STUDY_CODE?pid=ID``), made on their first visit; returns (credential, created).
+
+        The same id again resumes the same participant (a new credential, never a second
+        participant). RegistrationRefused when the id belongs to a participant the link did not
+        make, or when ``cap`` participants registered by this study code exist already. plan: as
+        ``create_participant``'s, called in the insert's transaction.
+        """
+        validate_participant_id(participant_id)
+        credential = new_token()
+
+        def job(db: Database) -> bool:
+            with db.atomic():
+                row = db.execute(
+                    "SELECT registered_via FROM participants WHERE id = ?", [participant_id]
+                ).fetchone()
+                created = row is None
+                if row is not None and row[0] != study_code:
+                    raise RegistrationRefused(
+                        f"the id {participant_id!r} is taken by a participant this link did not register"
+                    )
+                if created:
+                    made = db.execute(
+                        "SELECT count(*) FROM participants WHERE registered_via = ?", [study_code]
+                    ).fetchone()[0]
+                    if made >= cap:
+                        raise RegistrationFull(f"this study is full: all {cap} places are taken")
+                    number = _next_participant_number(db)
+                    _insert_participant(
+                        db,
+                        participant_id,
+                        _plan_row(participant_id, plan(number)),
+                        notes="",
+                        input_source="browser",
+                        token_hash=hash_token(new_token()),  # never shown: the link is the way in
+                        registered_via=study_code,
+                    )
+                db.execute(
+                    "INSERT INTO page_sessions (token_hash, participant_id, created_at) VALUES (?, ?, ?)",
+                    [hash_token(credential), participant_id, utc_now()],
+                )
+                return created
+
+        created = self._call(job, "register_participant", wait_s)
+        if created:
+            log.info("participant %s registered by study code %s", participant_id, study_code)
+        return credential, created
+
+    # ------------------------------------------------------------------ protocols
+    def store_protocol(self, *, name: str, source: str, text: str, wait_s: float | None = None) -> dict[str, Any]:
+        """The stored protocol version of this canonical ``text``: the existing one with its SHA-256,
+        else a new version (the previous versions stay as they are: a change is never an edit)."""
+        digest = hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+        def job(db: Database) -> int:
+            with db.atomic():
+                row = db.execute(
+                    "SELECT version FROM protocols WHERE sha256 = ? ORDER BY version LIMIT 1", [digest]
+                ).fetchone()
+                if row is not None:
+                    return int(row[0])
+                last = db.execute("SELECT coalesce(max(version), 0) FROM protocols").fetchone()[0]
+                db["protocols"].insert(
+                    {
+                        "version": last + 1,
+                        "name": name,
+                        "source": source,
+                        "text": text,
+                        "sha256": digest,
+                        "created_at": utc_now(),
+                        "frozen_at": None,
+                    }
+                )
+                return last + 1
+
+        version = self._call(job, "store_protocol", wait_s)
+        stored = self.protocol(version)
+        assert stored is not None
+        return stored
+
+    def protocol(self, version: int) -> dict[str, Any] | None:
+        """One protocol version (version, name, source, text, sha256, created_at, frozen_at), or None."""
+        return self._one("protocols", "SELECT * FROM protocols WHERE version = ?", [version])
+
+    def protocols(self) -> list[dict[str, Any]]:
+        """Every protocol version, oldest first."""
+        return self._rows("protocols", "SELECT * FROM protocols ORDER BY version")
+
+    # ------------------------------------------------------------------ instruction screens
+    def instruction_views(self, participant_id: str) -> list[dict[str, Any]]:
+        """The instruction screens the participant was shown (screen, protocol_version, shown_at,
+        continued_at), in the order first shown."""
+        return self._rows(
+            "instruction_views",
+            "SELECT * FROM instruction_views WHERE participant_id = ? ORDER BY shown_at, screen",
+            [participant_id],
+        )
+
+    def instruction_shown(
+        self, participant_id: str, screen: str, protocol_version: int | None, *, continued: bool = False
+    ) -> Future[None]:
+        """Note that ``screen`` was shown (the first time counts) or, ``continued``, that the
+        participant pressed Continue on it (the first press counts)."""
+        now = utc_now()
+
+        def job(db: Database) -> None:
+            with db.atomic():
+                db.execute(
+                    "INSERT OR IGNORE INTO instruction_views (participant_id, screen, protocol_version, "
+                    "shown_at) VALUES (?, ?, ?, ?)",
+                    [participant_id, screen, protocol_version, now],
+                )
+                if continued:
+                    db.execute(
+                        "UPDATE instruction_views SET continued_at = ? WHERE participant_id = ? AND screen = ? "
+                        "AND continued_at IS NULL",
+                        [now, participant_id, screen],
+                    )
+
+        return self._fire(job, "instruction_shown")
 
     def reset_participant_token(self, participant_id: str, *, wait_s: float | None = None) -> str:
         """A new token for ``participant_id`` (the old one, and its join link, stop working).
@@ -601,6 +760,7 @@ class Store:
             plans = {row["participant_id"]: _public_plan(row) for row in plan_rows}
         for person in people:
             person["plan"] = plans.get(person["id"])
+            person["pilot"] = bool(person.get("pilot"))
         return people
 
     def participant_for_token(self, token: str) -> dict[str, Any] | None:
@@ -703,6 +863,7 @@ class Store:
                 db.execute(f"DELETE FROM decisions WHERE {owned}", [participant_id])
                 db.execute(f"DELETE FROM inputs WHERE {owned}", [participant_id])
                 db.execute("DELETE FROM page_sessions WHERE participant_id = ?", [participant_id])
+                db.execute("DELETE FROM instruction_views WHERE participant_id = ?", [participant_id])
                 db.execute("DELETE FROM trials WHERE participant_id = ?", [participant_id])
                 db.execute("DELETE FROM plans WHERE participant_id = ?", [participant_id])
                 db.execute("DELETE FROM participants WHERE id = ?", [participant_id])
@@ -767,6 +928,12 @@ class Store:
                 ).fetchone()
                 if running is not None and participant_id != SIM_PARTICIPANT:
                     raise TrialRunning(f"participant {participant_id!r} already races trial {running[0]}")
+                # the first trial under a protocol freezes it (the plan names its version)
+                db.execute(
+                    "UPDATE protocols SET frozen_at = ? WHERE frozen_at IS NULL AND version = "
+                    "(SELECT protocol_version FROM plans WHERE participant_id = ?)",
+                    [row["started_at"], participant_id],
+                )
                 return int(db["trials"].insert(row).last_pk)
 
         trial_id = self._call(job, "start_trial", wait_s)

@@ -79,6 +79,8 @@ def test_participant_and_plan_read_back(store, plan):
         "consent": None,
         "calibration": None,
         "plan_position": 0,
+        "pilot": False,
+        "registered_via": None,
     }
     assert person["created_at"] == person["updated_at"]
     assert {k: v for k, v in stored_plan.items() if k != "created_at"} == plan  # booleans stay booleans
