@@ -115,6 +115,9 @@ def build_parser() -> argparse.ArgumentParser:
     analyse = sub.add_parser("analyse", help="compare the controllers by participant on the human trials")
     analyse.add_argument("--db", metavar="PATH", type=existing_db, required=True, help="SQLite file to read")
     analyse.add_argument("--json", action="store_true", help="print the analysis as JSON")
+    analyse.add_argument(
+        "--include-pilots", action="store_true", help="count pilot participants' trials (left out by default)"
+    )
     analyse.set_defaults(func=cmd_analyse)
 
     settings = sub.add_parser("settings", help="list every setting and its default")

@@ -247,7 +247,7 @@ ANALYSED_COLUMNS = (
 
 
 def _stored_study(db: Path) -> tuple[list[dict], list[dict]]:
-    """Every trial (ANALYSED_COLUMNS) and participant (id, status) of a database, read-only."""
+    """Every trial (ANALYSED_COLUMNS) and participant (id, status, pilot) of a database, read-only."""
     import sqlite3
 
     from app.storage.export import open_readonly
@@ -256,7 +256,9 @@ def _stored_study(db: Path) -> tuple[list[dict], list[dict]]:
     conn.row_factory = sqlite3.Row
     try:
         trials = [dict(r) for r in conn.execute(f"SELECT {ANALYSED_COLUMNS} FROM trials ORDER BY id")]
-        people = [dict(r) for r in conn.execute("SELECT id, status FROM participants ORDER BY id")]
+        columns = {r[1] for r in conn.execute("PRAGMA table_info(participants)")}
+        pilot = "pilot" if "pilot" in columns else "0 AS pilot"  # before migration 0007: no pilots
+        people = [dict(r) for r in conn.execute(f"SELECT id, status, {pilot} FROM participants ORDER BY id")]
     except sqlite3.DatabaseError as error:
         raise CliError(f"{db} cannot be read: {error}") from None
     finally:
@@ -270,7 +272,7 @@ def cmd_analyse(args: argparse.Namespace) -> int:
     from app.race.results import results
 
     trials, people = _stored_study(args.db)
-    data = results(trials, participants=people)
+    data = results(trials, participants=people, include_pilots=args.include_pilots)
     humans = sorted({r["participant_id"] for r in data["per_participant"] if r["opponent"] == "human"})
     report = {
         "database": str(args.db),

@@ -12,6 +12,7 @@ from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 from app.live.clock import Clock
+from app.live.instructions import Screen, due_screen
 from app.live.protocol import StateMessage
 from app.live.sessions import Session, SessionOptions
 from app.storage.store import Store
@@ -33,6 +34,7 @@ class SessionManager:
         code_version: str,
         wheel_factory: Callable[[str], Any] | None = None,
         view_layers: frozenset = frozenset(),
+        protocols: Any = None,
     ):
         self.store = store
         self.settings = settings
@@ -42,6 +44,8 @@ class SessionManager:
         self.wheel_factory = wheel_factory
         self.view_layers = view_layers
         """Server-wide default of what participants see; a participant's plan may set its own ('view')."""
+        self.protocols = protocols
+        """The store's protocol versions (``app.study.versions.ProtocolLibrary``), None: no screens."""
         self.sessions: dict[str, Session] = {}
         self.executor = ThreadPoolExecutor(max_workers=4, thread_name_prefix="race")
         self.build_executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="build")
@@ -71,6 +75,7 @@ class SessionManager:
                 on_change=self._changed,
                 on_motion=self._moved,
                 view_layers=frozenset(participant["plan"].get("view", self.view_layers)),
+                screen_due=self._screens_of(participant),
             )
             session = self.sessions[pid]
             self.connect_wheel(session)
@@ -79,6 +84,20 @@ class SessionManager:
                 asyncio.get_running_loop().run_in_executor(self.build_executor, session.prepare)
             self._changed(session, session.state())  # the views show the coming start at once
         return self.sessions[pid]
+
+    def _screens_of(self, participant: dict) -> Callable[[int], Screen | None] | None:
+        """The participant's due instruction screen by plan position, None without a protocol."""
+        plan = participant["plan"]
+        protocol = self.protocols.get(plan.get("protocol_version")) if self.protocols is not None else None
+        if protocol is None:
+            return None
+        pid = participant["id"]
+
+        def due(position: int) -> Screen | None:
+            continued = {v["screen"] for v in self.store.instruction_views(pid) if v["continued_at"]}
+            return due_screen(plan, protocol, position, continued)
+
+        return due
 
     def connect_wheel(self, session: Session) -> bool:
         """Open the session's server-host wheel if it has none yet; False (and ``wheel_error`` set,

@@ -32,8 +32,9 @@ BURST_BYTES = BURST_MESSAGES * 256
 RAW_KEY_NAMES = ("left", "right", "throttle", "brake")
 """Keyboard controls a raw input may report as held."""
 
-PHASES = ("ready", "countdown", "running", "finished", "done")
-"""A trial goes ready -> countdown -> running -> finished -> (next) ready ... -> done."""
+PHASES = ("instructions", "ready", "countdown", "running", "finished", "done")
+"""A trial goes ready -> countdown -> running -> finished -> (next) ready ... -> done; an
+instruction screen of the protocol (phase 'instructions') may come before a 'ready' or 'done'."""
 
 
 class _Strict(BaseModel):
@@ -173,7 +174,9 @@ class StateMessage(_Strict):
     trial: 1-based number of this trial in the plan, of ``trials``; practice: a practice trial.
     ego / opponent: the simulation's state (the end of the step being played); motion: the
     arcs that lead there from the start of the step; paused: the experimenter paused the race;
-    aborted: why the last trial stopped early (it will be repeated), else null.
+    aborted: why the last trial stopped early (it will be repeated), else null; screen: the
+    instruction screen due in phase 'instructions' ('start', 'block-N', 'end'; the page fetches
+    it from GET /api/me/instructions), else null.
     """
 
     type: Literal["state"] = "state"
@@ -199,6 +202,7 @@ class StateMessage(_Strict):
     motion: MotionView | None = None
     paused: bool = False
     aborted: str | None = None
+    screen: str | None = None
 
 
 class MotionMessage(_Strict):

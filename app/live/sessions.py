@@ -27,6 +27,7 @@ from typing import Any
 from app.live.budget import MessageBudget
 from app.live.clock import Clock
 from app.live.input_health import MAX_STALE_SHARE, input_health, invalid_reason
+from app.live.instructions import Screen
 from app.live.latch import INPUT_TIMEOUT_S, InputLatch, InputState
 from app.live.protocol import (
     InputMessage,
@@ -144,6 +145,10 @@ class Session:
     """Called when the arcs change between two states (each sub-step)."""
     stale_ticks: int = 0
     """Ticks of the current (or last) trial that found the input stale [-]."""
+    screen_due: Callable[[int], Screen | None] | None = None
+    """The instruction screen due at a plan position (``app.live.instructions``), None: no screens."""
+    screen: Screen | None = None
+    """The instruction screen the session waits on (phase 'instructions'), else None."""
 
     def __post_init__(self) -> None:
         self.latch = InputLatch(self.clock, self.options.input_timeout_s)
@@ -155,8 +160,7 @@ class Session:
         self._task: asyncio.Task | None = None
         self._abort = asyncio.Event()
         self._building: asyncio.Future | None = None  # the started trial, built during its countdown
-        if self.position >= len(self.plan["trials"]):
-            self.phase = "done"
+        self.phase = self._between_trials()
 
     # --- inputs: socket -> latch -> trial, and every message to the recorder ---------------
     @property
@@ -223,6 +227,20 @@ class Session:
     def set_health(self, message) -> None:
         """Keep the page's latest health report, with when it arrived (monotonic)."""
         self.page_health = {**message.model_dump(exclude={"type"}), "received_s": time.monotonic()}
+
+    # --- instruction screens (app.live.instructions) --------------------------------------
+    def _between_trials(self) -> str:
+        """The phase before the next trial: 'instructions' while a screen is due, else 'ready' or 'done'."""
+        self.screen = self.screen_due(self.position) if self.screen_due is not None else None
+        if self.screen is not None:
+            return "instructions"
+        return "ready" if self.item is not None else "done"
+
+    async def instructions_continued(self) -> None:
+        """The participant pressed Continue on the due screen (stored): the next screen or trial."""
+        if self.phase == "instructions":
+            self.phase = self._between_trials()
+            await self._broadcast()
 
     # --- plan ---------------------------------------------------------------------------
     @property
@@ -420,8 +438,8 @@ class Session:
         self.position += 1
         self.trial = None  # 'ready' shows the coming trial's start, not the last one's end
         self.store.update_participant(self.participant_id, plan_position=self.position)
-        self.phase = "ready" if self.item is not None else "done"
-        if self.phase == "done":
+        self.phase = self._between_trials()
+        if self.item is None:
             self.store.update_participant(self.participant_id, status="done")
         await self._broadcast()
 
@@ -546,6 +564,7 @@ class Session:
             motion=_motion_view(motion) if motion is not None else _standing_view(ego, opp),
             paused=self.paused,
             aborted=self.last_abort if self.phase == "ready" else None,
+            screen=self.screen.key if self.phase == "instructions" and self.screen else None,
         )
 
     async def _broadcast(self) -> None:

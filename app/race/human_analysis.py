@@ -467,6 +467,9 @@ def format_exclusions(excluded: Mapping[str, Any]) -> str:
     gone = excluded["withdrawn"]
     if gone["participants"]:
         parts.append(f"{gone['trials']} of withdrawn participant(s) {', '.join(gone['participants'])}")
+    pilots = excluded.get("pilot") or {}
+    if pilots.get("participants"):
+        parts.append(f"{pilots['trials']} of pilot participant(s) {', '.join(pilots['participants'])}")
     parts += [f"{n} {status}" for status, n in excluded["not_finished"].items()]
     parts += [f"{excluded[k]} {k.replace('_', ' ')}" for k in ("practice", "no_outcome") if excluded[k]]
     return f"excluded {excluded['total']} trial(s)" + (f": {'; '.join(parts)}" if parts else "")

@@ -73,21 +73,25 @@ POOLED_NOTES = {
 
 
 def exclusions(
-    trials: Iterable[Mapping[str, Any]], withdrawn: Iterable[str] = ()
+    trials: Iterable[Mapping[str, Any]], withdrawn: Iterable[str] = (), pilots: Iterable[str] = ()
 ) -> tuple[list[Mapping[str, Any]], dict[str, Any]]:
     """The trials that count, and why the others do not.
 
     Each left-out trial is counted under the first reason that applies, in this order: its
-    participant withdrew (any status); not finished (by status: aborted, invalid, running, ...);
-    practice; no known outcome. Returns (kept, {total, withdrawn: {participants, trials},
-    not_finished: {status: trials}, practice, no_outcome}).
+    participant withdrew (any status); its participant is a pilot (``pilots``: their ids, when
+    pilots are left out); not finished (by status: aborted, invalid, running, ...); practice; no
+    known outcome. Returns (kept, {total, withdrawn: {participants, trials}, pilot:
+    {participants, trials}, not_finished: {status: trials}, practice, no_outcome}).
     """
     gone = set(withdrawn)
-    kept, out_by = [], {"withdrawn": 0, "practice": 0, "no_outcome": 0}
+    pilot_ids = set(pilots) - gone
+    kept, out_by = [], {"withdrawn": 0, "pilot": 0, "practice": 0, "no_outcome": 0}
     not_finished: dict[str, int] = defaultdict(int)
     for t in trials:
         if t["participant_id"] in gone:
             out_by["withdrawn"] += 1
+        elif t["participant_id"] in pilot_ids:
+            out_by["pilot"] += 1
         elif t.get("status") != "finished":
             not_finished[str(t.get("status"))] += 1
         elif t.get("practice"):
@@ -100,6 +104,11 @@ def exclusions(
     return kept, {
         "total": total,
         "withdrawn": {"participants": sorted(gone), "trials": out_by["withdrawn"]},
+        "pilot": {
+            "participants": sorted(pilot_ids),
+            "trials": out_by["pilot"],
+            "reason": "pilot participant",
+        },
         "not_finished": dict(sorted(not_finished.items())),
         "practice": out_by["practice"],
         "no_outcome": out_by["no_outcome"],
@@ -315,22 +324,27 @@ def results(
     *,
     study_id: int | None = None,
     participants: Iterable[Mapping[str, Any]] = (),
+    include_pilots: bool = False,
 ) -> dict[str, Any]:
     """Everything the dashboard's results view shows, from the stored trials.
 
     study_id: count only that study's simulated trials (human trials always count).
-    participants: the participant rows (id, status); trials of those whose status is
-    'withdrawn' never count. ``excluded`` says how many trials were left out and why
-    (``exclusions``; trials of other studies are not counted there).
+    participants: the participant rows (id, status, pilot); trials of those whose status is
+    'withdrawn' never count, nor those of pilots unless ``include_pilots``. ``excluded`` says
+    how many trials were left out and why (``exclusions``; trials of other studies are not
+    counted there).
     """
     rows = [
         t for t in trials if study_id is None or t["participant_id"] != "sim" or t.get("study_id") == study_id
     ]
-    withdrawn = [p["id"] for p in participants if p.get("status") == WITHDRAWN]
-    kept, excluded = exclusions(rows, withdrawn)
+    people = list(participants)
+    withdrawn = [p["id"] for p in people if p.get("status") == WITHDRAWN]
+    pilots = [] if include_pilots else [p["id"] for p in people if p.get("pilot")]
+    kept, excluded = exclusions(rows, withdrawn, pilots)
     groups = group_results(kept)
     return {
         "study_id": study_id,
+        "include_pilots": include_pilots,
         "trials": len(kept),
         "excluded": excluded,
         "controllers": controllers_of(kept),

@@ -78,6 +78,9 @@ class ServerSettings(BaseModel):
     """Nice steps the Viser view's process runs below the server (``app.viz.view_process``)."""
     consent: Annotated[Path | None, Flag(metavar="FILE")] = None
     """Consent text participants read (Markdown or HTML file); None: the shipped template."""
+    protocol: Annotated[Path | None, Flag(metavar="FILE")] = None
+    """Study protocol (YAML or JSON; app/study/README.md): design, instruction screens, primary
+    outcome and analysis, exclusions, pilots, self-registration; None: plans from the participant form."""
 
     @field_validator("public_url")
     @classmethod

@@ -50,10 +50,14 @@ def design_rows(counterbalancing: str, k: int) -> list[list[int]]:
         return williams_rows(k)
     if counterbalancing == "rotation":
         return rotation_rows(k)
-    raise ValueError(f"unknown counterbalancing {counterbalancing!r}; use one of {', '.join(COUNTERBALANCING)}")
+    raise ValueError(
+        f"unknown counterbalancing {counterbalancing!r}; use one of {', '.join(COUNTERBALANCING)}"
+    )
 
 
-def order_for(number: int, controllers: tuple[str, ...], counterbalancing: str = "rotation") -> tuple[str, ...]:
+def order_for(
+    number: int, controllers: tuple[str, ...], counterbalancing: str = "rotation"
+) -> tuple[str, ...]:
     """The controllers in the order of participant ``number`` (0-based): row number mod rows."""
     rows = design_rows(counterbalancing, len(controllers))
     return tuple(controllers[i] for i in rows[number % len(rows)])

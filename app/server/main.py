@@ -7,7 +7,7 @@ import logging
 import sqlite3
 import sys
 from contextlib import asynccontextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -23,11 +23,14 @@ from app.live.sessions import SessionOptions
 from app.server import errors
 from app.server.config import ServerSettings
 from app.server.consent import ConsentText, load_consent
+from app.server.registration import RegistrationBudget
 from app.server.routers import dashboard, dashboard_pages, experimenter, pages, participant, ws
 from app.server.security import Guard, redact_tokens
 from app.storage.store import Store
 from app.storage.study_sink import current_code_version
 from app.storage.writer import StoreBusy, StoreFault, fault_kind, is_lock_error
+from app.study.protocol import Protocol, canonical_text, load_protocol, rules_in_force
+from app.study.versions import ProtocolLibrary
 from controllers import mpc_compiled
 from controllers.config import Settings
 
@@ -46,6 +49,13 @@ class AppState:
     viz: Any = None
     new_experimenter_token: str | None = None
     consent: ConsentText | None = None
+    protocol: Protocol | None = None
+    """The protocol file's protocol (``--protocol``), None without one."""
+    protocol_version: dict | None = None
+    """Its stored version (``Store.protocol``): plans made now name it."""
+    protocols: ProtocolLibrary | None = None
+    registrations: RegistrationBudget = field(default_factory=RegistrationBudget)
+    """Visits of the self-registration link (rate limited)."""
 
 
 FULL_COLLECTION_EVERY = 1000
@@ -101,12 +111,30 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
     """The server: opens the store at start-up (creating the experimenter token the first time)."""
     settings = Settings().with_overrides(list(config.settings_overrides))
     consent = load_consent(config.consent)
+    protocol = load_protocol(config.protocol) if config.protocol is not None else None
+    max_stale_share = (
+        rules_in_force(protocol, config.max_stale_share)["max_stale_share"]
+        if protocol
+        else config.max_stale_share
+    )
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
         redact_tokens()  # after uvicorn configured its loggers
         own_store = store or Store(Path(config.db))
         token = own_store.ensure_experimenter_token()
+        protocols = ProtocolLibrary(own_store)
+        version = None
+        if protocol is not None:
+            assert config.protocol is not None
+            version = own_store.store_protocol(
+                name=protocol.name or config.protocol.name,
+                source=str(config.protocol),
+                text=canonical_text(protocol, config.max_stale_share),
+            )
+            log.info(
+                "protocol %s: version %d (sha256 %s)", version["name"], version["version"], version["sha256"]
+            )
         if config.clock == "simulated":
             pause = config.tick_pause_ms / 1000.0
 
@@ -123,14 +151,24 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
             options=SessionOptions(
                 countdown_s=config.countdown_s,
                 result_s=config.result_s,
-                max_stale_share=config.max_stale_share,
+                max_stale_share=max_stale_share,
                 min_free_bytes=int(config.min_free_mib * 2**20),
             ),
             code_version=current_code_version(),
             wheel_factory=_wheel_factory(config),
             view_layers=frozenset(config.participant_view),
+            protocols=protocols,
         )
-        state = AppState(config, own_store, sessions, new_experimenter_token=token, consent=consent)
+        state = AppState(
+            config,
+            own_store,
+            sessions,
+            new_experimenter_token=token,
+            consent=consent,
+            protocol=protocol,
+            protocol_version=version,
+            protocols=protocols,
+        )
         app.state.racelab = state
         if config.viser:
             from app.viz.view_process import ViewProcess  # Viser in its own process

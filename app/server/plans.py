@@ -30,7 +30,11 @@ def blocks_of(plan_items: Sequence[Mapping[str, Any]]) -> list[list[Mapping[str,
     blocks: list[list[Mapping[str, Any]]] = []
     last: object = None
     for item in plan_items:
-        key = ("block", item["block"]) if "block" in item else ("run", item["controller"], bool(item["practice"]))
+        key = (
+            ("block", item["block"])
+            if "block" in item
+            else ("run", item["controller"], bool(item["practice"]))
+        )
         if not blocks or key != last:
             blocks.append([])
         blocks[-1].append(item)
@@ -117,7 +121,10 @@ def _alternating(
             items.append({"controller": controller, "seed": shuffled[controller][i], "practice": False})
     block = -1
     for previous, item in zip([None, *items], items, strict=False):
-        if previous is None or (previous["controller"], previous["practice"]) != (item["controller"], item["practice"]):
+        if previous is None or (previous["controller"], previous["practice"]) != (
+            item["controller"],
+            item["practice"],
+        ):
             block += 1
         item["block"] = block
     return items

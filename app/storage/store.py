@@ -76,11 +76,22 @@ BATCH_S = 1.0
 EXPERIMENTER = "experimenter"
 """Name of the experimenter token in the ``credentials`` table."""
 
-PARTICIPANT_FIELDS = frozenset({"status", "notes", "input_source", "calibration", "consent", "plan_position"})
+PARTICIPANT_FIELDS = frozenset(
+    {"status", "notes", "input_source", "calibration", "consent", "plan_position", "pilot"}
+)
 """Participant columns ``update_participant`` may change."""
 
 PLAN_KEYS = frozenset(
-    {"seed", "practice_count", "trials_per_controller", "first", "trials", "created_at", "design", "protocol_version"}
+    {
+        "seed",
+        "practice_count",
+        "trials_per_controller",
+        "first",
+        "trials",
+        "created_at",
+        "design",
+        "protocol_version",
+    }
 )
 """Keys a plan dict may carry (all optional: {} is an empty plan); ``first``: first measured
 controller; ``design``: the realised order; ``protocol_version``: the protocol it was made from."""
@@ -638,7 +649,9 @@ class Store:
         return credential, created
 
     # ------------------------------------------------------------------ protocols
-    def store_protocol(self, *, name: str, source: str, text: str, wait_s: float | None = None) -> dict[str, Any]:
+    def store_protocol(
+        self, *, name: str, source: str, text: str, wait_s: float | None = None
+    ) -> dict[str, Any]:
         """The stored protocol version of this canonical ``text``: the existing one with its SHA-256,
         else a new version (the previous versions stay as they are: a change is never an edit)."""
         digest = hashlib.sha256(text.encode("utf-8")).hexdigest()

@@ -13,14 +13,17 @@ export const CLIENT_KEYS = Object.freeze({
 export const STATE_KEYS = Object.freeze([
   "aborted", "belief", "best", "controller_hidden", "countdown", "ego", "fail_safe", "gap",
   "input_stale", "last_seq", "mixed", "motion", "opponent", "outcome", "paused", "phase",
-  "potential", "practice", "t", "time_left", "trial", "trials", "type",
+  "potential", "practice", "screen", "t", "time_left", "trial", "trials", "type",
 ]);
 
 /** Keys of the server's motion message (sent between two states when the robot sub-steps). */
 export const MOTION_KEYS = Object.freeze(["motion", "type"]);
 
-/** Phases of a trial: ready -> countdown -> running -> finished -> (next) ready ... -> done. */
-export const PHASES = Object.freeze(["ready", "countdown", "running", "finished", "done"]);
+/**
+ * Phases of a trial: ready -> countdown -> running -> finished -> (next) ready ... -> done; an
+ * instruction screen of the protocol ("instructions") may come before a ready or done.
+ */
+export const PHASES = Object.freeze(["instructions", "ready", "countdown", "running", "finished", "done"]);
 
 /** Most input messages per second the page sends [1/s] (the server refuses more than 120). */
 export const MAX_INPUT_RATE_HZ = 60;

@@ -61,6 +61,8 @@ def test_setup_reports_progress_and_consent_is_recorded_once(live_server):
             "position": 0,
             "trials": 8,
             "practice": 2,
+            "practice_total": 2,
+            "instructions": None,  # no protocol file: no instruction screens
             "live_view": False,
             "track": {"y_min": 0.65, "y_max": 2.35, "robot_size": 0.3},
         }

@@ -43,6 +43,7 @@ from app.storage.export import (
     write_dictionary,
     write_table,
 )
+from app.study.analysis import primary_result
 from controllers.config import SettingsError
 
 log = logging.getLogger(__name__)
@@ -210,17 +211,32 @@ def get_results(
     state: State,
     _: Experimenter,
     study_id: Annotated[int | None, Query(ge=1, le=SQLITE_MAX_INT)] = None,
+    include_pilots: bool | None = None,
 ) -> dict:
     """Blocking rates per participant and controller, the study chart, the paired comparisons and
     the participant-level analysis of the human trials.
 
     study_id: count only that study's simulated trials (human trials always count). Trials of
-    withdrawn participants, practice and unfinished trials never count: ``excluded`` counts them.
+    withdrawn participants, practice and unfinished trials never count, pilots' only with
+    ``include_pilots=1`` (default: the protocol's ``pilots``, else left out): ``excluded``
+    counts them. ``protocol``: the server's protocol version and its primary test.
     """
     if study_id is not None and state.store.get_study(study_id) is None:
         raise HTTPException(404, f"no study {study_id}")
     store = state.store
-    return results(store.list_trials(), study_id=study_id, participants=store.list_participants())
+    protocol = state.protocol
+    if include_pilots is None:
+        include_pilots = protocol is not None and protocol.pilots == "included"
+    data = results(
+        store.list_trials(),
+        study_id=study_id,
+        participants=store.list_participants(),
+        include_pilots=include_pilots,
+    )
+    if protocol is not None:
+        version = store.protocol(state.protocol_version["version"])  # frozen_at as it is now
+        data["protocol"] = primary_result(protocol, version, data["participant_analysis"])
+    return data
 
 
 # ---------------------------------------------------------------------------------- trials

@@ -35,14 +35,35 @@ class NewParticipant(StrictBody):
         list(CONTROLLERS),
         min_length=1,
         max_length=len(EGO_CONTROLLERS),
-        description="ego controllers the plan alternates (default: the paper's two)",
+        description="ego controllers of the plan (default: the paper's two)",
     )
+    order: Literal["alternating", "blocked"] = Field(
+        "alternating", description="alternating: the controllers take turns; blocked: a block of each"
+    )
+    blocks_per_controller: int = Field(1, ge=1, le=50, description="blocked: blocks of each controller")
+    counterbalancing: Literal["rotation", "williams"] = Field(
+        "rotation",
+        description="rotation (the cyclic order) or williams (carry-over balanced) across participants",
+    )
+    pilot: bool = Field(False, description="a pilot: out of the results unless pilots are asked for")
+
+
+PLAN_FIELDS = (
+    "practice",
+    "trials_per_controller",
+    "controllers",
+    "order",
+    "blocks_per_controller",
+    "counterbalancing",
+)
+"""The body's fields a protocol file decides instead."""
 
 
 class ParticipantUpdate(StrictBody):
     """Fields the experimenter may change."""
 
     notes: str | None = Field(None, max_length=2000)
+    pilot: bool | None = None
     status: str | None = Field(None, pattern="^(invited|active|done|withdrawn)$")
 
 
@@ -78,27 +99,58 @@ def create_participant(body: NewParticipant, state: State, _: Experimenter) -> C
         raise HTTPException(422, "the id 'sim' is reserved for simulated studies")
     if len(set(body.controllers)) != len(body.controllers):
         raise HTTPException(422, "each controller may appear only once")
+    decided = sorted(set(PLAN_FIELDS) & body.model_fields_set)
+    if state.protocol is not None and decided:
+        version = state.protocol_version
+        raise HTTPException(
+            422,
+            f"the server runs protocol {version['name']!r} (version {version['version']}): its plans follow "
+            f"it, so leave out {', '.join(decided)}",
+        )
+    if body.order == "alternating" and body.blocks_per_controller != 1:
+        raise HTTPException(422, "blocks_per_controller: only a blocked order has blocks of a controller")
+    if body.trials_per_controller % body.blocks_per_controller:
+        raise HTTPException(
+            422,
+            f"trials_per_controller ({body.trials_per_controller}) must split into "
+            f"blocks_per_controller ({body.blocks_per_controller}) equal blocks",
+        )
     if state.store.get_participant(body.id) is not None:
         raise HTTPException(409, f"participant {body.id!r} exists")
     _check_profile(body.input_source, state.config.devices)
 
     def plan(number: int) -> dict:  # in the writer's transaction: numbers never repeat
         seed = body.seed if body.seed is not None else number
+        if state.protocol is not None:
+            return protocol_plan(state, number, seed)
         return make_plan(
             number,
             practice=body.practice,
             trials_per_controller=body.trials_per_controller,
             seed=seed,
             controllers=tuple(body.controllers),
+            order=body.order,
+            blocks_per_controller=body.blocks_per_controller,
+            counterbalancing=body.counterbalancing,
         )
 
     try:
         token = state.store.create_participant(
-            body.id, plan=plan, notes=body.notes, input_source=body.input_source, wait_s=WRITE_WAIT_S
+            body.id,
+            plan=plan,
+            notes=body.notes,
+            input_source=body.input_source,
+            pilot=body.pilot,
+            wait_s=WRITE_WAIT_S,
         )
     except ValueError as error:  # created by a concurrent request since the check above
         raise HTTPException(409, str(error)) from None
     return CreatedParticipant.for_token(body.id, token, plan=state.store.get_plan(body.id))
+
+
+def protocol_plan(state, number: int, seed: int) -> dict:
+    """The plan of participant ``number`` under the server's protocol, naming its version."""
+    return {**state.protocol.plan(number, seed), "protocol_version": state.protocol_version["version"]}
 
 
 def _check_profile(input_source: str, devices: Path) -> None:

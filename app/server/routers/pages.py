@@ -1,4 +1,5 @@
-"""The participant page: ``GET /join?token=...`` serves ``static/join.html`` to a known participant.
+"""The participant page: ``GET /join?token=...`` serves ``static/join.html`` to a known participant;
+``GET /join/STUDY_CODE?pid=ID`` is the protocol's self-registration link.
 
 The page trades the token for a session credential and drops it from the address bar, so a
 reload asks for ``/join`` alone: that serves the page too, which signs in with the credential it
@@ -6,13 +7,19 @@ kept (or says the link is incomplete)."""
 
 from __future__ import annotations
 
+import html
+import re
 from pathlib import Path
 from typing import Annotated
 
 from fastapi import APIRouter, Query
-from fastapi.responses import FileResponse, PlainTextResponse, Response
+from fastapi import Path as FastApiPath
+from fastapi.responses import FileResponse, HTMLResponse, PlainTextResponse, RedirectResponse, Response
 
-from app.server.deps import State
+from app.server.bodies import ID_PATTERN
+from app.server.deps import WRITE_WAIT_S, State
+from app.server.routers.experimenter import protocol_plan
+from app.storage.store import RegistrationFull, RegistrationRefused
 
 router = APIRouter()
 
@@ -30,3 +37,69 @@ def join(state: State, token: Annotated[str | None, Query(max_length=200)] = Non
             status_code=403,
         )
     return FileResponse(JOIN_PAGE, media_type="text/html", headers={"Cache-Control": "no-store"})
+
+
+@router.get("/join/{study_code}", include_in_schema=False)
+def self_register(
+    study_code: Annotated[str, FastApiPath(max_length=64)],
+    state: State,
+    pid: Annotated[str | None, Query(max_length=200)] = None,
+) -> Response:
+    """A self-registration link (``/join/STUDY_CODE?pid=ID``, from a recruitment site's URL): the
+    first visit makes participant ID with a plan of the server's protocol, a later one resumes
+    them; either way the page opens signed in, with no token to type. Off unless the protocol
+    enables it; capped; visits are rate limited (``registration.RegistrationBudget``: 60 a minute, 30 at once)."""
+    registration = state.protocol.self_registration if state.protocol is not None else None
+    if registration is None or not registration.enabled or study_code != registration.study_code:
+        return notice_page(
+            "No such study", "This study link is not open. Check the link, or ask the experimenter.", 404
+        )
+    if pid is None or not re.fullmatch(ID_PATTERN, pid) or pid == "sim":
+        return notice_page(
+            "This link is incomplete",
+            "The link needs your participant id (?pid=...: 1 to 64 letters, digits, - or _). "
+            "Open the full link from the recruitment site.",
+            400,
+        )
+    if not state.registrations.take():
+        return notice_page(
+            "Please wait a moment", "Many people are joining right now: reload this page in a minute.", 429
+        )
+
+    def plan(number: int) -> dict:
+        return protocol_plan(state, number, number)
+
+    try:
+        credential, _ = state.store.register_participant(
+            pid, study_code=study_code, cap=registration.cap, plan=plan, wait_s=WRITE_WAIT_S
+        )
+    except RegistrationFull:
+        return notice_page(
+            "This study is full",
+            "Thank you for your interest: every place in this study is taken, so you cannot take part. "
+            "Nothing about you has been stored.",
+            403,
+        )
+    except RegistrationRefused:
+        return notice_page(
+            "This id cannot join by this link",
+            "A participant with this id was registered another way. Ask the experimenter for your own join link.",
+            409,
+        )
+    # the page trades the credential for its own and removes it from the address bar, as a join link's token
+    return RedirectResponse(
+        f"/join?token={credential}", status_code=303, headers={"Cache-Control": "no-store"}
+    )
+
+
+def notice_page(title: str, text: str, status: int) -> HTMLResponse:
+    """A plain page that says one thing (in the participant page's style)."""
+    body = (
+        '<!doctype html><html lang="en"><head><meta charset="utf-8">'
+        '<meta name="viewport" content="width=device-width, initial-scale=1">'
+        f'<title>RaceLab: {html.escape(title)}</title><link rel="icon" href="data:,">'
+        '<link rel="stylesheet" href="/static/css/join.css"></head><body>'
+        f'<section class="screen card" id="notice"><h1>{html.escape(title)}</h1><p>{html.escape(text)}</p></section>'
+        "</body></html>"
+    )
+    return HTMLResponse(body, status_code=status, headers={"Cache-Control": "no-store"})

@@ -5,12 +5,16 @@ from __future__ import annotations
 import dataclasses
 from typing import Annotated
 
+from anyio import from_thread
 from fastapi import APIRouter, HTTPException, Query
+from fastapi import Path as FastApiPath
 from pydantic import BaseModel, ConfigDict, Field
 
+from app.live.instructions import Screen, due_screen
 from app.server.access import consent_given, consent_refusal
 from app.server.calibration import Calibration
 from app.server.deps import WRITE_WAIT_S, Participant, State, pair_view
+from app.server.plans import blocks_of
 from app.storage.store import utc_now
 
 router = APIRouter(prefix="/api/me", tags=["participant"])
@@ -47,6 +51,10 @@ class Setup(BaseModel):
     position: int = Field(description="plan items done [-]")
     trials: int = Field(description="plan items in all [-]")
     practice: int = Field(description="practice trials at the start of the plan [-]")
+    practice_total: int = Field(0, description="practice trials in the whole plan [-]")
+    instructions: str | None = Field(
+        None, description="the instruction screen due now ('start', 'block-N', 'end'), else null"
+    )
     live_view: bool
     track: dict = Field(description="lateral range y_min, y_max and robot_size of the track [m]")
 
@@ -79,17 +87,82 @@ def page_session(participant: Participant, state: State) -> PageSession:
 def setup(participant: Participant, state: State) -> Setup:
     """The participant's consent, calibration and progress, so the page can resume where they were."""
     plan = participant.get("plan") or {}
+    items = plan.get("trials") or []
+    leading = next((i for i, item in enumerate(items) if not item["practice"]), len(items))
+    screen = _due_screen(participant, state)
     return Setup(
         id=participant["id"],
         status=participant.get("status") or "new",
         consent=participant.get("consent"),
         calibration=participant.get("calibration"),
         position=int(participant.get("plan_position") or 0),
-        trials=len(plan.get("trials") or []),
-        practice=int(plan.get("practice_count") or 0),
+        trials=len(items),
+        practice=leading,
+        practice_total=sum(1 for item in items if item["practice"]),
+        instructions=screen.key if screen else None,
         live_view=state.viz is not None,
         track=dataclasses.asdict(state.sessions.settings.track),
     )
+
+
+class InstructionScreen(BaseModel):
+    """The instruction screen due now (``app.live.instructions``), or none (``screen`` null)."""
+
+    screen: str | None = Field(
+        description="'start', 'block-N' (before block N, 0-based), 'end'; null: none due"
+    )
+    kind: str | None = Field(None, description="'start', 'block' or 'end'")
+    block: int | None = Field(None, description="the block it opens (0-based), for kind 'block'")
+    blocks: int = Field(0, description="blocks in the plan [-]")
+    html: str = Field("", description="the protocol's Markdown with its placeholders filled in, sanitised")
+
+
+def _due_screen(participant: dict, state) -> Screen | None:
+    plan = participant.get("plan") or {}
+    protocol = state.protocols.get(plan.get("protocol_version")) if state.protocols is not None else None
+    if protocol is None:
+        return None
+    continued = {v["screen"] for v in state.store.instruction_views(participant["id"]) if v["continued_at"]}
+    return due_screen(plan, protocol, int(participant.get("plan_position") or 0), continued)
+
+
+@router.get("/instructions")
+def instructions(participant: Participant, state: State) -> InstructionScreen:
+    """The instruction screen due now (its first showing is stored), or ``screen`` null."""
+    screen = _due_screen(participant, state)
+    if screen is None or consent_given(participant) is not True:
+        return InstructionScreen(screen=None)
+    state.store.instruction_shown(participant["id"], screen.key, participant["plan"].get("protocol_version"))
+    return InstructionScreen(
+        screen=screen.key,
+        kind=screen.kind,
+        block=screen.block,
+        blocks=len(blocks_of(participant["plan"]["trials"])),
+        html=screen.html,
+    )
+
+
+@router.post("/instructions/{screen}/continue")
+def continue_instructions(
+    screen: Annotated[str, FastApiPath(pattern=r"^(start|end|block-[0-9]{1,4})$")],
+    participant: Participant,
+    state: State,
+) -> InstructionScreen:
+    """The participant pressed Continue on ``screen``: stored; the next screen due (or none).
+
+    409 when ``screen`` is not the one due (a stale page: it shows the due one again)."""
+    _require_consent(participant)
+    due = _due_screen(participant, state)
+    if due is None or due.key != screen:
+        raise HTTPException(
+            409, f"the screen {screen!r} is not the one due now ({due.key if due else 'none'})"
+        )
+    version = participant["plan"].get("protocol_version")
+    state.store.instruction_shown(participant["id"], screen, version, continued=True).result(WRITE_WAIT_S)
+    session = state.sessions.sessions.get(participant["id"])
+    if session is not None:
+        from_thread.run(session.instructions_continued)
+    return instructions(state.store.get_participant(participant["id"]), state)
 
 
 @router.get("/consent")
