@@ -37,6 +37,7 @@ SPELLED = [
     (["--view-hz", "30"], "view_hz", 30.0),
     (["--view-nice", "10"], "view_nice", 10),
     (["--consent", "consent.md"], "consent", Path("consent.md")),
+    (["--protocol", "study.yaml"], "protocol", Path("study.yaml")),
 ]
 
 

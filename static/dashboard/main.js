@@ -3,7 +3,7 @@
 import { ApiError, api, download, setToken, token } from "./api.js";
 import { $, h, zoneName } from "./dom.js";
 import { startLive, stopLive } from "./live.js";
-import { loadParticipants, setPublicUrl, setUpParticipants } from "./participants.js";
+import { loadParticipants, setProtocol, setPublicUrl, setUpParticipants } from "./participants.js";
 import { loadResults, setStudyChoices } from "./results.js";
 import { loadStudies, resumeStudyJob, setUpStudies } from "./studies.js";
 import { closeReplay, loadTrials, setUpTrials } from "./trials.js";
@@ -81,6 +81,7 @@ async function enter() {
     return;
   }
   setPublicUrl(server.public_url);
+  setProtocol(server.protocol || null);
   const defaults = server.default_controllers || ["conventional", "mixed"];
   setControllerChoices($("#study-controllers"), "Controllers", server.controllers, defaults);
   setControllerChoices($("#participant-controllers"), "Controllers the plan alternates", server.controllers, defaults);

@@ -63,6 +63,15 @@ export function planControllers(plan) {
   return names;
 }
 
+/** The realised order of a plan: its design and each block's controller ("blocked: mixed | conventional"). */
+export function orderText(plan) {
+  const design = plan && plan.design;
+  if (!design) return plan && plan.trials && plan.trials.length ? "alternating" : "";
+  const blocks = design.order === "blocked" ? design.blocks.join(" | ") : design.row.join(", ");
+  const version = plan.protocol_version ? ` (protocol v${plan.protocol_version})` : "";
+  return `${design.order}, ${design.counterbalancing}: ${blocks}${version}`;
+}
+
 /** Withdrawn and declined are final: no status brings the participant back, only new consent. */
 const FINAL_STATUSES = ["withdrawn", "declined"];
 
@@ -125,11 +134,12 @@ function row(p) {
   return h(
     "tr",
     { "data-participant": p.id },
-    h("td", {}, p.id),
+    h("td", {}, p.id, ...(p.pilot ? [" ", h("span", { class: "badge", "data-role": "pilot" }, "pilot")] : [])),
     h("td", {}, ...statusCell(p)),
     h("td", {}, planText(p)),
     h("td", { "data-role": "controllers" }, planControllers(p.plan).join(", ")),
     h("td", {}, p.plan && p.plan.first ? p.plan.first : ""),
+    h("td", { "data-role": "order" }, orderText(p.plan)),
     h("td", {}, p.input_source),
     h("td", {}, when(p.created_at)),
     linkCell,
@@ -169,6 +179,24 @@ function showLink(created) {
   $("#join-link").hidden = false;
 }
 
+let protocolInForce = null;
+
+/** With a protocol file the server makes every plan from it: the form's plan fields go. */
+export function setProtocol(protocol) {
+  protocolInForce = protocol;
+  for (const field of document.querySelectorAll("#new-participant [data-plan-field]")) field.hidden = Boolean(protocol);
+  const note = $("#protocol-plan");
+  note.hidden = !protocol;
+  if (!protocol) return;
+  const d = protocol.design;
+  const frozen = protocol.frozen_at ? `frozen ${when(protocol.frozen_at)}` : "not frozen yet (it is, once a participant starts)";
+  const link = protocol.self_registration_path ? ` Self-registration: ${publicUrl}${protocol.self_registration_path}ID (at most ${d.self_registration.cap}).` : "";
+  note.textContent =
+    `Plans follow protocol "${protocol.name}" v${protocol.version} (SHA-256 ${protocol.sha256.slice(0, 12)}…, ${frozen}): ` +
+    `${d.order}, ${d.counterbalancing}, ${d.controllers.join(", ")}, ${d.trials_per_controller} per controller, ` +
+    `${d.practice} practice${d.order === "blocked" ? " per block" : ""}; primary outcome ${d.primary_outcome} by ${d.analysis}.${link}`;
+}
+
 export function setUpParticipants() {
   const form = $("#new-participant");
   form.addEventListener("submit", async (event) => {
@@ -176,12 +204,20 @@ export function setUpParticipants() {
     const data = new FormData(form);
     const body = {
       id: data.get("id").trim(),
-      practice: Number(data.get("practice")),
-      trials_per_controller: Number(data.get("trials_per_controller")),
       notes: data.get("notes") || "",
       input_source: data.get("input_source"),
-      controllers: data.getAll("controllers"),
+      pilot: data.get("pilot") === "on",
     };
+    if (!protocolInForce) {
+      Object.assign(body, {
+        practice: Number(data.get("practice")),
+        trials_per_controller: Number(data.get("trials_per_controller")),
+        controllers: data.getAll("controllers"),
+        order: data.get("order"),
+        blocks_per_controller: Number(data.get("blocks_per_controller")),
+        counterbalancing: data.get("counterbalancing"),
+      });
+    }
     if (data.get("seed") !== "") body.seed = Number(data.get("seed"));
     $("#participant-error").textContent = "";
     try {

@@ -72,6 +72,8 @@ function exclusionText(excluded) {
   const parts = [];
   const gone = excluded.withdrawn;
   if (gone.participants.length) parts.push(`${gone.trials} of withdrawn ${gone.participants.join(", ")}`);
+  const pilots = excluded.pilot;
+  if (pilots && pilots.participants.length) parts.push(`${pilots.trials} of pilot ${pilots.participants.join(", ")}`);
   for (const [status, n] of Object.entries(excluded.not_finished)) parts.push(`${n} ${status}`);
   if (excluded.practice) parts.push(`${excluded.practice} practice`);
   if (excluded.no_outcome) parts.push(`${excluded.no_outcome} without an outcome`);

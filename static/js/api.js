@@ -33,5 +33,7 @@ export function participantApi(credential) {
     calibrate: (calibration, replaces = null) =>
       call("PUT", `/api/me/calibration${replaces ? `?replaces=${encodeURIComponent(replaces)}` : ""}`, calibration),
     view: () => call("POST", "/api/me/view"),
+    instructions: () => call("GET", "/api/me/instructions"),
+    continueInstructions: (screen) => call("POST", `/api/me/instructions/${encodeURIComponent(screen)}/continue`),
   };
 }

@@ -27,7 +27,8 @@ export class ConsentScreen {
     article.scrollTop = 0;
     this.updateScrollNote();
     $("consent-source").textContent = `Consent text: ${this.form.name} (${this.form.format}), SHA-256 ${this.form.text_sha256}`;
-    const { trials, practice } = this.page.setup;
+    const { trials } = this.page.setup;
+    const practice = this.page.setup.practice_total ?? this.page.setup.practice;
     $("consent-plan").textContent =
       `This session: ${races(practice, "practice")} and ${races(trials - practice, "measured")}, each at most one minute.`;
   }

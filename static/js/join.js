@@ -1,5 +1,6 @@
-// The participant page's flow: join link -> consent -> input check -> calibration -> races
-// (ready -> countdown -> race -> result -> next) -> thanks. During the races the devices are
+// The participant page's flow: join link -> consent -> (the protocol's start screen) -> input
+// check -> calibration -> races (ready -> countdown -> race -> result -> next, with the
+// protocol's instruction screens between blocks) -> (end screen) -> thanks. During the races the devices are
 // sampled on a 60 Hz timer (not on animation frames, which drop to 9-20 fps when the 3D view
 // renders in software) and each sample is sent on the session's WebSocket; animation frames
 // only draw. The top view moves the robots along each step's arcs (motion.js).
@@ -8,6 +9,7 @@ import { participantApi } from "./api.js";
 import { Connection } from "./connection.js";
 import { ConsentScreen } from "./consent.js";
 import { Devices } from "./devices.js";
+import { InstructionScreens } from "./instructions.js";
 import { KEYS, mapKeys, mapPad } from "./mapping.js";
 import { drawMinimap } from "./minimap.js";
 import { posesAt } from "./motion.js";
@@ -129,8 +131,8 @@ async function main() {
   const { consent, position, trials } = page.setup;
   $("thanks-trials").textContent = String(trials);
   if (consent && consent.given === false) return go("declined");
-  if (position >= trials) return go("thanks");
-  if (consent && consent.given) return enterCheck();
+  if (position >= trials && !page.setup.instructions) return go("thanks");
+  if (consent && consent.given) return afterConsent();
   try {
     await consentScreen.load();
   } catch (error) {
@@ -144,8 +146,30 @@ async function main() {
 const consentScreen = new ConsentScreen({
   api,
   page,
-  answered: (agree) => (agree ? enterCheck() : go("declined")),
+  answered: (agree) => (agree ? afterConsent() : go("declined")),
 });
+const instructionScreens = new InstructionScreens({ api, page, devices, go });
+
+/** The instruction screens due before the races (static/js/instructions.js), then the input check. */
+async function afterConsent() {
+  if (page.setup.instructions) {
+    try {
+      await instructionScreens.showDue();
+    } catch (error) {
+      return fail(`The instructions could not be loaded (${error.message}). Ask the experimenter.`);
+    }
+  }
+  if (page.setup.position >= page.setup.trials) return go("thanks");
+  enterCheck();
+}
+
+/** Between two blocks the server holds the next race until the instructions are read. */
+function showInstructionsFromRace() {
+  instructionScreens
+    .showDue()
+    .then(() => page.screen === "instructions" && go(page.state?.phase === "done" ? "thanks" : "race", raceFrame))
+    .catch((error) => banner(`The instructions could not be loaded: ${error.message}`));
+}
 const setupScreens = new SetupScreens({
   api,
   devices,
@@ -312,6 +336,7 @@ function onServerMessage(message) {
     go("thanks");
     return;
   }
+  if (message.phase === "instructions" && page.screen === "race") showInstructionsFromRace();
   renderHud(message);
 }
 

@@ -177,7 +177,38 @@ def server_info(state: State, _: Experimenter) -> dict:
         "default_controllers": list(CONTROLLERS),
         "lateness_target_ms": LATENESS_TARGET_MS,
         "cpu_count": os.cpu_count() or 1,
+        "protocol": protocol_summary(state),
     }
+
+
+def protocol_summary(state) -> dict | None:
+    """The protocol the server runs (``--protocol``): its stored version and its design, or None."""
+    protocol = state.protocol
+    if protocol is None:
+        return None
+    version = state.store.protocol(state.protocol_version["version"])  # frozen_at as it is now
+    registration = protocol.self_registration
+    return {
+        **{k: version[k] for k in ("version", "name", "source", "sha256", "created_at", "frozen_at")},
+        "design": protocol.model_dump(mode="json", exclude={"instructions"}),
+        "self_registration_path": f"/join/{registration.study_code}?pid=" if registration.enabled else None,
+    }
+
+
+@router.get("/api/protocols")
+def list_protocols(state: State, _: Experimenter) -> list[dict]:
+    """Every stored protocol version (its canonical text and SHA-256, when created and frozen) and
+    the participants whose plans came from it."""
+    people = state.store.list_participants()
+    return [
+        {
+            **v,
+            "participants": sorted(
+                p["id"] for p in people if (p["plan"] or {}).get("protocol_version") == v["version"]
+            ),
+        }
+        for v in state.store.protocols()
+    ]
 
 
 def _running_job(services: DashboardServices) -> dict | None:

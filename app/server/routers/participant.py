@@ -123,7 +123,9 @@ def _due_screen(participant: dict, state) -> Screen | None:
     if protocol is None:
         return None
     continued = {v["screen"] for v in state.store.instruction_views(participant["id"]) if v["continued_at"]}
-    return due_screen(plan, protocol, int(participant.get("plan_position") or 0), continued)
+    session = state.sessions.sessions.get(participant["id"])  # its position is ahead of the stored one
+    position = session.position if session is not None else int(participant.get("plan_position") or 0)
+    return due_screen(plan, protocol, position, continued)
 
 
 @router.get("/instructions")
