@@ -8,7 +8,9 @@ import pytest
 
 from app.study.protocol import ProtocolError, canonical_text, load_protocol
 
-TEMPLATE = Path(__file__).resolve().parents[2] / "app" / "study" / "templates" / "blocked_two_controllers.yaml"
+TEMPLATE = (
+    Path(__file__).resolve().parents[2] / "app" / "study" / "templates" / "blocked_two_controllers.yaml"
+)
 
 
 def write(tmp_path, text, name="protocol.yaml"):
@@ -47,19 +49,55 @@ def test_defaults_and_the_rules_in_force_fill_the_canonical_text(tmp_path):
         ("controllers: [mixed]\n", "controllers: a comparison needs at least two"),
         ("controllers: [mixed, safe]\norder: zigzag\n", "order: Input should be 'alternating' or 'blocked'"),
         ("controllers: [mixed, safe]\ncolour: red\n", "colour: unknown key"),
-        ("controllers: [mixed, safe]\ntrials_per_controller: 0\n", "trials_per_controller: Input should be greater than or equal to 1"),
-        ("controllers: [mixed, safe]\ntrials_per_controller: 5\norder: blocked\nblocks_per_controller: 2\n", "trials_per_controller (5) must split into blocks_per_controller (2) equal blocks"),
-        ("controllers: [mixed, safe]\nblocks_per_controller: 2\n", "blocks_per_controller: only a blocked order has blocks of a controller"),
-        ("controllers: [mixed, safe]\norder: blocked\ninstructions: {before_block: 'Block {number}'}\n", "instructions.before_block: unknown placeholder {number}"),
-        ("controllers: [mixed, safe]\norder: blocked\ninstructions: {start: 'a { b'}\n", "instructions.start: "),
-        ("controllers: [mixed, safe]\ninstructions: {before_block: 'Block {block}'}\n", "instructions.before_block: an alternating order changes controller every trial"),
-        ("controllers: [mixed, safe]\nprimary_outcome: overtakes\n", "primary_outcome: Input should be 'blocking' or 'clean'"),
-        ("controllers: [mixed, safe]\nprimary_comparison: [mixed, conventional]\n", "primary_comparison: conventional is not one of the controllers"),
+        (
+            "controllers: [mixed, safe]\ntrials_per_controller: 0\n",
+            "trials_per_controller: Input should be greater than or equal to 1",
+        ),
+        (
+            "controllers: [mixed, safe]\ntrials_per_controller: 5\norder: blocked\nblocks_per_controller: 2\n",
+            "trials_per_controller (5) must split into blocks_per_controller (2) equal blocks",
+        ),
+        (
+            "controllers: [mixed, safe]\nblocks_per_controller: 2\n",
+            "blocks_per_controller: only a blocked order has blocks of a controller",
+        ),
+        (
+            "controllers: [mixed, safe]\norder: blocked\ninstructions: {before_block: 'Block {number}'}\n",
+            "instructions.before_block: unknown placeholder {number}",
+        ),
+        (
+            "controllers: [mixed, safe]\norder: blocked\ninstructions: {start: 'a { b'}\n",
+            "instructions.start: ",
+        ),
+        (
+            "controllers: [mixed, safe]\ninstructions: {before_block: 'Block {block}'}\n",
+            "instructions.before_block: an alternating order changes controller every trial",
+        ),
+        (
+            "controllers: [mixed, safe]\nprimary_outcome: overtakes\n",
+            "primary_outcome: Input should be 'blocking' or 'clean'",
+        ),
+        (
+            "controllers: [mixed, safe]\nprimary_comparison: [mixed, conventional]\n",
+            "primary_comparison: conventional is not one of the controllers",
+        ),
         ("controllers: [mixed, safe]\nanalysis: t_test\n", "analysis: Input should be"),
-        ("controllers: [mixed, safe]\nexclusions: {max_stale_share: .nan}\n", "exclusions.max_stale_share: nan is not a number a protocol takes"),
-        ("controllers: [mixed, safe]\nexclusions: {max_stale_share: 1.5}\n", "exclusions.max_stale_share: Input should be less than or equal to 1"),
-        ("controllers: [mixed, safe]\nself_registration: {enabled: true}\n", "self_registration: self_registration.enabled needs a study_code"),
-        ("controllers: [mixed, safe]\nself_registration: {enabled: true, study_code: 'a b'}\n", "self_registration.study_code: String should match pattern"),
+        (
+            "controllers: [mixed, safe]\nexclusions: {max_stale_share: .nan}\n",
+            "exclusions.max_stale_share: nan is not a number a protocol takes",
+        ),
+        (
+            "controllers: [mixed, safe]\nexclusions: {max_stale_share: 1.5}\n",
+            "exclusions.max_stale_share: Input should be less than or equal to 1",
+        ),
+        (
+            "controllers: [mixed, safe]\nself_registration: {enabled: true}\n",
+            "self_registration: self_registration.enabled needs a study_code",
+        ),
+        (
+            "controllers: [mixed, safe]\nself_registration: {enabled: true, study_code: 'a b'}\n",
+            "self_registration.study_code: String should match pattern",
+        ),
         ("controllers: [mixed, safe]\npractice: '2'\n", "practice: Input should be a valid integer"),
         ("controllers: [mixed, safe\n", "is not valid YAML: "),
         ("- mixed\n- safe\n", "expected a mapping of keys"),
@@ -78,13 +116,22 @@ def test_each_mistake_is_named(tmp_path, text, problem):
 def test_files_that_cannot_be_used(tmp_path):
     cases = [
         (tmp_path / "missing.yaml", "does not exist"),
-        (write(tmp_path, "controllers: [mixed]", "p.toml"), "use a YAML (.yaml) or JSON (.json) file, not '.toml'"),
-        (write(tmp_path, '{"controllers": ["mixed", "safe"], "alpha": NaN}', "p.json"), "NaN is not a number a protocol takes"),
-        (write(tmp_path, '{"controllers": ', "q.json"), "is not valid JSON: Expecting value (line 1, column 17)"),
+        (
+            write(tmp_path, "controllers: [mixed]", "p.toml"),
+            "use a YAML (.yaml) or JSON (.json) file, not '.toml'",
+        ),
+        (
+            write(tmp_path, '{"controllers": ["mixed", "safe"], "alpha": NaN}', "p.json"),
+            "NaN is not a number a protocol takes",
+        ),
+        (
+            write(tmp_path, '{"controllers": ', "q.json"),
+            "is not valid JSON: Expecting value (line 1, column 17)",
+        ),
     ]
     bad = tmp_path / "latin1.yaml"
     bad.write_bytes("controllers: [mixed, safe] # caf\xe9".encode("latin-1"))
-    cases.append((bad, "is not UTF-8 text (byte 32)"  # 12 + 14 + 6 characters before the é))
+    cases.append((bad, "is not UTF-8 text (byte 32)"))  # 12 + 14 + 6 characters before the é
     for path, problem in cases:
         with pytest.raises(ProtocolError) as caught:
             load_protocol(path)
