@@ -45,7 +45,9 @@ class NewParticipant(StrictBody):
         "rotation",
         description="rotation (the cyclic order) or williams (carry-over balanced) across participants",
     )
-    pilot: bool = Field(False, description="a pilot: out of the results unless pilots are asked for")
+    pilot: bool = Field(
+        False, strict=True, description="a pilot: out of the results unless pilots are asked for"
+    )
 
 
 PLAN_FIELDS = (
@@ -63,7 +65,7 @@ class ParticipantUpdate(StrictBody):
     """Fields the experimenter may change."""
 
     notes: str | None = Field(None, max_length=2000)
-    pilot: bool | None = None
+    pilot: bool | None = Field(None, strict=True)
     status: str | None = Field(None, pattern="^(invited|active|done|withdrawn)$")
 
 
