@@ -51,13 +51,12 @@ export class InstructionScreens {
     $("instructions-continue").focus();
   }
 
-  /** Each animation frame: a button of the participant's gamepad (before the input check: of any
-   * gamepad) continues. */
+  /** Each animation frame (the page has just read the gamepads): a button of the gamepad the
+   * participant drives with continues; of any gamepad when they drive with none (yet). */
   frame() {
     const device = this.page.device;
-    const ids =
-      device && device.kind === "gamepad" ? [device.id] : device ? [] : this.devices.poll().map((pad) => pad.id);
-    const pressed = ids.some((id) => this.devices.newButtonPresses(id).length > 0);
+    const ids = device && device.kind === "gamepad" ? [device.id] : this.devices.pads.map((pad) => pad.id);
+    const pressed = ids.filter((id) => this.devices.newButtonPresses(id).length > 0).length > 0;
     if (pressed && this.pressed) this.pressed();
   }
 }
