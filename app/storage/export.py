@@ -1,6 +1,7 @@
 """Export the database as CSV or JSON files, one per table, with a data dictionary.
 
-Tables: ``EXPORT_TABLES`` (participants, plans, studies, trials, ticks, decisions, inputs); token hashes
+Tables: ``EXPORT_TABLES`` (participants, plans, studies, trials, ticks, decisions, inputs, protocols,
+instruction_views); token hashes
 (``schema.SECRET_COLUMNS``) and the credentials table are never exported. Every export folder
 holds ``<table>.<format>``, ``data_dictionary.<format>`` (table, column, meaning with its unit,
 from ``schema.COLUMNS``) and ``export_info.json`` (when, from which file, rows per table).
@@ -39,11 +40,14 @@ EXPORT_TABLES: tuple[str, ...] = (
     "ticks",
     "decisions",
     "inputs",
+    "protocols",
+    "instruction_views",
 )
 """Tables an export may hold, in the order they are written."""
 
 REQUIRED_TABLES: tuple[str, ...] = ("participants", "plans", "studies", "trials", "ticks", "decisions")
-"""Tables every RaceLab database has; a newer one (inputs) missing from an older file exports empty."""
+"""Tables every RaceLab database has; a newer one (inputs, protocols, instruction_views) missing from
+an older file exports empty."""
 
 FORMATS: tuple[str, ...] = ("csv", "json")
 """Export formats."""
@@ -56,6 +60,8 @@ ORDER_BY = {
     "ticks": "trial_id, step",
     "decisions": "trial_id, step",
     "inputs": "trial_id, n",
+    "protocols": "version",
+    "instruction_views": "participant_id, shown_at, screen",
 }
 """Row order of each exported table."""
 

@@ -14,10 +14,20 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-TABLES = ("participants", "plans", "studies", "trials", "ticks", "decisions", "inputs")
+TABLES = (
+    "participants",
+    "plans",
+    "studies",
+    "trials",
+    "ticks",
+    "decisions",
+    "inputs",
+    "protocols",
+    "instruction_views",
+)
 SECRET = {"participants": {"token_hash"}}
 JSON_COLUMNS = {
-    "plans": {"trials"},
+    "plans": {"trials", "design"},
     "studies": {"config"},
     "trials": {"settings", "input_health", "mpc"},
     "decisions": {"belief", "best", "fail_safe", "mixed", "predicted"},
@@ -74,7 +84,11 @@ def populated(raced):
 
         while http.get(f"/api/studies/jobs/{job['id']}").json()["status"] == "running":
             time.sleep(0.1)
-    raced.server.state.store.flush()
+    store = raced.server.state.store
+    if not store.protocols():  # a protocol version (named like a formula) and a screen p01 was shown
+        version = store.store_protocol(name="=export test", source="study.yaml", text='{"a": 1}')
+        store.instruction_shown("p01", "start", version["version"], continued=True).result()
+    store.flush()
     return raced
 
 
