@@ -84,7 +84,7 @@ async function enter() {
   setProtocol(server.protocol || null);
   const defaults = server.default_controllers || ["conventional", "mixed"];
   setControllerChoices($("#study-controllers"), "Controllers", server.controllers, defaults);
-  setControllerChoices($("#participant-controllers"), "Controllers the plan alternates", server.controllers, defaults);
+  setControllerChoices($("#participant-controllers"), "Controllers of the plan", server.controllers, defaults);
   document.body.dataset.auth = "in";
   $("#login").hidden = true;
   $("#tabs").hidden = false;
