@@ -118,6 +118,7 @@ def session_card(session: Any, store: Any, viz: Any = None) -> dict[str, Any]:
     card: dict[str, Any] = {
         "participant_id": session.participant_id,
         "phase": session.phase,
+        "screen": session.screen.key if session.phase == "instructions" and session.screen else None,
         "paused": session.paused,
         "trials": len(items),
         "input_stale": None,

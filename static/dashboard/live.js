@@ -174,7 +174,7 @@ function update(session, settings, target) {
   entry.root.classList.toggle("paused", session.paused && racing);
   entry.banner.hidden = !(session.paused && racing);
   entry.badge.className = `badge ${phase}`;
-  entry.badge.textContent = phase;
+  entry.badge.textContent = phase === "instructions" && session.screen ? `instructions: ${session.screen}` : phase;
   entry.pause.disabled = !racing || session.paused;
   entry.resume.disabled = !session.paused;
   entry.resume.className = session.paused ? "" : "secondary";

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import httpx
 
+from app.study.versions import frozen_protocols
 from tests.support.driver import SHORT_TRIALS
 from tests.support.live import LiveServer, free_port, give_consent, server_config
 from tests.support.protocol_driver import run_study
@@ -124,6 +125,8 @@ def test_a_changed_protocol_after_the_first_trial_is_a_new_version(tmp_path):
         asyncio.run(run_study(server.http, token))
     (first,) = rows(config.db, "SELECT * FROM protocols")
     assert first["frozen_at"] is not None
+    (frozen,) = frozen_protocols(config.db)  # the report's function
+    assert frozen == {**first, "participants": ["p0"]}
     path.write_text(BLOCKED.replace("primary_outcome: clean", "primary_outcome: blocking"), encoding="utf-8")
     again = server_config(tmp_path, settings_overrides=SHORT_TRIALS, protocol=path, db=config.db)
     with LiveServer(again) as server:
