@@ -11,7 +11,7 @@ instructions:
   start: |
     # Welcome
 
-    You will race a robot **{blocks} times in blocks** of races: {measured} races count, and
+    You will race a robot in **{blocks} blocks** of races: {measured} races count, and
     {practice} are for practice. The robot ahead of you tries to stay ahead; try to overtake it
     without touching it.
   before_block: |
