@@ -294,6 +294,7 @@ def test_withdrawn_practice_and_unfinished_trials_never_count_and_are_counted():
     assert data["excluded"] == {
         "total": 46,
         "withdrawn": {"participants": ["w01"], "trials": 40},
+        "pilot": {"participants": [], "trials": 0, "reason": "pilot participant"},
         "not_finished": {"aborted": 1, "invalid": 2},
         "practice": 3,
         "no_outcome": 0,
