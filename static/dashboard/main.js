@@ -158,6 +158,7 @@ function main() {
   for (const button of document.querySelectorAll("#tabs button")) button.addEventListener("click", () => showTab(button.dataset.tab));
   $("#results-refresh").addEventListener("click", () => loadResults().catch(report));
   $("#results-study").addEventListener("change", () => loadResults().catch(report));
+  $("#results-pilots").addEventListener("change", () => loadResults().catch(report));
   setUpParticipants();
   setUpTrials();
   setUpExport();

@@ -175,11 +175,25 @@ function testRows(data) {
   return rows;
 }
 
+/** The protocol's pre-registered primary test, in one sentence (empty without a protocol). */
+function primaryText(protocol) {
+  if (!protocol) return "";
+  const [first, second] = protocol.comparison;
+  const test = protocol.test;
+  const p = test && test.p_value !== null ? `p = ${test.p_value.toPrecision(3)}` : "not estimable yet";
+  return ` Primary outcome of protocol v${protocol.version}: ${protocol.primary_outcome} rate, ${first} vs ${second}, ${protocol.analysis}: ${p} (alpha ${protocol.alpha}).`;
+}
+
 export async function loadResults() {
   const study = $("#results-study").value;
-  const data = await api(`/api/results${study ? `?study_id=${study}` : ""}`);
+  const query = new URLSearchParams();
+  if (study) query.set("study_id", study);
+  if ($("#results-pilots").checked) query.set("include_pilots", "1"); // else the server's default
+  const data = await api(`/api/results?${query}`);
   lastData = data;
-  $("#results-summary").textContent = `${data.trials} finished measured trial(s); controllers: ${data.controllers.join(", ")}.`;
+  $("#results-summary").textContent =
+    `${data.trials} finished measured trial(s); controllers: ${data.controllers.join(", ")}` +
+    `${data.include_pilots ? "; pilots included" : ""}.${primaryText(data.protocol)}`;
   participantAnalysis(data);
   drawCharts();
   const tests = testRows(data);

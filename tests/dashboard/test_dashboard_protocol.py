@@ -104,4 +104,13 @@ def test_a_protocol_file_decides_the_plans_and_the_form_says_so(page, live_serve
     ]
     page.screenshot(path=artifact("dashboard-participants-protocol.png"), full_page=True)
     assert plan_of(server, "s1")["plan"]["protocol_version"] == 1
+    page.click("#tabs [data-tab=results]")  # the primary test, named before any data has it
+    summary = page.locator("#results-summary")
+    summary.filter(has_text="Primary outcome of protocol v1").wait_for()
+    assert (
+        "blocking rate, mixed vs safe, wilcoxon_signed_rank: not estimable yet (alpha 0.05)"
+        in summary.text_content()
+    )
+    page.check("#results-pilots")
+    summary.filter(has_text="pilots included").wait_for()
     assert page.errors == []
