@@ -1,7 +1,8 @@
 """Live participant sessions: each runs its own race on a fixed dt schedule in the event loop.
 
 A session follows its participant's plan: ready -> countdown -> running -> finished -> next
-ready, until done. One trial at a time: ``request_start`` decides it at once (and the Store
+ready, until done; a protocol's instruction screen due before a trial or at the end holds it in
+phase 'instructions' until the participant continues it (``app.live.instructions``). One trial at a time: ``request_start`` decides it at once (and the Store
 refuses a second running trial of a participant in the same transaction as the insert). One
 page drives (``open_connection``: the newest socket takes over) and the participant has one
 budget of messages and bytes. A race starts only once live input arrives and the database takes
