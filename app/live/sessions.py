@@ -1,7 +1,8 @@
 """Live participant sessions: each runs its own race on a fixed dt schedule in the event loop.
 
 A session follows its participant's plan: ready -> countdown -> running -> finished -> next
-ready, until done. One trial at a time: ``request_start`` decides it at once (and the Store
+ready, until done; a protocol's instruction screen due before a trial or at the end holds it in
+phase 'instructions' until the participant continues it (``app.live.instructions``). One trial at a time: ``request_start`` decides it at once (and the Store
 refuses a second running trial of a participant in the same transaction as the insert). One
 page drives (``open_connection``: the newest socket takes over) and the participant has one
 budget of messages and bytes. A race starts only once live input arrives and the database takes
@@ -28,6 +29,7 @@ from typing import Any
 from app.live.budget import MessageBudget, OpenBudget
 from app.live.clock import Clock
 from app.live.input_health import TrialQuality
+from app.live.instructions import Screen
 from app.live.latch import INPUT_TIMEOUT_S, InputLatch, InputState
 from app.live.protocol import (
     InputMessage,
@@ -155,6 +157,10 @@ class Session:
 
     questionnaires: Any = None
     """The QuestionnaireGate (``app.live.questionnaires``): phase 'questionnaire' while one is due."""
+    screen_due: Callable[[int], Screen | None] | None = None
+    """The instruction screen due at a plan position (``app.live.instructions``), None: no screens."""
+    screen: Screen | None = None
+    """The instruction screen the session waits on (phase 'instructions'), else None."""
 
     def __post_init__(self) -> None:
         self.latch = InputLatch(self.clock, self.options.input_timeout_s)
@@ -233,6 +239,13 @@ class Session:
     def set_health(self, message) -> None:
         """Keep the page's latest health report, with when it arrived (monotonic)."""
         self.page_health = {**message.model_dump(exclude={"type"}), "received_s": time.monotonic()}
+
+    # --- instruction screens (app.live.instructions) --------------------------------------
+    async def instructions_continued(self) -> None:
+        """The participant pressed Continue on the due screen (stored): the next screen or trial."""
+        if self.phase == "instructions":
+            self._settle(await asyncio.to_thread(self._between_trials))
+            await self._broadcast()
 
     # --- plan ---------------------------------------------------------------------------
     @property
@@ -434,7 +447,9 @@ class Session:
         await self._broadcast()
 
     def _between_trials(self) -> str:
-        """The phase between two races: 'questionnaire' while one is due, then 'ready' or 'done'."""
+        """The phase between two races: 'questionnaire' while one is due (about what just ended),
+        then 'instructions' while a screen of the protocol is due (``app.live.instructions``),
+        then 'ready' or 'done'."""
         gate = self.questionnaires
         try:
             if gate is not None and gate.due(self.participant_id, self.plan, self.position) is not None:
@@ -444,6 +459,9 @@ class Session:
                 "session %s: cannot read the answers (%s): questionnaire held", self.participant_id, fault
             )
             return "questionnaire"
+        self.screen = self.screen_due(self.position) if self.screen_due is not None else None
+        if self.screen is not None:
+            return "instructions"
         return "ready" if self.item is not None else "done"
 
     def _settle(self, phase: str) -> None:
@@ -582,6 +600,7 @@ class Session:
             motion=_motion_view(motion) if motion is not None else _standing_view(ego, opp),
             paused=self.paused,
             aborted=self.last_abort if self.phase == "ready" else None,
+            screen=self.screen.key if self.phase == "instructions" and self.screen else None,
         )
 
     async def _broadcast(self) -> None:

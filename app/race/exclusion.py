@@ -156,14 +156,20 @@ def trial_failures(trial: Mapping[str, Any], rules: ExclusionRules | None = None
 
 
 def exclusion_reason(
-    trial: Mapping[str, Any], withdrawn: Collection[str], failures: list[Failure], outcomes: Collection[str]
+    trial: Mapping[str, Any],
+    withdrawn: Collection[str],
+    failures: list[Failure],
+    outcomes: Collection[str],
+    pilots: Collection[str] = (),
 ) -> str | None:
     """Why a stored trial does not count, the first that applies: 'withdrawn' (its participant's
-    id is in ``withdrawn``), its status when not 'finished' (aborted, invalid, running), 'practice',
-    'data_quality' (``failures``: the rules it fails), 'no_outcome' (not one of ``outcomes``); None
-    when it counts."""
+    id is in ``withdrawn``), 'pilot' (in ``pilots``: pilots left out), its status when not
+    'finished' (aborted, invalid, running), 'practice', 'data_quality' (``failures``: the rules it
+    fails), 'no_outcome' (not one of ``outcomes``); None when it counts."""
     if trial["participant_id"] in withdrawn:
         return "withdrawn"
+    if trial["participant_id"] in pilots:
+        return "pilot"
     if trial.get("status") != "finished":
         return str(trial.get("status"))
     if trial.get("practice"):

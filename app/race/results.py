@@ -76,27 +76,30 @@ POOLED_NOTES = {
 def exclusions(
     trials: Iterable[Mapping[str, Any]],
     withdrawn: Iterable[str] = (),
+    pilots: Iterable[str] = (),
     *,
     rules: ExclusionRules | None = None,
 ) -> tuple[list[Mapping[str, Any]], dict[str, Any]]:
     """The trials that count, and why the others do not.
 
     Each left-out trial is counted under the first reason that applies, in this order: its
-    participant withdrew (any status); not finished (by status: aborted, invalid, running, ...);
-    practice; it fails an exclusion rule (``app.race.exclusion.trial_failures``: ``rules``, or
-    those recorded with the trial when None); no known outcome. Returns (kept, {total,
-    withdrawn: {participants, trials}, not_finished: {status: trials}, practice, data_quality:
-    {trials, by_rule: {rule: trials that failed it, invalid ones included}}, no_outcome,
-    by_trial: [{trial_id, participant_id, reason, rules}] of every left-out trial}).
+    participant withdrew (any status); its participant is a pilot (``pilots``: their ids, when
+    pilots are left out); not finished (by status: aborted, invalid, running, ...); practice; it
+    fails an exclusion rule (``app.race.exclusion.trial_failures``: ``rules``, or those recorded
+    with the trial when None); no known outcome. Returns (kept, {total, withdrawn: {participants,
+    trials}, pilot: {participants, trials}, not_finished: {status: trials}, practice,
+    data_quality: {trials, by_rule: {rule: trials that failed it, invalid ones included}},
+    no_outcome, by_trial: [{trial_id, participant_id, reason, rules}] of every left-out trial}).
     """
     gone = set(withdrawn)
-    kept, out_by = [], {"withdrawn": 0, "practice": 0, "data_quality": 0, "no_outcome": 0}
+    pilot_ids = set(pilots) - gone
+    kept, out_by = [], {"withdrawn": 0, "pilot": 0, "practice": 0, "data_quality": 0, "no_outcome": 0}
     not_finished: dict[str, int] = defaultdict(int)
     by_rule: dict[str, int] = defaultdict(int)
     by_trial = []
     for t in trials:
         failures = trial_failures(t, rules)
-        reason = exclusion_reason(t, gone, failures, OUTCOMES)
+        reason = exclusion_reason(t, gone, failures, OUTCOMES, pilot_ids)
         if reason is None:
             kept.append(t)
             continue
@@ -119,6 +122,11 @@ def exclusions(
     return kept, {
         "total": total,
         "withdrawn": {"participants": sorted(gone), "trials": out_by["withdrawn"]},
+        "pilot": {
+            "participants": sorted(pilot_ids),
+            "trials": out_by["pilot"],
+            "reason": "pilot participant",
+        },
         "not_finished": dict(sorted(not_finished.items())),
         "practice": out_by["practice"],
         "data_quality": {"trials": out_by["data_quality"], "by_rule": dict(sorted(by_rule.items()))},
@@ -346,25 +354,29 @@ def results(
     study_id: int | None = None,
     participants: Iterable[Mapping[str, Any]] = (),
     rules: ExclusionRules | None = None,
+    include_pilots: bool = False,
 ) -> dict[str, Any]:
     """Everything the dashboard's results view shows, from the stored trials.
 
     study_id: count only that study's simulated trials (human trials always count).
-    participants: the participant rows (id, status); trials of those whose status is
-    'withdrawn' never count. rules: the exclusion rules every trial is judged by; None: each by
-    the rules recorded with it (what its live session judged it by). ``excluded`` says how many
-    trials were left out and why (``exclusions``; trials of other studies are not counted there);
-    ``rules`` the rules applied; ``quality`` each human trial's data quality (``quality_rows``).
+    participants: the participant rows (id, status, pilot); trials of those whose status is
+    'withdrawn' never count, nor those of pilots unless ``include_pilots``. rules: the exclusion
+    rules every trial is judged by; None: each by the rules recorded with it (what its live
+    session judged it by). ``excluded`` says how many trials were left out and why
+    (``exclusions``; trials of other studies are not counted there); ``rules`` the rules applied;
+    ``quality`` each human trial's data quality (``quality_rows``).
     """
     rows = [
         t for t in trials if study_id is None or t["participant_id"] != "sim" or t.get("study_id") == study_id
     ]
     people = list(participants)
     withdrawn = [p["id"] for p in people if p.get("status") == WITHDRAWN]
-    kept, excluded = exclusions(rows, withdrawn, rules=rules)
+    pilots = [] if include_pilots else [p["id"] for p in people if p.get("pilot")]
+    kept, excluded = exclusions(rows, withdrawn, pilots, rules=rules)
     groups = group_results(kept)
     return {
         "study_id": study_id,
+        "include_pilots": include_pilots,
         "trials": len(kept),
         "participants": participant_counts(people),
         "excluded": excluded,

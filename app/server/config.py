@@ -97,6 +97,9 @@ class ServerSettings(BaseModel):
     questionnaires: Annotated[Path | None, Flag(metavar="FILE|NAMES")] = None
     """Questionnaires asked between the races: a YAML or JSON file, or shipped templates by name
     (nasa-tlx, robot), several separated by commas; None: none asked (app/questionnaires/README.md)."""
+    protocol: Annotated[Path | None, Flag(metavar="FILE")] = None
+    """Study protocol (YAML or JSON; app/study/README.md): design, instruction screens, primary
+    outcome and analysis, exclusions, pilots, self-registration; None: plans from the participant form."""
 
     @field_validator("public_url")
     @classmethod

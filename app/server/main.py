@@ -39,6 +39,8 @@ from app.server.state import AppState
 from app.storage.store import Store
 from app.storage.study_sink import current_code_version
 from app.storage.writer import StoreBusy, StoreFault, fault_kind, is_lock_error
+from app.study.protocol import canonical_text, load_protocol, rules_in_force
+from app.study.versions import ProtocolLibrary
 from controllers import mpc_compiled
 from controllers.config import Settings
 
@@ -103,6 +105,9 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
     settings = Settings().with_overrides(list(config.settings_overrides))
     consent = load_consent(config.consent)
     questionnaires = load_questionnaires(config.questionnaires)  # QuestionnaireError: exit 2
+    protocol = load_protocol(config.protocol) if config.protocol is not None else None
+    server_rules = ExclusionRules.of_settings(config)
+    rules = rules_in_force(protocol, server_rules) if protocol is not None else server_rules
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
@@ -119,6 +124,18 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
             for q in questionnaires
         )
         gate = QuestionnaireGate(questionnaires, own_store)
+        protocols = ProtocolLibrary(own_store)
+        version = None
+        if protocol is not None:
+            assert config.protocol is not None
+            version = own_store.store_protocol(
+                name=protocol.name or config.protocol.name,
+                source=str(config.protocol),
+                text=canonical_text(protocol, server_rules),
+            )
+            log.info(
+                "protocol %s: version %d (sha256 %s)", version["name"], version["version"], version["sha256"]
+            )
         if config.clock == "simulated":
             pause = config.tick_pause_ms / 1000.0
 
@@ -135,16 +152,25 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
             options=SessionOptions(
                 countdown_s=config.countdown_s,
                 result_s=config.result_s,
-                rules=ExclusionRules.of_settings(config),
+                rules=rules,
                 min_free_bytes=int(config.min_free_mib * 2**20),
             ),
             code_version=current_code_version(),
             wheel_factory=_wheel_factory(config),
             view_layers=frozenset(config.participant_view),
             questionnaires=gate,
+            protocols=protocols,
         )
         state = AppState(
-            config, own_store, sessions, new_experimenter_token=token, consent=consent, questionnaires=gate
+            config,
+            own_store,
+            sessions,
+            consent,
+            new_experimenter_token=token,
+            questionnaires=gate,
+            protocol=protocol,
+            protocol_version=version,
+            protocols=protocols,
         )
         app.state.racelab = state
         if config.viser:

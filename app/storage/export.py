@@ -1,7 +1,7 @@
 """Export the database as CSV or JSON files, one per table, with a data dictionary.
 
 Tables: ``EXPORT_TABLES`` (participants, plans, studies, trials, ticks, decisions, inputs,
-questionnaires, answers); token hashes
+questionnaires, answers, protocols, instruction_views); token hashes
 (``schema.SECRET_COLUMNS``) and the credentials table are never exported. Every export folder
 holds ``<table>.<format>``, with the trials ``trial_quality.<format>`` (each human trial's data
 quality and whether it counts, ``QUALITY_COLUMNS``: withdrawn participants' trials are exported
@@ -44,12 +44,14 @@ EXPORT_TABLES: tuple[str, ...] = (
     "inputs",
     "questionnaires",
     "answers",
+    "protocols",
+    "instruction_views",
 )
 """Tables an export may hold, in the order they are written."""
 
 REQUIRED_TABLES: tuple[str, ...] = ("participants", "plans", "studies", "trials", "ticks", "decisions")
-"""Tables every RaceLab database has; a newer one (inputs, questionnaires, answers) missing from an
-older file exports empty."""
+"""Tables every RaceLab database has; a newer one (inputs, questionnaires, answers, protocols,
+instruction_views) missing from an older file exports empty."""
 
 FORMATS: tuple[str, ...] = ("csv", "json")
 """Export formats."""
@@ -64,6 +66,8 @@ ORDER_BY = {
     "inputs": "trial_id, n",
     "questionnaires": "first_loaded_at, sha256",
     "answers": "id",
+    "protocols": "version",
+    "instruction_views": "participant_id, shown_at, screen",
 }
 """Row order of each exported table."""
 

@@ -3,7 +3,7 @@
 import { ApiError, api, download, setToken, token } from "./api.js";
 import { $, h, zoneName } from "./dom.js";
 import { startLive, stopLive } from "./live.js";
-import { loadParticipants, setPublicUrl, setUpParticipants } from "./participants.js";
+import { loadParticipants, setProtocol, setPublicUrl, setUpParticipants } from "./participants.js";
 import { loadResults, setStudyChoices } from "./results.js";
 import { loadStudies, resumeStudyJob, setUpStudies } from "./studies.js";
 import { closeReplay, loadTrials, setUpTrials } from "./trials.js";
@@ -81,9 +81,10 @@ async function enter() {
     return;
   }
   setPublicUrl(server.public_url);
+  setProtocol(server.protocol || null);
   const defaults = server.default_controllers || ["conventional", "mixed"];
   setControllerChoices($("#study-controllers"), "Controllers", server.controllers, defaults);
-  setControllerChoices($("#participant-controllers"), "Controllers the plan alternates", server.controllers, defaults);
+  setControllerChoices($("#participant-controllers"), "Controllers of the plan", server.controllers, defaults);
   document.body.dataset.auth = "in";
   $("#login").hidden = true;
   $("#tabs").hidden = false;
@@ -157,6 +158,7 @@ function main() {
   for (const button of document.querySelectorAll("#tabs button")) button.addEventListener("click", () => showTab(button.dataset.tab));
   $("#results-refresh").addEventListener("click", () => loadResults().catch(report));
   $("#results-study").addEventListener("change", () => loadResults().catch(report));
+  $("#results-pilots").addEventListener("change", () => loadResults().catch(report));
   setUpParticipants();
   setUpTrials();
   setUpExport();

@@ -73,6 +73,8 @@ function exclusionText(excluded) {
   const parts = [];
   const gone = excluded.withdrawn;
   if (gone.participants.length) parts.push(`${gone.trials} of withdrawn ${gone.participants.join(", ")}`);
+  const pilots = excluded.pilot;
+  if (pilots && pilots.participants.length) parts.push(`${pilots.trials} of pilot ${pilots.participants.join(", ")}`);
   for (const [status, n] of Object.entries(excluded.not_finished)) parts.push(`${n} ${status}`);
   if (excluded.practice) parts.push(`${excluded.practice} practice`);
   const quality = excluded.data_quality || { trials: 0, by_rule: {} };
@@ -178,11 +180,25 @@ function testRows(data) {
   return rows;
 }
 
+/** The protocol's pre-registered primary test, in one sentence (empty without a protocol). */
+function primaryText(protocol) {
+  if (!protocol) return "";
+  const [first, second] = protocol.comparison;
+  const test = protocol.test;
+  const p = test && test.p_value !== null ? `p = ${test.p_value.toPrecision(3)}` : "not estimable yet";
+  return ` Primary outcome of protocol v${protocol.version}: ${protocol.primary_outcome} rate, ${first} vs ${second}, ${protocol.analysis}: ${p} (alpha ${protocol.alpha}).`;
+}
+
 export async function loadResults() {
   const study = $("#results-study").value;
-  const data = await api(`/api/results${study ? `?study_id=${study}` : ""}`);
+  const query = new URLSearchParams();
+  if (study) query.set("study_id", study);
+  if ($("#results-pilots").checked) query.set("include_pilots", "1"); // else the server's default
+  const data = await api(`/api/results?${query}`);
   lastData = data;
-  $("#results-summary").textContent = `${data.trials} finished measured trial(s); controllers: ${data.controllers.join(", ")}.`;
+  $("#results-summary").textContent =
+    `${data.trials} finished measured trial(s); controllers: ${data.controllers.join(", ")}` +
+    `${data.include_pilots ? "; pilots included" : ""}.${primaryText(data.protocol)}`;
   participantAnalysis(data);
   drawCharts();
   showQuestionnaires(data.questionnaires);

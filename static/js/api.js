@@ -35,5 +35,7 @@ export function participantApi(credential) {
     view: () => call("POST", "/api/me/view"),
     questionnaire: () => call("GET", "/api/me/questionnaire"),
     answer: (body) => call("POST", "/api/me/answers", body),
+    instructions: () => call("GET", "/api/me/instructions"),
+    continueInstructions: (screen) => call("POST", `/api/me/instructions/${encodeURIComponent(screen)}/continue`),
   };
 }

@@ -1,5 +1,6 @@
-// The participant page's flow: join link -> consent -> input check -> calibration -> races
-// (ready -> countdown -> race -> result -> questions, when due -> next) -> thanks. During the races the devices are
+// The participant page's flow: join link -> consent -> (the protocol's start screen) -> input
+// check -> calibration -> races (ready -> countdown -> race -> result -> questions, when due ->
+// next, with the protocol's instruction screens between blocks) -> (end screen) -> thanks. During the races the devices are
 // sampled on a 60 Hz timer (not on animation frames, which drop to 9-20 fps when the 3D view
 // renders in software) and each sample is sent on the session's WebSocket; animation frames
 // only draw. The top view moves the robots along each step's arcs (motion.js).
@@ -8,6 +9,7 @@ import { participantApi } from "./api.js";
 import { Connection } from "./connection.js";
 import { ConsentScreen } from "./consent.js";
 import { Devices } from "./devices.js";
+import { InstructionScreens } from "./instructions.js";
 import { KEYS, mapKeys, mapPad } from "./mapping.js";
 import { drawMinimap } from "./minimap.js";
 import { posesAt } from "./motion.js";
@@ -132,10 +134,10 @@ async function main() {
   if (consent && consent.given === false) return go("declined");
   if (consent && consent.given && page.setup.questionnaire_due) {
     // a reload during a questionnaire: its next unanswered item first, then on as before
-    return questionnaireScreen.open(() => (position >= trials ? go("thanks") : enterCheck()));
+    return questionnaireScreen.open(() => (position >= trials && !page.setup.instructions ? go("thanks") : afterConsent()));
   }
-  if (position >= trials) return go("thanks");
-  if (consent && consent.given) return enterCheck();
+  if (position >= trials && !page.setup.instructions) return go("thanks");
+  if (consent && consent.given) return afterConsent();
   try {
     await consentScreen.load();
   } catch (error) {
@@ -149,8 +151,30 @@ async function main() {
 const consentScreen = new ConsentScreen({
   api,
   page,
-  answered: (agree) => (agree ? enterCheck() : go("declined")),
+  answered: (agree) => (agree ? afterConsent() : go("declined")),
 });
+const instructionScreens = new InstructionScreens({ api, page, devices, go });
+
+/** The instruction screens due before the races (static/js/instructions.js), then the input check. */
+async function afterConsent() {
+  if (page.setup.instructions) {
+    try {
+      await instructionScreens.showDue();
+    } catch (error) {
+      return fail(`The instructions could not be loaded (${error.message}). Ask the experimenter.`);
+    }
+  }
+  if (page.setup.position >= page.setup.trials) return go("thanks");
+  enterCheck();
+}
+
+/** Between two blocks the server holds the next race until the instructions are read. */
+function showInstructionsFromRace() {
+  instructionScreens
+    .showDue()
+    .then(() => page.screen === "instructions" && go(page.state?.phase === "done" ? "thanks" : "race", raceFrame))
+    .catch((error) => banner(`The instructions could not be loaded: ${error.message}`));
+}
 const setupScreens = new SetupScreens({
   api,
   devices,
@@ -329,6 +353,7 @@ function onServerMessage(message) {
     return;
   }
   if (message.phase === "questionnaire") enterQuestionnaire();
+  if (message.phase === "instructions" && page.screen === "race") showInstructionsFromRace();
   renderHud(message);
 }
 

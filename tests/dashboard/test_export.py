@@ -46,10 +46,12 @@ TABLES = (
     "inputs",
     "questionnaires",
     "answers",
+    "protocols",
+    "instruction_views",
 )
 SECRET = {"participants": {"token_hash"}}
 JSON_COLUMNS = {
-    "plans": {"trials"},
+    "plans": {"trials", "design"},
     "studies": {"config"},
     "trials": {"settings", "input_health", "mpc"},
     "decisions": {"belief", "best", "fail_safe", "mixed", "predicted"},
@@ -138,6 +140,9 @@ def populated(raced):
                 "duration_s": 1.5,
             }
         )
+    if not store.protocols():  # a protocol version (named like a formula) and a screen p01 was shown
+        version = store.store_protocol(name="=export test", source="study.yaml", text='{"a": 1}')
+        store.instruction_shown("p01", "start", version["version"], continued=True).result()
     store.flush()
     return raced
 

@@ -45,6 +45,7 @@ from app.storage.export import (
     write_dictionary,
     write_table,
 )
+from app.study.analysis import primary_result
 from controllers.config import SettingsError
 
 log = logging.getLogger(__name__)
@@ -178,7 +179,38 @@ def server_info(state: State, _: Experimenter) -> dict:
         "default_controllers": list(CONTROLLERS),
         "lateness_target_ms": LATENESS_TARGET_MS,
         "cpu_count": os.cpu_count() or 1,
+        "protocol": protocol_summary(state),
     }
+
+
+def protocol_summary(state) -> dict | None:
+    """The protocol the server runs (``--protocol``): its stored version and its design, or None."""
+    protocol = state.protocol
+    if protocol is None:
+        return None
+    version = state.store.protocol(state.protocol_version["version"])  # frozen_at as it is now
+    registration = protocol.self_registration
+    return {
+        **{k: version[k] for k in ("version", "name", "source", "sha256", "created_at", "frozen_at")},
+        "design": protocol.model_dump(mode="json", exclude={"instructions"}),
+        "self_registration_path": f"/join/{registration.study_code}?pid=" if registration.enabled else None,
+    }
+
+
+@router.get("/api/protocols")
+def list_protocols(state: State, _: Experimenter) -> list[dict]:
+    """Every stored protocol version (its canonical text and SHA-256, when created and frozen) and
+    the participants whose plans came from it."""
+    people = state.store.list_participants()
+    return [
+        {
+            **v,
+            "participants": sorted(
+                p["id"] for p in people if (p["plan"] or {}).get("protocol_version") == v["version"]
+            ),
+        }
+        for v in state.store.protocols()
+    ]
 
 
 def running_job(services: DashboardServices) -> dict | None:
@@ -206,6 +238,7 @@ def get_results(
     state: State,
     _: Experimenter,
     study_id: Annotated[int | None, Query(ge=1, le=SQLITE_MAX_INT)] = None,
+    include_pilots: bool | None = None,
 ) -> dict:
     """Blocking rates per participant and controller, the study chart, the paired comparisons, the
     participant-level analysis of the human trials, and the questionnaires' items by controller
@@ -213,19 +246,28 @@ def get_results(
 
     study_id: count only that study's simulated trials (human trials always count). Trials of
     withdrawn participants, practice and unfinished trials, and trials that fail the exclusion
-    rules recorded with them never count: ``excluded`` counts them; ``quality`` lists each human
-    trial's data quality, ``rules`` the rules (recorded, and in force for trials from now on).
+    rules recorded with them never count, pilots' only with ``include_pilots=1`` (default: the
+    protocol's ``pilots``, else left out): ``excluded`` counts them; ``quality`` lists each human
+    trial's data quality, ``rules`` the rules (recorded, and in force for trials from now on);
+    ``protocol``: the server's protocol version and its primary test; ``human_measures``: how the
+    participants raced (``app.race.human_measures``).
     """
     if study_id is not None and state.store.get_study(study_id) is None:
         raise HTTPException(404, f"no study {study_id}")
     store = state.store
     people = store.list_participants()
     trials = store.list_trials()
-    data = results(trials, study_id=study_id, participants=people)
+    protocol = state.protocol
+    if include_pilots is None:
+        include_pilots = protocol is not None and protocol.pilots == "included"
+    data = results(trials, study_id=study_id, participants=people, include_pilots=include_pilots)
     data["rules"]["in_force"] = state.sessions.options.rules.model_dump()  # for trials from now on
     data["questionnaires"] = questionnaire_results(store.list_answers(), store.list_questionnaires(), people)
     out = [item["trial_id"] for item in data["excluded"]["by_trial"]]
     data["human_measures"] = study_measures(trials, out, store.tick_positions)
+    if protocol is not None and state.protocol_version is not None:
+        version = store.protocol(state.protocol_version["version"])  # frozen_at as it is now
+        data["protocol"] = primary_result(protocol, version, data["participant_analysis"])
     return data
 
 
