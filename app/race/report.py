@@ -456,6 +456,30 @@ def questionnaire_section(data: StudyData) -> str:
     return "\n".join(parts)
 
 
+def protocol_section(data: StudyData) -> str:
+    """The frozen protocol versions (``app.study.versions``): the pre-registration the analysis is
+    held to, each with its SHA-256, when it was frozen, its participants and its canonical text."""
+    from app.study.versions import frozen_protocols
+
+    versions = frozen_protocols(data.db)
+    if not versions:
+        return '<p class="muted">No protocol file: the plans came from the dashboard\'s participant form.</p>'
+    parts = []
+    for v in versions:
+        content = json.loads(v["text"])
+        primary = (
+            f"{content.get('primary_outcome')} rate, {' vs '.join(content.get('primary_comparison') or [])}, "
+            f"by {content.get('analysis', '–')} at alpha {content.get('alpha', '–')}"
+        )
+        parts.append(
+            f"<h3>Version {v['version']}: {_e(v['name'])}</h3><p>SHA-256 <code>{_e(v['sha256'])}</code>, "
+            f"frozen {_e(v['frozen_at'])} (source {_e(v['source'])}); {len(v['participants'])} "
+            f"participant(s): {_e(', '.join(v['participants']) or 'none')}. Primary outcome: "
+            f"{_e(primary)}.</p><details><summary>The frozen text</summary><pre>{_e(v['text'])}</pre></details>"
+        )
+    return "\n".join(parts)
+
+
 def measures_section(data: StudyData) -> str:
     """How the participants raced (``app.race.human_measures``), by controller with the
     participants' paired Wilcoxon tests."""
@@ -503,6 +527,7 @@ def measures_section(data: StudyData) -> str:
 
 SECTIONS: tuple[Section, ...] = (
     ("design", "Design", design_section),
+    ("protocol", "Protocol (frozen)", protocol_section),
     ("participants", "Participants", participants_section),
     ("analysis", "Analysis by participant", analysis_section),
     ("measures", "How the participants raced", measures_section),

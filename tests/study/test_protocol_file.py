@@ -164,3 +164,29 @@ def test_a_changed_file_has_another_hash(tmp_path):
         load_protocol(write(tmp_path, "controllers: [mixed, safe]\npractice: 2\n")), rules(0.05)
     )
     assert hashlib.sha256(one.encode()).hexdigest() != hashlib.sha256(two.encode()).hexdigest()
+
+
+def test_the_report_holds_the_frozen_protocol_with_its_hash(tmp_path):
+    import hashlib
+    import sqlite3
+
+    from app.race.report import write_report
+    from app.server.plans import make_plan
+    from app.storage.store import Store
+
+    text = canonical_text(load_protocol(TEMPLATE), rules(0.05))
+    with Store(tmp_path / "s.db") as store:
+        version = store.store_protocol(name="pilot study", source="study.yaml", text=text)
+        plan = {
+            **make_plan(0, practice=0, trials_per_controller=2, seed=1),
+            "protocol_version": version["version"],
+        }
+        store.create_participant("r1", plan=plan)
+    with sqlite3.connect(tmp_path / "s.db") as db:  # as the first trial under it does
+        db.execute("UPDATE protocols SET frozen_at = '2026-12-22T08:00:00+00:00'")
+    html = write_report(tmp_path / "s.db", tmp_path / "out").read_text()
+    section = html[html.index('<section id="protocol">') :]
+    section = section[: section.index("</section>")]
+    assert hashlib.sha256(text.encode()).hexdigest() in section
+    assert "1 participant(s): r1" in section
+    assert "blocking rate, conventional vs mixed, by wilcoxon_signed_rank" in section  # the template's

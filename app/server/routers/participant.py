@@ -119,7 +119,9 @@ class InstructionScreen(BaseModel):
     kind: str | None = Field(default=None, description="'start', 'block' or 'end'")
     block: int | None = Field(default=None, description="the block it opens (0-based), for kind 'block'")
     blocks: int = Field(default=0, description="blocks in the plan [-]")
-    html: str = Field(default="", description="the protocol's Markdown with its placeholders filled in, sanitised")
+    html: str = Field(
+        default="", description="the protocol's Markdown with its placeholders filled in, sanitised"
+    )
 
 
 def _due_screen(participant: dict, state) -> Screen | None:
