@@ -311,13 +311,11 @@ def run_load_bench(
                         pairing = http.post("/api/me/view", headers=participant)
                         pairing.raise_for_status()
                         view = pairing.json()
-                        viewers.append(f"ws://127.0.0.1:{view['viser_port']}{view['path']}")
+                        viewers.append(f"ws://127.0.0.1:{port}{view['path']}")  # through the server's proxy
                         for _ in range(observers):
                             watch = http.post(f"/api/sessions/load{i:02d}/observe")
                             watch.raise_for_status()
-                            viewers.append(
-                                f"ws://127.0.0.1:{watch.json()['viser_port']}{watch.json()['path']}"
-                            )
+                            viewers.append(f"ws://127.0.0.1:{port}{watch.json()['path']}")
                     viewer_urls.append(viewers)
                 attacker_url = None
                 if oversized:

@@ -107,17 +107,24 @@ def cmd_serve(args: argparse.Namespace) -> int:
     from app.cli.settings_options import settings_from_args
     from app.server.config import ServerSettings
     from app.server.main import UVICORN_OPTIONS, create_app
+    from app.server.tls import check_tls, uvicorn_tls_options
     from controllers.config import Settings
 
     faulthandler.enable()  # a fatal signal (SIGBUS from a truncated -shm file) leaves its traceback in the log
     Settings().with_overrides(getattr(args, "settings_overrides", []))  # fail fast on a bad override
     config = settings_from_args(args, ServerSettings)
+    if config.tls_cert is not None and config.tls_key is not None:
+        check_tls(config.tls_cert, config.tls_key)
     _check_port_free(config.host, config.port)  # before the database or a token is made
     if not config.db.is_file():
         print(f"racelab: creating a new database {config.db}", flush=True)
     app = create_app(config)  # reads the consent file: ValueError (exit 2) when it is unusable
-    print(f"racelab: serving on http://{config.host}:{config.port} (database {config.db})", flush=True)
-    uvicorn.run(app, host=config.host, port=config.port, log_level="info", **UVICORN_OPTIONS)
+    print(
+        f"racelab: serving on {config.scheme}://{config.host}:{config.port} (database {config.db})",
+        flush=True,
+    )
+    tls = uvicorn_tls_options(config.tls_cert, config.tls_key)
+    uvicorn.run(app, host=config.host, port=config.port, log_level="info", **UVICORN_OPTIONS, **tls)
     return 0
 
 

@@ -70,6 +70,8 @@ def settings_from_args(args: argparse.Namespace, model: type[BaseModel]) -> Base
         field = model.model_fields.get(name)
         option = flag_of(name, field) if field is not None else name
         message = str(error["msg"]).removeprefix("Value error, ")
+        if not name:  # a check across fields names its options itself
+            raise CliError(message) from None
         raise CliError(f"argument {option}: {message}") from None
 
 

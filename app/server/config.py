@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from app.inputs.profiles import DEVICES_DIR
 
@@ -41,7 +41,7 @@ class ServerSettings(BaseModel):
     port: int = Field(8000, ge=0, le=65535)
     """HTTP port (0: any free port)."""
     public_url: str | None = Field(None, max_length=500)
-    """Base URL participants open for join links, e.g. http://lab-pc:8000; None: http://host:port."""
+    """Base URL participants open for join links, e.g. https://lab-pc:8000; None: http(s)://host:port."""
     viser_port: int = Field(8080, ge=0, le=65535)
     """Port asked of Viser; it may move to the next free one."""
     db: Annotated[Path, Flag(metavar="FILE")] = Path("data/racelab.db")
@@ -78,6 +78,15 @@ class ServerSettings(BaseModel):
     """Nice steps the Viser view's process runs below the server (``app.viz.view_process``)."""
     consent: Annotated[Path | None, Flag(metavar="FILE")] = None
     """Consent text participants read (Markdown or HTML file); None: the shipped template."""
+    tls_cert: Annotated[Path | None, Flag(metavar="FILE")] = None
+    """Certificate (PEM, with its chain) to serve https and wss with; give --tls-key too."""
+    tls_key: Annotated[Path | None, Flag(metavar="FILE")] = None
+    """Private key (PEM) of --tls-cert."""
+
+    @property
+    def scheme(self) -> str:
+        """'https' with a certificate, else 'http'."""
+        return "https" if self.tls_cert is not None else "http"
 
     @field_validator("public_url")
     @classmethod
@@ -87,6 +96,12 @@ class ServerSettings(BaseModel):
                 f"must be an http(s) base URL without query, e.g. http://lab-pc:8000; got {value!r}"
             )
         return value
+
+    @model_validator(mode="after")
+    def _tls_cert_and_key_together(self) -> ServerSettings:
+        if (self.tls_cert is None) != (self.tls_key is None):
+            raise ValueError("--tls-cert and --tls-key go together: give both (https) or neither (http)")
+        return self
 
     @field_validator("devices")
     @classmethod

@@ -21,7 +21,7 @@ from app.live.sessions import SessionOptions
 from app.server import errors
 from app.server.config import ServerSettings
 from app.server.consent import load_consent
-from app.server.routers import dashboard, dashboard_pages, experimenter, pages, participant, ws
+from app.server.routers import dashboard, dashboard_pages, experimenter, pages, participant, view_proxy, ws
 from app.server.security import Guard, redact_tokens
 from app.server.state import AppState
 from app.storage.store import Store
@@ -122,7 +122,6 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
             from app.viz.view_process import ViewProcess  # Viser in its own process
 
             state.viz = ViewProcess(
-                host=config.host,
                 port=config.viser_port,
                 settings=settings,
                 frame_hz=config.view_hz,
@@ -146,13 +145,12 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
     app.add_exception_handler(StoreBusy, _busy)
     app.add_exception_handler(StoreFault, _fault)
     app.add_exception_handler(sqlite3.DatabaseError, _busy)
-    app.add_middleware(
-        Guard, viser_port=lambda: getattr(getattr(app.state, "racelab", None), "viser_port", None)
-    )
+    app.add_middleware(Guard)
     app.include_router(experimenter.router)
     app.include_router(participant.router)
     app.include_router(pages.router)
     app.include_router(ws.router)
+    app.include_router(view_proxy.router)
     app.include_router(dashboard.router)
     app.include_router(dashboard_pages.router)
     app.mount("/static", StaticFiles(directory=STATIC, check_dir=False), name="static")

@@ -5,13 +5,15 @@ a same-origin ``playbackPath``, and log lines without tokens.
   Content-Length) or as soon as the bytes received pass the limit (chunked bodies): nothing is
   parsed and no auth check runs first.
 - ``SecurityHeaders``: Content-Security-Policy (scripts, styles, connections and frames from this
-  server only, the participant's Viser view excepted, and ``frame-ancestors 'self'``),
-  X-Frame-Options SAMEORIGIN, X-Content-Type-Options nosniff, Referrer-Policy no-referrer (a join
-  link's token never leaves in a Referer) on every answer. ``/viser-client/`` (viser's one-file
-  client build, which unpacks itself with inline scripts) gets a policy that allows its inline
-  code but still connects and loads from this server only; its ``?playbackPath=`` must be a path
-  on this server or a ``blob:`` URL of this server's origin (the dashboard's replays), 400
-  otherwise.
+  server only, and ``frame-ancestors 'self'``), X-Frame-Options SAMEORIGIN, X-Content-Type-Options
+  nosniff, Referrer-Policy no-referrer (a join link's token never leaves in a Referer) on every
+  answer. Frames may also come from another host name on this server's port: the participant's
+  3D view is loaded from another site of the same server (``static/js/viewhost.js``).
+  ``/viser-client/`` (viser's one-file client build, which unpacks itself with inline scripts)
+  gets a policy that allows its inline code but still loads from this server only, may be framed
+  by a page on this server's port under another host name (so no X-Frame-Options), and its
+  ``?playbackPath=`` must be a path on this server or a ``blob:`` URL of this server's origin
+  (the dashboard's replays), 400 otherwise.
 - ``redact_tokens``: a logging filter that replaces the value of every query parameter that
   authenticates (``AUTH_PARAMS``) in a log line (uvicorn's access log and websocket lines) by
   ``<redacted>``, judging the parameter's name as the server does, after URL decoding: ``?%74oken=``
@@ -37,9 +39,8 @@ _PARAM = re.compile(r"(?P<key>[^=&?\s\"']+)=(?P<value>[^&\s\"']+)")
 Scope = dict[str, Any]
 
 
-def _policy(viser_port: int | None, *, inline: bool) -> str:
-    viser = f" http://*:{viser_port} https://*:{viser_port}" if viser_port else ""
-    viser_ws = f" ws://*:{viser_port} wss://*:{viser_port}" if viser_port else ""
+def _policy(port: int | None, *, inline: bool) -> str:
+    same_port = f" http://*:{port} https://*:{port}" if port else ""
     script = "'self' 'unsafe-inline' 'unsafe-eval' blob:" if inline else "'self'"
     style = "'self' 'unsafe-inline'"
     return "; ".join(
@@ -49,10 +50,10 @@ def _policy(viser_port: int | None, *, inline: bool) -> str:
             f"style-src {style}",
             "img-src 'self' data: blob:",
             "font-src 'self' data:",
-            f"connect-src 'self' data: blob: ws: wss:{viser_ws}" if inline else "connect-src 'self' ws: wss:",
+            "connect-src 'self' data: blob: ws: wss:" if inline else "connect-src 'self' ws: wss:",
             "worker-src 'self' blob:",
-            f"frame-src 'self'{viser}",
-            "frame-ancestors 'self'",
+            f"frame-src 'self'{same_port}",
+            f"frame-ancestors 'self'{same_port}" if inline else "frame-ancestors 'self'",
             "base-uri 'none'",
             "form-action 'self'",
             "object-src 'none'",
@@ -93,14 +94,10 @@ async def _answer(send, status: int, text: str, headers: Sequence[tuple[bytes, b
 
 
 class Guard:
-    """ASGI middleware: body limit, security headers and the ``playbackPath`` rule (see the module).
+    """ASGI middleware: body limit, security headers and the ``playbackPath`` rule (see the module)."""
 
-    viser_port: a callable giving the participant view's Viser port (or None), for frame-src.
-    """
-
-    def __init__(self, app, *, viser_port=lambda: None, max_body_bytes: int = MAX_BODY_BYTES):
+    def __init__(self, app, *, max_body_bytes: int = MAX_BODY_BYTES):
         self.app = app
-        self.viser_port = viser_port
         self.max_body_bytes = max_body_bytes
 
     async def __call__(self, scope: Scope, receive, send) -> None:
@@ -109,9 +106,10 @@ class Guard:
             return
         path = scope.get("path", "")
         viser_client = path.startswith("/viser-client")
+        server = scope.get("server") or (None, None)
         headers = [
-            (b"content-security-policy", _policy(self.viser_port(), inline=viser_client).encode()),
-            (b"x-frame-options", b"SAMEORIGIN"),
+            (b"content-security-policy", _policy(server[1], inline=viser_client).encode()),
+            *([] if viser_client else [(b"x-frame-options", b"SAMEORIGIN")]),
             (b"x-content-type-options", b"nosniff"),
             (b"referrer-policy", b"no-referrer"),
         ]

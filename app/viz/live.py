@@ -1,8 +1,10 @@
 """The live Viser view: one ViserServer, one scene per connected client, each its own participant's race.
 
-A client is paired with a participant when it connects: the participant page opens it with the
-websocket path ``/pair/<id>`` (see ``app.viz.pairing``); the experimenter's observer likewise,
-with a pairing of role 'observer'. Every session change (each tick, each phase change) is turned
+A client is paired with a participant when it connects: the server's view proxy
+(``app.server.routers.view_proxy``) opens it with the path ``/client/<secret>/<role>/<participant>``
+(``app.viz.pairing.client_path``) once it has checked the browser's pairing id; a connection
+without this process's secret (one that did not come through the server) shows nothing but a
+notice. Every session change (each tick, each phase change) is turned
 into a :class:`~app.viz.scene.RaceSnapshot` and drawn into the scenes of that participant's
 clients (``ClientView``), each as one atomic update. An unpaired client sees a notice instead of
 a race.
@@ -23,7 +25,7 @@ import numpy as np
 import viser
 
 from app.viz.client_view import ClientView
-from app.viz.pairing import PAIRING_TTL_S, Pairings, pairing_id_from_path
+from app.viz.pairing import client_from_path
 from app.viz.scene import Pose, RaceSnapshot
 from controllers.config import Settings
 
@@ -50,12 +52,12 @@ class LiveView:
         host: str,
         port: int,
         settings: Settings,
-        pairing_ttl_s: float = PAIRING_TTL_S,
+        proxy_secret: str,
         frame_hz: float = FRAME_HZ,
     ):
         self.settings = settings
         self.frame_hz = frame_hz
-        self.pairings = Pairings(ttl_s=pairing_ttl_s)
+        self.proxy_secret = proxy_secret
         self._lock = threading.Lock()
         self._views: dict[int, ClientView] = {}
         self._latest: dict[str, RaceSnapshot] = {}
@@ -65,6 +67,8 @@ class LiveView:
         self.frame_s: list[float] = []
         """Wall time of recent animator passes over all clients [s] (the last 600)."""
         self.server = viser.ViserServer(host=host, port=port, verbose=False)
+        # Viser's share tunnel is never wanted: its request handler calls this attribute by name
+        self.server.request_share_url = _no_share_url  # type: ignore[method-assign]
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
         self._stop = threading.Event()
@@ -76,15 +80,6 @@ class LiveView:
     def port(self) -> int:
         """The port Viser really got (it moves on to the next free one if asked for a taken one)."""
         return self.server.get_port()
-
-    @property
-    def pairing_ttl_s(self) -> float:
-        """How long an unused pairing id stays valid [s]."""
-        return self.pairings.ttl_s
-
-    def pair(self, participant_id: str, role: str = "participant") -> str:
-        """A pairing id for a Viser client that should show ``participant_id``'s race as ``role``."""
-        return self.pairings.issue(participant_id, role)
 
     def views(self, participant_id: str) -> list[ClientView]:
         """The connected clients paired with ``participant_id``."""
@@ -193,29 +188,33 @@ class LiveView:
     # --- clients ------------------------------------------------------------------------------
     def _connect(self, client: viser.ClientHandle) -> None:
         path = _request_path(self.server, client.client_id)
-        pairing = self.pairings.claim_pairing(pairing_id_from_path(path), client.client_id)
-        if pairing is None:
-            log.info("live view: client %s is not paired (path %r)", client.client_id, path)
+        paired = client_from_path(path, self.proxy_secret)
+        if paired is None:
+            log.info("live view: client %s did not come through the server", client.client_id)
             client.gui.add_markdown(UNPAIRED_NOTICE)
             client.scene.add_label("/notice", UNPAIRED_NOTICE, position=(0.0, 0.0, 0.0))
             return
-        participant_id = pairing.participant_id
-        view = ClientView(client, participant_id=participant_id, settings=self.settings, role=pairing.role)
+        role, participant_id = paired
+        view = ClientView(client, participant_id=participant_id, settings=self.settings, role=role)
         with self._lock:
             self._views[client.client_id] = view
             latest = self._latest.get(participant_id)
         if latest is not None:
             view.draw(latest)
-        log.info("live view: client %s follows %s as %s", client.client_id, participant_id, pairing.role)
+        log.info("live view: client %s follows %s as %s", client.client_id, participant_id, role)
 
     def _disconnect(self, client: viser.ClientHandle) -> None:
         with self._lock:
             self._views.pop(client.client_id, None)
-        self.pairings.release(client.client_id)
+
+
+def _no_share_url(*_args, **_kwargs) -> None:
+    """Stands in for ViserServer.request_share_url: no share tunnel is ever opened."""
+    log.debug("live view: a share URL was asked for; the share feature is off")
 
 
 def _request_path(server: viser.ViserServer, client_id: int) -> str | None:
-    """The path of the websocket request that opened ``client_id`` (e.g. ``/pair/<id>``).
+    """The path of the websocket request that opened ``client_id`` (``pairing.client_path``).
 
     Viser (1.1) has no public accessor for the handshake request, so this reads its live
     connection table; tests/browser/test_race_page.py fails if that ever changes.

@@ -9,11 +9,14 @@ What crosses the pipe (pickled):
 
 - to the child: ``("draw", [(participant_id, snapshot | None, motion, clock_offset_s), ...])``,
   only the newest update of each participant since the last send (a view that falls behind skips
-  states, never queues them); ``("pair", request, participant_id, role)``; ``("forget", id)``;
-  ``("stop",)``.
-- from the child: ``("ready", port)`` or ``("failed", reason)`` once; ``("paired", request,
-  pairing_id)``; ``("status", {participant_id: (view_state, observers, clients)})`` every
-  ``STATUS_EVERY_S``.
+  states, never queues them); ``("forget", id)``; ``("stop",)``.
+- from the child: ``("ready", port)`` or ``("failed", reason)`` once; ``("status",
+  {participant_id: (view_state, observers, clients)})`` every ``STATUS_EVERY_S``.
+
+The child's Viser server listens on 127.0.0.1 only: browsers reach it through the server's
+proxy (``app.server.routers.view_proxy``), which checks their pairing id (``pairings``, kept
+here in the web process) and opens ``pairing.client_path`` with ``proxy_secret``, a random secret
+only this process and the child know.
 
 The child reads a session's clock as ``time.monotonic() + clock_offset_s`` (the offset of the
 session's clock when the update was sent: 0 for real time; a simulated clock's jumps show at the
@@ -24,20 +27,18 @@ then stops the child) and exits when the pipe closes, so a killed server leaves 
 
 from __future__ import annotations
 
-import itertools
 import logging
 import multiprocessing
 import os
+import secrets
 import signal
 import threading
 import time
-from concurrent.futures import Future
-from concurrent.futures import TimeoutError as FutureTimeout
 from dataclasses import dataclass
 
 from app.viz.live import FRAME_HZ, snapshot_of
 from app.viz.motion import RaceMotion
-from app.viz.pairing import PAIRING_TTL_S
+from app.viz.pairing import OBSERVER_TTL_S, PAIRING_TTL_S, Pairings, client_path
 from app.viz.scene import RaceSnapshot
 from controllers.config import Settings
 
@@ -47,8 +48,8 @@ STATUS_EVERY_S = 0.1
 """How often the child reports each participant's view state and clients [s]."""
 START_TIMEOUT_S = 60.0
 """How long the web process waits for the child's Viser server to listen [s]."""
-CALL_TIMEOUT_S = 10.0
-"""How long a pairing may take to be answered [s]."""
+VIEW_HOST = "127.0.0.1"
+"""Where the child's Viser server listens, whatever ``racelab serve --host`` says."""
 
 
 _NO_CLIENT = ("none", 0, 0)
@@ -65,19 +66,22 @@ class ViewProcess:
     def __init__(
         self,
         *,
-        host: str,
         port: int,
         settings: Settings,
         pairing_ttl_s: float = PAIRING_TTL_S,
+        observer_ttl_s: float = OBSERVER_TTL_S,
         frame_hz: float = FRAME_HZ,
         nice: int = 0,
     ):
-        self.pairing_ttl_s = pairing_ttl_s
+        self.pairings = Pairings(ttl_s=pairing_ttl_s, observer_ttl_s=observer_ttl_s)
+        """The open pairing ids of the browsers' views (claimed by the server's view proxy)."""
+        self.proxy_secret = secrets.token_urlsafe(32)
+        """What a connection to the child must carry in its path (``pairing.client_path``)."""
         context = multiprocessing.get_context("spawn")  # the web process has threads: no fork
         self._conn, child = context.Pipe()
         self._process = context.Process(
             target=serve_views,
-            args=(child, host, port, settings, pairing_ttl_s, frame_hz, logging.getLogger().level, nice),
+            args=(child, port, settings, self.proxy_secret, frame_hz, logging.getLogger().level, nice),
             name="racelab-viser",
             daemon=True,
         )
@@ -94,10 +98,8 @@ class ViewProcess:
             self._process.join(timeout=5.0)
             raise ViewUnavailable(f"the 3D view could not start: {payload}")
         self.port: int = payload
-        """The port the child's Viser server listens on."""
+        """The port the child's Viser server listens on (on ``VIEW_HOST``)."""
         self._status: dict[str, tuple[str, int, int]] = {}
-        self._calls: dict[int, Future] = {}
-        self._requests = itertools.count()
         self._pending: dict[str, tuple[RaceSnapshot | None, RaceMotion | None, float]] = {}
         self._controls: list[tuple] = []
         self._wake = threading.Condition()
@@ -136,24 +138,21 @@ class ViewProcess:
             self._wake.notify()
 
     # --- what the HTTP API calls ---------------------------------------------------------------
+    @property
+    def pairing_ttl_s(self) -> float:
+        """How long an unused participant's pairing id stays valid [s]."""
+        return self.pairings.ttl_s
+
     def pair(self, participant_id: str, role: str = "participant") -> str:
-        """A pairing id for a Viser client of ``participant_id``'s race as ``role`` (issued by the
-        child before this returns, so a client may connect with it at once)."""
-        request = next(self._requests)
-        future: Future = Future()
-        with self._wake:
-            if not self.alive:
-                raise ViewUnavailable("the 3D view's process is not running")
-            self._calls[request] = future
-            self._controls.append(("pair", request, participant_id, role))
-            self._wake.notify()
-        try:
-            return future.result(timeout=CALL_TIMEOUT_S)
-        except FutureTimeout:
-            raise ViewUnavailable(f"the 3D view did not answer within {CALL_TIMEOUT_S:.0f} s") from None
-        finally:
-            with self._wake:
-                self._calls.pop(request, None)
+        """A pairing id for a 3D view of ``participant_id``'s race as ``role`` (a client may
+        connect with it at once)."""
+        if not self.alive:
+            raise ViewUnavailable("the 3D view's process is not running")
+        return self.pairings.issue(participant_id, role)
+
+    def upstream_url(self, role: str, participant_id: str) -> str:
+        """The child's websocket URL for a proxied client of ``participant_id``'s race as ``role``."""
+        return f"ws://{VIEW_HOST}:{self.port}{client_path(self.proxy_secret, role, participant_id)}"
 
     def view_state(self, participant_id: str) -> str:
         """The participant's own 3D view: 'none', 'paired', 'drawing' or 'frozen' (as of the
@@ -170,6 +169,7 @@ class ViewProcess:
 
     def forget(self, participant_id: str) -> None:
         """Drop what the view keeps of a participant's session (it was deleted)."""
+        self.pairings.forget(participant_id)
         with self._wake:
             self._pending.pop(participant_id, None)
             self._controls.append(("forget", participant_id))
@@ -218,11 +218,6 @@ class ViewProcess:
             kind = message[0]
             if kind == "status":
                 self._status = message[1]
-            elif kind == "paired":
-                with self._wake:
-                    future = self._calls.get(message[1])
-                if future is not None and not future.done():
-                    future.set_result(message[2])
         with self._wake:
             if self._alive:
                 log.error(
@@ -230,11 +225,7 @@ class ViewProcess:
                 )
             self._alive = False
             self._status = {}
-            calls = list(self._calls.values())
             self._wake.notify()
-        for future in calls:
-            if not future.done():
-                future.set_exception(ViewUnavailable("the 3D view's process ended"))
 
 
 @dataclass
@@ -255,17 +246,20 @@ class _Feed:
 
 
 def serve_views(
-    conn, host: str, port: int, settings: Settings, ttl_s: float, frame_hz: float, level: int, nice: int
+    conn, port: int, settings: Settings, proxy_secret: str, frame_hz: float, level: int, nice: int
 ) -> None:
-    """The child's main: a LiveView fed from ``conn`` until ``("stop",)`` or the pipe closes; it
-    runs ``nice`` steps below the web process (the race's steps first when the cores are busy)."""
+    """The child's main: a LiveView on ``VIEW_HOST`` fed from ``conn`` until ``("stop",)`` or the
+    pipe closes; it runs ``nice`` steps below the web process (the race's steps first when the
+    cores are busy)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     os.nice(nice)
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     from app.viz.live import LiveView
 
     try:
-        view = LiveView(host=host, port=port, settings=settings, pairing_ttl_s=ttl_s, frame_hz=frame_hz)
+        view = LiveView(
+            host=VIEW_HOST, port=port, settings=settings, proxy_secret=proxy_secret, frame_hz=frame_hz
+        )
     except Exception as exc:  # a port in use, say: the web process names it
         conn.send(("failed", f"{type(exc).__name__}: {exc}"))
         return
@@ -303,9 +297,6 @@ def serve_views(
                         view.show(pid, snapshot, feed)
                     else:
                         view.wake()
-            elif kind == "pair":
-                _, request, pid, role = message
-                send(("paired", request, view.pair(pid, role)))
             elif kind == "forget":
                 feeds.pop(message[1], None)
                 view.forget(message[1])

@@ -228,9 +228,10 @@ function watchButton(session) {
     // the window opens on the click (pop-up rules), then goes to the observer's Viser client
     const view = window.open("about:blank", `watch-${session.participant_id}`);
     const pairing = await api(`/api/sessions/${encodeURIComponent(session.participant_id)}/observe`, { method: "POST" });
+    // one use: the observer's client on this server's own port (over wss when the dashboard is https)
     const scheme = location.protocol === "https:" ? "wss" : "ws";
-    const socket = `${scheme}://${location.hostname}:${pairing.viser_port}${pairing.path}`;
-    const url = `${location.protocol}//${location.hostname}:${pairing.viser_port}/?websocket=${encodeURIComponent(socket)}`;
+    const socket = `${scheme}://${location.host}${pairing.path}`;
+    const url = `${location.origin}/viser-client/?websocket=${encodeURIComponent(socket)}`;
     if (view) view.location = url;
     button.dataset.url = url;
   });

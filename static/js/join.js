@@ -250,12 +250,11 @@ async function openView() {
   try {
     const pairing = await api.view();
     const wsScheme = location.protocol === "https:" ? "wss" : "ws";
-    const host = viewHost(pairing.view_host, location.hostname);
-    const base = `${location.protocol}//${host}:${pairing.viser_port}`;
-    const socket = `${wsScheme}://${host}:${pairing.viser_port}${pairing.path}`;
+    const host = viewHost(pairing.view_host, location.hostname) + (location.port ? `:${location.port}` : "");
+    const socket = `${wsScheme}://${host}${pairing.path}`; // this server's port, proxied to Viser
     page.softwareWebgl ??= softwareWebgl();
     const dpr = page.softwareWebgl ? `&fixedDpr=${SOFTWARE_VIEW_DPR}` : "";
-    page.viewUrl = `${base}/?websocket=${encodeURIComponent(socket)}${dpr}`;
+    page.viewUrl = `${location.protocol}//${host}${pairing.client_path}?websocket=${encodeURIComponent(socket)}${dpr}`;
     page.viewPairings = (page.viewPairings || 0) + 1;
     $("viser").src = page.viewUrl;
     $("viser").hidden = false;

@@ -402,8 +402,14 @@ def test_security_headers_and_a_same_origin_playback_path(served):
     ):
         answer = httpx.get(f"{served.http}{path}")
         assert answer.status_code == 200, path
-        assert "frame-ancestors 'self'" in answer.headers["content-security-policy"]
-        assert answer.headers["x-frame-options"] == "SAMEORIGIN"
+        policy = answer.headers["content-security-policy"]
+        if path == "/viser-client/":  # framed by the page under the server's other host name
+            port = served.http.rsplit(":", 1)[1]
+            assert f"frame-ancestors 'self' http://*:{port} https://*:{port};" in policy
+            assert "x-frame-options" not in answer.headers
+        else:
+            assert "frame-ancestors 'self';" in policy
+            assert answer.headers["x-frame-options"] == "SAMEORIGIN"
         assert answer.headers["x-content-type-options"] == "nosniff"
         assert answer.headers["referrer-policy"] == "no-referrer"
     evil_blob = "blob:http://evil.example/0b9e"

@@ -181,7 +181,7 @@ def test_the_participant_endpoints_need_the_participants_token(live_server):
         assert experimenter.put("/api/me/calibration", json={"device": "keyboard"}).status_code == 403
 
 
-def test_a_view_pairing_names_the_viser_port_and_a_fresh_path(live_server_factory):
+def test_a_view_pairing_names_a_fresh_path_on_the_server_s_own_port(live_server_factory):
     server = live_server_factory(viser=True)
     made = create_participant(server, "v01", practice=0, trials_per_controller=1)
     with participant_client(server, made["token"]) as http:
@@ -189,11 +189,12 @@ def test_a_view_pairing_names_the_viser_port_and_a_fresh_path(live_server_factor
         first, second = http.post("/api/me/view").json(), http.post("/api/me/view").json()
         assert http.get("/api/me/setup").json()["live_view"] is True
         health = http.get("/health").json()
-    assert first["viser_port"] == server.state.viz.port == health["viser_port"]
-    assert first["path"].startswith("/pair/") and first["path"] != second["path"]
+    assert server.state.viz.port == health["viser_port"] and "viser_port" not in first
+    assert first["path"].startswith("/view/ws/") and first["path"] != second["path"]
+    assert first["client_path"] == "/viser-client/"
     assert made["token"] not in first["path"]
-    # a Viser client that opens the path at once follows v01 (the view's process issued the id)
-    url = f"ws://127.0.0.1:{first['viser_port']}{first['path']}"
+    # a Viser client that opens the path at once, on the server's port, follows v01
+    url = f"ws://127.0.0.1:{server.config.port}{first['path']}"
     with connect(url, subprotocols=[f"viser-v{viser.__version__}"], max_size=None) as viewer:
         viewer.send(camera_report())
         wait_for(lambda: server.state.viz.clients("v01") == 1, timeout=10, what="v01's client")

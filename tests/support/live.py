@@ -14,6 +14,7 @@ import uvicorn
 from app.live.clock import SimulatedClock
 from app.server.config import ServerSettings
 from app.server.main import UVICORN_OPTIONS, create_app
+from app.server.tls import uvicorn_tls_options
 
 
 def free_port() -> int:
@@ -62,6 +63,7 @@ class LiveServer:
                 port=config.port,
                 log_level="warning",
                 **UVICORN_OPTIONS,
+                **uvicorn_tls_options(config.tls_cert, config.tls_key),
             )
         )
         self.thread = threading.Thread(target=self.server.run, daemon=True)

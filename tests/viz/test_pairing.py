@@ -1,8 +1,19 @@
-"""Pairing ids between a participant's page and a Viser client: issue, claim, release, expiry."""
+"""Pairing ids between a participant's page (or the experimenter's observer) and a Viser client:
+issue, claim, release, expiry; and the path the proxy opens on the Viser process."""
 
 from __future__ import annotations
 
-from app.viz.pairing import MAX_PAIRINGS_PER_PARTICIPANT, Pairings, pairing_id_from_path
+import pytest
+
+from app.viz.pairing import (
+    MAX_PAIRINGS_PER_PARTICIPANT,
+    PAIRING_ID,
+    Pairings,
+    client_from_path,
+    client_path,
+)
+
+SECRET = "s" * 43
 
 
 class Clock:
@@ -15,29 +26,51 @@ class Clock:
         return self.now
 
 
-def test_the_pairing_id_comes_from_the_websocket_path():
-    pid = "A" * 16
-    assert pairing_id_from_path(f"/pair/{pid}") == pid
-    assert pairing_id_from_path(f"/pair/{pid}/") == pid
-    assert pairing_id_from_path(f"/pair/{pid}?x=1") == pid
+def test_the_viser_process_trusts_only_a_path_with_its_secret():
+    assert client_path(SECRET, "observer", "p 1/x") == f"/client/{SECRET}/observer/p%201%2Fx"
+    assert client_from_path(f"/client/{SECRET}/observer/p%201%2Fx", SECRET) == ("observer", "p 1/x")
+    assert client_from_path(f"/client/{SECRET}/participant/obs01?x=1", SECRET) == ("participant", "obs01")
+    other = "t" * 43
     for bad in (
         None,
         "",
         "/",
-        f"/pairs/{pid}",
-        "/pair/short",
-        f"/pair/{pid}/more",
-        "/pair/" + "é" * 20,
-        "/pair/" + "a" * 65,
+        "/pair/" + "A" * 24,  # the old direct path: no longer a way in
+        f"/client/{other}/participant/obs01",  # another secret
+        f"/client/{SECRET}/admin/obs01",  # no such role
+        f"/client/{SECRET[:20]}/participant/obs01",  # too short to be a secret
+        f"/client/{SECRET}/participant/",
+        f"/client/{SECRET}/participant/a/b",
     ):
-        assert pairing_id_from_path(bad) is None, bad
+        assert client_from_path(bad, SECRET) is None, bad
+
+
+def test_an_unknown_role_is_refused():
+    with pytest.raises(ValueError, match="role must be one of participant, observer"):
+        Pairings().issue("p1", "admin")
+
+
+def test_an_observer_id_is_used_once_and_expires_unused():
+    clock = Clock()
+    pairings = Pairings(ttl_s=600.0, observer_ttl_s=60.0, clock=clock)
+    first = pairings.issue("p1", "observer")
+    assert pairings.claim(first, 1) == "p1"
+    assert pairings.claim(first, 2) is None  # a second connection, even while the first holds it
+    pairings.release(1)
+    assert pairings.claim(first, 3) is None and len(pairings) == 0  # gone once its client left
+    unused = pairings.issue("p1", "observer")
+    clock.now += 60.5
+    assert pairings.claim(unused, 4) is None  # 60 s unused: expired (a participant's lasts 600 s)
+    participant = pairings.issue("p1")
+    clock.now += 599.0
+    assert pairings.claim(participant, 5) == "p1"
 
 
 def test_an_id_names_its_participant_until_it_expires_unused():
     clock = Clock()
     pairings = Pairings(ttl_s=60.0, clock=clock)
     first = pairings.issue("p1")
-    assert pairing_id_from_path(f"/pair/{first}") == first  # ids fit the path pattern
+    assert PAIRING_ID.match(first)  # ids fit the proxy's path pattern
     assert pairings.claim("unknown-id-unknown-id", 1) is None
     assert pairings.claim(None, 1) is None
     clock.now += 60.5

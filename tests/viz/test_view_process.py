@@ -65,16 +65,18 @@ def listening(port: int) -> bool:
         return s.connect_ex(("127.0.0.1", port)) == 0
 
 
-def pair_and_watch(base: str, token: str) -> tuple[int, str]:
-    """A participant's pairing over the API, then a Viser client on it at once: (port, path)."""
+def pair_and_watch(base: str, token: str) -> str:
+    """A participant's pairing over the API, then a Viser client on it at once (through the
+    server's proxy): the pairing's path."""
     view = httpx.post(f"{base}/api/me/view", headers={"Authorization": f"Bearer {token}"}, timeout=30)
     assert view.status_code == 200, view.text
-    port, path = view.json()["viser_port"], view.json()["path"]
-    with connect(f"ws://127.0.0.1:{port}{path}", subprotocols=[f"viser-v{viser.__version__}"]) as ws:
+    path = view.json()["path"]
+    ws_base = base.replace("http://", "ws://")
+    with connect(f"{ws_base}{path}", subprotocols=[f"viser-v{viser.__version__}"], max_size=None) as ws:
         ws.send(camera_report())
         first = ws.recv(timeout=30)  # the scene of the paired participant's race, not the notice
         assert isinstance(first, bytes) and len(first) > 0
-    return port, path
+    return path
 
 
 def test_the_view_survives_ctrl_c_until_the_server_stops_it_and_dies_with_a_killed_server(tmp_path):
@@ -92,11 +94,11 @@ def test_the_view_survives_ctrl_c_until_the_server_stops_it_and_dies_with_a_kill
         give_consent(base, created["token"])
         children = wait_for(lambda: view_children(server.pid), timeout=30, what="the view's process")
         assert len(children) == 1 and listening(viser_port)
-        assert pair_and_watch(base, created["token"])[0] == viser_port
+        assert pair_and_watch(base, created["token"]).startswith("/view/ws/")
         # Ctrl-C in a terminal reaches the whole process group: the view ignores it
         os.kill(children[0], signal.SIGINT)
         time.sleep(0.5)
-        assert alive(children[0]) and pair_and_watch(base, created["token"])[0] == viser_port
+        assert alive(children[0]) and pair_and_watch(base, created["token"]).startswith("/view/ws/")
         stop_server_process(server)  # SIGINT to the server: it stops the view, then exits
         assert server.returncode == 0
         wait_for(lambda: not alive(children[0]), timeout=10, what="the view's process to end")

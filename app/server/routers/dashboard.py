@@ -154,7 +154,7 @@ class NewStudy(StrictBody):
 
 # ---------------------------------------------------------------------------------- server and live
 def public_url(config: Any) -> str:
-    """The base URL of join links: ``--public-url``, else http://HOST:PORT as the server listens.
+    """The base URL of join links: ``--public-url``, else http(s)://HOST:PORT as the server listens.
 
     A wildcard host (0.0.0.0, ::) is replaced by this machine's host name.
     """
@@ -163,7 +163,7 @@ def public_url(config: Any) -> str:
     host = config.host if config.host not in ("0.0.0.0", "::", "") else socket.gethostname()
     if ":" in host:
         host = f"[{host}]"
-    return f"http://{host}:{config.port}"
+    return f"{config.scheme}://{host}:{config.port}"
 
 
 @router.get("/api/dashboard/server")

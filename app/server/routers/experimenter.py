@@ -239,9 +239,9 @@ def list_sessions(state: State, _: Experimenter) -> list[dict]:
 class ObserverPairing(BaseModel):
     """How to open an experimenter's Viser client on a participant's race."""
 
-    viser_port: int
-    path: str = Field(description="websocket path for the Viser client: /pair/<pairing id>")
-    url_path: str = Field(description="the client's page on the Viser port, with its websocket path")
+    path: str = Field(description="websocket path for the Viser client: /view/ws/<pairing id>, one use")
+    url_path: str = Field(description="the client's page on this server; {ws} stands for ws(s)://host:port")
+    expires_s: float = Field(description="the pairing id is gone unless a client uses it within this [s]")
 
 
 @router.post("/api/sessions/{participant_id}/observe")
@@ -250,8 +250,12 @@ def observe_session(participant_id: str, state: State, _: Experimenter) -> Obser
     if state.viz is None:
         raise HTTPException(409, "this server runs without the live 3D view (--no-viser)")
     _participant_or_404(state, participant_id)
-    path = f"/pair/{pair_view(state, participant_id, role='observer')}"
-    return ObserverPairing(viser_port=state.viz.port, path=path, url_path=f"/?websocket={{ws}}{path}")
+    path = f"/view/ws/{pair_view(state, participant_id, role='observer')}"
+    return ObserverPairing(
+        path=path,
+        url_path=f"/viser-client/?websocket={{ws}}{path}",
+        expires_s=state.viz.pairings.observer_ttl_s,
+    )
 
 
 @router.post("/api/sessions/{participant_id}/{action}")

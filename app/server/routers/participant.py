@@ -52,10 +52,10 @@ class Setup(BaseModel):
 
 
 class ViewPairing(BaseModel):
-    """How to open the participant's own Viser client: its port and websocket path."""
+    """How to open the participant's own Viser client: its page and websocket path on this server."""
 
-    viser_port: int
-    path: str = Field(description="websocket path for the Viser client: /pair/<pairing id>")
+    client_path: str = Field(default="/viser-client/", description="the Viser client's page on this server")
+    path: str = Field(description="websocket path for the Viser client: /view/ws/<pairing id>")
     view_host: str | None = Field(
         None, description="host name to load the view from (another site than the page's), if configured"
     )
@@ -166,8 +166,7 @@ def view(participant: Participant, state: State) -> ViewPairing:
         raise HTTPException(409, "this server runs without the live 3D view (--no-viser)")
     pairing = pair_view(state, participant["id"])
     return ViewPairing(
-        viser_port=state.viz.port,
-        path=f"/pair/{pairing}",
+        path=f"/view/ws/{pairing}",
         expires_s=state.viz.pairing_ttl_s,
         view_host=state.config.view_host,
     )
