@@ -13,11 +13,12 @@ POSITION = """(name) => {
 NAMES = "() => window.__viserSceneTree ? Object.keys(window.__viserSceneTree.getState()) : []"
 
 
-def open_viser(browser, server, path: str):
-    """A page showing the Viser client with websocket path ``path``, as the participant page's iframe does."""
-    port = server.state.viz.port
+def open_viser(browser, server, path: str, *, port: int | None = None):
+    """A page showing the Viser client with websocket path ``path`` on the server's port (or
+    ``port``), as the participant page's iframe does."""
+    port = port or server.config.port
     page = browser.new_page(viewport={"width": 480, "height": 320})
-    page.goto(f"http://127.0.0.1:{port}/?websocket={quote(f'ws://127.0.0.1:{port}{path}', safe='')}")
+    page.goto(f"{server.http}/viser-client/?websocket={quote(f'ws://127.0.0.1:{port}{path}', safe='')}")
     return page
 
 
@@ -29,7 +30,7 @@ def pairing_path(server, made: dict) -> str:
         response = http.post("/api/me/view", headers=auth)
     assert response.status_code == 200, response.text
     body = response.json()
-    assert body["viser_port"] == server.state.viz.port
+    assert body["path"].startswith("/view/ws/")
     return body["path"]
 
 
@@ -40,7 +41,11 @@ def test_each_viser_client_draws_only_its_own_participants_race(browser, live_se
         for pid in ("viewA", "viewB")
     }
     pages = {pid: open_viser(browser, server, pairing_path(server, made[pid])) for pid in made}
-    stranger = open_viser(browser, server, "/pair/not-a-pairing-id-at-all")
+    # a client on the server's machine that goes to the loopback Viser port itself, with a path
+    # of its own: it did not come through the server, so it is shown only a notice
+    stranger = open_viser(
+        browser, server, f"/client/{'x' * 43}/participant/viewA", port=server.state.viz.port
+    )
     for pid in made:
         wait_for(lambda pid=pid: server.state.viz.clients(pid), timeout=60, what=f"the client of {pid}")
     sessions = {pid: server.state.sessions.session(server.state.store.get_participant(pid)) for pid in made}

@@ -41,9 +41,9 @@ def test_an_observer_sees_the_plan_change_at_each_decision_and_the_page_health(b
     observers = []
     for pairing in pairings:  # two observers at once, each its own Viser client
         body = pairing.json()
-        port = body["viser_port"]
         observer = browser.new_page(viewport={"width": 640, "height": 400})
-        observer.goto(f"http://127.0.0.1:{port}/?websocket=ws://127.0.0.1:{port}{body['path']}")
+        ws = f"ws://127.0.0.1:{server.config.port}"
+        observer.goto(server.http + body["url_path"].replace("{ws}", ws))
         observers.append(observer)
     wait_for(lambda: server.state.viz.observers("obs01") == 2, timeout=60, what="two observers")
     page.keyboard.down("ArrowUp")
