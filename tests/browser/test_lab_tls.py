@@ -192,6 +192,21 @@ def test_a_race_over_https_between_the_lab_s_three_pcs(lab, tmp_path):
             lambda: _trial_status(db) not in (None, "running"), timeout=120, what="the trial to be stored"
         )
         assert page.errors == []
+        # the observer's link is used: opened again on the experimenter's PC it gets no view
+        link = dashboard.get_attribute(watch, "data-url")
+        observer.close()
+        again = experimenter_pc.new_page(viewport={"width": 640, "height": 400})
+        said: list[str] = []
+        again.on("console", lambda message: said.append(message.text))
+        again.goto(link)
+        wait_for(
+            lambda: any(line.startswith("Disconnected!") for line in said),
+            timeout=60,
+            page=again,
+            what="the used link's websocket refused",
+        )
+        assert not any(line.startswith("Connected!") for line in said), said
+        again.screenshot(path=str(artifact("lab_tls_observer_link_used.png")))
         participant_pc.close()
         experimenter_pc.close()
     assert _trial_status(db) in ("finished", "aborted", "invalid")
