@@ -1,4 +1,4 @@
-"""The race commands: sim, study, sweep, figures, bench, settings and analyse."""
+"""The race commands: sim, study, sweep, figures, bench, settings, analyse and report."""
 
 from __future__ import annotations
 
@@ -241,7 +241,8 @@ def cmd_settings(args: argparse.Namespace) -> int:
 
 
 ANALYSED_COLUMNS = (
-    "id, participant_id, study_id, plan_index, practice, controller, opponent_kind, seed, status, outcome"
+    "id, participant_id, study_id, plan_index, practice, controller, opponent_kind, seed, status, outcome, "
+    "input_health"
 )
 """The trial columns ``racelab analyse`` reads."""
 
@@ -256,6 +257,8 @@ def _stored_study(db: Path) -> tuple[list[dict], list[dict]]:
     conn.row_factory = sqlite3.Row
     try:
         trials = [dict(r) for r in conn.execute(f"SELECT {ANALYSED_COLUMNS} FROM trials ORDER BY id")]
+        for trial in trials:  # the quality record the exclusion rules read
+            trial["input_health"] = json.loads(trial["input_health"]) if trial["input_health"] else None
         people = [dict(r) for r in conn.execute("SELECT id, status FROM participants ORDER BY id")]
     except sqlite3.DatabaseError as error:
         raise CliError(f"{db} cannot be read: {error}") from None
@@ -276,6 +279,7 @@ def cmd_analyse(args: argparse.Namespace) -> int:
         "database": str(args.db),
         "participants": humans,
         "excluded": data["excluded"],
+        "rules": data["rules"],
         "comparisons": data["participant_analysis"],
     }
     if args.json:
@@ -287,4 +291,13 @@ def cmd_analyse(args: argparse.Namespace) -> int:
     for comparison in report["comparisons"]:
         print()
         print(format_comparison(comparison))
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    """Write the study report (app.race.report) into ``--out`` and say where."""
+    from app.race.report import write_report
+
+    path = write_report(args.db, Path(args.out))
+    print(f"wrote {path} (figures in {path.parent / 'figures'})")
     return 0

@@ -33,6 +33,7 @@ class SessionManager:
         code_version: str,
         wheel_factory: Callable[[str], Any] | None = None,
         view_layers: frozenset = frozenset(),
+        questionnaires: Any = None,
     ):
         self.store = store
         self.settings = settings
@@ -41,6 +42,8 @@ class SessionManager:
         self.code_version = code_version
         self.wheel_factory = wheel_factory
         self.view_layers = view_layers
+        self.questionnaires = questionnaires
+        """The QuestionnaireGate (``app.live.questionnaires``) the sessions ask between races, or None."""
         """Server-wide default of what participants see; a participant's plan may set its own ('view')."""
         self.sessions: dict[str, Session] = {}
         self.executor = ThreadPoolExecutor(max_workers=4, thread_name_prefix="race")
@@ -71,8 +74,10 @@ class SessionManager:
                 on_change=self._changed,
                 on_motion=self._moved,
                 view_layers=frozenset(participant["plan"].get("view", self.view_layers)),
+                questionnaires=self.questionnaires,
             )
             session = self.sessions[pid]
+            session.last_abort = restart_note(self.store.last_trial(pid), session.position)
             self.connect_wheel(session)
             # build ahead, one session at a time, off the loop: the first start is then instant
             with contextlib.suppress(RuntimeError):  # no running loop: built at the first start
@@ -123,10 +128,29 @@ class SessionManager:
     async def close(self) -> None:
         """Abort every running trial and stop the worker threads."""
         for session in self.sessions.values():
-            session.abort("server stopped")
+            session.abort(SERVER_STOPPED)
         for session in list(self.sessions.values()):
             await session.wait()
             if session.wheel is not None:
                 session.wheel.stop()
         self.executor.shutdown(wait=False)
         self.build_executor.shutdown(wait=False)
+
+
+SERVER_STOPPED = "server stopped"
+"""Abort reason of a trial the server's stop ended (its sockets closed with 1012)."""
+UNFINISHED_PREFIX = "unfinished when the store was opened"
+"""How ``Store`` marks a trial left running by a process that ended without stopping."""
+
+
+def restart_note(last: dict | None, position: int) -> str | None:
+    """Why the participant's next trial repeats one, when the server stopped or died during it:
+    their newest trial, aborted for that reason, at the plan position they resume at; else None."""
+    if last is None or last.get("status") != "aborted" or last.get("plan_index") != position:
+        return None
+    reason = last.get("abort_reason") or ""
+    if reason == SERVER_STOPPED:
+        return "the race server was stopped during it"
+    if reason.startswith(UNFINISHED_PREFIX):
+        return "the race server ended unexpectedly during it"
+    return None

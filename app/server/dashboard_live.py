@@ -76,7 +76,7 @@ def input_health_now(session: Any, page: dict[str, Any]) -> dict[str, Any]:
     stale_now = bool(session.latch.current()[1]) if live else None
     received = session.received_hz()
     sampling = bool(page.get("reporting")) and float(page.get("input_hz") or 0.0) >= DISAGREE_HZ
-    limit = session.options.max_stale_share
+    limit = session.options.rules.max_stale_share
     share = session.stale_ticks / ticks if ticks else 0.0
     return {
         "stale_now": stale_now,
@@ -174,3 +174,16 @@ def _finite(value: Any) -> Any:
 def racing_sessions(sessions: dict[str, Any]) -> list[str]:
     """Ids of the participants in a countdown or a race now."""
     return [pid for pid, s in sessions.items() if s.phase in RACING_PHASES]
+
+
+def live_answer(state: Any, study: dict[str, Any] | None) -> dict[str, Any]:
+    """What the Live tab shows: every live session's card (the race now, or the next trial and
+    the last outcome), who is racing, the running simulated study (``study``) and the database."""
+    sessions = state.sessions.sessions
+    return {
+        "sessions": [session_card(s, state.store, state.viz) for s in list(sessions.values())],
+        "racing": racing_sessions(sessions),
+        "study": study,
+        "lateness_target_ms": LATENESS_TARGET_MS,
+        "store": store_status(state.store, state.sessions.options.min_free_bytes),
+    }

@@ -17,11 +17,24 @@ from fastapi.staticfiles import StaticFiles
 from app.live.clock import RealClock, SimulatedClock
 from app.live.manager import SessionManager
 from app.live.protocol import MAX_FRAME_BYTES
+from app.live.questionnaires import QuestionnaireGate
 from app.live.sessions import SessionOptions
+from app.questionnaires.spec import load_questionnaires
+from app.race.exclusion import ExclusionRules
 from app.server import errors
 from app.server.config import ServerSettings
 from app.server.consent import load_consent
-from app.server.routers import dashboard, dashboard_pages, experimenter, pages, participant, view_proxy, ws
+from app.server.routers import (
+    dashboard,
+    dashboard_pages,
+    dashboard_push,
+    experimenter,
+    pages,
+    participant,
+    questionnaire,
+    view_proxy,
+    ws,
+)
 from app.server.security import Guard, redact_tokens
 from app.server.state import AppState
 from app.storage.store import Store
@@ -38,15 +51,18 @@ FULL_COLLECTION_EVERY = 1000
 """Young-generation collections between two full ones (Python's default: 10)."""
 
 
-UVICORN_OPTIONS = {"ws": "websockets", "ws_per_message_deflate": False, "ws_max_size": MAX_FRAME_BYTES}
+UVICORN_OPTIONS = {
+    "ws": "websockets-sansio",
+    "ws_per_message_deflate": False,
+    "ws_max_size": MAX_FRAME_BYTES,
+}
 """How uvicorn serves the app: no per-message compression on the sockets (a 60 Hz input message
 is ~150 bytes; inflating each cost ~3 % of the server's GIL time at 40 sessions, for nothing), and
 no frame above ``MAX_FRAME_BYTES`` (the websockets protocol refuses it from its header with close
-1009, before reading its payload; uvicorn's default is 16 MiB). The legacy ``websockets``
-implementation, though uvicorn deprecates it: under 4 sockets sending 15 MiB frames its
-``websockets-sansio`` successor let the racing sessions' tick lateness p99 rise by 3.5 ms, and
-they stored 644 ticks in the 60 s (``racelab bench-server --sessions 4 --seconds 60 --no-viser
---oversized 4``), where this one held it within 0.2 ms and they stored 1088."""
+1009, before reading its payload; uvicorn's default is 16 MiB). The ``websockets-sansio``
+implementation, uvicorn's supported one (its legacy ``websockets`` one is deprecated): what it
+changes under a participant's client that reconnects to send 15 MiB frames is measured in
+``app/bench/README.md``."""
 
 
 def tune_garbage_collector() -> None:
@@ -87,12 +103,23 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
     """The server: opens the store at start-up (creating the experimenter token the first time)."""
     settings = Settings().with_overrides(list(config.settings_overrides))
     consent = load_consent(config.consent)
+    questionnaires = load_questionnaires(config.questionnaires)  # QuestionnaireError: exit 2
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
         redact_tokens()  # after uvicorn configured its loggers
         own_store = store or Store(Path(config.db))
         token = own_store.ensure_experimenter_token()
+        own_store.register_questionnaires(
+            {
+                "sha256": q.sha256,
+                "questionnaire_id": q.questionnaire.id,
+                "definition": q.questionnaire.definition(),
+                "source": q.source,
+            }
+            for q in questionnaires
+        )
+        gate = QuestionnaireGate(questionnaires, own_store)
         if config.clock == "simulated":
             pause = config.tick_pause_ms / 1000.0
 
@@ -109,14 +136,17 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
             options=SessionOptions(
                 countdown_s=config.countdown_s,
                 result_s=config.result_s,
-                max_stale_share=config.max_stale_share,
+                rules=ExclusionRules.of_settings(config),
                 min_free_bytes=int(config.min_free_mib * 2**20),
             ),
             code_version=current_code_version(),
             wheel_factory=_wheel_factory(config),
             view_layers=frozenset(config.participant_view),
+            questionnaires=gate,
         )
-        state = AppState(config, own_store, sessions, consent, new_experimenter_token=token)
+        state = AppState(
+            config, own_store, sessions, new_experimenter_token=token, consent=consent, questionnaires=gate
+        )
         app.state.racelab = state
         if config.viser:
             from app.viz.view_process import ViewProcess  # Viser in its own process
@@ -148,10 +178,12 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
     app.add_middleware(Guard)
     app.include_router(experimenter.router)
     app.include_router(participant.router)
+    app.include_router(questionnaire.router)
     app.include_router(pages.router)
     app.include_router(ws.router)
     app.include_router(view_proxy.router)
     app.include_router(dashboard.router)
+    app.include_router(dashboard_push.router)
     app.include_router(dashboard_pages.router)
     app.mount("/static", StaticFiles(directory=STATIC, check_dir=False), name="static")
     return app

@@ -24,12 +24,14 @@ from fastapi.responses import FileResponse
 from pydantic import Field, field_validator
 from starlette.background import BackgroundTask
 
+from app.questionnaires.results import questionnaire_results
+from app.race.human_measures import step_and_size, study_measures, trial_measures
 from app.race.players import CONTROLLERS, EGO_CONTROLLERS, ControllerName, OpponentName
 from app.race.results import results
 from app.race.study import StudyPlan
 from app.race.telemetry import Recomputer, can_recompute
 from app.server.bodies import ID_PATTERN, StrictBody
-from app.server.dashboard_live import LATENESS_TARGET_MS, racing_sessions, session_card, store_status
+from app.server.dashboard_live import LATENESS_TARGET_MS, live_answer, racing_sessions
 from app.server.dashboard_trials import TrialFilter, search_trials
 from app.server.deps import SQLITE_MAX_INT, Experimenter, RowId, State
 from app.server.study_jobs import JobBusy, StudyJobs
@@ -179,7 +181,8 @@ def server_info(state: State, _: Experimenter) -> dict:
     }
 
 
-def _running_job(services: DashboardServices) -> dict | None:
+def running_job(services: DashboardServices) -> dict | None:
+    """The running simulated study's job, if any."""
     running = [job.to_dict() for job in services.jobs.list() if job.status == "running"]
     return running[-1] if running else None
 
@@ -188,14 +191,7 @@ def _running_job(services: DashboardServices) -> dict | None:
 def live(state: State, services: Services, _: Experimenter) -> dict:
     """Every live session's card (the race now, or the next trial and the last outcome), and the
     running simulated study, if any."""
-    sessions = state.sessions.sessions
-    return {
-        "sessions": [session_card(s, state.store, state.viz) for s in list(sessions.values())],
-        "racing": racing_sessions(sessions),
-        "study": _running_job(services),
-        "lateness_target_ms": LATENESS_TARGET_MS,
-        "store": store_status(state.store, state.sessions.options.min_free_bytes),
-    }
+    return live_answer(state, running_job(services))
 
 
 # ---------------------------------------------------------------------------------- results
@@ -211,16 +207,26 @@ def get_results(
     _: Experimenter,
     study_id: Annotated[int | None, Query(ge=1, le=SQLITE_MAX_INT)] = None,
 ) -> dict:
-    """Blocking rates per participant and controller, the study chart, the paired comparisons and
-    the participant-level analysis of the human trials.
+    """Blocking rates per participant and controller, the study chart, the paired comparisons, the
+    participant-level analysis of the human trials, and the questionnaires' items by controller
+    (``questionnaires``: ``app.questionnaires.results``).
 
     study_id: count only that study's simulated trials (human trials always count). Trials of
-    withdrawn participants, practice and unfinished trials never count: ``excluded`` counts them.
+    withdrawn participants, practice and unfinished trials, and trials that fail the exclusion
+    rules recorded with them never count: ``excluded`` counts them; ``quality`` lists each human
+    trial's data quality, ``rules`` the rules (recorded, and in force for trials from now on).
     """
     if study_id is not None and state.store.get_study(study_id) is None:
         raise HTTPException(404, f"no study {study_id}")
     store = state.store
-    return results(store.list_trials(), study_id=study_id, participants=store.list_participants())
+    people = store.list_participants()
+    trials = store.list_trials()
+    data = results(trials, study_id=study_id, participants=people)
+    data["rules"]["in_force"] = state.sessions.options.rules.model_dump()  # for trials from now on
+    data["questionnaires"] = questionnaire_results(store.list_answers(), store.list_questionnaires(), people)
+    out = [item["trial_id"] for item in data["excluded"]["by_trial"]]
+    data["human_measures"] = study_measures(trials, out, store.tick_positions)
+    return data
 
 
 # ---------------------------------------------------------------------------------- trials
@@ -279,7 +285,9 @@ def trial_telemetry(trial_id: RowId, state: State, services: Services, _: Experi
     reproduced: for a re-run, whether it gave the stored outcome, time and final gap.
     """
     trial = _trial_or_404(state, trial_id)
-    return {"trial": trial, **_telemetry(state, services, trial)}
+    telemetry = _telemetry(state, services, trial)
+    measures = trial_measures(telemetry["ticks"], *step_and_size(trial.get("settings")))
+    return {"trial": trial, **telemetry, "measures": measures}
 
 
 @router.get(
