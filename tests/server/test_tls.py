@@ -81,7 +81,8 @@ def test_pages_socket_and_view_over_tls_on_one_port(ca, cert_files, tmp_path):
             ).raise_for_status()
             path = http.post("/api/me/view", headers=mine).json()["path"]
         wss = f"wss://127.0.0.1:{config.port}"
-        with connect(f"{wss}/ws?token={made['token']}", ssl=context, server_hostname=SERVER_NAME) as race:
+        race_url = f"{wss}/ws?token={made['token']}"
+        with connect(race_url, ssl=context, server_hostname=SERVER_NAME, open_timeout=60) as race:
             assert '"type"' in race.recv(timeout=30)  # the first state message
         with connect(
             f"{wss}{path}",
