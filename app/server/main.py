@@ -32,6 +32,7 @@ from app.server.routers import (
     pages,
     participant,
     questionnaire,
+    view_proxy,
     ws,
 )
 from app.server.security import Guard, redact_tokens
@@ -177,7 +178,6 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
             from app.viz.view_process import ViewProcess  # Viser in its own process
 
             state.viz = ViewProcess(
-                host=config.host,
                 port=config.viser_port,
                 settings=settings,
                 frame_hz=config.view_hz,
@@ -201,14 +201,13 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
     app.add_exception_handler(StoreBusy, _busy)
     app.add_exception_handler(StoreFault, _fault)
     app.add_exception_handler(sqlite3.DatabaseError, _busy)
-    app.add_middleware(
-        Guard, viser_port=lambda: getattr(getattr(app.state, "racelab", None), "viser_port", None)
-    )
+    app.add_middleware(Guard)
     app.include_router(experimenter.router)
     app.include_router(participant.router)
     app.include_router(questionnaire.router)
     app.include_router(pages.router)
     app.include_router(ws.router)
+    app.include_router(view_proxy.router)
     app.include_router(dashboard.router)
     app.include_router(dashboard_push.router)
     app.include_router(dashboard_pages.router)

@@ -27,6 +27,7 @@ from websockets.exceptions import InvalidStatus
 from websockets.sync.client import connect
 
 from app.bench.server_load import new_database
+from app.live.budget import OPENS_BURST, OPENS_PER_S
 from tests.support.live import free_port, give_consent
 from tests.support.racer import Racer, input_message
 
@@ -224,11 +225,16 @@ def test_another_programs_steady_writes_lose_nothing(served):
 FLOODER = textwrap.dedent(
     """
     import json, sys, threading, time
-    from websockets.exceptions import ConnectionClosed
+    from websockets.exceptions import ConnectionClosed, InvalidStatus
     from websockets.sync.client import connect
-    sockets, refused = [], []
+    sockets, refused, handshakes_refused = [], [], []
+    opening = time.monotonic()
     for _ in range(50):
-        ws = connect(sys.argv[1])
+        try:
+            ws = connect(sys.argv[1])
+        except InvalidStatus as no:  # beyond the participant's budget of socket opens
+            handshakes_refused.append(no.response.status_code)
+            continue
         try:
             ws.recv(timeout=10)  # the state, or the close of a refused socket
             sockets.append(ws)
@@ -261,6 +267,7 @@ FLOODER = textwrap.dedent(
             pongs[0] += message == {"type": "pong"}
             errors[0] += message["type"] == "error"
 
+    opened_s = time.monotonic() - opening
     started = time.monotonic()
     threads = [threading.Thread(target=f, args=(ws,)) for ws in sockets for f in (flood, drain)]
     for thread in threads:
@@ -269,6 +276,7 @@ FLOODER = textwrap.dedent(
         thread.join()
     result = {"accepted": len(sockets), "refused": refused, "pongs": pongs[0], "errors": errors[0]}
     result["closes"] = closes
+    result["handshakes_refused"], result["opened_s"] = handshakes_refused, opened_s
     result["seconds"] = time.monotonic() - started
     for ws in sockets:
         ws.close()
@@ -285,11 +293,14 @@ def test_a_socket_flood_is_limited_per_participant_and_spares_the_others(served)
     flood = json.loads(subprocess.run(attack, capture_output=True, text=True, timeout=120, check=True).stdout)
     time.sleep(0.5)
     log = racer.stop()
-    # one page drives: each of the 50 sockets is accepted, and taken over by the next one
-    assert flood["accepted"] == 50 and flood["refused"] == []
+    # a participant opens 6 sockets at once, then one per 2 s (OpenBudget): the rest of the 50 are
+    # refused in the handshake; one page drives: each accepted one is taken over by the next
+    accepted = flood["accepted"]
+    assert OPENS_BURST <= accepted <= OPENS_BURST + math.ceil(flood["opened_s"] * OPENS_PER_S), flood
+    assert flood["refused"] == [] and flood["handshakes_refused"] == [403] * (50 - accepted)
     taken_over = [4409, "this link was opened in another tab or window, which drives now"]
     flood_close = [1008, "too many messages (more than 120 per second): connection closed"]
-    assert sorted(flood["closes"], key=str) == sorted([taken_over] * 49 + [flood_close], key=str)
+    assert sorted(flood["closes"], key=str) == sorted([taken_over] * (accepted - 1) + [flood_close], key=str)
     # one budget for the participant: the burst plus 120 per second, each a pong
     assert 0 < flood["pongs"] <= 480 + 120 * flood["seconds"], flood
     assert flood["errors"] >= 1
@@ -402,8 +413,14 @@ def test_security_headers_and_a_same_origin_playback_path(served):
     ):
         answer = httpx.get(f"{served.http}{path}")
         assert answer.status_code == 200, path
-        assert "frame-ancestors 'self'" in answer.headers["content-security-policy"]
-        assert answer.headers["x-frame-options"] == "SAMEORIGIN"
+        policy = answer.headers["content-security-policy"]
+        if path == "/viser-client/":  # framed by the page under the server's other host name
+            port = served.http.rsplit(":", 1)[1]
+            assert f"frame-ancestors 'self' http://*:{port} https://*:{port};" in policy
+            assert "x-frame-options" not in answer.headers
+        else:
+            assert "frame-ancestors 'self';" in policy
+            assert answer.headers["x-frame-options"] == "SAMEORIGIN"
         assert answer.headers["x-content-type-options"] == "nosniff"
         assert answer.headers["referrer-policy"] == "no-referrer"
     evil_blob = "blob:http://evil.example/0b9e"
