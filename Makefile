@@ -1,5 +1,6 @@
 # Two entry points for a fresh machine: `make serve` (set up, then run the server)
-# and `make test` (set up, then lint, format check and the whole test suite).
+# and `make test` (set up, then lint, format check and the whole test suite, in parallel).
+# `make test-fast` is the inner loop: no servers, no browser, no slow runs (tests/README.md).
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
@@ -11,7 +12,7 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install -q -e ".[test,cluster]"
 	touch $(STAMP)
 
-.PHONY: setup serve test lint chromium study bench pinned mutation mutation-results
+.PHONY: setup serve test test-fast lint chromium study bench pinned mutation mutation-results
 setup: $(STAMP)
 
 serve: $(STAMP)
@@ -27,8 +28,16 @@ lint: $(STAMP)
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
 
+# Tests that share a module's or the session's fixture stay on one worker (--dist loadgroup,
+# tests/support/markers.py); the rest spread one by one.
+WORKERS ?= auto
+PYTEST := SDL_VIDEODRIVER=dummy SDL_AUDIODRIVER=dummy $(BIN)/python -m pytest -q
+
 test: $(STAMP) chromium lint
-	SDL_VIDEODRIVER=dummy SDL_AUDIODRIVER=dummy $(BIN)/python -m pytest -q
+	$(PYTEST) -n $(WORKERS) --dist loadgroup
+
+test-fast: $(STAMP)
+	$(PYTEST) -n $(WORKERS) --dist loadgroup -m "not server and not browser and not slow"
 
 study: $(STAMP)
 	$(BIN)/racelab study --trials 200 --workers 2 --seed 0 --out results.json

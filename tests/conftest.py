@@ -1,4 +1,5 @@
-"""Fixtures every test folder may use (a live server, a real browser), and the CI rule on skips."""
+"""Fixtures every test folder may use (a live server, a real browser), the CI rule on skips, and
+the markers every test gets from what it uses (tests/support/markers.py)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,13 @@ import pytest
 from tests.support.browser import launch
 from tests.support.ci_skips import pytest_configure  # noqa: F401  (with CI=true a skip fails the run)
 from tests.support.live import LiveServer, server_config
+from tests.support.markers import mark_by_use
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Mark each test ``server``, ``browser`` or ``slow`` by what it uses (``make test-fast`` runs
+    the rest), and group the tests that share a fixture onto one xdist worker."""
+    mark_by_use(items)
 
 
 @pytest.fixture

@@ -87,6 +87,14 @@ class InputLatch:
             return latest, RELEASED, True, age
         return latest, latest.inputs, False, age
 
+    def goes_stale_at(self, at: float) -> bool:
+        """Whether the page's input, fresh now, is stale at ``at`` [s] on the session's clock
+        (never for the wheel, nor for input already stale)."""
+        if self.wheel is not None:
+            return False
+        received = self.latest.received
+        return self.clock.now() - received <= self.timeout_s < at - received
+
     def current(self) -> tuple[HumanInput, bool, float]:
         """The input a tick uses now, whether it is stale (then released), and its age [s]."""
         return self.read()[1:]

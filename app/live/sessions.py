@@ -438,7 +438,13 @@ class Session:
             return tick is not None and not trial.finished
 
         return self.clock.ticks(
-            deadline, dt, lambda: self._tick(trial, step=step), more, self.executor, spread=spread
+            deadline,
+            dt,
+            lambda: self._tick(trial, step=step),
+            more,
+            self.executor,
+            spread=spread,
+            goes_stale_at=self.latch.goes_stale_at,
         )
 
     def _tick(self, trial: Trial, *, step: bool) -> _Tick | None:

@@ -8,7 +8,14 @@ import json
 import pytest
 
 from tests.browser.test_race_view import keyboard_to_race
-from tests.support.join_page import create_participant, database, open_page, trials_of, wait_phase
+from tests.support.join_page import (
+    create_participant,
+    database,
+    open_page,
+    trials_of,
+    wait_phase,
+    wait_race_time,
+)
 
 LOG_SENT = """() => {
   // every input message the page hands to its socket, as sent
@@ -34,9 +41,9 @@ def test_the_stored_input_stream_equals_what_the_page_sent(browser, live_server_
     page.keyboard.down("ArrowUp")
     page.keyboard.press("Enter")
     wait_phase(page, "running", trial=1)
-    page.wait_for_timeout(800)
+    wait_race_time(server, "stream01", 0.8)
     page.keyboard.down("ArrowLeft")
-    page.wait_for_timeout(600)
+    wait_race_time(server, "stream01", 1.4)
     page.keyboard.up("ArrowLeft")
     wait_phase(page, "finished", trial=1, timeout=30)
     page.keyboard.up("ArrowUp")

@@ -8,7 +8,8 @@ from tests.support.join_page import agree, create_participant, page_state, ticks
 
 
 def test_the_hud_warns_while_the_inputs_do_not_reach_the_server(browser, live_server_factory):
-    # 50 ms of real time per tick: a 10 s race lasts 2.5 s, and 0.5 s of race time is 125 ms
+    # 50 ms of real time per tick: a 10 s race lasts about 2.5 s; the simulated clock waits for the
+    # page's input (app/live/README.md), so only the dropped messages make it stale
     server = live_server_factory(tick_pause_ms=50.0, settings_overrides=["trial.duration_s=10"])
     made = create_participant(server, "stale01", practice=0, trials_per_controller=1)
     page = browser.new_page()
@@ -38,8 +39,7 @@ def test_the_hud_warns_while_the_inputs_do_not_reach_the_server(browser, live_se
     agree(page)
     for key in ("ArrowLeft", "ArrowRight", "ArrowUp", "ArrowDown"):
         page.keyboard.press(key)
-    page.wait_for_timeout(100)
-    page.click("#check-keyboard-continue")
+    page.click("#check-keyboard-continue")  # waits until the check has seen every key
     until(lambda: phase() == "ready", "the ready screen")
     page.keyboard.down("ArrowUp")
     page.keyboard.press("Enter")
