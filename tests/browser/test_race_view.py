@@ -49,10 +49,12 @@ def keyboard_to_race(page) -> None:
     page.wait_for_selector("#screen-race:not([hidden])")
 
 
-def ready_with_view(browser, server, pid: str, *, practice: int = 0, size=None):
+def ready_with_view(browser, server, pid: str, *, practice: int = 0, size=None, controllers=None):
     """A keyboard participant's page at the first 'ready', its Viser iframe showing the race:
     (page, Viser frame, the creation answer)."""
-    made = create_participant(server, pid, practice=practice, trials_per_controller=1)
+    made = create_participant(
+        server, pid, practice=practice, trials_per_controller=1, controllers=controllers
+    )
     page = open_page(browser, server.http + made["join_url"], fake_gamepad=False, size=size or SMALL)
     keyboard_to_race(page)
     wait_phase(page, "ready", trial=1)
@@ -277,7 +279,7 @@ def test_the_race_screens_fit_the_window(browser, live_server_factory, size):
         viser=True, clock="real", countdown_s=1.0, result_s=1.5, settings_overrides=["trial.duration_s=6.0"]
     )
     pid = f"fit{size[0]}"
-    page, _, _ = ready_with_view(browser, server, pid, size=size)
+    page, _, _ = ready_with_view(browser, server, pid, size=size, controllers=["mixed"])  # one trial
 
     def fits(step: str) -> None:
         page.screenshot(path=str(artifact(f"race_{step}_{size[0]}x{size[1]}.png")))
@@ -297,8 +299,6 @@ def test_the_race_screens_fit_the_window(browser, live_server_factory, size):
     wait_phase(page, "finished", trial=1)
     fits("finished")
     page.keyboard.up("ArrowUp")
-    wait_phase(page, "ready", trial=2)
-    page.keyboard.press("Enter")
     page.wait_for_selector("#screen-thanks:not([hidden])", timeout=60_000)
     fits("thanks")
     assert page.errors == []

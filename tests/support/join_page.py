@@ -12,13 +12,16 @@ from typing import Any
 from app.inputs.fake_gamepad import FAKE_GAMEPAD, G29_CHROME_ID  # noqa: F401 (re-exported)
 
 
-def create_participant(server, pid: str, *, practice: int, trials_per_controller: int) -> dict:
-    """Create a participant over the experimenter API; returns the API's answer (token, join_url, plan)."""
+def create_participant(
+    server, pid: str, *, practice: int, trials_per_controller: int, controllers: list[str] | None = None
+) -> dict:
+    """Create a participant over the experimenter API (``controllers``: the plan's, else the
+    default two); returns the API's answer (token, join_url, plan)."""
+    body: dict = {"id": pid, "practice": practice, "trials_per_controller": trials_per_controller}
+    if controllers is not None:
+        body["controllers"] = controllers
     with server.client() as http:
-        response = http.post(
-            "/api/participants",
-            json={"id": pid, "practice": practice, "trials_per_controller": trials_per_controller},
-        )
+        response = http.post("/api/participants", json=body)
     assert response.status_code == 201, response.text
     return response.json()
 
