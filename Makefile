@@ -28,10 +28,10 @@ lint: $(STAMP)
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
 
-# pytest-xdist workers: one per core and one more, as the suite waits (on servers, browsers, race
-# time) more than it computes. Tests that share a module's or the session's fixture stay on one
-# worker (--dist loadgroup, tests/support/markers.py); the rest spread one by one.
-WORKERS ?= $(shell echo $$(( $$(nproc) + 1 )))
+# pytest-xdist workers, one per core (WORKERS=N for another count). Tests that share a module's or
+# the session's fixture stay on one worker (--dist loadgroup, tests/support/markers.py); the rest
+# spread one by one.
+WORKERS ?= auto
 PYTEST := SDL_VIDEODRIVER=dummy SDL_AUDIODRIVER=dummy $(BIN)/python -m pytest -q
 
 test: $(STAMP) chromium lint

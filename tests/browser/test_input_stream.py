@@ -13,6 +13,7 @@ from tests.support.join_page import (
     database,
     open_page,
     trials_of,
+    wait_for,
     wait_phase,
     wait_race_time,
 )
@@ -32,7 +33,7 @@ LOG_SENT = """() => {
 
 
 def test_the_stored_input_stream_equals_what_the_page_sent(browser, live_server_factory):
-    server = live_server_factory(clock="real", countdown_s=0.5, settings_overrides=["trial.duration_s=3"])
+    server = live_server_factory(clock="real", countdown_s=0.5, settings_overrides=["trial.duration_s=60"])
     made = create_participant(server, "stream01", practice=0, trials_per_controller=1)
     page = open_page(browser, server.http + made["join_url"], fake_gamepad=False)
     keyboard_to_race(page)
@@ -45,7 +46,12 @@ def test_the_stored_input_stream_equals_what_the_page_sent(browser, live_server_
     page.keyboard.down("ArrowLeft")
     wait_race_time(server, "stream01", 1.4)
     page.keyboard.up("ArrowLeft")
-    wait_phase(page, "finished", trial=1, timeout=30)
+    # the race goes on until the page has sent a stream that is clearly there (a loaded machine's
+    # chromium sends fewer than 60 a second), then the experimenter ends it
+    wait_for(lambda: page.evaluate("() => window.__sent.length") >= 80, timeout=50, what="80 inputs sent")
+    with server.client() as http:
+        assert http.post("/api/sessions/stream01/abort").status_code == 200
+    wait_phase(page, "ready", trial=1)
     page.keyboard.up("ArrowUp")
     sent = page.evaluate("() => window.__sent")
     trial = trials_of(server, "stream01")[0]
@@ -54,9 +60,7 @@ def test_the_stored_input_stream_equals_what_the_page_sent(browser, live_server_
         .execute("select * from inputs where trial_id = ? order by n", (trial["id"],))
         .fetchall()
     )
-    # about 60 a second through countdown and race (3.5 s) on an idle machine; a loaded one's
-    # chromium sends fewer, so only a stream that is clearly there is asked for: what matters is
-    # that every message sent is stored, in order (below)
+    # what matters is that every message sent is stored, in order (below)
     assert len(rows) >= 60
     by_seq = {m["seq"]: m for m in sent}
     seqs = [r["seq"] for r in rows]

@@ -61,7 +61,7 @@ def ready_with_view(browser, server, pid: str, *, practice: int = 0, size=None, 
     return page, viser_frame(page), made
 
 
-def viser_frame(page, timeout: float = 60.0):
+def viser_frame(page, timeout: float = 120.0):
     """The page's Viser iframe once its scene holds the participant's robot."""
 
     def found():
@@ -116,19 +116,30 @@ def off_arcs(drawn: list[list[float]], ticks: list[sqlite3.Row], start: tuple[fl
 
 def test_the_race_moves_every_frame_along_the_simulated_arcs(browser, live_server_factory):
     server = live_server_factory(
-        viser=True, clock="real", countdown_s=0.4, settings_overrides=["trial.duration_s=8"]
+        viser=True, clock="real", countdown_s=0.4, settings_overrides=["trial.duration_s=60"]
     )
     page, frame, _ = ready_with_view(browser, server, "arcs01")
     assert frame.evaluate(VIEW_PROBE) and page.evaluate(PAGE_PROBE)
     page.keyboard.down("ArrowUp")
     page.keyboard.press("Enter")
     wait_phase(page, "running", trial=1)
-    # 8 s, so that a software renderer slowed by a moment of load still draws enough frames
+    running_at = page.evaluate("() => performance.timeOrigin + performance.now()")  # [ms]
     wait_race_time(server, "arcs01", 3.0)
     page.keyboard.down("ArrowLeft")  # a curve, so that the arcs are arcs
     wait_race_time(server, "arcs01", 3.8)
     page.keyboard.up("ArrowLeft")
-    wait_phase(page, "finished", timeout=30)
+    # the race goes on until both views have drawn enough frames of it (a software renderer slowed
+    # by load draws few a second), then the experimenter ends it; its steps are stored
+
+    def frames_since(t_ms: float) -> int:
+        hud = page.evaluate("() => window.__bench.hud")
+        view = frame.evaluate("() => window.__bench")
+        return min(sum(f[0] > t_ms for f in hud), sum(f[0] > t_ms for f in view))
+
+    wait_for(lambda: frames_since(running_at + 250) >= 25, timeout=50, what="25 frames of each view")
+    with server.client() as http:
+        assert http.post("/api/sessions/arcs01/abort").status_code == 200
+    wait_phase(page, "ready", trial=1)
     trial = trials_of(server, "arcs01")[0]
     ticks = (
         database(server)
@@ -141,17 +152,18 @@ def test_the_race_moves_every_frame_along_the_simulated_arcs(browser, live_serve
     running_from, running_to = hud[0][0], hud[-1][0]
     view = [f for f in view if running_from + 250 <= f[0] <= running_to - 250]
     hud = [f for f in hud if running_from + 250 <= f[0] <= running_to - 250]
-    assert len(view) >= 20 and len(hud) >= 20, f"{len(view)} 3D frames and {len(hud)} top-view frames"
+    assert len(view) >= 10 and len(hud) >= 10, f"{len(view)} 3D frames and {len(hud)} top-view frames"
+    ends = np.array([(t["opponent_x"], t["opponent_y"]) for t in ticks])
     for name, frames in (("3D view", view), ("top view", hud)):
         poses = np.asarray(frames)[:, 1:]
         changed = np.any(np.abs(np.diff(poses, axis=0)) > 1e-9, axis=1)
-        # stepped motion changes the drawn pose at most 5 times a second (one step each 0.2 s),
-        # whatever the frame rate; the strict figure (0.9 x the frame rate on a quiet machine)
-        # is racelab bench-view's: a loaded CI core also draws settle frames in between
-        span_s = (frames[-1][0] - frames[0][0]) / 1000
-        fps = (len(frames) - 1) / span_s
-        assert fps > 7, f"{name}: {fps:.1f} frames per second cannot show motion between steps"
-        assert changed.sum() / span_s > 6, f"{name}: {changed.sum() / span_s:.1f} poses per second"
+        # stepped motion draws only the poses a step ends at; motion along the arcs draws poses
+        # between them, at any frame rate (so a loaded machine's few frames judge it as well; the
+        # frame rate itself is racelab bench-view's figure)
+        offset = poses[:, None, :2] - ends[None, :, :]  # each frame's pose from each step's end [m]
+        to_end = np.min(np.hypot(offset[..., 0], offset[..., 1]), axis=1)
+        between = float(np.mean(to_end > 1e-3))
+        assert between >= 0.6, f"{name}: {between:.2f} of the frames show a pose between two steps"
         assert changed.mean() >= 0.6, f"{name}: {changed.mean():.2f} of the frames show a new pose"
         assert off_arcs(frames, ticks, (x0, y0, 0.0)) < 2e-3
     assert page.errors == []

@@ -79,9 +79,10 @@ def test_a_stopped_chain_runs_no_further_step(timer):
 
 
 def test_real_clock_ticks_keep_their_schedule_while_the_event_loop_is_blocked():
-    """The loop is blocked for 0.5 s; ticks every 50 ms keep running on the step thread meanwhile
-    (a loop-driven schedule would run none of them until the loop is free)."""
-    dt, blocked_s = 0.05, 0.5
+    """The loop is blocked until 5 more ticks (every 50 ms) have begun on the step thread (a
+    loop-driven schedule would run none of them until the loop is free: the block would end at its
+    10 s bound with none)."""
+    dt = 0.05
     began = []
 
     async def main():
@@ -92,7 +93,9 @@ def test_real_clock_ticks_keep_their_schedule_while_the_event_loop_is_blocked():
         )
         first = await anext(ticks)  # the first tick, then the loop is busy with something else
         block_from = time.monotonic()
-        time.sleep(blocked_s)  # a handler that holds the loop
+        bound = block_from + 10.0
+        while sum(t > block_from for t in began) < 5 and time.monotonic() < bound:
+            time.sleep(0.005)  # a handler that holds the loop
         block_to = time.monotonic()
         rest = [item async for item in ticks]
         return first, rest, block_from, block_to
@@ -100,7 +103,7 @@ def test_real_clock_ticks_keep_their_schedule_while_the_event_loop_is_blocked():
     first, rest, block_from, block_to = asyncio.run(main())
     assert [n for _, n in [first, *rest]] == list(range(1, 13))  # every tick delivered, in order
     during = [t for t in began if block_from < t < block_to]
-    assert len(during) >= 5  # about 10 were due while the loop was blocked
+    assert len(during) >= 5
 
 
 def test_simulated_clock_ticks_jump_to_each_deadline():

@@ -102,13 +102,21 @@ def test_full_trial_reads_back_exactly(store, participant, trial_args, tick, dec
     assert store.list_trials(status="running") == []
 
 
-def test_ticks_are_written_by_count_and_by_time(store, participant, trial_args, tick):
-    trial_id = store.start_trial(participant_id=participant, **trial_args)
-    store.add_ticks(trial_id, [tick(s) for s in range(25)])  # a full batch: written at once
-    assert _wait_for(lambda: _count(store, "ticks", trial_id) == 25, timeout=0.5) < 0.5
-    store.add_ticks(trial_id, [tick(25), tick(26)])  # a partial batch: written within BATCH_S
-    waited = _wait_for(lambda: _count(store, "ticks", trial_id) == 27, timeout=BATCH_S + 1.0)
-    assert 0.5 * BATCH_S < waited < BATCH_S + 0.5
+def test_ticks_are_written_by_count_and_by_time(tmp_path, plan, trial_args, tick):
+    # by count: with a batch time no test outlasts, a full batch is written all the same
+    with Store(tmp_path / "count.sqlite", batch_s=3600.0) as store:
+        store.create_participant("P01", plan=plan)
+        trial_id = store.start_trial(participant_id="P01", **trial_args)
+        store.add_ticks(trial_id, [tick(s) for s in range(25)])
+        _wait_for(lambda: _count(store, "ticks", trial_id) == 25, timeout=30)
+    # by time: a partial batch is written once BATCH_S has passed since it came (read before it came)
+    with Store(tmp_path / "time.sqlite") as store:
+        store.create_participant("P01", plan=plan)
+        trial_id = store.start_trial(participant_id="P01", **trial_args)
+        before = time.monotonic()
+        store.add_ticks(trial_id, [tick(0), tick(1)])
+        _wait_for(lambda: _count(store, "ticks", trial_id) == 2, timeout=BATCH_S + 30)
+        assert time.monotonic() - before >= BATCH_S
 
 
 def test_finish_is_atomic(store, participant, trial_args, tick, decision):

@@ -150,7 +150,7 @@ def wait_race_time(server, pid: str, t: float, *, timeout: float = 30.0) -> None
     wait_for(reached, timeout=timeout, interval=0.005, what=f"race time {t} s of {pid}")
 
 
-def wait_phase(page, phase: str, *, trial: int | None = None, timeout: float = 30.0) -> dict:
+def wait_phase(page, phase: str, *, trial: int | None = None, timeout: float = 60.0) -> dict:
     """Wait until the page's last state message is in ``phase`` (and of plan item ``trial``)."""
 
     def reached():
