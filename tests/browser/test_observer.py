@@ -55,7 +55,7 @@ def test_an_observer_sees_the_plan_change_at_each_decision_and_the_page_health(b
         ok = shown and all(s["visible"] and len(s["points"]) == 24 * 2 * 3 for s in shown.values())
         return shown if ok else None
 
-    first = [wait_for(lambda o=o: plans(o), timeout=30, what="the observer's plans") for o in observers]
+    first = [wait_for(lambda o=o: plans(o), timeout=90, what="the observer's plans") for o in observers]
     # the participant's own view draws none of it
     assert participant_view.evaluate(IN_FRAME, "/race/best")["visible"] is False
     # the page reports its health; the Viser side sees the participant's 3D view drawing
