@@ -11,6 +11,10 @@ from typing import Any
 
 from app.inputs.fake_gamepad import FAKE_GAMEPAD, G29_CHROME_ID  # noqa: F401 (re-exported)
 
+PAGE_TIMEOUT_MS = 90_000
+"""Bound of Playwright's own waits on a page (a click waits for its element): software rendering
+on a loaded machine can take long; a wait ends as soon as what it waits for is there."""
+
 
 def create_participant(
     server, pid: str, *, practice: int, trials_per_controller: int, controllers: list[str] | None = None
@@ -33,6 +37,7 @@ def open_page(browser, url: str, *, fake_gamepad: bool = True, size: tuple[int, 
     smaller window: the same GPU process draws the page's frames, and its input loop runs on them.
     """
     page = browser.new_page(viewport={"width": size[0], "height": size[1]})
+    page.set_default_timeout(PAGE_TIMEOUT_MS)
     page.errors = []
     page.on("pageerror", lambda error: page.errors.append(f"pageerror: {error}"))
     page.on(
@@ -47,7 +52,7 @@ def open_page(browser, url: str, *, fake_gamepad: bool = True, size: tuple[int, 
 def wait_for(
     predicate: Callable[[], Any],
     *,
-    timeout: float = 20.0,
+    timeout: float = 60.0,
     interval: float = 0.02,
     what: str = "",
     page=None,
