@@ -1,5 +1,6 @@
 # Two entry points for a fresh machine: `make serve` (set up, then run the server)
-# and `make test` (set up, then lint, format check and the whole test suite).
+# and `make test` (set up, then lint, format check and the whole test suite, in parallel).
+# `make test-fast` is the inner loop: no servers, no browser, no slow runs (tests/README.md).
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
@@ -25,7 +26,7 @@ constraints:
 	mv $(CONSTRAINTS).new $(CONSTRAINTS)
 	rm -rf $(LOCK_VENV)
 
-.PHONY: setup serve test lint chromium study bench pinned mutation mutation-results constraints
+.PHONY: setup serve test test-fast lint chromium study bench pinned mutation mutation-results constraints
 setup: $(STAMP)
 
 serve: $(STAMP)
@@ -41,8 +42,17 @@ lint: $(STAMP)
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
 
+# pytest-xdist workers, one per core (WORKERS=N for another count). Tests that share a module's or
+# the session's fixture stay on one worker (--dist loadgroup, tests/support/markers.py); the rest
+# spread one by one.
+WORKERS ?= auto
+PYTEST := SDL_VIDEODRIVER=dummy SDL_AUDIODRIVER=dummy $(BIN)/python -m pytest -q
+
 test: $(STAMP) chromium lint
-	SDL_VIDEODRIVER=dummy SDL_AUDIODRIVER=dummy $(BIN)/python -m pytest -q
+	$(PYTEST) -n $(WORKERS) --dist loadgroup
+
+test-fast: $(STAMP)
+	$(PYTEST) -n $(WORKERS) --dist loadgroup -m "not server and not browser and not slow"
 
 study: $(STAMP)
 	$(BIN)/racelab study --trials 200 --workers 2 --seed 0 --out results.json

@@ -11,14 +11,21 @@ from typing import Any
 
 from app.inputs.fake_gamepad import FAKE_GAMEPAD, G29_CHROME_ID  # noqa: F401 (re-exported)
 
+PAGE_TIMEOUT_MS = 90_000
+"""Bound of Playwright's own waits on a page (a click waits for its element): software rendering
+on a loaded machine can take long; a wait ends as soon as what it waits for is there."""
 
-def create_participant(server, pid: str, *, practice: int, trials_per_controller: int) -> dict:
-    """Create a participant over the experimenter API; returns the API's answer (token, join_url, plan)."""
+
+def create_participant(
+    server, pid: str, *, practice: int, trials_per_controller: int, controllers: list[str] | None = None
+) -> dict:
+    """Create a participant over the experimenter API (``controllers``: the plan's, else the
+    default two); returns the API's answer (token, join_url, plan)."""
+    body: dict = {"id": pid, "practice": practice, "trials_per_controller": trials_per_controller}
+    if controllers is not None:
+        body["controllers"] = controllers
     with server.client() as http:
-        response = http.post(
-            "/api/participants",
-            json={"id": pid, "practice": practice, "trials_per_controller": trials_per_controller},
-        )
+        response = http.post("/api/participants", json=body)
     assert response.status_code == 201, response.text
     return response.json()
 
@@ -30,6 +37,7 @@ def open_page(browser, url: str, *, fake_gamepad: bool = True, size: tuple[int, 
     smaller window: the same GPU process draws the page's frames, and its input loop runs on them.
     """
     page = browser.new_page(viewport={"width": size[0], "height": size[1]})
+    page.set_default_timeout(PAGE_TIMEOUT_MS)
     page.errors = []
     page.on("pageerror", lambda error: page.errors.append(f"pageerror: {error}"))
     page.on(
@@ -44,7 +52,7 @@ def open_page(browser, url: str, *, fake_gamepad: bool = True, size: tuple[int, 
 def wait_for(
     predicate: Callable[[], Any],
     *,
-    timeout: float = 20.0,
+    timeout: float = 60.0,
     interval: float = 0.02,
     what: str = "",
     page=None,
@@ -147,7 +155,7 @@ def wait_race_time(server, pid: str, t: float, *, timeout: float = 30.0) -> None
     wait_for(reached, timeout=timeout, interval=0.005, what=f"race time {t} s of {pid}")
 
 
-def wait_phase(page, phase: str, *, trial: int | None = None, timeout: float = 30.0) -> dict:
+def wait_phase(page, phase: str, *, trial: int | None = None, timeout: float = 60.0) -> dict:
     """Wait until the page's last state message is in ``phase`` (and of plan item ``trial``)."""
 
     def reached():
