@@ -219,6 +219,26 @@ class HumanMapping:
 
 
 @dataclass(frozen=True)
+class KeyboardRamp:
+    """How the participant page ramps keyboard steering and pedals (a racing game's feel).
+
+    Each value moves towards its key's target (full lock or full pedal while held, 0 when
+    released) at a fixed rate, with the page's real elapsed time; 0 s jumps at once. A gamepad or
+    wheel is not ramped. Stored with each trial's settings; the page gets them from the server.
+    """
+
+    steer_s: float = 0.6
+    """Time from centre to full lock with a steering key held [s]."""
+    centre_s: float = 0.3
+    """Time from full lock back to centre once the key is released [s] (also the first part of a
+    change of direction, down to centre)."""
+    pedal_s: float = 0.3
+    """Time from released to full throttle or brake with its key held [s]."""
+    pedal_release_s: float = 0.2
+    """Time from full throttle or brake back to released once its key is let go [s]."""
+
+
+@dataclass(frozen=True)
 class Settings:
     """Everything that decides a trial's outcome, stored with every result."""
 
@@ -235,6 +255,7 @@ class Settings:
     start: StartConfig = field(default_factory=StartConfig)
     trial: TrialConfig = field(default_factory=TrialConfig)
     human: HumanMapping = field(default_factory=HumanMapping)
+    keyboard: KeyboardRamp = field(default_factory=KeyboardRamp)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready dict (tuples become lists)."""
@@ -306,6 +327,10 @@ class Settings:
             (self.human.accel_limit > 0, "human.accel_limit must be > 0"),
             (self.human.throttle_pressed != self.human.throttle_rest, "throttle rest equals pressed"),
             (self.human.brake_pressed != self.human.brake_rest, "brake rest equals pressed"),
+            *(
+                (0 <= getattr(self.keyboard, name) <= 10, f"keyboard.{name} must be in [0, 10] s")
+                for name in ("steer_s", "centre_s", "pedal_s", "pedal_release_s")
+            ),
         ]
         for ok, message in checks:
             if not ok:

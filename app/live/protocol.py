@@ -173,7 +173,9 @@ class StateMessage(_Strict):
     trial: 1-based number of this trial in the plan, of ``trials``; practice: a practice trial.
     ego / opponent: the simulation's state (the end of the step being played); motion: the
     arcs that lead there from the start of the step; paused: the experimenter paused the race;
-    aborted: why the last trial stopped early (it will be repeated), else null.
+    aborted: why the last trial stopped early (it will be repeated), else null;
+    wall_contact: the wall the participant's robot touched in the step being played (+1 the
+    left wall, the y_max side; -1 the right; 0 none, and always 0 outside a race).
     """
 
     type: Literal["state"] = "state"
@@ -199,6 +201,7 @@ class StateMessage(_Strict):
     motion: MotionView | None = None
     paused: bool = False
     aborted: str | None = None
+    wall_contact: int = 0
 
 
 class MotionMessage(_Strict):

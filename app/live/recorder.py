@@ -139,6 +139,7 @@ class TrialRecorder:
             input_health=dict(input_health),
             mpc=result.mpc,
             invalid_reason=invalid_reason,
+            wall_contact_ticks=result.wall_contact_steps,
         )
 
     def abort(self, reason: str) -> None:

@@ -547,6 +547,7 @@ class Session:
             motion=_motion_view(motion) if motion is not None else _standing_view(ego, opp),
             paused=self.paused,
             aborted=self.last_abort if self.phase == "ready" else None,
+            wall_contact=trial.opponent_contact if trial is not None and self.phase == "running" else 0,
         )
 
     async def _broadcast(self) -> None:

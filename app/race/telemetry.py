@@ -50,6 +50,7 @@ def tick_row(record: StepRecord) -> dict[str, Any]:
         "opponent_mpc_status": opponent_mpc.status if opponent_mpc else None,
         "ego_solve_us": ego_mpc.solve_s * 1e6 if ego_mpc else None,
         "lateness_s": None,
+        "wall_contact": record.wall_contact[1],
     }
 
 

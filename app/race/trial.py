@@ -12,7 +12,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from app.race.world import footprints_overlap, keep_on_track
+from app.race.world import footprints_overlap, keep_on_track, wall_contact
 from controllers.config import Settings
 from controllers.kinematics import RobotState, arc_step, step, wrap_angle
 from controllers.players import Action, Driver, Observation
@@ -40,7 +40,9 @@ class StepRecord:
     """One step of a trial: the states after it, the actions that made them and any outcome.
 
     step: index of the step [-]; time_s: time at the end of the step [s]; wall_hits: which
-    robots touched a track wall (ego, opponent).
+    robots the wall held back (their centre clamped: ego, opponent); wall_contact: which wall each
+    robot's footprint touched at the end of the step or of any of its sub-steps (ego, opponent;
+    +1 the y_max side, -1 the y_min side, 0 none: ``world.wall_contact``).
     """
 
     step: int
@@ -53,6 +55,7 @@ class StepRecord:
     outcome: str | None
     opponent_substeps: tuple = ()
     """The opponent's action of every sub-step (empty when it moved once per dt)."""
+    wall_contact: tuple[int, int] = (0, 0)
 
 
 @dataclass
@@ -69,6 +72,7 @@ class _OpenStep:
     opponent_action: Action | None
     done: int = 0
     opponent_wall: bool = False
+    opponent_contact: int = 0
     actions: list = field(default_factory=list)
 
 
@@ -86,7 +90,8 @@ class TrialResult:
     time_s: when the outcome was judged [s]; final_gap: ego x minus opponent x at the end [m];
     decision_s: wall times of the ego's decisions [s]; mpc: each robot's tracker counters;
     wall_s: wall time of the whole trial [s]; digest: ``Trial.digest()`` of the race (equal
-    digests: the same race, bit for bit).
+    digests: the same race, bit for bit); wall_contact_steps: steps in which the opponent's
+    footprint touched a wall [-].
     """
 
     seed: int
@@ -98,6 +103,7 @@ class TrialResult:
     mpc: dict[str, dict[str, int]] = field(default_factory=dict)
     wall_s: float = 0.0
     digest: str = ""
+    wall_contact_steps: int = 0
 
     def to_dict(self) -> dict:
         """JSON-ready summary (decision times as mean and max [s])."""
@@ -114,6 +120,7 @@ class TrialResult:
             "mpc": self.mpc,
             "wall_s": self.wall_s,
             "digest": self.digest,
+            "wall_contact_steps": self.wall_contact_steps,
         }
 
 
@@ -137,6 +144,10 @@ class Trial:
         self._dt, self._track = settings.trial.dt, settings.track
         self._time_s = 0.0
         self._open: _OpenStep | None = None
+        self.wall_contact_steps = 0
+        """Steps so far in which the opponent's footprint touched a wall [-]."""
+        self.opponent_contact = 0
+        """The last step's wall contact of the opponent (+1, -1 or 0: ``world.wall_contact``)."""
         ego.reset(seed)
         opponent.reset(seed)
         self._counters_at_start = {role: dict(c) for role, c in self._tracker_counters().items()}
@@ -228,6 +239,7 @@ class Trial:
             o.actions.append(action)
         o.done += 1
         o.opponent_wall = o.opponent_wall or wall
+        o.opponent_contact = o.opponent_contact or wall_contact(opponent, track)
         self.ego, self.opponent, self._time_s = ego, opponent, time_s
         if footprints_overlap(ego, opponent, track.robot_size):
             self.outcome = "collision"
@@ -254,6 +266,9 @@ class Trial:
         self.step_index = k + 1
         self._ego_path[k + 1] = self.ego.x, self.ego.y
         self._opponent_path[k + 1] = self.opponent.x, self.opponent.y
+        contact = (wall_contact(self.ego, self._track), o.opponent_contact)
+        self.wall_contact_steps += contact[1] != 0
+        self.opponent_contact = contact[1]
         return StepRecord(
             k,
             self._time_s,
@@ -264,6 +279,7 @@ class Trial:
             (o.ego_wall, o.opponent_wall),
             self.outcome,
             substeps,
+            contact,
         )
 
     def run(self, on_step=None) -> TrialResult:
@@ -305,4 +321,5 @@ class Trial:
             mpc=counters,
             wall_s=time.perf_counter() - self._started,
             digest=self.digest(),
+            wall_contact_steps=self.wall_contact_steps,
         )

@@ -38,3 +38,26 @@ def keep_on_track(state: RobotState, track: TrackConfig) -> tuple[RobotState, bo
     if y == state.y:
         return state, False
     return RobotState(state.x, y, state.theta, state.v, state.w, state.a), True
+
+
+CONTACT_TOLERANCE_M = 1e-9
+"""A footprint this close to a wall line [m] touches it (a robot held at the bound, heading along
+the track, lies exactly on the line)."""
+
+
+def wall_contact(state: RobotState, track: TrackConfig) -> int:
+    """Which wall a robot's turned footprint touches: +1 the left one (the y_max side, +y), -1 the
+    right one (y_min), 0 none.
+
+    The walls are the lines half a robot outside the centre's range (as drawn): y_max + size / 2
+    and y_min - size / 2. The footprint reaches (size / 2)(|cos theta| + |sin theta|) [m] across
+    the track from its centre, so a robot held at the bound touches at any heading, and a turned
+    one touches before its centre gets there.
+    """
+    half = track.robot_size / 2.0
+    reach = half * (abs(math.cos(state.theta)) + abs(math.sin(state.theta)))
+    if state.y + reach >= track.y_max + half - CONTACT_TOLERANCE_M:
+        return 1
+    if state.y - reach <= track.y_min - half + CONTACT_TOLERANCE_M:
+        return -1
+    return 0

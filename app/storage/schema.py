@@ -217,6 +217,12 @@ def _m0005_connections_and_counters(db: Database) -> None:
     db["page_sessions"].create_index(["participant_id"])
 
 
+@MIGRATIONS(name="0009_wall_contact")
+def _m0009_wall_contact(db: Database) -> None:
+    db["ticks"].add_column("wall_contact", int)
+    db["trials"].add_column("wall_contact_ticks", int)
+
+
 JSON_COLUMNS: dict[str, frozenset[str]] = {
     "participants": frozenset({"consent", "calibration"}),
     "plans": frozenset({"trials"}),
@@ -306,6 +312,8 @@ COLUMNS: dict[str, dict[str, str]] = {
         "decision_max_s": "largest wall time of an ego decision [s]",
         "decision_count": "number of ego decisions [-]",
         "wall_s": "wall time of the whole trial [s]",
+        "wall_contact_ticks": "steps in which the opponent's (the participant's) robot touched a track wall "
+        "(ticks.wall_contact not 0) [-]; NULL for trials stored before migration 0009 and aborted ones",
         "abort_reason": "why the trial was aborted, or why it is invalid [-]; NULL unless aborted or invalid",
         "started_at": "when the trial started, ISO-8601 UTC [timestamp]",
         "finished_at": "when the trial ended (finished or aborted), ISO-8601 UTC [timestamp]; "
@@ -338,6 +346,10 @@ COLUMNS: dict[str, dict[str, str]] = {
         "opponent_mpc_status": "opponent tracker status [-]; NULL for a human opponent",
         "ego_solve_us": "wall time of the ego's MPC solve [us]",
         "lateness_s": "how late the step started against the 5 Hz clock [s]",
+        "wall_contact": "which track wall the opponent's (the participant's) robot touched in the step: its "
+        "turned footprint reached the wall line, half a robot outside the centre's range, at the step's end "
+        "or a sub-step's: +1 the left wall (y_max side, +y), -1 the right wall (y_min side), 0 none [-]; "
+        "NULL before migration 0009",
         "wall_unix_s": "wall-clock time the server read the step's input, UTC seconds since the Unix "
         "epoch [s]; NULL for simulated trials and trials stored before this column existed",
         "substep_inputs": "with trial.human_substeps N > 1: JSON list of the N [steering, throttle, brake] "

@@ -862,12 +862,14 @@ class Store:
         decision_max_s: float | None = None,
         wall_s: float | None = None,
         invalid_reason: str | None = None,
+        wall_contact_ticks: int | None = None,
     ) -> Future[None]:
         """Write the trial's remaining telemetry and its result in ONE transaction (status 'finished',
         or 'invalid' with ``invalid_reason`` in ``abort_reason``: raced to its end but not to count).
 
         time_s: race time of the outcome [s]; final_gap [m]; lateness: {p50, p99, max} of the step
-        clock [s]; steps defaults to the number of stored ticks. The Future fails (and nothing is
+        clock [s]; steps defaults to the number of stored ticks; wall_contact_ticks: steps in which
+        the opponent touched a wall [-]. The Future fails (and nothing is
         written) if the trial is not running or a row is rejected.
         """
         lateness = dict(lateness) if lateness is not None else {}
@@ -897,6 +899,7 @@ class Store:
                 "decision_mean_s": decision_mean_s,
                 "decision_max_s": decision_max_s,
                 "wall_s": wall_s,
+                "wall_contact_ticks": wall_contact_ticks,
             },
         )
 

@@ -113,6 +113,7 @@ class StudySink:
                 "decision_max_s": summary.get("decision_max_s"),
                 "decision_count": summary.get("decisions"),
                 "wall_s": wall_s,
+                "wall_contact_ticks": summary.get("wall_contact_steps"),
                 "started_at": started.isoformat(timespec="milliseconds"),
                 "finished_at": finished.isoformat(timespec="milliseconds"),
             },

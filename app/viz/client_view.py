@@ -27,6 +27,7 @@ from viser import _messages
 
 from app.viz.motion import RaceMotion
 from app.viz.scene import (
+    CHASE_FOV_RAD,
     EGO_COLOR,
     LEVEL_COLORS,
     OPPONENT_COLOR,
@@ -35,11 +36,11 @@ from app.viz.scene import (
     Pose,
     RaceSnapshot,
     belief_bars,
-    chase_camera,
     distance_marks,
     follow_heading,
     heading_quaternion,
     polyline_segments,
+    race_camera,
     segment_colors,
     top_camera,
     track_surface,
@@ -274,7 +275,11 @@ class ClientView:
         if key == self._drawn:
             return False
         self._drawn = key
-        camera = top_camera(opponent, self.track) if key[3] else chase_camera(opponent, heading)
+        camera = (
+            top_camera(opponent, self.track)
+            if key[3]
+            else race_camera(opponent, ego, heading, self.track, fov=CHASE_FOV_RAD, aspect=self._aspect())
+        )
         with self.client.atomic():
             self._move(self.ego, ego)
             self._move(self.opponent, opponent)
@@ -283,6 +288,7 @@ class ClientView:
             connection.queue_message(_messages.SetCameraPositionMessage(camera.position))
             if self.frames_sent == 0:
                 self.client.camera.up_direction = camera.up
+                connection.queue_message(_messages.SetCameraFovMessage(CHASE_FOV_RAD))
             if self.role == "participant" and self.frames_sent in (0, 60):
                 # Viser's client warns about software rendering in a corner of the view: a
                 # participant cannot act on it (the lab's machine is what it is), so it goes
@@ -290,6 +296,13 @@ class ClientView:
         self.frames_sent += 1
         self.last_frame_s = time.monotonic()
         return True
+
+    def _aspect(self) -> float:
+        """The client's canvas width / height [-] as it last reported it (1 before a report)."""
+        state = self.client.camera._state  # the handle's properties assert a report came
+        if state.update_timestamp == 0.0 or not state.image_height or not state.image_width:
+            return 1.0
+        return float(state.image_width) / float(state.image_height)
 
     def _follow(self, theta: float, now: float) -> float:
         if self._camera_heading is None or self._camera_t is None or now < self._camera_t:

@@ -153,6 +153,63 @@ def chase_camera(pose: Pose, heading: float | None = None) -> CameraPose:
     )
 
 
+CHASE_FOV_RAD = math.radians(60.0)
+"""Chase camera: vertical field of view set on the participant's client [rad]."""
+CHASE_MAX_YAW_RAD = math.radians(30.0)
+"""Chase camera: farthest its heading turns from the track's direction (+x) [rad], so a robot
+that faces a wall is seen from behind with the track ahead, not only the wall."""
+CHASE_MARGIN_RAD = math.radians(3.0)
+"""Chase camera: how far inside the view's edges the robots are kept [rad]."""
+CHASE_MAX_DISTANCE_M = 20.0
+"""Chase camera: farthest it pulls back from the point it looks at [m]."""
+
+
+def race_camera(
+    own: Pose,
+    other: Pose,
+    heading: float,
+    track: TrackConfig,
+    *,
+    fov: float = CHASE_FOV_RAD,
+    aspect: float = 1.0,
+) -> CameraPose:
+    """The participant's chase camera: behind ``own`` (their robot), keeping ``other`` in view too.
+
+    It looks along ``heading`` [rad] held within ``CHASE_MAX_YAW_RAD`` of +x, at the point
+    ``CHASE_AHEAD_M`` ahead of ``own`` (its y kept between the walls), from ``CHASE_BACK_M`` behind
+    and ``CHASE_HEIGHT_M`` up at heading 0; it pulls back along its line of sight as far as both
+    robots need to lie inside the view (``fov`` [rad] vertical, ``aspect`` width / height [-]),
+    ``CHASE_MARGIN_RAD`` inside its edges. A robot counts as the sphere round its box: a sphere
+    of radius r whose centre is rho off the axis and h along it lies inside a cone of half-angle
+    a when rho + r / cos(a) <= h tan(a), which gives the distance needed in closed form.
+    """
+    yaw = min(max(_wrap(heading), -CHASE_MAX_YAW_RAD), CHASE_MAX_YAW_RAD)
+    c, s = math.cos(yaw), math.sin(yaw)
+    half_robot = track.robot_size / 2
+    low, high = track.y_min - half_robot, track.y_max + half_robot
+    focus = (own.x + CHASE_AHEAD_M * c, min(max(own.y + CHASE_AHEAD_M * s, low), high), 0.0)
+    run = CHASE_BACK_M + CHASE_AHEAD_M
+    base = math.hypot(run, CHASE_HEIGHT_M)
+    cos_p, sin_p = run / base, CHASE_HEIGHT_M / base
+    axis = (cos_p * c, cos_p * s, -sin_p)  # the line of sight, pitched down
+    half = min(fov / 2, math.atan(math.tan(fov / 2) * aspect)) - CHASE_MARGIN_RAD
+    tan_h, cos_h = math.tan(half), math.cos(half)
+    radius = math.sqrt(2 * half_robot**2 + (ROBOT_HEIGHT_M / 2) ** 2)
+    distance = base
+    for robot in (own, other):
+        q = (robot.x - focus[0], robot.y - focus[1], ROBOT_HEIGHT_M / 2)
+        along = q[0] * axis[0] + q[1] * axis[1] + q[2] * axis[2]
+        off = math.sqrt(max(q[0] ** 2 + q[1] ** 2 + q[2] ** 2 - along**2, 0.0))
+        distance = max(distance, (off + radius / cos_h) / tan_h - along)
+    distance = min(distance, CHASE_MAX_DISTANCE_M)
+    position = tuple(f - distance * a for f, a in zip(focus, axis, strict=True))
+    return CameraPose(position=position, look_at=focus)  # type: ignore[arg-type]
+
+
+def _wrap(angle: float) -> float:
+    return (angle + math.pi) % (2 * math.pi) - math.pi
+
+
 def follow_heading(current: float, target: float, elapsed_s: float) -> float:
     """The chase camera's heading [rad] after ``elapsed_s`` [s] of first-order lag towards ``target``."""
     if elapsed_s <= 0:

@@ -8,8 +8,9 @@ import { participantApi } from "./api.js";
 import { Connection } from "./connection.js";
 import { ConsentScreen } from "./consent.js";
 import { Devices } from "./devices.js";
-import { KEYS, mapKeys, mapPad } from "./mapping.js";
-import { drawMinimap } from "./minimap.js";
+import { KeyboardRamp } from "./keyboard.js";
+import { KEYS, mapPad } from "./mapping.js";
+import { drawMinimap, wallContactText } from "./minimap.js";
 import { posesAt } from "./motion.js";
 import { SOFTWARE_VIEW_DPR, softwareWebgl, viewHost } from "./viewhost.js";
 import { detectBrowser, detectOs } from "./profiles.js";
@@ -28,6 +29,7 @@ const CREDENTIAL_KEY = "racelab-page-credential";
 let credential = "";
 const api = participantApi(() => credential);
 const devices = new Devices(window);
+const keyboard = new KeyboardRamp(); // the server's ramp times once the setup is read
 const env = { browser: detectBrowser(navigator.userAgent), os: detectOs(navigator.userAgent) };
 
 /** What the page knows; window.__racelab exposes it read-only for debugging and the tests. */
@@ -165,6 +167,7 @@ function enterCheck() {
 let sampler = null;
 
 function enterRace() {
+  keyboard.setTimes(page.setup.keyboard);
   go("race", raceFrame);
   $("hud-device").textContent =
     page.device.kind === "keyboard" ? "Driving with the keyboard." : `Driving with ${page.device.id}.`;
@@ -339,6 +342,7 @@ function renderHud(state) {
       ? `blue ahead by ${state.gap.toFixed(2)} m`
       : `you lead by ${(-state.gap).toFixed(2)} m`;
   $("hud-stale").hidden = !(["countdown", "running"].includes(state.phase) && state.input_stale);
+  showWallContact(state.wall_contact);
   const result = page.lastResult;
   const outcome = $("hud-outcome");
   outcome.hidden = !result;
@@ -388,10 +392,10 @@ function renderHud(state) {
   }
 }
 
-/** The device's reading now: { input, raw } (input null when the wheel is not connected). */
-function currentInput() {
+/** The device's reading at `now` [ms]: { input, raw } (input null when the wheel is not connected). */
+function currentInput(now) {
   if (page.device.kind === "keyboard") {
-    const input = mapKeys(devices.held);
+    const input = keyboard.update(devices.held, now); // ramped towards the keys held
     const keys = ["left", "right", "throttle", "brake"].filter((name) => KEYS[name].some((c) => devices.held.has(c)));
     return { input, raw: { keys } };
   }
@@ -406,7 +410,7 @@ function sampleInput() {
   if (page.screen !== "race" || !page.device) return;
   const now = performance.now();
   if (page.device.kind === "gamepad") devices.poll();
-  const { input, raw } = currentInput();
+  const { input, raw } = currentInput(now);
   page.lastInput = input;
   keepRecent(page.sampleTimes, now);
   const state = page.state;
@@ -453,6 +457,15 @@ function raceFrame(now) {
     page.drawn = poses;
     drawMinimap($("minimap"), state, page.setup.track, poses);
     if (!$("minimap-large").hidden) drawMinimap($("minimap-large"), state, page.setup.track, poses);
+  }
+}
+
+/** "Touching the left wall" on the HUD and over the view while the robot touches one (+1 / -1). */
+function showWallContact(side) {
+  const text = wallContactText(side);
+  for (const id of ["hud-wall", "view-wall"]) {
+    $(id).hidden = !text;
+    $(id).textContent = text;
   }
 }
 

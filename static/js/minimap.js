@@ -5,6 +5,14 @@
 /** The default track (SPEC.md); the page passes the server's from /api/me/setup. */
 export const DEFAULT_TRACK = Object.freeze({ y_min: 0.65, y_max: 2.35, robot_size: 0.3 });
 const BEHIND_M = 2.0;
+const CONTACT_COLOUR = "#e8a317";
+
+/** What the participant is told while their robot touches a wall (state.wall_contact), or "". */
+export function wallContactText(side) {
+  if (side > 0) return "Touching the left wall";
+  if (side < 0) return "Touching the right wall";
+  return "";
+}
 const AHEAD_M = 8.0;
 
 /**
@@ -27,9 +35,16 @@ export function drawMinimap(canvas, state, track = DEFAULT_TRACK, poses = null) 
 
   ctx.fillStyle = "#f4f4f0";
   ctx.fillRect(0, py(TRACK.yMax + TRACK.robot / 2), width, (TRACK.yMax - TRACK.yMin + TRACK.robot) * scale);
-  ctx.strokeStyle = "#777";
-  ctx.lineWidth = 2;
-  for (const y of [TRACK.yMin - TRACK.robot / 2, TRACK.yMax + TRACK.robot / 2]) line(ctx, 0, py(y), width, py(y));
+  const walls = [
+    [TRACK.yMin - TRACK.robot / 2, -1],
+    [TRACK.yMax + TRACK.robot / 2, 1],
+  ];
+  for (const [y, side] of walls) {
+    const touched = state.wall_contact === side; // the wall the participant's robot touches flashes
+    ctx.strokeStyle = touched ? CONTACT_COLOUR : "#777";
+    ctx.lineWidth = touched ? 6 : 2;
+    line(ctx, 0, py(y), width, py(y));
+  }
   ctx.setLineDash([6, 6]);
   ctx.lineWidth = 1;
   line(ctx, 0, py(yMid), width, py(yMid));

@@ -13,7 +13,7 @@ export const CLIENT_KEYS = Object.freeze({
 export const STATE_KEYS = Object.freeze([
   "aborted", "belief", "best", "controller_hidden", "countdown", "ego", "fail_safe", "gap",
   "input_stale", "last_seq", "mixed", "motion", "opponent", "outcome", "paused", "phase",
-  "potential", "practice", "t", "time_left", "trial", "trials", "type",
+  "potential", "practice", "t", "time_left", "trial", "trials", "type", "wall_contact",
 ]);
 
 /** Keys of the server's motion message (sent between two states when the robot sub-steps). */

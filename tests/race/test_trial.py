@@ -239,7 +239,7 @@ def test_result_summary():
     summary = result.to_dict()
     assert set(summary) == {
         "seed", "outcome", "time_s", "steps", "final_gap", "decision_mean_s", "decision_max_s",
-        "decisions", "mpc", "wall_s", "digest",
+        "decisions", "mpc", "wall_s", "digest", "wall_contact_steps",
     }  # fmt: skip
     assert (summary["seed"], summary["outcome"], summary["steps"]) == (7, "overtaken", 9)
     assert summary["time_s"] == 1.8 and summary["final_gap"] == 1.125 - 1.25

@@ -32,9 +32,12 @@ def _real_columns(conn: sqlite3.Connection) -> dict[str, set[str]]:
 
 def test_migrations_are_numbered_in_order():
     names = [m.name for m in MIGRATIONS.pending(Database(memory=True))]
-    assert len(names) >= 1
-    for i, name in enumerate(names, start=1):
-        assert re.fullmatch(rf"{i:04d}_[a-z0-9_]+", name), name
+    assert len(names) >= 1 and names[0].startswith("0001_")
+    for name in names:
+        assert re.fullmatch(r"\d{4}_[a-z0-9_]+", name), name
+    numbers = [int(name[:4]) for name in names]
+    # increasing; a number may be left out (branches made side by side reserve their numbers)
+    assert numbers == sorted(set(numbers)), names
 
 
 def test_migrations_apply_once_and_reopen_is_idempotent(db_path):

@@ -39,6 +39,7 @@ def _summary(opponent: str, seed: int, outcome: str = "blocked") -> dict:
             "opponent": {"solves": 300, "failures": 2, "fallback_shift": 2, "fallback_stop": 0},
         },
         "wall_s": 0.05,
+        "wall_contact_steps": 7,
         "opponent": opponent,
         "controller": "mixed",
     }
@@ -97,6 +98,7 @@ def test_summaries_become_sim_trials(db_path):
             "decision_count": 60,
             "wall_s": 0.05,
             "abort_reason": None,
+            "wall_contact_ticks": 7,
         }
         assert [t["outcome"] for t in trials] == ["overtaken", "blocked", "blocked", "collision"]
         assert [t["plan_index"] for t in trials] == [3, 0, 1, 2]

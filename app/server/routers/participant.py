@@ -49,6 +49,9 @@ class Setup(BaseModel):
     practice: int = Field(description="practice trials at the start of the plan [-]")
     live_view: bool
     track: dict = Field(description="lateral range y_min, y_max and robot_size of the track [m]")
+    keyboard: dict = Field(
+        description="the keyboard's ramp times steer_s, centre_s, pedal_s, pedal_release_s [s]"
+    )
 
 
 class ViewPairing(BaseModel):
@@ -89,6 +92,7 @@ def setup(participant: Participant, state: State) -> Setup:
         practice=int(plan.get("practice_count") or 0),
         live_view=state.viz is not None,
         track=dataclasses.asdict(state.sessions.settings.track),
+        keyboard=dataclasses.asdict(state.sessions.settings.keyboard),
     )
 
 
