@@ -212,7 +212,16 @@ def test_a_participant_with_the_keyboard_drives_trials_with_their_keys(browser, 
     assert trial["status"] == "finished" and trial["input_source"] == "browser"
     assert page.get_attribute("#hud-outcome", "data-outcome") == trial["outcome"]
     assert page.inner_text("#hud-outcome") == f"Trial 1: {OUTCOME_TEXTS[trial['outcome']]}"
-    names, stale = classify(ticks_of(server, trial["id"]), {"a": (0.0, 1.0, 0.0), "b": (1.0, 1.0, 0.0)})
+    ticks = ticks_of(server, trial["id"])
+    # the keyboard's steering ramps to full lock in 0.6 s of the page's time (static/js/keyboard.js):
+    # the ticks in between carry it rising, with the throttle held
+    ramp = [t for t in ticks if not t["input_stale"] and 0 < t["steering"] < 1]
+    assert ramp and [t["steering"] for t in ramp] == sorted(t["steering"] for t in ramp)
+    assert all((t["throttle"], t["brake"]) == (1.0, 0.0) for t in ramp)
+    assert [t["step"] for t in ramp] == list(range(ramp[0]["step"], ramp[-1]["step"] + 1))
+    ramped = {t["step"] for t in ramp}
+    steady = [t for t in ticks if t["step"] not in ramped]
+    names, stale = classify(steady, {"a": (0.0, 1.0, 0.0), "b": (1.0, 1.0, 0.0)})
     assert stale <= 15
     assert_switches_once(names, "a", "b")
 

@@ -104,7 +104,9 @@ def test_both_robots_stay_in_view_while_the_robot_turns_into_the_wall_and_stays_
 def test_the_camera_is_the_usual_chase_view_when_both_robots_fit_it():
     own, ego = Pose(3.0, 1.5, 0.0), Pose(4.5, 1.5, 0.0)
     camera = race_camera(own, ego, 0.0, Settings().track)
-    assert camera.position == pytest.approx((1.0, 1.5, 1.0)) and camera.look_at == pytest.approx((6.0, 1.5, 0.0))
+    assert camera.position == pytest.approx((1.0, 1.5, 1.0)) and camera.look_at == pytest.approx(
+        (6.0, 1.5, 0.0)
+    )
 
 
 def test_the_camera_turns_at_most_30_degrees_off_the_track():
