@@ -116,6 +116,9 @@ export async function showTrial(id) {
   $("#trial-source").textContent =
     `Started ${when(trial.started_at)}${trial.finished_at ? `, ended ${when(trial.finished_at)}` : ""}. ` +
     (trial.input_health ? `Input: ${inputHealthText(trial.input_health)}${trial.status === "invalid" ? ` — INVALID, not a result: ${trial.abort_reason}` : ""}. ` : "") +
+    (trial.wall_contact_ticks != null
+      ? `Wall contact: ${trial.wall_contact_ticks} ticks (${fixed(trial.wall_contact_ticks * settings.trial.dt, 1)} s). `
+      : "") +
     (data.source === "stored"
       ? `${data.ticks.length} stored ticks, ${data.decisions.length} decisions.`
       : `Simulated trial: telemetry re-run from its stored settings and seed (${data.ticks.length} ticks) — ` +

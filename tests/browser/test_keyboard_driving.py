@@ -9,10 +9,12 @@ last one, so a key's ramp starts at the last sample before the key was seen.
 
 from __future__ import annotations
 
+import csv
 import math
 
 import pytest
 
+from app.storage.export import export_to_folder
 from tests.browser.test_input_stream import LOG_SENT
 from tests.browser.test_race_view import IN_FRAME, SMALL, keyboard_to_race, viser_frame
 from tests.support.browser import artifact
@@ -165,10 +167,10 @@ def _own_contact(y: float, theta: float) -> int:
 
 
 def test_steering_into_the_wall_is_shown_stored_and_counted_and_the_camera_keeps_both(
-    browser, live_server_factory
+    browser, live_server_factory, tmp_path
 ):
     server = live_server_factory(
-        viser=True, clock="real", countdown_s=0.4, result_s=1.0, settings_overrides=["trial.duration_s=14"]
+        viser=True, clock="real", countdown_s=0.4, result_s=1.0, settings_overrides=["trial.duration_s=24"]
     )
     made = create_participant(server, "wall01", practice=0, trials_per_controller=1)
     page = open_page(browser, server.http + made["join_url"], fake_gamepad=False, size=SMALL)
@@ -202,7 +204,7 @@ def test_steering_into_the_wall_is_shown_stored_and_counted_and_the_camera_keeps
         timeout=40,
     )
     page.screenshot(path=str(artifact("wall_contact_free.png")))
-    wait_phase(page, "ready", trial=2, timeout=40)
+    wait_phase(page, "ready", trial=2, timeout=60)
     page.keyboard.up("ArrowUp")
 
     trial = trials_of(server, "wall01")[0]
@@ -215,6 +217,32 @@ def test_steering_into_the_wall_is_shown_stored_and_counted_and_the_camera_keeps
     assert 0 in contact[left_wall[-1] :], "it got free of the left wall"
     assert trial["wall_contact_ticks"] == sum(c != 0 for c in contact)
     assert page.errors == []
+    page.close()
+
+    # the export carries the column, and the data dictionary explains it
+    out = tmp_path / "export"
+    out.mkdir()
+    export_to_folder(server.config.db, out, fmt="csv", tables=["ticks", "trials"])
+    with (out / "ticks.csv").open(newline="") as handle:
+        exported = [row for row in csv.DictReader(handle) if row["trial_id"] == str(trial["id"])]
+    assert [int(row["wall_contact"]) for row in exported] == contact
+    with (out / "data_dictionary.csv").open(newline="") as handle:
+        meanings = {(r["table"], r["column"]): r["meaning"] for r in csv.DictReader(handle)}
+    assert "wall" in meanings[("ticks", "wall_contact")] and ("trials", "wall_contact_ticks") in meanings
+
+    # the experimenter's trial page says how long the robot touched a wall
+    board = browser.new_page(viewport={"width": 1280, "height": 720})
+    board.goto(f"{server.http}/dashboard")
+    board.fill("#token-input", server.token)
+    board.click("#login-form button")
+    board.wait_for_selector("#tab-participants:not([hidden])")
+    board.click("#tabs [data-tab=trials]")
+    board.click(f"#trials-table tr[data-trial='{trial['id']}']")
+    board.wait_for_selector(f"#trial-detail[data-trial='{trial['id']}']")
+    n = trial["wall_contact_ticks"]
+    assert f"Wall contact: {n} ticks ({n * 0.2:.1f} s)." in board.text_content("#trial-source")
+    board.locator("#trial-detail").screenshot(path=str(artifact("wall_contact_dashboard.png")))
+    board.close()
 
 
 def test_the_ramp_function_against_values_worked_out_by_hand(browser, live_server):

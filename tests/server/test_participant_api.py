@@ -63,6 +63,7 @@ def test_setup_reports_progress_and_consent_is_recorded_once(live_server):
             "practice": 2,
             "live_view": False,
             "track": {"y_min": 0.65, "y_max": 2.35, "robot_size": 0.3},
+            "keyboard": {"steer_s": 0.6, "centre_s": 0.3, "pedal_s": 0.3, "pedal_release_s": 0.2},
         }
         assert http.put("/api/me/calibration", json=GAMEPAD).status_code == 409  # no consent yet
         assert http.post("/api/me/view").status_code == 409

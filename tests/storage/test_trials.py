@@ -62,6 +62,7 @@ def test_full_trial_reads_back_exactly(store, participant, trial_args, tick, dec
         mpc=MPC,
         ticks=ticks[50:],
         decisions=decisions[6:],
+        wall_contact_ticks=4,
     ).result(timeout=10)
 
     assert store.ticks(trial_id) == [_stored_tick(trial_id, r) for r in ticks]
@@ -94,6 +95,7 @@ def test_full_trial_reads_back_exactly(store, participant, trial_args, tick, dec
         "decision_count": 12,
         "wall_s": None,
         "abort_reason": None,
+        "wall_contact_ticks": 4,
     }
     assert {k: v for k, v in trial.items() if not k.endswith("_at")} == expected
     assert trial["started_at"] <= trial["finished_at"]
