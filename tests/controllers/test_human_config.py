@@ -75,3 +75,21 @@ def test_settings_round_trip_through_json():
     assert Settings.from_dict({"opponent": {"w_max": 2.0}}).opponent.v_max == 0.61
     with pytest.raises(SettingsError):
         Settings.from_dict({"opponent": {"v_max": "x"}})
+
+
+def test_the_keyboard_ramp_times_are_settings_stored_with_the_others():
+    settings = Settings().with_overrides(["keyboard.steer_s=0.8", "keyboard.pedal_release_s=0"])
+    assert settings.to_dict()["keyboard"] == {
+        "steer_s": 0.8,
+        "centre_s": 0.3,
+        "pedal_s": 0.3,
+        "pedal_release_s": 0.0,
+    }
+    assert Settings.from_dict(settings.to_dict()) == settings
+    old = Settings().to_dict()
+    del old["keyboard"]  # a trial stored before the section existed reads back with the defaults
+    assert Settings.from_dict(old).keyboard == Settings().keyboard
+    with pytest.raises(SettingsError, match=r"keyboard.steer_s must be in \[0, 10\] s"):
+        Settings().with_overrides(["keyboard.steer_s=-0.1"])
+    with pytest.raises(SettingsError, match="keyboard.steer_s: 'nan' is not a valid float"):
+        Settings().with_overrides(["keyboard.steer_s=nan"])
