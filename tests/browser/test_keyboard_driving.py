@@ -91,7 +91,9 @@ def test_held_keys_ramp_the_sent_steering_and_brake_at_the_set_rates(browser, li
     page.keyboard.up("KeyS")
     page.wait_for_timeout(400)
     page.keyboard.down("ArrowRight")  # held 1 s: full lock after 0.6 s
-    page.wait_for_timeout(1000)
+    page.wait_for_timeout(300)
+    page.locator(".hud").screenshot(path=str(artifact("keyboard_ramp_right.png")))  # part way
+    page.wait_for_timeout(700)
     page.keyboard.up("ArrowRight")
     page.wait_for_timeout(500)
     sent = page.evaluate("() => window.__sent")

@@ -156,7 +156,9 @@ def test_the_race_moves_every_frame_along_the_simulated_arcs(browser, live_serve
 
 
 def test_a_participant_sees_the_race_only_and_keeps_the_keyboard(browser, live_server_factory):
-    server = live_server_factory(viser=True, tick_pause_ms=50.0, settings_overrides=["trial.duration_s=4"])
+    # 12 s of race (3 s of real time): the keyboard's steering ramps to full lock in 0.6 s of the
+    # page's real time before the pause, and the race must still be running then
+    server = live_server_factory(viser=True, tick_pause_ms=50.0, settings_overrides=["trial.duration_s=12"])
     page, frame, made = ready_with_view(browser, server, "view01", practice=1)
     # before the countdown: the coming trial's start layout, not the origin
     seed = made["plan"]["trials"][0]["seed"]
