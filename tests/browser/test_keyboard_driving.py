@@ -10,6 +10,7 @@ last one, so a key's ramp starts at the last sample before the key was seen.
 from __future__ import annotations
 
 import csv
+import json
 import math
 
 import pytest
@@ -97,9 +98,7 @@ def test_held_keys_ramp_the_sent_steering_and_brake_at_the_set_rates(browser, li
     page.keyboard.up("KeyS")
     page.wait_for_timeout(400)
     page.keyboard.down("ArrowRight")  # held 1 s: full lock after 0.6 s
-    page.wait_for_timeout(300)
-    page.locator(".hud").screenshot(path=str(artifact("keyboard_ramp_right.png")))  # part way
-    page.wait_for_timeout(700)
+    page.wait_for_timeout(1000)
     page.keyboard.up("ArrowRight")
     page.wait_for_timeout(500)
     sent = page.evaluate("() => window.__sent")
@@ -133,6 +132,38 @@ def test_held_keys_ramp_the_sent_steering_and_brake_at_the_set_rates(browser, li
     }
     assert all(stored[m["seq"]] == (m["steering"], m["brake"]) for m in sent if m["seq"] in stored)
     assert sum(m["seq"] in stored for m in sent) >= len(sent) - 5
+    assert page.errors == []
+
+
+def test_the_experimenters_ramp_times_reach_the_page(browser, live_server_factory):
+    # a slow ramp, as an experimenter could set it: full lock in 4 s, back to centre in 1 s
+    server = live_server_factory(
+        clock="real",
+        countdown_s=0.4,
+        settings_overrides=["trial.duration_s=6", "keyboard.steer_s=4", "keyboard.centre_s=1"],
+    )
+    made = create_participant(server, "ramp02", practice=0, trials_per_controller=1)
+    page = open_page(browser, server.http + made["join_url"], fake_gamepad=False)
+    keyboard_to_race(page)
+    wait_phase(page, "ready", trial=1)
+    assert page.evaluate(LOG_SENT)
+    page.keyboard.press("Enter")
+    wait_phase(page, "running", trial=1)
+    page.keyboard.down("ArrowRight")
+    wait_for(
+        lambda: page.evaluate("() => window.__racelab.lastInput.steering") < -0.2, what="part way", page=page
+    )
+    page.locator(".hud").screenshot(path=str(artifact("keyboard_ramp_part_way.png")))
+    page.keyboard.up("ArrowRight")
+    wait_for(
+        lambda: page.evaluate("() => window.__racelab.lastInput.steering") == 0, what="centred", page=page
+    )
+    page.wait_for_timeout(100)
+    sent = [dict(m, steering=-m["steering"]) for m in page.evaluate("() => window.__sent")]
+    ramp = _ramp_check(sent, "right", "steering", 4.0, 1.0)
+    assert 0.2 < ramp["peak"] < 1
+    trial = trials_of(server, "ramp02")[0]
+    assert trial["settings"] and json.loads(trial["settings"])["keyboard"]["steer_s"] == 4.0
     assert page.errors == []
 
 
