@@ -176,7 +176,9 @@ class StateMessage(_Strict):
     arcs that lead there from the start of the step; paused: the experimenter paused the race;
     aborted: why the last trial stopped early (it will be repeated), else null; screen: the
     instruction screen due in phase 'instructions' ('start', 'block-N', 'end'; the page fetches
-    it from GET /api/me/instructions), else null.
+    it from GET /api/me/instructions), else null; wall_contact: the wall the participant's robot
+    touched in the step being played (+1 the left wall, the y_max side; -1 the right; 0 none, and
+    always 0 outside a race).
     """
 
     type: Literal["state"] = "state"
@@ -203,6 +205,7 @@ class StateMessage(_Strict):
     paused: bool = False
     aborted: str | None = None
     screen: str | None = None
+    wall_contact: int = 0
 
 
 class MotionMessage(_Strict):

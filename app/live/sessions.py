@@ -607,6 +607,7 @@ class Session:
             paused=self.paused,
             aborted=self.last_abort if self.phase == "ready" else None,
             screen=self.screen.key if self.phase == "instructions" and self.screen else None,
+            wall_contact=trial.opponent_contact if trial is not None and self.phase == "running" else 0,
         )
 
     async def _broadcast(self) -> None:

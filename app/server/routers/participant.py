@@ -59,6 +59,9 @@ class Setup(BaseModel):
     live_view: bool
     track: dict = Field(description="lateral range y_min, y_max and robot_size of the track [m]")
     questionnaire_due: bool = Field(False, description="a questionnaire is due (GET /api/me/questionnaire)")
+    keyboard: dict = Field(
+        description="the keyboard's ramp times steer_s, centre_s, pedal_s, pedal_release_s [s]"
+    )
 
 
 class ViewPairing(BaseModel):
@@ -107,6 +110,7 @@ def setup(participant: Participant, state: State) -> Setup:
         live_view=state.viz is not None,
         track=dataclasses.asdict(state.sessions.settings.track),
         questionnaire_due=gate is not None and gate.due(participant["id"], plan, position) is not None,
+        keyboard=dataclasses.asdict(state.sessions.settings.keyboard),
     )
 
 
