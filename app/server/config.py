@@ -78,6 +78,9 @@ class ServerSettings(BaseModel):
     """Nice steps the Viser view's process runs below the server (``app.viz.view_process``)."""
     consent: Annotated[Path | None, Flag(metavar="FILE")] = None
     """Consent text participants read (Markdown or HTML file); None: the shipped template."""
+    strict_consent: bool = False
+    """Refuse to start while the consent text has unfilled placeholders ([LAB NAME]); without it
+    they are a warning in the log and on the dashboard."""
 
     @field_validator("public_url")
     @classmethod

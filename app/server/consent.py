@@ -4,11 +4,16 @@ The text is read once at start. Its SHA-256 (of the file's exact bytes, UTF-8) i
 consent record names, and what an answer must carry. The page gets it rendered as safe HTML:
 Markdown is rendered with raw HTML turned off, and both Markdown and HTML files go through an
 allow-list sanitiser (nh3), so nothing in the file can run script on the participant's page.
+
+Placeholders are written in one form, capitals in square brackets (``[LAB NAME]``); those left in
+the text are listed (``ConsentText.placeholders``) so that the server can warn at start, or refuse
+to start with ``--strict-consent``.
 """
 
 from __future__ import annotations
 
 import hashlib
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,6 +35,10 @@ ALLOWED_TAGS = frozenset(
 ALLOWED_ATTRIBUTES = {"a": {"href", "title"}, "abbr": {"title"}, "th": {"scope"}, "td": {"colspan"}}
 URL_SCHEMES = frozenset({"http", "https", "mailto", "tel"})
 
+PLACEHOLDER = re.compile(r"""\[(?=[^\]]*[A-Z]{2})[A-Z0-9][A-Z0-9\s,.;:/'"&()+-]*\](?![(\[:])""")
+"""An unfilled placeholder: capitals (two at least, with digits and punctuation) in square
+brackets (over line breaks too), not a Markdown link's text (followed by ``(``, ``[`` or ``:``)."""
+
 
 @dataclass(frozen=True)
 class ConsentText:
@@ -45,6 +54,8 @@ class ConsentText:
     """SHA-256 of the text's UTF-8 bytes (64 hex digits)."""
     html: str
     """The text rendered and sanitised for the page."""
+    placeholders: tuple[str, ...] = ()
+    """Unfilled placeholders (``[LAB NAME]``) in the text, each once, in order of appearance."""
 
 
 def load_consent(path: Path | None = None) -> ConsentText:
@@ -82,6 +93,23 @@ def load_consent(path: Path | None = None) -> ConsentText:
         text=text,
         sha256=hashlib.sha256(data).hexdigest(),
         html=sanitise(html),
+        placeholders=find_placeholders(text),
+    )
+
+
+def find_placeholders(text: str) -> tuple[str, ...]:
+    """The distinct ``PLACEHOLDER`` matches of ``text``, in order of first appearance."""
+    return tuple(dict.fromkeys(" ".join(match.group(0).split()) for match in PLACEHOLDER.finditer(text)))
+
+
+def placeholder_warning(consent: ConsentText) -> str | None:
+    """One line naming the unfilled placeholders of ``consent``, or None when there is none."""
+    if not consent.placeholders:
+        return None
+    shown = ", ".join(consent.placeholders[:8]) + (", ..." if len(consent.placeholders) > 8 else "")
+    return (
+        f"the consent text {consent.name} has {len(consent.placeholders)} unfilled placeholder(s): "
+        f"{shown}; fill them in and pass the file with --consent FILE"
     )
 
 

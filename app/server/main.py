@@ -20,7 +20,7 @@ from app.live.protocol import MAX_FRAME_BYTES
 from app.live.sessions import SessionOptions
 from app.server import errors
 from app.server.config import ServerSettings
-from app.server.consent import load_consent
+from app.server.consent import load_consent, placeholder_warning
 from app.server.routers import dashboard, dashboard_pages, experimenter, pages, participant, ws
 from app.server.security import Guard, redact_tokens
 from app.server.state import AppState
@@ -90,6 +90,11 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
     """The server: opens the store at start-up (creating the experimenter token the first time)."""
     settings = Settings().with_overrides(list(config.settings_overrides))
     consent = load_consent(config.consent)
+    unfilled = placeholder_warning(consent)
+    if unfilled and config.strict_consent:
+        raise ValueError(f"--strict-consent: {unfilled}")
+    if unfilled:
+        log.warning("%s (with --strict-consent the server would not start)", unfilled)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):

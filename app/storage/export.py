@@ -48,6 +48,16 @@ REQUIRED_TABLES: tuple[str, ...] = ("participants", "plans", "studies", "trials"
 FORMATS: tuple[str, ...] = ("csv", "json")
 """Export formats."""
 
+DICTIONARY = "data_dictionary"
+"""Stem of the data dictionary's file."""
+
+
+def single_files() -> list[str]:
+    """Every file of an export that is served on its own (``GET /api/export/{name}``): each of
+    ``EXPORT_TABLES`` and the data dictionary, in each format (``trials.csv``, ``trials.json``, ...)."""
+    return [f"{stem}.{fmt}" for stem in (*EXPORT_TABLES, DICTIONARY) for fmt in FORMATS]
+
+
 ORDER_BY = {
     "participants": "created_at, id",
     "plans": "participant_id",

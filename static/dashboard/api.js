@@ -2,6 +2,20 @@
 
 const TOKEN_KEY = "racelab.experimenterToken";
 
+/** Event on `document` after an action (a request that changes something, or a download) succeeded. */
+export const ACTION_SUCCEEDED = "racelab:action-succeeded";
+
+/** Event on `document` (detail: the message) when an action failed where no form shows it. */
+export const ACTION_FAILED = "racelab:action-failed";
+
+export function actionFailed(message) {
+  document.dispatchEvent(new CustomEvent(ACTION_FAILED, { detail: message }));
+}
+
+function succeeded() {
+  document.dispatchEvent(new Event(ACTION_SUCCEEDED));
+}
+
 export class ApiError extends Error {
   constructor(status, message) {
     super(message);
@@ -43,7 +57,9 @@ export async function api(path, { method = "GET", body } = {}) {
   if (body !== undefined) init.body = JSON.stringify(body);
   const response = await fetch(path, init);
   if (!response.ok) throw await failure(response);
-  return response.json();
+  const data = await response.json();
+  if (method !== "GET") succeeded();
+  return data;
 }
 
 /** The response body of `path` as a Blob (for downloads and recordings). */
@@ -71,6 +87,7 @@ export async function download(path, filename, wanted = {}) {
   link.click();
   link.remove();
   setTimeout(() => URL.revokeObjectURL(url), 60000);
+  succeeded();
   const info = { size: data.size };
   for (const [key, header] of Object.entries(wanted)) info[key] = response.headers.get(header);
   return info;

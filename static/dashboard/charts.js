@@ -62,6 +62,16 @@ export function pText(p) {
 }
 
 /**
+ * The paper's rate of a cell, drawn for simulated opponents only: the paper's human rates come from
+ * its own participants, not a reference for these (null when there is none to draw).
+ */
+function paperRate(group, cellData, metric) {
+  if (group.opponent === "human") return null;
+  const rate = cellData.paper ? cellData.paper[metric] : null;
+  return rate === null || rate === undefined ? null : rate;
+}
+
+/**
  * One rate for every group and controller: bars with 95 % Wilson whiskers, % labels, n, the paper's rate (◇)
  * and, for a tested rate, each pair's p-value under the group. Groups wrap into rows so that every bar has
  * room for its label: labels never overlap.
@@ -87,7 +97,7 @@ export function rateChart(groups, metric, { width = 1200, title = metric, yTitle
     s("line", { x1: x + 6, x2: x + 6, y1: y - 11, y2: y + 3, stroke: "#111", "stroke-width": 1.2 }),
     text(x + 14, y, "95 % Wilson interval"),
   ]]);
-  if (groups.some((g) => g.cells.some((c) => c.paper && c.paper[metric] !== null && c.paper[metric] !== undefined))) {
+  if (groups.some((g) => g.cells.some((c) => paperRate(g, c, metric) !== null))) {
     entries.push([120, (x, y) => [diamond(x + 6, y - 4), text(x + 16, y, "the paper's rate")]]);
   }
   if (tested) entries.push([300, (x, y) => [text(x, y, "p: McNemar (pairs) or Fisher, trials as independent", { fill: COLORS.muted })]]);
@@ -128,7 +138,7 @@ export function rateChart(groups, metric, { width = 1200, title = metric, yTitle
       const x = x0 + b * slot;
       const cx = x + slot / 2;
       const r = cellData.rates[metric];
-      const paper = cellData.paper ? cellData.paper[metric] : null;
+      const paper = paperRate(group, cellData, metric);
       let labelTop = sy(0);
       if (cellData.n > 0) {
         const y = sy(r.rate);
@@ -142,8 +152,10 @@ export function rateChart(groups, metric, { width = 1200, title = metric, yTitle
         for (const v of [r.ci_low, r.ci_high]) svg.append(s("line", { x1: cx - 5, x2: cx + 5, y1: sy(v), y2: sy(v), stroke: "#111", "stroke-width": 1.2 }));
         labelTop = sy(r.ci_high);
       }
-      if (paper !== null && paper !== undefined) {
-        svg.append(diamond(cx, sy(paper)));
+      if (paper !== null) {
+        const mark = diamond(cx, sy(paper));
+        Object.assign(mark.dataset, { role: "paper", group: group.group, controller: cellData.controller });
+        svg.append(mark);
         labelTop = Math.min(labelTop, sy(paper) - 5);
       }
       if (cellData.n > 0) {

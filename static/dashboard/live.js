@@ -1,7 +1,7 @@
 // Live sessions, polled from /api/dashboard/live: the race as it is now (top view with both robots, time, gap,
 // belief, P_c, input), or between trials the next trial and the last outcome; tick lateness against its target.
 
-import { api } from "./api.js";
+import { actionFailed, api } from "./api.js";
 import { LEVEL_COLORS, topView } from "./charts.js";
 import { $, clock, fixed, h } from "./dom.js";
 
@@ -26,19 +26,52 @@ function bars(now, pcLim) {
 
 function control(session, action, label, cls = "secondary") {
   const button = h("button", { class: cls, text: label, "data-action": action });
-  button.addEventListener("click", async () => {
-    if (action === "abort" && button.dataset.armed !== "1") {
-      button.dataset.armed = "1";
-      button.textContent = "Confirm abort";
-      setTimeout(() => {
-        button.dataset.armed = "";
-        button.textContent = label;
-      }, 4000);
-      return;
-    }
-    await api(`/api/sessions/${encodeURIComponent(session.participant_id)}/${action}`, { method: "POST" });
-  });
+  button.addEventListener("click", () => send(session, action));
   return button;
+}
+
+async function send(session, action) {
+  try {
+    await api(`/api/sessions/${encodeURIComponent(session.participant_id)}/${action}`, { method: "POST" });
+  } catch (error) {
+    actionFailed(`${action} of ${session.participant_id} failed: ${error.message}`);
+  }
+}
+
+/**
+ * Abort asks first, and the question stays until it is answered ("Abort the race" or "Keep
+ * racing"), Escape is pressed, or the race ends. Returns { root, button, disarm }.
+ */
+function abortControl(session) {
+  const button = h("button", { class: "danger", text: "Abort", "data-action": "abort" });
+  const yes = h("button", { class: "danger", text: "Abort the race", "data-action": "abort-confirm" });
+  const no = h("button", { class: "secondary", text: "Keep racing", "data-action": "abort-cancel" });
+  const question = h(
+    "span",
+    { class: "confirm-abort", role: "alertdialog", "aria-label": `abort the race of ${session.participant_id}?`, hidden: true },
+    "Abort this race? It is stored as aborted and repeated. ",
+    yes,
+    no,
+  );
+  const armed = () => !question.hidden;
+  const disarm = () => {
+    const focused = question.contains(document.activeElement);
+    question.hidden = true;
+    button.hidden = false;
+    if (focused) button.focus();
+  };
+  button.addEventListener("click", () => {
+    button.hidden = true;
+    question.hidden = false;
+    no.focus();
+  });
+  yes.addEventListener("click", () => {
+    disarm();
+    send(session, "abort");
+  });
+  no.addEventListener("click", disarm);
+  document.addEventListener("keydown", (event) => event.key === "Escape" && armed() && disarm());
+  return { root: h("span", {}, button, question), button, disarm, armed };
 }
 
 function trialName(n, total, practice) {
@@ -138,7 +171,7 @@ function card(session) {
     const body = h("div", {});
     const pause = control(session, "pause", "Pause");
     const resume = control(session, "resume", "Resume");
-    const abort = control(session, "abort", "Abort", "danger");
+    const abort = abortControl(session);
     const root = h(
       "div",
       { class: "card", "data-session": session.participant_id },
@@ -152,7 +185,7 @@ function card(session) {
         { class: "row" },
         pause,
         resume,
-        abort,
+        abort.root,
         // The "Watch in 3D" action of the live observer.
         h("span", { class: "slot", "data-slot": "watch-3d" }),
       ),
@@ -178,7 +211,9 @@ function update(session, settings, target) {
   entry.pause.disabled = !racing || session.paused;
   entry.resume.disabled = !session.paused;
   entry.resume.className = session.paused ? "" : "secondary";
-  entry.abort.disabled = !["countdown", "running"].includes(session.phase);
+  const abortable = ["countdown", "running"].includes(session.phase);
+  entry.abort.button.disabled = !abortable;
+  if (!abortable && entry.abort.armed()) entry.abort.disarm(); // the race ended meanwhile
   entry.body.replaceChildren(...details(session, settings, target));
   entry.health.replaceChildren(...pageHealth(session.page, session.phase, session.input));
   if (session.watchable && !entry.watch.childElementCount) entry.watch.append(watchButton(session));

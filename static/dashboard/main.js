@@ -1,6 +1,6 @@
 // The dashboard: login, tabs, and wiring of each view.
 
-import { ApiError, api, download, setToken, token } from "./api.js";
+import { ACTION_FAILED, ACTION_SUCCEEDED, ApiError, api, download, setToken, token } from "./api.js";
 import { $, h, zoneName } from "./dom.js";
 import { startLive, stopLive } from "./live.js";
 import { loadParticipants, setPublicUrl, setUpParticipants } from "./participants.js";
@@ -8,12 +8,43 @@ import { loadResults, setStudyChoices } from "./results.js";
 import { loadStudies, resumeStudyJob, setUpStudies } from "./studies.js";
 import { closeReplay, loadTrials, setUpTrials } from "./trials.js";
 
-const EXPORT_TABLES = ["participants", "plans", "studies", "trials", "ticks", "decisions", "data_dictionary"];
 let settings = null;
 
+/** A failed load or action shows in the error banner until a later action succeeds (api.js). */
 function report(error) {
   console.error(error);
   if (error instanceof ApiError && (error.status === 401 || error.status === 403)) logout("The token was refused; log in again.");
+  else showError(error.message);
+}
+
+function showError(message) {
+  $("#error-banner").textContent = message;
+  $("#error-banner").hidden = false;
+}
+
+/** Errors of earlier actions go once a later one succeeded: the banner, the forms' lines, the export's. */
+function clearErrors() {
+  $("#error-banner").hidden = true;
+  $("#error-banner").textContent = "";
+  for (const line of ["#participant-error", "#study-error"]) $(line).textContent = "";
+  if ($("#export-status").className === "error") $("#export-status").textContent = "";
+}
+
+/** The consent text's unfilled placeholders, stated until the server runs a filled-in text. */
+function consentWarning(consent) {
+  const box = $("#consent-warning");
+  const left = (consent && consent.placeholders) || [];
+  box.hidden = left.length === 0;
+  if (!left.length) return;
+  box.replaceChildren(
+    h("strong", {}, `The consent text (${consent.name}) has ${left.length} unfilled placeholder${left.length === 1 ? "" : "s"}: `),
+    left.slice(0, 6).join(", ") + (left.length > 6 ? ", …" : ""),
+    ". Participants see them as they are. Fill in a copy of data/consent_template.md and restart with ",
+    h("code", {}, "racelab serve --consent FILE"),
+    " (",
+    h("code", {}, "--strict-consent"),
+    " refuses to start while any is left).",
+  );
 }
 
 async function refreshStudies() {
@@ -60,6 +91,8 @@ function logout(message = "") {
   $("#zone").hidden = true;
   for (const section of document.querySelectorAll("section.tab")) section.hidden = true;
   $("#login-error").textContent = message;
+  $("#consent-warning").hidden = true;
+  $("#error-banner").hidden = true;
 }
 
 /** The controller checkboxes of a form: every controller the server has, its defaults checked. */
@@ -81,6 +114,8 @@ async function enter() {
     return;
   }
   setPublicUrl(server.public_url);
+  consentWarning(server.consent);
+  setUpExportFiles(server.export_files || []);
   const defaults = server.default_controllers || ["conventional", "mixed"];
   setControllerChoices($("#study-controllers"), "Controllers", server.controllers, defaults);
   setControllerChoices($("#participant-controllers"), "Controllers the plan alternates", server.controllers, defaults);
@@ -126,12 +161,17 @@ function setUpExport() {
       }
     });
   }
+}
+
+/** The single files, as the server lists them (every exported table and the data dictionary, each format). */
+function setUpExportFiles(names) {
+  const status = $("#export-status");
   const list = $("#export-files");
-  for (const table of EXPORT_TABLES) {
-    for (const fmt of ["csv", "json"]) {
-      const name = `${table}.${fmt}`;
-      const link = h("a", { "data-file": name }, name);
-      link.addEventListener("click", async () => {
+  list.replaceChildren(
+    ...names.map((name) => {
+      const link = h("a", { "data-file": name, href: "#" }, name);
+      link.addEventListener("click", async (event) => {
+        event.preventDefault();
         try {
           const info = await download(`/api/export/${name}`, name, { rows: "X-RaceLab-Export-Rows" });
           status.textContent = exportReport(info, name);
@@ -141,12 +181,14 @@ function setUpExport() {
           status.className = "error";
         }
       });
-      list.append(h("li", {}, link));
-    }
-  }
+      return h("li", {}, link);
+    }),
+  );
 }
 
 function main() {
+  document.addEventListener(ACTION_SUCCEEDED, clearErrors);
+  document.addEventListener(ACTION_FAILED, (event) => showError(event.detail));
   $("#login-form").addEventListener("submit", (event) => {
     event.preventDefault();
     setToken($("#token-input").value.trim());

@@ -27,6 +27,15 @@ export function participantApi(credential) {
   return {
     setup: () => call("GET", "/api/me/setup"),
     consentForm: () => call("GET", "/api/me/consent"),
+    /** The printable copy of the consent given, as an HTML page (text). */
+    consentCopy: async () => {
+      const response = await fetch("/api/me/consent/copy", { headers: { Authorization: `Bearer ${credential()}` }, cache: "no-store" });
+      if (!response.ok) {
+        const data = await response.json().catch(() => ({}));
+        throw new ApiError(response.status, typeof data.detail === "string" ? data.detail : response.statusText);
+      }
+      return response.text();
+    },
     consent: (agree, textSha256) => call("POST", "/api/me/consent", { agree, text_sha256: textSha256 }),
     session: () => call("POST", "/api/me/session"),
     /** `replaces`: the saved_at of the calibration the page showed (null: it showed none). */

@@ -12,7 +12,7 @@ import { KEYS, mapKeys, mapPad } from "./mapping.js";
 import { drawMinimap } from "./minimap.js";
 import { posesAt } from "./motion.js";
 import { SOFTWARE_VIEW_DPR, softwareWebgl, viewHost } from "./viewhost.js";
-import { detectBrowser, detectOs } from "./profiles.js";
+import { detectBrowser, detectOs, deviceName } from "./profiles.js";
 import { MAX_INPUT_RATE_HZ, healthMessage, inputMessage, startMessage } from "./protocol.js";
 import { SetupScreens } from "./setup.js";
 import { $, banner, renderBars, showScreen } from "./ui.js";
@@ -129,6 +129,7 @@ async function main() {
   const { consent, position, trials } = page.setup;
   $("thanks-trials").textContent = String(trials);
   if (consent && consent.given === false) return go("declined");
+  if (consent && consent.given) consentScreen.offerCopy();
   if (position >= trials) return go("thanks");
   if (consent && consent.given) return enterCheck();
   try {
@@ -166,8 +167,9 @@ let sampler = null;
 
 function enterRace() {
   go("race", raceFrame);
+  if (page.device.kind === "gamepad") page.device.name = deviceName(devices.pad(page.device.id) || { id: page.device.id, mapping: "" }, env);
   $("hud-device").textContent =
-    page.device.kind === "keyboard" ? "Driving with the keyboard." : `Driving with ${page.device.id}.`;
+    page.device.kind === "keyboard" ? "Driving with the keyboard." : `Driving with ${page.device.name}.`;
   $("hud-help").textContent =
     page.device.kind === "keyboard"
       ? "\u2190/A \u2192/D steer, \u2191/W throttle, \u2193/S brake; Enter starts a race."
@@ -442,9 +444,10 @@ function raceFrame(now) {
   const device = $("hud-device");
   if (page.device.kind === "gamepad") {
     const connected = Boolean(input);
+    const name = page.device.name;
     device.textContent = connected
-      ? `Driving with ${page.device.id}.`
-      : `${page.device.id} is not connected: press a pedal to wake it.`;
+      ? `Driving with ${name}.`
+      : `${name.replace(/^your/, "Your")} is not connected: press a pedal to wake it.`;
     device.classList.toggle("warning", !connected);
   }
   const state = page.state;

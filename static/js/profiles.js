@@ -122,6 +122,19 @@ export function pickProfile(pad, { browser, os }) {
   return pad.mapping === "standard" ? PROFILES.find((p) => p.standard) : null;
 }
 
+/**
+ * What the participant calls the pad during the races: its shipped profile's device ("Logitech
+ * G29"), else the name in its Gamepad API id without vendor and product numbers, else "your
+ * wheel" (never the raw id "Vendor: 046d Product: c24f").
+ */
+export function deviceName(pad, env) {
+  const profile = pickProfile(pad, env);
+  if (profile && !profile.standard) return profile.device.name;
+  const { name } = parseGamepadId(pad.id);
+  if (name && !/vendor|product|^[0-9a-f]{1,4}(-[0-9a-f]{1,4})*$/i.test(name)) return name;
+  return profile && profile.standard ? "your gamepad" : "your wheel";
+}
+
 /** A stored-calibration object from a profile (the page stores it when no calibration is done). */
 export function calibrationFromProfile(profile, gamepadId) {
   return {

@@ -40,6 +40,7 @@ from app.storage.export import (
     check_tables,
     export_to_zip,
     open_readonly,
+    single_files,
     write_dictionary,
     write_table,
 )
@@ -169,9 +170,17 @@ def public_url(config: Any) -> str:
 @router.get("/api/dashboard/server")
 def server_info(state: State, _: Experimenter) -> dict:
     """public_url (base of join links), every ego controller and the ones a participant's plan
-    alternates by default (the paper's two), the tick lateness targets [ms], the cores."""
+    alternates by default (the paper's two), the tick lateness targets [ms], the cores, the
+    consent text (name, SHA-256, unfilled placeholders) and the export's single files."""
+    consent = state.consent
     return {
         "public_url": public_url(state.config),
+        "consent": {
+            "name": consent.name,
+            "sha256": consent.sha256,
+            "placeholders": list(consent.placeholders),
+        },
+        "export_files": single_files(),
         "controllers": list(EGO_CONTROLLERS),
         "default_controllers": list(CONTROLLERS),
         "lateness_target_ms": LATENESS_TARGET_MS,

@@ -6,10 +6,12 @@ import dataclasses
 from typing import Annotated
 
 from fastapi import APIRouter, HTTPException, Query
+from fastapi.responses import HTMLResponse
 from pydantic import BaseModel, ConfigDict, Field
 
 from app.server.access import consent_given, consent_refusal
 from app.server.calibration import Calibration
+from app.server.consent_copy import CopyRefused, consent_copy
 from app.server.deps import WRITE_WAIT_S, Participant, State, pair_view
 from app.storage.store import utc_now
 
@@ -99,6 +101,17 @@ def consent_form(participant: Participant, state: State) -> ConsentForm:
     return ConsentForm(
         name=text.name, format=text.format, text_sha256=text.sha256, html=text.html, text=text.text
     )
+
+
+@router.get("/consent/copy", response_class=HTMLResponse)
+def consent_copy_page(participant: Participant, state: State) -> HTMLResponse:
+    """The participant's printable copy of the consent they gave: the exact text, its SHA-256,
+    the time and their id (409 before they agreed, or when the server now runs another text)."""
+    try:
+        page = consent_copy(state.consent, participant.get("consent"), participant["id"])
+    except CopyRefused as refused:
+        raise HTTPException(409, str(refused)) from None
+    return HTMLResponse(page, headers={"Cache-Control": "no-store"})
 
 
 @router.post("/consent")
