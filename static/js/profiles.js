@@ -83,12 +83,13 @@ export function detectOs(userAgent) {
 
 /**
  * Vendor, product (4 hex digits each, lower case, or null) and name from a Gamepad API id:
- * Chrome writes "NAME (Vendor: 046d Product: c24f)" (maybe "STANDARD GAMEPAD" before Vendor),
+ * Chrome writes "NAME (Vendor: 046d Product: c24f)" (maybe "STANDARD GAMEPAD" before Vendor; a
+ * device without a name gives "Vendor: 046d Product: c24f" alone),
  * Firefox "46d-c24f-NAME".
  */
 export function parseGamepadId(id) {
   const text = String(id || "");
-  const chrome = text.match(/^(.*?)\s*\((?:STANDARD GAMEPAD\s*)?Vendor:\s*([0-9a-f]{1,4})\s+Product:\s*([0-9a-f]{1,4})\)\s*$/i);
+  const chrome = text.match(/^(.*?)\s*\(?(?:STANDARD GAMEPAD\s*)?Vendor:\s*([0-9a-f]{1,4})\s+Product:\s*([0-9a-f]{1,4})\)?\s*$/i);
   if (chrome) return { vendor: pad4(chrome[2]), product: pad4(chrome[3]), name: chrome[1].trim() };
   const firefox = text.match(/^([0-9a-f]{1,4})-([0-9a-f]{1,4})-(.*)$/i);
   if (firefox) return { vendor: pad4(firefox[1]), product: pad4(firefox[2]), name: firefox[3].trim() };

@@ -19,6 +19,7 @@ from tests.support.join_page import (
     consent_answer,
     create_participant,
     database,
+    decline,
     drop_connections,
     next_frames,
     open_page,
@@ -302,8 +303,7 @@ def page_state_when_drawn(page, frame) -> dict:
 def test_declining_stores_only_the_decline(browser, live_server):
     made = create_participant(live_server, "nope01", practice=1, trials_per_controller=1)
     page = open_page(browser, live_server.http + made["join_url"])
-    page.click("#consent-decline")
-    page.wait_for_selector("#screen-declined:not([hidden])")
+    decline(page)
     stored = participant_row(live_server, "nope01")
     assert stored["status"] == "declined"
     assert stored["consent"]["given"] is False and stored["consent"]["form"] == "consent_template.md"

@@ -14,6 +14,7 @@ from tests.server.test_participant_api import GAMEPAD
 from tests.support.join_page import (
     agree,
     create_participant,
+    decline,
     open_page,
     participant_row,
     trials_of,
@@ -155,8 +156,7 @@ def test_a_keyboard_choice_never_silently_replaces_a_saved_wheel_calibration(bro
 def test_a_declined_participant_reset_by_the_experimenter_sees_the_consent_form_again(browser, live_server):
     made = create_participant(live_server, "tabs04", practice=0, trials_per_controller=1)
     page = open_page(browser, live_server.http + made["join_url"], fake_gamepad=False)
-    page.click("#consent-decline")
-    page.wait_for_selector("#screen-declined:not([hidden])")
+    decline(page)
     with live_server.client() as http:
         assert http.post("/api/participants/tabs04/consent/reset").status_code == 200
     page.reload()  # the same tab, signed in by its credential

@@ -104,6 +104,13 @@ def agree(page) -> None:
     page.wait_for_selector("#screen-check:not([hidden])")
 
 
+def decline(page) -> None:
+    """Decline on the consent screen, confirm it, and wait for the thank-you page."""
+    page.click("#consent-decline")
+    page.click("#consent-decline-yes")
+    page.wait_for_selector("#screen-declined:not([hidden])")
+
+
 def set_pad(page, *, axes: dict[int, float] | None = None, buttons: dict[int, float] | None = None) -> None:
     """Move the fake pad's axes / buttons (raw readings) and let the page see a few frames of it."""
     page.evaluate(
