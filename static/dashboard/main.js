@@ -189,6 +189,12 @@ function setUpExportFiles(names) {
 function main() {
   document.addEventListener(ACTION_SUCCEEDED, clearErrors);
   document.addEventListener(ACTION_FAILED, (event) => showError(event.detail));
+  // an action whose failure no form shows (a button's request) still says so
+  window.addEventListener("unhandledrejection", (event) => {
+    if (!(event.reason instanceof ApiError)) return;
+    event.preventDefault();
+    report(event.reason);
+  });
   $("#login-form").addEventListener("submit", (event) => {
     event.preventDefault();
     setToken($("#token-input").value.trim());
