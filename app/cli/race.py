@@ -1,4 +1,4 @@
-"""The race commands: sim, study, sweep, figures, bench, settings and analyse."""
+"""The race commands: sim, study, sweep, figures, bench, settings, analyse and report."""
 
 from __future__ import annotations
 
@@ -241,13 +241,14 @@ def cmd_settings(args: argparse.Namespace) -> int:
 
 
 ANALYSED_COLUMNS = (
-    "id, participant_id, study_id, plan_index, practice, controller, opponent_kind, seed, status, outcome"
+    "id, participant_id, study_id, plan_index, practice, controller, opponent_kind, seed, status, outcome, "
+    "input_health"
 )
 """The trial columns ``racelab analyse`` reads."""
 
 
 def _stored_study(db: Path) -> tuple[list[dict], list[dict]]:
-    """Every trial (ANALYSED_COLUMNS) and participant (id, status) of a database, read-only."""
+    """Every trial (ANALYSED_COLUMNS) and participant (id, status, pilot) of a database, read-only."""
     import sqlite3
 
     from app.storage.export import open_readonly
@@ -256,7 +257,11 @@ def _stored_study(db: Path) -> tuple[list[dict], list[dict]]:
     conn.row_factory = sqlite3.Row
     try:
         trials = [dict(r) for r in conn.execute(f"SELECT {ANALYSED_COLUMNS} FROM trials ORDER BY id")]
-        people = [dict(r) for r in conn.execute("SELECT id, status FROM participants ORDER BY id")]
+        for trial in trials:  # the quality record the exclusion rules read
+            trial["input_health"] = json.loads(trial["input_health"]) if trial["input_health"] else None
+        columns = {r[1] for r in conn.execute("PRAGMA table_info(participants)")}
+        pilot = "pilot" if "pilot" in columns else "0 AS pilot"  # before migration 0007: no pilots
+        people = [dict(r) for r in conn.execute(f"SELECT id, status, {pilot} FROM participants ORDER BY id")]
     except sqlite3.DatabaseError as error:
         raise CliError(f"{db} cannot be read: {error}") from None
     finally:
@@ -270,12 +275,13 @@ def cmd_analyse(args: argparse.Namespace) -> int:
     from app.race.results import results
 
     trials, people = _stored_study(args.db)
-    data = results(trials, participants=people)
+    data = results(trials, participants=people, include_pilots=args.include_pilots)
     humans = sorted({r["participant_id"] for r in data["per_participant"] if r["opponent"] == "human"})
     report = {
         "database": str(args.db),
         "participants": humans,
         "excluded": data["excluded"],
+        "rules": data["rules"],
         "comparisons": data["participant_analysis"],
     }
     if args.json:
@@ -287,4 +293,13 @@ def cmd_analyse(args: argparse.Namespace) -> int:
     for comparison in report["comparisons"]:
         print()
         print(format_comparison(comparison))
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    """Write the study report (app.race.report) into ``--out`` and say where."""
+    from app.race.report import write_report
+
+    path = write_report(args.db, Path(args.out))
+    print(f"wrote {path} (figures in {path.parent / 'figures'})")
     return 0

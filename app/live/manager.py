@@ -12,6 +12,7 @@ from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 from app.live.clock import Clock
+from app.live.instructions import Screen, due_screen
 from app.live.protocol import StateMessage
 from app.live.sessions import Session, SessionOptions
 from app.storage.store import Store
@@ -33,6 +34,8 @@ class SessionManager:
         code_version: str,
         wheel_factory: Callable[[str], Any] | None = None,
         view_layers: frozenset = frozenset(),
+        questionnaires: Any = None,
+        protocols: Any = None,
     ):
         self.store = store
         self.settings = settings
@@ -41,7 +44,11 @@ class SessionManager:
         self.code_version = code_version
         self.wheel_factory = wheel_factory
         self.view_layers = view_layers
+        self.questionnaires = questionnaires
+        """The QuestionnaireGate (``app.live.questionnaires``) the sessions ask between races, or None."""
         """Server-wide default of what participants see; a participant's plan may set its own ('view')."""
+        self.protocols = protocols
+        """The store's protocol versions (``app.study.versions.ProtocolLibrary``), None: no screens."""
         self.sessions: dict[str, Session] = {}
         self.executor = ThreadPoolExecutor(max_workers=4, thread_name_prefix="race")
         self.build_executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="build")
@@ -71,14 +78,31 @@ class SessionManager:
                 on_change=self._changed,
                 on_motion=self._moved,
                 view_layers=frozenset(participant["plan"].get("view", self.view_layers)),
+                questionnaires=self.questionnaires,
+                screen_due=self._screens_of(participant),
             )
             session = self.sessions[pid]
+            session.last_abort = restart_note(self.store.last_trial(pid), session.position)
             self.connect_wheel(session)
             # build ahead, one session at a time, off the loop: the first start is then instant
             with contextlib.suppress(RuntimeError):  # no running loop: built at the first start
                 asyncio.get_running_loop().run_in_executor(self.build_executor, session.prepare)
             self._changed(session, session.state())  # the views show the coming start at once
         return self.sessions[pid]
+
+    def _screens_of(self, participant: dict) -> Callable[[int], Screen | None] | None:
+        """The participant's due instruction screen by plan position, None without a protocol."""
+        plan = participant["plan"]
+        protocol = self.protocols.get(plan.get("protocol_version")) if self.protocols is not None else None
+        if protocol is None:
+            return None
+        pid = participant["id"]
+
+        def due(position: int) -> Screen | None:
+            continued = {v["screen"] for v in self.store.instruction_views(pid) if v["continued_at"]}
+            return due_screen(plan, protocol, position, continued)
+
+        return due
 
     def connect_wheel(self, session: Session) -> bool:
         """Open the session's server-host wheel if it has none yet; False (and ``wheel_error`` set,
@@ -123,10 +147,29 @@ class SessionManager:
     async def close(self) -> None:
         """Abort every running trial and stop the worker threads."""
         for session in self.sessions.values():
-            session.abort("server stopped")
+            session.abort(SERVER_STOPPED)
         for session in list(self.sessions.values()):
             await session.wait()
             if session.wheel is not None:
                 session.wheel.stop()
         self.executor.shutdown(wait=False)
         self.build_executor.shutdown(wait=False)
+
+
+SERVER_STOPPED = "server stopped"
+"""Abort reason of a trial the server's stop ended (its sockets closed with 1012)."""
+UNFINISHED_PREFIX = "unfinished when the store was opened"
+"""How ``Store`` marks a trial left running by a process that ended without stopping."""
+
+
+def restart_note(last: dict | None, position: int) -> str | None:
+    """Why the participant's next trial repeats one, when the server stopped or died during it:
+    their newest trial, aborted for that reason, at the plan position they resume at; else None."""
+    if last is None or last.get("status") != "aborted" or last.get("plan_index") != position:
+        return None
+    reason = last.get("abort_reason") or ""
+    if reason == SERVER_STOPPED:
+        return "the race server was stopped during it"
+    if reason.startswith(UNFINISHED_PREFIX):
+        return "the race server ended unexpectedly during it"
+    return None

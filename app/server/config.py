@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from app.inputs.profiles import DEVICES_DIR
 
@@ -41,7 +41,7 @@ class ServerSettings(BaseModel):
     port: int = Field(8000, ge=0, le=65535)
     """HTTP port (0: any free port)."""
     public_url: str | None = Field(None, max_length=500)
-    """Base URL participants open for join links, e.g. http://lab-pc:8000; None: http://host:port."""
+    """Base URL participants open for join links, e.g. https://lab-pc:8000; None: http(s)://host:port."""
     viser_port: int = Field(8080, ge=0, le=65535)
     """Port asked of Viser; it may move to the next free one."""
     db: Annotated[Path, Flag(metavar="FILE")] = Path("data/racelab.db")
@@ -57,6 +57,22 @@ class ServerSettings(BaseModel):
     max_stale_share: float = Field(0.05, ge=0, le=1)
     """Share of a trial's ticks that may find the input stale before the trial is invalid (not a
     result, repeated in the plan) [-]; stored with each trial's input health."""
+    late_tick_ms: float = Field(50.0, ge=0, le=10000)
+    """A tick that began more than this after its deadline counts as late (for max_late_share) [ms]."""
+    max_late_share: float | None = Field(None, ge=0, le=1)
+    """Share of a trial's ticks that may come late before the trial is invalid [-]; not judged unless set."""
+    max_hidden_share: float | None = Field(None, ge=0, le=1)
+    """Share of a trial's ticks during which the race page may be hidden (another tab or window in
+    front) before the trial is invalid [-]; not judged unless set."""
+    max_unfocused_share: float | None = Field(None, ge=0, le=1)
+    """Share of a trial's ticks during which the race page may lack the keyboard (focus) before the
+    trial is invalid [-]; not judged unless set."""
+    max_unreported_share: float | None = Field(None, ge=0, le=1)
+    """Share of a trial's ticks with no page health report of the last 3 s before the trial is
+    invalid [-]; not judged unless set."""
+    max_connections: int | None = Field(None, ge=1, le=1000)
+    """Most page connections (reloads, tabs) whose input a trial may use before it is invalid [-];
+    not judged unless set."""
     min_free_mib: float = Field(64.0, ge=0)
     """Free space the database's disk must have for a race to start [MiB]."""
     viser: bool = True
@@ -81,6 +97,21 @@ class ServerSettings(BaseModel):
     strict_consent: bool = False
     """Refuse to start while the consent text has unfilled placeholders ([LAB NAME]); without it
     they are a warning in the log and on the dashboard."""
+    questionnaires: Annotated[Path | None, Flag(metavar="FILE|NAMES")] = None
+    """Questionnaires asked between the races: a YAML or JSON file, or shipped templates by name
+    (nasa-tlx, robot), several separated by commas; None: none asked (app/questionnaires/README.md)."""
+    protocol: Annotated[Path | None, Flag(metavar="FILE")] = None
+    """Study protocol (YAML or JSON; app/study/README.md): design, instruction screens, primary
+    outcome and analysis, exclusions, pilots, self-registration; None: plans from the participant form."""
+    tls_cert: Annotated[Path | None, Flag(metavar="FILE")] = None
+    """Certificate (PEM, with its chain) to serve https and wss with; give --tls-key too."""
+    tls_key: Annotated[Path | None, Flag(metavar="FILE")] = None
+    """Private key (PEM) of --tls-cert."""
+
+    @property
+    def scheme(self) -> str:
+        """'https' with a certificate, else 'http'."""
+        return "https" if self.tls_cert is not None else "http"
 
     @field_validator("public_url")
     @classmethod
@@ -90,6 +121,12 @@ class ServerSettings(BaseModel):
                 f"must be an http(s) base URL without query, e.g. http://lab-pc:8000; got {value!r}"
             )
         return value
+
+    @model_validator(mode="after")
+    def _tls_cert_and_key_together(self) -> ServerSettings:
+        if (self.tls_cert is None) != (self.tls_key is None):
+            raise ValueError("--tls-cert and --tls-key go together: give both (https) or neither (http)")
+        return self
 
     @field_validator("devices")
     @classmethod

@@ -17,16 +17,31 @@ from fastapi.staticfiles import StaticFiles
 from app.live.clock import RealClock, SimulatedClock
 from app.live.manager import SessionManager
 from app.live.protocol import MAX_FRAME_BYTES
+from app.live.questionnaires import QuestionnaireGate
 from app.live.sessions import SessionOptions
+from app.questionnaires.spec import load_questionnaires
+from app.race.exclusion import ExclusionRules
 from app.server import errors
 from app.server.config import ServerSettings
 from app.server.consent import load_consent, placeholder_warning
-from app.server.routers import dashboard, dashboard_pages, experimenter, pages, participant, ws
+from app.server.routers import (
+    dashboard,
+    dashboard_pages,
+    dashboard_push,
+    experimenter,
+    pages,
+    participant,
+    questionnaire,
+    view_proxy,
+    ws,
+)
 from app.server.security import Guard, redact_tokens
 from app.server.state import AppState
 from app.storage.store import Store
 from app.storage.study_sink import current_code_version
 from app.storage.writer import StoreBusy, StoreFault, fault_kind, is_lock_error
+from app.study.protocol import canonical_text, load_protocol, rules_in_force
+from app.study.versions import ProtocolLibrary
 from controllers import mpc_compiled
 from controllers.config import Settings
 
@@ -95,12 +110,38 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
         raise ValueError(f"--strict-consent: {unfilled}")
     if unfilled:
         log.warning("%s (with --strict-consent the server would not start)", unfilled)
+    questionnaires = load_questionnaires(config.questionnaires)  # QuestionnaireError: exit 2
+    protocol = load_protocol(config.protocol) if config.protocol is not None else None
+    server_rules = ExclusionRules.of_settings(config)
+    rules = rules_in_force(protocol, server_rules) if protocol is not None else server_rules
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
         redact_tokens()  # after uvicorn configured its loggers
         own_store = store or Store(Path(config.db))
         token = own_store.ensure_experimenter_token()
+        own_store.register_questionnaires(
+            {
+                "sha256": q.sha256,
+                "questionnaire_id": q.questionnaire.id,
+                "definition": q.questionnaire.definition(),
+                "source": q.source,
+            }
+            for q in questionnaires
+        )
+        gate = QuestionnaireGate(questionnaires, own_store)
+        protocols = ProtocolLibrary(own_store)
+        version = None
+        if protocol is not None:
+            assert config.protocol is not None
+            version = own_store.store_protocol(
+                name=protocol.name or config.protocol.name,
+                source=str(config.protocol),
+                text=canonical_text(protocol, server_rules),
+            )
+            log.info(
+                "protocol %s: version %d (sha256 %s)", version["name"], version["version"], version["sha256"]
+            )
         if config.clock == "simulated":
             pause = config.tick_pause_ms / 1000.0
 
@@ -117,20 +158,31 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
             options=SessionOptions(
                 countdown_s=config.countdown_s,
                 result_s=config.result_s,
-                max_stale_share=config.max_stale_share,
+                rules=rules,
                 min_free_bytes=int(config.min_free_mib * 2**20),
             ),
             code_version=current_code_version(),
             wheel_factory=_wheel_factory(config),
             view_layers=frozenset(config.participant_view),
+            questionnaires=gate,
+            protocols=protocols,
         )
-        state = AppState(config, own_store, sessions, consent, new_experimenter_token=token)
+        state = AppState(
+            config,
+            own_store,
+            sessions,
+            consent,
+            new_experimenter_token=token,
+            questionnaires=gate,
+            protocol=protocol,
+            protocol_version=version,
+            protocols=protocols,
+        )
         app.state.racelab = state
         if config.viser:
             from app.viz.view_process import ViewProcess  # Viser in its own process
 
             state.viz = ViewProcess(
-                host=config.host,
                 port=config.viser_port,
                 settings=settings,
                 frame_hz=config.view_hz,
@@ -154,14 +206,15 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
     app.add_exception_handler(StoreBusy, _busy)
     app.add_exception_handler(StoreFault, _fault)
     app.add_exception_handler(sqlite3.DatabaseError, _busy)
-    app.add_middleware(
-        Guard, viser_port=lambda: getattr(getattr(app.state, "racelab", None), "viser_port", None)
-    )
+    app.add_middleware(Guard)
     app.include_router(experimenter.router)
     app.include_router(participant.router)
+    app.include_router(questionnaire.router)
     app.include_router(pages.router)
     app.include_router(ws.router)
+    app.include_router(view_proxy.router)
     app.include_router(dashboard.router)
+    app.include_router(dashboard_push.router)
     app.include_router(dashboard_pages.router)
     app.mount("/static", StaticFiles(directory=STATIC, check_dir=False), name="static")
     return app

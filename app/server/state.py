@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 from app.live.manager import SessionManager
+from app.live.questionnaires import QuestionnaireGate
 from app.server.config import ServerSettings
 from app.server.consent import ConsentText
+from app.server.registration import RegistrationBudget
 from app.storage.store import Store
+from app.study.protocol import Protocol
+from app.study.versions import ProtocolLibrary
 
 if TYPE_CHECKING:  # the view's process module starts Viser: imported only when the view runs
     from app.viz.view_process import ViewProcess
@@ -28,3 +32,13 @@ class AppState:
     viz: ViewProcess | None = None
     new_experimenter_token: str | None = None
     """The experimenter token made at this start, shown once; None when one was stored."""
+    questionnaires: QuestionnaireGate | None = None
+    """The questionnaires asked between races (``racelab serve --questionnaires``) against the answers."""
+    protocol: Protocol | None = None
+    """The protocol file's protocol (``--protocol``), None without one."""
+    protocol_version: dict | None = None
+    """Its stored version (``Store.protocol``): plans made now name it."""
+    protocols: ProtocolLibrary | None = None
+    """Every stored protocol version, for the sessions' instruction screens."""
+    registrations: RegistrationBudget = field(default_factory=RegistrationBudget)
+    """Visits of the self-registration link (rate limited)."""

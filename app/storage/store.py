@@ -19,6 +19,7 @@ from __future__ import annotations
 import atexit
 import contextlib
 import functools
+import hashlib
 import json
 import logging
 import re
@@ -75,11 +76,25 @@ BATCH_S = 1.0
 EXPERIMENTER = "experimenter"
 """Name of the experimenter token in the ``credentials`` table."""
 
-PARTICIPANT_FIELDS = frozenset({"status", "notes", "input_source", "calibration", "consent", "plan_position"})
+PARTICIPANT_FIELDS = frozenset(
+    {"status", "notes", "input_source", "calibration", "consent", "plan_position", "pilot"}
+)
 """Participant columns ``update_participant`` may change."""
 
-PLAN_KEYS = frozenset({"seed", "practice_count", "trials_per_controller", "first", "trials", "created_at"})
-"""Keys a plan dict may carry (all optional: {} is an empty plan); ``first``: first measured controller."""
+PLAN_KEYS = frozenset(
+    {
+        "seed",
+        "practice_count",
+        "trials_per_controller",
+        "first",
+        "trials",
+        "created_at",
+        "design",
+        "protocol_version",
+    }
+)
+"""Keys a plan dict may carry (all optional: {} is an empty plan); ``first``: first measured
+controller; ``design``: the realised order; ``protocol_version``: the protocol it was made from."""
 
 PLAN_ENTRY_KEYS = frozenset({"index", "controller", "seed", "practice"})
 """Keys every entry of a plan's ``trials`` list must carry."""
@@ -87,8 +102,20 @@ PLAN_ENTRY_KEYS = frozenset({"index", "controller", "seed", "practice"})
 _ID_CHARS = re.compile(r"[A-Za-z0-9_-]+")
 
 
+class RegistrationRefused(ValueError):
+    """A self-registration link's id belongs to a participant it did not register."""
+
+
+class RegistrationFull(RegistrationRefused):
+    """A self-registration link's study has as many participants as its cap."""
+
+
 class TrialRunning(ValueError):
     """The participant already has a running trial; a second one is refused."""
+
+
+class AlreadyAnswered(ValueError):
+    """The participant already answered this questionnaire item on this occasion."""
 
 
 def utc_now() -> str:
@@ -234,12 +261,22 @@ def _plan_row(participant_id: str, plan: Mapping[str, Any]) -> dict[str, Any]:
             "first": plan.get("first"),
             "trials": list(trials),
             "created_at": plan.get("created_at") or utc_now(),
+            "design": plan.get("design"),
+            "protocol_version": plan.get("protocol_version"),
         },
     )
 
 
 def _insert_participant(
-    db: Database, participant_id: str, plan_row: dict, *, notes: str, input_source: str, token_hash: str
+    db: Database,
+    participant_id: str,
+    plan_row: dict,
+    *,
+    notes: str,
+    input_source: str,
+    token_hash: str,
+    pilot: bool = False,
+    registered_via: str | None = None,
 ) -> None:
     """Insert a participant and its plan (inside a writer transaction); ValueError if it exists."""
     if db.execute("SELECT 1 FROM participants WHERE id = ?", [participant_id]).fetchone():
@@ -257,6 +294,8 @@ def _insert_participant(
             "plan_position": 0,
             "created_at": now,
             "updated_at": now,
+            "pilot": int(bool(pilot)),
+            "registered_via": registered_via,
         }
     )
     db["plans"].insert(plan_row)
@@ -273,6 +312,9 @@ def _public_plan(row: sqlite3.Row) -> dict[str, Any]:
     """A plans row in the shape it was given: without its participant_id."""
     plan = _decode("plans", row)
     del plan["participant_id"]
+    for key in ("design", "protocol_version"):  # the plans of migration 0007 name them
+        if plan.get(key, 0) is None:
+            del plan[key]
     return plan
 
 
@@ -360,10 +402,13 @@ class Store:
         return len(ids)
 
     # ------------------------------------------------------------------ writer plumbing
-    def _submit(self, fn: Callable[[Database], T], name: str, wait_s: float | None = None) -> Future[T]:
+    def _submit(
+        self, fn: Callable[[Database], T], name: str, wait_s: float | None = None, *, checkpoint: bool = False
+    ) -> Future[T]:
         """Queue ``fn(db)`` for the writer thread; its Future holds the result.
 
         wait_s: the job gives up (StoreBusy) if the write lock is not free within this [s].
+        checkpoint: after the commit, truncate the WAL into the file (``Writer.checkpoint``).
         """
         future: Future[T] = Future()
         future.job_name = name  # type: ignore[attr-defined]
@@ -371,11 +416,13 @@ class Store:
         with self._lock:
             if self._closed:
                 raise RuntimeError(f"store {self.path} is closed")
-            self._writer.put_job(Job(fn, future, name, deadline))
+            self._writer.put_job(Job(fn, future, name, deadline, checkpoint))
         return future
 
-    def _fire(self, fn: Callable[[Database], T], name: str, wait_s: float | None = None) -> Future[T]:
-        future = self._submit(fn, name, wait_s)
+    def _fire(
+        self, fn: Callable[[Database], T], name: str, wait_s: float | None = None, *, checkpoint: bool = False
+    ) -> Future[T]:
+        future = self._submit(fn, name, wait_s, checkpoint=checkpoint)
         future.add_done_callback(_log_failure)
         if wait_s is not None:
             self.wait(future, wait_s)
@@ -517,6 +564,7 @@ class Store:
         plan: Mapping[str, Any] | Callable[[int], Mapping[str, Any]],
         notes: str = "",
         input_source: str = "browser",
+        pilot: bool = False,
         wait_s: float | None = None,
     ) -> str:
         """Create a participant (status 'new') with its plan (keys ``PLAN_KEYS``); returns its new token.
@@ -545,11 +593,144 @@ class Store:
                     notes=str(notes),
                     input_source=str(input_source),
                     token_hash=hash_token(token),
+                    pilot=pilot,
                 )
 
         self._call(job, "create_participant", wait_s)
         log.info("created participant %s", participant_id)
         return token
+
+    def register_participant(
+        self,
+        participant_id: str,
+        *,
+        study_code: str,
+        cap: int,
+        plan: Callable[[int], Mapping[str, Any]],
+        wait_s: float | None = None,
+    ) -> tuple[str, bool]:
+        """A page session credential for the participant of a self-registration link
+        (``/join/STUDY_CODE?pid=ID``), made on their first visit; returns (credential, created).
+
+        The same id again resumes the same participant (a new credential, never a second
+        participant). RegistrationRefused when the id belongs to a participant the link did not
+        make, or when ``cap`` participants registered by this study code exist already. plan: as
+        ``create_participant``'s, called in the insert's transaction.
+        """
+        validate_participant_id(participant_id)
+        credential = new_token()
+
+        def job(db: Database) -> bool:
+            with db.atomic():
+                row = db.execute(
+                    "SELECT registered_via FROM participants WHERE id = ?", [participant_id]
+                ).fetchone()
+                created = row is None
+                if row is not None and row[0] != study_code:
+                    raise RegistrationRefused(
+                        f"the id {participant_id!r} is taken by a participant this link did not register"
+                    )
+                if created:
+                    made = db.execute(
+                        "SELECT count(*) FROM participants WHERE registered_via = ?", [study_code]
+                    ).fetchone()[0]
+                    if made >= cap:
+                        raise RegistrationFull(f"this study is full: all {cap} places are taken")
+                    number = _next_participant_number(db)
+                    _insert_participant(
+                        db,
+                        participant_id,
+                        _plan_row(participant_id, plan(number)),
+                        notes="",
+                        input_source="browser",
+                        token_hash=hash_token(new_token()),  # never shown: the link is the way in
+                        registered_via=study_code,
+                    )
+                db.execute(
+                    "INSERT INTO page_sessions (token_hash, participant_id, created_at) VALUES (?, ?, ?)",
+                    [hash_token(credential), participant_id, utc_now()],
+                )
+                return created
+
+        created = self._call(job, "register_participant", wait_s)
+        if created:
+            log.info("participant %s registered by study code %s", participant_id, study_code)
+        return credential, created
+
+    # ------------------------------------------------------------------ protocols
+    def store_protocol(
+        self, *, name: str, source: str, text: str, wait_s: float | None = None
+    ) -> dict[str, Any]:
+        """The stored protocol version of this canonical ``text``: the existing one with its SHA-256,
+        else a new version (the previous versions stay as they are: a change is never an edit)."""
+        digest = hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+        def job(db: Database) -> int:
+            with db.atomic():
+                row = db.execute(
+                    "SELECT version FROM protocols WHERE sha256 = ? ORDER BY version LIMIT 1", [digest]
+                ).fetchone()
+                if row is not None:
+                    return int(row[0])
+                last = db.execute("SELECT coalesce(max(version), 0) FROM protocols").fetchone()[0]
+                db["protocols"].insert(
+                    {
+                        "version": last + 1,
+                        "name": name,
+                        "source": source,
+                        "text": text,
+                        "sha256": digest,
+                        "created_at": utc_now(),
+                        "frozen_at": None,
+                    }
+                )
+                return last + 1
+
+        version = self._call(job, "store_protocol", wait_s)
+        stored = self.protocol(version)
+        assert stored is not None
+        return stored
+
+    def protocol(self, version: int) -> dict[str, Any] | None:
+        """One protocol version (version, name, source, text, sha256, created_at, frozen_at), or None."""
+        return self._one("protocols", "SELECT * FROM protocols WHERE version = ?", [version])
+
+    def protocols(self) -> list[dict[str, Any]]:
+        """Every protocol version, oldest first."""
+        return self._rows("protocols", "SELECT * FROM protocols ORDER BY version")
+
+    # ------------------------------------------------------------------ instruction screens
+    def instruction_views(self, participant_id: str) -> list[dict[str, Any]]:
+        """The instruction screens the participant was shown (screen, protocol_version, shown_at,
+        continued_at), in the order first shown."""
+        return self._rows(
+            "instruction_views",
+            "SELECT * FROM instruction_views WHERE participant_id = ? ORDER BY shown_at, screen",
+            [participant_id],
+        )
+
+    def instruction_shown(
+        self, participant_id: str, screen: str, protocol_version: int | None, *, continued: bool = False
+    ) -> Future[None]:
+        """Note that ``screen`` was shown (the first time counts) or, ``continued``, that the
+        participant pressed Continue on it (the first press counts)."""
+        now = utc_now()
+
+        def job(db: Database) -> None:
+            with db.atomic():
+                db.execute(
+                    "INSERT OR IGNORE INTO instruction_views (participant_id, screen, protocol_version, "
+                    "shown_at) VALUES (?, ?, ?, ?)",
+                    [participant_id, screen, protocol_version, now],
+                )
+                if continued:
+                    db.execute(
+                        "UPDATE instruction_views SET continued_at = ? WHERE participant_id = ? AND screen = ? "
+                        "AND continued_at IS NULL",
+                        [now, participant_id, screen],
+                    )
+
+        return self._fire(job, "instruction_shown")
 
     def reset_participant_token(self, participant_id: str, *, wait_s: float | None = None) -> str:
         """A new token for ``participant_id`` (the old one, and its join link, stop working).
@@ -601,6 +782,7 @@ class Store:
             plans = {row["participant_id"]: _public_plan(row) for row in plan_rows}
         for person in people:
             person["plan"] = plans.get(person["id"])
+            person["pilot"] = bool(person.get("pilot"))
         return people
 
     def participant_for_token(self, token: str) -> dict[str, Any] | None:
@@ -683,7 +865,9 @@ class Store:
         return self._fire(job, "update_participant", wait_s)
 
     def delete_participant(self, participant_id: str, *, wait_s: float | None = None) -> Future[bool]:
-        """Delete a participant with its plan, trials, ticks, decisions and inputs in one transaction.
+        """Delete a participant with its plan, trials, ticks, decisions, inputs and answers in one
+        transaction, overwritten with zeros (``secure_delete``) and the WAL truncated after it (see
+        ``erase_participant_data``, which keeps a tombstone instead).
 
         Deleting 'sim' also deletes every study. The Future holds whether the participant existed.
         wait_s: wait for the write, StoreBusy if the lock is not free within this [s].
@@ -703,6 +887,8 @@ class Store:
                 db.execute(f"DELETE FROM decisions WHERE {owned}", [participant_id])
                 db.execute(f"DELETE FROM inputs WHERE {owned}", [participant_id])
                 db.execute("DELETE FROM page_sessions WHERE participant_id = ?", [participant_id])
+                db.execute("DELETE FROM answers WHERE participant_id = ?", [participant_id])
+                db.execute("DELETE FROM instruction_views WHERE participant_id = ?", [participant_id])
                 db.execute("DELETE FROM trials WHERE participant_id = ?", [participant_id])
                 db.execute("DELETE FROM plans WHERE participant_id = ?", [participant_id])
                 db.execute("DELETE FROM participants WHERE id = ?", [participant_id])
@@ -712,7 +898,59 @@ class Store:
             log.info("deleted participant %s and %d trial(s)", participant_id, len(trial_ids))
             return True
 
-        return self._fire(job, "delete_participant", wait_s)
+        return self._fire(job, "delete_participant", wait_s, checkpoint=True)
+
+    def erase_participant_data(
+        self, participant_id: str, *, wait_s: float | None = None
+    ) -> Future[dict[str, int] | None]:
+        """Erase a participant's data and keep a tombstone, in one transaction through the writer.
+
+        Deleted: their trials with every tick, decision and input row, their questionnaire answers
+        and page sessions; their
+        row keeps only id, status 'deleted', input source, plan position, created_at and a new
+        token hash (the join link stops working): notes, consent and calibration are emptied. The
+        plan stays (seed, order, first controller: the counterbalancing, no personal data). Freed
+        pages are overwritten with zeros (the writer's ``secure_delete``) and the WAL is truncated
+        after the commit, so nothing of it is left in the .db or -wal file. The Future holds the
+        rows deleted per table ({trials, ticks, decisions, inputs, page_sessions, answers} [-]), or None
+        for an unknown participant. ValueError for 'sim' (its studies go with ``delete_participant``).
+        wait_s: wait for the write, StoreBusy if the lock is not free within this [s].
+        """
+        validate_participant_id(participant_id)
+        token_hash = hash_token(new_token())
+
+        def job(db: Database) -> dict[str, int] | None:
+            with db.atomic():
+                if not db.execute("SELECT 1 FROM participants WHERE id = ?", [participant_id]).fetchone():
+                    return None
+                trial_ids = [
+                    r[0]
+                    for r in db.execute("SELECT id FROM trials WHERE participant_id = ?", [participant_id])
+                ]
+                owned = "trial_id IN (SELECT id FROM trials WHERE participant_id = ?)"
+                deleted = {}
+                for table in ("ticks", "decisions", "inputs"):
+                    deleted[table] = db.execute(
+                        f"DELETE FROM {table} WHERE {owned}", [participant_id]
+                    ).rowcount
+                for table in ("page_sessions", "answers", "trials"):
+                    deleted[table] = db.execute(
+                        f"DELETE FROM {table} WHERE participant_id = ?", [participant_id]
+                    ).rowcount
+                db.execute(
+                    "UPDATE participants SET status = 'deleted', notes = '', consent = NULL, "
+                    "calibration = NULL, token_hash = ?, updated_at = ? WHERE id = ?",
+                    [token_hash, utc_now(), participant_id],
+                )
+            self._writer.drop(trial_ids)
+            log.info(
+                "erased the data of participant %s (%d trial(s)); kept its tombstone",
+                participant_id,
+                len(trial_ids),
+            )
+            return deleted
+
+        return self._fire(job, "erase_participant_data", wait_s, checkpoint=True)
 
     def get_plan(self, participant_id: str) -> dict[str, Any] | None:
         """The plan: seed, practice_count, trials_per_controller, first, trials, created_at; or None."""
@@ -767,6 +1005,12 @@ class Store:
                 ).fetchone()
                 if running is not None and participant_id != SIM_PARTICIPANT:
                     raise TrialRunning(f"participant {participant_id!r} already races trial {running[0]}")
+                # the first trial under a protocol freezes it (the plan names its version)
+                db.execute(
+                    "UPDATE protocols SET frozen_at = ? WHERE frozen_at IS NULL AND version = "
+                    "(SELECT protocol_version FROM plans WHERE participant_id = ?)",
+                    [row["started_at"], participant_id],
+                )
                 return int(db["trials"].insert(row).last_pk)
 
         trial_id = self._call(job, "start_trial", wait_s)
@@ -980,6 +1224,39 @@ class Store:
         clause = f" WHERE {' AND '.join(where)}" if where else ""
         return self._rows("trials", f"SELECT * FROM trials{clause} ORDER BY id", params)
 
+    def tick_positions(self, trial_ids: Iterable[int]) -> dict[int, list[dict[str, Any]]]:
+        """The robots' positions (step, ego_x, ego_y, opponent_x, opponent_y [m]) of each trial's
+        ticks, in step order, by trial id (a trial without ticks is left out)."""
+        ids = sorted({int(i) for i in trial_ids})
+        out: dict[int, list[dict[str, Any]]] = {}
+        with self._reader() as conn:
+            for start in range(0, len(ids), 500):  # SQLite's variable limit
+                chunk = ids[start : start + 500]
+                marks = ",".join("?" * len(chunk))
+                for row in conn.execute(
+                    "SELECT trial_id, step, ego_x, ego_y, opponent_x, opponent_y FROM ticks "
+                    f"WHERE trial_id IN ({marks}) ORDER BY trial_id, step",
+                    chunk,
+                ):
+                    out.setdefault(row[0], []).append(
+                        {
+                            "step": row[1],
+                            "ego_x": row[2],
+                            "ego_y": row[3],
+                            "opponent_x": row[4],
+                            "opponent_y": row[5],
+                        }
+                    )
+        return out
+
+    def last_trial(self, participant_id: str) -> dict[str, Any] | None:
+        """The participant's newest trial (JSON columns parsed), or None."""
+        return self._one(
+            "trials",
+            "SELECT * FROM trials WHERE participant_id = ? ORDER BY id DESC LIMIT 1",
+            [participant_id],
+        )
+
     def ticks(self, trial_id: int) -> list[dict[str, Any]]:
         """The trial's stored tick rows in step order."""
         return self._rows("ticks", "SELECT * FROM ticks WHERE trial_id = ? ORDER BY step", [trial_id])
@@ -999,6 +1276,82 @@ class Store:
     def get_study(self, study_id: int) -> dict[str, Any] | None:
         """One simulated study, or None."""
         return self._one("studies", "SELECT * FROM studies WHERE id = ?", [study_id])
+
+    # ------------------------------------------------------------------ questionnaires
+    def register_questionnaires(self, definitions: Iterable[Mapping[str, Any]]) -> None:
+        """Store each questionnaire definition ({sha256, questionnaire_id, definition, source}) once;
+        a definition already stored (same SHA-256) keeps its first row. Waits for the writer."""
+        rows = [
+            _encode("questionnaires", {**d, "first_loaded_at": utc_now()}, json_now=True) for d in definitions
+        ]
+
+        def job(db: Database) -> None:
+            with db.atomic():
+                for row in rows:
+                    db["questionnaires"].insert(row, ignore=True)
+
+        if rows:
+            self._call(job, "register_questionnaires")
+
+    def answered_items(self, participant_id: str, after_index: int) -> set[tuple[str, str]]:
+        """(questionnaire_id, item_id) of every answer the participant gave after plan item ``after_index``."""
+        with self._reader() as conn:
+            rows = conn.execute(
+                "SELECT questionnaire_id, item_id FROM answers WHERE participant_id = ? AND after_index = ?",
+                [participant_id, after_index],
+            ).fetchall()
+        return {(r[0], r[1]) for r in rows}
+
+    def questionnaire_opened_at(self, participant_id: str, after_index: int) -> str | None:
+        """When the questionnaires after plan item ``after_index`` could first be shown again: the
+        later of that item's finished trial and the participant's last answer there (ISO-8601 UTC)."""
+        with self._reader() as conn:
+            row = conn.execute(
+                "SELECT max(at) FROM (SELECT max(finished_at) AS at FROM trials WHERE participant_id = ? "
+                "AND plan_index = ? AND status = 'finished' UNION ALL SELECT max(answered_at) FROM answers "
+                "WHERE participant_id = ? AND after_index = ?)",
+                [participant_id, after_index, participant_id, after_index],
+            ).fetchone()
+        return row[0] if row else None
+
+    def add_answer(self, answer: Mapping[str, Any], *, wait_s: float | None = None) -> dict[str, Any]:
+        """Store one answer (``schema.COLUMNS['answers']`` but id, trial_id and answered_at, which
+        the Store sets: trial_id is the finished trial at ``after_index`` for an after_trial answer).
+
+        AlreadyAnswered when the participant answered this item there before; the stored row otherwise.
+        """
+        row = _encode("answers", {**answer, "answered_at": utc_now()})
+
+        def job(db: Database) -> dict[str, Any]:
+            with db.atomic():
+                if row["occasion"] == "after_trial":
+                    found = db.execute(
+                        "SELECT id FROM trials WHERE participant_id = ? AND plan_index = ? AND status = "
+                        "'finished' ORDER BY id DESC LIMIT 1",
+                        [row["participant_id"], row["after_index"]],
+                    ).fetchone()
+                    row["trial_id"] = found[0] if found else None
+                try:
+                    row["id"] = int(db["answers"].insert(row).last_pk)
+                except sqlite3.IntegrityError:
+                    raise AlreadyAnswered(
+                        f"item {row['item_id']!r} of {row['questionnaire_id']!r} is already answered here"
+                    ) from None
+            return row
+
+        return self._call(job, "add_answer", wait_s)
+
+    def list_answers(self, participant_id: str | None = None) -> list[dict[str, Any]]:
+        """Every stored answer (or one participant's) in order of storing."""
+        if participant_id is None:
+            return self._rows("answers", "SELECT * FROM answers ORDER BY id")
+        return self._rows(
+            "answers", "SELECT * FROM answers WHERE participant_id = ? ORDER BY id", [participant_id]
+        )
+
+    def list_questionnaires(self) -> list[dict[str, Any]]:
+        """Every questionnaire definition a server ran with (definition parsed), oldest first."""
+        return self._rows("questionnaires", "SELECT * FROM questionnaires ORDER BY first_loaded_at, sha256")
 
     # simulated studies (``app.storage.study_sink``): a studies row, then finished 'sim' trials
 

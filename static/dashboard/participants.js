@@ -1,4 +1,4 @@
-// Participants: create (with plan sizes), join link, status, notes, delete with confirmation.
+// Participants: create (with plan sizes), join link, status, notes, erase their data or delete them (each confirmed).
 
 import { api } from "./api.js";
 import { $, fillTable, h, when } from "./dom.js";
@@ -63,10 +63,20 @@ export function planControllers(plan) {
   return names;
 }
 
+/** The realised order of a plan: its design and each block's controller ("blocked: mixed | conventional"). */
+export function orderText(plan) {
+  const design = plan && plan.design;
+  if (!design) return plan && plan.trials && plan.trials.length ? "alternating" : "";
+  const blocks = design.order === "blocked" ? design.blocks.join(" | ") : design.row.join(", ");
+  const version = plan.protocol_version ? ` (protocol v${plan.protocol_version})` : "";
+  return `${design.order}, ${design.counterbalancing}: ${blocks}${version}`;
+}
+
 /** Withdrawn and declined are final: no status brings the participant back, only new consent. */
 const FINAL_STATUSES = ["withdrawn", "declined"];
 
 function statusCell(p) {
+  if (p.status === "deleted") return [h("span", { class: "badge stale", "data-role": "status", title: "data erased: only id, number and plan are kept" }, "deleted")];
   if (FINAL_STATUSES.includes(p.status)) {
     const reset = h("button", { class: "secondary", text: "Ask for consent again", "data-reset-consent": p.id });
     reset.addEventListener("click", async () => {
@@ -116,8 +126,9 @@ function row(p) {
     await loadParticipants();
   });
   const remove = h("button", { class: "secondary", text: "Delete…", "data-delete": p.id });
-  remove.addEventListener("click", () => actions.replaceChildren(confirmDelete(p.id, actions, remove)));
-  actions.append(relink, " ", remove);
+  const original = [relink, " ", erase(p, actions), " ", remove];
+  remove.addEventListener("click", () => actions.replaceChildren(confirmDelete(p.id, actions, original)));
+  actions.append(...original);
   const link = knownLinks()[p.id];
   const linkCell = link
     ? h("td", { class: "link" }, h("code", { "data-link": p.id }, link), " ", copyButton(link))
@@ -125,11 +136,12 @@ function row(p) {
   return h(
     "tr",
     { "data-participant": p.id },
-    h("td", {}, p.id),
+    h("td", {}, p.id, ...(p.pilot ? [" ", h("span", { class: "badge", "data-role": "pilot" }, "pilot")] : [])),
     h("td", {}, ...statusCell(p)),
     h("td", {}, planText(p)),
     h("td", { "data-role": "controllers" }, planControllers(p.plan).join(", ")),
     h("td", {}, p.plan && p.plan.first ? p.plan.first : ""),
+    h("td", { "data-role": "order" }, orderText(p.plan)),
     h("td", {}, p.input_source),
     h("td", {}, when(p.created_at)),
     linkCell,
@@ -151,8 +163,33 @@ function confirmDelete(id, cell, original) {
       error.textContent = e.message;
     }
   });
-  cancel.addEventListener("click", () => cell.replaceChildren(original));
+  cancel.addEventListener("click", () => cell.replaceChildren(...original));
   return h("span", {}, typed, " ", go, " ", cancel, " ", error);
+}
+
+/** "Erase data…": the participant's data leaves the database file; a 'deleted' tombstone stays. */
+function erase(p, cell) {
+  const button = h("button", { class: "secondary", text: "Erase data…", "data-erase": p.id, disabled: p.status === "deleted" });
+  button.addEventListener("click", () => {
+    const shown = [...cell.childNodes];
+    const typed = h("input", { placeholder: `type ${p.id}`, size: 10, "aria-label": `confirm erasing ${p.id}` });
+    const go = h("button", { class: "danger", text: `Erase ${p.id}'s data`, "data-erase-confirm": p.id });
+    const cancel = h("button", { class: "secondary", text: "Cancel" });
+    const error = h("span", { class: "error" });
+    go.addEventListener("click", async () => {
+      try {
+        await api(`/api/participants/${encodeURIComponent(p.id)}/data?confirm=${encodeURIComponent(typed.value)}`, { method: "DELETE" });
+        await loadParticipants();
+      } catch (e) {
+        error.textContent = e.message;
+      }
+    });
+    cancel.addEventListener("click", () => cell.replaceChildren(...shown));
+    const what = h("span", { class: "muted", "data-role": "erase-warning" },
+      `Erase every trial, tick, input, note, consent record and calibration of ${p.id} from the database file? Their id, number and plan stay as a 'deleted' tombstone. `);
+    cell.replaceChildren(what, typed, " ", go, " ", cancel, " ", error);
+  });
+  return button;
 }
 
 function showLink(created) {
@@ -169,6 +206,24 @@ function showLink(created) {
   $("#join-link").hidden = false;
 }
 
+let protocolInForce = null;
+
+/** With a protocol file the server makes every plan from it: the form's plan fields go. */
+export function setProtocol(protocol) {
+  protocolInForce = protocol;
+  for (const field of document.querySelectorAll("#new-participant [data-plan-field]")) field.hidden = Boolean(protocol);
+  const note = $("#protocol-plan");
+  note.hidden = !protocol;
+  if (!protocol) return;
+  const d = protocol.design;
+  const frozen = protocol.frozen_at ? `frozen ${when(protocol.frozen_at)}` : "not frozen yet (it is, once a participant starts)";
+  const link = protocol.self_registration_path ? ` Self-registration: ${publicUrl}${protocol.self_registration_path}ID (at most ${d.self_registration.cap}).` : "";
+  note.textContent =
+    `Plans follow protocol "${protocol.name}" v${protocol.version} (SHA-256 ${protocol.sha256.slice(0, 12)}…, ${frozen}): ` +
+    `${d.order}, ${d.counterbalancing}, ${d.controllers.join(", ")}, ${d.trials_per_controller} per controller, ` +
+    `${d.practice} practice${d.order === "blocked" ? " per block" : ""}; primary outcome ${d.primary_outcome} by ${d.analysis}.${link}`;
+}
+
 export function setUpParticipants() {
   const form = $("#new-participant");
   form.addEventListener("submit", async (event) => {
@@ -176,12 +231,20 @@ export function setUpParticipants() {
     const data = new FormData(form);
     const body = {
       id: data.get("id").trim(),
-      practice: Number(data.get("practice")),
-      trials_per_controller: Number(data.get("trials_per_controller")),
       notes: data.get("notes") || "",
       input_source: data.get("input_source"),
-      controllers: data.getAll("controllers"),
+      pilot: data.get("pilot") === "on",
     };
+    if (!protocolInForce) {
+      Object.assign(body, {
+        practice: Number(data.get("practice")),
+        trials_per_controller: Number(data.get("trials_per_controller")),
+        controllers: data.getAll("controllers"),
+        order: data.get("order"),
+        blocks_per_controller: Number(data.get("blocks_per_controller")),
+        counterbalancing: data.get("counterbalancing"),
+      });
+    }
     if (data.get("seed") !== "") body.seed = Number(data.get("seed"));
     $("#participant-error").textContent = "";
     try {

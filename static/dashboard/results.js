@@ -5,6 +5,7 @@
 import { api } from "./api.js";
 import { pairedChart, pText, pngBlob, rateChart, svgText } from "./charts.js";
 import { $, fillTable, h, percent, when } from "./dom.js";
+import { showHumanMeasures, showQuestionnaires } from "./questionnaires.js";
 
 export const METRICS = [
   { key: "blocking", title: "Blocking rate: blocked + collision (as the paper counts it)", axis: "trials blocked [%]" },
@@ -72,8 +73,14 @@ function exclusionText(excluded) {
   const parts = [];
   const gone = excluded.withdrawn;
   if (gone.participants.length) parts.push(`${gone.trials} of withdrawn ${gone.participants.join(", ")}`);
+  const pilots = excluded.pilot;
+  if (pilots && pilots.participants.length) parts.push(`${pilots.trials} of pilot ${pilots.participants.join(", ")}`);
   for (const [status, n] of Object.entries(excluded.not_finished)) parts.push(`${n} ${status}`);
   if (excluded.practice) parts.push(`${excluded.practice} practice`);
+  const quality = excluded.data_quality || { trials: 0, by_rule: {} };
+  if (quality.trials) parts.push(`${quality.trials} by data quality`);
+  const rules = Object.entries(quality.by_rule).map(([rule, n]) => `${rule} ${n}`);
+  if (rules.length) parts.push(`rules failed: ${rules.join(", ")}`);
   if (excluded.no_outcome) parts.push(`${excluded.no_outcome} without an outcome`);
   return `Left out of every result: ${excluded.total} trial(s)${parts.length ? ` (${parts.join("; ")})` : ""}.`;
 }
@@ -173,13 +180,29 @@ function testRows(data) {
   return rows;
 }
 
+/** The protocol's pre-registered primary test, in one sentence (empty without a protocol). */
+function primaryText(protocol) {
+  if (!protocol) return "";
+  const [first, second] = protocol.comparison;
+  const test = protocol.test;
+  const p = test && test.p_value !== null ? `p = ${test.p_value.toPrecision(3)}` : "not estimable yet";
+  return ` Primary outcome of protocol v${protocol.version}: ${protocol.primary_outcome} rate, ${first} vs ${second}, ${protocol.analysis}: ${p} (alpha ${protocol.alpha}).`;
+}
+
 export async function loadResults() {
   const study = $("#results-study").value;
-  const data = await api(`/api/results${study ? `?study_id=${study}` : ""}`);
+  const query = new URLSearchParams();
+  if (study) query.set("study_id", study);
+  if ($("#results-pilots").checked) query.set("include_pilots", "1"); // else the server's default
+  const data = await api(`/api/results?${query}`);
   lastData = data;
-  $("#results-summary").textContent = `${data.trials} finished measured trial(s); controllers: ${data.controllers.join(", ")}.`;
+  $("#results-summary").textContent =
+    `${data.trials} finished measured trial(s); controllers: ${data.controllers.join(", ")}` +
+    `${data.include_pilots ? "; pilots included" : ""}.${primaryText(data.protocol)}`;
   participantAnalysis(data);
   drawCharts();
+  showQuestionnaires(data.questionnaires);
+  showHumanMeasures(data.human_measures);
   const tests = testRows(data);
   fillTable(
     $("#comparisons-table"),
@@ -205,7 +228,33 @@ export async function loadResults() {
       ),
     ),
   );
+  qualityTable(data);
   return data;
+}
+
+const SHARES = ["stale", "late", "hidden", "unfocused", "unreported"];
+
+/** Each human trial's data quality (shares of its ticks), the rules it failed and why it is left out. */
+function qualityTable(data) {
+  const sets = data.rules.recorded.map((r) => `${r.trials} trial(s): ${Object.entries(r.rules).filter(([, v]) => v !== null).map(([k, v]) => `${k} ${v}`).join(", ")}`);
+  $("#quality-rules").textContent = `Each trial is judged by the exclusion rules recorded with it (${sets.join("; ") || "none recorded"}).`;
+  const rows = data.quality.map((q) =>
+    h(
+      "tr",
+      { "data-trial": q.trial_id, "data-excluded-by": q.excluded_by || "" },
+      h("td", { class: "num" }, q.trial_id),
+      h("td", {}, q.participant_id),
+      h("td", { class: "num" }, q.plan_index ?? "–"),
+      h("td", {}, q.controller),
+      h("td", {}, q.practice ? `${q.status} (practice)` : q.status),
+      h("td", { class: "num" }, q.ticks ?? "–"),
+      ...SHARES.map((name) => h("td", { class: "num" }, q[`${name}_share`] === null || q[`${name}_share`] === undefined ? "–" : percent(q[`${name}_share`]))),
+      h("td", { class: "num" }, q.connections ?? "–"),
+      h("td", {}, q.failed.join(", ")),
+      h("td", {}, q.excluded_by || ""),
+    ),
+  );
+  fillTable($("#quality-table"), rows.length ? rows : [h("tr", {}, h("td", { colspan: 14, class: "muted" }, "No human trial with a quality record yet."))]);
 }
 
 let resizeTimer = null;

@@ -1,5 +1,6 @@
-// The participant page's flow: join link -> consent -> input check -> calibration -> races
-// (ready -> countdown -> race -> result -> next) -> thanks. During the races the devices are
+// The participant page's flow: join link -> consent -> (the protocol's start screen) -> input
+// check -> calibration -> races (ready -> countdown -> race -> result -> questions, when due ->
+// next, with the protocol's instruction screens between blocks) -> (end screen) -> thanks. During the races the devices are
 // sampled on a 60 Hz timer (not on animation frames, which drop to 9-20 fps when the 3D view
 // renders in software) and each sample is sent on the session's WebSocket; animation frames
 // only draw. The top view moves the robots along each step's arcs (motion.js).
@@ -8,12 +9,14 @@ import { participantApi } from "./api.js";
 import { Connection } from "./connection.js";
 import { ConsentScreen } from "./consent.js";
 import { Devices } from "./devices.js";
+import { InstructionScreens } from "./instructions.js";
 import { KEYS, mapKeys, mapPad } from "./mapping.js";
 import { drawMinimap } from "./minimap.js";
 import { posesAt } from "./motion.js";
 import { SOFTWARE_VIEW_DPR, softwareWebgl, viewHost } from "./viewhost.js";
 import { detectBrowser, detectOs, deviceName } from "./profiles.js";
 import { MAX_INPUT_RATE_HZ, healthMessage, inputMessage, startMessage } from "./protocol.js";
+import { QuestionnaireScreen } from "./questionnaire.js";
 import { SetupScreens } from "./setup.js";
 import { $, banner, renderBars, showScreen } from "./ui.js";
 
@@ -130,8 +133,12 @@ async function main() {
   $("thanks-trials").textContent = String(trials);
   if (consent && consent.given === false) return go("declined");
   if (consent && consent.given) consentScreen.offerCopy();
-  if (position >= trials) return go("thanks");
-  if (consent && consent.given) return enterCheck();
+  if (consent && consent.given && page.setup.questionnaire_due) {
+    // a reload during a questionnaire: its next unanswered item first, then on as before
+    return questionnaireScreen.open(() => (position >= trials && !page.setup.instructions ? go("thanks") : afterConsent()));
+  }
+  if (position >= trials && !page.setup.instructions) return go("thanks");
+  if (consent && consent.given) return afterConsent();
   try {
     await consentScreen.load();
   } catch (error) {
@@ -145,8 +152,30 @@ async function main() {
 const consentScreen = new ConsentScreen({
   api,
   page,
-  answered: (agree) => (agree ? enterCheck() : go("declined")),
+  answered: (agree) => (agree ? afterConsent() : go("declined")),
 });
+const instructionScreens = new InstructionScreens({ api, page, devices, go });
+
+/** The instruction screens due before the races (static/js/instructions.js), then the input check. */
+async function afterConsent() {
+  if (page.setup.instructions) {
+    try {
+      await instructionScreens.showDue();
+    } catch (error) {
+      return fail(`The instructions could not be loaded (${error.message}). Ask the experimenter.`);
+    }
+  }
+  if (page.setup.position >= page.setup.trials) return go("thanks");
+  enterCheck();
+}
+
+/** Between two blocks the server holds the next race until the instructions are read. */
+function showInstructionsFromRace() {
+  instructionScreens
+    .showDue()
+    .then(() => page.screen === "instructions" && go(page.state?.phase === "done" ? "thanks" : "race", raceFrame))
+    .catch((error) => banner(`The instructions could not be loaded: ${error.message}`));
+}
 const setupScreens = new SetupScreens({
   api,
   devices,
@@ -160,6 +189,17 @@ const setupScreens = new SetupScreens({
 
 function enterCheck() {
   setupScreens.enterCheck();
+}
+
+// (static/js/questionnaire.js) between races, while the server's phase is "questionnaire"
+const questionnaireScreen = new QuestionnaireScreen({ api, page, go, devices });
+
+function enterQuestionnaire() {
+  if (page.screen === "questionnaire") return;
+  questionnaireScreen.open(() => {
+    go("race", raceFrame);
+    if (page.state) renderHud(page.state);
+  });
 }
 
 // ------------------------------------------------------------------------------ races
@@ -252,12 +292,11 @@ async function openView() {
   try {
     const pairing = await api.view();
     const wsScheme = location.protocol === "https:" ? "wss" : "ws";
-    const host = viewHost(pairing.view_host, location.hostname);
-    const base = `${location.protocol}//${host}:${pairing.viser_port}`;
-    const socket = `${wsScheme}://${host}:${pairing.viser_port}${pairing.path}`;
+    const host = viewHost(pairing.view_host, location.hostname) + (location.port ? `:${location.port}` : "");
+    const socket = `${wsScheme}://${host}${pairing.path}`; // this server's port, proxied to Viser
     page.softwareWebgl ??= softwareWebgl();
     const dpr = page.softwareWebgl ? `&fixedDpr=${SOFTWARE_VIEW_DPR}` : "";
-    page.viewUrl = `${base}/?websocket=${encodeURIComponent(socket)}${dpr}`;
+    page.viewUrl = `${location.protocol}//${host}${pairing.client_path}?websocket=${encodeURIComponent(socket)}${dpr}`;
     page.viewPairings = (page.viewPairings || 0) + 1;
     $("viser").src = page.viewUrl;
     $("viser").hidden = false;
@@ -314,6 +353,8 @@ function onServerMessage(message) {
     go("thanks");
     return;
   }
+  if (message.phase === "questionnaire") enterQuestionnaire();
+  if (message.phase === "instructions" && page.screen === "race") showInstructionsFromRace();
   renderHud(message);
 }
 
@@ -386,6 +427,9 @@ function renderHud(state) {
     text.textContent = "Get ready\u2026";
   } else if (state.phase === "finished") {
     title.textContent = OUTCOMES[state.outcome] || state.outcome || "";
+    text.textContent = "";
+  } else if (state.phase === "questionnaire") {
+    title.textContent = "A few questions";
     text.textContent = "";
   }
 }

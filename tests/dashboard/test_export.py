@@ -13,16 +13,51 @@ from pathlib import Path
 
 import pytest
 
+from app.questionnaires.spec import load_questionnaires
+
 ROOT = Path(__file__).resolve().parents[2]
-TABLES = ("participants", "plans", "studies", "trials", "ticks", "decisions", "inputs")
+QUALITY_COLUMNS = [
+    "trial_id",
+    "participant_id",
+    "participant_status",
+    "plan_index",
+    "controller",
+    "practice",
+    "status",
+    "ticks",
+    "stale_share",
+    "late_share",
+    "hidden_share",
+    "unfocused_share",
+    "unreported_share",
+    "connections",
+    "rules",
+    "failed",
+    "excluded_by",
+    "counts",
+]
+TABLES = (
+    "participants",
+    "plans",
+    "studies",
+    "trials",
+    "ticks",
+    "decisions",
+    "inputs",
+    "questionnaires",
+    "answers",
+    "protocols",
+    "instruction_views",
+)
 SECRET = {"participants": {"token_hash"}}
 JSON_COLUMNS = {
-    "plans": {"trials"},
+    "plans": {"trials", "design"},
     "studies": {"config"},
     "trials": {"settings", "input_health", "mpc"},
     "decisions": {"belief", "best", "fail_safe", "mixed", "predicted"},
     "participants": {"consent", "calibration"},
     "inputs": {"raw"},
+    "questionnaires": {"definition"},
 }
 
 
@@ -74,7 +109,41 @@ def populated(raced):
 
         while http.get(f"/api/studies/jobs/{job['id']}").json()["status"] == "running":
             time.sleep(0.1)
-    raced.server.state.store.flush()
+    store = raced.server.state.store
+    if not store.list_answers():  # and an answer to the shipped robot questionnaire
+        (robot,) = load_questionnaires("robot")
+        definition = robot.questionnaire.definition()
+        store.register_questionnaires(
+            [
+                {
+                    "sha256": robot.sha256,
+                    "questionnaire_id": "robot_behaviour",
+                    "definition": definition,
+                    "source": "robot",
+                }
+            ]
+        )
+        store.add_answer(
+            {
+                "participant_id": "p01",
+                "questionnaire_id": "robot_behaviour",
+                "questionnaire_sha256": robot.sha256,
+                "occasion": "after_block",
+                "after_index": 0,
+                "block": 0,
+                "controller": raced.plan["trials"][0]["controller"],
+                "practice": False,
+                "item_id": "aggressive",
+                "kind": "likert",
+                "value_number": 3.0,
+                "value_text": None,
+                "duration_s": 1.5,
+            }
+        )
+    if not store.protocols():  # a protocol version (named like a formula) and a screen p01 was shown
+        version = store.store_protocol(name="=export test", source="study.yaml", text='{"a": 1}')
+        store.instruction_shown("p01", "start", version["version"], continued=True).result()
+    store.flush()
     return raced
 
 
@@ -91,8 +160,10 @@ def test_cli_csv_export_matches_the_database(populated, tmp_path):
         assert len(cells) > 0, f"{table} has no rows to compare"
     assert "token_hash" not in (tmp_path / "participants.csv").read_text()
     info = json.loads((tmp_path / "export_info.json").read_text())
-    assert info["format"] == "csv" and info["rows"] == {t: len(expected[t][1]) for t in TABLES}
-    assert f"wrote {len(TABLES) + 2} files" in done.stdout
+    human_trials = sum(1 for r in expected["trials"][1] if r[1] != "sim")
+    rows = {t: len(expected[t][1]) for t in TABLES} | {"trial_quality": human_trials}
+    assert info["format"] == "csv" and info["rows"] == rows
+    assert f"wrote {len(TABLES) + 3} files" in done.stdout
 
 
 def test_numbers_survive_the_csv_exactly(populated, tmp_path):
@@ -133,7 +204,8 @@ def test_json_export_matches_the_database_with_json_columns_parsed(populated, tm
         assert sorted(items, key=repr) == sorted(want, key=repr), table
     dictionary = json.loads((tmp_path / "data_dictionary.json").read_text())
     described = {(d["table"], d["column"]) for d in dictionary}
-    assert described == {(t, c) for t in TABLES for c in expected[t][0]} | {("*", "*")}
+    quality = {("trial_quality", c) for c in QUALITY_COLUMNS}
+    assert described == {(t, c) for t in TABLES for c in expected[t][0]} | quality | {("*", "*")}
     assert "OWASP" in next(d["meaning"] for d in dictionary if d["table"] == "*")
     assert all(d["meaning"] for d in dictionary)
 
@@ -146,7 +218,11 @@ def test_the_page_download_holds_the_same_files(populated, tmp_path):
     assert 'filename="racelab-export-csv.zip"' in response.headers["content-disposition"]
     archive = zipfile.ZipFile(io.BytesIO(response.content))
     names = set(archive.namelist())
-    assert names == {f"{t}.csv" for t in TABLES} | {"data_dictionary.csv", "export_info.json"}
+    assert names == {f"{t}.csv" for t in TABLES} | {
+        "trial_quality.csv",
+        "data_dictionary.csv",
+        "export_info.json",
+    }
     for name in names - {"export_info.json"}:
         assert archive.read(name) == (tmp_path / name).read_bytes(), name  # CSV lines end in CRLF
     single = populated.http.get("/api/export/trials.csv")

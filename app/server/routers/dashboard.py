@@ -24,17 +24,19 @@ from fastapi.responses import FileResponse
 from pydantic import Field, field_validator
 from starlette.background import BackgroundTask
 
+from app.questionnaires.results import questionnaire_results
+from app.race.human_measures import step_and_size, study_measures, trial_measures
 from app.race.players import CONTROLLERS, EGO_CONTROLLERS, ControllerName, OpponentName
 from app.race.results import results
 from app.race.study import StudyPlan
 from app.race.telemetry import Recomputer, can_recompute
 from app.server.bodies import ID_PATTERN, StrictBody
-from app.server.dashboard_live import LATENESS_TARGET_MS, racing_sessions, session_card, store_status
+from app.server.dashboard_live import LATENESS_TARGET_MS, live_answer, racing_sessions
 from app.server.dashboard_trials import TrialFilter, search_trials
 from app.server.deps import SQLITE_MAX_INT, Experimenter, RowId, State
 from app.server.study_jobs import JobBusy, StudyJobs
 from app.storage.export import (
-    EXPORT_TABLES,
+    QUALITY_TABLE,
     ExportError,
     check_format,
     check_tables,
@@ -42,8 +44,10 @@ from app.storage.export import (
     open_readonly,
     single_files,
     write_dictionary,
+    write_quality,
     write_table,
 )
+from app.study.analysis import primary_result
 from controllers.config import SettingsError
 
 log = logging.getLogger(__name__)
@@ -155,7 +159,7 @@ class NewStudy(StrictBody):
 
 # ---------------------------------------------------------------------------------- server and live
 def public_url(config: Any) -> str:
-    """The base URL of join links: ``--public-url``, else http://HOST:PORT as the server listens.
+    """The base URL of join links: ``--public-url``, else http(s)://HOST:PORT as the server listens.
 
     A wildcard host (0.0.0.0, ::) is replaced by this machine's host name.
     """
@@ -164,7 +168,7 @@ def public_url(config: Any) -> str:
     host = config.host if config.host not in ("0.0.0.0", "::", "") else socket.gethostname()
     if ":" in host:
         host = f"[{host}]"
-    return f"http://{host}:{config.port}"
+    return f"{config.scheme}://{host}:{config.port}"
 
 
 @router.get("/api/dashboard/server")
@@ -185,10 +189,42 @@ def server_info(state: State, _: Experimenter) -> dict:
         "default_controllers": list(CONTROLLERS),
         "lateness_target_ms": LATENESS_TARGET_MS,
         "cpu_count": os.cpu_count() or 1,
+        "protocol": protocol_summary(state),
     }
 
 
-def _running_job(services: DashboardServices) -> dict | None:
+def protocol_summary(state) -> dict | None:
+    """The protocol the server runs (``--protocol``): its stored version and its design, or None."""
+    protocol = state.protocol
+    if protocol is None:
+        return None
+    version = state.store.protocol(state.protocol_version["version"])  # frozen_at as it is now
+    registration = protocol.self_registration
+    return {
+        **{k: version[k] for k in ("version", "name", "source", "sha256", "created_at", "frozen_at")},
+        "design": protocol.model_dump(mode="json", exclude={"instructions"}),
+        "self_registration_path": f"/join/{registration.study_code}?pid=" if registration.enabled else None,
+    }
+
+
+@router.get("/api/protocols")
+def list_protocols(state: State, _: Experimenter) -> list[dict]:
+    """Every stored protocol version (its canonical text and SHA-256, when created and frozen) and
+    the participants whose plans came from it."""
+    people = state.store.list_participants()
+    return [
+        {
+            **v,
+            "participants": sorted(
+                p["id"] for p in people if (p["plan"] or {}).get("protocol_version") == v["version"]
+            ),
+        }
+        for v in state.store.protocols()
+    ]
+
+
+def running_job(services: DashboardServices) -> dict | None:
+    """The running simulated study's job, if any."""
     running = [job.to_dict() for job in services.jobs.list() if job.status == "running"]
     return running[-1] if running else None
 
@@ -197,14 +233,7 @@ def _running_job(services: DashboardServices) -> dict | None:
 def live(state: State, services: Services, _: Experimenter) -> dict:
     """Every live session's card (the race now, or the next trial and the last outcome), and the
     running simulated study, if any."""
-    sessions = state.sessions.sessions
-    return {
-        "sessions": [session_card(s, state.store, state.viz) for s in list(sessions.values())],
-        "racing": racing_sessions(sessions),
-        "study": _running_job(services),
-        "lateness_target_ms": LATENESS_TARGET_MS,
-        "store": store_status(state.store, state.sessions.options.min_free_bytes),
-    }
+    return live_answer(state, running_job(services))
 
 
 # ---------------------------------------------------------------------------------- results
@@ -219,17 +248,37 @@ def get_results(
     state: State,
     _: Experimenter,
     study_id: Annotated[int | None, Query(ge=1, le=SQLITE_MAX_INT)] = None,
+    include_pilots: bool | None = None,
 ) -> dict:
-    """Blocking rates per participant and controller, the study chart, the paired comparisons and
-    the participant-level analysis of the human trials.
+    """Blocking rates per participant and controller, the study chart, the paired comparisons, the
+    participant-level analysis of the human trials, and the questionnaires' items by controller
+    (``questionnaires``: ``app.questionnaires.results``).
 
     study_id: count only that study's simulated trials (human trials always count). Trials of
-    withdrawn participants, practice and unfinished trials never count: ``excluded`` counts them.
+    withdrawn participants, practice and unfinished trials, and trials that fail the exclusion
+    rules recorded with them never count, pilots' only with ``include_pilots=1`` (default: the
+    protocol's ``pilots``, else left out): ``excluded`` counts them; ``quality`` lists each human
+    trial's data quality, ``rules`` the rules (recorded, and in force for trials from now on);
+    ``protocol``: the server's protocol version and its primary test; ``human_measures``: how the
+    participants raced (``app.race.human_measures``).
     """
     if study_id is not None and state.store.get_study(study_id) is None:
         raise HTTPException(404, f"no study {study_id}")
     store = state.store
-    return results(store.list_trials(), study_id=study_id, participants=store.list_participants())
+    people = store.list_participants()
+    trials = store.list_trials()
+    protocol = state.protocol
+    if include_pilots is None:
+        include_pilots = protocol is not None and protocol.pilots == "included"
+    data = results(trials, study_id=study_id, participants=people, include_pilots=include_pilots)
+    data["rules"]["in_force"] = state.sessions.options.rules.model_dump()  # for trials from now on
+    data["questionnaires"] = questionnaire_results(store.list_answers(), store.list_questionnaires(), people)
+    out = [item["trial_id"] for item in data["excluded"]["by_trial"]]
+    data["human_measures"] = study_measures(trials, out, store.tick_positions)
+    if protocol is not None and state.protocol_version is not None:
+        version = store.protocol(state.protocol_version["version"])  # frozen_at as it is now
+        data["protocol"] = primary_result(protocol, version, data["participant_analysis"])
+    return data
 
 
 # ---------------------------------------------------------------------------------- trials
@@ -288,7 +337,9 @@ def trial_telemetry(trial_id: RowId, state: State, services: Services, _: Experi
     reproduced: for a re-run, whether it gave the stored outcome, time and final gap.
     """
     trial = _trial_or_404(state, trial_id)
-    return {"trial": trial, **_telemetry(state, services, trial)}
+    telemetry = _telemetry(state, services, trial)
+    measures = trial_measures(telemetry["ticks"], *step_and_size(trial.get("settings")))
+    return {"trial": trial, **telemetry, "measures": measures}
 
 
 @router.get(
@@ -426,16 +477,15 @@ def export_zip(
     },
 )
 def export_one(name: str, state: State, _: Experimenter) -> FileResponse:
-    """One file of the export: ``<table>.csv|json`` or ``data_dictionary.csv|json``."""
+    """One file of the export (``single_files``): ``<table>.csv|json``, ``trial_quality.csv|json``
+    or ``data_dictionary.csv|json``."""
     stem, _dot, fmt = name.rpartition(".")
     try:
         check_format(fmt)
-        if stem != "data_dictionary":
+        if stem not in ("data_dictionary", QUALITY_TABLE):
             check_tables([stem])
     except ExportError as error:
-        raise HTTPException(
-            404, f"{error}; files: <table>.csv|json for {', '.join(EXPORT_TABLES)}, data_dictionary.csv|json"
-        ) from None
+        raise HTTPException(404, f"{error}; files: {', '.join(single_files())}") from None
     path = _temporary(f".{fmt}")
     rows = None
     with path.open("w", newline="", encoding="utf-8") as handle:
@@ -444,7 +494,10 @@ def export_one(name: str, state: State, _: Experimenter) -> FileResponse:
         else:
             conn = open_readonly(state.store.path)
             try:
-                rows = write_table(conn, stem, fmt, handle)
+                if stem == QUALITY_TABLE:
+                    rows = write_quality(conn, fmt, handle)
+                else:
+                    rows = write_table(conn, stem, fmt, handle)
             finally:
                 conn.close()
     media = "text/csv; charset=utf-8" if fmt == "csv" else "application/json"
