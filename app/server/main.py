@@ -23,7 +23,7 @@ from app.questionnaires.spec import load_questionnaires
 from app.race.exclusion import ExclusionRules
 from app.server import errors
 from app.server.config import ServerSettings
-from app.server.consent import load_consent
+from app.server.consent import load_consent, placeholder_warning
 from app.server.routers import (
     dashboard,
     dashboard_pages,
@@ -105,6 +105,11 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
     """The server: opens the store at start-up (creating the experimenter token the first time)."""
     settings = Settings().with_overrides(list(config.settings_overrides))
     consent = load_consent(config.consent)
+    unfilled = placeholder_warning(consent)
+    if unfilled and config.strict_consent:
+        raise ValueError(f"--strict-consent: {unfilled}")
+    if unfilled:
+        log.warning("%s (with --strict-consent the server would not start)", unfilled)
     questionnaires = load_questionnaires(config.questionnaires)  # QuestionnaireError: exit 2
     protocol = load_protocol(config.protocol) if config.protocol is not None else None
     server_rules = ExclusionRules.of_settings(config)

@@ -15,7 +15,7 @@ import { KEYS, mapPad } from "./mapping.js";
 import { drawMinimap, wallContactText } from "./minimap.js";
 import { posesAt } from "./motion.js";
 import { SOFTWARE_VIEW_DPR, softwareWebgl, viewHost } from "./viewhost.js";
-import { detectBrowser, detectOs } from "./profiles.js";
+import { detectBrowser, detectOs, deviceName } from "./profiles.js";
 import { MAX_INPUT_RATE_HZ, healthMessage, inputMessage, startMessage } from "./protocol.js";
 import { QuestionnaireScreen } from "./questionnaire.js";
 import { SetupScreens } from "./setup.js";
@@ -134,6 +134,7 @@ async function main() {
   const { consent, position, trials } = page.setup;
   $("thanks-trials").textContent = String(trials);
   if (consent && consent.given === false) return go("declined");
+  if (consent && consent.given) consentScreen.offerCopy();
   if (consent && consent.given && page.setup.questionnaire_due) {
     // a reload during a questionnaire: its next unanswered item first, then on as before
     return questionnaireScreen.open(() => (position >= trials && !page.setup.instructions ? go("thanks") : afterConsent()));
@@ -209,8 +210,9 @@ let sampler = null;
 function enterRace() {
   keyboard.setTimes(page.setup.keyboard);
   go("race", raceFrame);
+  if (page.device.kind === "gamepad") page.device.name = deviceName(devices.pad(page.device.id) || { id: page.device.id, mapping: "" }, env);
   $("hud-device").textContent =
-    page.device.kind === "keyboard" ? "Driving with the keyboard." : `Driving with ${page.device.id}.`;
+    page.device.kind === "keyboard" ? "Driving with the keyboard." : `Driving with ${page.device.name}.`;
   $("hud-help").textContent =
     page.device.kind === "keyboard"
       ? "\u2190/A \u2192/D steer, \u2191/W throttle, \u2193/S brake; Enter starts a race."
@@ -490,9 +492,10 @@ function raceFrame(now) {
   const device = $("hud-device");
   if (page.device.kind === "gamepad") {
     const connected = Boolean(input);
+    const name = page.device.name;
     device.textContent = connected
-      ? `Driving with ${page.device.id}.`
-      : `${page.device.id} is not connected: press a pedal to wake it.`;
+      ? `Driving with ${name}.`
+      : `${name.replace(/^your/, "Your")} is not connected: press a pedal to wake it.`;
     device.classList.toggle("warning", !connected);
   }
   const state = page.state;

@@ -83,12 +83,13 @@ export function detectOs(userAgent) {
 
 /**
  * Vendor, product (4 hex digits each, lower case, or null) and name from a Gamepad API id:
- * Chrome writes "NAME (Vendor: 046d Product: c24f)" (maybe "STANDARD GAMEPAD" before Vendor),
+ * Chrome writes "NAME (Vendor: 046d Product: c24f)" (maybe "STANDARD GAMEPAD" before Vendor; a
+ * device without a name gives "Vendor: 046d Product: c24f" alone),
  * Firefox "46d-c24f-NAME".
  */
 export function parseGamepadId(id) {
   const text = String(id || "");
-  const chrome = text.match(/^(.*?)\s*\((?:STANDARD GAMEPAD\s*)?Vendor:\s*([0-9a-f]{1,4})\s+Product:\s*([0-9a-f]{1,4})\)\s*$/i);
+  const chrome = text.match(/^(.*?)\s*\(?(?:STANDARD GAMEPAD\s*)?Vendor:\s*([0-9a-f]{1,4})\s+Product:\s*([0-9a-f]{1,4})\)?\s*$/i);
   if (chrome) return { vendor: pad4(chrome[2]), product: pad4(chrome[3]), name: chrome[1].trim() };
   const firefox = text.match(/^([0-9a-f]{1,4})-([0-9a-f]{1,4})-(.*)$/i);
   if (firefox) return { vendor: pad4(firefox[1]), product: pad4(firefox[2]), name: firefox[3].trim() };
@@ -120,6 +121,19 @@ export function pickProfile(pad, { browser, os }) {
   }
   if (best) return best;
   return pad.mapping === "standard" ? PROFILES.find((p) => p.standard) : null;
+}
+
+/**
+ * What the participant calls the pad during the races: its shipped profile's device ("Logitech
+ * G29"), else the name in its Gamepad API id without vendor and product numbers, else "your
+ * wheel" (never the raw id "Vendor: 046d Product: c24f").
+ */
+export function deviceName(pad, env) {
+  const profile = pickProfile(pad, env);
+  if (profile && !profile.standard) return profile.device.name;
+  const { name } = parseGamepadId(pad.id);
+  if (name && !/vendor|product|^[0-9a-f]{1,4}(-[0-9a-f]{1,4})*$/i.test(name)) return name;
+  return profile && profile.standard ? "your gamepad" : "your wheel";
 }
 
 /** A stored-calibration object from a profile (the page stores it when no calibration is done). */

@@ -36,13 +36,15 @@ from app.server.dashboard_trials import TrialFilter, search_trials
 from app.server.deps import SQLITE_MAX_INT, Experimenter, RowId, State
 from app.server.study_jobs import JobBusy, StudyJobs
 from app.storage.export import (
-    EXPORT_TABLES,
+    QUALITY_TABLE,
     ExportError,
     check_format,
     check_tables,
     export_to_zip,
     open_readonly,
+    single_files,
     write_dictionary,
+    write_quality,
     write_table,
 )
 from app.study.analysis import primary_result
@@ -172,9 +174,17 @@ def public_url(config: Any) -> str:
 @router.get("/api/dashboard/server")
 def server_info(state: State, _: Experimenter) -> dict:
     """public_url (base of join links), every ego controller and the ones a participant's plan
-    alternates by default (the paper's two), the tick lateness targets [ms], the cores."""
+    alternates by default (the paper's two), the tick lateness targets [ms], the cores, the
+    consent text (name, SHA-256, unfilled placeholders) and the export's single files."""
+    consent = state.consent
     return {
         "public_url": public_url(state.config),
+        "consent": {
+            "name": consent.name,
+            "sha256": consent.sha256,
+            "placeholders": list(consent.placeholders),
+        },
+        "export_files": single_files(),
         "controllers": list(EGO_CONTROLLERS),
         "default_controllers": list(CONTROLLERS),
         "lateness_target_ms": LATENESS_TARGET_MS,
@@ -467,16 +477,15 @@ def export_zip(
     },
 )
 def export_one(name: str, state: State, _: Experimenter) -> FileResponse:
-    """One file of the export: ``<table>.csv|json`` or ``data_dictionary.csv|json``."""
+    """One file of the export (``single_files``): ``<table>.csv|json``, ``trial_quality.csv|json``
+    or ``data_dictionary.csv|json``."""
     stem, _dot, fmt = name.rpartition(".")
     try:
         check_format(fmt)
-        if stem != "data_dictionary":
+        if stem not in ("data_dictionary", QUALITY_TABLE):
             check_tables([stem])
     except ExportError as error:
-        raise HTTPException(
-            404, f"{error}; files: <table>.csv|json for {', '.join(EXPORT_TABLES)}, data_dictionary.csv|json"
-        ) from None
+        raise HTTPException(404, f"{error}; files: {', '.join(single_files())}") from None
     path = _temporary(f".{fmt}")
     rows = None
     with path.open("w", newline="", encoding="utf-8") as handle:
@@ -485,7 +494,10 @@ def export_one(name: str, state: State, _: Experimenter) -> FileResponse:
         else:
             conn = open_readonly(state.store.path)
             try:
-                rows = write_table(conn, stem, fmt, handle)
+                if stem == QUALITY_TABLE:
+                    rows = write_quality(conn, fmt, handle)
+                else:
+                    rows = write_table(conn, stem, fmt, handle)
             finally:
                 conn.close()
     media = "text/csv; charset=utf-8" if fmt == "csv" else "application/json"
