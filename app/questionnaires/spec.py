@@ -26,6 +26,8 @@ from typing import Annotated, Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from app.textfiles import read_text_file
+
 TEMPLATES_DIR = Path(__file__).resolve().parent / "templates"
 """The shipped questionnaire files."""
 
@@ -219,16 +221,7 @@ def read_file(path: Path) -> list[Questionnaire]:
         raise QuestionnaireError(
             f"{where}: use a YAML (.yaml) or JSON (.json) file, not {suffix or 'no extension'!r}"
         )
-    try:
-        data = path.read_bytes()
-    except OSError as error:
-        raise QuestionnaireError(f"{where} cannot be read ({error.strerror or error})") from None
-    if len(data) > MAX_FILE_BYTES:
-        raise QuestionnaireError(f"{where} is {len(data)} bytes; at most {MAX_FILE_BYTES} are taken")
-    try:
-        text = data.decode("utf-8")
-    except UnicodeDecodeError as error:
-        raise QuestionnaireError(f"{where} is not UTF-8 text (byte {error.start})") from None
+    text = read_text_file(path, what=where, max_bytes=MAX_FILE_BYTES, error=QuestionnaireError)
     raw = _parse(text, suffix, where)
     if not isinstance(raw, dict):
         raise QuestionnaireError(f"{where}: the file must hold a mapping with a 'questionnaires' list")

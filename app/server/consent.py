@@ -20,6 +20,8 @@ from pathlib import Path
 import nh3
 from markdown_it import MarkdownIt
 
+from app.textfiles import read_text_file
+
 TEMPLATE = Path(__file__).resolve().parents[2] / "data" / "consent_template.md"
 """The shipped consent template, found from the package (not the working directory)."""
 
@@ -72,18 +74,7 @@ def load_consent(path: Path | None = None) -> ConsentText:
         kind = "html"
     else:
         raise ValueError(f"consent file {source}: use a Markdown (.md) or HTML (.html) file, not {suffix!r}")
-    try:
-        data = source.read_bytes()
-    except FileNotFoundError:
-        raise ValueError(f"consent file {source} does not exist") from None
-    except OSError as error:
-        raise ValueError(f"consent file {source} cannot be read ({error.strerror or error})") from None
-    if len(data) > MAX_BYTES:
-        raise ValueError(f"consent file {source} is {len(data)} bytes; at most {MAX_BYTES} are taken")
-    try:
-        text = data.decode("utf-8")
-    except UnicodeDecodeError as error:
-        raise ValueError(f"consent file {source} is not UTF-8 text (byte {error.start})") from None
+    text = read_text_file(source, what=f"consent file {source}", max_bytes=MAX_BYTES)
     if not text.strip():
         raise ValueError(f"consent file {source} is empty")
     html = render_markdown(text) if kind == "markdown" else text
@@ -91,7 +82,7 @@ def load_consent(path: Path | None = None) -> ConsentText:
         name=source.name,
         format=kind,
         text=text,
-        sha256=hashlib.sha256(data).hexdigest(),
+        sha256=hashlib.sha256(text.encode("utf-8")).hexdigest(),  # the file's bytes: UTF-8 round-trips
         html=sanitise(html),
         placeholders=find_placeholders(text),
     )

@@ -108,10 +108,10 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
     unfilled = placeholder_warning(consent)
     if unfilled and config.strict_consent:
         raise ValueError(f"--strict-consent: {unfilled}")
-    if unfilled:
-        log.warning("%s (with --strict-consent the server would not start)", unfilled)
     questionnaires = load_questionnaires(config.questionnaires)  # QuestionnaireError: exit 2
     protocol = load_protocol(config.protocol) if config.protocol is not None else None
+    if unfilled:  # once every file given is usable: a refusal stays the one line it says
+        log.warning("%s (with --strict-consent the server would not start)", unfilled)
     server_rules = ExclusionRules.of_settings(config)
     rules = rules_in_force(protocol, server_rules) if protocol is not None else server_rules
 

@@ -25,6 +25,7 @@ from app.race.exclusion import ExclusionRules
 from app.race.players import EGO_CONTROLLERS
 from app.server.consent import render_markdown, sanitise
 from app.server.plans import make_plan
+from app.textfiles import read_text_file
 
 MAX_BYTES = 200_000
 """Largest protocol file taken [bytes]."""
@@ -198,18 +199,7 @@ def load_protocol(path: Path) -> Protocol:
         raise ProtocolError(
             f"protocol file {source}: use a YAML (.yaml) or JSON (.json) file, not {suffix!r}"
         )
-    try:
-        data = source.read_bytes()
-    except FileNotFoundError:
-        raise ProtocolError(f"protocol file {source} does not exist") from None
-    except OSError as error:
-        raise ProtocolError(f"protocol file {source} cannot be read ({error.strerror or error})") from None
-    if len(data) > MAX_BYTES:
-        raise ProtocolError(f"protocol file {source} is {len(data)} bytes; at most {MAX_BYTES} are taken")
-    try:
-        text = data.decode("utf-8")
-    except UnicodeDecodeError as error:
-        raise ProtocolError(f"protocol file {source} is not UTF-8 text (byte {error.start})") from None
+    text = read_text_file(source, what=f"protocol file {source}", max_bytes=MAX_BYTES, error=ProtocolError)
     raw = _parse(source, text, suffix)
     if not isinstance(raw, dict):
         raise ProtocolError(f"protocol file {source}: expected a mapping of keys (controllers, order, ...)")
