@@ -195,12 +195,14 @@ def ticks_of(server, trial_id: int) -> list[sqlite3.Row]:
 def drop_connections(server, pid: str) -> int:
     """Close the participant's sockets from the server's side, as a network drop would end them.
 
-    Runs the close on the server's event loop (found through the session's running trial task).
+    Runs the close on the server's event loop (found through the session's running trial task),
+    with 1001 ("going away"): 1012 is what uvicorn closes every socket with when the server stops,
+    which the server stores as 'server stopped'.
     Returns how many sockets were closed.
     """
     session = server.state.sessions.sessions[pid]
     loop = session._task.get_loop()
     sockets = list(session.sockets)
     for socket in sockets:
-        asyncio.run_coroutine_threadsafe(socket.close(code=1012, reason="connection dropped"), loop).result(5)
+        asyncio.run_coroutine_threadsafe(socket.close(code=1001, reason="connection dropped"), loop).result(5)
     return len(sockets)
