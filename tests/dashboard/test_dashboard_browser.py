@@ -13,23 +13,15 @@ import httpx
 import pytest
 
 from tests.support.browser import artifact
+from tests.support.dashboard_page import dashboard_page
 from tests.support.driver import SHORT_TRIALS, ScriptedParticipant
 from tests.support.live import give_consent
-
-TIMEOUT_MS = 60_000
 
 
 @pytest.fixture
 def page(browser):
-    context = browser.new_context(viewport={"width": 1280, "height": 720}, accept_downloads=True)
-    page = context.new_page()
-    page.set_default_timeout(TIMEOUT_MS)
-    page.errors = []
-    page.console_lines = []
-    page.on("pageerror", lambda error: page.errors.append(str(error)))
-    page.on("console", lambda message: page.console_lines.append(message.text))
-    yield page
-    context.close()
+    with dashboard_page(browser, downloads=True) as page:
+        yield page
 
 
 def log_in(page, server) -> None:

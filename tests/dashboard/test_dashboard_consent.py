@@ -9,9 +9,10 @@ import re
 import pytest
 
 from app.server.consent import TEMPLATE
-from tests.dashboard.test_dashboard_browser import TIMEOUT_MS, log_in
+from tests.dashboard.test_dashboard_browser import log_in
 from tests.server.test_consent_placeholders import bracketed, filled
 from tests.support.browser import artifact
+from tests.support.dashboard_page import dashboard_page
 from tests.support.driver import SHORT_TRIALS, ScriptedParticipant
 from tests.support.join_page import database, wait_for
 from tests.support.live import give_consent
@@ -19,13 +20,8 @@ from tests.support.live import give_consent
 
 @pytest.fixture
 def page(browser):
-    context = browser.new_context(viewport={"width": 1280, "height": 720}, accept_downloads=True)
-    page = context.new_page()
-    page.set_default_timeout(TIMEOUT_MS)
-    page.errors = []
-    page.on("pageerror", lambda error: page.errors.append(str(error)))
-    yield page
-    context.close()
+    with dashboard_page(browser, downloads=True) as page:
+        yield page
 
 
 def create(page, pid: str) -> None:

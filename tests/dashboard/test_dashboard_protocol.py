@@ -7,6 +7,7 @@ import httpx
 import pytest
 
 from tests.support.browser import artifact
+from tests.support.dashboard_page import dashboard_page, log_in
 from tests.support.driver import SHORT_TRIALS
 
 PROTOCOL = """
@@ -21,20 +22,8 @@ self_registration: {enabled: true, study_code: lab-study, cap: 12}
 
 @pytest.fixture
 def page(browser):
-    context = browser.new_context(viewport={"width": 1280, "height": 720})
-    page = context.new_page()
-    page.set_default_timeout(60_000)
-    page.errors = []
-    page.on("pageerror", lambda error: page.errors.append(str(error)))
-    yield page
-    context.close()
-
-
-def log_in(page, server) -> None:
-    page.goto(f"{server.http}/dashboard")
-    page.fill("#token-input", server.token)
-    page.click("#login-form button")
-    page.wait_for_selector("#tab-participants:not([hidden])")
+    with dashboard_page(browser) as page:
+        yield page
 
 
 def plan_of(server, pid: str) -> dict:

@@ -23,6 +23,7 @@ from app.server.plans import make_plan
 from app.storage.study_sink import StudySink
 from controllers.config import Settings
 from tests.support.browser import artifact
+from tests.support.dashboard_page import log_in
 from tests.support.driver import SHORT_TRIALS
 from tests.support.live import LiveServer, give_consent, server_config
 
@@ -42,13 +43,6 @@ def new_page(browser, size="small"):
     page.errors = []
     page.on("pageerror", lambda error: page.errors.append(str(error)))
     return page
-
-
-def log_in(page, server) -> None:
-    page.goto(f"{server.http}/dashboard")
-    page.fill("#token-input", server.token)
-    page.click("#login-form button")
-    page.wait_for_selector("#tab-participants:not([hidden])")
 
 
 class IdleParticipant:

@@ -8,20 +8,14 @@ import sqlite3
 import pytest
 
 from tests.support.browser import artifact
+from tests.support.dashboard_page import dashboard_page, log_in
 from tests.support.driver import SHORT_TRIALS
-
-TIMEOUT_MS = 60_000
 
 
 @pytest.fixture
 def page(browser):
-    context = browser.new_context(viewport={"width": 1500, "height": 720})
-    page = context.new_page()
-    page.set_default_timeout(TIMEOUT_MS)
-    page.errors = []
-    page.on("pageerror", lambda error: page.errors.append(str(error)))
-    yield page
-    context.close()
+    with dashboard_page(browser, width=1500) as page:
+        yield page
 
 
 def test_erasing_a_participants_data_from_the_dashboard(page, live_server_factory):
@@ -47,9 +41,7 @@ def test_erasing_a_participants_data_from_the_dashboard(page, live_server_factor
     )
     store.flush()
 
-    page.goto(f"{server.http}/dashboard")
-    page.fill("#token-input", server.token)
-    page.click("#login-form button")
+    log_in(page, server)
     page.click("[data-erase=e07]")
     warning = page.text_content("[data-role=erase-warning]")
     assert "of e07 from the database file" in warning and "'deleted' tombstone" in warning

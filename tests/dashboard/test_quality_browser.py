@@ -8,19 +8,13 @@ import pytest
 from app.live.input_health import TrialQuality
 from app.race.exclusion import ExclusionRules
 from tests.support.browser import artifact
-
-TIMEOUT_MS = 60_000
+from tests.support.dashboard_page import dashboard_page, log_in
 
 
 @pytest.fixture
 def page(browser):
-    context = browser.new_context(viewport={"width": 1400, "height": 900})
-    page = context.new_page()
-    page.set_default_timeout(TIMEOUT_MS)
-    page.errors = []
-    page.on("pageerror", lambda error: page.errors.append(str(error)))
-    yield page
-    context.close()
+    with dashboard_page(browser, width=1400, height=900) as page:
+        yield page
 
 
 def test_the_results_view_lists_each_trials_quality(page, live_server_factory):
@@ -64,9 +58,7 @@ def test_the_results_view_lists_each_trials_quality(page, live_server_factory):
         )
         ids.append(trial)
     store.flush()
-    page.goto(f"{server.http}/dashboard")
-    page.fill("#token-input", server.token)
-    page.click("#login-form button")
+    log_in(page, server)
     page.click("#tabs [data-tab=results]")
     bad = page.locator(f"#quality-table tr[data-trial='{ids[0]}']")
     bad.wait_for()
