@@ -486,18 +486,11 @@ def measures_section(data: StudyData) -> str:
     from app.race.human_measures import study_measures
 
     def positions(ids: list[int]) -> dict[int, list[dict[str, Any]]]:
+        from app.storage.store import read_tick_positions
+
         conn = open_readonly(data.db)
         try:
-            out: dict[int, list[dict[str, Any]]] = {}
-            for trial_id in ids:
-                out[trial_id] = [
-                    {"ego_x": r[0], "ego_y": r[1], "opponent_x": r[2], "opponent_y": r[3]}
-                    for r in conn.execute(
-                        "SELECT ego_x, ego_y, opponent_x, opponent_y FROM ticks WHERE trial_id = ? ORDER BY step",
-                        [trial_id],
-                    )
-                ]
-            return {k: v for k, v in out.items() if v}
+            return read_tick_positions(conn, ids)
         finally:
             conn.close()
 

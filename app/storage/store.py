@@ -1228,29 +1228,9 @@ class Store:
         return self._rows("trials", f"SELECT * FROM trials{clause} ORDER BY id", params)
 
     def tick_positions(self, trial_ids: Iterable[int]) -> dict[int, list[dict[str, Any]]]:
-        """The robots' positions (step, ego_x, ego_y, opponent_x, opponent_y [m]) of each trial's
-        ticks, in step order, by trial id (a trial without ticks is left out)."""
-        ids = sorted({int(i) for i in trial_ids})
-        out: dict[int, list[dict[str, Any]]] = {}
+        """``read_tick_positions`` through the store's reader."""
         with self._reader() as conn:
-            for start in range(0, len(ids), 500):  # SQLite's variable limit
-                chunk = ids[start : start + 500]
-                marks = ",".join("?" * len(chunk))
-                for row in conn.execute(
-                    "SELECT trial_id, step, ego_x, ego_y, opponent_x, opponent_y FROM ticks "
-                    f"WHERE trial_id IN ({marks}) ORDER BY trial_id, step",
-                    chunk,
-                ):
-                    out.setdefault(row[0], []).append(
-                        {
-                            "step": row[1],
-                            "ego_x": row[2],
-                            "ego_y": row[3],
-                            "opponent_x": row[4],
-                            "opponent_y": row[5],
-                        }
-                    )
-        return out
+            return read_tick_positions(conn, trial_ids)
 
     def last_trial(self, participant_id: str) -> dict[str, Any] | None:
         """The participant's newest trial (JSON columns parsed), or None."""
@@ -1389,3 +1369,25 @@ class Store:
             )
 
         self._call(job, "end_study")
+
+
+def read_tick_positions(
+    conn: sqlite3.Connection, trial_ids: Iterable[int]
+) -> dict[int, list[dict[str, Any]]]:
+    """The robots' positions (step, ego_x, ego_y, opponent_x, opponent_y [m]) of each trial's
+    ticks, in step order, by trial id (a trial without ticks is left out); any connection to a
+    RaceLab database (the store's, or a read-only one)."""
+    ids = sorted({int(i) for i in trial_ids})
+    out: dict[int, list[dict[str, Any]]] = {}
+    for start in range(0, len(ids), 500):  # SQLite's variable limit
+        chunk = ids[start : start + 500]
+        marks = ",".join("?" * len(chunk))
+        for row in conn.execute(
+            "SELECT trial_id, step, ego_x, ego_y, opponent_x, opponent_y FROM ticks "
+            f"WHERE trial_id IN ({marks}) ORDER BY trial_id, step",
+            chunk,
+        ):
+            out.setdefault(row[0], []).append(
+                {"step": row[1], "ego_x": row[2], "ego_y": row[3], "opponent_x": row[4], "opponent_y": row[5]}
+            )
+    return out
