@@ -11,7 +11,6 @@ import math
 
 import pytest
 import websockets
-from websockets.sync.client import connect
 
 from tests.support.join_page import (
     G29_CHROME_ID,
@@ -33,6 +32,7 @@ from tests.support.join_page import (
     wait_phase,
     wait_race_time,
 )
+from tests.support.sockets import connect
 
 FAST = {"tick_pause_ms": 50.0, "settings_overrides": ["trial.duration_s=8"]}
 """Server settings of these tests: 8 s trials (40 ticks), 50 ms of real time per tick (so the

@@ -11,13 +11,13 @@ import time
 import httpx
 import pytest
 import websockets
-from websockets.sync.client import connect
 
 from app.bench.server_load import new_database, start_server_process, stop_server_process
 from tests.dashboard.test_dashboard_browser import log_in, page  # noqa: F401 - the page fixture
 from tests.support.browser import artifact
 from tests.support.join_page import create_participant
 from tests.support.live import free_port, give_consent
+from tests.support.sockets import connect
 
 
 def live_url(server) -> str:

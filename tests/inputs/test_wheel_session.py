@@ -12,9 +12,9 @@ import sqlite3
 from pathlib import Path
 
 import pytest
-from websockets.sync.client import connect
 
 from tests.support.live import LiveServer, give_consent, server_config
+from tests.support.sockets import connect
 
 ROOT = Path(__file__).resolve().parents[2]
 STEER, CLUTCH, THROTTLE, BRAKE = 0, 1, 2, 3  # the G29 profile's axes

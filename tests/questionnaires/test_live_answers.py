@@ -13,9 +13,9 @@ import sqlite3
 from pathlib import Path
 
 import httpx
-from websockets.sync.client import connect
 
 from tests.support.live import LiveServer, give_consent, server_config
+from tests.support.sockets import connect
 
 QUESTIONNAIRES = """
 questionnaires:

@@ -24,12 +24,12 @@ from pathlib import Path
 import httpx
 import pytest
 from websockets.exceptions import InvalidStatus
-from websockets.sync.client import connect
 
 from app.bench.server_load import new_database
 from app.live.budget import OPENS_BURST, OPENS_PER_S
 from tests.support.live import free_port, give_consent
 from tests.support.racer import Racer, input_message
+from tests.support.sockets import connect
 
 ROOT = Path(__file__).resolve().parents[2]
 DT = 0.2

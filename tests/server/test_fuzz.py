@@ -17,9 +17,9 @@ import time
 import pytest
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
-from websockets.sync.client import connect
 
 from tests.support.live import LiveServer, give_consent, server_config
+from tests.support.sockets import connect
 
 INPUT_KEYS = {"type", "seq", "t_client", "steering", "throttle", "brake"}
 OK_INPUT = {"type": "input", "seq": 3, "t_client": 1.5, "steering": -1, "throttle": 0.5, "brake": 0}

@@ -17,10 +17,10 @@ from pathlib import Path
 
 import httpx
 import pytest
-from websockets.sync.client import connect
 
 from app.bench.server_load import new_database, start_server_process
 from tests.support.live import free_port, give_consent
+from tests.support.sockets import connect
 
 ROOT = Path(__file__).resolve().parents[2]
 pytestmark = pytest.mark.skipif(not hasattr(signal, "SIGKILL"), reason="needs SIGKILL")

@@ -9,10 +9,10 @@ from pathlib import Path
 import httpx
 import pytest
 import viser
-from websockets.sync.client import connect
 
 from app.bench.server_load import camera_report
 from tests.support.join_page import consent_answer, create_participant, participant_row, wait_for
+from tests.support.sockets import connect
 
 TEMPLATE = Path(__file__).resolve().parents[2] / "data" / "consent_template.md"
 

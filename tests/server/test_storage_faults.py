@@ -18,11 +18,11 @@ from pathlib import Path
 
 import pytest
 from websockets.exceptions import ConnectionClosed
-from websockets.sync.client import connect
 
 from tests.server.test_faults import DT, Served
 from tests.support.join_page import wait_for
 from tests.support.racer import Racer
+from tests.support.sockets import connect
 
 
 def fill(path: Path) -> int:

@@ -18,12 +18,12 @@ import httpx
 import pytest
 import trustme
 import viser
-from websockets.sync.client import connect
 
 from app.bench.server_load import camera_report
 from app.server.tls import check_tls
 from tests.support.join_page import consent_answer, wait_for
 from tests.support.live import LiveServer, server_config
+from tests.support.sockets import connect
 
 SERVER_NAME = "racelab-server.test"
 
@@ -82,7 +82,7 @@ def test_pages_socket_and_view_over_tls_on_one_port(ca, cert_files, tmp_path):
             path = http.post("/api/me/view", headers=mine).json()["path"]
         wss = f"wss://127.0.0.1:{config.port}"
         race_url = f"{wss}/ws?token={made['token']}"
-        with connect(race_url, ssl=context, server_hostname=SERVER_NAME, open_timeout=60) as race:
+        with connect(race_url, ssl=context, server_hostname=SERVER_NAME) as race:
             assert '"type"' in race.recv(timeout=30)  # the first state message
         with connect(
             f"{wss}{path}",

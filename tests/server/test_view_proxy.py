@@ -18,12 +18,12 @@ import viser
 import zstandard
 from viser import _messages
 from websockets.exceptions import ConnectionClosed, InvalidStatus
-from websockets.sync.client import connect
 
 from app.bench.server_load import camera_report
 from app.server.routers.view_proxy import FLOOD_CLOSE, VIEW_BURST, forwarded, message_type
 from app.viz.live import UNPAIRED_NOTICE
 from tests.support.join_page import consent_answer, create_participant, wait_for
+from tests.support.sockets import connect
 
 PROTOCOL = f"viser-v{viser.__version__}"
 

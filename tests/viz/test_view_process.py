@@ -16,12 +16,12 @@ from pathlib import Path
 
 import httpx
 import viser
-from websockets.sync.client import connect
 
 from app.bench.server_load import camera_report, new_database, start_server_process, stop_server_process
 from tests.support.join_page import consent_answer, create_participant, wait_for
 from tests.support.live import free_port, give_consent
 from tests.support.racer import Racer
+from tests.support.sockets import connect
 
 
 def view_children(pid: int) -> list[int]:
