@@ -28,10 +28,11 @@ from controllers.belief import (
 )
 from controllers.config import Settings
 from controllers.kinematics import RobotState
-from controllers.levelk import Game, GameModel
+from controllers.levelk import Game, GameModel, summed_ego_levels, summed_reply
 from controllers.mixing import mix, update_potential
 from controllers.players import Action, Observation
 from controllers.records import fast_init
+from controllers.rivals import Rival, RivalDecision, observe, still_behind, threat
 from controllers.safety import (
     bumper_gap,
     clearance_field,
@@ -67,6 +68,11 @@ class EgoDecision:
     clearance of the reference it tracks [m] (None for the other controllers); filtered: whether
     its safety filter changed the choice of the mixed controller; giving_way: whether the safe
     controller is giving way (``mixed`` is then its escape to the track edge).
+
+    Against several chasers (controllers/README.md, Several chasers) the fields above are those
+    of the most threatening one, ``threat`` (its index among the chasers); ``rivals`` holds every
+    chaser's part, ``ego_choices`` the ego's level-0..3 candidates of the summed game (both empty
+    against one opponent, where ``game.ego_choice`` is that).
     """
 
     step: int
@@ -87,6 +93,9 @@ class EgoDecision:
     clearance: float | None = None
     filtered: bool = False
     giving_way: bool = False
+    threat: int = 0
+    rivals: tuple[RivalDecision, ...] = ()
+    ego_choices: tuple[int, ...] = ()
 
 
 class EgoController:
@@ -125,10 +134,14 @@ class EgoController:
         self._reference_step = 0
         self._edge: float | None = None  # the safe controller's give-way target [m], when giving way
         self._kept: np.ndarray | None = None  # which edges' escapes the last check found clear
+        self.rivals: list[Rival] = []  # one per chaser in a race against several
+        self.threat = 0  # the most threatening chaser at the last decision
         self.tracker.reset()
 
     def decide(self, observation: Observation) -> EgoDecision:
         """Play the game at this step and set the reference to track until the next decision."""
+        if observation.others:
+            return self._decide_several(observation)
         started = time.perf_counter()
         settings = self.settings
         game = self.model.play(observation.own, observation.other)
@@ -240,8 +253,11 @@ class EgoController:
         predictions' quintics may overshoot it a little), cannot come within ``required`` [m] of
         the ego's back within ``backup_s`` + 2 steps while the ego keeps its current forward speed
         (every escape accelerates); the footprints counted turned by 45 deg."""
+        return self._out_of_reach_of(observation.own, observation.other, required)
+
+    def _out_of_reach_of(self, own: RobotState, other: RobotState, required: float) -> bool:
+        """``_out_of_reach`` for the ego at ``own`` and one opponent at ``other``."""
         s = self.settings
-        own, other = observation.own, observation.other
         horizon = s.safety.backup_s + 2 * s.trial.dt
         closing = max(s.opponent.v_max * 1.05 - own.velocity()[0], 0.0)
         reach = footprint_reach(s.track.robot_size)
@@ -250,18 +266,27 @@ class EgoController:
     def _escape_clearance(self, observation: Observation, start: RobotState, lead: int) -> np.ndarray:
         """(2,) smallest clearance [m] of the escapes to the low and the high track edge from
         ``start`` (the ego ``lead`` steps from now) against the opponent's predictions."""
+        return self._escape_clearance_against(
+            observation.step, start, lead, observation.other, self._predictions, estimated_level(self.belief)
+        )
+
+    def _escape_clearance_against(
+        self, step: int, start: RobotState, lead: int, other: RobotState, predictions: np.ndarray, level: int
+    ) -> np.ndarray:
+        """``_escape_clearance`` at ``step`` against one opponent now at ``other``: its
+        constant-velocity path and ``predictions[level]`` (its predictions of the last decision)."""
         s = self.settings
         n = max(2, round(s.safety.backup_s / s.trial.dt) + 1)
         edges = (s.track.y_min, s.track.y_max)
         samples = escape_samples(self.model.library, start, v_max=s.ego.v_max, targets=edges, config=s.safety)
         paths = samples[:, 0, :n]
         n = paths.shape[1]
-        cv = constant_velocity_path(observation.other, lead + n, s.trial.dt)[lead:]
+        cv = constant_velocity_path(other, lead + n, s.trial.dt)[lead:]
         cv[:, 1] = np.clip(cv[:, 1], s.track.y_min, s.track.y_max)
-        first = observation.step - self._decision_step + lead
-        index = np.minimum(first + np.arange(n), self._predictions.shape[1] - 1)
-        levels = self._predictions[:, index]
-        opponent = np.concatenate((levels[[estimated_level(self.belief)]], cv[None]))
+        first = step - self._decision_step + lead
+        index = np.minimum(first + np.arange(n), predictions.shape[1] - 1)
+        levels = predictions[:, index]
+        opponent = np.concatenate((levels[[level]], cv[None]))
         return clearances(paths, opponent, s.track.robot_size)
 
     def _best_escape(self, observation: Observation) -> tuple[float, Trajectory]:
@@ -271,8 +296,12 @@ class EgoController:
         closer along the track than the footprints can reach (side * sqrt 2, any headings): then
         the edge on the ego's side of where the opponent is now (the same edge whenever going to
         the other one would not cross it)."""
+        return self._best_escape_from(observation, observation.other)
+
+    def _best_escape_from(self, observation: Observation, other: RobotState) -> tuple[float, Trajectory]:
+        """``_best_escape`` from one opponent now at ``other``."""
         s = self.settings
-        own, other = observation.own, observation.other
+        own = observation.own
         close = own.x - other.x < footprint_reach(s.track.robot_size)
         edge = give_way_side(own.y, other.y if close else turning_lateral(other, s.safety.watch_s), s.track)
         return edge, self._escape(observation, edge)
@@ -281,14 +310,18 @@ class EgoController:
         """Smallest clearance [m] of (K, N_t, 2) ego paths against the opponent's predictions: the
         estimated level's and its constant-velocity path over ``horizon_s``, the two other levels'
         over ``other_levels_s`` (a less likely level's plan far ahead is speculation)."""
+        return self._clearance_against(paths, predictions, observation.other, estimated_level(self.belief))
+
+    def _clearance_against(
+        self, paths: np.ndarray, predictions: np.ndarray, other: RobotState, level: int
+    ) -> np.ndarray:
+        """``_clearance`` against one opponent now at ``other`` whose estimated level is ``level``."""
         safety, dt, size = self.settings.safety, self.settings.trial.dt, self.settings.track.robot_size
         n = min(paths.shape[1], max(1, round(safety.horizon_s / dt)) + 1)
         m = min(n, max(1, round(safety.other_levels_s / dt)) + 1)
-        opponent = np.concatenate(
-            (predictions[:, :n], constant_velocity_path(observation.other, n, dt)[None])
-        )
+        opponent = np.concatenate((predictions[:, :n], constant_velocity_path(other, n, dt)[None]))
         field = clearance_field(paths[:, :n], opponent, size)  # (K, levels + 1, n)
-        others = [level for level in range(len(predictions)) if level != estimated_level(self.belief)]
+        others = [k for k in range(len(predictions)) if k != level]
         field[:, others, m:] = np.inf  # a less likely level counts over its first m samples only
         return field.min(axis=(1, 2))
 
@@ -302,13 +335,152 @@ class EgoController:
         rows = [game.reward[game.opponent_choice[k]] for k in levels]
         return [safe_reply(row, safe, clearance) for row in rows], clearance
 
+    def _decide_several(self, observation: Observation) -> EgoDecision:
+        """``decide`` against several chasers: one game, belief and P_c per chaser; the best and
+        fail-safe responses of the summed game; P_c of the most threatening chaser."""
+        started = time.perf_counter()
+        s = self.settings
+        own = observation.own
+        chasers = (observation.other, *observation.others)
+        paths = (observation.other_path, *observation.others_paths)
+        if len(self.rivals) != len(chasers):
+            self.rivals = [Rival() for _ in chasers]
+        games = [self.model.play(own, chaser) for chaser in chasers]
+        parts = tuple(
+            observe(
+                rival,
+                game,
+                path,
+                step=observation.step,
+                previous_step=self._decision_step,
+                mixing=self.mixing,
+                settings=s,
+            )
+            for rival, game, path in zip(self.rivals, games, paths, strict=True)
+        )
+        t = threat(own, chasers)
+        self.threat = t
+        behind = still_behind(own, chasers)  # a chaser that got past is out of the game
+        levels = {i: parts[i].estimated_level for i in behind}
+        rows_best = [games[i].reward[games[i].opponent_choice[levels[i]]] for i in behind]
+        levels[t] = parts[t].fail_level
+        rows_fail = [games[i].reward[games[i].opponent_choice[levels[i]]] for i in behind]
+        potential = parts[t].potential
+        clearance, filtered = None, False
+        if self.safety:
+            clearance_of = self._clearance_all(games[0].candidate_positions("ego"), chasers)
+            safe = clearance_of >= s.safety.margin
+            choices = [summed_reply(rows_best), summed_reply(rows_fail)]
+            safe_choices = [
+                safe_reply(np.sum(rows, axis=0), safe, clearance_of) for rows in (rows_best, rows_fail)
+            ]
+            filtered = safe_choices != choices
+            choices = safe_choices
+        else:
+            choices = [summed_reply(rows_best), summed_reply(rows_fail)]
+        best, fail_safe = games[t].trajectories("ego", choices)  # the ego's candidates, from any game
+        mixed = mix(best, fail_safe, potential)
+        if self.safety:
+            clearance = float(clearance_of[choices[0]])
+            if potential > 0.0 and choices[0] != choices[1]:
+                mixed_clearance = self._clearance_all(mixed.points()[None], chasers)[0]
+                if mixed_clearance < s.safety.margin <= clearance:
+                    mixed, filtered = best, True
+                else:
+                    clearance = float(mixed_clearance)
+        self._decision_step = observation.step
+        if self._edge is not None:
+            mixed = self._escape(observation)
+        self._reference = mixed
+        self._reference_step = observation.step
+        part = parts[t]
+        return EgoDecision(
+            step=observation.step,
+            time_s=observation.time_s,
+            belief=part.belief,
+            distances=part.distances,
+            matched=part.matched,
+            estimated_level=part.estimated_level,
+            fail_level=part.fail_level,
+            potential=potential,
+            best_level=part.estimated_level + 1,
+            fail_safe_level=part.fail_level + 1,
+            best=best,
+            fail_safe=fail_safe,
+            mixed=mixed,
+            game=games[t],
+            decision_s=time.perf_counter() - started,
+            clearance=clearance,
+            filtered=filtered,
+            giving_way=self._edge is not None,
+            threat=t,
+            rivals=parts,
+            ego_choices=summed_ego_levels([games[i] for i in behind]),
+        )
+
+    def _clearance_all(self, paths: np.ndarray, chasers: tuple[RobotState, ...]) -> np.ndarray:
+        """Smallest clearance [m] of (K, N_t, 2) ego paths against every chaser's predictions and
+        constant-velocity path (``_clearance`` per chaser, with its own estimated level)."""
+        return np.min(
+            [
+                self._clearance_against(paths, rival.predictions, chaser, estimated_level(rival.belief))
+                for rival, chaser in zip(self.rivals, chasers, strict=True)
+            ],
+            axis=0,
+        )
+
+    def _guard_several(self, observation: Observation) -> None:
+        """``_guard`` against several chasers: an escape counts as clear when it keeps clear of
+        every chaser within reach; giving way goes to the side of the nearest chaser still behind
+        (the smallest bumper gap), and ends once every chaser still behind has fallen back."""
+        s = self.settings
+        own = observation.own
+        chasers = (observation.other, *observation.others)
+        size = s.track.robot_size
+        required = give_way_gap((s.ego.v_max, s.opponent.v_max), s.safety)
+        behind = still_behind(own, chasers)
+        if self._edge is not None:
+            if all(bumper_gap(own, chasers[i], size) > required + s.safety.release_gap for i in behind):
+                self._edge = None
+            return
+        near = [i for i, chaser in enumerate(chasers) if not self._out_of_reach_of(own, chaser, required)]
+        if not near:
+            self._kept = None
+            return
+        ahead = state_on(self._reference, observation.step - self._reference_step + 1)
+        clear = np.ones(2, dtype=bool)
+        for i in near:
+            rival = self.rivals[i]
+            clear &= (
+                self._escape_clearance_against(
+                    observation.step, ahead, 1, chasers[i], rival.predictions, estimated_level(rival.belief)
+                )
+                >= required
+            )
+        if clear.any():
+            self._kept = clear
+            return
+        nearest = min(behind, key=lambda i: (round(bumper_gap(own, chasers[i], size), 9), i))
+        edge, escape = self._best_escape_from(observation, chasers[nearest])
+        edges = (s.track.y_min, s.track.y_max)
+        kept = self._kept
+        trusted = self.rivals[nearest].belief.max() >= s.safety.confident_belief
+        if trusted and kept is not None and not kept[edges.index(edge)]:
+            edge = edges[int(np.argmax(kept))]
+            escape = self._escape(observation, edge)
+        self._edge, self._reference = edge, escape
+        self._reference_step = observation.step
+
     def act(self, observation: Observation) -> Action:
         """Decide on decision steps, then track the mixed reference for this step."""
         decision = None
         if observation.step % self._decision_steps == 0 or self._reference is None:
             decision = self.decide(observation)
         if self.safety:
-            self._guard(observation)
+            if observation.others:
+                self._guard_several(observation)
+            else:
+                self._guard(observation)
         own = observation.own
         x_ref, u_ref = tracking_reference(
             self._reference, offset=observation.step - self._reference_step, horizon=self._horizon

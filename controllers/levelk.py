@@ -28,6 +28,8 @@ OPPONENT_LEVELS = 3
 EGO_LEVELS = 4
 """Ego levels computed: 0, 1, 2, 3 (0 only to reach opponent level 1)."""
 ROBOTS = {"ego": 0, "opponent": 1}
+REMEMBERED_GAMES = 4
+"""Games a model remembers: one per chaser of the largest race (3) and one spare."""
 """A robot's name -> its index in the game's per-robot tables (any other name is a KeyError)."""
 
 
@@ -69,7 +71,7 @@ class GameModel:
         w = settings.reward
         self._limits = (settings.ego.v_max, settings.opponent.v_max)
         self._block, self._track_width = w.block, w.track_width
-        self._last: tuple[RobotState, RobotState, Game] | None = None
+        self._last: list[tuple[RobotState, RobotState, Game]] = []
         lib = library
         self.profile_columns = tuple(
             (
@@ -90,22 +92,27 @@ class GameModel:
         self.compiled = self._native is not None
 
     def play(self, ego: RobotState, opponent: RobotState) -> Game:
-        """``play(self, ego=ego, opponent=opponent)``, remembered for the last pair of state objects.
+        """``play(self, ego=ego, opponent=opponent)``, remembered for the last ``REMEMBERED_GAMES``
+        pairs of state objects.
 
         The ego and a level-K opponent that decide at the same step play the very same game (both
-        model the ego as 'ego'); the second one gets the first one's result. States are immutable,
-        so the same two objects always give the same game.
+        model the ego as 'ego'); the second one gets the first one's result (in a race of several
+        chasers the ego plays one game per chaser, and each chaser finds its own). States are
+        immutable, so the same two objects always give the same game.
         """
-        last = self._last
-        if last is not None and last[0] is ego and last[1] is opponent:
-            return last[2]
+        remembered = self._last
+        for pair_ego, pair_opponent, game in tuple(remembered):  # a snapshot: threads may share it
+            if pair_ego is ego and pair_opponent is opponent:
+                return game
         game = play(self, ego=ego, opponent=opponent)
-        self._last = (ego, opponent, game)
+        remembered.append((ego, opponent, game))
+        if len(remembered) > REMEMBERED_GAMES:
+            del remembered[0]
         return game
 
     def forget(self) -> None:
-        """Drop the remembered game (e.g. to time a decision from scratch)."""
-        self._last = None
+        """Drop the remembered games (e.g. to time a decision from scratch)."""
+        self._last.clear()
 
     def feature_vector(self, ego: RobotState, opponent: RobotState) -> np.ndarray:
         """f for this pair of states (plain Python on purpose: numpy costs more on 20 numbers)."""
@@ -177,7 +184,8 @@ class Game:
     features: the model's feature vector of the two states; boundary: (6, columns) boundary values
     of every profile of both robots (see ``GameModel._boundary``); reward: (C, C) opponent's reward
     R^o[i_opp, i_ego] [m]; opponent_choice[k]: candidate of the level-k opponent (k = 0..2);
-    ego_choice[k]: candidate of the level-k ego (k = 0..3).
+    ego_choice[k]: candidate of the level-k ego (k = 0..3); stationary: (C,) R^o of the opponent
+    standing still against each ego candidate [m] (the row the ego's level 0 answers).
     """
 
     model: GameModel
@@ -186,6 +194,7 @@ class Game:
     reward: np.ndarray
     opponent_choice: tuple[int, ...]
     ego_choice: tuple[int, ...]
+    stationary: np.ndarray | None = None
 
     def _columns(self, robot: int, candidates: tuple[int, ...] | list[int] | range) -> np.ndarray:
         """(6, 2 n) boundary values: the n candidates' x profiles, then their y profiles."""
@@ -319,6 +328,7 @@ class _NativeGame:
             reward[:c, :c],
             tuple(choices[:OPPONENT_LEVELS]),
             tuple(choices[OPPONENT_LEVELS:]),
+            reward[c, :c],
         )
 
 
@@ -335,4 +345,33 @@ def play_numpy(model: GameModel, *, ego: RobotState, opponent: RobotState) -> Ga
     reward = model.reward_matrix(features)
     opponent_choice, ego_choice = solve_levels(reward)
     c = model.library.count
-    return Game(model, features, model.boundary_map @ features, reward[:c, :c], opponent_choice, ego_choice)
+    return Game(
+        model,
+        features,
+        model.boundary_map @ features,
+        reward[:c, :c],
+        opponent_choice,
+        ego_choice,
+        reward[c, :c],
+    )
+
+
+def summed_reply(rows: list[np.ndarray]) -> int:
+    """The ego's best candidate against several opponents at once: the one that minimises the sum of
+    their rewards R^o [m] (each row: one opponent's reward against every ego candidate), compared
+    on the 1e-9 m grid, ties to the lowest index (the rule of ``solve_levels``)."""
+    total = rows[0] if len(rows) == 1 else np.sum(rows, axis=0)
+    return int(np.rint(total * 1e9).argmin())
+
+
+def summed_ego_levels(games: list[Game]) -> tuple[int, ...]:
+    """The ego's level-0..3 candidates against several opponents, one game per opponent.
+
+    Level 0 answers every opponent standing still, level k every opponent's own level-(k-1)
+    choice (each opponent's level k-1 best-responds to the ego in its two-robot game): the summed
+    reward (``summed_reply``). With one game this is that game's ``ego_choice``.
+    """
+    ego = [summed_reply([g.stationary for g in games])]
+    for k in range(1, EGO_LEVELS):
+        ego.append(summed_reply([g.reward[g.opponent_choice[k - 1]] for g in games]))
+    return tuple(ego)

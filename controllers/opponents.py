@@ -2,16 +2,18 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from controllers.config import Settings
 from controllers.human import RELEASED, HumanInput, InputScript, map_input
+from controllers.kinematics import RobotState, arc_step
 from controllers.levelk import OPPONENT_LEVELS, GameModel
 from controllers.players import Action, Observation
 from controllers.records import fast_init
+from controllers.safety import clearance_field, constant_velocity_path
 from controllers.trajectories import CandidateLibrary, Trajectory, tracking_reference
 
 if TYPE_CHECKING:
@@ -199,3 +201,73 @@ class GreedyOpponent(_Tracking):
         tracked = self._track(observation)
         pedals = self._pedals.command(self._full_throttle, observation)
         return Action(pedals.v, tracked.u[1], mpc=tracked, decision=decision, inputs=pedals.inputs)
+
+
+CHASER_LOOKAHEAD_STEPS = 5
+"""Steps (1 s at 5 Hz) over which a simulated chaser checks its command against the other chasers."""
+CHASER_SPEED_FRACTIONS = (1.0, 0.75, 0.5, 0.25, 0.0)
+"""Shares of its own commanded speed a chaser tries, fastest first, to keep clear of the others."""
+
+
+class KeepingClear:
+    """A simulated chaser in a race of several: its own policy against the ego, exactly as in a
+    two-robot race, and a collision check against the other chasers (controllers/README.md,
+    Several chasers).
+
+    The check holds the command (v, w) for ``CHASER_LOOKAHEAD_STEPS`` steps along its arc and
+    every other chaser on its constant-velocity path, and keeps the fastest share of v (of
+    ``CHASER_SPEED_FRACTIONS``) whose footprints never overlap theirs (separating-axis clearance
+    > 0 at every step ahead); when none does, the share with the largest clearance (a chaser
+    ahead does not brake into the one behind it). The turn rate is its policy's.
+    """
+
+    def __init__(self, inner, settings: Settings):
+        self.inner = inner
+        self.settings = settings
+        self.kind = inner.kind
+        self.braked = 0
+        """Steps of this trial in which the check slowed the chaser [-]."""
+
+    @property
+    def tracker(self):
+        """The wrapped driver's MPC tracker (its counters are the trial's)."""
+        return getattr(self.inner, "tracker", None)
+
+    def reset(self, seed: int) -> None:
+        """Start a trial: the wrapped driver's reset."""
+        self.braked = 0
+        self.inner.reset(seed)
+
+    def act(self, observation: Observation) -> Action:
+        """The policy's action, its speed cut when it would run into another chaser."""
+        action = self.inner.act(observation)
+        if not observation.others:
+            return action
+        v = keep_clear_speed(observation.own, action.v, action.w, observation.others, self.settings)
+        if v == action.v:
+            return action
+        self.braked += 1
+        return replace(action, v=v)
+
+
+def keep_clear_speed(
+    own: RobotState, v: float, w: float, others: tuple[RobotState, ...], settings: Settings
+) -> float:
+    """The speed [m/s] ``KeepingClear`` commands for (v [m/s], w [rad/s]) among ``others``."""
+    dt, n = settings.trial.dt, CHASER_LOOKAHEAD_STEPS
+    theirs = np.stack([constant_velocity_path(other, n + 1, dt) for other in others])
+    best_v, best_clearance = v, -np.inf
+    for fraction in CHASER_SPEED_FRACTIONS:
+        speed = v * fraction
+        path = np.empty((1, n + 1, 2))
+        x, y, theta = own.x, own.y, own.theta
+        path[0, 0] = x, y
+        for j in range(1, n + 1):
+            x, y, theta = arc_step(x, y, theta, max(speed, 1e-6), w, dt)  # headings even at rest
+            path[0, j] = x, y
+        clearance = float(clearance_field(path, theirs, settings.track.robot_size)[:, :, 1:].min())
+        if clearance > 0.0:
+            return speed
+        if clearance > best_clearance:
+            best_v, best_clearance = speed, clearance
+    return best_v

@@ -18,7 +18,9 @@ class Observation:
 
     step: index of this step (0 at the start) [-]; time_s: step * dt [s].
     own, other: the two robots' states. other_path: (step + 1, 2) positions of the other
-    robot at steps 0..step [m].
+    robot at steps 0..step [m]. others: every further robot of a race of several chasers (for the
+    ego: the chasers after ``other``; for a chaser: the other chasers; empty in a two-robot race);
+    others_paths: their positions at steps 0..step [m], in the same order (the ego's only).
     """
 
     step: int
@@ -26,6 +28,8 @@ class Observation:
     own: RobotState
     other: RobotState
     other_path: np.ndarray
+    others: tuple[RobotState, ...] = ()
+    others_paths: tuple[np.ndarray, ...] = ()
 
 
 @fast_init

@@ -55,6 +55,8 @@ def cmd_sim(args: argparse.Namespace) -> int:
     from app.race.trial import Trial
 
     settings = settings_of(args)
+    if "+" in args.opponent:
+        return _sim_race(args, settings)
     spec = parse_opponent(args.opponent)
     if spec.kind == "human":
         raise CliError("a human opponent needs the server: use 'racelab serve'")
@@ -98,6 +100,54 @@ def cmd_sim(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sim_race(args: argparse.Namespace, settings: Settings) -> int:
+    """``racelab sim --opponent level1+level2``: one race against several chasers."""
+    from app.race.multi import MultiTrial
+    from app.race.players import Workshop, parse_controller, parse_race
+    from app.race.trace import race_decision_line, race_step_line
+
+    specs = parse_race(args.opponent)
+    controller = parse_controller(args.controller)
+    trace_path = output_path(args.trace, "trace")
+    workshop = Workshop(settings)
+    race = MultiTrial(settings, ego=workshop.ego(controller), chasers=workshop.chasers(specs), seed=args.seed)
+    lines: list[dict] = []
+    before = [race.ego, race.chasers]
+
+    def record(step) -> None:
+        decision = step.ego_action.decision
+        if decision is not None:
+            lines.append(race_decision_line(decision, ego=before[0], chasers=before[1]))
+        lines.append(race_step_line(step))
+        before[:] = [step.ego, step.chasers]
+
+    result = race.run(on_step=record if trace_path is not None else None)
+    if trace_path is not None:
+        with trace_path.open("w") as handle:
+            header = {"type": "trial", "seed": args.seed, "controller": controller, "opponent": args.opponent}
+            handle.write(json.dumps({**header, "settings": settings.to_dict()}) + "\n")
+            for line in lines:
+                handle.write(json.dumps(line) + "\n")
+    summary = {**result.to_dict(), "controller": controller, "opponent": args.opponent}
+    if args.json:
+        print(json.dumps(summary))
+        return 0
+    print(
+        f"{result.outcome} at {result.time_s:.1f} s, overtaken by {result.overtaken_by} of {len(specs)}, "
+        f"final gap {result.final_gap:+.3f} m ({controller} vs {args.opponent}, seed {args.seed})"
+    )
+    for i, chaser in enumerate(result.chasers, start=1):
+        when = "" if chaser["passed_s"] is None else f", got past at {chaser['passed_s']:.1f} s"
+        print(f"  chaser {i} {chaser['kind']}: {chaser['outcome']}{when}")
+    return 0
+
+
+def _refuse_races_in_db(opponents: tuple[str, ...], db) -> None:
+    """Races against several chasers are not stored in SQLite (yet): one line, before anything runs."""
+    if db and any("+" in name for name in opponents):
+        raise CliError("--db stores two-robot trials only; drop --db for races against several chasers")
+
+
 def _executor(args: argparse.Namespace):
     from app.race.executors import ExecutorError, make_executor
 
@@ -117,6 +167,7 @@ def cmd_study(args: argparse.Namespace) -> int:
 
     settings = settings_of(args)
     out = output_path(args.out, "output")
+    _refuse_races_in_db(names(args.opponents), args.db)
     plan = StudyPlan(
         opponents=names(args.opponents),
         controllers=names(args.controllers),
@@ -163,6 +214,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         raise CliError(f"--trials must be >= 1, got {args.trials}")
     if args.chunk < 1:
         raise CliError(f"--chunk must be >= 1, got {args.chunk}")
+    _refuse_races_in_db(names(args.opponents), args.db)
     plan = SweepPlan(
         axes=tuple(parse_axis(text) for text in args.grid or []),
         opponents=names(args.opponents),

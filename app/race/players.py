@@ -14,6 +14,7 @@ from controllers.mpc import MpcTracker
 from controllers.opponents import (
     GreedyOpponent,
     HumanOpponent,
+    KeepingClear,
     LevelKOpponent,
     RandomOpponent,
     ScriptedOpponent,
@@ -63,6 +64,31 @@ def parse_opponent(text: str) -> OpponentSpec:
     )
 
 
+MAX_CHASERS = 3
+"""The most chasers a race takes."""
+
+
+def parse_race(text: str) -> tuple[OpponentSpec, ...]:
+    """The chasers of one race: simulated opponent names joined by '+' ('level1+level2'; one name
+    alone is a two-robot race); ValueError naming the problem otherwise."""
+    parts = text.split("+")
+    if len(parts) == 1:
+        return (parse_opponent(text),)
+    if len(parts) > MAX_CHASERS:
+        raise ValueError(f"race {text!r}: at most {MAX_CHASERS} chasers, got {len(parts)}")
+    specs = []
+    for part in parts:
+        if not part:
+            raise ValueError(f"race {text!r}: an empty chaser name (a '+' at the start, the end or twice)")
+        if part not in SIMULATED_OPPONENTS:
+            raise ValueError(
+                f"race {text!r}: unknown chaser {part!r}; several chasers are each one of "
+                f"{', '.join(SIMULATED_OPPONENTS)}"
+            )
+        specs.append(OpponentSpec(part))
+    return tuple(specs)
+
+
 def parse_controller(text: str) -> str:
     """'conventional', 'mixed' or 'safe'; ValueError otherwise."""
     if text not in EGO_CONTROLLERS:
@@ -101,15 +127,18 @@ class Workshop:
             model=self.model,
         )
 
-    def opponent(self, spec: OpponentSpec, *, script: InputScript | None = None) -> Driver:
-        """The opponent for ``spec``; 'scripted' needs the loaded ``script``."""
+    def opponent(
+        self, spec: OpponentSpec, *, script: InputScript | None = None, role: str = "opponent"
+    ) -> Driver:
+        """The opponent for ``spec``; 'scripted' needs the loaded ``script``; ``role`` names its
+        tracker (each chaser of a race has its own)."""
         s, kind = self.settings, spec.kind
         if kind.startswith("level"):
-            return LevelKOpponent(s, level=int(kind[5:]), tracker=self.tracker("opponent"), model=self.model)
+            return LevelKOpponent(s, level=int(kind[5:]), tracker=self.tracker(role), model=self.model)
         if kind == "random":
-            return RandomOpponent(s, tracker=self.tracker("opponent"), model=self.model)
+            return RandomOpponent(s, tracker=self.tracker(role), model=self.model)
         if kind == "greedy":
-            return GreedyOpponent(s, tracker=self.tracker("opponent"), model=self.model)
+            return GreedyOpponent(s, tracker=self.tracker(role), model=self.model)
         if kind == "human":
             return HumanOpponent(s)
         if kind == "scripted":
@@ -117,3 +146,13 @@ class Workshop:
                 raise ValueError("a scripted opponent needs its script")
             return ScriptedOpponent(s, script=script)
         raise ValueError(f"unknown opponent kind {kind!r}")
+
+    def chasers(self, specs: tuple[OpponentSpec, ...]) -> list[Driver]:
+        """The simulated chasers of a race, each with its own tracker ('opponent', 'opponent2', ...)
+        and the collision check against the other chasers (``KeepingClear``)."""
+        return [
+            KeepingClear(
+                self.opponent(spec, role="opponent" if i == 0 else f"opponent{i + 1}"), self.settings
+            )
+            for i, spec in enumerate(specs)
+        ]

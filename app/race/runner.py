@@ -12,7 +12,8 @@ from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 
 from app.race.executors import Executor
-from app.race.players import SIMULATED_OPPONENTS, Workshop, parse_controller, parse_opponent
+from app.race.multi import MultiTrial
+from app.race.players import SIMULATED_OPPONENTS, Workshop, parse_controller, parse_opponent, parse_race
 from app.race.trial import Trial
 from controllers.config import Settings
 
@@ -36,7 +37,7 @@ class Cell:
     def __post_init__(self) -> None:
         if self.trials <= 0:
             raise ValueError(f"trials must be > 0, got {self.trials}")
-        if parse_opponent(self.opponent).kind not in SIMULATED_OPPONENTS:
+        if any(spec.kind not in SIMULATED_OPPONENTS for spec in parse_race(self.opponent)):
             raise ValueError(f"opponent {self.opponent!r} cannot be simulated")
         parse_controller(self.controller)
 
@@ -75,7 +76,18 @@ def workshop_for(settings_json: str) -> Workshop:
 
 
 def run_one(workshop: Workshop, opponent: str, controller: str, seed: int) -> dict:
-    """One simulated trial's summary (outcome, times, gap, MPC counters) with its cell and seed."""
+    """One simulated trial's summary (outcome, times, gap, MPC counters) with its cell and seed;
+    ``opponent`` 'level1+level2' races the ego against several chasers (``app.race.multi``)."""
+    if "+" in opponent:
+        race = MultiTrial(
+            workshop.settings,
+            ego=workshop.ego(controller),
+            chasers=workshop.chasers(parse_race(opponent)),
+            seed=seed,
+        )
+        summary = race.run().to_dict()
+        summary.update(opponent=opponent, controller=controller)
+        return summary
     trial = Trial(
         workshop.settings,
         ego=workshop.ego(controller),

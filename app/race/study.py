@@ -10,8 +10,9 @@ from dataclasses import dataclass, field
 
 from tqdm import tqdm
 
+from app.race.chaser_rates import format_race_table, is_race, race_rates, succeeded
 from app.race.executors import Executor, make_executor
-from app.race.players import SIMULATED_OPPONENTS, Workshop, parse_controller, parse_opponent
+from app.race.players import SIMULATED_OPPONENTS, Workshop, parse_controller, parse_race
 from app.race.runner import Cell, mpc_fallbacks, run_cells, run_one
 from app.race.stats import wilson_interval
 from controllers.config import Settings
@@ -45,7 +46,7 @@ class StudyPlan:
         if self.trials <= 0:
             raise ValueError(f"trials must be > 0, got {self.trials}")
         for name in self.opponents:
-            if parse_opponent(name).kind not in SIMULATED_OPPONENTS:
+            if any(spec.kind not in SIMULATED_OPPONENTS for spec in parse_race(name)):
                 raise ValueError(f"opponent {name!r} cannot be simulated in a study")
         for name in self.controllers:
             parse_controller(name)
@@ -109,14 +110,16 @@ def summarise(plan: StudyPlan, trials: list[dict]) -> list[dict]:
             cell = [t for t in trials if t["opponent"] == opponent and t["controller"] == controller]
             n = len(cell)
             counts = {k: sum(t["outcome"] == k for t in cell) for k in ("blocked", "collision", "overtaken")}
-            blocking = counts["blocked"] + counts["collision"]
+            blocking = sum(succeeded(t, "blocking") for t in cell)  # blocked + collision with one chaser
             low, high = wilson_interval(blocking, n)
             decisions = sum(t["decisions"] for t in cell)
             decision_mean = sum(t["decision_mean_s"] * t["decisions"] for t in cell) / max(decisions, 1)
             mpc = mpc_fallbacks(cell).values()
             failures, solves = sum(m["failures"] for m in mpc), sum(m["solves"] for m in mpc)
+            extra = {"race_rates": race_rates(cell)} if cell and is_race(cell[0]) else {}
             rows.append(
                 {
+                    **extra,
                     "opponent": opponent,
                     "controller": controller,
                     "trials": n,
@@ -212,7 +215,17 @@ def run_study(
 
 
 def format_table(rows: list[dict]) -> str:
-    """The study as a text table beside the paper's numbers."""
+    """The study as a text table beside the paper's numbers; races against several chasers in a
+    table of their own below (``chaser_rates.format_race_table``)."""
+    races = [dict(r, race=r["opponent"]) for r in rows if "race_rates" in r]
+    rows = [r for r in rows if "race_rates" not in r]
+    single = _single_table(rows) if rows else ""
+    if not races:
+        return single
+    return (single + "\n\n" if single else "") + format_race_table(races)
+
+
+def _single_table(rows: list[dict]) -> str:
     header = (
         f"{'opponent':<9} {'controller':<12} {'n':>4} {'blocking':>9} {'95% CI':>15} {'clean':>7} "
         f"{'coll.':>5} {'overt.':>6} {'paper':>7} {'decision':>9}"

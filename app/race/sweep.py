@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from types import SimpleNamespace
 
+from app.race.chaser_rates import format_race_table, is_race, race_rates, succeeded
 from app.race.executors import Executor
 from app.race.runner import Cell, mpc_fallbacks, run_cells
 from app.race.stats import mcnemar_exact, wilson_interval
@@ -275,21 +276,29 @@ def rates(summaries: list[dict]) -> dict:
     n = len(summaries)
     counts = {k: sum(s["outcome"] == k for s in summaries) for k in ("blocked", "collision", "overtaken")}
     row: dict = {"trials": n, **counts}
-    for name, outcomes in OUTCOME_RATES:
-        hits = sum(counts[o] for o in outcomes)
+    for name, _ in OUTCOME_RATES:
+        hits = sum(succeeded(s, name) for s in summaries)  # a race of several chasers: chaser_rates
         low, high = wilson_interval(hits, n)
         row[f"{name}_rate"] = hits / n if n else 0.0
         row[f"{name}_low"], row[f"{name}_high"] = low, high
     return row
 
 
-def paired_test(first: list[dict], second: list[dict], outcomes: tuple[str, ...]) -> dict:
-    """Exact McNemar test of two cells on their common seeds, for 'success' = outcome in ``outcomes``.
+def paired_test(
+    first: list[dict], second: list[dict], outcomes: tuple[str, ...], metric: str | None = None
+) -> dict:
+    """Exact McNemar test of two cells on their common seeds, for 'success' = outcome in ``outcomes``
+    (or, given ``metric``, ``chaser_rates.succeeded``: the same for two-robot trials, and a race's
+    own rule for races against several chasers).
 
     Returns pairs, only_first and only_second (discordant pairs), p_value.
     """
-    a = {s["seed"]: s["outcome"] in outcomes for s in first}
-    b = {s["seed"]: s["outcome"] in outcomes for s in second}
+
+    def success(summary: dict) -> bool:
+        return succeeded(summary, metric) if metric is not None else summary["outcome"] in outcomes
+
+    a = {s["seed"]: success(s) for s in first}
+    b = {s["seed"]: success(s) for s in second}
     seeds = sorted(a.keys() & b.keys())
     only_first = sum(a[s] and not b[s] for s in seeds)
     only_second = sum(b[s] and not a[s] for s in seeds)
@@ -316,12 +325,14 @@ def summarise(plan: SweepPlan, cells: list[Cell], trials: dict[str, dict[int, di
         )
         row["seeds"] = [cell.seed, cell.seed + cell.trials - 1]
         row["mpc"] = mpc_fallbacks(summaries)
+        if summaries and is_race(summaries[0]):
+            row["race_rates"] = race_rates(summaries)
         reference = index.get((cell.point, cell.opponent, plan.reference))
         if reference is not None and cell.controller != plan.reference:
             row["baseline"] = plan.reference
             for name in PAIRED_RATES:
                 outcomes = dict(OUTCOME_RATES)[name]
-                row[f"{name}_paired"] = paired_test(summaries, by_cell[reference], outcomes)
+                row[f"{name}_paired"] = paired_test(summaries, by_cell[reference], outcomes, name)
         rows.append(row)
     return rows
 
@@ -350,6 +361,13 @@ def format_table(rows: list[dict]) -> str:
             f"{p_clean:>8} {p_block:>8}"
         )
     lines.extend(fallback_lines(rows))
+    races = [
+        dict(r, race=f"{', '.join(f'{k}={v}' for k, v in r['point'].items()) or '-'} {r['opponent']}")
+        for r in rows
+        if "race_rates" in r
+    ]
+    if races:
+        lines += ["", format_race_table(races)]
     return "\n".join(lines)
 
 

@@ -6,6 +6,7 @@ from typing import Any
 
 import numpy as np
 
+from app.race.multi import RaceStep
 from app.race.trial import StepRecord
 from controllers.ego import EgoDecision
 from controllers.kinematics import RobotState
@@ -87,3 +88,56 @@ def without_timings(line: dict[str, Any]) -> dict[str, Any]:
             continue
         cleaned[key] = without_timings(value) if isinstance(value, dict) else value
     return cleaned
+
+
+def race_decision_line(
+    decision: EgoDecision, *, ego: RobotState, chasers: tuple[RobotState, ...]
+) -> dict[str, Any]:
+    """A decision of a race against several chasers: ``decision_line`` of the most threatening
+    chaser (``opponent``, ``belief``, ... are its), plus ``threat`` (its index), ``chasers`` (every
+    chaser's state), ``summed_ego_choices`` (the ego's level-0..3 candidates of the summed game) and
+    ``rivals``: per chaser its belief, distances, matched levels, k*, k_fail, P_c, level-0..2
+    candidates and predictions."""
+    line = decision_line(decision, ego=ego, opponent=chasers[decision.threat])
+    rivals = []
+    for part in decision.rivals:
+        rivals.append(
+            {
+                "belief": part.belief.tolist(),
+                "distances": None if part.distances is None else part.distances.tolist(),
+                "matched": None if part.matched is None else [int(k) for k in np.flatnonzero(part.matched)],
+                "k_star": part.estimated_level,
+                "k_fail": part.fail_level,
+                "potential": part.potential,
+                "opponent_choices": list(part.game.opponent_choice),
+                "predicted": _points(part.game.opponent_predictions()),
+            }
+        )
+    line.update(
+        threat=decision.threat,
+        chasers=[_state(c) for c in chasers],
+        summed_ego_choices=list(decision.ego_choices),
+        rivals=rivals,
+    )
+    return line
+
+
+def race_step_line(record: RaceStep) -> dict[str, Any]:
+    """A step of a race against several chasers: states after it (``chasers`` in race order), every
+    command, MPC status, walls (ego first), which chasers have passed, outcome and collided pair."""
+    return {
+        "type": "step",
+        "step": record.step,
+        "t": record.time_s,
+        "ego": _state(record.ego),
+        "chasers": [_state(c) for c in record.chasers],
+        "ego_u": [record.ego_action.v, record.ego_action.w],
+        "chasers_u": [[a.v, a.w] for a in record.chaser_actions],
+        "ego_mpc": _mpc(record.ego_action.mpc),
+        "chasers_mpc": [_mpc(a.mpc) for a in record.chaser_actions],
+        "wall_hits": list(record.wall_hits),
+        "ego_giving_way": record.ego_action.giving_way,
+        "passed": list(record.passed),
+        "outcome": record.outcome,
+        "collided": None if record.collided is None else list(record.collided),
+    }

@@ -25,13 +25,28 @@ overlapped first (the paper counts it as a block); blocked: neither within the t
 
 def initial_states(settings: Settings, seed: int) -> tuple[RobotState, RobotState]:
     """Flying start drawn from ``seed``: the ego at (ego_x, ego_y), the opponent d behind at y0."""
+    ego, (opponent,) = initial_layout(settings, seed, 1)
+    return ego, opponent
+
+
+def initial_layout(settings: Settings, seed: int, chasers: int) -> tuple[RobotState, tuple[RobotState, ...]]:
+    """Flying start of the ego and ``chasers`` robots behind it, drawn from ``seed``.
+
+    The ego at (ego_x, ego_y); chaser i a gap d_i ~ U[gap_min, gap_max] behind the robot before it
+    (the ego, then chaser i - 1) at y_i ~ U[opponent_y_min, opponent_y_max], drawn in the order
+    d_1, y_1, d_2, y_2, ...: one chaser gets exactly the two-robot start of the seed, and no two
+    robots overlap at the start (gap_min 0.5 m exceeds the footprints' reach, 0.42 m).
+    """
     rng = np.random.default_rng(seed)
     s = settings.start
-    gap = float(rng.uniform(s.gap_min, s.gap_max))
-    y0 = float(rng.uniform(s.opponent_y_min, s.opponent_y_max))
     ego = RobotState(s.ego_x, s.ego_y, 0.0, s.speed)
-    opponent = RobotState(s.ego_x - gap, y0, 0.0, s.speed)
-    return ego, opponent
+    placed, x = [], s.ego_x
+    for _ in range(chasers):
+        gap = float(rng.uniform(s.gap_min, s.gap_max))
+        y0 = float(rng.uniform(s.opponent_y_min, s.opponent_y_max))
+        x -= gap
+        placed.append(RobotState(x, y0, 0.0, s.speed))
+    return ego, tuple(placed)
 
 
 @fast_init

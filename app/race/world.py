@@ -32,6 +32,16 @@ def footprints_overlap(a: RobotState, b: RobotState, size: float) -> bool:
     return True
 
 
+def first_overlap(states: tuple[RobotState, ...], size: float) -> tuple[int, int] | None:
+    """The first pair (i, j), i < j, of robots whose footprints overlap, or None; robot 0 is the ego,
+    so its pairs (0, 1), (0, 2), ... come before the chasers' own pairs (1, 2), ...."""
+    for i in range(len(states)):
+        for j in range(i + 1, len(states)):
+            if footprints_overlap(states[i], states[j], size):
+                return i, j
+    return None
+
+
 def keep_on_track(state: RobotState, track: TrackConfig) -> tuple[RobotState, bool]:
     """The state with its centre held inside the track's lateral range (a wall), and whether it hit it."""
     y = min(max(state.y, track.y_min), track.y_max)
