@@ -13,7 +13,7 @@ from controllers.kinematics import RobotState, arc_step
 from controllers.levelk import OPPONENT_LEVELS, GameModel
 from controllers.players import Action, Observation
 from controllers.records import fast_init
-from controllers.safety import clearance_field, constant_velocity_path
+from controllers.safety import footprint_reach
 from controllers.trajectories import CandidateLibrary, Trajectory, tracking_reference
 
 if TYPE_CHECKING:
@@ -207,6 +207,9 @@ CHASER_LOOKAHEAD_STEPS = 5
 """Steps (1 s at 5 Hz) over which a simulated chaser checks its command against the other chasers."""
 CHASER_SPEED_FRACTIONS = (1.0, 0.75, 0.5, 0.25, 0.0)
 """Shares of its own commanded speed a chaser tries, fastest first, to keep clear of the others."""
+CHASER_MARGIN_M = 0.0
+"""Clearance [m] a chaser keeps, over the lookahead, between the circles around its footprint and
+the other chasers' (``keep_clear_speed``)."""
 
 
 class KeepingClear:
@@ -215,10 +218,12 @@ class KeepingClear:
     Several chasers).
 
     The check holds the command (v, w) for ``CHASER_LOOKAHEAD_STEPS`` steps along its arc and
-    every other chaser on its constant-velocity path, and keeps the fastest share of v (of
-    ``CHASER_SPEED_FRACTIONS``) whose footprints never overlap theirs (separating-axis clearance
-    > 0 at every step ahead); when none does, the share with the largest clearance (a chaser
-    ahead does not brake into the one behind it). The turn rate is its policy's.
+    every other chaser on the arc of its current speed and turn rate, and keeps the fastest share
+    of v (of ``CHASER_SPEED_FRACTIONS``) for which the circles around the footprints (radius half
+    the diagonal: whatever the headings, a robot may turn on the spot) stay more than
+    ``CHASER_MARGIN_M`` apart at every step ahead; when none does, the share that stays clear for
+    the most steps ahead, ties to the faster (a chaser ahead does not brake into the one behind
+    it). The turn rate is its policy's.
     """
 
     def __init__(self, inner, settings: Settings):
@@ -255,19 +260,29 @@ def keep_clear_speed(
 ) -> float:
     """The speed [m/s] ``KeepingClear`` commands for (v [m/s], w [rad/s]) among ``others``."""
     dt, n = settings.trial.dt, CHASER_LOOKAHEAD_STEPS
-    theirs = np.stack([constant_velocity_path(other, n + 1, dt) for other in others])
-    best_v, best_clearance = v, -np.inf
+    reach = footprint_reach(settings.track.robot_size)  # two circles around the footprints touch
+    theirs = np.concatenate([_arc_path(other, other.v, other.w, n, dt) for other in others])
+    best_v, best_steps = v, -1
     for fraction in CHASER_SPEED_FRACTIONS:
         speed = v * fraction
-        path = np.empty((1, n + 1, 2))
-        x, y, theta = own.x, own.y, own.theta
-        path[0, 0] = x, y
-        for j in range(1, n + 1):
-            x, y, theta = arc_step(x, y, theta, max(speed, 1e-6), w, dt)  # headings even at rest
-            path[0, j] = x, y
-        clearance = float(clearance_field(path, theirs, settings.track.robot_size)[:, :, 1:].min())
-        if clearance > 0.0:
+        path = _arc_path(own, speed, w, n, dt)
+        gaps = np.hypot(*(theirs[:, 1:] - path[:, 1:]).transpose(2, 0, 1)).min(axis=0) - reach
+        clear = gaps > CHASER_MARGIN_M
+        if clear.all():
             return speed
-        if clearance > best_clearance:
-            best_v, best_clearance = speed, clearance
+        steps = int(np.argmin(clear))  # steps ahead clear before the first overlap
+        if steps > best_steps:
+            best_v, best_steps = speed, steps
     return best_v
+
+
+def _arc_path(state: RobotState, v: float, w: float, n: int, dt: float) -> np.ndarray:
+    """(1, n + 1, 2) positions [m] of a robot holding (v [m/s], w [rad/s]) for n steps of dt [s]
+    from ``state`` (at least 1e-6 m/s: a stopped robot's path keeps its heading)."""
+    path = np.empty((1, n + 1, 2))
+    x, y, theta = state.x, state.y, state.theta
+    path[0, 0] = x, y
+    for j in range(1, n + 1):
+        x, y, theta = arc_step(x, y, theta, max(v, 1e-6), w, dt)
+        path[0, j] = x, y
+    return path

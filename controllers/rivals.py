@@ -90,7 +90,8 @@ def still_behind(ego: RobotState, chasers: tuple[RobotState, ...]) -> list[int]:
 
 def threat(ego: RobotState, chasers: tuple[RobotState, ...]) -> int:
     """The most threatening chaser: of those still behind (``still_behind``), the one with the
-    smallest longitudinal gap to passing (ego x minus its x [m]); ties to the lowest index."""
+    smallest longitudinal gap to passing (ego x minus its x [m]); when every one got past, the
+    nearest; ties to the lowest index."""
     behind = still_behind(ego, chasers)
-    gaps = [round(ego.x - chasers[i].x, 9) for i in behind]
+    gaps = [round(abs(ego.x - chasers[i].x), 9) for i in behind]
     return behind[gaps.index(min(gaps))]

@@ -273,3 +273,79 @@ def format_libraries(report: dict[str, dict[str, float]]) -> str:
             f"{name:<8} {int(r['candidates']):>5} {r['game_us']:>9.1f} {r['mixed_us']:>18.1f} {r['safe_us']:>17.1f}"
         )
     return "\n".join(lines)
+
+
+def random_chasers(settings: Settings, pairs, extra: int, seed: int = 1) -> list[tuple[RobotState, ...]]:
+    """For each (ego, opponent) of ``random_states``, ``extra`` more chasers drawn alike (up to 2 m
+    behind the ego, anywhere across the track): the states of races against 1 + extra chasers."""
+    rng = np.random.default_rng(seed)
+    t = settings.track
+    out = []
+    for ego, opponent in pairs:
+        more = tuple(
+            RobotState(
+                ego.x - rng.uniform(0.3, 2.0),
+                rng.uniform(t.y_min, t.y_max),
+                rng.uniform(-0.6, 0.6),
+                rng.uniform(0, settings.opponent.v_max),
+                rng.uniform(-1, 1),
+                rng.uniform(-0.5, 0.5),
+            )
+            for _ in range(extra)
+        )
+        out.append((opponent, *more))
+    return out
+
+
+def time_opponent_counts(
+    most: int, *, samples: int = 300, rounds: int = 3, settings: Settings | None = None
+) -> dict[str, dict[str, dict[str, float]]]:
+    """The ego's whole decision against 1..``most`` chasers on the same random states, the counts
+    alternating within each round, for the mixed and the safe controller: median and p99 [us] per
+    (controller, count). Each decision follows a first one (so the belief updates) and plays its
+    games from scratch."""
+    settings = settings if settings is not None else Settings()
+    workshop = Workshop(settings)
+    model = workshop.model
+    pairs = random_states(settings, samples)
+    races = random_chasers(settings, pairs, most - 1)
+    counts = range(1, most + 1)
+    kinds = ("mixed", "safe")
+    times: dict[str, dict[int, list[float]]] = {kind: {n: [] for n in counts} for kind in kinds}
+    egos = {
+        kind: EgoController(
+            settings, mixing=True, safety=kind == "safe", tracker=workshop.tracker("ego"), model=model
+        )
+        for kind in kinds
+    }
+    paths = [np.zeros((6, 2)) for _ in range(most)]
+    for r in range(rounds):
+        for i, ((e, _), chasers) in enumerate(zip(pairs, races, strict=True)):
+            order = list(counts) if (i + r) % 2 == 0 else list(counts)[::-1]
+            for n in order:
+                own = chasers[:n]
+                for path, chaser in zip(paths, own, strict=False):
+                    path[:] = (chaser.x, chaser.y)
+                first = [p[:1] for p in paths[:n]]
+                later = [p[:6] for p in paths[:n]]
+                for kind, ego in egos.items():
+                    ego.reset(0)
+                    ego.decide(Observation(0, 0.0, e, own[0], first[0], own[1:], tuple(first[1:])))
+                    model.forget()
+                    decision = ego.decide(Observation(5, 1.0, e, own[0], later[0], own[1:], tuple(later[1:])))
+                    times[kind][n].append(decision.decision_s)
+    return {
+        kind: {str(n): _summary(values) for n, values in by_count.items()} for kind, by_count in times.items()
+    }
+
+
+def format_opponent_counts(report: dict[str, dict[str, dict[str, float]]]) -> str:
+    """The decision time per chaser count as a table."""
+    lines = [f"{'controller':<11} {'chasers':>7} {'median':>10} {'p99':>10} {'x one chaser':>13}"]
+    for kind, by_count in report.items():
+        one = by_count["1"]["median"]
+        for n, r in by_count.items():
+            lines.append(
+                f"{kind:<11} {n:>7} {r['median']:>7.1f} us {r['p99']:>7.1f} us {r['median'] / one:>12.2f}x"
+            )
+    return "\n".join(lines)

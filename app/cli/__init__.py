@@ -110,6 +110,12 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="only the decision cost of each candidate library, side by side",
     )
+    bench.add_argument(
+        "--opponents",
+        type=int_at_least(2, 3),
+        metavar="N",
+        help="only the ego's decision time against 1..N chasers (2 or 3), side by side",
+    )
     add_settings_options(bench)
     bench.set_defaults(func=cmd_bench)
 

@@ -272,6 +272,14 @@ def cmd_bench(args: argparse.Namespace) -> int:
     """Decision, MPC and whole-trial timings beside the Opti + ipopt baseline."""
     from app.bench.decisions import format_bench, format_libraries, run_bench, time_libraries
 
+    if args.opponents is not None:
+        from app.bench.decisions import format_opponent_counts, time_opponent_counts
+
+        counts = time_opponent_counts(
+            args.opponents, samples=min(args.samples, 300), settings=settings_of(args)
+        )
+        print(json.dumps(counts, indent=1) if args.json else format_opponent_counts(counts))
+        return 0
     if args.libraries:
         report = time_libraries(samples=min(args.samples, 300))
         print(json.dumps(report, indent=1) if args.json else format_libraries(report))

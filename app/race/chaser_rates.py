@@ -94,10 +94,11 @@ def race_rates(summaries: list[Mapping[str, Any]]) -> dict[str, Any]:
 
 def format_race_table(rows: list[dict[str, Any]]) -> str:
     """Races against several chasers as text: a line per (race, controller) with the race's rates,
-    then a line per chaser. Each row: ``race``, ``controller`` and ``race_rates`` (``race_rates``)."""
+    then a line per chaser. Each row: ``race``, ``controller``, ``race_rates`` (``race_rates``) and
+    ``decision_mean_ms``, the mean wall time of the ego's decision [ms]."""
     header = (
         f"{'race':<22} {'controller':<12} {'n':>4} {'blocked all':>11} {'clean':>7} {'coll.':>5} "
-        f"{'ch-coll.':>8} {'overtaken by 0/1/..':>19}"
+        f"{'ch-coll.':>8} {'overtaken by 0/1/..':>19} {'decision':>9}"
     )
     lines = [header, "-" * len(header)]
     for row in rows:
@@ -106,7 +107,7 @@ def format_race_table(rows: list[dict[str, Any]]) -> str:
         lines.append(
             f"{row['race']:<22} {row['controller']:<12} {r['trials']:>4} {r['blocking']['rate']:>11.1%} "
             f"{r['clean']['rate']:>7.1%} {r['collision']['count']:>5} {r['chaser_collision']['count']:>8} "
-            f"{by:>19}"
+            f"{by:>19} {row.get('decision_mean_ms', 0.0) * 1000:>6.0f} us"
         )
         for i, c in enumerate(r["chasers"], start=1):
             when = "" if c["median_pass_s"] is None else f", median pass at {c['median_pass_s']:.1f} s"

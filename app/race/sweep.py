@@ -342,8 +342,10 @@ def format_table(rows: list[dict]) -> str:
     names = list(rows[0]["point"]) if rows else []
     point_width = max([len(", ".join(f"{k}={v}" for k, v in r["point"].items())) for r in rows] + [5])
     w = len("100.0% [100.0%,100.0%]")  # the widest rate with its interval
+    opponent_width = max([len(r["opponent"]) for r in rows] + [8])  # wider for races 'level1+level2'
+
     header = (
-        f"{'point':<{point_width}} {'opponent':<8} {'controller':<12} {'n':>4} "
+        f"{'point':<{point_width}} {'opponent':<{opponent_width}} {'controller':<12} {'n':>4} "
         f"{'blocking':>{w}} {'clean':>{w}} {'collision':>{w}} {'overtake':>{w}} {'p clean':>8} {'p block':>8}"
     )
     lines = [header, "-" * len(header)]
@@ -356,7 +358,7 @@ def format_table(rows: list[dict]) -> str:
         p_clean = f"{r['clean_paired']['p_value']:.3g}" if "clean_paired" in r else ""
         p_block = f"{r['blocking_paired']['p_value']:.3g}" if "blocking_paired" in r else ""
         lines.append(
-            f"{point:<{point_width}} {r['opponent']:<8} {r['controller']:<12} {r['trials']:>4} "
+            f"{point:<{point_width}} {r['opponent']:<{opponent_width}} {r['controller']:<12} {r['trials']:>4} "
             f"{rate('blocking'):>{w}} {rate('clean'):>{w}} {rate('collision'):>{w}} {rate('overtake'):>{w}} "
             f"{p_clean:>8} {p_block:>8}"
         )
