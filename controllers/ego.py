@@ -32,7 +32,7 @@ from controllers.levelk import Game, GameModel, summed_ego_levels, summed_reply
 from controllers.mixing import mix, update_potential
 from controllers.players import Action, Observation
 from controllers.records import fast_init
-from controllers.rivals import Rival, RivalDecision, observe, still_behind, threat
+from controllers.rivals import Rival, RivalDecision, observe, still_behind, threat, weights
 from controllers.safety import (
     bumper_gap,
     clearance_field,
@@ -366,18 +366,20 @@ class EgoController:
         levels[t] = parts[t].fail_level
         rows_fail = [games[i].reward[games[i].opponent_choice[levels[i]]] for i in behind]
         potential = parts[t].potential
+        weight = weights(own, chasers, behind, t)
+        choices = [summed_reply(rows_best, weight), summed_reply(rows_fail, weight)]
         clearance, filtered = None, False
         if self.safety:
             clearance_of = self._clearance_all(games[0].candidate_positions("ego"), chasers)
             safe = clearance_of >= s.safety.margin
-            choices = [summed_reply(rows_best), summed_reply(rows_fail)]
             safe_choices = [
-                safe_reply(np.sum(rows, axis=0), safe, clearance_of) for rows in (rows_best, rows_fail)
+                safe_reply(
+                    np.sum([w * row for w, row in zip(weight, rows, strict=True)], axis=0), safe, clearance_of
+                )
+                for rows in (rows_best, rows_fail)
             ]
             filtered = safe_choices != choices
             choices = safe_choices
-        else:
-            choices = [summed_reply(rows_best), summed_reply(rows_fail)]
         best, fail_safe = games[t].trajectories("ego", choices)  # the ego's candidates, from any game
         mixed = mix(best, fail_safe, potential)
         if self.safety:
@@ -415,7 +417,7 @@ class EgoController:
             giving_way=self._edge is not None,
             threat=t,
             rivals=parts,
-            ego_choices=summed_ego_levels([games[i] for i in behind]),
+            ego_choices=summed_ego_levels([games[i] for i in behind], weight),
         )
 
     def _clearance_all(self, paths: np.ndarray, chasers: tuple[RobotState, ...]) -> np.ndarray:

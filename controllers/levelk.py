@@ -356,22 +356,26 @@ def play_numpy(model: GameModel, *, ego: RobotState, opponent: RobotState) -> Ga
     )
 
 
-def summed_reply(rows: list[np.ndarray]) -> int:
-    """The ego's best candidate against several opponents at once: the one that minimises the sum of
-    their rewards R^o [m] (each row: one opponent's reward against every ego candidate), compared
-    on the 1e-9 m grid, ties to the lowest index (the rule of ``solve_levels``)."""
+def summed_reply(rows: list[np.ndarray], weights: list[float] | None = None) -> int:
+    """The ego's best candidate against several opponents at once: the one that minimises the sum
+    of their rewards R^o [m] (each row: one opponent's reward against every ego candidate), each
+    times its weight (default 1), compared on the 1e-9 m grid, ties to the lowest index (the rule
+    of ``solve_levels``)."""
+    if weights is not None:
+        rows = [w * row for w, row in zip(weights, rows, strict=True)]
     total = rows[0] if len(rows) == 1 else np.sum(rows, axis=0)
     return int(np.rint(total * 1e9).argmin())
 
 
-def summed_ego_levels(games: list[Game]) -> tuple[int, ...]:
+def summed_ego_levels(games: list[Game], weights: list[float] | None = None) -> tuple[int, ...]:
     """The ego's level-0..3 candidates against several opponents, one game per opponent.
 
     Level 0 answers every opponent standing still, level k every opponent's own level-(k-1)
     choice (each opponent's level k-1 best-responds to the ego in its two-robot game): the summed
-    reward (``summed_reply``). With one game this is that game's ``ego_choice``.
+    reward (``summed_reply``, with the opponents' ``weights``). With one game this is that game's
+    ``ego_choice``.
     """
-    ego = [summed_reply([g.stationary for g in games])]
+    ego = [summed_reply([g.stationary for g in games], weights)]
     for k in range(1, EGO_LEVELS):
-        ego.append(summed_reply([g.reward[g.opponent_choice[k - 1]] for g in games]))
+        ego.append(summed_reply([g.reward[g.opponent_choice[k - 1]] for g in games], weights))
     return tuple(ego)

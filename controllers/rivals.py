@@ -4,6 +4,7 @@ which chaser is the most threatening."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -21,6 +22,10 @@ from controllers.kinematics import RobotState
 from controllers.levelk import Game
 from controllers.mixing import update_potential
 from controllers.records import fast_init
+
+DISCOUNT_M = 1.0
+"""How fast a chaser's weight in the ego's summed game falls with how much farther back it is
+than the most threatening one [m] (``weights``)."""
 
 
 @dataclass
@@ -95,3 +100,12 @@ def threat(ego: RobotState, chasers: tuple[RobotState, ...]) -> int:
     behind = still_behind(ego, chasers)
     gaps = [round(abs(ego.x - chasers[i].x), 9) for i in behind]
     return behind[gaps.index(min(gaps))]
+
+
+def weights(ego: RobotState, chasers: tuple[RobotState, ...], behind: list[int], most: int) -> list[float]:
+    """Each chaser's weight in the ego's summed game, for the chasers ``behind`` (in that order):
+    exp(-(g_i - g_most) / ``DISCOUNT_M``), g the gap to passing (ego x minus its x [m]) and
+    ``most`` the most threatening chaser (``threat``): 1 for it and for any chaser level with it,
+    0.37 for one a metre farther back."""
+    gap = ego.x - chasers[most].x
+    return [math.exp(-max(ego.x - chasers[i].x - gap, 0.0) / DISCOUNT_M) for i in behind]

@@ -15,7 +15,7 @@ from controllers.kinematics import RobotState
 from controllers.levelk import Game, play, play_numpy, summed_ego_levels, summed_reply
 from controllers.opponents import CHASER_MARGIN_M, keep_clear_speed
 from controllers.players import Observation
-from controllers.rivals import threat
+from controllers.rivals import DISCOUNT_M, threat, weights
 
 SETTINGS = Settings()
 
@@ -29,6 +29,17 @@ def test_the_summed_reply_minimises_the_sum_of_the_rewards_by_hand():
     assert summed_reply([a, b]) == 2
     c = np.array([0.0, -0.5, 1.0])  # 4, 3.7, 4.5: candidate 1
     assert summed_reply([a, b, c]) == 1
+    # B weighted by a half: 2.5, 3.1, 3.25: candidate 0
+    assert summed_reply([a, b], [1.0, 0.5]) == 0
+
+
+def test_a_chaser_farther_back_than_the_threat_weighs_less_by_hand():
+    ego = RobotState(5.0, 1.5, 0.0)
+    chasers = (RobotState(4.5, 1.0, 0.0), RobotState(3.5, 2.0, 0.0), RobotState(4.5, 2.0, 0.0))
+    # the threat (0.5 m to pass) and the one level with it: 1; a metre farther back: e^-1
+    assert DISCOUNT_M == 1.0
+    assert weights(ego, chasers, [0, 1, 2], 0) == pytest.approx([1.0, np.exp(-1.0), 1.0], abs=1e-15)
+    assert weights(ego, chasers, [1, 2], 2) == pytest.approx([np.exp(-1.0), 1.0], abs=1e-15)
 
 
 def test_summed_rewards_within_the_nanometre_grid_tie_to_the_lowest_index():
@@ -84,7 +95,7 @@ def test_best_and_fail_safe_answer_the_sum_with_the_threats_least_likely_level(n
     # First decision: both beliefs even, so k* = 0 and k_fail = 1 for both chasers. Best: the sum
     # of both level-0 rows; fail-safe: the nearer chaser's level-1 row plus the other's level-0.
     ego = RobotState(3.0, 1.5, 0.0, 0.55)
-    close, far = RobotState(2.4, 1.1, 0.05, 0.6), RobotState(1.5, 2.0, -0.1, 0.6)
+    close, far = RobotState(2.4, 1.0, 0.05, 0.6), RobotState(1.5, 2.0, -0.1, 0.6)
     a, b = (close, far) if near == 0 else (far, close)
     decision, model = _two_chaser_decision("mixed", ego, a, b)
     games = [play_numpy(model, ego=ego, opponent=o) for o in (a, b)]  # the independent numpy path
@@ -92,9 +103,13 @@ def test_best_and_fail_safe_answer_the_sum_with_the_threats_least_likely_level(n
     def row(i, level):
         return games[i].reward[games[i].opponent_choice[level]]
 
-    best = int(np.argmin(np.rint((row(0, 0) + row(1, 0)) * 1e9)))
     other = 1 - near
-    fail = int(np.argmin(np.rint((row(near, 1) + row(other, 0)) * 1e9)))
+    w = np.ones(2)
+    w[other] = np.exp(-0.9)  # 1.5 m to pass against the threat's 0.6 m
+    best = int(np.argmin(np.rint((w[0] * row(0, 0) + w[1] * row(1, 0)) * 1e9)))
+    fail = int(np.argmin(np.rint((w[near] * row(near, 1) + w[other] * row(other, 0)) * 1e9)))
+    unweighted = int(np.argmin(np.rint((row(0, 0) + row(1, 0)) * 1e9)))
+    assert best != unweighted  # these states tell the weighted sum from the plain one
     assert decision.threat == near
     assert (decision.estimated_level, decision.fail_level) == (0, 1)
     candidates = games[0].trajectories("ego", [best, fail])
