@@ -195,3 +195,23 @@ def test_an_ego_against_one_chaser_keeps_no_rivals():
     o = RobotState(-1.0, 1.2, 0.0, 0.5)
     d = ego.decide(Observation(0, 0.0, RobotState(0.0, 1.5, 0.0, 0.5), o, np.array([[o.x, o.y]])))
     assert (d.rivals, d.ego_choices, d.threat, ego.rivals) == ((), (), 0, [])
+
+
+def _acted(chasers: tuple[RobotState, ...]):
+    """A fresh safe controller after its first step against ``chasers``."""
+    ego_state = RobotState(3.0, 1.5, 0.0, 0.55)
+    safe = Workshop(SETTINGS).ego("safe")
+    paths = tuple(np.array([[c.x, c.y]]) for c in chasers)
+    action = safe.act(Observation(0, 0.0, ego_state, chasers[0], paths[0], chasers[1:], paths[1:]))
+    return safe, action
+
+
+def test_the_escape_check_covers_every_chaser():
+    far = RobotState(0.0, 1.0, 0.0, 0.5)  # 3 m back: out of reach
+    right_behind = RobotState(2.62, 1.5, 0.0, 0.61)  # in the ego's lane, 0.08 m bumper gap
+    alone_far, _ = _acted((far,))
+    alone_near, _ = _acted((right_behind,))
+    assert alone_far._edge is None and alone_near._edge is not None  # only the near one makes it give way
+    for chasers in ((far, right_behind), (right_behind, far)):
+        both, action = _acted(chasers)
+        assert action.giving_way and both._edge == alone_near._edge
