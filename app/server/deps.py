@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import re
 from typing import Annotated
 
 from fastapi import Depends, Header, HTTPException, Path, Query, Request
 
+from app.server.bodies import ID_PATTERN
 from app.server.state import AppState
 
 
@@ -68,3 +70,18 @@ def pair_view(state: AppState, participant_id: str, role: str = "participant") -
         return state.viz.pair(participant_id, role)
     except RuntimeError as exc:  # ViewUnavailable
         raise HTTPException(503, str(exc), headers={"Retry-After": "5"}) from None
+
+
+def participant_or_404(state: AppState, participant_id: str) -> dict:
+    """The stored participant; 422 for an id that cannot be one, 404 for an unknown one."""
+    if not re.match(ID_PATTERN, participant_id):
+        raise HTTPException(422, "participant ids are 1-64 characters of A-Z a-z 0-9 _ -")
+    participant = state.store.get_participant(participant_id)
+    if participant is None:
+        raise HTTPException(404, f"no participant {participant_id!r}")
+    return participant
+
+
+def public_participant(participant: dict) -> dict:
+    """A participant's row without its token hash."""
+    return {k: v for k, v in participant.items() if k != "token_hash"}

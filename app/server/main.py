@@ -24,15 +24,23 @@ from app.race.exclusion import ExclusionRules
 from app.server import errors
 from app.server.config import ServerSettings
 from app.server.consent import load_consent, placeholder_warning
+from app.server.dashboard_services import DashboardServices
 from app.server.routers import (
     dashboard,
     dashboard_pages,
     dashboard_push,
-    experimenter,
+    export,
+    health,
     pages,
     participant,
+    participants,
     questionnaire,
+    server_api,
+    sessions,
+    studies,
+    trials,
     view_proxy,
+    viser_client,
     ws,
 )
 from app.server.security import Guard, redact_tokens
@@ -194,7 +202,12 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
         if token:
             log.info("experimenter token (shown once, stored hashed): %s", token)
         tune_garbage_collector()
-        yield
+        services = DashboardServices(own_store.path)  # study jobs, re-runs, replays: stopped first
+        app.state.dashboard = services
+        try:
+            yield
+        finally:
+            services.close()
         await sessions.close()
         if state.viz is not None:
             state.viz.stop()
@@ -207,15 +220,22 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
     app.add_exception_handler(StoreFault, _fault)
     app.add_exception_handler(sqlite3.DatabaseError, _busy)
     app.add_middleware(Guard)
-    app.include_router(experimenter.router)
-    app.include_router(participant.router)
-    app.include_router(questionnaire.router)
-    app.include_router(pages.router)
-    app.include_router(ws.router)
-    app.include_router(view_proxy.router)
+    app.include_router(health.router)
+    app.include_router(participants.router)
+    app.include_router(trials.router)
+    app.include_router(sessions.router)
+    app.include_router(studies.router)
+    app.include_router(export.router)
+    app.include_router(server_api.router)
     app.include_router(dashboard.router)
     app.include_router(dashboard_push.router)
+    app.include_router(participant.router)
+    app.include_router(questionnaire.router)
+    app.include_router(ws.router)
+    app.include_router(view_proxy.router)
+    app.include_router(pages.router)
     app.include_router(dashboard_pages.router)
+    app.include_router(viser_client.router)
     app.mount("/static", StaticFiles(directory=STATIC, check_dir=False), name="static")
     return app
 

@@ -147,3 +147,8 @@ def _blocked(
                 items.append({"controller": controller, "seed": seed, "practice": False, "block": block})
             block += 1
     return items
+
+
+def protocol_plan(state, number: int, seed: int) -> dict:
+    """The plan of participant ``number`` under the server's protocol, naming its version."""
+    return {**state.protocol.plan(number, seed), "protocol_version": state.protocol_version["version"]}

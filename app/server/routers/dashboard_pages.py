@@ -1,45 +1,19 @@
-"""The dashboard's pages: ``/dashboard`` (static/dashboard.html) and Viser's client for replays.
-
-``/viser-client/`` serves the client build that ships with viser; opened with
-``?playbackPath=<url of a .viser file>`` it plays that recording with a timeline.
-"""
+"""The dashboard's page: ``/dashboard`` (static/dashboard.html; it asks for the experimenter token)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from fastapi import APIRouter, HTTPException
-from fastapi.responses import FileResponse, RedirectResponse
+from fastapi import APIRouter
+from fastapi.responses import FileResponse
 
-router = APIRouter()
+router = APIRouter(prefix="/dashboard")
 
 STATIC = Path(__file__).resolve().parents[3] / "static"
 """The project's static pages."""
 
 
-def viser_client_index() -> Path:
-    """index.html of the viser client build installed with the viser package."""
-    import viser
-
-    return Path(viser.__file__).resolve().parent / "client" / "build" / "index.html"
-
-
-@router.get("/dashboard", include_in_schema=False)
+@router.get("", include_in_schema=False)
 def dashboard() -> FileResponse:
     """The experimenter's dashboard (it asks for the experimenter token)."""
     return FileResponse(STATIC / "dashboard.html", media_type="text/html; charset=utf-8")
-
-
-@router.get("/viser-client", include_in_schema=False)
-def viser_client_redirect() -> RedirectResponse:
-    """Viser's client lives under /viser-client/."""
-    return RedirectResponse("/viser-client/")
-
-
-@router.get("/viser-client/", include_in_schema=False)
-def viser_client() -> FileResponse:
-    """Viser's own web client (one self-contained page)."""
-    index = viser_client_index()
-    if not index.is_file():
-        raise HTTPException(503, f"the viser client build is missing ({index})")
-    return FileResponse(index, media_type="text/html; charset=utf-8")

@@ -20,7 +20,7 @@ from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 from fastapi.encoders import jsonable_encoder
 
 from app.server.dashboard_live import live_answer
-from app.server.routers.dashboard import running_job
+from app.server.dashboard_services import running_job
 
 router = APIRouter(prefix="/api/dashboard")
 

@@ -19,10 +19,10 @@ from fastapi.responses import FileResponse, HTMLResponse, RedirectResponse, Resp
 
 from app.server.bodies import ID_PATTERN
 from app.server.deps import WRITE_WAIT_S, State
-from app.server.routers.experimenter import protocol_plan
+from app.server.plans import protocol_plan
 from app.storage.store import RegistrationFull, RegistrationRefused
 
-router = APIRouter()
+router = APIRouter(prefix="/join")
 
 JOIN_PAGE = Path(__file__).resolve().parents[3] / "static" / "join.html"
 """The participant page (plain HTML; its scripts and styles come from /static)."""
@@ -32,7 +32,7 @@ TOKEN_SHAPE = re.compile(r"[A-Za-z0-9_-]{1,200}")
 """What a join token can look like (URL-safe base64); anything else is a damaged link."""
 
 
-@router.get("/join", include_in_schema=False)
+@router.get("", include_in_schema=False)
 def join(state: State, token: str | None = None) -> Response:
     """The participant page; 403 and a page that explains for a token no participant holds, 400 for
     one that cannot be a token. Without a token (a reload after the page removed it) the page signs
@@ -78,7 +78,7 @@ def bad_link_page(title: str, why: str, status: int) -> HTMLResponse:
     return HTMLResponse(page, status_code=status, headers={"Cache-Control": "no-store"})
 
 
-@router.get("/join/{study_code}", include_in_schema=False)
+@router.get("/{study_code}", include_in_schema=False)
 def self_register(
     study_code: Annotated[str, FastApiPath(max_length=64)],
     state: State,

@@ -84,6 +84,20 @@ class PageSession(BaseModel):
     credential: str
 
 
+@router.get("")
+def me(participant: Participant, state: State) -> dict:
+    """The participant's own status: plan position, phase, and the Viser port."""
+    session = state.sessions.sessions.get(participant["id"])
+    return {
+        "id": participant["id"],
+        "status": participant.get("status"),
+        "position": participant.get("plan_position") or 0,
+        "trials": len(participant["plan"]["trials"]),
+        "phase": session.phase if session else None,
+        "viser_port": state.viser_port,
+    }
+
+
 @router.post("/session")
 def page_session(participant: Participant, state: State) -> PageSession:
     """Trade the join link's token (or an earlier credential) for a new page session credential."""

@@ -37,7 +37,7 @@ from app.server.access import consent_refusal
 from app.viz.pairing import PAIRING_ID
 
 log = logging.getLogger(__name__)
-router = APIRouter()
+router = APIRouter(prefix="/view/ws")
 
 FORWARDED = {
     "participant": frozenset({"ViewerCameraMessage"}),
@@ -84,7 +84,7 @@ def forwarded(frame: bytes, role: str) -> bool:
     return message_type(frame) in FORWARDED.get(role, frozenset())
 
 
-@router.websocket("/view/ws/{pairing_id}")
+@router.websocket("/{pairing_id}")
 async def view_socket(websocket: WebSocket, pairing_id: str) -> None:
     """A browser's Viser client, paired by ``pairing_id``, proxied to the loopback Viser process."""
     state = websocket.app.state.racelab

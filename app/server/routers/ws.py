@@ -42,7 +42,7 @@ from app.live.sessions import CLOSE_REFUSED, CLOSE_TAKEN_OVER, TAKEN_OVER_REASON
 from app.server.access import consent_refusal
 from app.storage.writer import StoreFault
 
-router = APIRouter()
+router = APIRouter(prefix="/ws")
 
 CLOSE_STORE_FAULT = 4503
 """Close code while the database cannot be read or written (the page reconnects, as after a drop)."""
@@ -66,7 +66,7 @@ CLOSE_FLOOD = 1008
 FLOOD_REASON = f"too many messages (more than {MAX_MESSAGES_PER_S} per second): connection closed"
 
 
-@router.websocket("/ws")
+@router.websocket("")
 async def participant_socket(websocket: WebSocket, token: str = "") -> None:
     """One participant connection; ``?token=`` is the participant's token."""
     state = websocket.app.state.racelab

@@ -1,8 +1,8 @@
-"""HTTP endpoints: health, participants and plans, trials, live sessions (thin routers)."""
+"""The experimenter's participants: ``/api/participants`` (create with a plan, list, read, change,
+reset consent, a new join link, delete, erase their data)."""
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 from typing import Annotated, Literal, Self
 
@@ -10,16 +10,20 @@ from anyio import from_thread
 from fastapi import APIRouter, HTTPException, Query
 from pydantic import BaseModel, Field
 
-from app.live.lateness import lateness_percentiles
 from app.race.players import CONTROLLERS, EGO_CONTROLLERS, ControllerName
 from app.server.access import ERASED_REASON, WITHDRAWN_REASON, consent_given, status_change_refusal
 from app.server.bodies import ID_PATTERN, StrictBody
-from app.server.deps import WRITE_WAIT_S, Experimenter, Participant, RowId, State, pair_view
-from app.server.page_health import page_health
-from app.server.plans import make_plan
+from app.server.deps import (
+    WRITE_WAIT_S,
+    Experimenter,
+    State,
+    participant_or_404,
+    public_participant,
+)
+from app.server.plans import make_plan, protocol_plan
 from app.storage.store import utc_now
 
-router = APIRouter()
+router = APIRouter(prefix="/api/participants", tags=["participants"])
 
 
 class NewParticipant(StrictBody):
@@ -88,13 +92,7 @@ class CreatedParticipant(JoinLink):
     plan: dict
 
 
-@router.get("/health")
-def health(state: State) -> dict:
-    """'ok' once the server is ready; the Viser port it really got (None without Viser)."""
-    return {"status": "ok", "viser_port": state.viser_port, "clock": state.config.clock}
-
-
-@router.post("/api/participants", status_code=201)
+@router.post("", status_code=201)
 def create_participant(body: NewParticipant, state: State, _: Experimenter) -> CreatedParticipant:
     """Create a participant with a counterbalanced plan; returns the join link with their token."""
     if body.id == "sim":
@@ -151,11 +149,6 @@ def create_participant(body: NewParticipant, state: State, _: Experimenter) -> C
     return CreatedParticipant.for_token(body.id, token, plan=state.store.get_plan(body.id))
 
 
-def protocol_plan(state, number: int, seed: int) -> dict:
-    """The plan of participant ``number`` under the server's protocol, naming its version."""
-    return {**state.protocol.plan(number, seed), "protocol_version": state.protocol_version["version"]}
-
-
 def _check_profile(input_source: str, devices: Path) -> None:
     """422 unless a 'pygame:NAME' source names a device profile the server has."""
     if ":" not in input_source:
@@ -172,24 +165,27 @@ def _check_profile(input_source: str, devices: Path) -> None:
         raise HTTPException(422, f"unknown device profile {name!r}; the server has: {known}")
 
 
-@router.get("/api/participants")
+@router.get("")
 def list_participants(state: State, _: Experimenter) -> list[dict]:
     """Every participant with status and plan position (no tokens)."""
-    return [_public(p) for p in state.store.list_participants()]
+    return [public_participant(p) for p in state.store.list_participants()]
 
 
-@router.get("/api/participants/{participant_id}")
+@router.get("/{participant_id}")
 def get_participant(participant_id: str, state: State, _: Experimenter) -> dict:
     """One participant, with their plan and trials."""
-    participant = _participant_or_404(state, participant_id)
-    return {**_public(participant), "trials": state.store.list_trials(participant_id=participant_id)}
+    participant = participant_or_404(state, participant_id)
+    return {
+        **public_participant(participant),
+        "trials": state.store.list_trials(participant_id=participant_id),
+    }
 
 
-@router.patch("/api/participants/{participant_id}")
+@router.patch("/{participant_id}")
 def update_participant(participant_id: str, body: ParticipantUpdate, state: State, _: Experimenter) -> dict:
     """Change notes or status. A withdrawal (and a refusal of consent) is final: 409 for any other
     status then; only the participant's new consent (after ``/consent/reset``) brings them back."""
-    participant = _participant_or_404(state, participant_id)
+    participant = participant_or_404(state, participant_id)
     fields = body.model_dump(exclude_none=True)
     refusal = status_change_refusal(participant, fields.get("status"))
     if refusal is not None:
@@ -198,15 +194,15 @@ def update_participant(participant_id: str, body: ParticipantUpdate, state: Stat
         state.store.update_participant(participant_id, wait_s=WRITE_WAIT_S, **fields)
     if fields.get("status") == "withdrawn":  # nothing more is recorded: close their sockets
         from_thread.run(state.sessions.disconnect, participant_id, WITHDRAWN_REASON)
-    return _public(_participant_or_404(state, participant_id))
+    return public_participant(participant_or_404(state, participant_id))
 
 
-@router.post("/api/participants/{participant_id}/consent/reset")
+@router.post("/{participant_id}/consent/reset")
 def reset_consent(participant_id: str, state: State, _: Experimenter) -> dict:
     """Show a withdrawn or declined participant the consent form again (status 'invited'): they
     race again only once they consent anew (a new consent record with its text's hash); the old
     records stay in the consent's ``history``."""
-    participant = _participant_or_404(state, participant_id)
+    participant = participant_or_404(state, participant_id)
     status = participant.get("status")
     if status not in ("withdrawn", "declined") and consent_given(participant) is not False:
         raise HTTPException(
@@ -219,13 +215,13 @@ def reset_consent(participant_id: str, state: State, _: Experimenter) -> dict:
     state.store.update_participant(
         participant_id, consent={"history": history}, status="invited", wait_s=WRITE_WAIT_S
     )
-    return _public(_participant_or_404(state, participant_id))
+    return public_participant(participant_or_404(state, participant_id))
 
 
-@router.post("/api/participants/{participant_id}/link")
+@router.post("/{participant_id}/link")
 def new_join_link(participant_id: str, state: State, _: Experimenter) -> JoinLink:
     """A new join link for a participant who lost theirs; the old link stops working."""
-    _participant_or_404(state, participant_id)
+    participant_or_404(state, participant_id)
     if participant_id == "sim":
         raise HTTPException(422, "the simulated participant 'sim' cannot join")
     token = state.store.reset_participant_token(participant_id, wait_s=WRITE_WAIT_S)
@@ -237,7 +233,7 @@ def new_join_link(participant_id: str, state: State, _: Experimenter) -> JoinLin
     return JoinLink.for_token(participant_id, token)
 
 
-@router.delete("/api/participants/{participant_id}")
+@router.delete("/{participant_id}")
 def delete_participant(
     participant_id: str,
     state: State,
@@ -245,7 +241,7 @@ def delete_participant(
     confirm: Annotated[str | None, Query(max_length=64)] = None,
 ) -> dict:
     """Delete a participant and all their data; ``?confirm=ID`` must repeat the id."""
-    _participant_or_404(state, participant_id)
+    participant_or_404(state, participant_id)
     if confirm != participant_id:
         raise HTTPException(400, "confirm the deletion with ?confirm=<the participant's id>")
     from_thread.run(
@@ -257,7 +253,7 @@ def delete_participant(
     return {"deleted": participant_id}
 
 
-@router.delete("/api/participants/{participant_id}/data")
+@router.delete("/{participant_id}/data")
 def erase_participant_data(
     participant_id: str,
     state: State,
@@ -268,7 +264,7 @@ def erase_participant_data(
     calibration) from the database file, keeping a tombstone: their id, number and plan with
     status 'deleted', so numbering and counts stay honest. ``?confirm=ID`` must repeat the id.
     Answers the rows deleted per table once the file holds none of it (WAL truncated)."""
-    participant = _participant_or_404(state, participant_id)
+    participant = participant_or_404(state, participant_id)
     if participant_id == "sim":
         raise HTTPException(422, "the simulated participant 'sim' has no personal data; delete its studies")
     if confirm != participant_id:
@@ -278,125 +274,3 @@ def erase_participant_data(
     from_thread.run(lambda: state.sessions.disconnect(participant_id, ERASED_REASON, forget=True))
     deleted = state.store.erase_participant_data(participant_id, wait_s=WRITE_WAIT_S).result()
     return {"erased": participant_id, "status": "deleted", "deleted_rows": deleted}
-
-
-@router.get("/api/trials")
-def list_trials(
-    state: State,
-    _: Experimenter,
-    participant_id: Annotated[str | None, Query(pattern=ID_PATTERN)] = None,
-    status: Annotated[str | None, Query(pattern="^(running|finished|aborted|invalid)$")] = None,
-) -> list[dict]:
-    """Stored trials, optionally of one participant or one status."""
-    return state.store.list_trials(participant_id=participant_id, status=status)
-
-
-@router.get("/api/trials/{trial_id}")
-def get_trial(trial_id: RowId, state: State, _: Experimenter) -> dict:
-    """One trial with its ticks and decisions."""
-    trial = state.store.get_trial(trial_id)
-    if trial is None:
-        raise HTTPException(404, f"no trial {trial_id}")
-    return {**trial, "ticks": state.store.ticks(trial_id), "decisions": state.store.decisions(trial_id)}
-
-
-@router.get("/api/store")
-def store_health(state: State, _: Experimenter) -> dict:
-    """The database writer: telemetry rows held in memory (now and at most), written, dropped, lock
-    retries and the longest lock wait [s] (``app.storage.writer.WriterStats``)."""
-    return state.store.writer_stats()
-
-
-@router.get("/api/sessions")
-def list_sessions(state: State, _: Experimenter) -> list[dict]:
-    """Every live session: phase, time, gap, belief, P_c, input health, tick lateness and the
-    participant page's health (its frame rate, input rate, focus, 3D view)."""
-    return [_session_summary(s, state.viz) for s in state.sessions.sessions.values()]
-
-
-class ObserverPairing(BaseModel):
-    """How to open an experimenter's Viser client on a participant's race."""
-
-    path: str = Field(description="websocket path for the Viser client: /view/ws/<pairing id>, one use")
-    url_path: str = Field(description="the client's page on this server; {ws} stands for ws(s)://host:port")
-    expires_s: float = Field(description="the pairing id is gone unless a client uses it within this [s]")
-
-
-@router.post("/api/sessions/{participant_id}/observe")
-def observe_session(participant_id: str, state: State, _: Experimenter) -> ObserverPairing:
-    """A pairing for an observer: a Viser client showing the race with every layer (409 without Viser)."""
-    if state.viz is None:
-        raise HTTPException(409, "this server runs without the live 3D view (--no-viser)")
-    _participant_or_404(state, participant_id)
-    path = f"/view/ws/{pair_view(state, participant_id, role='observer')}"
-    return ObserverPairing(
-        path=path,
-        url_path=f"/viser-client/?websocket={{ws}}{path}",
-        expires_s=state.viz.pairings.observer_ttl_s,
-    )
-
-
-@router.post("/api/sessions/{participant_id}/{action}")
-def control_session(participant_id: str, action: str, state: State, _: Experimenter) -> dict:
-    """Pause, resume or abort a participant's running trial."""
-    session = state.sessions.sessions.get(participant_id)
-    if session is None:
-        raise HTTPException(404, f"no live session of {participant_id!r}")
-    if action == "pause":
-        session.paused = True
-    elif action == "resume":
-        session.paused = False
-    elif action == "abort":
-        session.abort("aborted by the experimenter")
-    else:
-        raise HTTPException(404, f"unknown action {action!r}; use pause, resume or abort")
-    return _session_summary(session, state.viz)
-
-
-@router.get("/api/me")
-def me(participant: Participant, state: State) -> dict:
-    """The participant's own status: plan position, phase, and the Viser port."""
-    session = state.sessions.sessions.get(participant["id"])
-    return {
-        "id": participant["id"],
-        "status": participant.get("status"),
-        "position": participant.get("plan_position") or 0,
-        "trials": len(participant["plan"]["trials"]),
-        "phase": session.phase if session else None,
-        "viser_port": state.viser_port,
-    }
-
-
-def _participant_or_404(state, participant_id: str) -> dict:
-    if not re.match(ID_PATTERN, participant_id):
-        raise HTTPException(422, "participant ids are 1-64 characters of A-Z a-z 0-9 _ -")
-    participant = state.store.get_participant(participant_id)
-    if participant is None:
-        raise HTTPException(404, f"no participant {participant_id!r}")
-    return participant
-
-
-def _public(participant: dict) -> dict:
-    return {k: v for k, v in participant.items() if k != "token_hash"}
-
-
-def _session_summary(session, viz=None) -> dict:
-    state = session.state()
-    lateness = lateness_percentiles(session.lateness)
-    return {
-        "participant_id": session.participant_id,
-        "phase": session.phase,
-        "paused": session.paused,
-        "t": state.t,
-        "gap": state.gap,
-        "belief": state.belief,
-        "potential": state.potential,
-        "trial": state.trial,
-        "trials": state.trials,
-        "input_stale": state.input_stale,
-        "lateness_p99_ms": lateness["p99"] * 1e3,
-        "lateness_max_ms": lateness["max"] * 1e3,
-        "ego": state.ego.model_dump(),
-        "opponent": state.opponent.model_dump(),
-        "page": page_health(session, viz),
-    }
