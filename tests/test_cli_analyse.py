@@ -8,8 +8,8 @@ import sqlite3
 
 import pytest
 
-from app.server.plans import make_plan
 from app.storage.store import Store
+from app.study.plans import make_plan
 from tests.support.cli import racelab
 
 PEOPLE = 10

@@ -11,8 +11,8 @@ from html.parser import HTMLParser
 
 import pytest
 
-from app.server.plans import make_plan
 from app.storage.store import Store
+from app.study.plans import make_plan
 from tests.support.browser import artifact, launch
 from tests.support.cli import racelab
 

@@ -14,7 +14,7 @@ from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from app.server.plans import blocks_of
+from app.study.plans import blocks_of
 from app.study.protocol import Protocol, render_screen
 
 

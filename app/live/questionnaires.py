@@ -2,7 +2,7 @@
 
 After the plan item at index ``i`` finished (the session's position is then i + 1) these are due,
 in this order: every ``after_trial`` questionnaire, every ``after_block`` one when item i ends its
-block (``app.server.plans.blocks_of``), and after the plan's last item every ``end`` one; each in
+block (``app.study.plans.blocks_of``), and after the plan's last item every ``end`` one; each in
 the file's order, and after practice only those marked ``practice``. A questionnaire is done
 when every item has a row (a skipped optional item has one without a value), so the server, not
 the page, knows where a reload resumes. The session stays in phase 'questionnaire' until all due
@@ -17,8 +17,8 @@ from datetime import datetime
 from typing import Any
 
 from app.questionnaires.spec import Loaded
-from app.server.plans import blocks_of
 from app.storage.store import Store, utc_now
+from app.study.plans import blocks_of
 
 DURATION_SLACK_S = 2.0
 """How much longer than the server saw pass an answer's page-measured time may be [s]."""

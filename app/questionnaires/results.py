@@ -19,11 +19,10 @@ from __future__ import annotations
 import sqlite3
 from collections import defaultdict
 from collections.abc import Iterable, Mapping
-from itertools import combinations
 from pathlib import Path
 from typing import Any
 
-from app.race.human_analysis import mean_interval, wilcoxon_test
+from app.race.human_analysis import summarise
 from app.race.results import WITHDRAWN, controllers_of
 
 
@@ -47,39 +46,6 @@ def _numeric_values(
                 mean = sum(values[i] for i in score["mean_of"]) / len(score["mean_of"])
                 out[score["id"]].append((key[0], controller_of[key], mean))
     return out
-
-
-def summarise(
-    values: list[tuple[str, str | None, float]], controllers: list[str | None], metric: str
-) -> dict[str, Any]:
-    """Per controller: each participant's mean, then their mean with its t interval; and the
-    paired Wilcoxon test for each pair of controllers (participants with both)."""
-    per_person: dict[str | None, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
-    for person, controller, value in values:
-        per_person[controller][person].append(value)
-    means = {c: {p: sum(v) / len(v) for p, v in people.items()} for c, people in per_person.items()}
-    rows = []
-    for controller in controllers:
-        people = means.get(controller, {})
-        interval = mean_interval(list(people.values()))
-        answers = sum(len(v) for v in per_person.get(controller, {}).values())
-        rows.append({"controller": controller, **interval, "answers": answers})
-    tests = []
-    for first, second in combinations([c for c in controllers if c is not None], 2):
-        both = sorted(set(means.get(first, {})) & set(means.get(second, {})))
-        differences = [means[second][p] - means[first][p] for p in both]
-        tests.append(wilcoxon_test(differences, metric, first, second) | {"participants": len(both)})
-    return {
-        "per_controller": rows,
-        "tests": tests,
-        "participants": [
-            {
-                "participant_id": p,
-                "means": {str(c): means[c][p] for c in controllers if p in means.get(c, {})},
-            }
-            for p in sorted({p for people in means.values() for p in people})
-        ],
-    }
 
 
 def questionnaire_results(

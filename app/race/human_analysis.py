@@ -481,3 +481,36 @@ def format_exclusions(excluded: Mapping[str, Any]) -> str:
     if excluded["no_outcome"]:
         parts.append(f"{excluded['no_outcome']} no outcome")
     return f"excluded {excluded['total']} trial(s)" + (f": {'; '.join(parts)}" if parts else "")
+
+
+def summarise(
+    values: list[tuple[str, str | None, float]], controllers: list[str | None], metric: str
+) -> dict[str, Any]:
+    """Per controller: each participant's mean, then their mean with its t interval; and the
+    paired Wilcoxon test for each pair of controllers (participants with both)."""
+    per_person: dict[str | None, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
+    for person, controller, value in values:
+        per_person[controller][person].append(value)
+    means = {c: {p: sum(v) / len(v) for p, v in people.items()} for c, people in per_person.items()}
+    rows = []
+    for controller in controllers:
+        people = means.get(controller, {})
+        interval = mean_interval(list(people.values()))
+        answers = sum(len(v) for v in per_person.get(controller, {}).values())
+        rows.append({"controller": controller, **interval, "answers": answers})
+    tests = []
+    for first, second in combinations([c for c in controllers if c is not None], 2):
+        both = sorted(set(means.get(first, {})) & set(means.get(second, {})))
+        differences = [means[second][p] - means[first][p] for p in both]
+        tests.append(wilcoxon_test(differences, metric, first, second) | {"participants": len(both)})
+    return {
+        "per_controller": rows,
+        "tests": tests,
+        "participants": [
+            {
+                "participant_id": p,
+                "means": {str(c): means[c][p] for c in controllers if p in means.get(c, {})},
+            }
+            for p in sorted({p for people in means.values() for p in people})
+        ],
+    }

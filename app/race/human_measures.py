@@ -21,6 +21,8 @@ import math
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
+from app.race.human_analysis import summarise
+
 MEASURES = ("closest_gap_m", "closest_distance_m", "alongside_s", "passing_attempts")
 """The per-trial measures, in the order the views list them."""
 
@@ -51,8 +53,7 @@ def measures_by_controller(
 ) -> dict[str, Any]:
     """Each measure by controller over the counted ``trials`` (participant_id, controller, id),
     their ``measures`` by trial id: per controller the participants' means' mean with its interval,
-    and the paired Wilcoxon tests (``app.questionnaires.results.summarise``)."""
-    from app.questionnaires.results import summarise
+    and the paired Wilcoxon tests (``app.race.human_analysis.summarise``)."""
     from app.race.results import controllers_of
 
     rows = [t for t in trials if t["id"] in measures]

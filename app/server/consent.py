@@ -17,9 +17,7 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-import nh3
-from markdown_it import MarkdownIt
-
+from app.safe_markdown import render_markdown, sanitise
 from app.textfiles import read_text_file
 
 TEMPLATE = Path(__file__).resolve().parents[2] / "data" / "consent_template.md"
@@ -27,15 +25,6 @@ TEMPLATE = Path(__file__).resolve().parents[2] / "data" / "consent_template.md"
 
 MAX_BYTES = 200_000
 """Largest consent file taken [bytes]."""
-
-ALLOWED_TAGS = frozenset(
-    {"h1", "h2", "h3", "h4", "h5", "h6", "p", "br", "hr", "ul", "ol", "li", "strong", "b", "em", "i", "u"}
-    | {"a", "blockquote", "code", "pre", "table", "thead", "tbody", "tr", "th", "td", "dl", "dt", "dd"}
-    | {"small", "sub", "sup", "abbr", "span", "div", "section"}
-)
-"""Elements the page shows; every other element is dropped (script, style, iframe, form, img... with their content where it is code)."""
-ALLOWED_ATTRIBUTES = {"a": {"href", "title"}, "abbr": {"title"}, "th": {"scope"}, "td": {"colspan"}}
-URL_SCHEMES = frozenset({"http", "https", "mailto", "tel"})
 
 PLACEHOLDER = re.compile(r"""\[(?=[^\]]*[A-Z]{2})[A-Z0-9][A-Z0-9\s,.;:/'"&()+-]*\](?![(\[:])""")
 """An unfilled placeholder: capitals (two at least, with digits and punctuation) in square
@@ -101,21 +90,4 @@ def placeholder_warning(consent: ConsentText) -> str | None:
     return (
         f"the consent text {consent.name} has {len(consent.placeholders)} unfilled placeholder(s): "
         f"{shown}; fill them in and pass the file with --consent FILE"
-    )
-
-
-def render_markdown(text: str) -> str:
-    """CommonMark (and tables) as HTML, raw HTML in the text shown as text, unsafe links dropped."""
-    return MarkdownIt("commonmark", {"html": False}).enable("table").render(text)
-
-
-def sanitise(html: str) -> str:
-    """Only ALLOWED_TAGS and ALLOWED_ATTRIBUTES, links of URL_SCHEMES; script and style content removed."""
-    return nh3.clean(
-        html,
-        tags=set(ALLOWED_TAGS),
-        attributes={tag: set(names) for tag, names in ALLOWED_ATTRIBUTES.items()},
-        url_schemes=set(URL_SCHEMES),
-        link_rel="noopener noreferrer",
-        strip_comments=True,
     )

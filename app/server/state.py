@@ -11,6 +11,7 @@ from app.server.config import ServerSettings
 from app.server.consent import ConsentText
 from app.server.registration import RegistrationBudget
 from app.storage.store import Store
+from app.study.plans import protocol_plan
 from app.study.protocol import Protocol
 from app.study.versions import ProtocolLibrary
 
@@ -42,3 +43,9 @@ class AppState:
     """Every stored protocol version, for the sessions' instruction screens."""
     registrations: RegistrationBudget = field(default_factory=RegistrationBudget)
     """Visits of the self-registration link (rate limited)."""
+
+    def protocol_plan(self, number: int, seed: int) -> dict:
+        """Participant ``number``'s plan under the server's protocol, naming its stored version."""
+        if self.protocol is None or self.protocol_version is None:
+            raise RuntimeError("this server runs no protocol (racelab serve --protocol FILE)")
+        return protocol_plan(self.protocol, self.protocol_version["version"], number, seed)

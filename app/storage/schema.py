@@ -508,7 +508,7 @@ COLUMNS: dict[str, dict[str, str]] = {
         "after_index": "plan index of the trial after which it was asked (the block's last trial; "
         "at the end the plan's last) [-]",
         "trial_id": "the finished trial it was asked about (after_trial) [-]; NULL for after_block and end",
-        "block": "0-based number of the block it was asked about (after_block; app.server.plans.blocks_of) "
+        "block": "0-based number of the block it was asked about (after_block; app.study.plans.blocks_of) "
         "[-]; NULL for after_trial and end",
         "controller": "ego controller of that trial or block [-]; NULL at the end",
         "practice": "1 when asked about a practice trial or block [bool]",

@@ -23,8 +23,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from app.race.exclusion import ExclusionRules
 from app.race.players import EGO_CONTROLLERS
-from app.server.consent import render_markdown, sanitise
-from app.server.plans import make_plan
+from app.safe_markdown import render_markdown, sanitise
+from app.study.plans import make_plan
 from app.textfiles import read_text_file
 
 MAX_BYTES = 200_000

@@ -19,8 +19,8 @@ from zoneinfo import ZoneInfo
 import pytest
 import websockets
 
-from app.server.plans import make_plan
 from app.storage.study_sink import StudySink
+from app.study.plans import make_plan
 from controllers.config import Settings
 from tests.support.browser import artifact
 from tests.support.dashboard_page import log_in

@@ -8,8 +8,8 @@ import pytest
 
 from app.live.questionnaires import occasions_after
 from app.questionnaires.spec import load_questionnaires
-from app.server.plans import blocks_of
 from app.storage.store import AlreadyAnswered, Store
+from app.study.plans import blocks_of
 
 
 def item(index: int, controller: str, practice: bool = False, **extra) -> dict:

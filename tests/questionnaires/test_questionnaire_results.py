@@ -11,8 +11,8 @@ from scipy import stats
 
 from app.questionnaires.results import questionnaire_results, questionnaire_results_of_db
 from app.questionnaires.spec import load_questionnaires
-from app.server.plans import make_plan
 from app.storage.store import Store
+from app.study.plans import make_plan
 
 ROBOT, TLX = load_questionnaires("robot,nasa-tlx")
 

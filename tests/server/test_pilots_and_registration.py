@@ -9,8 +9,8 @@ import sqlite3
 
 import httpx
 
-from app.server.plans import make_plan
 from app.storage.store import Store
+from app.study.plans import make_plan
 from tests.support.cli import racelab
 from tests.support.live import LiveServer, server_config
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from collections import Counter
 
-from app.server.plans import make_plan
+from app.study.plans import make_plan
 from tests.support.driver import SHORT_TRIALS, ScriptedParticipant
 from tests.support.live import LiveServer, give_consent, server_config
 

@@ -2,7 +2,7 @@
 
 import pytest
 
-from app.server.plans import make_plan
+from app.study.plans import make_plan
 
 CONVENTIONAL, MIXED = "conventional", "mixed"
 

@@ -7,8 +7,8 @@ from concurrent.futures import ThreadPoolExecutor
 
 import pytest
 
-from app.server.plans import make_plan
 from app.storage.store import RegistrationFull, RegistrationRefused, Store
+from app.study.plans import make_plan
 
 
 def plan(number: int) -> dict:

@@ -5,7 +5,7 @@ from itertools import permutations
 
 import pytest
 
-from app.server.designs import order_for, rotation_rows, williams_rows
+from app.study.designs import order_for, rotation_rows, williams_rows
 
 
 @pytest.mark.parametrize("k", range(2, 7))

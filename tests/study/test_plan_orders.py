@@ -4,7 +4,7 @@ from collections import Counter
 
 import pytest
 
-from app.server.plans import blocks_of, make_plan
+from app.study.plans import blocks_of, make_plan
 
 THREE = ("conventional", "mixed", "safe")
 

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 from app.race.results import results
-from app.server.plans import make_plan
 from app.server.registration import RegistrationBudget
 from app.storage.store import Store
 from app.study.analysis import primary_result
+from app.study.plans import make_plan
 from app.study.protocol import Protocol
 
 

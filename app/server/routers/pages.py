@@ -19,7 +19,6 @@ from fastapi.responses import FileResponse, HTMLResponse, RedirectResponse, Resp
 
 from app.server.bodies import ID_PATTERN
 from app.server.deps import WRITE_WAIT_S, State
-from app.server.plans import protocol_plan
 from app.storage.store import RegistrationFull, RegistrationRefused
 
 router = APIRouter(prefix="/join")
@@ -106,7 +105,7 @@ def self_register(
         )
 
     def plan(number: int) -> dict:
-        return protocol_plan(state, number, number)
+        return state.protocol_plan(number, number)
 
     try:
         credential, _ = state.store.register_participant(

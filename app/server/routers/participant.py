@@ -16,9 +16,9 @@ from app.server.access import consent_given, consent_refusal
 from app.server.calibration import Calibration
 from app.server.consent_copy import CopyRefused, consent_copy
 from app.server.deps import WRITE_WAIT_S, Participant, State, pair_view
-from app.server.plans import blocks_of
 from app.server.routers.questionnaire import plan_position
 from app.storage.store import utc_now
+from app.study.plans import blocks_of
 
 router = APIRouter(prefix="/api/me", tags=["participant"])
 

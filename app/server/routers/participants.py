@@ -20,8 +20,8 @@ from app.server.deps import (
     participant_or_404,
     public_participant,
 )
-from app.server.plans import make_plan, protocol_plan
 from app.storage.store import utc_now
+from app.study.plans import make_plan
 
 router = APIRouter(prefix="/api/participants", tags=["participants"])
 
@@ -123,7 +123,7 @@ def create_participant(body: NewParticipant, state: State, _: Experimenter) -> C
     def plan(number: int) -> dict:  # in the writer's transaction: numbers never repeat
         seed = body.seed if body.seed is not None else number
         if state.protocol is not None:
-            return protocol_plan(state, number, seed)
+            return state.protocol_plan(number, seed)
         return make_plan(
             number,
             practice=body.practice,

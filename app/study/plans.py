@@ -3,7 +3,7 @@
 Two orders: ``alternating`` (the controllers take turns trial by trial, practice first: the
 plans of a server without a protocol file) and ``blocked`` (all of a controller's trials of a
 block in a row, each block opened by its own practice trials). The order of the controllers
-comes from a counterbalancing design (``app.server.designs``), by participant number.
+comes from a counterbalancing design (``app.study.designs``), by participant number.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from app.race.players import CONTROLLERS
-from app.server.designs import order_for
+from app.study.designs import order_for
 
 ORDERS = ("alternating", "blocked")
 """How a plan orders its trials."""
@@ -149,6 +149,7 @@ def _blocked(
     return items
 
 
-def protocol_plan(state, number: int, seed: int) -> dict:
-    """The plan of participant ``number`` under the server's protocol, naming its version."""
-    return {**state.protocol.plan(number, seed), "protocol_version": state.protocol_version["version"]}
+def protocol_plan(protocol, version: int, number: int, seed: int) -> dict:
+    """The plan of participant ``number`` under a protocol (``app.study.protocol.Protocol``),
+    naming its stored ``version``."""
+    return {**protocol.plan(number, seed), "protocol_version": version}
