@@ -110,7 +110,11 @@ def test_an_observer_sees_the_plan_change_at_each_decision_and_the_page_health(b
         what="a healthy page on the Live card",
         message=lambda: dashboard.inner_text(card),
     )
-    assert "3D view drawing" in dashboard.inner_text(card)
+    wait_for(  # the view's state is a moment's: a loaded machine's view can be idle between frames
+        lambda: "3D view drawing" in dashboard.inner_text(card),
+        what="the 3D view drawing on the Live card",
+        message=lambda: dashboard.inner_text(card),
+    )
     assert dashboard.is_visible('[data-session="obs01"] [data-action="watch"]')
     # the participant's page is throttled: its input rate falls, the card warns
     cdp = page.context.new_cdp_session(page)

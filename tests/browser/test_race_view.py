@@ -287,10 +287,11 @@ def _token(db) -> str:
 @pytest.mark.parametrize("size", [(1280, 720), (1920, 1080)])
 def test_the_race_screens_fit_the_window(browser, live_server_factory, size):
     """Every race step at the smallest and largest screens a lab uses, kept as screenshots."""
-    # a 6 s race: on a slow VM a 1920 x 1080 page rendering in software can miss a phase of 2.4 s
-    # (going from the countdown straight to the result)
+    # a 6 s race and a 6 s result: on a loaded 2-core machine a 1920 x 1080 page rendering in
+    # software polls its state seconds apart, and misses a shorter phase (the page goes from the
+    # countdown straight to the result, or from the race to the thanks)
     server = live_server_factory(
-        viser=True, clock="real", countdown_s=1.0, result_s=1.5, settings_overrides=["trial.duration_s=6.0"]
+        viser=True, clock="real", countdown_s=1.0, result_s=6.0, settings_overrides=["trial.duration_s=6.0"]
     )
     pid = f"fit{size[0]}"
     page, _, _ = ready_with_view(browser, server, pid, size=size, controllers=["mixed"])  # one trial
