@@ -1,4 +1,4 @@
-"""The server's subcommands of ``racelab``: serve, replay, bench-server, export, token."""
+"""The server's subcommands of ``racelab``: serve, rehearse, replay, bench-server, export, token."""
 
 from __future__ import annotations
 
@@ -12,15 +12,70 @@ log = logging.getLogger(__name__)
 
 
 def add_commands(sub) -> None:
-    """Register serve, replay, bench-server, export and token on the CLI's subparsers."""
+    """Register serve, rehearse, replay, bench-server, export and token on the CLI's subparsers."""
     from app.cli.settings_options import add_settings_options
-    from app.cli.types import existing_db, int_at_least
+    from app.cli.types import existing_db, float_in, int_at_least
     from app.server.config import ServerSettings
 
     nice_steps = int_at_least(0, 19)  # below the server's own priority
     serve = sub.add_parser("serve", help="run the live race server (FastAPI + uvicorn, Viser)")
     add_settings_options(serve, ServerSettings)  # one option per setting, stated in app.server.config
     serve.set_defaults(func=cmd_serve)
+
+    rehearse = sub.add_parser(
+        "rehearse",
+        help="a dry run of a study: scripted participants of spread skills through a real server, then its report",
+    )
+    rehearse.add_argument(
+        "--out", metavar="DIR", required=True, help="folder for report.html and figures/ (created if missing)"
+    )
+    rehearse.add_argument(
+        "--participants", type=int_at_least(1, 99), default=10, help="scripted participants (default 10)"
+    )
+    rehearse.add_argument(
+        "--seed",
+        type=int_at_least(0),
+        default=0,
+        help="seed of their skills, driving and answers (default 0)",
+    )
+    rehearse.add_argument(
+        "--protocol",
+        metavar="FILE",
+        help="study protocol (default app/study/templates/blocked_two_controllers.yaml)",
+    )
+    rehearse.add_argument(
+        "--questionnaires",
+        metavar="FILE|NAMES|none",
+        default="nasa-tlx,robot",
+        help="as racelab serve --questionnaires (default nasa-tlx,robot; none: none asked)",
+    )
+    rehearse.add_argument("--consent", metavar="FILE", help="consent text (default the shipped template)")
+    rehearse.add_argument(
+        "--db",
+        metavar="PATH",
+        help="the fresh SQLite file to make (default DIR/rehearsal.db; must not exist)",
+    )
+    rehearse.add_argument(
+        "--concurrent",
+        type=int_at_least(1, 40),
+        default=10,
+        help="participants racing at once (default 10)",
+    )
+    rehearse.add_argument(
+        "--tick-pause-ms",
+        type=float_in(10, 1000),
+        default=10.0,
+        help="real time between two simulated ticks [ms] (default 10: 100 states a second, under the "
+        "socket's 120 messages a second)",
+    )
+    rehearse.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="SECTION.FIELD=VALUE",
+        help="override an algorithm setting on the server, e.g. trial.duration_s=30 (repeatable)",
+    )
+    rehearse.set_defaults(func=cmd_rehearse)
 
     replay = sub.add_parser("replay", help="race a stored human trial's inputs against another controller")
     replay.add_argument("trial_id", type=int, help="id of the stored trial")
@@ -125,6 +180,40 @@ def cmd_serve(args: argparse.Namespace) -> int:
     )
     tls = uvicorn_tls_options(config.tls_cert, config.tls_key)
     uvicorn.run(app, host=config.host, port=config.port, log_level="info", **UVICORN_OPTIONS, **tls)
+    return 0
+
+
+def cmd_rehearse(args: argparse.Namespace) -> int:
+    """Run the rehearsal (app.study.rehearsal), progress on stderr; print what it did."""
+    import sys
+
+    from app.study.rehearsal import TEMPLATE, RehearsalOptions, run_rehearsal
+
+    if not args.verbose:  # the progress lines say what happens; the store's start-up notes are noise
+        logging.getLogger("app.storage").setLevel(logging.WARNING)
+
+    out = Path(args.out)
+    questionnaires = None if args.questionnaires.strip().lower() == "none" else args.questionnaires
+    options = RehearsalOptions(
+        out=out,
+        db=Path(args.db) if args.db else out / "rehearsal.db",
+        protocol=Path(args.protocol) if args.protocol else TEMPLATE,
+        questionnaires=questionnaires,
+        consent=Path(args.consent) if args.consent else None,
+        participants=args.participants,
+        seed=args.seed,
+        concurrent=args.concurrent,
+        settings_overrides=tuple(args.set),
+        tick_pause_ms=args.tick_pause_ms,
+    )
+    summary = run_rehearsal(
+        options, progress=lambda text: print(f"rehearse: {text}", file=sys.stderr, flush=True)
+    )
+    minutes, seconds = divmod(round(summary.seconds), 60)
+    print(
+        f"rehearsed {len(summary.participants)} participants: {summary.trials} trials, {summary.answers} "
+        f"answers in {minutes} min {seconds:02d} s; database {options.db}; wrote {summary.report}"
+    )
     return 0
 
 
