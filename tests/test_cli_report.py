@@ -153,6 +153,7 @@ def test_the_report_states_the_studys_numbers(capsys, study_db, tmp_path):
     assert "report.html" in said
     page = (out / "report.html").read_text(encoding="utf-8")
     assert "http://" not in page and "https://" not in page and "<script" not in page  # offline
+    assert "; measured trials alternate the controllers, each start seed" in page  # make_plan's default order
     cells = Cells()
     cells.feed(page)
 

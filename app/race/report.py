@@ -159,7 +159,7 @@ def design_section(data: StudyData) -> str:
         (
             "Order (counterbalancing)",
             _e(", ".join(f"{c} first: {n}" for c, n in sorted(firsts.items())) or "–")
-            + "; measured trials alternate the controllers, each start seed raced once per controller",
+            + f"; {_e(_orders(plans))}, each start seed raced once per controller",
         ),
         ("Trial", _e(f"{trial.get('duration_s', '–')} s at dt {trial.get('dt', '–')} s") if trial else "–"),
     ]
@@ -541,6 +541,22 @@ def _exclusion_line(excluded: Mapping[str, Any]) -> str:
     from app.race.human_analysis import format_exclusions
 
     return format_exclusions(excluded)
+
+
+def _orders(plans: list[dict[str, Any]]) -> str:
+    """How the plans order the controllers: alternating trial by trial or in blocks (a plan without
+    a stored design alternates), with counts when the plans differ."""
+    named = {
+        "alternating": "measured trials alternate the controllers",
+        "blocked": "the controllers in blocks",
+    }
+    orders = Counter(
+        json.loads(p["design"]).get("order", "alternating") if p.get("design") else "alternating"
+        for p in plans
+    )
+    if len(orders) == 1:
+        return named.get(next(iter(orders)), next(iter(orders)))
+    return "; ".join(f"{named.get(o, o)} ({n} participants)" for o, n in sorted(orders.items()))
 
 
 def _common_settings(trials: list[dict[str, Any]]) -> dict[str, Any] | None:

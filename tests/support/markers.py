@@ -37,6 +37,7 @@ SERVER_HELPERS = (
 SERVER_TESTS = {
     "server/test_loadbench.py",  # racelab bench-server starts its own servers
     "test_cli.py::test_serve_on_a_port_in_use_fails_before_it_makes_a_database",
+    "study/test_rehearsal.py",  # racelab rehearse starts its own server
 }
 """Tests that start servers without importing a helper of SERVER_HELPERS."""
 
