@@ -6,13 +6,14 @@ across, the centres held in [y_min, y_max]). What they do is what a person at a 
 the wheel's units (steering [-1, 1], + left; throttle and brake [0, 1]; the server maps them to
 (v, w) as ``controllers.human.map_input`` does: w = steering * w_max).
 
-The intent is the greedy opponent's (``controllers.opponents.GreedyOpponent``): full throttle
-towards the side of the ego with more room. How well it is carried out is the skill in [0, 1]
-(``DrivingStyle.of_skill``): a better driver answers an older scene less (shorter reaction
-delay), anticipates where the ego is going, aims at the gap more precisely, steers with a
-damped gain and little tremor, and brakes only when a collision is close; a worse one answers a
-scene up to 0.8 s old with a high, jerky steering gain (so it overshoots and weaves, and its
-aim, off by up to a third of a metre, sometimes puts it against a wall) and brakes early and hard.
+The intent is the greedy opponent's (``controllers.opponents.GreedyOpponent``): full throttle,
+and once close behind the ego, towards the lateral target farthest from it. How well it is
+carried out is the skill in [0, 1] (``DrivingStyle.of_skill``): a better driver answers a newer
+scene (shorter reaction delay), holds its line until close, anticipates where the ego is going,
+aims at the gap precisely, steers with a damped gain and little tremor, and brakes only when a
+collision is close, and lightly; a worse one answers a scene up to 0.6 s old with a higher,
+jerky steering gain (so it overshoots and weaves, and its aim, off by 0.2 m (sd), sometimes puts
+it against a wall), goes for the gap from farther back, and brakes early and hard.
 Every random draw comes from the participant's seed and the trial, so the same scenes give the
 same inputs.
 """
