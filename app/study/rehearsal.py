@@ -339,6 +339,10 @@ def check_options(options: RehearsalOptions) -> None:
     """RehearsalError naming the option that cannot work, before anything starts."""
     if options.out.exists() and not options.out.is_dir():
         raise RehearsalError(f"--out {options.out} is a file, not a folder")
+    if options.out.suffix.lower() in (".html", ".htm") and not options.out.exists():
+        raise RehearsalError(
+            f"--out {options.out}: give a folder; the report is DIR/report.html (as racelab report --out writes it)"
+        )
     if options.db.exists():
         raise RehearsalError(
             f"--db {options.db} exists: a rehearsal makes a fresh database (give a new path, or remove it)"

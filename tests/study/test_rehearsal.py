@@ -149,15 +149,16 @@ def test_the_better_driver_closes_more_of_the_gap_in_the_stored_ticks(rehearsed)
         (["--questionnaires", "nasa"], "questionnaire file nasa: no such file"),
         (["--set", "trial.duration_s=0.1"], "trial.duration_s must be at least one step"),
         (["--tick-pause-ms", "nan"], "argument --tick-pause-ms: must be a number in [10, 1000]"),
+        (["--out", "report.html"], "--out report.html: give a folder; the report is DIR/report.html"),
     ],
 )
 def test_a_bad_option_is_one_line_and_touches_no_database(tmp_path, args, message):
     (tmp_path / "bad.yaml").write_text("controllers: [fast]\n")
     taken = tmp_path / "taken.db"
     taken.write_bytes(b"a study's data")
-    done = racelab("rehearse", "--out", "out", *args, cwd=tmp_path)
+    done = racelab("rehearse", "--out", "out", *args, cwd=tmp_path)  # a second --out wins
     assert done.returncode == 2
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0] and "Traceback" not in done.stderr
     assert taken.read_bytes() == b"a study's data"
-    assert not (tmp_path / "out" / "rehearsal.db").exists()
+    assert not (tmp_path / "out").exists() and not (tmp_path / "report.html").exists()
