@@ -297,8 +297,8 @@ def cmd_analyse(args: argparse.Namespace) -> int:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    """Write the study report (app.race.report) into ``--out`` and say where."""
-    from app.race.report import write_report
+    """Write the study report (app.study.report) into ``--out`` and say where."""
+    from app.study.report import write_report
 
     path = write_report(args.db, Path(args.out))
     print(f"wrote {path} (figures in {path.parent / 'figures'})")

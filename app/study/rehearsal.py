@@ -6,7 +6,7 @@ given; N scripted participants of spread skills (``participant_skills``), each m
 experimenter API as the dashboard makes them, who consent, continue every instruction screen,
 race their whole plan over the WebSocket (``rehearsal_driving``: what they see -> wheel inputs),
 send the page's health reports and answer every questionnaire through the participant API
-(``rehearsal_answers``), several at once; then the study report (``app.race.report``) of what
+(``rehearsal_answers``), several at once; then the study report (``app.study.report``) of what
 the server stored. Nothing here reaches into the server: it sees what a lab's pages would see.
 """
 
@@ -365,7 +365,7 @@ def run_rehearsal(
     options: RehearsalOptions, progress: Callable[[str], None] | None = None
 ) -> RehearsalSummary:
     """Serve, race every participant's plan, stop the server, write the report into ``options.out``."""
-    from app.race.report import write_report
+    from app.study.report import write_report
 
     say = progress or (lambda _text: None)
     check_options(options)

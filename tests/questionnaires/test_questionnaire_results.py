@@ -141,7 +141,7 @@ def test_the_results_of_a_database_read_what_the_store_wrote(tmp_path):
 
 
 def test_the_study_report_shows_each_item_by_controller_with_its_paired_test(tmp_path):
-    from app.race.report import write_report
+    from app.study.report import write_report
 
     with Store(tmp_path / "r.db") as store:
         for pid in AGGRESSIVE:

@@ -170,9 +170,9 @@ def test_the_report_holds_the_frozen_protocol_with_its_hash(tmp_path):
     import hashlib
     import sqlite3
 
-    from app.race.report import write_report
     from app.storage.store import Store
     from app.study.plans import make_plan
+    from app.study.report import write_report
 
     text = canonical_text(load_protocol(TEMPLATE), rules(0.05))
     with Store(tmp_path / "s.db") as store:
