@@ -251,7 +251,7 @@ def _stored_study(db: Path) -> tuple[list[dict], list[dict]]:
     """Every trial (ANALYSED_COLUMNS) and participant (id, status, pilot) of a database, read-only."""
     import sqlite3
 
-    from app.storage.export import open_readonly
+    from app.storage.readonly import open_readonly
 
     conn = open_readonly(db)
     conn.row_factory = sqlite3.Row

@@ -349,7 +349,7 @@ def cmd_bench_view(args: argparse.Namespace) -> int:
 
 def cmd_export(args: argparse.Namespace) -> int:
     """Write every exported table, the data dictionary and export_info.json into ``--out``."""
-    from app.storage.export import export_to_folder
+    from app.race.export import export_to_folder
 
     tables = [t.strip() for t in args.tables.split(",") if t.strip()] if args.tables is not None else None
     summary = export_to_folder(Path(args.db), Path(args.out), fmt=args.format, tables=tables)

@@ -127,7 +127,7 @@ def questionnaire_results(
 def questionnaire_results_of_db(db: Path) -> dict[str, Any]:
     """``questionnaire_results`` of a RaceLab database, read through a read-only connection (a
     running server may keep writing); a database from before questionnaires gives none."""
-    from app.storage.export import open_readonly
+    from app.storage.readonly import open_readonly
 
     conn = open_readonly(Path(db))
     try:

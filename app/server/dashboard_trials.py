@@ -14,7 +14,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from app.storage.export import open_readonly
+from app.storage.readonly import open_readonly
 
 LIST_COLUMNS = (
     "id",

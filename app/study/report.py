@@ -1,6 +1,6 @@
 """``racelab report``: one offline HTML file of a human study, for its methods and results.
 
-``write_report(db, out)`` reads the database read-only (``app.storage.export.open_readonly``),
+``write_report(db, out)`` reads the database read-only (``app.storage.readonly.open_readonly``),
 computes the results as the dashboard does (``app.race.results.results``: the same exclusions,
 the same participant-level analysis) and writes ``out/report.html`` (inline CSS, no script, no
 network) with its figures beside it in ``out/figures/`` as SVG and PNG (the HTML shows the SVG by
@@ -23,7 +23,7 @@ from typing import Any
 
 from app.race.exclusion import SHARE_RULES, ExclusionRules
 from app.race.results import results
-from app.storage.export import open_readonly
+from app.storage.readonly import UnreadableDatabase, open_readonly
 from app.storage.store import utc_now
 from app.storage.study_sink import current_code_version
 
@@ -96,11 +96,9 @@ def read_study(db: Path) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     """The human participants (each with its ``plan``) and their trials, read-only, in id order.
 
     ReportError for a file that is not a RaceLab database."""
-    from app.storage.export import ExportError
-
     try:
         conn = open_readonly(db)
-    except ExportError as error:
+    except UnreadableDatabase as error:
         raise ReportError(str(error)) from None
     conn.row_factory = sqlite3.Row
     try:

@@ -36,7 +36,7 @@ def frozen_protocols(db: Path) -> list[dict[str, Any]]:
     """Every protocol version of the database at ``db`` that is frozen (a participant started
     under it), oldest first: version, name, source, text (canonical JSON), sha256, created_at,
     frozen_at, and participants (ids whose plan came from it). Read-only; [] before migration 0007."""
-    from app.storage.export import open_readonly
+    from app.storage.readonly import open_readonly
 
     conn = open_readonly(Path(db))
     conn.row_factory = sqlite3.Row

@@ -15,7 +15,7 @@ import math
 
 import pytest
 
-from app.storage.export import export_to_folder
+from app.race.export import export_to_folder
 from tests.browser.test_input_stream import LOG_SENT
 from tests.browser.test_race_view import IN_FRAME, SMALL, keyboard_to_race, viser_frame
 from tests.support.browser import artifact

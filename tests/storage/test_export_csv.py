@@ -5,7 +5,7 @@ from __future__ import annotations
 import csv
 import io
 
-from app.storage.export import export_to_folder
+from app.race.export import export_to_folder
 from app.storage.store import Store
 
 HOSTILE = ['=HYPERLINK("http://x","y")', "=1+1", "+1", "-2", "@SUM(A1)", "\tx", "\rx", "plain", "a=b"]

@@ -6,7 +6,7 @@ from __future__ import annotations
 import csv
 import json
 
-from app.storage.export import export_to_folder
+from app.race.export import export_to_folder
 from app.storage.store import Store
 
 STALE = {"stale_ticks": 30, "ticks": 100, "stale_share": 0.3, "max_stale_share": 0.05, "connections": [1, 2]}

@@ -10,15 +10,15 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, HTTPException, Query
 
+from app.race.export import (
+    single_files,
+)
 from app.race.players import CONTROLLERS, EGO_CONTROLLERS
 from app.server.bodies import ID_PATTERN
 from app.server.dashboard_live import LATENESS_TARGET_MS, live_answer
 from app.server.dashboard_services import Services, running_job
 from app.server.dashboard_trials import TrialFilter, search_trials
 from app.server.deps import SQLITE_MAX_INT, Experimenter, State
-from app.storage.export import (
-    single_files,
-)
 
 router = APIRouter(prefix="/api/dashboard", tags=["dashboard"])
 

@@ -12,19 +12,19 @@ from fastapi import APIRouter, HTTPException, Query
 from fastapi.responses import FileResponse
 from starlette.background import BackgroundTask
 
-from app.server.deps import Experimenter, State
-from app.storage.export import (
+from app.race.export import (
     QUALITY_TABLE,
     ExportError,
     check_format,
     check_tables,
     export_to_zip,
-    open_readonly,
     single_files,
     write_dictionary,
     write_quality,
     write_table,
 )
+from app.server.deps import Experimenter, State
+from app.storage.readonly import open_readonly
 
 router = APIRouter(prefix="/api/export", tags=["export"])
 

@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
+from app.storage.readonly import UnreadableDatabase, has_table, open_readonly
 from app.storage.schema import COLUMNS, JSON_COLUMNS, SECRET_COLUMNS
 from app.storage.store import utc_now
 
@@ -48,10 +49,6 @@ EXPORT_TABLES: tuple[str, ...] = (
     "instruction_views",
 )
 """Tables an export may hold, in the order they are written."""
-
-REQUIRED_TABLES: tuple[str, ...] = ("participants", "plans", "studies", "trials", "ticks", "decisions")
-"""Tables every RaceLab database has; a newer one (inputs, questionnaires, answers, protocols,
-instruction_views) missing from an older file exports empty."""
 
 FORMATS: tuple[str, ...] = ("csv", "json")
 """Export formats."""
@@ -114,6 +111,14 @@ class ExportError(ValueError):
     """A request the export cannot serve: unknown format or table, missing database or folder."""
 
 
+def _open(db: Path) -> sqlite3.Connection:
+    """``open_readonly``, its refusal an ExportError."""
+    try:
+        return open_readonly(db)
+    except UnreadableDatabase as error:
+        raise ExportError(str(error)) from None
+
+
 @dataclass
 class ExportSummary:
     """What an export wrote: format, files (names) and rows per table [-]."""
@@ -142,42 +147,17 @@ def check_tables(tables: Sequence[str] | None) -> tuple[str, ...]:
     return tuple(t for t in EXPORT_TABLES if t in tables)
 
 
-def open_readonly(db: Path) -> sqlite3.Connection:
-    """A read-only connection to an existing database file; ExportError if there is none."""
-    path = Path(db)
-    if not path.is_file():
-        raise ExportError(f"database {path} does not exist")
-    conn = sqlite3.connect(f"file:{path.resolve()}?mode=ro", uri=True, timeout=10.0)
-    try:
-        conn.execute("PRAGMA query_only = ON")
-        missing = [t for t in REQUIRED_TABLES if not _has_table(conn, t)]
-    except sqlite3.DatabaseError as error:
-        conn.close()
-        raise ExportError(f"{path} cannot be read as a database: {error}") from None
-    if missing:
-        conn.close()
-        raise ExportError(f"{path} is not a RaceLab database (no table {missing[0]})")
-    return conn
-
-
-def _has_table(conn: sqlite3.Connection, table: str) -> bool:
-    return (
-        conn.execute("SELECT 1 FROM sqlite_master WHERE type = 'table' AND name = ?", [table]).fetchone()
-        is not None
-    )
-
-
 def exported_columns(conn: sqlite3.Connection, table: str) -> list[str]:
     """The table's columns in database order, secret ones left out."""
     secret = SECRET_COLUMNS.get(table, frozenset())
-    if not _has_table(conn, table):  # a file from before the table existed
+    if not has_table(conn, table):  # a file from before the table existed
         return [c for c in COLUMNS[table] if c not in secret]
     return [row[1] for row in conn.execute(f"PRAGMA table_info({table})") if row[1] not in secret]
 
 
 def iter_rows(conn: sqlite3.Connection, table: str) -> Iterator[tuple[Any, ...]]:
     """The exported columns of every row of ``table``, in ``ORDER_BY`` order, as stored."""
-    if not _has_table(conn, table):
+    if not has_table(conn, table):
         return
     columns = ", ".join(f'"{c}"' for c in exported_columns(conn, table))
     yield from conn.execute(f"SELECT {columns} FROM {table} ORDER BY {ORDER_BY[table]}")
@@ -345,7 +325,7 @@ def export_to_folder(db: Path, out: Path, *, fmt: str, tables: Sequence[str] | N
     if not out.is_dir():
         raise ExportError(f"output folder {out} does not exist")
     summary = ExportSummary(fmt)
-    conn = open_readonly(db)
+    conn = _open(db)
     try:
         conn.execute("BEGIN")  # one snapshot of every table
         for table in chosen:
@@ -374,7 +354,7 @@ def export_to_zip(
     check_format(fmt)
     chosen = check_tables(tables)
     summary = ExportSummary(fmt)
-    conn = open_readonly(db)
+    conn = _open(db)
     try:
         with zipfile.ZipFile(target, "w", compression=zipfile.ZIP_DEFLATED) as archive:
             conn.execute("BEGIN")
