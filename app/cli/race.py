@@ -311,7 +311,7 @@ def _stored_study(db: Path) -> tuple[list[dict], list[dict]]:
     """Every trial (ANALYSED_COLUMNS) and participant (id, status, pilot) of a database, read-only."""
     import sqlite3
 
-    from app.storage.export import open_readonly
+    from app.storage.readonly import open_readonly
 
     conn = open_readonly(db)
     conn.row_factory = sqlite3.Row
@@ -357,8 +357,8 @@ def cmd_analyse(args: argparse.Namespace) -> int:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    """Write the study report (app.race.report) into ``--out`` and say where."""
-    from app.race.report import write_report
+    """Write the study report (app.study.report) into ``--out`` and say where."""
+    from app.study.report import write_report
 
     path = write_report(args.db, Path(args.out))
     print(f"wrote {path} (figures in {path.parent / 'figures'})")

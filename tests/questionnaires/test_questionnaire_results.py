@@ -11,8 +11,8 @@ from scipy import stats
 
 from app.questionnaires.results import questionnaire_results, questionnaire_results_of_db
 from app.questionnaires.spec import load_questionnaires
-from app.server.plans import make_plan
 from app.storage.store import Store
+from app.study.plans import make_plan
 
 ROBOT, TLX = load_questionnaires("robot,nasa-tlx")
 
@@ -141,7 +141,7 @@ def test_the_results_of_a_database_read_what_the_store_wrote(tmp_path):
 
 
 def test_the_study_report_shows_each_item_by_controller_with_its_paired_test(tmp_path):
-    from app.race.report import write_report
+    from app.study.report import write_report
 
     with Store(tmp_path / "r.db") as store:
         for pid in AGGRESSIVE:

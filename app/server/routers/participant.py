@@ -16,9 +16,9 @@ from app.server.access import consent_given, consent_refusal
 from app.server.calibration import Calibration
 from app.server.consent_copy import CopyRefused, consent_copy
 from app.server.deps import WRITE_WAIT_S, Participant, State, pair_view
-from app.server.plans import blocks_of
 from app.server.routers.questionnaire import plan_position
 from app.storage.store import utc_now
+from app.study.plans import blocks_of
 
 router = APIRouter(prefix="/api/me", tags=["participant"])
 
@@ -82,6 +82,20 @@ class PageSession(BaseModel):
     address bar and the browser's history; it authenticates as the token does."""
 
     credential: str
+
+
+@router.get("")
+def me(participant: Participant, state: State) -> dict:
+    """The participant's own status: plan position, phase, and the Viser port."""
+    session = state.sessions.sessions.get(participant["id"])
+    return {
+        "id": participant["id"],
+        "status": participant.get("status"),
+        "position": participant.get("plan_position") or 0,
+        "trials": len(participant["plan"]["trials"]),
+        "phase": session.phase if session else None,
+        "viser_port": state.viser_port,
+    }
 
 
 @router.post("/session")
