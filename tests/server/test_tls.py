@@ -9,10 +9,12 @@ one line naming it.
 
 from __future__ import annotations
 
+import asyncio
 import socket
 import ssl
 import subprocess
 import sys
+import time
 
 import httpx
 import pytest
@@ -21,9 +23,9 @@ import viser
 
 from app.bench.server_load import camera_report
 from app.server.tls import check_tls
-from tests.support.join_page import consent_answer, wait_for
+from tests.support.join_page import consent_answer
 from tests.support.live import LiveServer, server_config
-from tests.support.sockets import connect
+from tests.support.sockets import tls_connect
 
 SERVER_NAME = "racelab-server.test"
 
@@ -82,18 +84,29 @@ def test_pages_socket_and_view_over_tls_on_one_port(ca, cert_files, tmp_path):
             path = http.post("/api/me/view", headers=mine).json()["path"]
         wss = f"wss://127.0.0.1:{config.port}"
         race_url = f"{wss}/ws?token={made['token']}"
-        with connect(race_url, ssl=context, server_hostname=SERVER_NAME) as race:
-            assert '"type"' in race.recv(timeout=30)  # the first state message
-        with connect(
-            f"{wss}{path}",
-            ssl=context,
-            server_hostname=SERVER_NAME,
-            subprotocols=[f"viser-v{viser.__version__}"],  # type: ignore[list-item]
-            max_size=None,
-        ) as view:
-            view.send(camera_report())
-            assert isinstance(view.recv(timeout=30), bytes)
-            wait_for(lambda: server.state.viz.clients("tls01") == 1, timeout=30, what="the view over wss")
+        asyncio.run(_race_then_view_over_wss(race_url, f"{wss}{path}", context, server))
+
+
+async def _race_then_view_over_wss(
+    race_url: str, view_url: str, context: ssl.SSLContext, server: LiveServer
+) -> None:
+    """The race's first state, then a view frame, each over wss (tests/support/sockets.py: why the
+    asyncio client); the view stays open until the server counts its client."""
+    async with tls_connect(race_url, ssl=context, server_hostname=SERVER_NAME) as race:
+        assert '"type"' in await asyncio.wait_for(race.recv(), 30)  # the first state message
+    async with tls_connect(
+        view_url,
+        ssl=context,
+        server_hostname=SERVER_NAME,
+        subprotocols=[f"viser-v{viser.__version__}"],  # type: ignore[list-item]
+        max_size=None,
+    ) as view:
+        await view.send(camera_report())
+        assert isinstance(await asyncio.wait_for(view.recv(), 30), bytes)
+        deadline = time.monotonic() + 30
+        while server.state.viz.clients("tls01") != 1:
+            assert time.monotonic() < deadline, "the server never counted the view over wss"
+            await asyncio.sleep(0.05)
 
 
 def create_participant_tls(base: str, context: ssl.SSLContext, token: str, pid: str) -> dict:
