@@ -434,7 +434,9 @@ class EgoController:
     def _guard_several(self, observation: Observation) -> None:
         """``_guard`` against several chasers: an escape counts as clear when it keeps clear of
         every chaser within reach; giving way goes to the side of the nearest chaser still behind
-        (the smallest bumper gap), and ends once every chaser still behind has fallen back."""
+        (the smallest bumper gap), and ends once every chaser still behind has fallen back and
+        every one that got past is ``release_gap`` ahead (its back to the ego's front): one that
+        has just got past is still alongside, and turning back into the lane would hit it."""
         s = self.settings
         own = observation.own
         chasers = (observation.other, *observation.others)
@@ -442,7 +444,11 @@ class EgoController:
         required = give_way_gap((s.ego.v_max, s.opponent.v_max), s.safety)
         behind = still_behind(own, chasers)
         if self._edge is not None:
-            if all(bumper_gap(own, chasers[i], size) > required + s.safety.release_gap for i in behind):
+            fallen_back = all(
+                bumper_gap(own, chasers[i], size) > required + s.safety.release_gap for i in behind
+            )
+            passed = [c for c in chasers if c.x > own.x]
+            if fallen_back and all(bumper_gap(c, own, size) > s.safety.release_gap for c in passed):
                 self._edge = None
             return
         near = [i for i, chaser in enumerate(chasers) if not self._out_of_reach_of(own, chaser, required)]

@@ -215,3 +215,23 @@ def test_the_escape_check_covers_every_chaser():
     for chasers in ((far, right_behind), (right_behind, far)):
         both, action = _acted(chasers)
         assert action.giving_way and both._edge == alone_near._edge
+
+
+def test_giving_way_ends_only_once_a_chaser_that_got_past_is_clear_ahead():
+    far = RobotState(0.0, 1.0, 0.0, 0.5)  # 3 m back: fallen back far enough
+    right_behind = RobotState(2.62, 1.5, 0.0, 0.61)  # makes the ego give way
+    safe, action = _acted((right_behind, far))
+    assert action.giving_way
+    ego_state = RobotState(3.0, 1.2, 0.0, 0.55)
+    reach = 0.15  # half a side of a footprint facing along x [m]
+    release = SETTINGS.safety.release_gap
+    for step, (gap, released) in enumerate(
+        ((0.05, False), (release - 0.01, False), (release + 0.01, True)), 1
+    ):
+        # its back ``gap`` ahead of the ego's front, beside the ego's lane
+        passed = RobotState(ego_state.x + 2 * reach + gap, 1.6, 0.0, 0.61)
+        paths = (np.array([[right_behind.x, 1.5], [passed.x, passed.y]]), np.array([[far.x, far.y]] * 2))
+        action = safe.act(
+            Observation(step, step * 0.2, ego_state, passed, paths[0][: step + 1], (far,), (paths[1],))
+        )
+        assert action.giving_way is not released, gap
