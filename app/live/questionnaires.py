@@ -11,6 +11,7 @@ are done: no race starts before.
 
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import dataclass
 from datetime import datetime
@@ -148,7 +149,7 @@ class QuestionnaireGate:
             number, text = check_answer(item, body.value)
         except ValueError as error:
             raise AnswerRefused(422, str(error)) from None
-        self._check_duration(participant_id, occasion.after_index, body.duration_s)
+        self._check_duration(participant_id, occasion.after_index, body.duration_s, wait_s)
         return self.store.add_answer(
             {
                 "participant_id": participant_id,
@@ -168,14 +169,26 @@ class QuestionnaireGate:
             wait_s=wait_s,
         )
 
-    def _check_duration(self, participant_id: str, after_index: int, duration_s: float) -> None:
+    def _check_duration(
+        self, participant_id: str, after_index: int, duration_s: float, wait_s: float
+    ) -> None:
         """422 when the page says the item took longer than the server saw pass since the
-        questionnaires after ``after_index`` could be shown (that trial's end, or the last answer)."""
+        questionnaires after ``after_index`` could be shown (that trial's end, or the last answer).
+
+        The session shows a questionnaire once the race ended, while the trial's result may still
+        be queued for the writer: the answer waits for it (at most ``wait_s`` [s]), and is refused
+        (409) while it is not stored, so that no answer is stored without the trial it is about."""
         if not math.isfinite(duration_s) or duration_s < 0:
             raise AnswerRefused(422, f"duration_s must be a time >= 0 [s], got {duration_s!r}")
         opened = self.store.questionnaire_opened_at(participant_id, after_index)
         if opened is None:
-            return
+            with contextlib.suppress(TimeoutError):
+                self.store.flush(timeout=wait_s)
+            opened = self.store.questionnaire_opened_at(participant_id, after_index)
+        if opened is None:
+            raise AnswerRefused(
+                409, f"trial {after_index + 1} is still being stored: send the answer again in a moment"
+            )
         elapsed = (datetime.fromisoformat(utc_now()) - datetime.fromisoformat(opened)).total_seconds()
         if duration_s > elapsed + DURATION_SLACK_S:
             raise AnswerRefused(
