@@ -53,6 +53,15 @@ if TYPE_CHECKING:
     from controllers.mpc import MpcTracker
 
 
+EDGE_INSET_M = 0.02
+"""How far inside the track edge the ego gives way against several chasers [m]. The MPC holds the
+robot's centre inside the edge as a hard bound, so an escape that ends on the edge leaves no room
+for a heading error towards the wall: against one chaser the trial ends with its pass, but a second
+chaser can take 10 s to pass alongside (0.03 m/s faster), and the ego, held at the edge with its
+heading 1e-7 rad towards the wall, stopped and turned on the spot into it (level2+level2 at
+0.63 m/s, seed 164)."""
+
+
 @fast_init
 @dataclass(frozen=True)
 class EgoDecision:
@@ -475,8 +484,8 @@ class EgoController:
         trusted = self.rivals[nearest].belief.max() >= s.safety.confident_belief
         if trusted and kept is not None and not kept[edges.index(edge)]:
             edge = edges[int(np.argmax(kept))]
-            escape = self._escape(observation, edge)
-        self._edge, self._reference = edge, escape
+        edge += EDGE_INSET_M if edge == s.track.y_min else -EDGE_INSET_M
+        self._edge, self._reference = edge, self._escape(observation, edge)
         self._reference_step = observation.step
 
     def act(self, observation: Observation) -> Action:

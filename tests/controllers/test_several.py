@@ -214,7 +214,25 @@ def test_the_escape_check_covers_every_chaser():
     assert alone_far._edge is None and alone_near._edge is not None  # only the near one makes it give way
     for chasers in ((far, right_behind), (right_behind, far)):
         both, action = _acted(chasers)
-        assert action.giving_way and both._edge == alone_near._edge
+        assert action.giving_way
+        # the same edge, EDGE_INSET_M inside it
+        assert both._edge == pytest.approx(alone_near._edge + (0.02 if alone_near._edge < 1.5 else -0.02))
+
+
+def test_giving_way_at_the_wall_while_a_second_chaser_passes_alongside_keeps_driving():
+    # level2+level2 at 0.63 m/s, seed 164: the ego gave way at the edge for 10 s while the second
+    # chaser passed alongside; with the escape ending on the MPC's hard bound it stopped at 24.0 s
+    # and turned on the spot into that chaser
+    settings = Settings().with_overrides(["opponent.v_max=0.63"])
+    workshop = Workshop(settings)
+    race = MultiTrial(
+        settings, ego=workshop.ego("safe"), chasers=workshop.chasers(parse_race("level2+level2")), seed=164
+    )
+    stopped = 0
+    while not race.finished:
+        step = race.step()
+        stopped += step.ego_action.v < 0.05 and step.time_s > 1.0
+    assert race.outcome != "collision" and stopped == 0
 
 
 def test_giving_way_ends_only_once_a_chaser_that_got_past_is_clear_ahead():
