@@ -53,16 +53,21 @@ def random_states(settings: Settings, n: int, seed: int = 0) -> list[tuple[Robot
             rng.uniform(-1, 1),
             rng.uniform(-0.5, 0.5),
         )
-        opponent = RobotState(
-            ego.x - rng.uniform(0.3, 2.0),
-            rng.uniform(t.y_min, t.y_max),
-            rng.uniform(-0.6, 0.6),
-            rng.uniform(0, settings.opponent.v_max),
-            rng.uniform(-1, 1),
-            rng.uniform(-0.5, 0.5),
-        )
-        pairs.append((ego, opponent))
+        pairs.append((ego, _random_chaser(rng, settings, ego)))
     return pairs
+
+
+def _random_chaser(rng: np.random.Generator, settings: Settings, ego: RobotState) -> RobotState:
+    """A random opponent 0.3-2 m behind ``ego``, anywhere across the track."""
+    t = settings.track
+    return RobotState(
+        ego.x - rng.uniform(0.3, 2.0),
+        rng.uniform(t.y_min, t.y_max),
+        rng.uniform(-0.6, 0.6),
+        rng.uniform(0, settings.opponent.v_max),
+        rng.uniform(-1, 1),
+        rng.uniform(-0.5, 0.5),
+    )
 
 
 def time_decisions(workshop: Workshop, pairs) -> dict[str, dict[str, float]]:
@@ -279,20 +284,9 @@ def random_chasers(settings: Settings, pairs, extra: int, seed: int = 1) -> list
     """For each (ego, opponent) of ``random_states``, ``extra`` more chasers drawn alike (up to 2 m
     behind the ego, anywhere across the track): the states of races against 1 + extra chasers."""
     rng = np.random.default_rng(seed)
-    t = settings.track
     out = []
     for ego, opponent in pairs:
-        more = tuple(
-            RobotState(
-                ego.x - rng.uniform(0.3, 2.0),
-                rng.uniform(t.y_min, t.y_max),
-                rng.uniform(-0.6, 0.6),
-                rng.uniform(0, settings.opponent.v_max),
-                rng.uniform(-1, 1),
-                rng.uniform(-0.5, 0.5),
-            )
-            for _ in range(extra)
-        )
+        more = tuple(_random_chaser(rng, settings, ego) for _ in range(extra))
         out.append((opponent, *more))
     return out
 

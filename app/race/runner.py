@@ -78,23 +78,16 @@ def workshop_for(settings_json: str) -> Workshop:
 def run_one(workshop: Workshop, opponent: str, controller: str, seed: int) -> dict:
     """One simulated trial's summary (outcome, times, gap, MPC counters) with its cell and seed;
     ``opponent`` 'level1+level2' races the ego against several chasers (``app.race.multi``)."""
+    ego = workshop.ego(controller)
     if "+" in opponent:
         race = MultiTrial(
-            workshop.settings,
-            ego=workshop.ego(controller),
-            chasers=workshop.chasers(parse_race(opponent)),
-            seed=seed,
+            workshop.settings, ego=ego, chasers=workshop.chasers(parse_race(opponent)), seed=seed
         )
-        summary = race.run().to_dict()
-        summary.update(opponent=opponent, controller=controller)
-        return summary
-    trial = Trial(
-        workshop.settings,
-        ego=workshop.ego(controller),
-        opponent=workshop.opponent(parse_opponent(opponent)),
-        seed=seed,
-    )
-    summary = trial.run().to_dict()
+    else:
+        race = Trial(
+            workshop.settings, ego=ego, opponent=workshop.opponent(parse_opponent(opponent)), seed=seed
+        )
+    summary = race.run().to_dict()
     summary.update(opponent=opponent, controller=controller)
     return summary
 
