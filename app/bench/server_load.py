@@ -20,11 +20,7 @@ import asyncio
 import json
 import math
 import os
-import signal
-import socket
 import sqlite3
-import subprocess
-import sys
 import tempfile
 import threading
 import time
@@ -35,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from app.live.lateness import TARGET_MAX_MANY_MS, TARGET_MAX_MS, TARGET_P99_MS
+from app.serve_process import free_port, new_database, start_server_process, stop_server_process
 
 BURST_AFTER_S = 5.0
 """When the second half of the participants all start at once, after the first half [s]."""
@@ -55,62 +52,6 @@ class ClientLog:
     """Messages this participant's paired Viser client received [-]."""
     running_arrivals: list[float] = field(default_factory=list)
     """Wall-clock arrival times of running-phase states [s]."""
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _racelab(*args: str) -> list[str]:
-    return [sys.executable, "-m", "app.cli", *args]
-
-
-def new_database(db: Path) -> str:
-    """Create the RaceLab database ``db`` and return its experimenter token."""
-    from app.storage.store import Store
-
-    with Store(db) as store:
-        return store.reset_experimenter_token()
-
-
-def start_server_process(db: Path, port: int, *options: str) -> subprocess.Popen:
-    """A real ``racelab serve --port PORT --db DB OPTIONS...`` process, returned once /health answers.
-
-    Its log goes to a file beside the database (``DB.log``), never to a pipe nobody reads: a
-    server whose access log filled a pipe's 64 KiB would block in its next log line, its event loop
-    with it. The caller stops it (SIGINT ends it cleanly).
-    """
-    import httpx
-
-    env = {**os.environ, "SDL_VIDEODRIVER": "dummy", "SDL_AUDIODRIVER": "dummy"}
-    command = _racelab("serve", "--port", str(port), "--db", str(db), *options)
-    log_path = Path(db).with_suffix(".log")
-    with log_path.open("w") as log_file:
-        server = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL, stderr=log_file, text=True)
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
-        if server.poll() is not None:
-            raise RuntimeError(f"racelab serve exited: {log_path.read_text()[-500:]}")
-        try:
-            if httpx.get(f"http://127.0.0.1:{port}/health", timeout=1).status_code == 200:
-                return server
-        except httpx.TransportError:
-            time.sleep(0.1)
-    server.kill()
-    server.wait()
-    raise RuntimeError("racelab serve did not answer /health within 60 s")
-
-
-def stop_server_process(server: subprocess.Popen, timeout_s: float = 30.0) -> None:
-    """End a ``start_server_process`` server cleanly (SIGINT), killing it after ``timeout_s`` [s]."""
-    server.send_signal(signal.SIGINT)
-    try:
-        server.wait(timeout=timeout_s)
-    except subprocess.TimeoutExpired:
-        server.kill()
-        server.wait()
 
 
 def camera_report() -> bytes:
@@ -284,17 +225,13 @@ def run_load_bench(
 
     say = progress or (lambda _text: None)
     with tempfile.TemporaryDirectory(prefix="racelab-load-") as folder:
-        db, port = Path(folder) / "load.db", _free_port()
+        db, port = Path(folder) / "load.db", free_port()
         token = new_database(db)
         say(f"starting racelab serve on port {port} ({'with' if viser else 'without'} Viser)")
         server = start_server_process(
             db,
             port,
-            *(
-                ["--viser-port", str(_free_port()), "--view-nice", str(view_nice)]
-                if viser
-                else ["--no-viser"]
-            ),
+            *(["--viser-port", str(free_port()), "--view-nice", str(view_nice)] if viser else ["--no-viser"]),
         )
         try:
             urls, viewer_urls = [], []

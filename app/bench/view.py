@@ -34,7 +34,7 @@ from pathlib import Path
 import httpx
 import numpy as np
 
-from app.bench.server_load import _free_port, _racelab, start_server_process, stop_server_process
+from app.serve_process import free_port, racelab_command, start_server_process, stop_server_process
 
 TURN_THRESHOLD_RAD = 1e-3
 """A drawn heading change above this counts as the robot turning [rad]."""
@@ -149,7 +149,9 @@ def input_rate(inputs: list[list[float]]) -> float:
 
 
 def _experimenter_token(db: Path) -> str:
-    out = subprocess.run(_racelab("token", "--db", str(db)), capture_output=True, text=True, check=True)
+    out = subprocess.run(
+        racelab_command("token", "--db", str(db)), capture_output=True, text=True, check=True
+    )
     return out.stdout.strip().split()[-1]
 
 
@@ -268,7 +270,7 @@ def run_view_bench(*, seconds: float = 40.0, substeps: int = 10, view_nice: int 
         try:
             for name, options in settings.items():
                 db = Path(tmp) / f"{name}.db"
-                port, viser_port = _free_port(), _free_port()
+                port, viser_port = free_port(), free_port()
                 server = start_server_process(
                     db,
                     port,

@@ -14,11 +14,7 @@ from __future__ import annotations
 
 import asyncio
 import json
-import os
-import signal
-import socket
 import subprocess
-import sys
 import time
 import zlib
 from collections.abc import Callable
@@ -27,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from app.serve_process import ServeFailed, free_port, new_database, start_server_process, stop_server_process
 from app.study.rehearsal_answers import Experience, RaceMemory, answer
 from app.study.rehearsal_driving import ParticipantDriver, Pose
 from controllers.config import Settings
@@ -106,32 +103,9 @@ def participant_skills(n: int, seed: int) -> list[float]:
 
 
 # ------------------------------------------------------------------------------ the server
-def free_port() -> int:
-    """A TCP port free on 127.0.0.1 now."""
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
-
-
-def new_database(db: Path) -> str:
-    """Create the RaceLab database ``db`` and return its experimenter token."""
-    from app.storage.store import Store
-
-    with Store(db) as store:
-        return store.reset_experimenter_token()
-
-
-def serve_command(options: RehearsalOptions, port: int) -> list[str]:
-    """The ``racelab serve`` command line of the rehearsal's server."""
+def serve_options(options: RehearsalOptions) -> list[str]:
+    """The ``racelab serve`` options of the rehearsal's server, after its port and database."""
     command = [
-        sys.executable,
-        "-m",
-        "app.cli",
-        "serve",
-        "--port",
-        str(port),
-        "--db",
-        str(options.db),
         "--clock",
         "simulated",
         "--tick-pause-ms",
@@ -150,41 +124,12 @@ def serve_command(options: RehearsalOptions, port: int) -> list[str]:
 
 
 def start_server(options: RehearsalOptions, port: int) -> subprocess.Popen:
-    """``racelab serve`` in a process of its own, returned once ``/health`` answers; its log goes
-    to ``DB.log`` (a file: a pipe nobody reads would block the server once full)."""
-    import httpx
-
-    env = {**os.environ, "SDL_VIDEODRIVER": "dummy", "SDL_AUDIODRIVER": "dummy"}
-    log_path = options.db.with_suffix(".log")
-    with log_path.open("w") as log_file:
-        server = subprocess.Popen(
-            serve_command(options, port), env=env, stdout=log_file, stderr=subprocess.STDOUT, text=True
-        )
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
-        if server.poll() is not None:
-            lines = [line for line in log_path.read_text().splitlines() if line.strip()]
-            last = lines[-1].removeprefix("racelab serve: error: ") if lines else "no output"
-            raise RehearsalError(f"racelab serve did not start: {last} (its log: {log_path})")
-        try:
-            if httpx.get(f"http://127.0.0.1:{port}/health", timeout=1).status_code == 200:
-                return server
-        except httpx.TransportError:
-            time.sleep(0.1)
-    stop_server(server)
-    raise RehearsalError(f"racelab serve did not answer /health within 60 s (its log: {log_path})")
-
-
-def stop_server(server: subprocess.Popen, timeout_s: float = 30.0) -> None:
-    """End the server cleanly (SIGINT: it closes its database), killing it after ``timeout_s`` [s]."""
-    if server.poll() is not None:
-        return
-    server.send_signal(signal.SIGINT)
+    """``racelab serve`` in a process of its own (``app.serve_process``), returned once ``/health``
+    answers; RehearsalError when it does not start."""
     try:
-        server.wait(timeout=timeout_s)
-    except subprocess.TimeoutExpired:
-        server.kill()
-        server.wait()
+        return start_server_process(options.db, port, *serve_options(options))
+    except ServeFailed as failed:
+        raise RehearsalError(str(failed)) from None
 
 
 # ------------------------------------------------------------------------------ a participant
@@ -389,7 +334,7 @@ def run_rehearsal(
     try:
         asyncio.run(_everyone(f"http://127.0.0.1:{port}", token, runs, options, settings, say))
     finally:
-        stop_server(server)
+        stop_server_process(server)
     say(f"all {len(runs)} participants done; writing the report")
     report = write_report(options.db, options.out)
     return RehearsalSummary(

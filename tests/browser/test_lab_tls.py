@@ -24,7 +24,7 @@ import trustme
 from cryptography import x509
 from cryptography.hazmat.primitives.serialization import Encoding, PublicFormat
 
-from app.bench.server_load import new_database
+from app.serve_process import new_database
 from tests.browser.test_observer import PLANS
 from tests.browser.test_race_view import IN_FRAME, keyboard_to_race, viser_frame
 from tests.support.browser import CHROMIUM, CHROMIUM_ARGS, artifact

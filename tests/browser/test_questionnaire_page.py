@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import httpx
 
-from app.bench.server_load import new_database, start_server_process, stop_server_process
 from app.questionnaires.results import questionnaire_results_of_db
+from app.serve_process import new_database, start_server_process, stop_server_process
 from tests.support.browser import artifact
 from tests.support.join_page import (
     agree,

@@ -15,8 +15,8 @@ import httpx
 import numpy as np
 import pytest
 
-from app.bench.server_load import _free_port, start_server_process
 from app.bench.view import PAGE_PROBE, VIEW_PROBE
+from app.serve_process import free_port, start_server_process
 from tests.support.browser import artifact
 from tests.support.join_page import (
     agree,
@@ -234,7 +234,7 @@ def test_a_participant_sees_the_race_only_and_keeps_the_keyboard(browser, live_s
 
 
 def test_the_view_pairs_again_after_a_server_restart(browser, tmp_path):
-    db, port, viser_port = tmp_path / "restart.db", _free_port(), _free_port()
+    db, port, viser_port = tmp_path / "restart.db", free_port(), free_port()
     options = ("--viser-port", str(viser_port), "--countdown", "0.5")
     server = start_server_process(db, port, *options)
     try:

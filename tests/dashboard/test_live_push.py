@@ -12,7 +12,7 @@ import httpx
 import pytest
 import websockets
 
-from app.bench.server_load import new_database, start_server_process, stop_server_process
+from app.serve_process import new_database, start_server_process, stop_server_process
 from tests.dashboard.test_dashboard_browser import log_in, page  # noqa: F401 - the page fixture
 from tests.support.browser import artifact
 from tests.support.join_page import create_participant

@@ -25,8 +25,8 @@ import httpx
 import pytest
 from websockets.exceptions import InvalidStatus
 
-from app.bench.server_load import new_database
 from app.live.budget import OPENS_BURST, OPENS_PER_S
+from app.serve_process import new_database
 from tests.support.live import free_port, give_consent
 from tests.support.racer import Racer, input_message
 from tests.support.sockets import connect

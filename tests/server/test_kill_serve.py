@@ -18,7 +18,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from app.bench.server_load import new_database, start_server_process
+from app.serve_process import new_database, start_server_process
 from tests.support.live import free_port, give_consent
 from tests.support.sockets import connect
 

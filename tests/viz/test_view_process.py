@@ -17,7 +17,8 @@ from pathlib import Path
 import httpx
 import viser
 
-from app.bench.server_load import camera_report, new_database, start_server_process, stop_server_process
+from app.bench.server_load import camera_report
+from app.serve_process import new_database, start_server_process, stop_server_process
 from tests.support.join_page import consent_answer, create_participant, wait_for
 from tests.support.live import free_port, give_consent
 from tests.support.racer import Racer
