@@ -15,7 +15,7 @@ from controllers.kinematics import RobotState
 from controllers.levelk import Game, play, play_numpy, summed_ego_levels, summed_reply
 from controllers.opponents import CHASER_MARGIN_M, keep_clear_speed
 from controllers.players import Observation
-from controllers.rivals import DISCOUNT_M, threat, weights
+from controllers.rivals import DISCOUNT_M, still_behind, threat, weights
 
 SETTINGS = Settings()
 
@@ -253,3 +253,49 @@ def test_giving_way_ends_only_once_a_chaser_that_got_past_is_clear_ahead():
             Observation(step, step * 0.2, ego_state, passed, paths[0][: step + 1], (far,), (paths[1],))
         )
         assert action.giving_way is not released, gap
+
+
+def test_a_threat_a_few_centimetres_nearer_is_the_threat_and_a_level_chaser_is_still_behind():
+    ego = RobotState(5.0, 1.5, 0.0)
+    # 0.60 and 0.55 m to pass: the second is nearer (both round to the same whole metre)
+    assert threat(ego, (RobotState(4.40, 1.0, 0.0), RobotState(4.45, 2.0, 0.0))) == 1
+    level = RobotState(5.0, 1.0, 0.0)  # level with the ego: not past (past is strictly ahead)
+    assert still_behind(ego, (RobotState(5.3, 2.0, 0.0), level)) == [1]
+
+
+def test_each_chasers_belief_and_potential_evolve_as_against_that_chaser_alone():
+    # The ego against chasers A and B records, per chaser, what a two-robot ego against that chaser
+    # alone decides from the same paths: belief (eq. 10), matches, k*, k_fail and P_c.
+    workshop = Workshop(SETTINGS)
+    several, alone = workshop.ego("mixed"), workshop.ego("mixed")
+    rng = np.random.default_rng(7)
+    ego = RobotState(3.0, 1.5, 0.0, 0.55)
+    a0, b0 = np.array([1.8, 1.2]), np.array([0.6, 2.0])
+    path_a, path_b = [a0], [b0]
+    compared = 0
+    for step in range(0, 26):
+        if step:
+            path_a.append(path_a[-1] + [0.12, rng.uniform(-0.05, 0.05)])
+            path_b.append(path_b[-1] + [0.12, rng.uniform(-0.05, 0.05)])
+        a = RobotState(*path_a[-1], 0.0, 0.6)
+        b = RobotState(*path_b[-1], 0.0, 0.6)
+        own = RobotState(ego.x + 0.11 * step, ego.y, 0.0, 0.55)
+        if step % 5:
+            continue
+        pa, pb = np.array(path_a), np.array(path_b)
+        both = several.decide(Observation(step, step * 0.2, own, a, pa, (b,), (pb,)))
+        one = alone.decide(Observation(step, step * 0.2, own, a, pa))
+        part = both.rivals[0]
+        assert np.array_equal(part.belief, one.belief)
+        assert (part.estimated_level, part.fail_level, part.potential) == (
+            one.estimated_level,
+            one.fail_level,
+            one.potential,
+        )
+        assert (part.distances is None) == (one.distances is None)
+        if one.distances is not None:
+            assert np.array_equal(part.distances, one.distances) and np.array_equal(part.matched, one.matched)
+            compared += 1
+        assert part.game.opponent_choice == one.game.opponent_choice
+    assert compared == 5
+    assert not np.array_equal(several.rivals[0].belief, several.rivals[1].belief)
