@@ -253,7 +253,8 @@ def recorded_script(ticks: list[dict], dt: float):
 
 def cmd_replay(args: argparse.Namespace) -> int:
     """Re-run a stored trial's recorded inputs (same seed and settings) against ``--controller``."""
-    from app.race.players import Workshop, parse_controller, parse_opponent
+    from app.race.multi import MultiTrial
+    from app.race.players import Workshop, parse_controller, parse_live_race, parse_opponent
     from app.race.trial import Trial
     from app.storage.store import Store
     from controllers.config import Settings
@@ -274,13 +275,13 @@ def cmd_replay(args: argparse.Namespace) -> int:
     dt = settings.trial.dt
     script = recorded_script(ticks, dt)
     workshop = Workshop(settings)
-    trial = Trial(
-        settings,
-        ego=workshop.ego(controller),
-        opponent=workshop.opponent(parse_opponent("scripted:replay"), script=script),
-        seed=int(trial_row["seed"]),
-    )
-    result = trial.run()
+    replayed = workshop.opponent(parse_opponent("scripted:replay"), script=script)
+    ego, seed, race = workshop.ego(controller), int(trial_row["seed"]), trial_row["opponent_kind"]
+    if "+" in race:  # the participant's inputs among the same simulated chasers
+        chasers = workshop.live_chasers(parse_live_race(race), [replayed])
+        result = MultiTrial(settings, ego=ego, chasers=chasers, seed=seed).run()
+    else:
+        result = Trial(settings, ego=ego, opponent=replayed, seed=seed).run()
     summary = {
         **result.to_dict(),
         "replayed_trial": args.trial_id,
@@ -295,6 +296,9 @@ def cmd_replay(args: argparse.Namespace) -> int:
             f"trial {args.trial_id} ({trial_row['controller']}: {trial_row['outcome']}) replayed against "
             f"{controller}: {result.outcome} at {result.time_s:.1f} s, final gap {result.final_gap:+.3f} m"
         )
+        for number, chaser in enumerate(getattr(result, "chasers", []), start=1):
+            passed = f" at {chaser['passed_s']:.1f} s" if chaser["passed_s"] is not None else ""
+            print(f"  chaser {number} ({chaser['kind']}): {chaser['outcome']}{passed}")
     return 0
 
 

@@ -157,12 +157,26 @@ class SegmentView(_Strict):
     w: float
 
 
+class ChaserView(_Strict):
+    """One chaser of a race against several, as drawn: x, y [m], theta [rad], v [m/s]; kind: 'human'
+    (a participant's) or the simulated opponent's kind; passed: it has got past the ego."""
+
+    x: float
+    y: float
+    theta: float
+    v: float
+    kind: str
+    passed: bool = False
+
+
 class MotionView(_Strict):
-    """Both robots' motion from now for ``duration`` [s] (0: standing); see app/viz/motion.py."""
+    """Both robots' motion from now for ``duration`` [s] (0: standing); see app/viz/motion.py.
+    chasers: in a race against several, every chaser's, in start order (else empty)."""
 
     duration: float
     ego: SegmentView
     opponent: SegmentView
+    chasers: list[SegmentView] = []
 
 
 class StateMessage(_Strict):
@@ -178,7 +192,9 @@ class StateMessage(_Strict):
     instruction screen due in phase 'instructions' ('start', 'block-N', 'end'; the page fetches
     it from GET /api/me/instructions), else null; wall_contact: the wall the participant's robot
     touched in the step being played (+1 the left wall, the y_max side; -1 the right; 0 none, and
-    always 0 outside a race).
+    always 0 outside a race). chasers: in a race against several chasers, every chaser in start
+    order (the participant's robot is also ``opponent``, and ``chasers[own_chaser]``); empty in a
+    two-robot race.
     """
 
     type: Literal["state"] = "state"
@@ -206,6 +222,8 @@ class StateMessage(_Strict):
     aborted: str | None = None
     screen: str | None = None
     wall_contact: int = 0
+    chasers: list[ChaserView] = []
+    own_chaser: int = 0
 
 
 class MotionMessage(_Strict):

@@ -1,5 +1,6 @@
-"""Every store call of a participant's trials: the trial's row, the countdown's input stream (held
-until the row has its id), the race's inputs, its steps and decisions, and its result or abort.
+"""Every store call of a participant's trials: the trial's row (with its chasers' rows in a race
+against several), the countdown's input stream (held until the row has its id), the race's inputs,
+its steps and decisions, and its result (each chaser's outcome too) or abort.
 
 The input stream's rows come from the socket's and the wheel's threads and the start of a race;
 one lock keeps them in order and none lost while the countdown's rows go to the store and the
@@ -127,9 +128,11 @@ class TrialRecorder:
         lateness_s: list[float],
         input_health: Mapping[str, Any],
         invalid_reason: str | None,
+        chasers: list[dict] | None = None,
     ) -> None:
         """Store the result with the ticks' lateness [s] and the input health; 'invalid' with its
-        reason when the trial does not count."""
+        reason when the trial does not count; ``chasers``: each chaser's outcome of a race against
+        several (``ChasedRace.chaser_outcomes``)."""
         self.store.finish_trial(
             self._id(),
             outcome=result.outcome,
@@ -140,6 +143,7 @@ class TrialRecorder:
             mpc=result.mpc,
             invalid_reason=invalid_reason,
             wall_contact_ticks=result.wall_contact_steps,
+            chasers=chasers or (),
         )
 
     def abort(self, reason: str) -> None:

@@ -27,11 +27,13 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from app.live.budget import MessageBudget, OpenBudget
+from app.live.chased_race import ChasedRace, ChasedStepRecord, chaser_states
 from app.live.clock import Clock
 from app.live.input_health import TrialQuality
 from app.live.instructions import Screen
 from app.live.latch import INPUT_TIMEOUT_S, InputLatch, InputState
 from app.live.protocol import (
+    ChaserView,
     InputMessage,
     MotionMessage,
     MotionView,
@@ -42,8 +44,8 @@ from app.live.protocol import (
 )
 from app.live.recorder import TrialRecorder
 from app.race.exclusion import ExclusionRules, invalid_reason, judge
-from app.race.players import Workshop
-from app.race.trial import StepRecord, Trial
+from app.race.players import HUMAN, Workshop, parse_live_race
+from app.race.trial import StepRecord, Trial, initial_layout
 from app.storage.store import Store, TrialRunning
 from app.storage.writer import FAULT_KINDS, StoreBusy, StoreFault
 from app.viz.motion import RaceMotion, Segment
@@ -71,6 +73,9 @@ TAKEN_OVER_REASON = "this link was opened in another tab or window, which drives
 START_INPUT_WAIT_S = 10.0
 """How long a countdown that ended waits for live input before it is called off [s]."""
 
+
+Race = Trial | ChasedRace
+"""A session's race: the two-robot ``Trial``, or a ``ChasedRace`` against several chasers."""
 
 MIN_FREE_BYTES = 64 * 2**20
 """Default free space the database's disk must have for a race to start [bytes]."""
@@ -100,7 +105,8 @@ class _Tick:
     age: float
     read_unix_s: float
     started: float
-    before: tuple[RobotState, RobotState]
+    before: tuple[RobotState, ...]
+    """Ego, the participant's robot, then (several chasers) every chaser, before the step."""
     record: StepRecord | None = None
     seq: int | None = None
     connection: int | None = None
@@ -128,7 +134,7 @@ class Session:
     sockets: set = field(default_factory=set)
     countdown_left: float = 0.0
     outcome: str | None = None
-    trial: Trial | None = None
+    trial: Race | None = None
     last_decision: Any = None
     paused: bool = False
     abort_reason: str = "aborted"
@@ -300,12 +306,20 @@ class Session:
         """Build the workshop and the ego's tracker ahead of the first start (in a worker thread)."""
         self.workshop.tracker("ego")
 
-    def _make_trial(self, item: dict) -> Trial:
-        """The plan item's trial with the ego's tracker built (in a worker thread, ~20-70 ms)."""
+    def _make_trial(self, item: dict) -> Race:
+        """The plan item's race with the ego's tracker built (in a worker thread, ~20-70 ms): a
+        ``Trial`` against the participant, or a ``ChasedRace`` when the item's ``race`` names
+        simulated chasers besides them ('human+level1')."""
         ego = self.workshop.ego(item["controller"])
-        return Trial(self.settings, ego=ego, opponent=self.human, seed=item["seed"])
+        race = item.get("race", HUMAN)
+        if race == HUMAN:
+            return Trial(self.settings, ego=ego, opponent=self.human, seed=item["seed"])
+        specs = parse_live_race(race)
+        chasers = self.workshop.live_chasers(specs, [self.human])
+        own = [spec.kind for spec in specs].index(HUMAN)
+        return ChasedRace(self.settings, ego=ego, chasers=chasers, own=own, seed=item["seed"])
 
-    async def _built_trial(self, item: dict) -> Trial:
+    async def _built_trial(self, item: dict) -> Race:
         """The trial built since the start was asked for (during the countdown), or built now."""
         building, self._building = self._building, None
         if building is None:
@@ -382,11 +396,12 @@ class Session:
             plan_index=item["index"],
             practice=item["practice"],
             controller=item["controller"],
-            opponent_kind="human",
+            opponent_kind=item.get("race", HUMAN),
             seed=item["seed"],
             settings=self.settings.to_dict(),
             code_version=self.code_version,
             input_source=self.input_source,
+            chasers=_chaser_rows(trial, self.participant_id),
             wait_s=TRIAL_ROW_WAIT_S,
         )
         self.trial, self.last_decision, self.lateness = trial, None, []
@@ -407,9 +422,7 @@ class Session:
                 if tick.record is None:  # a sub-stepped trial: its sub-steps run on the loop
                     tick.record = await self._substeps(trial, dt)
                 else:
-                    self.motion = _motion(
-                        tick.started, dt, tick.before, (tick.record.ego, tick.record.opponent)
-                    )
+                    self.motion = _motion(tick.started, dt, tick.before, _robots_after(tick.record))
                 self._store_step(tick, late)
                 self._check_store()
                 await self._broadcast()
@@ -431,7 +444,8 @@ class Session:
         health = quality.record(result.steps, rules)
         failures = judge(health, rules)
         invalid = invalid_reason(failures) if failures else None
-        self.recorder.finish(result, self.lateness, health, invalid)
+        outcomes = trial.chaser_outcomes() if isinstance(trial, ChasedRace) else []
+        self.recorder.finish(result, self.lateness, health, invalid, chasers=outcomes)
         if invalid is not None:  # raced, but not a result: repeated like an aborted trial
             log.warning("session %s: trial %s invalid: %s", self.participant_id, self.trial_id, invalid)
             self.phase, self.trial, self.motion, self.last_abort = "ready", None, None, invalid
@@ -480,7 +494,7 @@ class Session:
             await self._broadcast()
 
     def _ticks(
-        self, deadline: float, dt: float, trial: Trial, *, spread: bool = False
+        self, deadline: float, dt: float, trial: Race, *, spread: bool = False
     ) -> AsyncIterator[tuple[float, _Tick | None]]:
         """``(how late it began [s], tick)`` of the ticks at ``deadline`` and every ``dt`` [s] after,
         until the outcome or a tick that found the session paused or aborted (None). A whole step
@@ -501,13 +515,13 @@ class Session:
             goes_stale_at=self.latch.goes_stale_at,
         )
 
-    def _tick(self, trial: Trial, *, step: bool) -> _Tick | None:
+    def _tick(self, trial: Race, *, step: bool) -> _Tick | None:
         """Read the latest input and (``step``) move the robots by one step; None when paused or
         aborted. Runs on the step thread or the loop: it only reads what the loop writes."""
         if self.paused or self._abort.is_set():
             return None
         latched, inputs, stale, age = self.latch.read()
-        tick = _Tick(inputs, stale, age, time.time(), self.clock.now(), (trial.ego, trial.opponent))
+        tick = _Tick(inputs, stale, age, time.time(), self.clock.now(), _robots(trial))
         if latched is not None:  # a page's message (a wheel's polls are no messages)
             tick.seq, tick.connection = latched.seq, latched.connection
         self.human.set_input(inputs)
@@ -515,9 +529,10 @@ class Session:
             tick.record = trial.step()
         return tick
 
-    async def _substeps(self, trial: Trial, dt: float) -> StepRecord:
+    async def _substeps(self, trial: Race, dt: float) -> StepRecord:
         """One step whose human robot moves by dt / N at each sub-step's own time, with the input
         of that moment; the page gets each sub-step's arcs as a motion message."""
+        assert isinstance(trial, Trial)  # a chased race moves its robots by whole steps
         n = trial.substeps
         await asyncio.get_running_loop().run_in_executor(self.executor, trial.begin_step)
         sub_deadline = started = self.clock.now()
@@ -560,6 +575,7 @@ class Session:
                 "lateness_s": late,
                 "wall_unix_s": tick.read_unix_s,
                 "substep_inputs": _substep_inputs(record),
+                **_chaser_columns(record),
             },
         )
         if decision is not None:
@@ -570,17 +586,24 @@ class Session:
         """The state message of this moment."""
         trial, d = self.trial, self.last_decision
         s = self.settings
+        item = self.item
+        chasers: list[ChaserView] = []
+        own = 0
         if trial is not None:
             ego, opp, t = trial.ego, trial.opponent, trial.time_s
-        else:
-            from app.race.trial import initial_states
-
-            seed = self.item["seed"] if self.item else 0
-            ego, opp = initial_states(s, seed)
-            t = 0.0
+            if isinstance(trial, ChasedRace):
+                chasers, own = _chaser_views(trial.chasers, trial.kinds, trial.passed), trial.own
+        else:  # the coming race's start
+            kinds = (item.get("race", HUMAN) if item else HUMAN).split("+")  # a plan's names are checked
+            ego, placed = initial_layout(s, item["seed"] if item else 0, len(kinds))
+            own = kinds.index(HUMAN)
+            opp, t = placed[own], 0.0
+            if len(kinds) > 1:
+                chasers = _chaser_views(placed, kinds, (False,) * len(kinds))
+            else:
+                own = 0
         empty: list[list[float]] = []
         items = self.plan["trials"]
-        item = self.item
         motion = self.motion if self.phase == "running" and self.motion is not None else None
         # Our own values, of the declared types: built without validation (model_construct),
         # 40 sessions' ticks made validating them a share of the event loop's time.
@@ -603,11 +626,13 @@ class Session:
             practice=bool(item["practice"]) if item else False,
             input_stale=self._current_input()[1],
             last_seq=self.input.seq,
-            motion=_motion_view(motion) if motion is not None else _standing_view(ego, opp),
+            motion=_motion_view(motion) if motion is not None else _standing_view(ego, opp, chasers),
             paused=self.paused,
             aborted=self.last_abort if self.phase == "ready" else None,
             screen=self.screen.key if self.phase == "instructions" and self.screen else None,
             wall_contact=trial.opponent_contact if trial is not None and self.phase == "running" else 0,
+            chasers=chasers,
+            own_chaser=own,
         )
 
     async def _broadcast(self) -> None:
@@ -647,23 +672,69 @@ def _substep_inputs(record: StepRecord) -> list[list[float]] | None:
     return [[a.inputs.steering, a.inputs.throttle, a.inputs.brake] for a in record.opponent_substeps]
 
 
+def _robots(trial: Race) -> tuple[RobotState, ...]:
+    """The ego, the participant's robot and (a chased race) every chaser, now."""
+    if isinstance(trial, ChasedRace):
+        return (trial.ego, trial.opponent, *trial.chasers)
+    return (trial.ego, trial.opponent)
+
+
+def _robots_after(record: StepRecord) -> tuple[RobotState, ...]:
+    """``_robots`` after the step of ``record``."""
+    if isinstance(record, ChasedStepRecord) and record.race is not None:
+        return (record.ego, record.opponent, *record.race.chasers)
+    return (record.ego, record.opponent)
+
+
+def _chaser_columns(record: StepRecord) -> dict[str, Any]:
+    """The tick's ``chasers`` column in a chased race (every chaser's state), else nothing."""
+    if isinstance(record, ChasedStepRecord) and record.race is not None:
+        return {"chasers": chaser_states(record.race)}
+    return {}
+
+
+def _chaser_rows(trial: Race, participant_id: str) -> list[dict]:
+    """The ``trial_chasers`` rows a chased race starts with (kind, who drives), else none."""
+    if not isinstance(trial, ChasedRace):
+        return []
+    return [
+        {"kind": kind, "participant_id": participant_id if kind == HUMAN else None} for kind in trial.kinds
+    ]
+
+
+def _chaser_views(
+    chasers: tuple[RobotState, ...], kinds: tuple[str, ...] | list[str], passed: tuple[bool, ...]
+) -> list[ChaserView]:
+    return [
+        ChaserView.model_construct(x=c.x, y=c.y, theta=c.theta, v=c.v, kind=kind, passed=gone)
+        for c, kind, gone in zip(chasers, kinds, passed, strict=True)
+    ]
+
+
 def _motion(
-    t0: float, duration: float, before: tuple[RobotState, RobotState], after: tuple[RobotState, RobotState]
+    t0: float, duration: float, before: tuple[RobotState, ...], after: tuple[RobotState, ...]
 ) -> RaceMotion:
-    """Both robots' arcs from ``before`` with the (v, w) that took them to ``after``."""
-    ego, opponent = (Segment(b.x, b.y, b.theta, a.v, a.w) for b, a in zip(before, after, strict=True))
-    return RaceMotion(t0, duration, ego, opponent)
+    """The robots' arcs from ``before`` with the (v, w) that took them to ``after`` (``_robots``'
+    order: the ego, the participant's robot, then every chaser of a chased race)."""
+    segments = tuple(Segment(b.x, b.y, b.theta, a.v, a.w) for b, a in zip(before, after, strict=True))
+    return RaceMotion(t0, duration, segments[0], segments[1], segments[2:])
+
+
+def _segment_view(s: Segment) -> SegmentView:
+    return SegmentView(x=s.x, y=s.y, theta=s.theta, v=s.v, w=s.w)
 
 
 def _motion_view(motion: RaceMotion) -> MotionView:
-    def seg(s: Segment) -> SegmentView:
-        return SegmentView(x=s.x, y=s.y, theta=s.theta, v=s.v, w=s.w)
+    return MotionView(
+        duration=motion.duration_s,
+        ego=_segment_view(motion.ego),
+        opponent=_segment_view(motion.opponent),
+        chasers=[_segment_view(c) for c in motion.chasers],
+    )
 
-    return MotionView(duration=motion.duration_s, ego=seg(motion.ego), opponent=seg(motion.opponent))
 
-
-def _standing_view(ego: RobotState, opponent: RobotState) -> MotionView:
-    def seg(s: RobotState) -> SegmentView:
+def _standing_view(ego: RobotState, opponent: RobotState, chasers: list[ChaserView]) -> MotionView:
+    def seg(s: RobotState | ChaserView) -> SegmentView:
         return SegmentView(x=s.x, y=s.y, theta=s.theta, v=0.0, w=0.0)
 
-    return MotionView(duration=0.0, ego=seg(ego), opponent=seg(opponent))
+    return MotionView(duration=0.0, ego=seg(ego), opponent=seg(opponent), chasers=[seg(c) for c in chasers])

@@ -1,6 +1,6 @@
 """Export the database as CSV or JSON files, one per table, with a data dictionary.
 
-Tables: ``EXPORT_TABLES`` (participants, plans, studies, trials, ticks, decisions, inputs,
+Tables: ``EXPORT_TABLES`` (participants, plans, studies, trials, trial_chasers, ticks, decisions, inputs,
 questionnaires, answers, protocols, instruction_views); token hashes
 (``schema.SECRET_COLUMNS``) and the credentials table are never exported. Every export folder
 holds ``<table>.<format>``, with the trials ``trial_quality.<format>`` (each human trial's data
@@ -40,6 +40,7 @@ EXPORT_TABLES: tuple[str, ...] = (
     "plans",
     "studies",
     "trials",
+    "trial_chasers",
     "ticks",
     "decisions",
     "inputs",
@@ -68,6 +69,7 @@ ORDER_BY = {
     "plans": "participant_id",
     "studies": "id",
     "trials": "id",
+    "trial_chasers": "trial_id, chaser",
     "ticks": "trial_id, step",
     "decisions": "trial_id, step",
     "inputs": "trial_id, n",

@@ -89,6 +89,32 @@ def parse_race(text: str) -> tuple[OpponentSpec, ...]:
     return tuple(specs)
 
 
+HUMAN = "human"
+"""The chaser a participant drives, in a live race's name."""
+
+
+def parse_live_race(text: str) -> tuple[OpponentSpec, ...]:
+    """The chasers of a live race: 'human' alone (the two-robot race), or the participant and
+    simulated chasers joined by '+' in their start order ('human+level1': the participant nearest
+    the ego); ValueError naming the problem otherwise (an unknown or empty name, more than
+    ``MAX_CHASERS`` chasers, no participant or more than one)."""
+    parts = text.split("+")
+    if len(parts) > MAX_CHASERS:
+        raise ValueError(f"race {text!r}: at most {MAX_CHASERS} chasers, got {len(parts)}")
+    humans = parts.count(HUMAN)
+    for part in parts:
+        if not part:
+            raise ValueError(f"race {text!r}: an empty chaser name (a '+' at the start, the end or twice)")
+        if part != HUMAN and part not in SIMULATED_OPPONENTS:
+            raise ValueError(
+                f"race {text!r}: unknown chaser {part!r}; a live race's chasers are {HUMAN} (the "
+                f"participant) and any of {', '.join(SIMULATED_OPPONENTS)}"
+            )
+    if humans != 1:
+        raise ValueError(f"race {text!r}: a participant's race names {HUMAN!r} exactly once, got {humans}")
+    return tuple(OpponentSpec(part) for part in parts)
+
+
 def parse_controller(text: str) -> str:
     """'conventional', 'mixed' or 'safe'; ValueError otherwise."""
     if text not in EGO_CONTROLLERS:
@@ -147,12 +173,26 @@ class Workshop:
             return ScriptedOpponent(s, script=script)
         raise ValueError(f"unknown opponent kind {kind!r}")
 
+    def live_chasers(self, specs: tuple[OpponentSpec, ...], humans: list[Driver]) -> list[Driver]:
+        """The chasers of a live race (``parse_live_race``): the next of ``humans`` where it names
+        'human', each simulated one as ``chasers`` builds it (its own tracker, keeping clear)."""
+        people = iter(humans)
+        return [
+            next(people)
+            if spec.kind == HUMAN
+            else KeepingClear(self.opponent(spec, role=_chaser_role(i)), self.settings)
+            for i, spec in enumerate(specs)
+        ]
+
     def chasers(self, specs: tuple[OpponentSpec, ...]) -> list[Driver]:
         """The simulated chasers of a race, each with its own tracker ('opponent', 'opponent2', ...)
         and the collision check against the other chasers (``KeepingClear``)."""
         return [
-            KeepingClear(
-                self.opponent(spec, role="opponent" if i == 0 else f"opponent{i + 1}"), self.settings
-            )
+            KeepingClear(self.opponent(spec, role=_chaser_role(i)), self.settings)
             for i, spec in enumerate(specs)
         ]
+
+
+def _chaser_role(index: int) -> str:
+    """The tracker role of the race's chaser ``index`` (0-based): 'opponent', 'opponent2', ..."""
+    return "opponent" if index == 0 else f"opponent{index + 1}"

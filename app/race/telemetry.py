@@ -69,6 +69,27 @@ def decision_row(decision: Any) -> dict[str, Any]:
         "fail_safe": decision.fail_safe.points().tolist(),
         "mixed": decision.mixed.points().tolist(),
         "predicted": decision.game.opponent_predictions().tolist(),
+        **rival_columns(decision),
+    }
+
+
+def rival_columns(decision: Any) -> dict[str, Any]:
+    """The decision's ``threat`` and per-chaser ``rivals`` columns (belief, P_c, k*, k_fail of each
+    chaser) against several chasers; nothing against one opponent (the columns stay NULL)."""
+    rivals = getattr(decision, "rivals", ())
+    if not rivals:
+        return {}
+    return {
+        "threat": decision.threat,
+        "rivals": [
+            {
+                "belief": rival.belief.tolist(),
+                "potential": rival.potential,
+                "estimated_level": rival.estimated_level,
+                "fail_level": rival.fail_level,
+            }
+            for rival in rivals
+        ],
     }
 
 

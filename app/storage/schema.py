@@ -299,14 +299,36 @@ def _m0009_wall_contact(db: Database) -> None:
     db["trials"].add_column("wall_contact_ticks", int)
 
 
+@MIGRATIONS(name="0010_chasers")
+def _m0010_chasers(db: Database) -> None:
+    db["trial_chasers"].create(
+        {
+            "trial_id": int,
+            "chaser": int,
+            "kind": str,
+            "participant_id": str,
+            "outcome": str,
+            "passed_s": float,
+            "final_gap": float,
+            "braked": int,
+        },
+        pk=("trial_id", "chaser"),
+        foreign_keys=[("trial_id", "trials", "id"), ("participant_id", "participants", "id")],
+        not_null=["kind"],
+    )
+    db["ticks"].add_column("chasers", str)
+    db["decisions"].add_column("threat", int)
+    db["decisions"].add_column("rivals", str)
+
+
 JSON_COLUMNS: dict[str, frozenset[str]] = {
     "participants": frozenset({"consent", "calibration"}),
     "plans": frozenset({"trials", "design"}),
     "studies": frozenset({"config"}),
     "trials": frozenset({"settings", "input_health", "mpc"}),
-    "decisions": frozenset({"belief", "best", "fail_safe", "mixed", "predicted"}),
+    "decisions": frozenset({"belief", "best", "fail_safe", "mixed", "predicted", "rivals"}),
     "inputs": frozenset({"raw"}),
-    "ticks": frozenset({"substep_inputs"}),
+    "ticks": frozenset({"substep_inputs", "chasers"}),
     "questionnaires": frozenset({"definition"}),
 }
 """Columns that hold JSON text; the Store encodes and decodes them (dicts and lists)."""
@@ -354,9 +376,10 @@ COLUMNS: dict[str, dict[str, str]] = {
         "practice_count": "number of practice trials at the start of the plan [-]",
         "trials_per_controller": "measured (non-practice) trials per ego controller [-]",
         "first": "controller of the first measured trial (counterbalancing) [-]; NULL for 'sim'",
-        "trials": "ordered JSON list of {index, controller, seed, practice, block}; block: 0-based "
+        "trials": "ordered JSON list of {index, controller, seed, practice, block, race}; block: 0-based "
         "block number (missing before migration 0007: a block is then a run of one controller and "
-        "practice flag) [-]",
+        "practice flag); race: the chasers of a race against several, joined by '+' ('human+level1'; "
+        "missing: the two-robot race 'human') [-]",
         "created_at": "when the plan was stored, ISO-8601 UTC [timestamp]",
         "design": "the realised order (JSON: order 'alternating' or 'blocked', counterbalancing "
         "'rotation' or 'williams', blocks_per_controller, row: the participant's controller order, "
@@ -395,16 +418,21 @@ COLUMNS: dict[str, dict[str, str]] = {
         "plan_index": "index of the trial in the participant's plan (or in the study's task list) [-]",
         "practice": "1 for a practice trial, 0 for a measured one [bool]",
         "controller": "ego controller ('conventional' or 'mixed') [-]",
-        "opponent_kind": "opponent kind (human, level0, level1, level2, random, greedy, scripted) [-]",
+        "opponent_kind": "opponent kind (human, level0, level1, level2, random, greedy, scripted); for a live "
+        "race of several chasers their kinds joined by '+' in start order, e.g. 'human+level1' (each chaser: "
+        "trial_chasers) [-]",
         "seed": "seed of the trial's start state [-]",
         "settings": "every algorithm setting used (JSON of Settings.to_dict()) [-]",
         "code_version": "version of the code that ran the trial (package version and git commit) [-]",
         "input_source": "source of the opponent's inputs (browser, wheel, keyboard, script, simulated) [-]",
         "status": "'running', 'finished', 'aborted', or 'invalid' (finished, but its input was stale for "
         "more than input_health.max_stale_share of its ticks: repeated in the plan, out of the results) [-]",
-        "outcome": "'blocked', 'collision' or 'overtaken'; NULL unless finished [-]",
+        "outcome": "'blocked', 'collision' or 'overtaken'; NULL unless finished. A race of several chasers: "
+        "the ego's outcome, 'overtaken' by at least one chaser, 'collision' (the ego and a chaser), "
+        "'chaser_collision' (two chasers) or 'blocked' (each chaser's: trial_chasers) [-]",
         "time_s": "race time when the outcome was judged [s]",
-        "final_gap": "ego x minus opponent x at the end; negative once overtaken [m]",
+        "final_gap": "ego x minus opponent x at the end; negative once overtaken (several chasers: the "
+        "participant's robot) [m]",
         "steps": "number of steps raced (stored ticks for human trials) [-]",
         "lateness_p50_s": "median lateness of the server's step clock [s]; NULL for simulated trials",
         "lateness_p99_s": "99th percentile lateness of the step clock [s]; NULL for simulated trials",
@@ -423,6 +451,22 @@ COLUMNS: dict[str, dict[str, str]] = {
         "started_at": "when the trial started, ISO-8601 UTC [timestamp]",
         "finished_at": "when the trial ended (finished or aborted), ISO-8601 UTC [timestamp]; "
         "NULL if the process ended before the trial did",
+    },
+    "trial_chasers": {
+        "trial_id": "trial of a live race against several chasers (one row per chaser; a two-robot trial "
+        "has none) [-]",
+        "chaser": "the chaser's number, 1 = nearest the ego at the start, in start order; ticks.chasers and "
+        "decisions.rivals list them in this order [-]",
+        "kind": "'human' (a participant drives it) or the simulated opponent kind (level0, level1, level2, "
+        "random, greedy) [-]",
+        "participant_id": "participant who drove it; NULL for a simulated chaser [-]",
+        "outcome": "'passed' (got past the ego, x greater than the ego's, with no collision before), "
+        "'collision' (with the ego), 'chaser_collision' (with another chaser) or 'blocked' (still behind "
+        "at the end); NULL until the trial finished (aborted trials keep NULL) [-]",
+        "passed_s": "race time at which it got past the ego [s]; NULL if it never did",
+        "final_gap": "ego x minus this chaser's x at the end; negative once past [m]; NULL until finished",
+        "braked": "steps in which its check against the other chasers slowed it (a simulated chaser) [-]; "
+        "0 for a participant; NULL until finished",
     },
     "ticks": {
         "trial_id": "trial the step belongs to [-]",
@@ -457,6 +501,9 @@ COLUMNS: dict[str, dict[str, str]] = {
         "NULL before migration 0009",
         "wall_unix_s": "wall-clock time the server read the step's input, UTC seconds since the Unix "
         "epoch [s]; NULL for simulated trials and trials stored before this column existed",
+        "chasers": "a race of several chasers: JSON list, one entry per chaser in trial_chasers order, "
+        "[x [m], y [m], theta [rad], v [m/s], w [rad/s], wall_contact [-]] after the step (the participant's "
+        "own robot is also in opponent_*); NULL for a two-robot trial",
         "substep_inputs": "with trial.human_substeps N > 1: JSON list of the N [steering, throttle, brake] "
         "the human's robot used in the step's sub-steps, in order [-]; NULL at 1 sub-step (the step's "
         "own steering, throttle, brake)",
@@ -534,6 +581,11 @@ COLUMNS: dict[str, dict[str, str]] = {
         "fail_safe": f"fail-safe reference trajectory, {_XY}",
         "mixed": f"(1 - P_c) best + P_c fail-safe reference the tracker followed, {_XY}",
         "predicted": "predicted opponent trajectories for levels 0, 1, 2: JSON 3 x N x 2 [m]",
+        "threat": "a race of several chasers: the most threatening chaser, 0-based in trial_chasers order "
+        "(its game gives belief, potential, the levels and predicted) [-]; NULL for a two-robot trial",
+        "rivals": "a race of several chasers: JSON list, one entry per chaser in trial_chasers order, "
+        "{belief: P(level 0, 1, 2) [-], potential: its P_c [-], estimated_level, fail_level [-]}; NULL for "
+        "a two-robot trial",
     },
 }
 """Data dictionary: {table: {column: "meaning [unit]"}} for every column of every table."""

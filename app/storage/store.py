@@ -28,7 +28,7 @@ import sqlite3
 import threading
 import time
 import weakref
-from collections.abc import Callable, Iterable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import Future
 from concurrent.futures import TimeoutError as FutureTimeout
 from datetime import UTC, datetime
@@ -886,6 +886,7 @@ class Store:
                 db.execute(f"DELETE FROM ticks WHERE {owned}", [participant_id])
                 db.execute(f"DELETE FROM decisions WHERE {owned}", [participant_id])
                 db.execute(f"DELETE FROM inputs WHERE {owned}", [participant_id])
+                db.execute(f"DELETE FROM trial_chasers WHERE {owned}", [participant_id])
                 db.execute("DELETE FROM page_sessions WHERE participant_id = ?", [participant_id])
                 db.execute("DELETE FROM answers WHERE participant_id = ?", [participant_id])
                 db.execute("DELETE FROM instruction_views WHERE participant_id = ?", [participant_id])
@@ -912,7 +913,7 @@ class Store:
         plan stays (seed, order, first controller: the counterbalancing, no personal data). Freed
         pages are overwritten with zeros (the writer's ``secure_delete``) and the WAL is truncated
         after the commit, so nothing of it is left in the .db or -wal file. The Future holds the
-        rows deleted per table ({trials, ticks, decisions, inputs, page_sessions, answers} [-]), or None
+        rows deleted per table ({trials, ticks, decisions, inputs, trial_chasers, page_sessions, answers} [-]), or None
         for an unknown participant. ValueError for 'sim' (its studies go with ``delete_participant``).
         wait_s: wait for the write, StoreBusy if the lock is not free within this [s].
         """
@@ -929,7 +930,7 @@ class Store:
                 ]
                 owned = "trial_id IN (SELECT id FROM trials WHERE participant_id = ?)"
                 deleted = {}
-                for table in ("ticks", "decisions", "inputs"):
+                for table in ("ticks", "decisions", "inputs", "trial_chasers"):
                     deleted[table] = db.execute(
                         f"DELETE FROM {table} WHERE {owned}", [participant_id]
                     ).rowcount
@@ -971,13 +972,16 @@ class Store:
         settings: Mapping[str, Any],
         code_version: str,
         input_source: str,
+        chasers: Sequence[Mapping[str, Any]] = (),
         wait_s: float | None = None,
     ) -> int:
         """Store a new trial with status 'running' and return its id (waits for the writer).
 
-        KeyError for an unknown participant; TrialRunning if the participant has a running trial
-        (one trial at a time per participant, decided in the same transaction). wait_s: StoreBusy
-        or StoreFault when it cannot be written within this [s].
+        chasers: a race of several chasers: each chaser's ``trial_chasers`` row in start order
+        ({kind, participant_id}; numbered from 1), stored in the same transaction. KeyError for an
+        unknown participant; TrialRunning if the participant has a running trial (one trial at a
+        time per participant, decided in the same transaction). wait_s: StoreBusy or StoreFault
+        when it cannot be written within this [s].
         """
         row = _encode(
             "trials",
@@ -1011,7 +1015,18 @@ class Store:
                     "(SELECT protocol_version FROM plans WHERE participant_id = ?)",
                     [row["started_at"], participant_id],
                 )
-                return int(db["trials"].insert(row).last_pk)
+                trial_id = int(db["trials"].insert(row).last_pk)
+                if chasers:
+                    db["trial_chasers"].insert_all(
+                        {
+                            "trial_id": trial_id,
+                            "chaser": number,
+                            "kind": chaser["kind"],
+                            "participant_id": chaser.get("participant_id"),
+                        }
+                        for number, chaser in enumerate(chasers, start=1)
+                    )
+                return trial_id
 
         trial_id = self._call(job, "start_trial", wait_s)
         log.info(
@@ -1107,13 +1122,16 @@ class Store:
         wall_s: float | None = None,
         invalid_reason: str | None = None,
         wall_contact_ticks: int | None = None,
+        chasers: Sequence[Mapping[str, Any]] = (),
     ) -> Future[None]:
         """Write the trial's remaining telemetry and its result in ONE transaction (status 'finished',
         or 'invalid' with ``invalid_reason`` in ``abort_reason``: raced to its end but not to count).
 
         time_s: race time of the outcome [s]; final_gap [m]; lateness: {p50, p99, max} of the step
         clock [s]; steps defaults to the number of stored ticks; wall_contact_ticks: steps in which
-        the opponent touched a wall [-]. The Future fails (and nothing is
+        the opponent touched a wall [-]; chasers: a race of several chasers: each chaser's outcome,
+        passed_s [s], final_gap [m] and braked [-] in start order (its ``trial_chasers`` row, stored by
+        ``start_trial``, updated in the same transaction). The Future fails (and nothing is
         written) if the trial is not running or a row is rejected.
         """
         lateness = dict(lateness) if lateness is not None else {}
@@ -1164,6 +1182,19 @@ class Store:
                         insert_rows(db, "decisions", buffered_decisions + decision_rows)
                     if buffered_inputs:
                         insert_rows(db, "inputs", buffered_inputs)
+                    for number, chaser in enumerate(chasers, start=1):
+                        db.execute(
+                            "UPDATE trial_chasers SET outcome = ?, passed_s = ?, final_gap = ?, braked = ? "
+                            "WHERE trial_id = ? AND chaser = ?",
+                            [
+                                chaser["outcome"],
+                                chaser["passed_s"],
+                                chaser["final_gap"],
+                                chaser["braked"],
+                                trial_id,
+                                number,
+                            ],
+                        )
                     db["trials"].update(
                         trial_id,
                         {
@@ -1247,6 +1278,12 @@ class Store:
     def inputs(self, trial_id: int) -> list[dict[str, Any]]:
         """The trial's stored input stream in order of arrival (``raw`` parsed)."""
         return self._rows("inputs", "SELECT * FROM inputs WHERE trial_id = ? ORDER BY n", [trial_id])
+
+    def trial_chasers(self, trial_id: int) -> list[dict[str, Any]]:
+        """The chasers of a race of several, in start order (empty for a two-robot trial)."""
+        return self._rows(
+            "trial_chasers", "SELECT * FROM trial_chasers WHERE trial_id = ? ORDER BY chaser", [trial_id]
+        )
 
     def decisions(self, trial_id: int) -> list[dict[str, Any]]:
         """The trial's stored decision rows in step order (JSON columns parsed)."""

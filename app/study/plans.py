@@ -149,6 +149,15 @@ def _blocked(
     return items
 
 
+def with_race(plan: dict, race: str) -> dict:
+    """``plan`` whose every trial races ``race`` (checked by ``app.race.players.parse_live_race``):
+    the items get a ``race`` key unless it is 'human', the two-robot race of every plan."""
+    if race != "human":
+        for item in plan["trials"]:
+            item["race"] = race
+    return plan
+
+
 def protocol_plan(protocol, version: int, number: int, seed: int) -> dict:
     """The plan of participant ``number`` under a protocol (``app.study.protocol.Protocol``),
     naming its stored ``version``."""

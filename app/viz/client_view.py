@@ -3,7 +3,8 @@
 Everything lives in ``client.scene`` (not the shared server scene), so two participants watching
 at once each see only their own robots. Scene names, all under ``/race``: ``surface``, ``walls``,
 ``marks``, ``ego`` and ``opponent`` (frames, each with a ``body`` and a ``nose`` that marks the
-front), ``best``, ``fail_safe``, ``mixed``, ``predicted/level0..2`` and ``belief/level0..2``.
+front; in a race against several chasers ``opponent`` is the participant's and ``chasers/N`` each
+other one, N its 0-based start order, made when a race first has it), ``best``, ``fail_safe``, ``mixed``, ``predicted/level0..2`` and ``belief/level0..2``.
 
 Two roles. A *participant* client has no panel (no toggles, no share or pairing URL) and shows
 only the layers the experimenter allowed it (``RaceSnapshot.layers``). An *observer* client (the
@@ -31,6 +32,7 @@ from app.viz.scene import (
     EGO_COLOR,
     LEVEL_COLORS,
     OPPONENT_COLOR,
+    OTHER_CHASER_COLORS,
     ROBOT_HEIGHT_M,
     TRAJECTORY_COLORS,
     Pose,
@@ -126,6 +128,8 @@ class ClientView:
                 )
             self.ego = self._robot(scene, "/race/ego", EGO_COLOR, size)
             self.opponent = self._robot(scene, "/race/opponent", OPPONENT_COLOR, size)
+            self.chasers: dict[int, viser.FrameHandle] = {}
+            """The other chasers' robots by start order (``_other_chasers``)."""
             self.plans = {
                 name: scene.add_line_segments(
                     f"/race/{name}",
@@ -217,6 +221,7 @@ class ClientView:
         with self._lock:
             self.latest = snapshot
             with self.client.atomic():
+                self._other_chasers(snapshot)
                 self._plans(snapshot)
                 self._layers(snapshot)
                 if self.readout is not None:
@@ -234,6 +239,21 @@ class ClientView:
             toggle = {"predictions": self.show_predictions, "belief": self.show_belief}.get(layer)
             return True if toggle is None else bool(toggle.value)
         return self.latest is not None and layer in self.latest.layers
+
+    def _other_chasers(self, s: RaceSnapshot) -> None:
+        """Make the robots of the chasers besides the participant's that this race has (orange,
+        green in start order), and hide those it has not."""
+        others = s.others
+        for order, index in enumerate(others):
+            if index not in self.chasers:
+                color = OTHER_CHASER_COLORS[order % len(OTHER_CHASER_COLORS)]
+                self.chasers[index] = self._robot(
+                    self.client.scene, f"/race/chasers/{index}", color, self.track.robot_size
+                )
+        for index, handle in self.chasers.items():
+            visible = index in others
+            if handle.visible != visible:
+                handle.visible = visible
 
     def _plans(self, s: RaceSnapshot) -> None:
         visible = s.shows_plans and self.shows("plans")
@@ -264,25 +284,36 @@ class ClientView:
         when it sent a frame.
         """
         snapshot = self.latest
+        y_min, y_max = self.track.y_min, self.track.y_max
+        chasers: tuple[Pose, ...] = ()
         if motion is not None:
-            ego, opponent = motion.poses_at(now, y_min=self.track.y_min, y_max=self.track.y_max)
+            ego, opponent = motion.poses_at(now, y_min=y_min, y_max=y_max)
+            chasers = motion.chaser_poses_at(now, y_min=y_min, y_max=y_max)
         elif snapshot is not None:
-            ego, opponent = snapshot.ego, snapshot.opponent
+            ego, opponent, chasers = snapshot.ego, snapshot.opponent, snapshot.chasers
         else:
             return False
+        others = tuple(
+            (index, chasers[index])
+            for index in self.chasers
+            if index < len(chasers) and index in self._shown()
+        )
         heading = self._follow(opponent.theta, now)
-        key = (ego, opponent, round(heading, 7), self.top_view.value if self.top_view is not None else False)
+        top = self.top_view.value if self.top_view is not None else False
+        key = (ego, opponent, others, round(heading, 7), top)
         if key == self._drawn:
             return False
         self._drawn = key
         camera = (
             top_camera(opponent, self.track)
-            if key[3]
+            if top
             else race_camera(opponent, ego, heading, self.track, fov=CHASE_FOV_RAD, aspect=self._aspect())
         )
         with self.client.atomic():
             self._move(self.ego, ego)
             self._move(self.opponent, opponent)
+            for index, pose in others:
+                self._move(self.chasers[index], pose)
             connection = self.client._websock_connection  # the camera handle's setters do likewise
             connection.queue_message(_messages.SetCameraLookAtMessage(camera.look_at))
             connection.queue_message(_messages.SetCameraPositionMessage(camera.position))
@@ -296,6 +327,10 @@ class ClientView:
         self.frames_sent += 1
         self.last_frame_s = time.monotonic()
         return True
+
+    def _shown(self) -> tuple[int, ...]:
+        """The other chasers of the latest snapshot's race (start order indices)."""
+        return self.latest.others if self.latest is not None else ()
 
     def _aspect(self) -> float:
         """The client's canvas width / height [-] as it last reported it (1 before a report)."""

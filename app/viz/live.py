@@ -245,6 +245,8 @@ def snapshot_of(session, state=None) -> RaceSnapshot:
         belief=np.asarray(state.belief, dtype=float),
         potential=float(state.potential),
         layers=frozenset(getattr(session, "view_layers", ())),
+        chasers=tuple(Pose(c.x, c.y, c.theta) for c in state.chasers),
+        own_chaser=state.own_chaser,
     )
 
 

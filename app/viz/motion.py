@@ -35,12 +35,20 @@ class Segment:
 
 @dataclass(frozen=True)
 class RaceMotion:
-    """Both robots' current segments, from ``t0`` [s, session clock] for ``duration_s`` [s]."""
+    """Both robots' current segments, from ``t0`` [s, session clock] for ``duration_s`` [s];
+    ``chasers``: in a race against several, every chaser's in start order (``opponent``, the
+    participant's robot, among them), else empty."""
 
     t0: float
     duration_s: float
     ego: Segment
     opponent: Segment
+    chasers: tuple[Segment, ...] = ()
+
+    def chaser_poses_at(self, t: float, *, y_min: float, y_max: float) -> tuple[Pose, ...]:
+        """Every chaser at clock time ``t`` [s] (``poses_at``'s rule), in start order."""
+        elapsed = min(max(t - self.t0, 0.0), self.duration_s)
+        return tuple(c.pose_after(elapsed, y_min=y_min, y_max=y_max) for c in self.chasers)
 
     def poses_at(self, t: float, *, y_min: float, y_max: float) -> tuple[Pose, Pose]:
         """(ego, opponent) at clock time ``t`` [s]: clamped to the segment, never extrapolated."""
@@ -53,7 +61,8 @@ class RaceMotion:
     @property
     def moving(self) -> bool:
         """Whether either robot moves in this segment."""
-        return self.duration_s > 0 and any(s.v != 0.0 or s.w != 0.0 for s in (self.ego, self.opponent))
+        robots = (self.ego, self.opponent, *self.chasers)
+        return self.duration_s > 0 and any(s.v != 0.0 or s.w != 0.0 for s in robots)
 
 
 def standing(t0: float, ego: Pose, opponent: Pose) -> RaceMotion:

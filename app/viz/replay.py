@@ -1,8 +1,10 @@
 """Replays of stored trials as Viser recordings (``.viser`` files) with a timeline.
 
-A recording holds the track, the two 0.3 m robots (ego blue, opponent red) at every step, their
-paths so far, and the ego's three planned trajectories as they were at each decision (best red,
-fail-safe black, mixed blue), one step per ``dt`` of race time. Viser's own client plays it
+A recording holds the track, the two 0.3 m robots (ego blue, opponent red; in a race against
+several chasers the other chasers too, ``/race/others/N``, orange and green in start order, from
+``ticks.chasers``) at every step, the ego's and the opponent's paths so far, and the ego's three
+planned trajectories as they were at each decision (best red, fail-safe black, mixed blue), one
+step per ``dt`` of race time. Viser's own client plays it
 back (play, pause, seek, speed) when opened with ``?playbackPath=<url of the file>``.
 
 The scene moves, not the camera (a recording cannot move a viewer's camera): everything is drawn
@@ -22,10 +24,11 @@ from typing import Any
 
 import numpy as np
 
-from app.race.trial import initial_states
+from app.race.trial import initial_layout
 from app.viz.scene import (
     EGO_COLOR,
     OPPONENT_COLOR,
+    OTHER_CHASER_COLORS,
     ROBOT_HEIGHT_M,
     TRAJECTORY_COLORS,
     heading_quaternion,
@@ -47,29 +50,50 @@ PATH_THICKNESS = 0.035
 """Line width of the paths driven so far (viser units, as the trajectories' 0.025)."""
 
 
+Pose = tuple[float, float, float]
+
+
 @dataclass(frozen=True)
 class Frame:
-    """The two robots at one moment: t [s]; (x [m], y [m], theta [rad]) of each."""
+    """The robots at one moment: t [s]; (x [m], y [m], theta [rad]) of each; ``others``: in a race
+    against several chasers, the chasers besides the opponent (the participant's), in start order."""
 
     t: float
-    ego: tuple[float, float, float]
-    opponent: tuple[float, float, float]
+    ego: Pose
+    opponent: Pose
+    others: tuple[Pose, ...] = ()
+
+
+def own_chaser(trial: Mapping[str, Any]) -> int:
+    """Which chaser (0-based, start order) the trial's ``opponent`` columns hold: the participant's
+    in a live race against several ('level1+human': 1), else 0."""
+    kinds = str(trial.get("opponent_kind") or "").split("+")
+    return kinds.index("human") if len(kinds) > 1 and "human" in kinds else 0
 
 
 def frames_of(trial: Mapping[str, Any], ticks: Sequence[Mapping[str, Any]]) -> list[Frame]:
     """Frame 0 is the start state (from the trial's settings and seed); frame k + 1 follows tick k."""
     settings = Settings.from_dict(trial["settings"])
-    ego, opponent = initial_states(settings, int(trial["seed"]))
-    frames = [Frame(0.0, (ego.x, ego.y, ego.theta), (opponent.x, opponent.y, opponent.theta))]
+    chasers = ticks[0].get("chasers") if ticks else None
+    own = own_chaser(trial)
+    ego, placed = initial_layout(settings, int(trial["seed"]), len(chasers) if chasers else 1)
+    start = [(c.x, c.y, c.theta) for c in placed]
+    frames = [Frame(0.0, (ego.x, ego.y, ego.theta), start[own], _others(start, own))]
     for tick in ticks:
+        robots = [tuple(c[:3]) for c in tick.get("chasers") or ()]
         frames.append(
             Frame(
                 float(tick["t"]),
                 (tick["ego_x"], tick["ego_y"], tick["ego_theta"]),
                 (tick["opponent_x"], tick["opponent_y"], tick["opponent_theta"]),
+                _others(robots, own),  # type: ignore[arg-type]
             )
         )
     return frames
+
+
+def _others(chasers: Sequence[Pose], own: int) -> tuple[Pose, ...]:
+    return tuple(pose for i, pose in enumerate(chasers) if i != own) if len(chasers) > 1 else ()
 
 
 class ReplayRecorder:
@@ -101,7 +125,7 @@ class ReplayRecorder:
         frames = frames_of(trial, ticks)
         by_step = {int(d["step"]): d for d in decisions}
         centre_y = 0.5 * (track.y_min + track.y_max)
-        xs = [x for f in frames for x in (f.ego[0], f.opponent[0])]
+        xs = [x for f in frames for x in (f.ego[0], f.opponent[0], *(o[0] for o in f.others))]
         x_from, x_to = min(xs) - 3.0, max(xs) + 6.0
         size = track.robot_size
         with self._lock:
@@ -126,6 +150,14 @@ class ReplayRecorder:
                     "/race/opponent", color=OPPONENT_COLOR, dimensions=(size, size, ROBOT_HEIGHT_M)
                 ),
             }
+            others = [
+                scene.add_box(
+                    f"/race/others/{i}",
+                    color=OTHER_CHASER_COLORS[i % len(OTHER_CHASER_COLORS)],
+                    dimensions=(size, size, ROBOT_HEIGHT_M),
+                )
+                for i in range(len(frames[0].others))
+            ]
             for index, frame in enumerate(frames):
                 follow = 0.5 * (frame.ego[0] + frame.opponent[0])
                 race.position = (-follow, -centre_y, 0.0)
@@ -133,6 +165,9 @@ class ReplayRecorder:
                     x, y, theta = getattr(frame, role)
                     boxes[role].position = (x, y, ROBOT_HEIGHT_M / 2)
                     boxes[role].wxyz = heading_quaternion(theta)
+                for box, (x, y, theta) in zip(others, frame.others, strict=True):
+                    box.position = (x, y, ROBOT_HEIGHT_M / 2)
+                    box.wxyz = heading_quaternion(theta)
                 decision = by_step.get(index)
                 if decision is not None:
                     for name, color in TRAJECTORY_COLORS.items():

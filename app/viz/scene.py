@@ -12,7 +12,9 @@ from controllers.config import TrackConfig
 EGO_COLOR = (30, 90, 230)
 """Ego robot: blue (paper)."""
 OPPONENT_COLOR = (220, 40, 40)
-"""Opponent robot: red (paper)."""
+"""Opponent robot: red (paper); in a race against several chasers, the participant's own."""
+OTHER_CHASER_COLORS = ((235, 140, 0), (40, 160, 70))
+"""The other chasers of a race against several, in start order: orange, green."""
 TRAJECTORY_COLORS = {"best": (220, 30, 30), "fail_safe": (20, 20, 20), "mixed": (30, 90, 230)}
 """The paper's colours: best red, fail-safe black, mixed blue."""
 ROBOT_HEIGHT_M = 0.1
@@ -113,6 +115,15 @@ class RaceSnapshot:
     """The level-change potential P_c of the last decision [-]."""
     layers: frozenset[str] = frozenset()
     """What the participant may see besides the robots: any of 'plans', 'predictions', 'belief'."""
+    chasers: tuple[Pose, ...] = ()
+    """A race against several chasers: every chaser in start order (``opponent`` among them)."""
+    own_chaser: int = 0
+    """Which of ``chasers`` is the participant's robot (0-based)."""
+
+    @property
+    def others(self) -> tuple[int, ...]:
+        """Indices of the chasers besides the participant's robot, in start order."""
+        return tuple(i for i in range(len(self.chasers)) if i != self.own_chaser)
 
     @property
     def shows_plans(self) -> bool:

@@ -25,7 +25,16 @@ const OUTCOMES = {
   overtaken: "You overtook the robot!",
   blocked: "Blocked: the robot held you off.",
   collision: "Collision: the robots touched.",
+  chaser_collision: "Collision: two chasers touched.",
 };
+
+/** The line about a finished race; in a race against several chasers, whose overtake it was. */
+function outcomeText(result) {
+  if (result.outcome === "overtaken" && result.others && !result.ownPassed) {
+    return "Another chaser overtook the robot.";
+  }
+  return OUTCOMES[result.outcome] || result.outcome;
+}
 
 /** Where the page keeps its session credential (per tab; it survives a reload and a reopened tab). */
 const CREDENTIAL_KEY = "racelab-page-credential";
@@ -345,7 +354,14 @@ function onServerMessage(message) {
   if (message.phase !== "ready") page.startPending = false;
   if (previous && previous.phase !== message.phase && $("banner").dataset.kind === "error") banner(null);
   if (message.phase === "finished" && message.outcome) {
-    page.lastResult = { outcome: message.outcome, trial: message.trial, practice: message.practice };
+    const own = (message.chasers || [])[message.own_chaser];
+    page.lastResult = {
+      outcome: message.outcome,
+      trial: message.trial,
+      practice: message.practice,
+      others: Math.max((message.chasers || []).length - 1, 0),
+      ownPassed: Boolean(own && own.passed),
+    };
   }
   if (message.phase === "ready" && previous && ["countdown", "running"].includes(previous.phase)) {
     page.interrupted = previous.trial === message.trial;
@@ -390,7 +406,7 @@ function renderHud(state) {
   const outcome = $("hud-outcome");
   outcome.hidden = !result;
   if (result) {
-    outcome.textContent = `Trial ${result.trial}: ${OUTCOMES[result.outcome] || result.outcome}`;
+    outcome.textContent = `Trial ${result.trial}: ${outcomeText(result)}`;
     outcome.className = `outcome ${result.outcome}`;
     outcome.dataset.outcome = result.outcome;
   }
@@ -414,7 +430,9 @@ function renderHud(state) {
     if (measured) notes.push(`The next ${state.trials - state.trial + 1} races count. Drive as well as you can.`);
     if (state.aborted) notes.push(`The last race did not count (${state.aborted}), so it will be repeated.`);
     else if (page.interrupted) notes.push("The connection dropped during the last race, so it will be repeated.");
-    else if (result) notes.push(`Last race: ${OUTCOMES[result.outcome] || result.outcome}`);
+    else if (result) notes.push(`Last race: ${outcomeText(result)}`);
+    const others = Math.max((state.chasers || []).length - 1, 0);
+    if (others) notes.push(`You drive the red robot; ${others === 1 ? "the orange one chases" : "the orange and green ones chase"} the blue robot too.`);
     notes.push(
       measured
         ? `Trial ${state.trial} of ${state.trials}: press Start, Enter or any button on the wheel when you are ready.`
@@ -477,7 +495,7 @@ function sampleInput() {
 /** Where the top view draws the robots now: on the current arcs, else the state's poses. */
 function drawnPoses(state, now) {
   if (page.motion) return posesAt(page.motion.motion, page.motion.arrived, now, page.setup.track);
-  return { ego: state.ego, opponent: state.opponent };
+  return { ego: state.ego, opponent: state.opponent, chasers: state.chasers || [] };
 }
 
 function raceFrame(now) {

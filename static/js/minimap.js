@@ -1,11 +1,14 @@
 // A small top view of the race drawn from the state message (a canvas beside the HUD; the whole
 // view when the server runs without Viser). Paper colours: ego blue, opponent red; best red,
-// fail-safe black, mixed blue.
+// fail-safe black, mixed blue. In a race against several chasers the participant's robot is red
+// and the other chasers orange and green in start order (app/viz/scene.py's colours).
 
 /** The default track (SPEC.md); the page passes the server's from /api/me/setup. */
 export const DEFAULT_TRACK = Object.freeze({ y_min: 0.65, y_max: 2.35, robot_size: 0.3 });
 const BEHIND_M = 2.0;
 const CONTACT_COLOUR = "#e8a317";
+/** The chasers besides the participant's, in start order: orange, green. */
+export const OTHER_CHASER_COLOURS = Object.freeze(["#eb8c00", "#28a046"]);
 
 /** What the participant is told while their robot touches a wall (state.wall_contact), or "". */
 export function wallContactText(side) {
@@ -21,7 +24,7 @@ const AHEAD_M = 8.0;
  * passes the poses on the current arcs (motion.js) so that they move at the frame rate.
  */
 export function drawMinimap(canvas, state, track = DEFAULT_TRACK, poses = null) {
-  const drawn = poses || { ego: state.ego, opponent: state.opponent };
+  const drawn = poses || { ego: state.ego, opponent: state.opponent, chasers: state.chasers || [] };
   const TRACK = { yMin: track.y_min, yMax: track.y_max, robot: track.robot_size };
   const ctx = canvas.getContext("2d");
   const { width, height } = canvas;
@@ -68,6 +71,11 @@ export function drawMinimap(canvas, state, track = DEFAULT_TRACK, poses = null) 
     line(ctx, px(x), py(TRACK.yMax + TRACK.robot / 2), px(x), py(TRACK.yMin - TRACK.robot / 2));
   }
   robot(ctx, drawn.ego, "#1e5ae6", px, py, TRACK.robot * scale);
+  let other = 0;
+  (drawn.chasers || []).forEach((pose, i) => {
+    if (i === state.own_chaser) return; // the participant's robot is the opponent
+    robot(ctx, pose, OTHER_CHASER_COLOURS[other++ % OTHER_CHASER_COLOURS.length], px, py, TRACK.robot * scale);
+  });
   robot(ctx, drawn.opponent, "#dc2828", px, py, TRACK.robot * scale);
 }
 

@@ -20,8 +20,9 @@ export function poseAfter(segment, elapsed, yMin = -Infinity, yMax = Infinity) {
 }
 
 /**
- * Where both robots are `nowMs` after a motion { duration [s], ego, opponent } arrived at
- * `arrivedMs` (both on performance.now()'s clock): { ego, opponent } poses.
+ * Where the robots are `nowMs` after a motion { duration [s], ego, opponent, chasers } arrived at
+ * `arrivedMs` (both on performance.now()'s clock): { ego, opponent, chasers } poses (`chasers`:
+ * every chaser of a race against several, in start order; else empty).
  */
 export function posesAt(motion, arrivedMs, nowMs, track) {
   const elapsed = Math.min(Math.max((nowMs - arrivedMs) / 1000, 0), motion.duration);
@@ -30,5 +31,6 @@ export function posesAt(motion, arrivedMs, nowMs, track) {
   return {
     ego: poseAfter(motion.ego, elapsed, yMin, yMax),
     opponent: poseAfter(motion.opponent, elapsed, yMin, yMax),
+    chasers: (motion.chasers || []).map((segment) => poseAfter(segment, elapsed, yMin, yMax)),
   };
 }

@@ -11,8 +11,8 @@ export const CLIENT_KEYS = Object.freeze({
 
 /** Keys of the server's state message, sorted. */
 export const STATE_KEYS = Object.freeze([
-  "aborted", "belief", "best", "controller_hidden", "countdown", "ego", "fail_safe", "gap",
-  "input_stale", "last_seq", "mixed", "motion", "opponent", "outcome", "paused", "phase",
+  "aborted", "belief", "best", "chasers", "controller_hidden", "countdown", "ego", "fail_safe", "gap",
+  "input_stale", "last_seq", "mixed", "motion", "opponent", "outcome", "own_chaser", "paused", "phase",
   "potential", "practice", "screen", "t", "time_left", "trial", "trials", "type", "wall_contact",
 ]);
 

@@ -41,6 +41,7 @@ TABLES = (
     "plans",
     "studies",
     "trials",
+    "trial_chasers",
     "ticks",
     "decisions",
     "inputs",
@@ -54,7 +55,8 @@ JSON_COLUMNS = {
     "plans": {"trials", "design"},
     "studies": {"config"},
     "trials": {"settings", "input_health", "mpc"},
-    "decisions": {"belief", "best", "fail_safe", "mixed", "predicted"},
+    "decisions": {"belief", "best", "fail_safe", "mixed", "predicted", "rivals"},
+    "ticks": {"substep_inputs", "chasers"},
     "participants": {"consent", "calibration"},
     "inputs": {"raw"},
     "questionnaires": {"definition"},
@@ -157,7 +159,8 @@ def test_cli_csv_export_matches_the_database(populated, tmp_path):
         header, cells = read_csv((tmp_path / f"{table}.csv").read_text(encoding="utf-8"))
         assert header == columns, table
         assert sorted(cells, key=repr) == sorted((as_csv_cells(r) for r in rows), key=repr), table
-        assert len(cells) > 0, f"{table} has no rows to compare"
+        if table != "trial_chasers":  # races against several chasers: tests/server/test_chased_race.py
+            assert len(cells) > 0, f"{table} has no rows to compare"
     assert "token_hash" not in (tmp_path / "participants.csv").read_text()
     info = json.loads((tmp_path / "export_info.json").read_text())
     human_trials = sum(1 for r in expected["trials"][1] if r[1] != "sim")

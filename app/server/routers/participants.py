@@ -10,7 +10,7 @@ from anyio import from_thread
 from fastapi import APIRouter, HTTPException, Query
 from pydantic import BaseModel, Field
 
-from app.race.players import CONTROLLERS, EGO_CONTROLLERS, ControllerName
+from app.race.players import CONTROLLERS, EGO_CONTROLLERS, HUMAN, ControllerName, parse_live_race
 from app.server.access import ERASED_REASON, WITHDRAWN_REASON, consent_given, status_change_refusal
 from app.server.bodies import ID_PATTERN, StrictBody
 from app.server.deps import (
@@ -20,8 +20,9 @@ from app.server.deps import (
     participant_or_404,
     public_participant,
 )
+from app.server.state import AppState
 from app.storage.store import utc_now
-from app.study.plans import make_plan
+from app.study.plans import make_plan, with_race
 
 router = APIRouter(prefix="/api/participants", tags=["participants"])
 
@@ -51,6 +52,12 @@ class NewParticipant(StrictBody):
     )
     pilot: bool = Field(
         False, strict=True, description="a pilot: out of the results unless pilots are asked for"
+    )
+    race: str = Field(
+        HUMAN,
+        max_length=100,
+        description="the chasers of every race of the plan in start order, joined by '+': 'human' (the "
+        "participant alone) or with simulated chasers, e.g. 'human+level1' (at most 3)",
     )
 
 
@@ -116,6 +123,7 @@ def create_participant(body: NewParticipant, state: State, _: Experimenter) -> C
             f"trials_per_controller ({body.trials_per_controller}) must split into "
             f"blocks_per_controller ({body.blocks_per_controller}) equal blocks",
         )
+    _check_race(body.race, state)
     if state.store.get_participant(body.id) is not None:
         raise HTTPException(409, f"participant {body.id!r} exists")
     _check_profile(body.input_source, state.config.devices)
@@ -123,16 +131,19 @@ def create_participant(body: NewParticipant, state: State, _: Experimenter) -> C
     def plan(number: int) -> dict:  # in the writer's transaction: numbers never repeat
         seed = body.seed if body.seed is not None else number
         if state.protocol is not None:
-            return state.protocol_plan(number, seed)
-        return make_plan(
-            number,
-            practice=body.practice,
-            trials_per_controller=body.trials_per_controller,
-            seed=seed,
-            controllers=tuple(body.controllers),
-            order=body.order,
-            blocks_per_controller=body.blocks_per_controller,
-            counterbalancing=body.counterbalancing,
+            return with_race(state.protocol_plan(number, seed), body.race)
+        return with_race(
+            make_plan(
+                number,
+                practice=body.practice,
+                trials_per_controller=body.trials_per_controller,
+                seed=seed,
+                controllers=tuple(body.controllers),
+                order=body.order,
+                blocks_per_controller=body.blocks_per_controller,
+                counterbalancing=body.counterbalancing,
+            ),
+            body.race,
         )
 
     try:
@@ -147,6 +158,22 @@ def create_participant(body: NewParticipant, state: State, _: Experimenter) -> C
     except ValueError as error:  # created by a concurrent request since the check above
         raise HTTPException(409, str(error)) from None
     return CreatedParticipant.for_token(body.id, token, plan=state.store.get_plan(body.id))
+
+
+def _check_race(race: str, state: AppState) -> None:
+    """422 naming the problem of a race this server cannot run (``parse_live_race``; a race of
+    several chasers moves the participant's robot by whole steps)."""
+    try:
+        chasers = parse_live_race(race)
+    except ValueError as error:
+        raise HTTPException(422, str(error)) from None
+    substeps = state.sessions.settings.trial.human_substeps
+    if len(chasers) > 1 and substeps != 1:
+        raise HTTPException(
+            422,
+            f"race {race!r}: a race of several chasers moves the participant's robot once a step, and "
+            f"this server runs trial.human_substeps = {substeps}",
+        )
 
 
 def _check_profile(input_source: str, devices: Path) -> None:
