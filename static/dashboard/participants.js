@@ -54,6 +54,12 @@ function planText(p) {
   return `${p.plan_position} / ${trials} (${practice} practice, ${p.plan ? p.plan.trials_per_controller : 0} per controller)`;
 }
 
+/** The race of a plan's trials ('human', or the chasers joined by '+'). */
+function planRace(plan) {
+  const first = plan && plan.trials && plan.trials[0];
+  return (first && first.race) || "human";
+}
+
 /** The controllers a plan alternates, in the order of its first round of measured trials. */
 export function planControllers(plan) {
   const names = [];
@@ -140,6 +146,7 @@ function row(p) {
     h("td", {}, ...statusCell(p)),
     h("td", {}, planText(p)),
     h("td", { "data-role": "controllers" }, planControllers(p.plan).join(", ")),
+    h("td", { "data-role": "race" }, planRace(p.plan)),
     h("td", {}, p.plan && p.plan.first ? p.plan.first : ""),
     h("td", { "data-role": "order" }, orderText(p.plan)),
     h("td", {}, p.input_source),
@@ -234,6 +241,7 @@ export function setUpParticipants() {
       notes: data.get("notes") || "",
       input_source: data.get("input_source"),
       pilot: data.get("pilot") === "on",
+      race: (data.get("race") || "human").trim(),
     };
     if (!protocolInForce) {
       Object.assign(body, {

@@ -261,3 +261,24 @@ def test_a_simulated_study_from_the_page_lands_in_the_chart(page, live_server_fa
         assert row.locator("[data-role=p]").text_content() != "–"
     page.screenshot(path=artifact("dashboard-study-results.png"), full_page=True)
     assert page.errors == []
+
+
+def test_the_experimenter_puts_simulated_chasers_into_a_plans_races(page, live_server_factory):
+    server = live_server_factory()
+    log_in(page, server)
+    page.fill("#new-participant [name=id]", "m01")
+    page.fill("#new-participant [name=race]", "human+level9")
+    page.click("#new-participant button[type=submit]")
+    page.wait_for_selector("#participant-error:has-text(\"unknown chaser 'level9'\")")
+    assert page.locator("#participants-table tr[data-participant=m01]").count() == 0
+    page.fill("#new-participant [name=race]", "human+level1")
+    page.click("#new-participant button[type=submit]")
+    row = page.locator("#participants-table tr[data-participant=m01]")
+    row.wait_for()
+    assert row.locator("[data-role=race]").text_content() == "human+level1"
+    page.screenshot(path=artifact("dashboard-plan-race.png"), full_page=True)
+    plan = httpx.get(
+        f"{server.http}/api/participants/m01", headers={"Authorization": f"Bearer {server.token}"}
+    ).json()["plan"]
+    assert {t["race"] for t in plan["trials"]} == {"human+level1"}
+    assert page.errors == []
