@@ -100,11 +100,13 @@ async def _participant(
     index: int,
     log: ClientLog,
     start_at: float = 0.0,
+    shared: bool = False,
 ) -> None:
     """Start trials back to back and steer a slow weave at ``input_hz`` until ``stop_at`` (monotonic).
 
     The first start waits for ``start_at`` (monotonic). Each of ``viewer_urls`` is a paired Viser
     client that takes the participant's scene, as the page's iframe (and an observer) does.
+    ``shared``: press Start only in a shared race (``_race_maker`` makes them), once per race.
     """
     import websockets
 
@@ -130,6 +132,7 @@ async def _participant(
                 await asyncio.sleep(max(0.0, next_send - time.monotonic()))
 
         async def receive() -> None:
+            pressed = False
             while time.monotonic() < stop_at:
                 try:
                     text = await asyncio.wait_for(ws.recv(), timeout=max(0.01, stop_at - time.monotonic()))
@@ -142,12 +145,40 @@ async def _participant(
                 log.states += 1
                 if message["phase"] == "running":
                     log.running_arrivals.append(time.monotonic())
-                elif message["phase"] == "ready":
+                    pressed = False
+                elif message["phase"] == "ready" and (not shared or (message["shared"] and not pressed)):
                     await asyncio.sleep(max(0.0, start_at - time.monotonic()))
                     await ws.send(json.dumps({"type": "start"}))
+                    pressed = True
+                elif message["phase"] == "ready" and not message["shared"]:
+                    pressed = False
 
         viewing = [_viewer(viewer, stop_at, log) for viewer in viewer_urls]
         await asyncio.gather(send_inputs(), receive(), *viewing)
+
+
+async def _race_maker(
+    base_url: str, token: str, members: list[str], race: str, start_at: float, stop_at: float
+) -> int:
+    """Put ``members`` into one shared race ``race`` after another (``POST /api/races``) from
+    ``start_at`` until ``stop_at`` (monotonic), each once the last one closed; races made."""
+    import httpx
+
+    made = 0
+    await asyncio.sleep(max(0.0, start_at - time.monotonic() - CONNECT_BEFORE_S / 2))
+    async with httpx.AsyncClient(base_url=base_url, headers={"Authorization": f"Bearer {token}"}) as http:
+        while time.monotonic() < stop_at:
+            answer = await http.post("/api/races", json={"participants": members, "race": race, "seed": made})
+            if answer.status_code != 201:  # a member still shows the last race's result
+                await asyncio.sleep(0.1)
+                continue
+            made += 1
+            race_id = answer.json()["id"]
+            while time.monotonic() < stop_at:
+                await asyncio.sleep(0.1)
+                if all(r["id"] != race_id for r in (await http.get("/api/races")).json()):
+                    break
+    return made
 
 
 OVERSIZED_BYTES = 15 * 2**20
@@ -211,6 +242,7 @@ def run_load_bench(
     client_nice: int = 0,
     view_nice: int = 0,
     oversized: int = 0,
+    shared: int = 0,
     progress: Callable[[str], None] | None = None,
 ) -> dict:
     """Race ``sessions`` scripted participants for ``seconds`` [s] of wall time; the lateness report.
@@ -220,7 +252,9 @@ def run_load_bench(
     machine they do not take the cores the server's steps need; the report says whether they
     still sent every input. ``view_nice``: the server's ``--view-nice``. ``oversized``: sockets of
     one more participant that, over the second half, keep sending ``OVERSIZED_BYTES`` frames; the
-    report then compares the racing sessions' lateness before and during the attack."""
+    report then compares the racing sessions' lateness before and during the attack. ``shared``:
+    the participants race in shared races of that many each ('human+human+...'), one race after
+    another per group (``sessions`` a multiple of it); the groups start as the sessions would."""
     import httpx
 
     say = progress or (lambda _text: None)
@@ -271,7 +305,9 @@ def run_load_bench(
                     attacker_url = f"ws://127.0.0.1:{port}/ws?token={made.json()['token']}"
             logs = [ClientLog() for _ in urls]
             attack = AttackLog()
-            first_half = (sessions + 1) // 2
+            group = shared if shared > 1 else 1
+            groups = sessions // group
+            first_half = ((groups + 1) // 2) * group  # whole groups start together
             starts = [0.0 if i < first_half else BURST_AFTER_S for i in range(sessions)]  # [s] from begin
             say(
                 f"{sessions} sessions racing for {seconds:.0f} s of real time; {first_half} start at once, "
@@ -295,10 +331,22 @@ def run_load_bench(
                             i,
                             log,
                             start_at=begin if i < first_half else burst_at,
+                            shared=group > 1,
                         )
                         for i, (url, viewer, log) in enumerate(zip(urls, viewer_urls, logs, strict=True))
                     ),
                     *(_oversized(attacker_url, attack_at, stop_at, attack) for _ in range(oversized)),
+                    *(
+                        _race_maker(
+                            f"http://127.0.0.1:{port}",
+                            token,
+                            [f"load{i:02d}" for i in range(g * group, (g + 1) * group)],
+                            "+".join(["human"] * group),
+                            begin if g * group < first_half else burst_at,
+                            stop_at,
+                        )
+                        for g in (range(groups) if group > 1 else ())
+                    ),
                 )
 
             def clients() -> None:  # a thread of their own: nice applies to the calling thread
@@ -361,6 +409,8 @@ def run_load_bench(
         "input_hz": input_hz,
         "viser": viser,
         "observers": observers if viser else 0,
+        "shared": group if group > 1 else 0,
+        "races": groups if group > 1 else 0,
         "client_nice": client_nice,
         "view_nice": view_nice if viser else 0,
         "cpus": os.cpu_count(),
@@ -416,7 +466,8 @@ def format_load_bench(report: dict) -> str:
             f"{report['sessions']} live sessions, {report['seconds']:.0f} s real time, input at "
             f"{report['input_hz']:.0f} Hz, Viser {'on' if report['viser'] else 'off'}"
             f"{', ' + str(report['observers']) + ' observer(s) per session' if report.get('observers') else ''}, "
-            f"{report['cpus']} CPUs",
+            f"{report['cpus']} CPUs"
+            f"{'; ' + str(report['races']) + ' shared races of ' + str(report['shared']) + ' participants, one after another' if report.get('shared') else ''}",
             f"ticks stored: {report['ticks']} in {report['trials']} trials of {report['sessions_raced']} "
             f"sessions; inputs sent {report['inputs_sent']} of {report['inputs_due']} due"
             f"{' (clients at nice ' + str(report['client_nice']) + ')' if report.get('client_nice') else ''}"

@@ -115,6 +115,14 @@ def add_commands(sub) -> None:
         help="N sockets of one more participant send 15 MiB frames over the second half; the report "
         "compares the racing sessions' lateness before and during (default 0: no attack)",
     )
+    load.add_argument(
+        "--shared",
+        type=int_at_least(0, 3),
+        default=0,
+        metavar="N",
+        help="race the sessions in shared races of N participants each (2 or 3; --sessions a multiple "
+        "of N), one race after another per group (default 0: every session races alone)",
+    )
     load.add_argument("--json", action="store_true", help="print the report as JSON")
     load.set_defaults(func=cmd_bench_server)
 
@@ -316,7 +324,12 @@ def cmd_bench_server(args: argparse.Namespace) -> int:
         raise ValueError(
             f"--input-hz must be 1..60 (the socket's limit is 120 messages/s), got {args.input_hz}"
         )
+    if args.shared == 1 or (args.shared and args.sessions % args.shared):
+        raise ValueError(
+            f"--shared must be 2 or 3 and divide --sessions ({args.sessions}), got {args.shared}"
+        )
     report = run_load_bench(
+        shared=args.shared,
         client_nice=args.client_nice,
         view_nice=args.view_nice,
         oversized=args.oversized,

@@ -8,12 +8,13 @@ the race's step of every robot. The participant's robot moves once per dt (no su
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 from app.race.multi import MultiTrial, RaceResult, RaceStep
 from app.race.trial import StepRecord
 from controllers.config import Settings
+from controllers.human import HumanInput
 from controllers.kinematics import RobotState
 from controllers.players import Driver
 from controllers.records import fast_init
@@ -23,9 +24,10 @@ from controllers.records import fast_init
 @dataclass(frozen=True)
 class ChasedStepRecord(StepRecord):
     """``StepRecord`` of the participant's robot (as ``opponent``), plus ``race``: the step of
-    every robot (``RaceStep``)."""
+    every robot (``RaceStep``), and ``own``: which chaser ``opponent`` is (0-based start order)."""
 
     race: RaceStep | None = None
+    own: int = 0
 
 
 class ChasedRace:
@@ -111,6 +113,7 @@ class ChasedRace:
             (),
             (r.wall_contact[0], contact),
             r,
+            self.own,
         )
 
     def result(self) -> RaceResult:
@@ -131,9 +134,17 @@ class ChasedRace:
         ]
 
 
-def chaser_states(step: RaceStep) -> list[list[float]]:
-    """``ticks.chasers`` of a step: [x, y, theta, v, w, wall_contact] of each chaser after it."""
-    return [
-        [c.x, c.y, c.theta, c.v, c.w, contact]
-        for c, contact in zip(step.chasers, step.wall_contact[1:], strict=True)
-    ]
+def chaser_states(step: RaceStep, inputs: Mapping[int, tuple[HumanInput, bool]]) -> list[list[float | None]]:
+    """``ticks.chasers`` of a step: [x, y, theta, v, w, wall_contact, steering, throttle, brake,
+    input_stale] of each chaser after it; ``inputs``: the input and its staleness of each chaser a
+    participant drives (by 0-based start order), null for the others."""
+    out: list[list[float | None]] = []
+    for i, (c, contact) in enumerate(zip(step.chasers, step.wall_contact[1:], strict=True)):
+        row: list[float | None] = [c.x, c.y, c.theta, c.v, c.w, contact]
+        if i in inputs:
+            used, stale = inputs[i]
+            row += [used.steering, used.throttle, used.brake, int(stale)]
+        else:
+            row += [None, None, None, None]
+        out.append(row)
+    return out

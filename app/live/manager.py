@@ -15,6 +15,8 @@ from app.live.clock import Clock
 from app.live.instructions import Screen, due_screen
 from app.live.protocol import StateMessage
 from app.live.sessions import Session, SessionOptions
+from app.live.shared_race import SharedRace
+from app.race.players import parse_controller, parse_live_race
 from app.storage.store import Store
 from controllers.config import Settings
 
@@ -57,6 +59,48 @@ class SessionManager:
         """Called with the session and its new state at every change (the live view draws it)."""
         self.motion_listeners: list[Callable[[Session], None]] = []
         """Called with the session when its arcs change between two states (each sub-step)."""
+        self.races: dict[int, SharedRace] = {}
+        """The shared races not yet closed, by id."""
+        self._next_race = 1
+
+    def create_race(self, participants: list[dict], race: str, *, controller: str, seed: int) -> SharedRace:
+        """A shared race of ``participants`` (their rows, in the order of the race's 'human' places)
+        in ``race`` ('human+human+level1'); ValueError naming the problem (a bad race or controller,
+        a participant named twice, one who races or is in another shared race now)."""
+        specs = parse_live_race(race, humans=len(participants))
+        parse_controller(controller)
+        ids = [p["id"] for p in participants]
+        if len(set(ids)) != len(ids):
+            raise ValueError(f"a participant may take one place only: {', '.join(ids)}")
+        if len(ids) < 2:
+            raise ValueError("a shared race needs at least two participants")
+        if self.settings.trial.human_substeps != 1:
+            raise ValueError(
+                "a shared race moves the participants' robots once a step, and this server runs "
+                f"trial.human_substeps = {self.settings.trial.human_substeps}"
+            )
+        members = [self.session(p) for p in participants]
+        for member in members:
+            if member.shared is not None:
+                raise ValueError(f"{member.participant_id} is in shared race {member.shared.id} already")
+            if member.phase in ("countdown", "running", "finished"):
+                raise ValueError(f"{member.participant_id} is racing now ({member.phase})")
+        shared = SharedRace(
+            self._next_race,
+            race,
+            specs,
+            members,
+            controller=controller,
+            seed=seed,
+            on_closed=self._race_closed,
+        )
+        self._next_race += 1
+        self.races[shared.id] = shared
+        shared.join()
+        return shared
+
+    def _race_closed(self, shared: SharedRace) -> None:
+        self.races.pop(shared.id, None)
 
     def session(self, participant: dict) -> Session:
         """The live session of ``participant``, created at its plan position on first use."""
@@ -146,6 +190,9 @@ class SessionManager:
 
     async def close(self) -> None:
         """Abort every running trial and stop the worker threads."""
+        for shared in list(self.races.values()):
+            shared.abort(SERVER_STOPPED)
+            await shared.wait()
         for session in self.sessions.values():
             session.abort(SERVER_STOPPED)
         for session in list(self.sessions.values()):

@@ -194,7 +194,9 @@ class StateMessage(_Strict):
     touched in the step being played (+1 the left wall, the y_max side; -1 the right; 0 none, and
     always 0 outside a race). chasers: in a race against several chasers, every chaser in start
     order (the participant's robot is also ``opponent``, and ``chasers[own_chaser]``); empty in a
-    two-robot race.
+    two-robot race. shared: the race is a shared race of several participants (trial 1 of 1,
+    outside the plan); waiting_for: how many other participants have not pressed Start yet, once
+    this one has.
     """
 
     type: Literal["state"] = "state"
@@ -224,6 +226,8 @@ class StateMessage(_Strict):
     wall_contact: int = 0
     chasers: list[ChaserView] = []
     own_chaser: int = 0
+    shared: bool = False
+    waiting_for: int = 0
 
 
 class MotionMessage(_Strict):

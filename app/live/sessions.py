@@ -167,6 +167,8 @@ class Session:
     """The instruction screen due at a plan position (``app.live.instructions``), None: no screens."""
     screen: Screen | None = None
     """The instruction screen the session waits on (phase 'instructions'), else None."""
+    shared: Any = None
+    """The ``app.live.shared_race.SharedRace`` this session races in instead of its plan, or None."""
 
     def __post_init__(self) -> None:
         self.latch = InputLatch(self.clock, self.options.input_timeout_s)
@@ -280,6 +282,8 @@ class Session:
         Decided at once, on the event loop: a second start before the first one runs finds the
         session in its countdown and changes nothing.
         """
+        if self.shared is not None:
+            return self.shared.press_start(self)
         if self.phase != "ready" or self.item is None or self.wheel_error is not None:
             return False
         if self.start_refusal() is not None:
@@ -335,13 +339,27 @@ class Session:
                 await asyncio.wait_for(socket.close(code=code, reason=reason[:120]), timeout=1.0)
 
     def abort(self, reason: str) -> None:
-        """Stop the current countdown or race; the trial is stored as aborted."""
+        """Stop the current countdown or race; the trial is stored as aborted (a shared race's
+        for everyone in it)."""
+        if self.shared is not None:
+            self.shared.abort(reason)
+            return
         if self.phase in ("countdown", "running") and not self._abort.is_set():  # the first reason stays
             self._abort.set()
             self.abort_reason = reason
 
+    def connection_lost(self, reason: str, *, server_stopping: bool = False) -> None:
+        """The participant's last page connection closed: its countdown or race is aborted; in a
+        shared race (unless the server stops) the others race on and this member is marked dropped."""
+        if self.shared is not None and not server_stopping:
+            self.shared.leave(self)
+        else:
+            self.abort(reason)
+
     async def wait(self) -> None:
         """Until the current trial task ends."""
+        if self.shared is not None:
+            await self.shared.wait()
         if self._task is not None:
             with contextlib.suppress(asyncio.CancelledError):
                 await self._task
@@ -478,6 +496,14 @@ class Session:
             return "instructions"
         return "ready" if self.item is not None else "done"
 
+    def between_trials(self) -> str:
+        """The phase between two races (``_between_trials``; it reads the store: off the loop)."""
+        return self._between_trials()
+
+    def settle(self, phase: str) -> None:
+        """Enter ``phase`` (between races); 'done' is stored."""
+        self._settle(phase)
+
     def _settle(self, phase: str) -> None:
         self.phase = phase
         if phase == "done":
@@ -575,7 +601,7 @@ class Session:
                 "lateness_s": late,
                 "wall_unix_s": tick.read_unix_s,
                 "substep_inputs": _substep_inputs(record),
-                **_chaser_columns(record),
+                **_chaser_columns(record, tick.inputs, tick.stale),
             },
         )
         if decision is not None:
@@ -584,7 +610,7 @@ class Session:
     # --- what the page sees -------------------------------------------------------------
     def state(self) -> StateMessage:
         """The state message of this moment."""
-        trial, d = self.trial, self.last_decision
+        trial, d, shared = self.trial, self.last_decision, self.shared
         s = self.settings
         item = self.item
         chasers: list[ChaserView] = []
@@ -592,11 +618,19 @@ class Session:
         if trial is not None:
             ego, opp, t = trial.ego, trial.opponent, trial.time_s
             if isinstance(trial, ChasedRace):
-                chasers, own = _chaser_views(trial.chasers, trial.kinds, trial.passed), trial.own
+                own = shared.slot(self) if shared is not None else trial.own
+                chasers, opp = _chaser_views(trial.chasers, trial.kinds, trial.passed), trial.chasers[own]
         else:  # the coming race's start
-            kinds = (item.get("race", HUMAN) if item else HUMAN).split("+")  # a plan's names are checked
-            ego, placed = initial_layout(s, item["seed"] if item else 0, len(kinds))
-            own = kinds.index(HUMAN)
+            if shared is not None:
+                kinds, seed = list(shared.kinds), shared.seed
+                own = shared.slot(self)
+            else:  # a plan's names are checked
+                kinds, seed = (
+                    (item.get("race", HUMAN) if item else HUMAN).split("+"),
+                    item["seed"] if item else 0,
+                )
+                own = kinds.index(HUMAN)
+            ego, placed = initial_layout(s, seed, len(kinds))
             opp, t = placed[own], 0.0
             if len(kinds) > 1:
                 chasers = _chaser_views(placed, kinds, (False,) * len(kinds))
@@ -621,19 +655,37 @@ class Session:
             potential=d.potential if d else 0.0,
             outcome=self.outcome,
             countdown=self.countdown_left if self.phase == "countdown" else 0.0,
-            trial=min(self.position + 1, len(items)),
-            trials=len(items),
-            practice=bool(item["practice"]) if item else False,
+            trial=1 if shared is not None else min(self.position + 1, len(items)),
+            trials=1 if shared is not None else len(items),
+            practice=bool(item["practice"]) if item and shared is None else False,
             input_stale=self._current_input()[1],
             last_seq=self.input.seq,
             motion=_motion_view(motion) if motion is not None else _standing_view(ego, opp, chasers),
             paused=self.paused,
-            aborted=self.last_abort if self.phase == "ready" else None,
+            aborted=(shared.note if shared is not None else self.last_abort)
+            if self.phase == "ready"
+            else None,
             screen=self.screen.key if self.phase == "instructions" and self.screen else None,
-            wall_contact=trial.opponent_contact if trial is not None and self.phase == "running" else 0,
+            wall_contact=self._wall_contact(own),
             chasers=chasers,
             own_chaser=own,
+            shared=shared is not None,
+            waiting_for=shared.waiting_for(self) if shared is not None else 0,
         )
+
+    def _wall_contact(self, own: int) -> int:
+        """The wall the participant's robot touches in the step being played (0 outside a race)."""
+        trial = self.trial
+        if trial is None or self.phase != "running":
+            return 0
+        if self.shared is not None:
+            contacts = self.shared.contacts
+            return contacts[own] if own < len(contacts) else 0
+        return trial.opponent_contact
+
+    async def broadcast(self) -> None:
+        """Send this moment's state to the listeners and every socket of the participant."""
+        await self._broadcast()
 
     async def _broadcast(self) -> None:
         state = self.state()  # built once per change, for the listeners and every socket
@@ -686,10 +738,11 @@ def _robots_after(record: StepRecord) -> tuple[RobotState, ...]:
     return (record.ego, record.opponent)
 
 
-def _chaser_columns(record: StepRecord) -> dict[str, Any]:
-    """The tick's ``chasers`` column in a chased race (every chaser's state), else nothing."""
+def _chaser_columns(record: StepRecord, inputs: HumanInput, stale: bool) -> dict[str, Any]:
+    """The tick's ``chasers`` column in a chased race (every chaser's state, the participant's
+    input beside theirs), else nothing."""
     if isinstance(record, ChasedStepRecord) and record.race is not None:
-        return {"chasers": chaser_states(record.race)}
+        return {"chasers": chaser_states(record.race, {record.own: (inputs, stale)})}
     return {}
 
 

@@ -93,15 +93,15 @@ HUMAN = "human"
 """The chaser a participant drives, in a live race's name."""
 
 
-def parse_live_race(text: str) -> tuple[OpponentSpec, ...]:
+def parse_live_race(text: str, humans: int = 1) -> tuple[OpponentSpec, ...]:
     """The chasers of a live race: 'human' alone (the two-robot race), or the participant and
     simulated chasers joined by '+' in their start order ('human+level1': the participant nearest
-    the ego); ValueError naming the problem otherwise (an unknown or empty name, more than
-    ``MAX_CHASERS`` chasers, no participant or more than one)."""
+    the ego); a shared race names ``humans`` participants ('human+human+level1'). ValueError
+    naming the problem otherwise (an unknown or empty name, more than ``MAX_CHASERS`` chasers,
+    'human' not ``humans`` times)."""
     parts = text.split("+")
     if len(parts) > MAX_CHASERS:
         raise ValueError(f"race {text!r}: at most {MAX_CHASERS} chasers, got {len(parts)}")
-    humans = parts.count(HUMAN)
     for part in parts:
         if not part:
             raise ValueError(f"race {text!r}: an empty chaser name (a '+' at the start, the end or twice)")
@@ -110,9 +110,15 @@ def parse_live_race(text: str) -> tuple[OpponentSpec, ...]:
                 f"race {text!r}: unknown chaser {part!r}; a live race's chasers are {HUMAN} (the "
                 f"participant) and any of {', '.join(SIMULATED_OPPONENTS)}"
             )
-    if humans != 1:
-        raise ValueError(f"race {text!r}: a participant's race names {HUMAN!r} exactly once, got {humans}")
+    named = parts.count(HUMAN)
+    if named != humans:
+        who = "a participant's race" if humans == 1 else f"a race of {humans} participants"
+        raise ValueError(f"race {text!r}: {who} names {HUMAN!r} exactly {_times(humans)}, got {named}")
     return tuple(OpponentSpec(part) for part in parts)
+
+
+def _times(n: int) -> str:
+    return {1: "once", 2: "twice"}.get(n, f"{n} times")
 
 
 def parse_controller(text: str) -> str:

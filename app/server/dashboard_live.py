@@ -112,7 +112,7 @@ def store_status(store: Any, min_free_bytes: int) -> dict[str, Any]:
 
 def session_card(session: Any, store: Any, viz: Any = None) -> dict[str, Any]:
     """One Live card's data: the race now, or the next trial and the last outcome between trials,
-    and the participant page's health (``page_health``)."""
+    the participant page's health (``page_health``), and the shared race it is in (its id, or None)."""
     racing = session.phase == "running" or (session.phase == "finished" and session.trial is not None)
     items = session.plan["trials"]
     card: dict[str, Any] = {
@@ -126,6 +126,7 @@ def session_card(session: Any, store: Any, viz: Any = None) -> dict[str, Any]:
         "last": _last_trial(store, session.participant_id),
         "page": page_health(session, viz),
         "watchable": viz is not None,
+        "shared_race": session.shared.id if session.shared is not None else None,
     }
     card["input"] = input_health_now(session, card["page"])
     if racing:

@@ -35,6 +35,7 @@ from app.server.routers import (
     participant,
     participants,
     questionnaire,
+    races,
     server_api,
     sessions,
     studies,
@@ -224,6 +225,7 @@ def create_app(config: ServerSettings, *, store: Store | None = None) -> FastAPI
     app.include_router(participants.router)
     app.include_router(trials.router)
     app.include_router(sessions.router)
+    app.include_router(races.router)
     app.include_router(studies.router)
     app.include_router(export.router)
     app.include_router(server_api.router)

@@ -311,6 +311,8 @@ def _m0010_chasers(db: Database) -> None:
             "passed_s": float,
             "final_gap": float,
             "braked": int,
+            "dropped_s": float,
+            "stale_ticks": int,
         },
         pk=("trial_id", "chaser"),
         foreign_keys=[("trial_id", "trials", "id"), ("participant_id", "participants", "id")],
@@ -413,9 +415,11 @@ COLUMNS: dict[str, dict[str, str]] = {
     },
     "trials": {
         "id": "trial id [-]",
-        "participant_id": "participant who raced, 'sim' for simulated trials [-]",
+        "participant_id": "participant who raced, 'sim' for simulated trials; a shared race of several "
+        "participants: the first of them (all of them: trial_chasers) [-]",
         "study_id": "simulated study the trial belongs to [-]; NULL for human trials",
-        "plan_index": "index of the trial in the participant's plan (or in the study's task list) [-]",
+        "plan_index": "index of the trial in the participant's plan (or in the study's task list) [-]; NULL "
+        "for a shared race of several participants (outside their plans)",
         "practice": "1 for a practice trial, 0 for a measured one [bool]",
         "controller": "ego controller ('conventional' or 'mixed') [-]",
         "opponent_kind": "opponent kind (human, level0, level1, level2, random, greedy, scripted); for a live "
@@ -453,8 +457,8 @@ COLUMNS: dict[str, dict[str, str]] = {
         "NULL if the process ended before the trial did",
     },
     "trial_chasers": {
-        "trial_id": "trial of a live race against several chasers (one row per chaser; a two-robot trial "
-        "has none) [-]",
+        "trial_id": "trial of a live race against several chasers, or of a shared race of several "
+        "participants (one row per chaser; a two-robot trial has none) [-]",
         "chaser": "the chaser's number, 1 = nearest the ego at the start, in start order; ticks.chasers and "
         "decisions.rivals list them in this order [-]",
         "kind": "'human' (a participant drives it) or the simulated opponent kind (level0, level1, level2, "
@@ -467,6 +471,11 @@ COLUMNS: dict[str, dict[str, str]] = {
         "final_gap": "ego x minus this chaser's x at the end; negative once past [m]; NULL until finished",
         "braked": "steps in which its check against the other chasers slowed it (a simulated chaser) [-]; "
         "0 for a participant; NULL until finished",
+        "dropped_s": "a shared race's participant whose page went during the race: the race time it went "
+        "[s] (their robot then had the released input, zero throttle, once it was 0.5 s old); NULL if it "
+        "stayed, and for a simulated chaser",
+        "stale_ticks": "ticks whose input from this chaser's participant was stale (older than 0.5 s: "
+        "released) [-]; NULL for a simulated chaser and until finished",
     },
     "ticks": {
         "trial_id": "trial the step belongs to [-]",
@@ -502,8 +511,10 @@ COLUMNS: dict[str, dict[str, str]] = {
         "wall_unix_s": "wall-clock time the server read the step's input, UTC seconds since the Unix "
         "epoch [s]; NULL for simulated trials and trials stored before this column existed",
         "chasers": "a race of several chasers: JSON list, one entry per chaser in trial_chasers order, "
-        "[x [m], y [m], theta [rad], v [m/s], w [rad/s], wall_contact [-]] after the step (the participant's "
-        "own robot is also in opponent_*); NULL for a two-robot trial",
+        "[x [m], y [m], theta [rad], v [m/s], w [rad/s], wall_contact [-], steering [-1, 1], throttle [0, 1], "
+        "brake [0, 1], input_stale [bool]] after the step, the last four the input its participant's robot "
+        "used (null for a simulated chaser); the first participant's robot and input are also in "
+        "opponent_* and the input columns; NULL for a two-robot trial",
         "substep_inputs": "with trial.human_substeps N > 1: JSON list of the N [steering, throttle, brake] "
         "the human's robot used in the step's sub-steps, in order [-]; NULL at 1 sub-step (the step's "
         "own steering, throttle, brake)",

@@ -934,6 +934,9 @@ class Store:
                     deleted[table] = db.execute(
                         f"DELETE FROM {table} WHERE {owned}", [participant_id]
                     ).rowcount
+                deleted["inputs"] += db.execute(  # their inputs in shared races of others' trials
+                    "DELETE FROM inputs WHERE participant_id = ?", [participant_id]
+                ).rowcount
                 for table in ("page_sessions", "answers", "trials"):
                     deleted[table] = db.execute(
                         f"DELETE FROM {table} WHERE participant_id = ?", [participant_id]
@@ -1130,7 +1133,8 @@ class Store:
         time_s: race time of the outcome [s]; final_gap [m]; lateness: {p50, p99, max} of the step
         clock [s]; steps defaults to the number of stored ticks; wall_contact_ticks: steps in which
         the opponent touched a wall [-]; chasers: a race of several chasers: each chaser's outcome,
-        passed_s [s], final_gap [m] and braked [-] in start order (its ``trial_chasers`` row, stored by
+        passed_s [s], final_gap [m], braked [-] and (a participant's) dropped_s [s] and stale_ticks [-] in
+        start order (its ``trial_chasers`` row, stored by
         ``start_trial``, updated in the same transaction). The Future fails (and nothing is
         written) if the trial is not running or a row is rejected.
         """
@@ -1184,13 +1188,15 @@ class Store:
                         insert_rows(db, "inputs", buffered_inputs)
                     for number, chaser in enumerate(chasers, start=1):
                         db.execute(
-                            "UPDATE trial_chasers SET outcome = ?, passed_s = ?, final_gap = ?, braked = ? "
-                            "WHERE trial_id = ? AND chaser = ?",
+                            "UPDATE trial_chasers SET outcome = ?, passed_s = ?, final_gap = ?, braked = ?, "
+                            "dropped_s = ?, stale_ticks = ? WHERE trial_id = ? AND chaser = ?",
                             [
                                 chaser["outcome"],
                                 chaser["passed_s"],
                                 chaser["final_gap"],
                                 chaser["braked"],
+                                chaser.get("dropped_s"),
+                                chaser.get("stale_ticks"),
                                 trial_id,
                                 number,
                             ],

@@ -151,6 +151,9 @@ function details(session, settings, target) {
       : "none: the plan is done";
     kv.append(h("dt", {}, "Next"), h("dd", { "data-role": "next" }, nextText));
   }
+  if (session.shared_race !== null && session.shared_race !== undefined) {
+    kv.append(h("dt", {}, "Shared race"), h("dd", { "data-role": "shared-race" }, `race ${session.shared_race} (below), outside the plan`));
+  }
   kv.append(
     h("dt", {}, "Last trial"), h("dd", { "data-role": "last" }, lastText(session.last)),
     h("dt", {}, "Tick lateness"), h("dd", {}, latenessRow(session.lateness, target)),

@@ -3,6 +3,7 @@
 import { ACTION_FAILED, ACTION_SUCCEEDED, ApiError, api, download, setToken, token } from "./api.js";
 import { $, h, zoneName } from "./dom.js";
 import { startLive, stopLive } from "./live.js";
+import { loadRaces, setUpRaces } from "./races.js";
 import { loadParticipants, setProtocol, setPublicUrl, setUpParticipants } from "./participants.js";
 import { loadResults, setStudyChoices } from "./results.js";
 import { loadStudies, resumeStudyJob, setUpStudies } from "./studies.js";
@@ -62,7 +63,7 @@ async function studyDone() {
 
 const loaders = {
   participants: loadParticipants,
-  live: async () => {},
+  live: loadRaces,
   results: async () => {
     await refreshStudies();
     await loadResults();
@@ -208,6 +209,7 @@ function main() {
   $("#results-study").addEventListener("change", () => loadResults().catch(report));
   $("#results-pilots").addEventListener("change", () => loadResults().catch(report));
   setUpParticipants();
+  setUpRaces();
   setUpTrials();
   setUpExport();
   setUpStudies(studyDone);

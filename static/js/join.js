@@ -416,11 +416,25 @@ function renderHud(state) {
   overlay.hidden = state.phase === "running" && !state.paused;
   overlay.dataset.phase = state.paused ? "paused" : state.phase;
   title.classList.toggle("countdown", state.phase === "countdown" && !state.paused);
-  $("start").hidden = state.phase !== "ready" || state.paused;
+  $("start").hidden = state.phase !== "ready" || state.paused || state.waiting_for > 0;
   $("start").disabled = page.startPending;
   if (state.paused) {
     title.textContent = "Paused by the experimenter";
     text.textContent = "Please wait: the race goes on when the experimenter resumes it.";
+  } else if (state.phase === "ready" && state.shared) {
+    title.textContent = "A race together";
+    const others = state.chasers.length - 1;
+    const notes = [];
+    if (state.aborted) notes.push(`The start was called off (${state.aborted}).`);
+    notes.push(
+      `You race the blue robot together with other chasers: you drive the red robot, the others are ${others === 1 ? "orange" : "orange and green"}.`,
+    );
+    notes.push(
+      state.waiting_for > 0
+        ? `Waiting for ${state.waiting_for} other participant${state.waiting_for === 1 ? "" : "s"} to press Start: the race starts for everyone together.`
+        : "Press Start, Enter or any button on the wheel when you are ready; the race starts once everyone has.",
+    );
+    text.textContent = notes.join(" ");
   } else if (state.phase === "ready") {
     const measured = practiceJustOver(state);
     title.textContent = measured

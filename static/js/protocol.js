@@ -13,7 +13,8 @@ export const CLIENT_KEYS = Object.freeze({
 export const STATE_KEYS = Object.freeze([
   "aborted", "belief", "best", "chasers", "controller_hidden", "countdown", "ego", "fail_safe", "gap",
   "input_stale", "last_seq", "mixed", "motion", "opponent", "outcome", "own_chaser", "paused", "phase",
-  "potential", "practice", "screen", "t", "time_left", "trial", "trials", "type", "wall_contact",
+  "potential", "practice", "screen", "shared", "t", "time_left", "trial", "trials", "type", "waiting_for",
+  "wall_contact",
 ]);
 
 /** Keys of the server's motion message (sent between two states when the robot sub-steps). */

@@ -102,7 +102,7 @@ def test_a_participant_races_with_a_simulated_chaser_and_every_robot_is_stored(l
     ticks = db.execute("SELECT * FROM ticks WHERE trial_id = ? ORDER BY step", [trial["id"]]).fetchall()
     assert len(ticks) == trial["steps"] > 0
     robots = [json.loads(t["chasers"]) for t in ticks]
-    assert all(len(r) == 2 and len(r[0]) == 6 for r in robots)
+    assert all(len(r) == 2 and len(r[0]) == 10 for r in robots)
     # the participant's robot is chaser 2, and the ticks' opponent columns hold it
     for t, r in zip(ticks, robots, strict=True):
         assert r[1][:5] == [
@@ -113,6 +113,8 @@ def test_a_participant_races_with_a_simulated_chaser_and_every_robot_is_stored(l
             t["opponent_w"],
         ]
         assert r[1][5] == t["wall_contact"]
+        assert r[1][6:] == [t["steering"], t["throttle"], t["brake"], t["input_stale"]]  # its input
+        assert r[0][6:] == [None] * 4  # a simulated chaser's: none
     # per chaser: got past when its x first exceeded the ego's (the stored positions), else blocked
     for number, chaser in enumerate(chasers):
         passed = [t["t"] for t, r in zip(ticks, robots, strict=True) if r[number][0] > t["ego_x"]]

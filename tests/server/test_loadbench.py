@@ -43,7 +43,10 @@ def test_bench_server_races_paired_sessions_and_reads_lateness_back():
     assert report["errors"] == 0 and report["inputs_sent"] > report["inputs_due"] * 0.7
 
 
-@pytest.mark.parametrize("option", [("--sessions", "0"), ("--client-nice", "20")])
+@pytest.mark.parametrize(
+    "option",
+    [("--sessions", "0"), ("--client-nice", "20"), ("--shared", "1"), ("--shared", "3", "--sessions", "4")],
+)
 def test_bench_server_rejects_a_bad_option_in_one_line(option):
     done = subprocess.run(
         [sys.executable, "-m", "app.cli", "bench-server", *option],

@@ -104,8 +104,9 @@ async def participant_socket(websocket: WebSocket, token: str = "") -> None:
     finally:
         session.sockets.discard(websocket)
         if not session.sockets:  # uvicorn closes every socket with 1012 when the server stops
-            session.abort(
-                SERVER_STOPPED if closed_with == CLOSE_SERVER_STOPPING else "participant disconnected"
+            stopping = closed_with == CLOSE_SERVER_STOPPING
+            session.connection_lost(
+                SERVER_STOPPED if stopping else "participant disconnected", server_stopping=stopping
             )
         with contextlib.suppress(Exception):
             await asyncio.sleep(0)

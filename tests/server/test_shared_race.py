@@ -1,0 +1,213 @@
+"""Shared races of several participants (``/api/races``): real uvicorn, one real WebSocket client per
+participant, read back from the SQLite file."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import sqlite3
+from dataclasses import dataclass, field
+
+import pytest
+import websockets
+
+from tests.support.live import give_consent
+
+SHORT = ["trial.duration_s=4"]
+"""Races of at most 4 s (20 steps)."""
+
+
+@dataclass
+class Client:
+    """One participant's page: the input it answers every countdown and running state with, and
+    (``leave_at``) the race time [s] at which it closes its socket."""
+
+    url: str
+    steering: float
+    throttle: float
+    leave_at: float | None = None
+    states: list[dict] = field(default_factory=list)
+    sent: list[dict] = field(default_factory=list)
+
+    async def run(self, pressed: asyncio.Event, go: asyncio.Event) -> None:
+        async with websockets.connect(self.url) as ws:
+            self.states.append(json.loads(await ws.recv()))
+            await go.wait()
+            await ws.send(json.dumps({"type": "start"}))
+            pressed.set()
+            while True:
+                state = json.loads(await asyncio.wait_for(ws.recv(), timeout=30))
+                assert state["type"] == "state", state
+                self.states.append(state)
+                if self.leave_at is not None and state["phase"] == "running" and state["t"] >= self.leave_at:
+                    return  # the page goes mid-race
+                if state["phase"] in ("countdown", "running"):
+                    message = {
+                        "type": "input",
+                        "seq": len(self.sent) + 1,
+                        "t_client": len(self.sent) * 16.7,
+                        "steering": self.steering,
+                        "throttle": self.throttle,
+                        "brake": 0.0,
+                    }
+                    await ws.send(json.dumps(message))
+                    self.sent.append(message | {"phase": state["phase"]})
+                if state["phase"] in ("ready", "done") and not state["shared"]:
+                    return  # back to their own plan
+
+
+def participants(server, *ids: str) -> list[str]:
+    """Consenting participants; their join tokens."""
+    tokens = []
+    with server.client() as http:
+        for pid in ids:
+            made = http.post("/api/participants", json={"id": pid, "practice": 0, "trials_per_controller": 1})
+            assert made.status_code == 201, made.text
+            tokens.append(give_consent(server.http, made.json()["token"]))
+    return tokens
+
+
+async def race_together(server, clients: list[Client], body: dict) -> dict:
+    """Connect every client, make the shared race, press Start one after the other."""
+    gos = [asyncio.Event() for _ in clients]
+    pressed = [asyncio.Event() for _ in clients]
+    tasks = [asyncio.create_task(c.run(p, g)) for c, p, g in zip(clients, pressed, gos, strict=True)]
+    while not all(c.states for c in clients):
+        await asyncio.sleep(0.01)
+    with server.client() as http:
+        made = await asyncio.to_thread(http.post, "/api/races", json=body)
+    assert made.status_code == 201, made.text
+    for go, done in zip(gos, pressed, strict=True):
+        go.set()
+        await done.wait()
+        await asyncio.sleep(0.05)  # the next one presses after the server told this one to wait
+    await asyncio.wait_for(asyncio.gather(*tasks), timeout=60)
+    return made.json()
+
+
+def test_two_participants_and_a_simulated_chaser_race_one_shared_race(live_server_factory):
+    server = live_server_factory(settings_overrides=SHORT)
+    tokens = participants(server, "p01", "p02")
+    clients = [
+        Client(f"{server.ws}?token={tokens[0]}", steering=0.0, throttle=1.0),
+        Client(f"{server.ws}?token={tokens[1]}", steering=0.25, throttle=0.5),
+    ]
+    made = asyncio.run(
+        race_together(
+            server,
+            clients,
+            {"participants": ["p01", "p02"], "race": "human+human+level1", "controller": "mixed"},
+        )
+    )
+    assert [(m["participant_id"], m["chaser"]) for m in made["members"]] == [("p01", 1), ("p02", 2)]
+    server.state.store.flush()
+
+    first, second = clients
+    # the first to press waits for the other; then one countdown for both
+    assert any(s["phase"] == "ready" and s["waiting_for"] == 1 for s in first.states)
+    countdowns = [[s["countdown"] for s in c.states if s["phase"] == "countdown"] for c in clients]
+    assert countdowns[0] == countdowns[1] and countdowns[0][0] > 0
+    for own, client in enumerate(clients):
+        running = [s for s in client.states if s["phase"] == "running"]
+        assert running and all(s["shared"] and s["trials"] == 1 for s in running)
+        assert all(len(s["chasers"]) == 3 and s["own_chaser"] == own for s in running)
+        assert all(
+            (s["opponent"]["x"], s["opponent"]["y"]) == (s["chasers"][own]["x"], s["chasers"][own]["y"])
+            for s in running
+        )
+        assert client.states[-1]["shared"] is False  # back to the plan, at its first trial
+        assert client.states[-1]["trial"] == 1 and client.states[-1]["trials"] == 2
+
+    db = sqlite3.connect(server.config.db)
+    db.row_factory = sqlite3.Row
+    (trial,) = db.execute("SELECT * FROM trials").fetchall()
+    assert trial["status"] == "finished" and trial["participant_id"] == "p01" and trial["plan_index"] is None
+    assert trial["opponent_kind"] == "human+human+level1"
+    chasers = db.execute("SELECT * FROM trial_chasers ORDER BY chaser").fetchall()
+    assert [(c["kind"], c["participant_id"]) for c in chasers] == [
+        ("human", "p01"),
+        ("human", "p02"),
+        ("level1", None),
+    ]
+    assert all(c["outcome"] in ("passed", "blocked", "collision", "chaser_collision") for c in chasers)
+    assert [c["dropped_s"] for c in chasers] == [None, None, None]
+    # every input each page sent in the countdown and the race is stored, as theirs
+    for pid, client in zip(("p01", "p02"), clients, strict=True):
+        stored = db.execute(
+            "SELECT seq, steering, throttle FROM inputs WHERE trial_id = ? AND participant_id = ? ORDER BY n",
+            [trial["id"], pid],
+        ).fetchall()
+        sent = [(m["seq"], m["steering"], m["throttle"]) for m in client.sent]
+        assert [tuple(r) for r in stored] == sent[: len(stored)] and len(stored) >= len(sent) - 1
+    # each tick: both participants' robots moved with their own input
+    ticks = db.execute("SELECT * FROM ticks WHERE trial_id = ? ORDER BY step", [trial["id"]]).fetchall()
+    assert len(ticks) == trial["steps"] > 0
+    for tick in ticks:
+        robots = json.loads(tick["chasers"])
+        assert robots[0][6:] == [0.0, 1.0, 0.0, 0] and robots[1][6:] == [0.25, 0.5, 0.0, 0]
+        assert robots[2][6:] == [None] * 4
+        assert robots[0][:2] == [tick["opponent_x"], tick["opponent_y"]]  # the first one's robot
+    with server.client() as http:
+        for pid in ("p01", "p02"):
+            assert http.get(f"/api/participants/{pid}").json()["plan_position"] == 0
+        assert http.get("/api/races").json() == []
+
+
+def test_a_participant_who_leaves_mid_race_gets_the_released_input_and_is_marked(live_server_factory):
+    server = live_server_factory(settings_overrides=SHORT)
+    tokens = participants(server, "a1", "a2")
+    clients = [
+        Client(f"{server.ws}?token={tokens[0]}", steering=0.0, throttle=1.0),
+        Client(f"{server.ws}?token={tokens[1]}", steering=0.0, throttle=1.0, leave_at=1.0),
+    ]
+    asyncio.run(race_together(server, clients, {"participants": ["a1", "a2"], "race": "human+human"}))
+    server.state.store.flush()
+    db = sqlite3.connect(server.config.db)
+    trial_id, status, steps = db.execute("SELECT id, status, steps FROM trials").fetchone()
+    assert status == "finished"  # the other raced on
+    (dropped_s, stale), (kept_dropped, kept_stale) = db.execute(
+        "SELECT dropped_s, stale_ticks FROM trial_chasers ORDER BY chaser DESC"
+    ).fetchall()
+    assert dropped_s >= 1.0 and kept_dropped is None and kept_stale == 0
+    rows = db.execute("SELECT t, chasers FROM ticks WHERE trial_id = ? ORDER BY step", [trial_id]).fetchall()
+    gone = [(t, json.loads(c)[1][6:]) for t, c in rows if t > dropped_s + 0.5 + 1e-9]
+    assert gone and all(values == [0.0, 0.0, 0.0, 1] for _, values in gone)  # released: stale, zero throttle
+    assert stale == sum(json.loads(c)[1][9] for _, c in rows) >= len(gone)
+
+
+def test_bad_shared_races_are_refused_with_their_reason(live_server_factory):
+    server = live_server_factory()
+    participants(server, "b1", "b2", "b3")
+    with server.client() as http:
+        cases = [
+            ({"participants": ["b1", "zz"], "race": "human+human"}, 404, "no participant 'zz'"),
+            (
+                {"participants": ["b1", "b2"], "race": "human+level1"},
+                422,
+                "names 'human' exactly twice, got 1",
+            ),
+            ({"participants": ["b1", "b1"], "race": "human+human"}, 422, "one place only"),
+            ({"participants": ["b1", "b2"], "race": "human+human+level1+level2"}, 422, "at most 3 chasers"),
+            ({"participants": ["b1", "b2"], "race": "human+human", "controller": "best"}, 422, "controller"),
+        ]
+        for body, code, message in cases:
+            answer = http.post("/api/races", json=body)
+            assert answer.status_code == code and message in answer.text, (body, answer.text)
+        assert http.get("/api/races").json() == []
+        made = http.post("/api/races", json={"participants": ["b1", "b2"], "race": "human+human"})
+        assert made.status_code == 201
+        again = http.post("/api/races", json={"participants": ["b2", "b3"], "race": "human+human"})
+        assert again.status_code == 422 and f"in shared race {made.json()['id']} already" in again.text
+        cancelled = http.delete(f"/api/races/{made.json()['id']}")
+        assert cancelled.status_code == 200
+    assert not server.state.sessions.sessions["b1"].shared  # back to their own plans
+    assert sqlite3.connect(server.config.db).execute("SELECT count(*) FROM trials").fetchone()[0] == 0
+
+
+@pytest.mark.parametrize("missing", ["participants", "race"])
+def test_a_race_body_without_a_field_names_it(live_server, missing):
+    body = {"participants": ["x1", "x2"], "race": "human+human"}
+    del body[missing]
+    with live_server.client() as http:
+        answer = http.post("/api/races", json=body)
+    assert answer.status_code == 422 and missing in answer.text
