@@ -12,7 +12,6 @@ import math
 from typing import Any
 
 from app.live.lateness import TARGET_MAX_MS, TARGET_P99_MS, lateness_percentiles
-from app.race.trial import initial_states
 from app.server.page_health import page_health
 
 RACING_PHASES = frozenset({"countdown", "running"})
@@ -142,6 +141,8 @@ def session_card(session: Any, store: Any, viz: Any = None) -> dict[str, Any]:
             "outcome": session.outcome,
             "ego": state.ego.model_dump(),
             "opponent": state.opponent.model_dump(),
+            "others": _other_chasers(state),
+            "rivals": _rivals(session.last_decision, state),
         }
         card["input_stale"] = state.input_stale if session.phase == "running" else None
         card["next"] = None
@@ -151,15 +152,45 @@ def session_card(session: Any, store: Any, viz: Any = None) -> dict[str, Any]:
         if item is None:
             card["next"] = None
         else:
-            ego, opponent = initial_states(session.settings, int(item["seed"]))
+            coming = session.state()  # the robots at the coming race's start, every chaser's too
             card["next"] = {
                 "trial": session.position + 1,
                 "practice": bool(item["practice"]),
                 "countdown_s": session.countdown_left if session.phase == "countdown" else None,
-                "ego": _robot(ego),
-                "opponent": _robot(opponent),
+                "ego": _robot(coming.ego),
+                "opponent": _robot(coming.opponent),
+                "others": _other_chasers(coming),
             }
     return _finite(card)
+
+
+def _other_chasers(state: Any) -> list[dict[str, Any]]:
+    """The chasers besides the participant's in a race against several: chaser number (from 1),
+    kind, x, y [m], theta [rad]; empty in a two-robot race."""
+    return [
+        {"chaser": i + 1, "kind": c.kind, "x": c.x, "y": c.y, "theta": c.theta}
+        for i, c in enumerate(state.chasers)
+        if i != state.own_chaser
+    ]
+
+
+def _rivals(decision: Any, state: Any) -> list[dict[str, Any]]:
+    """The ego's model of each chaser at its last decision (race against several): chaser number,
+    kind, belief P(level 0, 1, 2) [-], P_c [-], k*, and whether it is the most threatening."""
+    parts = getattr(decision, "rivals", ()) if decision is not None else ()
+    if not parts or len(parts) != len(state.chasers):
+        return []
+    return [
+        {
+            "chaser": i + 1,
+            "kind": state.chasers[i].kind,
+            "belief": part.belief.tolist(),
+            "potential": part.potential,
+            "estimated_level": part.estimated_level,
+            "threat": i == decision.threat,
+        }
+        for i, part in enumerate(parts)
+    ]
 
 
 def _finite(value: Any) -> Any:

@@ -162,6 +162,9 @@ class ClientView:
             ]
             gui.configure_theme(show_logo=False, show_share_button=False, control_width="small")
             self.top_view = self.show_predictions = self.show_belief = self.readout = None
+            self.show_rival_references = None
+            self.rival_references: dict[int, viser.LineSegmentsHandle] = {}
+            """The ego's reference against each chaser (start order), made when a race first has it."""
             if role == "observer":
                 self.readout = gui.add_markdown(f"**{participant_id}**: waiting for the race")
                 self.top_view = gui.add_checkbox("Top view", initial_value=False)
@@ -169,9 +172,12 @@ class ClientView:
                     "Predicted opponent (levels 0-2)", initial_value=True
                 )
                 self.show_belief = gui.add_checkbox("Belief bars", initial_value=True)
+                self.show_rival_references = gui.add_checkbox(
+                    "Ego's reference against each chaser", initial_value=False
+                )
             else:  # nothing to click for a participant: the panel (its server URL, dev settings) goes
                 gui.main_panel.minimize()
-        for toggle in (self.top_view, self.show_predictions, self.show_belief):
+        for toggle in (self.top_view, self.show_predictions, self.show_belief, self.show_rival_references):
             if toggle is not None:
                 toggle.on_update(lambda _event: self.redraw())
         client.camera.on_update(self._reported)
@@ -223,6 +229,7 @@ class ClientView:
             with self.client.atomic():
                 self._other_chasers(snapshot)
                 self._plans(snapshot)
+                self._rival_references(snapshot)
                 self._layers(snapshot)
                 if self.readout is not None:
                     self.readout.content = observer_readout(self.participant_id, snapshot)
@@ -236,17 +243,42 @@ class ClientView:
     def shows(self, layer: str) -> bool:
         """Whether this client may show ``layer`` ('plans', 'predictions', 'belief')."""
         if self.role == "observer":
-            toggle = {"predictions": self.show_predictions, "belief": self.show_belief}.get(layer)
+            toggle = {
+                "predictions": self.show_predictions,
+                "belief": self.show_belief,
+                "rival_references": self.show_rival_references,
+            }.get(layer)
             return True if toggle is None else bool(toggle.value)
         return self.latest is not None and layer in self.latest.layers
+
+    def _rival_references(self, s: RaceSnapshot) -> None:
+        """The ego's reference against each chaser alone, in that chaser's colour (an observer's,
+        on request)."""
+        show = s.shows_plans and self.role == "observer" and self.shows("rival_references")
+        for index, rival in enumerate(s.rivals):
+            if index not in self.rival_references:
+                self.rival_references[index] = self.client.scene.add_line_segments(
+                    f"/race/rival_references/{index}",
+                    _NO_SEGMENT,
+                    segment_colors(_NO_SEGMENT, OPPONENT_COLOR),
+                    thickness=PREDICTION_THICKNESS_M,
+                    visible=False,
+                )
+            color = chaser_color(index, s.own_chaser, s.others)
+            _set_lines(
+                self.rival_references[index], polyline_segments(rival.reference, z=0.025), color, visible=show
+            )
+        for index, handle in self.rival_references.items():
+            if index >= len(s.rivals) and handle.visible:
+                handle.visible = False
 
     def _other_chasers(self, s: RaceSnapshot) -> None:
         """Make the robots of the chasers besides the participant's that this race has (orange,
         green in start order), and hide those it has not."""
         others = s.others
-        for order, index in enumerate(others):
+        for index in others:
             if index not in self.chasers:
-                color = OTHER_CHASER_COLORS[order % len(OTHER_CHASER_COLORS)]
+                color = chaser_color(index, s.own_chaser, others)
                 self.chasers[index] = self._robot(
                     self.client.scene, f"/race/chasers/{index}", color, self.track.robot_size
                 )
@@ -361,9 +393,24 @@ class ClientView:
 
 
 def observer_readout(participant_id: str, s: RaceSnapshot) -> str:
-    """The observer panel's line: phase, the belief P(level 0, 1, 2) and P_c of the last decision."""
+    """The observer panel's line: phase, the belief P(level 0, 1, 2) and P_c of the last decision;
+    in a race against several chasers one line per chaser (the most threatening marked)."""
     belief = " / ".join(f"{p:.2f}" for p in np.asarray(s.belief, dtype=float).reshape(-1))
-    return f"**{participant_id}** ({s.phase}): P(level 0/1/2) = {belief}, P_c = {s.potential:.2f}"
+    line = f"**{participant_id}** ({s.phase}): P(level 0/1/2) = {belief}, P_c = {s.potential:.2f}"
+    for index, rival in enumerate(s.rivals):
+        who = "the participant" if index == s.own_chaser else "another chaser"
+        mark = " (most threatening)" if index == s.threat else ""
+        levels = " / ".join(f"{p:.2f}" for p in rival.belief)
+        line += f"  \nchaser {index + 1} ({who}){mark}: P = {levels}, P_c = {rival.potential:.2f}"
+    return line
+
+
+def chaser_color(index: int, own: int, others: tuple[int, ...]) -> tuple[int, int, int]:
+    """Chaser ``index``'s colour: red for the participant's (``own``), else the other chasers'
+    colours in their start order (``others``)."""
+    if index == own:
+        return OPPONENT_COLOR
+    return OTHER_CHASER_COLORS[others.index(index) % len(OTHER_CHASER_COLORS)]
 
 
 def _set_lines(handle, segments: np.ndarray, color: tuple[int, int, int], *, visible: bool) -> None:

@@ -26,7 +26,7 @@ import viser
 
 from app.viz.client_view import ClientView
 from app.viz.pairing import client_from_path
-from app.viz.scene import Pose, RaceSnapshot
+from app.viz.scene import Pose, RaceSnapshot, RivalSnapshot
 from controllers.config import Settings
 
 log = logging.getLogger(__name__)
@@ -247,7 +247,21 @@ def snapshot_of(session, state=None) -> RaceSnapshot:
         layers=frozenset(getattr(session, "view_layers", ())),
         chasers=tuple(Pose(c.x, c.y, c.theta) for c in state.chasers),
         own_chaser=state.own_chaser,
+        rivals=rival_snapshots(decision) if state.chasers else (),
+        threat=getattr(decision, "threat", 0) if decision is not None else 0,
     )
+
+
+def rival_snapshots(decision) -> tuple[RivalSnapshot, ...]:
+    """Each chaser's belief, P_c and the ego's reference against it alone (the level-(k* + 1)
+    candidate of the game against that chaser) at ``decision``; empty without one."""
+    out = []
+    for part in getattr(decision, "rivals", ()) if decision is not None else ():
+        game = part.game
+        level = min(part.estimated_level + 1, len(game.ego_choice) - 1)
+        reference = game.trajectories("ego", [game.ego_choice[level]])[0].points()
+        out.append(RivalSnapshot(tuple(float(p) for p in part.belief), float(part.potential), reference))
+    return tuple(out)
 
 
 def _view_state(views: list[ClientView], now_s: float) -> str:

@@ -95,6 +95,17 @@ class Pose:
 
 
 @dataclass(frozen=True)
+class RivalSnapshot:
+    """The ego's model of one chaser of a race against several at its last decision: belief
+    P(level 0, 1, 2) [-], P_c [-], and its reference against that chaser alone (the best response
+    of level k* + 1 of the game against it), (N, 2) points [m]."""
+
+    belief: tuple[float, ...]
+    potential: float
+    reference: np.ndarray
+
+
+@dataclass(frozen=True)
 class RaceSnapshot:
     """What one tick of a participant's race looks like, in plain numbers.
 
@@ -119,6 +130,10 @@ class RaceSnapshot:
     """A race against several chasers: every chaser in start order (``opponent`` among them)."""
     own_chaser: int = 0
     """Which of ``chasers`` is the participant's robot (0-based)."""
+    rivals: tuple[RivalSnapshot, ...] = ()
+    """The ego's model of each chaser (start order) at its last decision; empty in a two-robot race."""
+    threat: int = 0
+    """The most threatening chaser at the last decision (0-based start order)."""
 
     @property
     def others(self) -> tuple[int, ...]:

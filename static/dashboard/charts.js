@@ -14,6 +14,8 @@ export const COLORS = {
   text: "#1f2328",
   muted: "#6b7280",
 };
+/** The chasers besides the participant's in a race against several, in start order: orange, green. */
+export const OTHER_CHASER_COLORS = ["#eb8c00", "#28a046"];
 export const CONTROLLER_COLORS = { conventional: "#8a8a8a", mixed: "#1e5ae6", safe: "#2e9e5b" };
 export const LEVEL_COLORS = ["#3c9a3c", "#e6a028", "#aa5ac8"];
 const OTHER_CONTROLLER = "#c07a2c";
@@ -415,12 +417,13 @@ function niceLength(target) {
 export function topView(robots, track, { width = 420, minSpan = 6, paused = false } = {}) {
   const wallLow = track.y_min - track.robot_size / 2;
   const wallHigh = track.y_max + track.robot_size / 2;
-  const xs = [robots.ego.x, robots.opponent.x];
+  const others = robots.others || []; // the other chasers of a race against several
+  const xs = [robots.ego.x, robots.opponent.x, ...others.map((o) => o.x)];
   const span = Math.max(minSpan, Math.max(...xs) - Math.min(...xs) + 2);
   const centre = (Math.max(...xs) + Math.min(...xs)) / 2;
   const xMin = centre - span / 2;
   const xMax = centre + span / 2;
-  const ys = [robots.ego.y, robots.opponent.y];
+  const ys = [robots.ego.y, robots.opponent.y, ...others.map((o) => o.y)];
   const yLow = Math.min(wallLow, ...ys) - 0.2;
   const yHigh = Math.max(wallHigh, ...ys) + 0.2;
   const metre = width / span;
@@ -441,13 +444,17 @@ export function topView(robots, track, { width = 420, minSpan = 6, paused = fals
   svg.append(s("line", { x1: 0, x2: width, y1: sy(middle), y2: sy(middle), stroke: "#c4c8ce", "stroke-dasharray": "6 6" }));
   for (const y of [wallLow, wallHigh]) svg.append(s("line", { x1: 0, x2: width, y1: sy(y), y2: sy(y), stroke: COLORS.wall, "stroke-width": 2 }));
   const size = Math.max(6, track.robot_size * metre);
-  for (const role of ["ego", "opponent"]) {
-    const robot = robots[role];
+  const drawn = [
+    ["ego", robots.ego, COLORS.ego],
+    ["opponent", robots.opponent, COLORS.opponent],
+    ...others.map((o, i) => [`chaser-${o.chaser}`, o, OTHER_CHASER_COLORS[i % OTHER_CHASER_COLORS.length]]),
+  ];
+  for (const [role, robot, colour] of drawn) {
     const angle = (-robot.theta * 180) / Math.PI;
     const cx = sx(robot.x);
     const cy = sy(robot.y);
     const group = s("g", { transform: `rotate(${angle.toFixed(1)} ${cx.toFixed(1)} ${cy.toFixed(1)})` });
-    group.append(s("rect", { x: cx - size / 2, y: cy - size / 2, width: size, height: size, fill: COLORS[role], "data-role": role, "data-x": robot.x }));
+    group.append(s("rect", { x: cx - size / 2, y: cy - size / 2, width: size, height: size, fill: colour, "data-role": role, "data-x": robot.x }));
     group.append(s("path", { d: `M${cx + size / 2},${cy}L${cx},${cy - size / 4}L${cx},${cy + size / 4}Z`, fill: "#fff" }));
     svg.append(group);
   }

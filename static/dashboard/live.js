@@ -2,7 +2,7 @@
 // belief, P_c, input), or between trials the next trial and the last outcome; tick lateness against its target.
 
 import { actionFailed, api, token } from "./api.js";
-import { LEVEL_COLORS, topView } from "./charts.js";
+import { LEVEL_COLORS, OTHER_CHASER_COLORS, topView } from "./charts.js";
 import { $, clock, fixed, h } from "./dom.js";
 
 const OUTCOME_TEXT = { blocked: "blocked", collision: "collision (counts as blocked)", overtaken: "overtaken" };
@@ -113,19 +113,36 @@ function latenessRow(lateness, target) {
   );
 }
 
-function legend(view) {
+/** Belief and P_c of the ego's model of each chaser of a race against several (labelled by chaser). */
+function rivalBars(now, pcLim) {
+  const out = h("div", { class: "rivals", "data-role": "rivals" });
+  for (const rival of now.rivals) {
+    const grid = bars(rival, pcLim);
+    grid.dataset.chaser = rival.chaser;
+    const threat = rival.threat ? " — the most threatening" : "";
+    out.append(h("div", { class: "muted" }, `chaser ${rival.chaser} (${rival.kind})${threat}`), grid);
+  }
+  return out;
+}
+
+function legend(view, robots) {
+  const others = (robots && robots.others) || [];
   return h(
     "div",
     { class: "legend" },
     h("span", { class: "swatch", style: "background:#1e5ae6" }), "ego robot ",
     h("span", { class: "swatch", style: "background:#dc2828" }), "participant ",
-    h("span", { class: "muted" }, `▸ heading; a grey line every ${view.dataset.grid} m; both robots always in view`),
+    ...others.flatMap((o, i) => [
+      h("span", { class: "swatch", style: `background:${OTHER_CHASER_COLORS[i % OTHER_CHASER_COLORS.length]}` }),
+      `chaser ${o.chaser} (${o.kind}) `,
+    ]),
+    h("span", { class: "muted" }, `▸ heading; a grey line every ${view.dataset.grid} m; ${others.length ? "every robot" : "both robots"} always in view`),
   );
 }
 
 function view(robots, settings, paused = false) {
   const svg = topView(robots, settings.track, { paused });
-  return [svg, legend(svg)];
+  return [svg, legend(svg, robots)];
 }
 
 function details(session, settings, target) {
@@ -159,7 +176,9 @@ function details(session, settings, target) {
     h("dt", {}, "Tick lateness"), h("dd", {}, latenessRow(session.lateness, target)),
   );
   out.push(kv);
-  if (now && session.phase === "running") out.push(bars(now, settings.mixing.pc_lim));
+  if (now && session.phase === "running") {
+    out.push(now.rivals && now.rivals.length ? rivalBars(now, settings.mixing.pc_lim) : bars(now, settings.mixing.pc_lim));
+  }
   return out;
 }
 
