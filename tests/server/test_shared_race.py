@@ -6,6 +6,7 @@ from __future__ import annotations
 import asyncio
 import json
 import sqlite3
+from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, field
 
 import pytest
@@ -26,6 +27,9 @@ class Client:
     steering: float
     throttle: float
     leave_at: float | None = None
+    leave_in_countdown: bool = False
+    until: Callable[[dict], bool] | None = None
+    """Also back to the caller (the socket stays open until then) once a state satisfies it."""
     states: list[dict] = field(default_factory=list)
     sent: list[dict] = field(default_factory=list)
 
@@ -41,6 +45,10 @@ class Client:
                 self.states.append(state)
                 if self.leave_at is not None and state["phase"] == "running" and state["t"] >= self.leave_at:
                     return  # the page goes mid-race
+                if self.leave_in_countdown and state["phase"] == "countdown":
+                    return
+                if self.until is not None and self.until(state):
+                    return
                 if state["phase"] in ("countdown", "running"):
                     message = {
                         "type": "input",
@@ -67,8 +75,11 @@ def participants(server, *ids: str) -> list[str]:
     return tokens
 
 
-async def race_together(server, clients: list[Client], body: dict) -> dict:
-    """Connect every client, make the shared race, press Start one after the other."""
+async def race_together(
+    server, clients: list[Client], body: dict, during: Callable[[int], Awaitable[None]] | None = None
+) -> dict:
+    """Connect every client, make the shared race, press Start one after the other; ``during(race
+    id)`` runs beside the race."""
     gos = [asyncio.Event() for _ in clients]
     pressed = [asyncio.Event() for _ in clients]
     tasks = [asyncio.create_task(c.run(p, g)) for c, p, g in zip(clients, pressed, gos, strict=True)]
@@ -81,7 +92,8 @@ async def race_together(server, clients: list[Client], body: dict) -> dict:
         go.set()
         await done.wait()
         await asyncio.sleep(0.05)  # the next one presses after the server told this one to wait
-    await asyncio.wait_for(asyncio.gather(*tasks), timeout=60)
+    beside = [during(made.json()["id"])] if during is not None else []
+    await asyncio.wait_for(asyncio.gather(*tasks, *beside), timeout=60)
     return made.json()
 
 
@@ -211,3 +223,47 @@ def test_a_race_body_without_a_field_names_it(live_server, missing):
     with live_server.client() as http:
         answer = http.post("/api/races", json=body)
     assert answer.status_code == 422 and missing in answer.text
+
+
+def test_a_page_that_goes_in_the_countdown_calls_the_start_off(live_server_factory):
+    server = live_server_factory(settings_overrides=SHORT)
+    tokens = participants(server, "c1", "c2")
+    called_off = "c2 left before the start"
+    clients = [
+        Client(
+            f"{server.ws}?token={tokens[0]}", 0.0, 1.0, until=lambda s: called_off in (s["aborted"] or "")
+        ),
+        Client(f"{server.ws}?token={tokens[1]}", 0.0, 1.0, leave_in_countdown=True),
+    ]
+    made = asyncio.run(race_together(server, clients, {"participants": ["c1", "c2"], "race": "human+human"}))
+    last = clients[0].states[-1]
+    assert last["phase"] == "ready" and last["shared"] and last["waiting_for"] == 0  # press Start again
+    with server.client() as http:
+        (race,) = http.get("/api/races").json()
+        assert race["id"] == made["id"] and race["phase"] == "waiting" and race["note"] == called_off
+        assert [m["ready"] for m in race["members"]] == [False, False]
+    assert sqlite3.connect(server.config.db).execute("SELECT count(*) FROM trials").fetchone()[0] == 0
+
+
+def test_the_experimenter_stops_a_shared_race_and_it_is_stored_aborted(live_server_factory):
+    server = live_server_factory(settings_overrides=["trial.duration_s=30"])
+    tokens = participants(server, "e1", "e2")
+    clients = [Client(f"{server.ws}?token={t}", 0.0, 1.0) for t in tokens]
+
+    async def stop_at_one_second(race_id: int) -> None:
+        while not any(s["phase"] == "running" and s["t"] >= 1.0 for s in clients[0].states):
+            await asyncio.sleep(0.005)
+        with server.client() as http:
+            answer = await asyncio.to_thread(http.delete, f"/api/races/{race_id}")
+        assert answer.status_code == 200
+
+    body = {"participants": ["e1", "e2"], "race": "human+human"}
+    asyncio.run(race_together(server, clients, body, during=stop_at_one_second))
+    server.state.store.flush()
+    status, reason, steps = (
+        sqlite3.connect(server.config.db).execute("SELECT status, abort_reason, steps FROM trials").fetchone()
+    )
+    assert status == "aborted" and reason == "cancelled by the experimenter" and 5 <= steps < 150
+    for client in clients:  # both back at their plans, told why
+        assert client.states[-1]["shared"] is False
+        assert client.states[-1]["aborted"] == "cancelled by the experimenter"
