@@ -60,6 +60,7 @@ const page = {
   lastResult: null,
   interrupted: false,
   startPending: false,
+  leftShared: false, // the page has just come back from a shared race to its own plan
   viewUrl: null,
   motion: null, // { motion, arrived: performance.now() at arrival }
   focused: true,
@@ -350,6 +351,8 @@ function onServerMessage(message) {
   }
   const previous = page.state;
   page.state = message;
+  if (previous && previous.shared !== message.shared) page.leftShared = Boolean(previous.shared);
+  else if (message.phase !== "ready") page.leftShared = false;
   page.motion = message.motion ? { motion: message.motion, arrived: performance.now() } : null;
   if (message.phase !== "ready") page.startPending = false;
   if (previous && previous.phase !== message.phase && $("banner").dataset.kind === "error") banner(null);
@@ -442,7 +445,8 @@ function renderHud(state) {
       : `Trial ${state.trial} of ${state.trials}${state.practice ? " (practice)" : ""}`;
     const notes = [];
     if (measured) notes.push(`The next ${state.trials - state.trial + 1} races count. Drive as well as you can.`);
-    if (state.aborted) notes.push(`The last race did not count (${state.aborted}), so it will be repeated.`);
+    if (state.aborted && page.leftShared) notes.push(`The race together was stopped (${state.aborted}); your own races go on.`);
+    else if (state.aborted) notes.push(`The last race did not count (${state.aborted}), so it will be repeated.`);
     else if (page.interrupted) notes.push("The connection dropped during the last race, so it will be repeated.");
     else if (result) notes.push(`Last race: ${outcomeText(result)}`);
     const others = Math.max((state.chasers || []).length - 1, 0);

@@ -85,6 +85,18 @@ def test_a_page_waits_for_the_other_participant_then_races_with_them(browser, li
     assert rows == [("s02", "human"), (None, "level1"), ("s01", "human")]
     throttles = db.execute("SELECT DISTINCT participant_id FROM inputs WHERE throttle = 1.0").fetchall()
     assert sorted(throttles) == [("s01",), ("s02",)]  # each one's own input, stored as theirs
+    # another shared race, called off by the experimenter before it starts: the page says so
+    with server.client() as http:
+        again = http.post("/api/races", json={"participants": ["s01", "s02"], "race": "human+human"}).json()
+        wait_for(lambda: "A race together" in page.inner_text("#overlay-title"), what="the second race")
+        assert http.delete(f"/api/races/{again['id']}").status_code == 200
+    wait_for(
+        lambda: (
+            "The race together was stopped (cancelled by the experimenter); your own races go on."
+            in page.inner_text("#overlay-text")
+        ),
+        what="the called-off note",
+    )
     assert page.errors == []
 
 
