@@ -54,3 +54,18 @@ def browser():
         chromium = launch(playwright)
         yield chromium
         chromium.close()
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_call(item: pytest.Item):
+    """Close the pages a test opened in the module's browser when it ends: a page left open goes on
+    rendering (a software-rendered 3D view takes most of a core) through the module's later tests.
+    Pages of a module's fixture, opened before the test, stay."""
+    chromium = getattr(item, "funcargs", {}).get("browser")
+    wider = set(chromium.contexts) if chromium is not None else set()
+    try:
+        return (yield)
+    finally:
+        for context in chromium.contexts if chromium is not None else ():
+            if context not in wider:
+                context.close()

@@ -284,24 +284,45 @@ def _token(db) -> str:
     return out.stdout.strip().split()[-1]
 
 
-@pytest.mark.parametrize("size", [(1280, 720), (1920, 1080)])
-def test_the_race_screens_fit_the_window(browser, live_server_factory, size):
-    """Every race step at the smallest and largest screens a lab uses, kept as screenshots."""
-    # a 6 s race and a 6 s result: on a loaded 2-core machine a 1920 x 1080 page rendering in
+LAB_SCREENS = ((1280, 720), (1920, 1080))
+"""The smallest and the largest screen a lab uses (width, height) [px]."""
+VIEW_FILLS_ITS_FRAME = """() => {
+  const canvas = document.querySelector('canvas');
+  return Boolean(canvas) && Math.abs(canvas.clientWidth - window.innerWidth) <= 2
+    && Math.abs(canvas.clientHeight - window.innerHeight) <= 2;
+}"""
+
+
+def test_the_race_screens_fit_the_window(browser, live_server_factory):
+    """Every race step at the smallest and largest screens a lab uses, kept as screenshots: one
+    race, each step seen in a window resized to each screen."""
+    # a 3 s countdown, a 6 s race and a 6 s result: on a loaded 2-core machine a page rendering in
     # software polls its state seconds apart, and misses a shorter phase (the page goes from the
     # countdown straight to the result, or from the race to the thanks)
     server = live_server_factory(
-        viser=True, clock="real", countdown_s=1.0, result_s=6.0, settings_overrides=["trial.duration_s=6.0"]
+        viser=True, clock="real", countdown_s=3.0, result_s=6.0, settings_overrides=["trial.duration_s=6.0"]
     )
-    pid = f"fit{size[0]}"
-    page, _, _ = ready_with_view(browser, server, pid, size=size, controllers=["mixed"])  # one trial
+    page, view, _ = ready_with_view(browser, server, "fit01", size=LAB_SCREENS[0], controllers=["mixed"])
+    view.evaluate(VIEW_PROBE)  # counts the frames the 3D view draws
 
     def fits(step: str) -> None:
-        page.screenshot(path=str(artifact(f"race_{step}_{size[0]}x{size[1]}.png")))
-        scroll = page.evaluate(
-            "() => [document.documentElement.scrollWidth, document.documentElement.scrollHeight]"
-        )
-        assert scroll[0] <= size[0] and scroll[1] <= size[1], f"{step}: the page scrolls ({scroll})"
+        for width, height in LAB_SCREENS:
+            page.set_viewport_size({"width": width, "height": height})
+            if page.is_visible("#viser"):  # the screenshot shows the 3D view drawn at the new size
+                wait_for(
+                    lambda: view.evaluate(VIEW_FILLS_ITS_FRAME), what=f"the 3D view at {width} x {height}"
+                )
+                drawn = view.evaluate("() => window.__bench.length")
+                wait_for(
+                    lambda d=drawn: view.evaluate("() => window.__bench.length") > d, what="a frame drawn"
+                )
+            page.screenshot(path=str(artifact(f"race_{step}_{width}x{height}.png")))
+            scroll = page.evaluate(
+                "() => [document.documentElement.scrollWidth, document.documentElement.scrollHeight]"
+            )
+            assert scroll[0] <= width and scroll[1] <= height, (
+                f"{step} at {width} x {height}: the page scrolls ({scroll})"
+            )
 
     fits("ready")
     page.keyboard.down("ArrowUp")
@@ -309,7 +330,7 @@ def test_the_race_screens_fit_the_window(browser, live_server_factory, size):
     wait_phase(page, "countdown", trial=1)
     fits("countdown")
     wait_phase(page, "running", trial=1)
-    wait_race_time(server, pid, 1.0)
+    wait_race_time(server, "fit01", 1.0)
     fits("running")
     wait_phase(page, "finished", trial=1)
     fits("finished")
