@@ -5,6 +5,7 @@ drawn on simulated groups only."""
 from __future__ import annotations
 
 import re
+import time
 
 import pytest
 
@@ -108,15 +109,18 @@ def test_the_abort_question_stays_until_answered_or_escape(page, live_server_fac
     assert question.is_visible() and card.locator("[data-action=abort]").is_hidden()
     assert page.evaluate("() => document.activeElement.dataset.action") == "abort-cancel"
 
-    def polls_seen(n: int) -> None:  # the card is redrawn every 0.4 s: wait for n of them
-        seen = set()
-        wait_for(
-            lambda: seen.add(page.text_content("#live-updated")) or len(seen) > n,
-            what=f"{n} polls",
-            page=page,
-        )
+    def redrawn_for(seconds: float) -> None:
+        """Wait until the Live tab has redrawn its cards (its "updated" line, pushed on a change and
+        at least every 2 s) over ``seconds`` [s] of this test's clock, at least three times."""
+        seen: dict[str, float] = {}
 
-    polls_seen(15)  # 6 s and more: longer than the old question lived
+        def long_enough() -> bool:
+            seen.setdefault(page.text_content("#live-updated") or "", time.monotonic())
+            return len(seen) >= 3 and max(seen.values()) - min(seen.values()) >= seconds
+
+        wait_for(long_enough, what=f"the cards redrawn over {seconds} s", page=page)
+
+    redrawn_for(6.5)  # longer than the old question lived (6 s)
     assert question.is_visible()
     page.screenshot(path=str(artifact("dashboard-live-abort-question.png")), full_page=True)
     page.keyboard.press("Escape")
