@@ -242,6 +242,8 @@ def test_steering_into_the_wall_is_shown_stored_and_counted_and_the_camera_keeps
         timeout=40,
     )
     page.screenshot(path=str(artifact("wall_contact_free.png")))
+    # the 3D view's part is done: it stops drawing in software while the race goes on to its end
+    page.evaluate("() => document.getElementById('viser').remove()")
     wait_phase(page, "ready", trial=2, timeout=60)
     page.keyboard.up("ArrowUp")
 

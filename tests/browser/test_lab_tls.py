@@ -188,11 +188,8 @@ def test_a_race_over_https_between_the_lab_s_three_pcs(lab, tmp_path):
         observer.screenshot(path=str(artifact("lab_tls_observer.png")))
         dashboard.screenshot(path=str(artifact("lab_tls_dashboard.png")))
         page.keyboard.up("ArrowUp")
-        wait_for(
-            lambda: _trial_status(db) not in (None, "running"), timeout=120, what="the trial to be stored"
-        )
-        assert page.errors == []
-        # the observer's link is used: opened again on the experimenter's PC it gets no view
+        # the observer's link is used: opened again on the experimenter's PC (while the race goes
+        # on) it gets no view
         link = dashboard.get_attribute(watch, "data-url")
         observer.close()
         again = experimenter_pc.new_page(viewport={"width": 640, "height": 400})
@@ -207,6 +204,11 @@ def test_a_race_over_https_between_the_lab_s_three_pcs(lab, tmp_path):
         )
         assert not any(line.startswith("Connected!") for line in said), said
         again.screenshot(path=str(artifact("lab_tls_observer_link_used.png")))
+        again.close()
+        wait_for(
+            lambda: _trial_status(db) not in (None, "running"), timeout=120, what="the trial to be stored"
+        )
+        assert page.errors == []
         participant_pc.close()
         experimenter_pc.close()
     assert _trial_status(db) in ("finished", "aborted", "invalid")
