@@ -7,7 +7,9 @@ run on the race's clock. A member's Start marks them ready; when every member is
 countdown begins, and the race once every member's input is live. Each tick reads every member's
 latch: a member whose page goes during the race keeps the released input (stale after 0.5 s, as
 any stale input) and is marked dropped (``trial_chasers.dropped_s``); the race is aborted only
-when every member has gone. A member leaving during the countdown calls it off (nothing stored)
+when every member has gone. The trial is judged by everyone's input: a tick counts stale when any
+member's input was (``trials.input_health``), so a race a member left early is stored 'invalid'
+with the reason, as a solo trial with stale input is. A member leaving during the countdown calls it off (nothing stored)
 and the race waits for everyone to be ready again.
 
 Stored: one trial (its participant the first member, ``plan_index`` NULL), each chaser's row with
@@ -28,6 +30,7 @@ from typing import TYPE_CHECKING, Any
 
 from app.live.chased_race import ChasedRace, ChasedStepRecord, chaser_states
 from app.live.input_health import TrialQuality
+from app.race.exclusion import invalid_reason, judge
 from app.race.players import HUMAN, OpponentSpec
 from app.storage.store import TrialRunning
 from app.storage.writer import StoreBusy, StoreFault
@@ -310,7 +313,9 @@ class SharedRace:
             if tick is None:
                 break
             self.lateness.append(late)
-            inputs, stale, _, _, connection = tick.reads[0]
+            # the trial's input health is everyone's: a tick is stale when any driver's input was
+            connection = tick.reads[0][4]
+            stale = any(read[1] for read in tick.reads)
             quality.count(stale=stale, late_s=late, connection=connection, page=first.page_health)
             for member, read in zip(self.members, tick.reads, strict=True):
                 stale_ticks[member.participant_id] += read[1]
@@ -330,9 +335,15 @@ class SharedRace:
                 dropped_s=self.dropped.get(member.participant_id),
                 stale_ticks=stale_ticks[member.participant_id],
             )
-        first.recorder.finish(
-            result, self.lateness, quality.record(result.steps, first.options.rules), None, chasers=outcomes
-        )
+        health = quality.record(result.steps, first.options.rules)
+        failures = judge(health, first.options.rules)
+        invalid = invalid_reason(failures) if failures else None
+        first.recorder.finish(result, self.lateness, health, invalid, chasers=outcomes)
+        if invalid is not None:  # raced, but not a result: every member is told why
+            log.warning("shared race %d: trial %s invalid: %s", self.id, self.trial_id, invalid)
+            self.note = invalid
+            await self._close()
+            return
         self.outcome = result.outcome
         for member in self.members:
             member.outcome, member.motion = result.outcome, None

@@ -175,8 +175,11 @@ def test_a_participant_who_leaves_mid_race_gets_the_released_input_and_is_marked
     asyncio.run(race_together(server, clients, {"participants": ["a1", "a2"], "race": "human+human"}))
     server.state.store.flush()
     db = sqlite3.connect(server.config.db)
-    trial_id, status, steps = db.execute("SELECT id, status, steps FROM trials").fetchone()
-    assert status == "finished"  # the other raced on
+    trial_id, status, steps, health, reason = db.execute(
+        "SELECT id, status, steps, input_health, abort_reason FROM trials"
+    ).fetchone()
+    # the other raced on to the end; the trial is not a result: one driver's input was missing
+    assert status == "invalid" and steps == 4 / 0.2 and "did not reach the server" in reason
     (dropped_s, stale), (kept_dropped, kept_stale) = db.execute(
         "SELECT dropped_s, stale_ticks FROM trial_chasers ORDER BY chaser DESC"
     ).fetchall()
@@ -185,6 +188,9 @@ def test_a_participant_who_leaves_mid_race_gets_the_released_input_and_is_marked
     gone = [(t, json.loads(c)[1][6:]) for t, c in rows if t > dropped_s + 0.5 + 1e-9]
     assert gone and all(values == [0.0, 0.0, 0.0, 1] for _, values in gone)  # released: stale, zero throttle
     assert stale == sum(json.loads(c)[1][9] for _, c in rows) >= len(gone)
+    # the trial's stale ticks are those where either driver's input was stale
+    either = sum(bool(json.loads(c)[0][9] or json.loads(c)[1][9]) for _, c in rows)
+    assert json.loads(health)["stale_ticks"] == either >= stale
 
 
 def test_bad_shared_races_are_refused_with_their_reason(live_server_factory):
