@@ -260,8 +260,15 @@ def test_the_experimenter_stops_a_shared_race_and_it_is_stored_aborted(live_serv
         while not any(s["phase"] == "running" and s["t"] >= 1.0 for s in clients[0].states):
             await asyncio.sleep(0.005)
         with server.client() as http:
+            # a member's session cannot be paused alone: the race would go on under a 'Paused' page
+            refused = await asyncio.to_thread(http.post, "/api/sessions/e2/pause")
+            assert refused.status_code == 409
+            assert refused.json()["detail"] == (
+                f"e2 is in shared race {race_id}, which cannot be paused: stop it with DELETE /api/races/{race_id}"
+            )
             answer = await asyncio.to_thread(http.delete, f"/api/races/{race_id}")
         assert answer.status_code == 200
+        assert not any(s.get("paused") for s in clients[1].states)
 
     body = {"participants": ["e1", "e2"], "race": "human+human"}
     asyncio.run(race_together(server, clients, body, during=stop_at_one_second))

@@ -52,6 +52,12 @@ def control_session(participant_id: str, action: str, state: State, _: Experimen
     session = state.sessions.sessions.get(participant_id)
     if session is None:
         raise HTTPException(404, f"no live session of {participant_id!r}")
+    if action in ("pause", "resume") and session.shared is not None:
+        raise HTTPException(
+            409,
+            f"{participant_id} is in shared race {session.shared.id}, which cannot be paused: "
+            f"stop it with DELETE /api/races/{session.shared.id}",
+        )
     if action == "pause":
         session.paused = True
     elif action == "resume":
