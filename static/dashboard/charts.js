@@ -333,8 +333,10 @@ export function timeChart(series, { yMin = 0, yMax = 1, width = 720, height = 22
  * the end (●) and a time mark every `markEvery` seconds. paths: {ego: [[t, x, y]...], opponent: [...]}.
  */
 export function pathsChart(paths, track, { width = 900, names = { ego: "ego robot", opponent: "opponent" }, markEvery = 2 } = {}) {
-  const xs = [...paths.ego, ...paths.opponent].map((p) => p[1]);
-  const ys = [...paths.ego, ...paths.opponent].map((p) => p[2]);
+  const others = paths.others || []; // the other chasers of a race against several, in start order
+  const all = [...paths.ego, ...paths.opponent, ...others.flat()];
+  const xs = all.map((p) => p[1]);
+  const ys = all.map((p) => p[2]);
   const wallLow = track.y_min - track.robot_size / 2;
   const wallHigh = track.y_max + track.robot_size / 2;
   const xMin = Math.floor(Math.min(...xs) - 0.5);
@@ -364,6 +366,14 @@ export function pathsChart(paths, track, { width = 900, names = { ego: "ego robo
   for (const y of [wallLow, wallHigh]) {
     svg.append(s("line", { stroke: COLORS.wall, x1: sx(xMin), x2: sx(xMax), y1: sy(y), y2: sy(y), "stroke-width": 2.5, "data-role": "wall" }));
   }
+  others.forEach((points, i) => {
+    const color = OTHER_CHASER_COLORS[i % OTHER_CHASER_COLORS.length];
+    if (!points.length) return;
+    svg.append(s("path", { d: pathOf(points.map((p) => [p[1], p[2]]), sx, sy), fill: "none", stroke: color, "stroke-width": 2.2, "data-role": `other-${i + 1}` }));
+    const [first, last] = [points[0], points[points.length - 1]];
+    svg.append(s("circle", { cx: sx(first[1]), cy: sy(first[2]), r: 4.5, fill: "#fff", stroke: color, "stroke-width": 2 }));
+    svg.append(s("circle", { cx: sx(last[1]), cy: sy(last[2]), r: 4.5, fill: color }));
+  });
   for (const role of ["opponent", "ego"]) {
     const color = role === "ego" ? COLORS.egoPath : COLORS.opponentPath;
     const points = paths[role];
@@ -388,6 +398,7 @@ export function pathsChart(paths, track, { width = 900, names = { ego: "ego robo
   const entries = [
     ["ego", COLORS.egoPath, names.ego],
     ["opponent", COLORS.opponentPath, names.opponent],
+    ...others.map((_, i) => [`other-${i + 1}`, OTHER_CHASER_COLORS[i % OTHER_CHASER_COLORS.length], (names.others || [])[i] || `chaser ${i + 2}`]),
   ];
   for (const [, color, name] of entries) {
     svg.append(s("line", { x1: lx, x2: lx + 20, y1: 14, y2: 14, stroke: color, "stroke-width": 3 }));
@@ -496,13 +507,13 @@ export function pngBlob(svg, ratio = 2) {
 
 const PLAN_COLORS = { best: "#dc1e1e", fail_safe: "#141414", mixed: "#1e5ae6" };
 
-function robotAt(geometry, role, x, y, theta) {
+function robotAt(geometry, role, x, y, theta, color = COLORS[role]) {
   const { sx, sy, metre, track } = geometry;
   const size = Math.max(5, track.robot_size * metre);
   const cx = sx(x);
   const cy = sy(y);
   const group = s("g", { transform: `rotate(${((-theta * 180) / Math.PI).toFixed(1)} ${cx.toFixed(1)} ${cy.toFixed(1)})` });
-  group.append(s("rect", { x: cx - size / 2, y: cy - size / 2, width: size, height: size, fill: COLORS[role], "data-role": `${role}-now` }));
+  group.append(s("rect", { x: cx - size / 2, y: cy - size / 2, width: size, height: size, fill: color, "data-role": `${role}-now` }));
   group.append(s("path", { d: `M${cx + size / 2},${cy}L${cx},${cy - size / 4}L${cx},${cy + size / 4}Z`, fill: "#fff" }));
   return group;
 }
@@ -512,7 +523,7 @@ function robotAt(geometry, role, x, y, theta) {
  * that time and draw the ego's three references of the decision then (best, fail-safe, mixed). rows (ticks) and
  * decisions as the telemetry endpoint gives them; returns the timeline's element.
  */
-export function pathsTimeline(chart, rows, decisions, { dt = 0.2 } = {}) {
+export function pathsTimeline(chart, rows, decisions, { dt = 0.2, others = [] } = {}) {
   const width = Number(chart.getAttribute("width"));
   const left = 62;
   const right = 16;
@@ -548,6 +559,10 @@ export function pathsTimeline(chart, rows, decisions, { dt = 0.2 } = {}) {
       }
     }
     if (tick) {
+      others.forEach((index, i) => {
+        const [x, y, theta] = tick.chasers[index];
+        nodes.push(robotAt(geometry, `other-${i + 1}`, x, y, theta, OTHER_CHASER_COLORS[i % OTHER_CHASER_COLORS.length]));
+      });
       nodes.push(robotAt(geometry, "opponent", tick.opponent_x, tick.opponent_y, tick.opponent_theta));
       nodes.push(robotAt(geometry, "ego", tick.ego_x, tick.ego_y, tick.ego_theta));
     }

@@ -97,7 +97,19 @@ export function closeReplay() {
   $("#replay-status").textContent = "";
 }
 
+/** In a race against several chasers, the chasers besides the one the trial's opponent columns hold
+ * (the participant's: the first 'human' of the race's name, as app/viz/replay.py's own_chaser), in
+ * start order: [{index (0-based in ticks.chasers), kind}]; none in a two-robot race. */
+export function otherChasers(trial) {
+  const kinds = String(trial.opponent_kind || "").split("+");
+  if (kinds.length < 2) return [];
+  const own = kinds.includes("human") ? kinds.indexOf("human") : 0;
+  return kinds.map((kind, index) => ({ index, kind })).filter(({ index }) => index !== own);
+}
+
 function opponentName(trial) {
+  const kinds = String(trial.opponent_kind || "").split("+");
+  if (kinds.length > 1) return `chaser ${kinds.indexOf("human") + 1}: participant ${trial.participant_id}`;
   return trial.opponent_kind === "human" ? `opponent: participant ${trial.participant_id}` : `opponent: simulated ${trial.opponent_kind}`;
 }
 
@@ -174,6 +186,7 @@ export async function showTrial(id) {
   const paths = {
     ego: data.ticks.map((t) => [t.t, t.ego_x, t.ego_y]),
     opponent: data.ticks.map((t) => [t.t, t.opponent_x, t.opponent_y]),
+    others: otherChasers(trial).map(({ index }) => data.ticks.map((t) => [t.t, t.chasers[index][0], t.chasers[index][1]])),
   };
   $("#paths-chart").replaceChildren(...(paths.ego.length ? pathsWithTimeline(paths, data, trial, width) : [h("p", { class: "muted" }, "No ticks.")]));
   fillTable(
@@ -203,8 +216,9 @@ let playing = null;
 
 function pathsWithTimeline(paths, data, trial, width) {
   const settings = trial.settings;
-  const chart = pathsChart(paths, settings.track, { width, names: { ego: `ego robot (${trial.controller})`, opponent: opponentName(trial) } });
-  const timeline = pathsTimeline(chart, data.ticks, data.decisions, { dt: settings.trial.dt });
+  const others = otherChasers(trial).map(({ index, kind }) => `chaser ${index + 1}: ${kind === "human" ? "another participant" : kind}`);
+  const chart = pathsChart(paths, settings.track, { width, names: { ego: `ego robot (${trial.controller})`, opponent: opponentName(trial), others } });
+  const timeline = pathsTimeline(chart, data.ticks, data.decisions, { dt: settings.trial.dt, others: otherChasers(trial).map((c) => c.index) });
   const play = h("button", { class: "secondary", text: "Play", "data-action": "play-paths" });
   const tMax = Math.max(...data.ticks.map((t) => t.t));
   play.addEventListener("click", () => {
@@ -234,7 +248,7 @@ function pathsWithTimeline(paths, data, trial, width) {
   const caption = h(
     "span",
     { class: "muted" },
-    "Drag the timeline (race time in seconds) or play it at 1x: both robots where they were then, and the ego's references of the decision then: ",
+    "Drag the timeline (race time in seconds) or play it at 1x: every robot where it was then, and the ego's references of the decision then: ",
     h("span", { style: "color:#dc1e1e" }, "best (dashed red)"), ", ",
     h("span", {}, "fail-safe (dashed black)"), ", ",
     h("span", { style: "color:#1e5ae6" }, "mixed (blue)"), ".",
