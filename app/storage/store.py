@@ -929,6 +929,7 @@ class Store:
                     for r in db.execute("SELECT id FROM trials WHERE participant_id = ?", [participant_id])
                 ]
                 owned = "trial_id IN (SELECT id FROM trials WHERE participant_id = ?)"
+                _unlink_from_shared_trials(db, participant_id)
                 deleted = {}
                 for table in ("ticks", "decisions", "inputs", "trial_chasers"):
                     deleted[table] = db.execute(
@@ -1434,3 +1435,22 @@ def read_tick_positions(
                 {"step": row[1], "ego_x": row[2], "ego_y": row[3], "opponent_x": row[4], "opponent_y": row[5]}
             )
     return out
+
+
+def _unlink_from_shared_trials(db: Database, participant_id: str) -> None:
+    """In the shared races of others' trials: the participant's inputs at every tick
+    (``ticks.chasers``: steering, throttle, brake, input_stale of their chaser) become null and
+    their chaser row no longer names them; their robot's states stay (the others' race too)."""
+    rows = db.execute(
+        "SELECT trial_id, chaser FROM trial_chasers WHERE participant_id = ? "
+        "AND trial_id NOT IN (SELECT id FROM trials WHERE participant_id = ?)",
+        [participant_id, participant_id],
+    ).fetchall()
+    for trial_id, chaser in rows:
+        path = f"$[{int(chaser) - 1}]"
+        nulls = ", ".join(f"'{path}[{i}]', NULL" for i in range(6, 10))
+        db.execute(
+            f"UPDATE ticks SET chasers = json_set(chasers, {nulls}) WHERE trial_id = ? AND chasers IS NOT NULL",
+            [trial_id],
+        )
+    db.execute("UPDATE trial_chasers SET participant_id = NULL WHERE participant_id = ?", [participant_id])

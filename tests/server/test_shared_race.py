@@ -280,3 +280,40 @@ def test_the_experimenter_stops_a_shared_race_and_it_is_stored_aborted(live_serv
     for client in clients:  # both back at their plans, told why
         assert client.states[-1]["shared"] is False
         assert client.states[-1]["aborted"] == "cancelled by the experimenter"
+
+
+def test_erasing_a_member_leaves_no_input_of_theirs_in_the_others_shared_trial(live_server_factory):
+    server = live_server_factory(settings_overrides=SHORT)
+    tokens = participants(server, "k1", "k2")
+    clients = [
+        Client(f"{server.ws}?token={tokens[0]}", steering=0.0, throttle=1.0),
+        Client(f"{server.ws}?token={tokens[1]}", steering=0.5, throttle=1.0),
+    ]
+    asyncio.run(race_together(server, clients, {"participants": ["k1", "k2"], "race": "human+human"}))
+    server.state.store.flush()
+    db = sqlite3.connect(server.config.db)
+    (trial_id,) = db.execute("SELECT id FROM trials").fetchone()
+    before = [json.loads(c) for (c,) in db.execute("SELECT chasers FROM ticks ORDER BY step")]
+    k1_inputs = db.execute("SELECT count(*) FROM inputs WHERE participant_id = 'k1'").fetchone()[0]
+    assert (
+        k1_inputs > 0
+        and db.execute("SELECT count(*) FROM inputs WHERE participant_id = 'k2'").fetchone()[0] > 0
+    )
+    assert any(robots[1][6] == 0.5 for robots in before)  # k2's steering is in the trial
+
+    with server.client() as http:
+        assert http.delete("/api/participants/k2/data", params={"confirm": "k2"}).status_code == 200
+    db = sqlite3.connect(server.config.db)
+    after = [
+        json.loads(c)
+        for (c,) in db.execute("SELECT chasers FROM ticks WHERE trial_id = ? ORDER BY step", [trial_id])
+    ]
+    assert len(after) == len(before)
+    for old, new in zip(before, after, strict=True):
+        assert new[1][6:] == [None] * 4 and new[1][:6] == old[1][:6]  # k2's inputs gone, the robot stays
+        assert new[0] == old[0]  # k1's robot and inputs as they were
+    assert db.execute("SELECT count(*) FROM inputs WHERE participant_id = 'k2'").fetchone()[0] == 0
+    assert db.execute("SELECT count(*) FROM inputs WHERE participant_id = 'k1'").fetchone()[0] == k1_inputs
+    drivers = db.execute("SELECT chaser, participant_id FROM trial_chasers ORDER BY chaser").fetchall()
+    assert drivers == [(1, "k1"), (2, None)]
+    assert db.execute("SELECT status FROM trials WHERE id = ?", [trial_id]).fetchone()[0] == "finished"
