@@ -115,6 +115,14 @@ def add_commands(sub) -> None:
         help="N sockets of one more participant send 15 MiB frames over the second half; the report "
         "compares the racing sessions' lateness before and during (default 0: no attack)",
     )
+    load.add_argument(
+        "--shared",
+        type=int_at_least(0, 3),
+        default=0,
+        metavar="N",
+        help="race the sessions in shared races of N participants each (2 or 3; --sessions a multiple "
+        "of N), one race after another per group (default 0: every session races alone)",
+    )
     load.add_argument("--json", action="store_true", help="print the report as JSON")
     load.set_defaults(func=cmd_bench_server)
 
@@ -253,7 +261,8 @@ def recorded_script(ticks: list[dict], dt: float):
 
 def cmd_replay(args: argparse.Namespace) -> int:
     """Re-run a stored trial's recorded inputs (same seed and settings) against ``--controller``."""
-    from app.race.players import Workshop, parse_controller, parse_opponent
+    from app.race.multi import MultiTrial
+    from app.race.players import Workshop, parse_controller, parse_live_race, parse_opponent
     from app.race.trial import Trial
     from app.storage.store import Store
     from controllers.config import Settings
@@ -274,13 +283,13 @@ def cmd_replay(args: argparse.Namespace) -> int:
     dt = settings.trial.dt
     script = recorded_script(ticks, dt)
     workshop = Workshop(settings)
-    trial = Trial(
-        settings,
-        ego=workshop.ego(controller),
-        opponent=workshop.opponent(parse_opponent("scripted:replay"), script=script),
-        seed=int(trial_row["seed"]),
-    )
-    result = trial.run()
+    replayed = workshop.opponent(parse_opponent("scripted:replay"), script=script)
+    ego, seed, race = workshop.ego(controller), int(trial_row["seed"]), trial_row["opponent_kind"]
+    if "+" in race:  # the participant's inputs among the same simulated chasers
+        chasers = workshop.live_chasers(parse_live_race(race), [replayed])
+        result = MultiTrial(settings, ego=ego, chasers=chasers, seed=seed).run()
+    else:
+        result = Trial(settings, ego=ego, opponent=replayed, seed=seed).run()
     summary = {
         **result.to_dict(),
         "replayed_trial": args.trial_id,
@@ -295,6 +304,9 @@ def cmd_replay(args: argparse.Namespace) -> int:
             f"trial {args.trial_id} ({trial_row['controller']}: {trial_row['outcome']}) replayed against "
             f"{controller}: {result.outcome} at {result.time_s:.1f} s, final gap {result.final_gap:+.3f} m"
         )
+        for number, chaser in enumerate(getattr(result, "chasers", []), start=1):
+            passed = f" at {chaser['passed_s']:.1f} s" if chaser["passed_s"] is not None else ""
+            print(f"  chaser {number} ({chaser['kind']}): {chaser['outcome']}{passed}")
     return 0
 
 
@@ -312,7 +324,12 @@ def cmd_bench_server(args: argparse.Namespace) -> int:
         raise ValueError(
             f"--input-hz must be 1..60 (the socket's limit is 120 messages/s), got {args.input_hz}"
         )
+    if args.shared == 1 or (args.shared and args.sessions % args.shared):
+        raise ValueError(
+            f"--shared must be 2 or 3 and divide --sessions ({args.sessions}), got {args.shared}"
+        )
     report = run_load_bench(
+        shared=args.shared,
         client_nice=args.client_nice,
         view_nice=args.view_nice,
         oversized=args.oversized,

@@ -27,11 +27,13 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from app.live.budget import MessageBudget, OpenBudget
+from app.live.chased_race import ChasedRace, ChasedStepRecord, chaser_states
 from app.live.clock import Clock
 from app.live.input_health import TrialQuality
 from app.live.instructions import Screen
 from app.live.latch import INPUT_TIMEOUT_S, InputLatch, InputState
 from app.live.protocol import (
+    ChaserView,
     InputMessage,
     MotionMessage,
     MotionView,
@@ -42,8 +44,8 @@ from app.live.protocol import (
 )
 from app.live.recorder import TrialRecorder
 from app.race.exclusion import ExclusionRules, invalid_reason, judge
-from app.race.players import Workshop
-from app.race.trial import StepRecord, Trial
+from app.race.players import HUMAN, Workshop, parse_live_race
+from app.race.trial import StepRecord, Trial, initial_layout
 from app.storage.store import Store, TrialRunning
 from app.storage.writer import FAULT_KINDS, StoreBusy, StoreFault
 from app.viz.motion import RaceMotion, Segment
@@ -71,6 +73,9 @@ TAKEN_OVER_REASON = "this link was opened in another tab or window, which drives
 START_INPUT_WAIT_S = 10.0
 """How long a countdown that ended waits for live input before it is called off [s]."""
 
+
+Race = Trial | ChasedRace
+"""A session's race: the two-robot ``Trial``, or a ``ChasedRace`` against several chasers."""
 
 MIN_FREE_BYTES = 64 * 2**20
 """Default free space the database's disk must have for a race to start [bytes]."""
@@ -100,7 +105,8 @@ class _Tick:
     age: float
     read_unix_s: float
     started: float
-    before: tuple[RobotState, RobotState]
+    before: tuple[RobotState, ...]
+    """Ego, the participant's robot, then (several chasers) every chaser, before the step."""
     record: StepRecord | None = None
     seq: int | None = None
     connection: int | None = None
@@ -128,7 +134,7 @@ class Session:
     sockets: set = field(default_factory=set)
     countdown_left: float = 0.0
     outcome: str | None = None
-    trial: Trial | None = None
+    trial: Race | None = None
     last_decision: Any = None
     paused: bool = False
     abort_reason: str = "aborted"
@@ -161,6 +167,8 @@ class Session:
     """The instruction screen due at a plan position (``app.live.instructions``), None: no screens."""
     screen: Screen | None = None
     """The instruction screen the session waits on (phase 'instructions'), else None."""
+    shared: Any = None
+    """The ``app.live.shared_race.SharedRace`` this session races in instead of its plan, or None."""
 
     def __post_init__(self) -> None:
         self.latch = InputLatch(self.clock, self.options.input_timeout_s)
@@ -274,6 +282,8 @@ class Session:
         Decided at once, on the event loop: a second start before the first one runs finds the
         session in its countdown and changes nothing.
         """
+        if self.shared is not None:
+            return self.shared.press_start(self)
         if self.phase != "ready" or self.item is None or self.wheel_error is not None:
             return False
         if self.start_refusal() is not None:
@@ -300,12 +310,20 @@ class Session:
         """Build the workshop and the ego's tracker ahead of the first start (in a worker thread)."""
         self.workshop.tracker("ego")
 
-    def _make_trial(self, item: dict) -> Trial:
-        """The plan item's trial with the ego's tracker built (in a worker thread, ~20-70 ms)."""
+    def _make_trial(self, item: dict) -> Race:
+        """The plan item's race with the ego's tracker built (in a worker thread, ~20-70 ms): a
+        ``Trial`` against the participant, or a ``ChasedRace`` when the item's ``race`` names
+        simulated chasers besides them ('human+level1')."""
         ego = self.workshop.ego(item["controller"])
-        return Trial(self.settings, ego=ego, opponent=self.human, seed=item["seed"])
+        race = item.get("race", HUMAN)
+        if race == HUMAN:
+            return Trial(self.settings, ego=ego, opponent=self.human, seed=item["seed"])
+        specs = parse_live_race(race)
+        chasers = self.workshop.live_chasers(specs, [self.human])
+        own = [spec.kind for spec in specs].index(HUMAN)
+        return ChasedRace(self.settings, ego=ego, chasers=chasers, own=own, seed=item["seed"])
 
-    async def _built_trial(self, item: dict) -> Trial:
+    async def _built_trial(self, item: dict) -> Race:
         """The trial built since the start was asked for (during the countdown), or built now."""
         building, self._building = self._building, None
         if building is None:
@@ -321,13 +339,27 @@ class Session:
                 await asyncio.wait_for(socket.close(code=code, reason=reason[:120]), timeout=1.0)
 
     def abort(self, reason: str) -> None:
-        """Stop the current countdown or race; the trial is stored as aborted."""
+        """Stop the current countdown or race; the trial is stored as aborted (a shared race's
+        for everyone in it)."""
+        if self.shared is not None:
+            self.shared.abort(reason)
+            return
         if self.phase in ("countdown", "running") and not self._abort.is_set():  # the first reason stays
             self._abort.set()
             self.abort_reason = reason
 
+    def connection_lost(self, reason: str, *, server_stopping: bool = False) -> None:
+        """The participant's last page connection closed: its countdown or race is aborted; in a
+        shared race (unless the server stops) the others race on and this member is marked dropped."""
+        if self.shared is not None and not server_stopping:
+            self.shared.leave(self)
+        else:
+            self.abort(reason)
+
     async def wait(self) -> None:
         """Until the current trial task ends."""
+        if self.shared is not None:
+            await self.shared.wait()
         if self._task is not None:
             with contextlib.suppress(asyncio.CancelledError):
                 await self._task
@@ -382,11 +414,12 @@ class Session:
             plan_index=item["index"],
             practice=item["practice"],
             controller=item["controller"],
-            opponent_kind="human",
+            opponent_kind=item.get("race", HUMAN),
             seed=item["seed"],
             settings=self.settings.to_dict(),
             code_version=self.code_version,
             input_source=self.input_source,
+            chasers=_chaser_rows(trial, self.participant_id),
             wait_s=TRIAL_ROW_WAIT_S,
         )
         self.trial, self.last_decision, self.lateness = trial, None, []
@@ -407,9 +440,7 @@ class Session:
                 if tick.record is None:  # a sub-stepped trial: its sub-steps run on the loop
                     tick.record = await self._substeps(trial, dt)
                 else:
-                    self.motion = _motion(
-                        tick.started, dt, tick.before, (tick.record.ego, tick.record.opponent)
-                    )
+                    self.motion = _motion(tick.started, dt, tick.before, _robots_after(tick.record))
                 self._store_step(tick, late)
                 self._check_store()
                 await self._broadcast()
@@ -431,7 +462,8 @@ class Session:
         health = quality.record(result.steps, rules)
         failures = judge(health, rules)
         invalid = invalid_reason(failures) if failures else None
-        self.recorder.finish(result, self.lateness, health, invalid)
+        outcomes = trial.chaser_outcomes() if isinstance(trial, ChasedRace) else []
+        self.recorder.finish(result, self.lateness, health, invalid, chasers=outcomes)
         if invalid is not None:  # raced, but not a result: repeated like an aborted trial
             log.warning("session %s: trial %s invalid: %s", self.participant_id, self.trial_id, invalid)
             self.phase, self.trial, self.motion, self.last_abort = "ready", None, None, invalid
@@ -464,6 +496,14 @@ class Session:
             return "instructions"
         return "ready" if self.item is not None else "done"
 
+    def between_trials(self) -> str:
+        """The phase between two races (``_between_trials``; it reads the store: off the loop)."""
+        return self._between_trials()
+
+    def settle(self, phase: str) -> None:
+        """Enter ``phase`` (between races); 'done' is stored."""
+        self._settle(phase)
+
     def _settle(self, phase: str) -> None:
         self.phase = phase
         if phase == "done":
@@ -480,7 +520,7 @@ class Session:
             await self._broadcast()
 
     def _ticks(
-        self, deadline: float, dt: float, trial: Trial, *, spread: bool = False
+        self, deadline: float, dt: float, trial: Race, *, spread: bool = False
     ) -> AsyncIterator[tuple[float, _Tick | None]]:
         """``(how late it began [s], tick)`` of the ticks at ``deadline`` and every ``dt`` [s] after,
         until the outcome or a tick that found the session paused or aborted (None). A whole step
@@ -501,13 +541,13 @@ class Session:
             goes_stale_at=self.latch.goes_stale_at,
         )
 
-    def _tick(self, trial: Trial, *, step: bool) -> _Tick | None:
+    def _tick(self, trial: Race, *, step: bool) -> _Tick | None:
         """Read the latest input and (``step``) move the robots by one step; None when paused or
         aborted. Runs on the step thread or the loop: it only reads what the loop writes."""
         if self.paused or self._abort.is_set():
             return None
         latched, inputs, stale, age = self.latch.read()
-        tick = _Tick(inputs, stale, age, time.time(), self.clock.now(), (trial.ego, trial.opponent))
+        tick = _Tick(inputs, stale, age, time.time(), self.clock.now(), _robots(trial))
         if latched is not None:  # a page's message (a wheel's polls are no messages)
             tick.seq, tick.connection = latched.seq, latched.connection
         self.human.set_input(inputs)
@@ -515,9 +555,10 @@ class Session:
             tick.record = trial.step()
         return tick
 
-    async def _substeps(self, trial: Trial, dt: float) -> StepRecord:
+    async def _substeps(self, trial: Race, dt: float) -> StepRecord:
         """One step whose human robot moves by dt / N at each sub-step's own time, with the input
         of that moment; the page gets each sub-step's arcs as a motion message."""
+        assert isinstance(trial, Trial)  # a chased race moves its robots by whole steps
         n = trial.substeps
         await asyncio.get_running_loop().run_in_executor(self.executor, trial.begin_step)
         sub_deadline = started = self.clock.now()
@@ -560,6 +601,7 @@ class Session:
                 "lateness_s": late,
                 "wall_unix_s": tick.read_unix_s,
                 "substep_inputs": _substep_inputs(record),
+                **_chaser_columns(record, tick.inputs, tick.stale),
             },
         )
         if decision is not None:
@@ -568,19 +610,34 @@ class Session:
     # --- what the page sees -------------------------------------------------------------
     def state(self) -> StateMessage:
         """The state message of this moment."""
-        trial, d = self.trial, self.last_decision
+        trial, d, shared = self.trial, self.last_decision, self.shared
         s = self.settings
+        item = self.item
+        chasers: list[ChaserView] = []
+        own = 0
         if trial is not None:
             ego, opp, t = trial.ego, trial.opponent, trial.time_s
-        else:
-            from app.race.trial import initial_states
-
-            seed = self.item["seed"] if self.item else 0
-            ego, opp = initial_states(s, seed)
-            t = 0.0
+            if isinstance(trial, ChasedRace):
+                own = shared.slot(self) if shared is not None else trial.own
+                chasers, opp = _chaser_views(trial.chasers, trial.kinds, trial.passed), trial.chasers[own]
+        else:  # the coming race's start
+            if shared is not None:
+                kinds, seed = list(shared.kinds), shared.seed
+                own = shared.slot(self)
+            else:  # a plan's names are checked
+                kinds, seed = (
+                    (item.get("race", HUMAN) if item else HUMAN).split("+"),
+                    item["seed"] if item else 0,
+                )
+                own = kinds.index(HUMAN)
+            ego, placed = initial_layout(s, seed, len(kinds))
+            opp, t = placed[own], 0.0
+            if len(kinds) > 1:
+                chasers = _chaser_views(placed, kinds, (False,) * len(kinds))
+            else:
+                own = 0
         empty: list[list[float]] = []
         items = self.plan["trials"]
-        item = self.item
         motion = self.motion if self.phase == "running" and self.motion is not None else None
         # Our own values, of the declared types: built without validation (model_construct),
         # 40 sessions' ticks made validating them a share of the event loop's time.
@@ -598,17 +655,37 @@ class Session:
             potential=d.potential if d else 0.0,
             outcome=self.outcome,
             countdown=self.countdown_left if self.phase == "countdown" else 0.0,
-            trial=min(self.position + 1, len(items)),
-            trials=len(items),
-            practice=bool(item["practice"]) if item else False,
+            trial=1 if shared is not None else min(self.position + 1, len(items)),
+            trials=1 if shared is not None else len(items),
+            practice=bool(item["practice"]) if item and shared is None else False,
             input_stale=self._current_input()[1],
             last_seq=self.input.seq,
-            motion=_motion_view(motion) if motion is not None else _standing_view(ego, opp),
+            motion=_motion_view(motion) if motion is not None else _standing_view(ego, opp, chasers),
             paused=self.paused,
-            aborted=self.last_abort if self.phase == "ready" else None,
+            aborted=(shared.note if shared is not None else self.last_abort)
+            if self.phase == "ready"
+            else None,
             screen=self.screen.key if self.phase == "instructions" and self.screen else None,
-            wall_contact=trial.opponent_contact if trial is not None and self.phase == "running" else 0,
+            wall_contact=self._wall_contact(own),
+            chasers=chasers,
+            own_chaser=own,
+            shared=shared is not None,
+            waiting_for=shared.waiting_for(self) if shared is not None else 0,
         )
+
+    def _wall_contact(self, own: int) -> int:
+        """The wall the participant's robot touches in the step being played (0 outside a race)."""
+        trial = self.trial
+        if trial is None or self.phase != "running":
+            return 0
+        if self.shared is not None:
+            contacts = self.shared.contacts
+            return contacts[own] if own < len(contacts) else 0
+        return trial.opponent_contact
+
+    async def broadcast(self) -> None:
+        """Send this moment's state to the listeners and every socket of the participant."""
+        await self._broadcast()
 
     async def _broadcast(self) -> None:
         state = self.state()  # built once per change, for the listeners and every socket
@@ -647,23 +724,70 @@ def _substep_inputs(record: StepRecord) -> list[list[float]] | None:
     return [[a.inputs.steering, a.inputs.throttle, a.inputs.brake] for a in record.opponent_substeps]
 
 
+def _robots(trial: Race) -> tuple[RobotState, ...]:
+    """The ego, the participant's robot and (a chased race) every chaser, now."""
+    if isinstance(trial, ChasedRace):
+        return (trial.ego, trial.opponent, *trial.chasers)
+    return (trial.ego, trial.opponent)
+
+
+def _robots_after(record: StepRecord) -> tuple[RobotState, ...]:
+    """``_robots`` after the step of ``record``."""
+    if isinstance(record, ChasedStepRecord) and record.race is not None:
+        return (record.ego, record.opponent, *record.race.chasers)
+    return (record.ego, record.opponent)
+
+
+def _chaser_columns(record: StepRecord, inputs: HumanInput, stale: bool) -> dict[str, Any]:
+    """The tick's ``chasers`` column in a chased race (every chaser's state, the participant's
+    input beside theirs), else nothing."""
+    if isinstance(record, ChasedStepRecord) and record.race is not None:
+        return {"chasers": chaser_states(record.race, {record.own: (inputs, stale)})}
+    return {}
+
+
+def _chaser_rows(trial: Race, participant_id: str) -> list[dict]:
+    """The ``trial_chasers`` rows a chased race starts with (kind, who drives), else none."""
+    if not isinstance(trial, ChasedRace):
+        return []
+    return [
+        {"kind": kind, "participant_id": participant_id if kind == HUMAN else None} for kind in trial.kinds
+    ]
+
+
+def _chaser_views(
+    chasers: tuple[RobotState, ...], kinds: tuple[str, ...] | list[str], passed: tuple[bool, ...]
+) -> list[ChaserView]:
+    return [
+        ChaserView.model_construct(x=c.x, y=c.y, theta=c.theta, v=c.v, kind=kind, passed=gone)
+        for c, kind, gone in zip(chasers, kinds, passed, strict=True)
+    ]
+
+
 def _motion(
-    t0: float, duration: float, before: tuple[RobotState, RobotState], after: tuple[RobotState, RobotState]
+    t0: float, duration: float, before: tuple[RobotState, ...], after: tuple[RobotState, ...]
 ) -> RaceMotion:
-    """Both robots' arcs from ``before`` with the (v, w) that took them to ``after``."""
-    ego, opponent = (Segment(b.x, b.y, b.theta, a.v, a.w) for b, a in zip(before, after, strict=True))
-    return RaceMotion(t0, duration, ego, opponent)
+    """The robots' arcs from ``before`` with the (v, w) that took them to ``after`` (``_robots``'
+    order: the ego, the participant's robot, then every chaser of a chased race)."""
+    segments = tuple(Segment(b.x, b.y, b.theta, a.v, a.w) for b, a in zip(before, after, strict=True))
+    return RaceMotion(t0, duration, segments[0], segments[1], segments[2:])
+
+
+def _segment_view(s: Segment) -> SegmentView:
+    return SegmentView(x=s.x, y=s.y, theta=s.theta, v=s.v, w=s.w)
 
 
 def _motion_view(motion: RaceMotion) -> MotionView:
-    def seg(s: Segment) -> SegmentView:
-        return SegmentView(x=s.x, y=s.y, theta=s.theta, v=s.v, w=s.w)
+    return MotionView(
+        duration=motion.duration_s,
+        ego=_segment_view(motion.ego),
+        opponent=_segment_view(motion.opponent),
+        chasers=[_segment_view(c) for c in motion.chasers],
+    )
 
-    return MotionView(duration=motion.duration_s, ego=seg(motion.ego), opponent=seg(motion.opponent))
 
-
-def _standing_view(ego: RobotState, opponent: RobotState) -> MotionView:
-    def seg(s: RobotState) -> SegmentView:
+def _standing_view(ego: RobotState, opponent: RobotState, chasers: list[ChaserView]) -> MotionView:
+    def seg(s: RobotState | ChaserView) -> SegmentView:
         return SegmentView(x=s.x, y=s.y, theta=s.theta, v=0.0, w=0.0)
 
-    return MotionView(duration=0.0, ego=seg(ego), opponent=seg(opponent))
+    return MotionView(duration=0.0, ego=seg(ego), opponent=seg(opponent), chasers=[seg(c) for c in chasers])

@@ -89,6 +89,38 @@ def parse_race(text: str) -> tuple[OpponentSpec, ...]:
     return tuple(specs)
 
 
+HUMAN = "human"
+"""The chaser a participant drives, in a live race's name."""
+
+
+def parse_live_race(text: str, humans: int = 1) -> tuple[OpponentSpec, ...]:
+    """The chasers of a live race: 'human' alone (the two-robot race), or the participant and
+    simulated chasers joined by '+' in their start order ('human+level1': the participant nearest
+    the ego); a shared race names ``humans`` participants ('human+human+level1'). ValueError
+    naming the problem otherwise (an unknown or empty name, more than ``MAX_CHASERS`` chasers,
+    'human' not ``humans`` times)."""
+    parts = text.split("+")
+    if len(parts) > MAX_CHASERS:
+        raise ValueError(f"race {text!r}: at most {MAX_CHASERS} chasers, got {len(parts)}")
+    for part in parts:
+        if not part:
+            raise ValueError(f"race {text!r}: an empty chaser name (a '+' at the start, the end or twice)")
+        if part != HUMAN and part not in SIMULATED_OPPONENTS:
+            raise ValueError(
+                f"race {text!r}: unknown chaser {part!r}; a live race's chasers are {HUMAN} (the "
+                f"participant) and any of {', '.join(SIMULATED_OPPONENTS)}"
+            )
+    named = parts.count(HUMAN)
+    if named != humans:
+        who = "a participant's race" if humans == 1 else f"a race of {humans} participants"
+        raise ValueError(f"race {text!r}: {who} names {HUMAN!r} exactly {_times(humans)}, got {named}")
+    return tuple(OpponentSpec(part) for part in parts)
+
+
+def _times(n: int) -> str:
+    return {1: "once", 2: "twice"}.get(n, f"{n} times")
+
+
 def parse_controller(text: str) -> str:
     """'conventional', 'mixed' or 'safe'; ValueError otherwise."""
     if text not in EGO_CONTROLLERS:
@@ -147,12 +179,26 @@ class Workshop:
             return ScriptedOpponent(s, script=script)
         raise ValueError(f"unknown opponent kind {kind!r}")
 
+    def live_chasers(self, specs: tuple[OpponentSpec, ...], humans: list[Driver]) -> list[Driver]:
+        """The chasers of a live race (``parse_live_race``): the next of ``humans`` where it names
+        'human', each simulated one as ``chasers`` builds it (its own tracker, keeping clear)."""
+        people = iter(humans)
+        return [
+            next(people)
+            if spec.kind == HUMAN
+            else KeepingClear(self.opponent(spec, role=_chaser_role(i)), self.settings)
+            for i, spec in enumerate(specs)
+        ]
+
     def chasers(self, specs: tuple[OpponentSpec, ...]) -> list[Driver]:
         """The simulated chasers of a race, each with its own tracker ('opponent', 'opponent2', ...)
         and the collision check against the other chasers (``KeepingClear``)."""
         return [
-            KeepingClear(
-                self.opponent(spec, role="opponent" if i == 0 else f"opponent{i + 1}"), self.settings
-            )
+            KeepingClear(self.opponent(spec, role=_chaser_role(i)), self.settings)
             for i, spec in enumerate(specs)
         ]
+
+
+def _chaser_role(index: int) -> str:
+    """The tracker role of the race's chaser ``index`` (0-based): 'opponent', 'opponent2', ..."""
+    return "opponent" if index == 0 else f"opponent{index + 1}"

@@ -25,7 +25,16 @@ const OUTCOMES = {
   overtaken: "You overtook the robot!",
   blocked: "Blocked: the robot held you off.",
   collision: "Collision: the robots touched.",
+  chaser_collision: "Collision: two chasers touched.",
 };
+
+/** The line about a finished race; in a race against several chasers, whose overtake it was. */
+function outcomeText(result) {
+  if (result.outcome === "overtaken" && result.others && !result.ownPassed) {
+    return "Another chaser overtook the robot.";
+  }
+  return OUTCOMES[result.outcome] || result.outcome;
+}
 
 /** Where the page keeps its session credential (per tab; it survives a reload and a reopened tab). */
 const CREDENTIAL_KEY = "racelab-page-credential";
@@ -51,6 +60,7 @@ const page = {
   lastResult: null,
   interrupted: false,
   startPending: false,
+  leftShared: false, // the page has just come back from a shared race to its own plan
   viewUrl: null,
   motion: null, // { motion, arrived: performance.now() at arrival }
   focused: true,
@@ -341,11 +351,20 @@ function onServerMessage(message) {
   }
   const previous = page.state;
   page.state = message;
+  if (previous && previous.shared !== message.shared) page.leftShared = Boolean(previous.shared);
+  else if (message.phase !== "ready") page.leftShared = false;
   page.motion = message.motion ? { motion: message.motion, arrived: performance.now() } : null;
   if (message.phase !== "ready") page.startPending = false;
   if (previous && previous.phase !== message.phase && $("banner").dataset.kind === "error") banner(null);
   if (message.phase === "finished" && message.outcome) {
-    page.lastResult = { outcome: message.outcome, trial: message.trial, practice: message.practice };
+    const own = (message.chasers || [])[message.own_chaser];
+    page.lastResult = {
+      outcome: message.outcome,
+      trial: message.trial,
+      practice: message.practice,
+      others: Math.max((message.chasers || []).length - 1, 0),
+      ownPassed: Boolean(own && own.passed),
+    };
   }
   if (message.phase === "ready" && previous && ["countdown", "running"].includes(previous.phase)) {
     page.interrupted = previous.trial === message.trial;
@@ -390,7 +409,7 @@ function renderHud(state) {
   const outcome = $("hud-outcome");
   outcome.hidden = !result;
   if (result) {
-    outcome.textContent = `Trial ${result.trial}: ${OUTCOMES[result.outcome] || result.outcome}`;
+    outcome.textContent = `Trial ${result.trial}: ${outcomeText(result)}`;
     outcome.className = `outcome ${result.outcome}`;
     outcome.dataset.outcome = result.outcome;
   }
@@ -400,11 +419,25 @@ function renderHud(state) {
   overlay.hidden = state.phase === "running" && !state.paused;
   overlay.dataset.phase = state.paused ? "paused" : state.phase;
   title.classList.toggle("countdown", state.phase === "countdown" && !state.paused);
-  $("start").hidden = state.phase !== "ready" || state.paused;
+  $("start").hidden = state.phase !== "ready" || state.paused || state.waiting_for > 0;
   $("start").disabled = page.startPending;
   if (state.paused) {
     title.textContent = "Paused by the experimenter";
     text.textContent = "Please wait: the race goes on when the experimenter resumes it.";
+  } else if (state.phase === "ready" && state.shared) {
+    title.textContent = "A race together";
+    const others = state.chasers.length - 1;
+    const notes = [];
+    if (state.aborted) notes.push(`The start was called off (${state.aborted}).`);
+    notes.push(
+      `You race the blue robot together with other chasers: you drive the red robot, the others are ${others === 1 ? "orange" : "orange and green"}.`,
+    );
+    notes.push(
+      state.waiting_for > 0
+        ? `Waiting for ${state.waiting_for} other participant${state.waiting_for === 1 ? "" : "s"} to press Start: the race starts for everyone together.`
+        : "Press Start, Enter or any button on the wheel when you are ready; the race starts once everyone has.",
+    );
+    text.textContent = notes.join(" ");
   } else if (state.phase === "ready") {
     const measured = practiceJustOver(state);
     title.textContent = measured
@@ -412,9 +445,12 @@ function renderHud(state) {
       : `Trial ${state.trial} of ${state.trials}${state.practice ? " (practice)" : ""}`;
     const notes = [];
     if (measured) notes.push(`The next ${state.trials - state.trial + 1} races count. Drive as well as you can.`);
-    if (state.aborted) notes.push(`The last race did not count (${state.aborted}), so it will be repeated.`);
+    if (state.aborted && page.leftShared) notes.push(`The race together was stopped (${state.aborted}); your own races go on.`);
+    else if (state.aborted) notes.push(`The last race did not count (${state.aborted}), so it will be repeated.`);
     else if (page.interrupted) notes.push("The connection dropped during the last race, so it will be repeated.");
-    else if (result) notes.push(`Last race: ${OUTCOMES[result.outcome] || result.outcome}`);
+    else if (result) notes.push(`Last race: ${outcomeText(result)}`);
+    const others = Math.max((state.chasers || []).length - 1, 0);
+    if (others) notes.push(`You drive the red robot; ${others === 1 ? "the orange one chases" : "the orange and green ones chase"} the blue robot too.`);
     notes.push(
       measured
         ? `Trial ${state.trial} of ${state.trials}: press Start, Enter or any button on the wheel when you are ready.`
@@ -477,7 +513,7 @@ function sampleInput() {
 /** Where the top view draws the robots now: on the current arcs, else the state's poses. */
 function drawnPoses(state, now) {
   if (page.motion) return posesAt(page.motion.motion, page.motion.arrived, now, page.setup.track);
-  return { ego: state.ego, opponent: state.opponent };
+  return { ego: state.ego, opponent: state.opponent, chasers: state.chasers || [] };
 }
 
 function raceFrame(now) {
