@@ -3,10 +3,8 @@ view draw every robot, each in its own colour."""
 
 from __future__ import annotations
 
-import numpy as np
-
-from controllers.config import Settings
 from tests.browser.test_race_view import IN_FRAME, SMALL, keyboard_to_race, viser_frame
+from tests.server.test_chased_race import start_layout
 from tests.support.browser import artifact
 from tests.support.join_page import open_page, wait_for, wait_phase
 
@@ -28,17 +26,6 @@ COLOURS = {
 """The documented colours: ego blue, the participant's robot red, the other chasers orange and green."""
 
 
-def start_layout(seed: int, chasers: int) -> list[tuple[float, float]]:
-    """Each chaser's (x, y) by the documented start rule (gaps and lanes drawn d_1, y_1, d_2, ...)."""
-    s = Settings().start
-    rng = np.random.default_rng(seed)
-    x, out = s.ego_x, []
-    for _ in range(chasers):
-        x -= rng.uniform(s.gap_min, s.gap_max)
-        out.append((x, rng.uniform(s.opponent_y_min, s.opponent_y_max)))
-    return out
-
-
 def test_every_robot_of_the_race_is_drawn_in_its_colour(browser, live_server_factory):
     server = live_server_factory(viser=True)
     with server.client() as http:
@@ -49,7 +36,7 @@ def test_every_robot_of_the_race_is_drawn_in_its_colour(browser, live_server_fac
     page = open_page(browser, server.http + made["join_url"], fake_gamepad=False, size=SMALL)
     keyboard_to_race(page)
     wait_phase(page, "ready", trial=1)
-    starts = start_layout(made["plan"]["trials"][0]["seed"], 3)
+    _, starts = start_layout(made["plan"]["trials"][0]["seed"], 3)
 
     frame = viser_frame(page)
     expected = {"/race/chasers/0": starts[0], "/race/opponent": starts[1], "/race/chasers/2": starts[2]}
