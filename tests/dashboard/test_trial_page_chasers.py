@@ -3,7 +3,6 @@ chaser's path, names each, and its timeline puts every robot where the stored ti
 
 from __future__ import annotations
 
-import asyncio
 import json
 import sqlite3
 from concurrent.futures import ThreadPoolExecutor
@@ -11,9 +10,8 @@ from concurrent.futures import ThreadPoolExecutor
 import pytest
 
 from tests.dashboard.test_dashboard_views import log_in
-from tests.server.test_chased_race import create, race_once
+from tests.server.test_chased_race import race_chased
 from tests.support.browser import artifact
-from tests.support.live import give_consent
 
 CENTRES = """(role) => {
   const rect = document.querySelector(`#paths-chart [data-role="${role}-now"]`);
@@ -26,13 +24,9 @@ CENTRES = """(role) => {
 def test_the_trial_page_draws_every_chaser_and_puts_each_where_it_was(browser, live_server_factory):
     server = live_server_factory(settings_overrides=["trial.duration_s=6"])
     server.use_lockstep_clocks()
-    made = create(server, "c01", "level1+human+level2", seed=3)
-    assert made.status_code == 201, made.text
-    token = give_consent(server.http, made.json()["token"])
-    race = race_once(f"{server.ws}?token={token}", lambda: server.session_clock("c01"), 0.6)
     with ThreadPoolExecutor(1) as thread:  # Playwright's loop holds this thread
-        thread.submit(asyncio.run, race).result(timeout=120)
-    server.state.store.flush()
+        race = thread.submit(race_chased, server, "c01", "level1+human+level2", seed=3, throttle=0.6)
+        race.result(timeout=120)
     db = sqlite3.connect(server.config.db)
     db.row_factory = sqlite3.Row
     trial = db.execute("SELECT id FROM trials WHERE participant_id = 'c01'").fetchone()

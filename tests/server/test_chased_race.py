@@ -57,6 +57,18 @@ async def race_once(url: str, clock_of, throttle: float) -> list[dict]:
                 return states
 
 
+def race_chased(server, pid: str, race: str, *, seed: int, throttle: float) -> tuple[dict, list[dict]]:
+    """Make participant ``pid`` with one trial of ``race`` from ``seed``, give consent and race it
+    straight at ``throttle`` on the session's lockstep clock (``server.use_lockstep_clocks()``
+    first), its rows stored: (the creation answer, every state of the race)."""
+    created = create(server, pid, race, seed=seed)
+    assert created.status_code == 201, created.text
+    token = give_consent(server.http, created.json()["token"])
+    states = asyncio.run(race_once(f"{server.ws}?token={token}", lambda: server.session_clock(pid), throttle))
+    server.state.store.flush()
+    return created.json(), states
+
+
 def start_layout(seed: int, chasers: int) -> tuple[float, list[tuple[float, float]]]:
     """The ego's x and each chaser's (x, y), worked out from the documented start rule: chaser i a
     gap U[gap_min, gap_max] behind the robot before it at y U[y_min, y_max], drawn d_1, y_1, d_2, ..."""
@@ -72,14 +84,10 @@ def start_layout(seed: int, chasers: int) -> tuple[float, list[tuple[float, floa
 def test_a_participant_races_with_a_simulated_chaser_and_every_robot_is_stored(live_server_factory):
     server = live_server_factory(settings_overrides=SHORT)
     server.use_lockstep_clocks()
-    created = create(server, "p01", "level1+human", seed=7)
-    assert created.status_code == 201, created.text
-    item = created.json()["plan"]["trials"][0]
-    assert item["race"] == "level1+human"
-    token = give_consent(server.http, created.json()["token"])
     # the participant brakes and stays behind the level-1 chaser nearest the ego
-    states = asyncio.run(race_once(f"{server.ws}?token={token}", lambda: server.session_clock("p01"), 0.0))
-    server.state.store.flush()
+    created, states = race_chased(server, "p01", "level1+human", seed=7, throttle=0.0)
+    item = created["plan"]["trials"][0]
+    assert item["race"] == "level1+human"
 
     ready = states[0]  # the countdown's first state shows the coming race's start
     ego_x, starts = start_layout(item["seed"], 2)
@@ -196,10 +204,7 @@ def test_the_chaser_that_hits_the_ego_is_marked_and_the_others_not(live_server_f
     # a slow ego: the level-0 chaser nearest it runs into it while the participant brakes behind
     server = live_server_factory(settings_overrides=[*SHORT, "ego.v_max=0.3"])
     server.use_lockstep_clocks()
-    created = create(server, "p01", "level0+human", seed=0)
-    token = give_consent(server.http, created.json()["token"])
-    asyncio.run(race_once(f"{server.ws}?token={token}", lambda: server.session_clock("p01"), 0.0))
-    server.state.store.flush()
+    race_chased(server, "p01", "level0+human", seed=0, throttle=0.0)
     db = sqlite3.connect(server.config.db)
     trial_id, outcome, steps = db.execute("SELECT id, outcome, steps FROM trials").fetchone()
     assert outcome == "collision"
@@ -218,11 +223,8 @@ def test_the_chaser_that_hits_the_ego_is_marked_and_the_others_not(live_server_f
 def test_replay_of_a_chased_race_races_the_same_chasers_again(live_server_factory):
     server = live_server_factory(settings_overrides=SHORT)
     server.use_lockstep_clocks()
-    created = create(server, "p01", "human+level1", seed=3)
-    token = give_consent(server.http, created.json()["token"])
     # full throttle from the start: the participant leads the level-1 chaser behind
-    asyncio.run(race_once(f"{server.ws}?token={token}", lambda: server.session_clock("p01"), 1.0))
-    server.state.store.flush()
+    race_chased(server, "p01", "human+level1", seed=3, throttle=1.0)
     db = sqlite3.connect(server.config.db)
     trial_id, outcome, time_s = db.execute("SELECT id, outcome, time_s FROM trials").fetchone()
     stored = db.execute(
