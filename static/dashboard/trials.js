@@ -97,19 +97,24 @@ export function closeReplay() {
   $("#replay-status").textContent = "";
 }
 
-/** In a race against several chasers, the chasers besides the one the trial's opponent columns hold
- * (the participant's: the first 'human' of the race's name, as app/viz/replay.py's own_chaser), in
- * start order: [{index (0-based in ticks.chasers), kind}]; none in a two-robot race. */
+/** Which chaser (0-based, start order) the trial's opponent columns hold: in a race against several
+ * the participant's, the first 'human' of the race's name (as app/viz/replay.py's own_chaser); else 0. */
+function ownChaser(trial) {
+  const kinds = String(trial.opponent_kind || "").split("+");
+  return kinds.length > 1 && kinds.includes("human") ? kinds.indexOf("human") : 0;
+}
+
+/** In a race against several chasers, the chasers besides the trial's own (``ownChaser``), in start
+ * order: [{index (0-based in ticks.chasers), kind}]; none in a two-robot race. */
 export function otherChasers(trial) {
   const kinds = String(trial.opponent_kind || "").split("+");
   if (kinds.length < 2) return [];
-  const own = kinds.includes("human") ? kinds.indexOf("human") : 0;
+  const own = ownChaser(trial);
   return kinds.map((kind, index) => ({ index, kind })).filter(({ index }) => index !== own);
 }
 
 function opponentName(trial) {
-  const kinds = String(trial.opponent_kind || "").split("+");
-  if (kinds.length > 1) return `chaser ${kinds.indexOf("human") + 1}: participant ${trial.participant_id}`;
+  if (String(trial.opponent_kind || "").includes("+")) return `chaser ${ownChaser(trial) + 1}: participant ${trial.participant_id}`;
   return trial.opponent_kind === "human" ? `opponent: participant ${trial.participant_id}` : `opponent: simulated ${trial.opponent_kind}`;
 }
 
