@@ -6,7 +6,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
-from app.race.exclusion import ExclusionRules, judge
+from app.race.exclusion import ExclusionRules, invalid_reason, judge
 
 PAGE_REPORT_FRESH_S = 3.0
 """A page health report older than this counts as lost [s] (``app.server.page_health`` too)."""
@@ -51,6 +51,11 @@ class TrialQuality:
         """The stored record (``trials.input_health``): each count with its share of ``ticks`` [-]
         (no ticks: 1.0), the connections, the rules it was judged by, the rules it failed and
         ``valid`` (whether it counts)."""
+        return self.judged(ticks, rules)[0]
+
+    def judged(self, ticks: int, rules: ExclusionRules) -> tuple[dict[str, Any], str | None]:
+        """(``record``, why the trial does not count: ``exclusion.invalid_reason`` of the rules it
+        failed, or None when it counts), judged once."""
         out: dict[str, Any] = {}
         for name in ("stale", "late", "hidden", "unfocused", "unreported"):
             count = int(getattr(self, f"{name}_ticks"))
@@ -63,4 +68,4 @@ class TrialQuality:
         failures = judge(out, rules)
         out["failed"] = [f.rule for f in failures]
         out["valid"] = not failures
-        return out
+        return out, invalid_reason(failures) if failures else None

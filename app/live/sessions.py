@@ -43,7 +43,7 @@ from app.live.protocol import (
     finite_or_zero,
 )
 from app.live.recorder import TrialRecorder
-from app.race.exclusion import ExclusionRules, invalid_reason, judge
+from app.race.exclusion import ExclusionRules
 from app.race.players import HUMAN, Workshop, parse_live_race
 from app.race.trial import StepRecord, Trial, initial_layout
 from app.storage.store import Store, TrialRunning
@@ -459,9 +459,7 @@ class Session:
                 await asyncio.sleep(0.05)
             deadline, spread = self.clock.now(), False  # the next tick at once, then every dt
         result = trial.result()
-        health = quality.record(result.steps, rules)
-        failures = judge(health, rules)
-        invalid = invalid_reason(failures) if failures else None
+        health, invalid = quality.judged(result.steps, rules)
         outcomes = trial.chaser_outcomes() if isinstance(trial, ChasedRace) else []
         self.recorder.finish(result, self.lateness, health, invalid, chasers=outcomes)
         if invalid is not None:  # raced, but not a result: repeated like an aborted trial

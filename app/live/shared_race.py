@@ -30,7 +30,6 @@ from typing import TYPE_CHECKING, Any
 
 from app.live.chased_race import ChasedRace, ChasedStepRecord, chaser_states
 from app.live.input_health import TrialQuality
-from app.race.exclusion import invalid_reason, judge
 from app.race.players import HUMAN, OpponentSpec
 from app.storage.store import TrialRunning
 from app.storage.writer import StoreBusy, StoreFault
@@ -335,9 +334,7 @@ class SharedRace:
                 dropped_s=self.dropped.get(member.participant_id),
                 stale_ticks=stale_ticks[member.participant_id],
             )
-        health = quality.record(result.steps, first.options.rules)
-        failures = judge(health, first.options.rules)
-        invalid = invalid_reason(failures) if failures else None
+        health, invalid = quality.judged(result.steps, first.options.rules)
         first.recorder.finish(result, self.lateness, health, invalid, chasers=outcomes)
         if invalid is not None:  # raced, but not a result: every member is told why
             log.warning("shared race %d: trial %s invalid: %s", self.id, self.trial_id, invalid)
