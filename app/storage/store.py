@@ -883,9 +883,13 @@ class Store:
                     for r in db.execute("SELECT id FROM trials WHERE participant_id = ?", [participant_id])
                 ]
                 owned = "trial_id IN (SELECT id FROM trials WHERE participant_id = ?)"
+                _unlink_from_shared_trials(db, participant_id)
                 db.execute(f"DELETE FROM ticks WHERE {owned}", [participant_id])
                 db.execute(f"DELETE FROM decisions WHERE {owned}", [participant_id])
                 db.execute(f"DELETE FROM inputs WHERE {owned}", [participant_id])
+                db.execute(
+                    "DELETE FROM inputs WHERE participant_id = ?", [participant_id]
+                )  # in others' trials
                 db.execute(f"DELETE FROM trial_chasers WHERE {owned}", [participant_id])
                 db.execute("DELETE FROM page_sessions WHERE participant_id = ?", [participant_id])
                 db.execute("DELETE FROM answers WHERE participant_id = ?", [participant_id])

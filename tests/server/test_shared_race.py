@@ -282,7 +282,8 @@ def test_the_experimenter_stops_a_shared_race_and_it_is_stored_aborted(live_serv
         assert client.states[-1]["aborted"] == "cancelled by the experimenter"
 
 
-def test_erasing_a_member_leaves_no_input_of_theirs_in_the_others_shared_trial(live_server_factory):
+@pytest.mark.parametrize("removal", ["erase", "delete"])
+def test_erasing_a_member_leaves_no_input_of_theirs_in_the_others_shared_trial(live_server_factory, removal):
     server = live_server_factory(settings_overrides=SHORT)
     tokens = participants(server, "k1", "k2")
     clients = [
@@ -302,7 +303,8 @@ def test_erasing_a_member_leaves_no_input_of_theirs_in_the_others_shared_trial(l
     assert any(robots[1][6] == 0.5 for robots in before)  # k2's steering is in the trial
 
     with server.client() as http:
-        assert http.delete("/api/participants/k2/data", params={"confirm": "k2"}).status_code == 200
+        path = "/api/participants/k2/data" if removal == "erase" else "/api/participants/k2"
+        assert http.delete(path, params={"confirm": "k2"}).status_code in (200, 204)
     db = sqlite3.connect(server.config.db)
     after = [
         json.loads(c)
