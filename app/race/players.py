@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Collection
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal, get_args
@@ -71,22 +72,24 @@ MAX_CHASERS = 3
 def parse_race(text: str) -> tuple[OpponentSpec, ...]:
     """The chasers of one race: simulated opponent names joined by '+' ('level1+level2'; one name
     alone is a two-robot race); ValueError naming the problem otherwise."""
-    parts = text.split("+")
-    if len(parts) == 1:
+    if "+" not in text:
         return (parse_opponent(text),)
+    unknown = f"several chasers are each one of {', '.join(SIMULATED_OPPONENTS)}"
+    return tuple(OpponentSpec(part) for part in _chaser_names(text, SIMULATED_OPPONENTS, unknown))
+
+
+def _chaser_names(text: str, allowed: Collection[str], unknown: str) -> list[str]:
+    """The chaser names of race ``text`` (joined by '+'); ValueError for more than ``MAX_CHASERS``,
+    an empty name, or a name not in ``allowed`` (the message ends with ``unknown``)."""
+    parts = text.split("+")
     if len(parts) > MAX_CHASERS:
         raise ValueError(f"race {text!r}: at most {MAX_CHASERS} chasers, got {len(parts)}")
-    specs = []
     for part in parts:
         if not part:
             raise ValueError(f"race {text!r}: an empty chaser name (a '+' at the start, the end or twice)")
-        if part not in SIMULATED_OPPONENTS:
-            raise ValueError(
-                f"race {text!r}: unknown chaser {part!r}; several chasers are each one of "
-                f"{', '.join(SIMULATED_OPPONENTS)}"
-            )
-        specs.append(OpponentSpec(part))
-    return tuple(specs)
+        if part not in allowed:
+            raise ValueError(f"race {text!r}: unknown chaser {part!r}; {unknown}")
+    return parts
 
 
 HUMAN = "human"
@@ -99,17 +102,10 @@ def parse_live_race(text: str, humans: int = 1) -> tuple[OpponentSpec, ...]:
     the ego); a shared race names ``humans`` participants ('human+human+level1'). ValueError
     naming the problem otherwise (an unknown or empty name, more than ``MAX_CHASERS`` chasers,
     'human' not ``humans`` times)."""
-    parts = text.split("+")
-    if len(parts) > MAX_CHASERS:
-        raise ValueError(f"race {text!r}: at most {MAX_CHASERS} chasers, got {len(parts)}")
-    for part in parts:
-        if not part:
-            raise ValueError(f"race {text!r}: an empty chaser name (a '+' at the start, the end or twice)")
-        if part != HUMAN and part not in SIMULATED_OPPONENTS:
-            raise ValueError(
-                f"race {text!r}: unknown chaser {part!r}; a live race's chasers are {HUMAN} (the "
-                f"participant) and any of {', '.join(SIMULATED_OPPONENTS)}"
-            )
+    unknown = (
+        f"a live race's chasers are {HUMAN} (the participant) and any of {', '.join(SIMULATED_OPPONENTS)}"
+    )
+    parts = _chaser_names(text, (HUMAN, *SIMULATED_OPPONENTS), unknown)
     named = parts.count(HUMAN)
     if named != humans:
         who = "a participant's race" if humans == 1 else f"a race of {humans} participants"
