@@ -58,11 +58,21 @@ def test_an_observer_sees_the_plan_change_at_each_decision_and_the_page_health(b
     first = [wait_for(lambda o=o: plans(o), timeout=90, what="the observer's plans") for o in observers]
     # the participant's own view draws none of it
     assert participant_view.evaluate(IN_FRAME, "/race/best")["visible"] is False
-    # the page reports its health; the Viser side sees the participant's 3D view drawing
+    # the page reports its health; the Viser side sees the participant's 3D view drawing. A report
+    # is of the last second: one taken while three Viser clients load on a loaded machine can show
+    # the input loop held up (5 Hz seen with three test workers on 2 cores), so wait for one that
+    # shows the page drawing and sampling its input
+    seen: list[dict] = []
+
+    def healthy() -> dict | None:
+        report = _session(server, "obs01")["page"]
+        seen.append(report)
+        return report if report["reporting"] and report["fps"] > 1 and report["input_hz"] > 10 else None
+
     health = wait_for(
-        lambda: (s := _session(server, "obs01")["page"])["reporting"] and s, what="a health report"
+        healthy, interval=0.2, what="a health report of a drawing, sampling page", message=lambda: seen[-1]
     )
-    assert health["fps"] > 1 and health["input_hz"] > 10 and health["focused"] is True
+    assert health["focused"] is True
     assert health["device"] == "keyboard" and health["observers"] == 2
     wait_for(lambda: _session(server, "obs01")["page"]["view"] == "drawing", what="the 3D view drawing")
     observers[0].screenshot(path=str(artifact("observer.png")))
