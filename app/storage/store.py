@@ -882,15 +882,7 @@ class Store:
                     r[0]
                     for r in db.execute("SELECT id FROM trials WHERE participant_id = ?", [participant_id])
                 ]
-                owned = "trial_id IN (SELECT id FROM trials WHERE participant_id = ?)"
-                _unlink_from_shared_trials(db, participant_id)
-                db.execute(f"DELETE FROM ticks WHERE {owned}", [participant_id])
-                db.execute(f"DELETE FROM decisions WHERE {owned}", [participant_id])
-                db.execute(f"DELETE FROM inputs WHERE {owned}", [participant_id])
-                db.execute(
-                    "DELETE FROM inputs WHERE participant_id = ?", [participant_id]
-                )  # in others' trials
-                db.execute(f"DELETE FROM trial_chasers WHERE {owned}", [participant_id])
+                _delete_race_rows(db, participant_id)
                 db.execute("DELETE FROM page_sessions WHERE participant_id = ?", [participant_id])
                 db.execute("DELETE FROM answers WHERE participant_id = ?", [participant_id])
                 db.execute("DELETE FROM instruction_views WHERE participant_id = ?", [participant_id])
@@ -932,16 +924,7 @@ class Store:
                     r[0]
                     for r in db.execute("SELECT id FROM trials WHERE participant_id = ?", [participant_id])
                 ]
-                owned = "trial_id IN (SELECT id FROM trials WHERE participant_id = ?)"
-                _unlink_from_shared_trials(db, participant_id)
-                deleted = {}
-                for table in ("ticks", "decisions", "inputs", "trial_chasers"):
-                    deleted[table] = db.execute(
-                        f"DELETE FROM {table} WHERE {owned}", [participant_id]
-                    ).rowcount
-                deleted["inputs"] += db.execute(  # their inputs in shared races of others' trials
-                    "DELETE FROM inputs WHERE participant_id = ?", [participant_id]
-                ).rowcount
+                deleted = _delete_race_rows(db, participant_id)
                 for table in ("page_sessions", "answers", "trials"):
                     deleted[table] = db.execute(
                         f"DELETE FROM {table} WHERE participant_id = ?", [participant_id]
@@ -1439,6 +1422,20 @@ def read_tick_positions(
                 {"step": row[1], "ego_x": row[2], "ego_y": row[3], "opponent_x": row[4], "opponent_y": row[5]}
             )
     return out
+
+
+def _delete_race_rows(db: Database, participant_id: str) -> dict[str, int]:
+    """Delete the ticks, decisions, inputs and chaser rows of a participant's trials, and their
+    inputs in shared races of others' trials (unlinked from those: ``_unlink_from_shared_trials``);
+    the rows deleted per table [-]. Their trials' own rows are the caller's to delete, last."""
+    _unlink_from_shared_trials(db, participant_id)
+    owned = "trial_id IN (SELECT id FROM trials WHERE participant_id = ?)"
+    deleted = {
+        table: db.execute(f"DELETE FROM {table} WHERE {owned}", [participant_id]).rowcount
+        for table in ("ticks", "decisions", "inputs", "trial_chasers")
+    }
+    deleted["inputs"] += db.execute("DELETE FROM inputs WHERE participant_id = ?", [participant_id]).rowcount
+    return deleted
 
 
 def _unlink_from_shared_trials(db: Database, participant_id: str) -> None:
