@@ -221,9 +221,10 @@ let playing = null;
 
 function pathsWithTimeline(paths, data, trial, width) {
   const settings = trial.settings;
-  const others = otherChasers(trial).map(({ index, kind }) => `chaser ${index + 1}: ${kind === "human" ? "another participant" : kind}`);
+  const chasers = otherChasers(trial);
+  const others = chasers.map(({ index, kind }) => `chaser ${index + 1}: ${kind === "human" ? "another participant" : kind}`);
   const chart = pathsChart(paths, settings.track, { width, names: { ego: `ego robot (${trial.controller})`, opponent: opponentName(trial), others } });
-  const timeline = pathsTimeline(chart, data.ticks, data.decisions, { dt: settings.trial.dt, others: otherChasers(trial).map((c) => c.index) });
+  const timeline = pathsTimeline(chart, data.ticks, data.decisions, { dt: settings.trial.dt, others: chasers.map((c) => c.index) });
   const play = h("button", { class: "secondary", text: "Play", "data-action": "play-paths" });
   const tMax = Math.max(...data.ticks.map((t) => t.t));
   play.addEventListener("click", () => {
