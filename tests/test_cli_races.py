@@ -8,32 +8,13 @@ from pathlib import Path
 
 import pytest
 
-from app.race.players import OpponentSpec, parse_race
+from tests.race.test_multi import BAD_RACES
 from tests.support.cli import racelab
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_a_plus_joins_the_chasers_of_one_race():
-    assert parse_race("level1+level2") == (OpponentSpec("level1"), OpponentSpec("level2"))
-    assert parse_race("random+greedy+level0") == tuple(
-        OpponentSpec(k) for k in ("random", "greedy", "level0")
-    )
-    assert parse_race("level2") == (OpponentSpec("level2"),)  # one name: the two-robot race
-
-
-@pytest.mark.parametrize(
-    ("name", "message"),
-    [
-        ("level1+level9", "race 'level1+level9': unknown chaser 'level9'"),
-        ("level1+", "race 'level1+': an empty chaser name"),
-        ("+level1", "race '+level1': an empty chaser name"),
-        ("level1++level2", "an empty chaser name"),
-        ("level0+level1+level2+random", "at most 3 chasers, got 4"),
-        ("level1+human", "unknown chaser 'human'"),
-        ("scripted:a.csv+level1", "unknown chaser 'scripted:a.csv'"),
-    ],
-)
+@pytest.mark.parametrize(("name", "message"), BAD_RACES)
 @pytest.mark.parametrize("command", ["sim", "study", "sweep"])
 def test_a_bad_race_is_one_line(capsys, tmp_path, command, name, message):
     args = {

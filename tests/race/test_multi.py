@@ -3,16 +3,57 @@ robots, who got past and when, and one chaser giving exactly the two-robot trial
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
 from app.race.multi import MultiTrial
-from app.race.players import Workshop, parse_opponent, parse_race
+from app.race.players import OpponentSpec, Workshop, parse_opponent, parse_race
 from app.race.trial import Trial, initial_layout, initial_states
 from app.race.world import first_overlap
 from controllers.config import Settings
 from controllers.kinematics import RobotState
 from controllers.players import Action
+
+BAD_RACES = [
+    ("level1+level9", "race 'level1+level9': unknown chaser 'level9'"),
+    ("level1+", "race 'level1+': an empty chaser name"),
+    ("+level1", "race '+level1': an empty chaser name"),
+    ("level1++level2", "an empty chaser name"),
+    ("level0+level1+level2+random", "at most 3 chasers, got 4"),
+    ("level1+human", "unknown chaser 'human'"),
+    ("scripted:a.csv+level1", "unknown chaser 'scripted:a.csv'"),
+]
+"""Races ``parse_race`` refuses, with (the start of) the one line that says why; the command line
+shows the same line (tests/test_cli_races.py)."""
+
+
+def test_a_plus_joins_the_chasers_of_one_race():
+    assert parse_race("level1+level2") == (OpponentSpec("level1"), OpponentSpec("level2"))
+    assert parse_race("random+greedy+level0") == tuple(
+        OpponentSpec(k) for k in ("random", "greedy", "level0")
+    )
+    assert parse_race("level2") == (OpponentSpec("level2"),)  # one name: the two-robot race
+    assert parse_race("level0+level1+level2") == tuple(
+        OpponentSpec(k) for k in ("level0", "level1", "level2")
+    )
+
+
+@pytest.mark.parametrize(("name", "message"), BAD_RACES)
+def test_a_bad_race_is_refused_with_its_reason(name, message):
+    with pytest.raises(ValueError, match=re.escape(message)):
+        parse_race(name)
+
+
+def test_an_unknown_chaser_is_told_the_chasers_there_are():
+    with pytest.raises(ValueError) as refused:
+        parse_race("level1+level9")
+    assert str(refused.value) == (
+        "race 'level1+level9': unknown chaser 'level9'; several chasers are each one of "
+        "level0, level1, level2, random, greedy"
+    )
+
 
 SETTINGS = Settings()
 
